@@ -1,0 +1,50 @@
+cmake_minimum_required(VERSION 3.22)
+project(stereoisp VERSION 0.1.0 LANGUAGES CXX)
+
+# Layering (each folder one job, dependencies point one way):
+#   proto/    schemas of published messages and of the recording file
+#   isp/      core: Bayer formats, noise, stereo matching, warping, restorers (no networking, no device I/O)
+#   datasets/ readers for the public stereo data layouts of PROTOCOL.md
+#   replay/, capture/  sources of raw pairs (recorded file, V4L2 sensors)
+#   daemon/   pipeline, configuration, publishing, service
+#   clients/  subscribers
+#   tools/    the `stereoisp` command
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(STEREOISP_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(STEREOISP_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+
+find_package(Threads REQUIRED)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs calib3d photo)
+find_package(Protobuf REQUIRED)
+find_package(cppzmq REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(ZLIB REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
+
+add_subdirectory(common)
+add_subdirectory(proto)
+add_subdirectory(isp)
+add_subdirectory(datasets)
+add_subdirectory(replay)
+add_subdirectory(capture)
+add_subdirectory(daemon)
+add_subdirectory(clients)
+add_subdirectory(tools)
+
+if(STEREOISP_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(STEREOISP_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,46 @@
+#pragma once
+// Client side of the stereoispd stream: a ZeroMQ SUB socket that yields decoded messages,
+// and the `stereoisp sub` job that writes what arrives to a folder.
+
+#include <chrono>
+#include <iosfwd>
+#include <optional>
+#include <string>
+#include <variant>
+
+#include <zmq.hpp>
+
+#include "stereoisp/v1/messages.pb.h"
+
+namespace stereoisp {
+
+using StreamMessage = std::variant<v1::RgbFrame, v1::DisparityFrame, v1::PipelineStats>;
+
+// Owns its context and socket. Thread rules: one thread uses a subscriber.
+class FrameSubscriber {
+public:
+    // Connects and subscribes to rgb, disparity and stats; throws std::runtime_error naming
+    // the endpoint when it is malformed.
+    explicit FrameSubscriber(const std::string& endpoint);
+    // Next message, or nullopt when none arrived within `timeout`. Throws std::runtime_error
+    // for a message that is not a stereoisp.v1 message (unknown topic, undecodable).
+    std::optional<StreamMessage> receive(std::chrono::milliseconds timeout);
+
+private:
+    zmq::context_t context_;
+    zmq::socket_t socket_;
+};
+
+struct SubscribeOptions {
+    std::string endpoint;
+    std::string outDir;
+    long count = 0;          // stop after this many complete RGB + disparity pairs; 0 = until end
+    double timeoutS = 10;    // give up after this long without a message
+};
+
+// Writes rgb_NNNNNN.png, disparity_NNNNNN.png (16-bit, value = d * 256, 0 = invalid, the
+// KITTI convention) and disparity_NNNNNN_color.png; prints fps and latency to `log`.
+// Returns the exit status: 0 done, 1 the stream ended with an error or went silent.
+int runSubscriber(const SubscribeOptions& options, std::ostream& log);
+
+}  // namespace stereoisp

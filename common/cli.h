@@ -1,0 +1,51 @@
+#pragma once
+// A small command-line parser shared by stereoispd and stereoisp: long options only
+// ("--name value", "--name=value", flags), positional arguments, generated --help text,
+// and errors that name the offending argument.
+
+#include <map>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace stereoisp {
+
+class UsageError : public std::runtime_error {
+public:
+    using std::runtime_error::runtime_error;
+};
+
+struct OptionSpec {
+    std::string name;       // without the leading dashes
+    std::string valueName;  // empty for a flag
+    std::string help;
+};
+
+class CommandLine {
+public:
+    CommandLine(std::string usage, std::vector<OptionSpec> options);
+
+    // Throws UsageError on an unknown option or a missing value.
+    void parse(int argc, const char* const* argv, int first = 1);
+    // Adds "key = value" lines (# comments) from a file; options from the command line win.
+    void mergeFile(const std::string& path);
+
+    bool has(const std::string& name) const { return values_.count(name) > 0; }
+    std::string get(const std::string& name, const std::string& fallback = "") const;
+    double getNumber(const std::string& name, double fallback, double min, double max) const;
+    long getInteger(const std::string& name, long fallback, long min, long max) const;
+    bool getBool(const std::string& name) const;
+    const std::vector<std::string>& positional() const { return positional_; }
+    std::string helpText() const;
+
+private:
+    const OptionSpec* find(const std::string& name) const;
+    std::string usage_;
+    std::vector<OptionSpec> options_;
+    std::map<std::string, std::string> values_;
+    std::map<std::string, bool> fromCommandLine_;
+    std::vector<std::string> positional_;
+};
+
+}  // namespace stereoisp

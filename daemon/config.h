@@ -1,0 +1,52 @@
+#pragma once
+// stereoispd's configuration: command-line options, optionally on top of a config file
+// (`--config FILE`, lines "key = value" with the option names as keys).
+
+#include <memory>
+#include <string>
+
+#include "common/cli.h"
+#include "daemon/channel.h"
+#include "isp/raw_pair.h"
+#include "isp/restorer.h"
+#include "isp/stereo_matcher.h"
+#include "replay/replay_source.h"
+
+namespace stereoisp {
+
+struct DaemonConfig {
+    std::string source;                  // "replay:FILE" or "v4l2:/dev/videoA,/dev/videoB"
+    ReplayOptions replay;
+    std::string publish = "tcp://127.0.0.1:5560";
+    std::string matcher = "sgbm-raw";
+    std::string restorer = "fused-bilinear";
+    float maxDisparity = 0;              // 0 = the source's hint, else 128
+    std::string device = "cpu";
+    unsigned threads = 2;
+    std::string drop = "auto";           // auto | never | oldest
+    int waitSubscribers = 0;
+    double waitTimeoutS = 10;
+    bool rgb16 = false;
+    int sendHighWaterMark = 16;
+    int statsIntervalMs = 1000;
+    std::string logLevel = "info";
+    // V4L2 sensors
+    unsigned width = 1280, height = 720;
+    std::string format = "RGGB10";
+    unsigned blackLevel = 64, whiteLevel = 1023;
+    NoiseParams noise;
+    double maxSkewMs = 5;
+};
+
+// The option table, shared by --help and by config-file validation.
+CommandLine daemonCommandLine();
+// Throws UsageError naming the bad option or value.
+DaemonConfig parseDaemonConfig(const CommandLine& cli);
+
+// Builders; each throws an error naming what could not be set up.
+std::unique_ptr<PairSource> makeSource(const DaemonConfig& config);
+std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const SensorInfo& sensor);
+std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config);
+Overflow overflowPolicy(const DaemonConfig& config, const PairSource& source);
+
+}  // namespace stereoisp

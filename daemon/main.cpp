@@ -1,0 +1,141 @@
+// stereoispd: the daemon. Sets up source, matcher, restorer and publisher from the
+// configuration, runs the pipeline, and turns SIGINT/SIGTERM into a clean drain.
+//
+// Exit status: 0 the stream ended (or was stopped) normally, 1 the source failed or a
+// recording was damaged (every intact pair was still published), 2 bad usage or set-up.
+
+#include <csignal>
+#include <functional>
+#include <cstdio>
+#include <iostream>
+#include <pthread.h>
+#include <thread>
+
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+#include <systemd/sd-daemon.h>
+
+#include "daemon/config.h"
+#include "daemon/pipeline.h"
+#include "daemon/publisher.h"
+
+using namespace stereoisp;
+
+namespace {
+
+// Owns the signal mask and a thread that waits for SIGINT/SIGTERM; the pipeline threads
+// inherit the blocked mask, so signals reach only this thread.
+class SignalWatcher {
+public:
+    explicit SignalWatcher(std::function<void(int)> onSignal) {
+        sigemptyset(&set_);
+        sigaddset(&set_, SIGINT);
+        sigaddset(&set_, SIGTERM);
+        sigaddset(&set_, SIGUSR1);  // internal: wakes the watcher at shutdown
+        pthread_sigmask(SIG_BLOCK, &set_, nullptr);
+        thread_ = std::thread([this, onSignal] {
+            for (;;) {
+                int signal = 0;
+                if (sigwait(&set_, &signal) != 0 || signal == SIGUSR1) return;
+                onSignal(signal);
+            }
+        });
+    }
+    ~SignalWatcher() {
+        pthread_kill(thread_.native_handle(), SIGUSR1);
+        thread_.join();
+    }
+
+private:
+    sigset_t set_;
+    std::thread thread_;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    std::signal(SIGPIPE, SIG_IGN);
+    CommandLine cli = daemonCommandLine();
+    DaemonConfig config;
+    try {
+        cli.parse(argc, argv);
+        if (cli.has("help")) {
+            std::cout << cli.helpText();
+            return 0;
+        }
+        if (cli.has("version")) {
+            std::cout << "stereoispd 0.1.0 (protocol v1, schema stereoisp.v1)\n";
+            return 0;
+        }
+        if (cli.has("config")) cli.mergeFile(cli.get("config"));
+        if (!cli.positional().empty()) throw UsageError("unexpected argument '" + cli.positional().front() + "'");
+        config = parseDaemonConfig(cli);
+    } catch (const UsageError& e) {
+        std::cerr << "stereoispd: " << e.what() << " (see --help)\n";
+        return 2;
+    }
+
+    auto logger = spdlog::stderr_color_mt("stereoispd");
+    spdlog::set_default_logger(logger);
+    spdlog::set_level(spdlog::level::from_str(config.logLevel));
+
+    try {
+        std::unique_ptr<PairSource> source = makeSource(config);
+        const SensorInfo& sensor = source->sensor();
+        std::unique_ptr<StereoMatcher> matcher = makeMatcher(config, sensor);
+        std::unique_ptr<Restorer> restorer = makeRestorer(config);
+
+        PublisherOptions publishOptions;
+        publishOptions.endpoint = config.publish;
+        publishOptions.sendHighWaterMark = config.sendHighWaterMark;
+        publishOptions.rgb16 = config.rgb16;
+        publishOptions.matcher = matcher->name();
+        publishOptions.restorer = restorer->name();
+        publishOptions.source = source->describe();
+        ZmqPublisher publisher(publishOptions);
+
+        spdlog::info("source {}: {}x{} {}, black {} white {}, noise a={:.3g} b={:.3g}", source->describe(),
+                     sensor.width, sensor.height, sensor.format.toString(), sensor.blackLevel, sensor.whiteLevel,
+                     sensor.noise.a, sensor.noise.b);
+        spdlog::info("matcher {} (range {} px), restorer {}, publishing on {}", matcher->name(),
+                     matcher->maxDisparity(), restorer->name(), publisher.endpoint());
+
+        PipelineOptions options;
+        options.overflow = overflowPolicy(config, *source);
+        options.statsInterval = std::chrono::milliseconds(config.statsIntervalMs);
+        options.threads = config.threads;
+        Pipeline pipeline(*source, *matcher, *restorer, publisher, options);
+
+        SignalWatcher signals([&](int signal) {
+            spdlog::info("{} received: draining the frames in flight", signal == SIGINT ? "SIGINT" : "SIGTERM");
+            sd_notify(0, "STOPPING=1");
+            pipeline.stop();
+        });
+
+        if (config.waitSubscribers > 0) {
+            spdlog::info("waiting up to {} s for {} subscriber(s)", config.waitTimeoutS, config.waitSubscribers);
+            const int joined = publisher.waitForSubscribers(config.waitSubscribers,
+                                                            static_cast<int>(config.waitTimeoutS * 1000));
+            if (joined < config.waitSubscribers)
+                spdlog::warn("only {} of {} subscriber(s) joined; starting anyway", joined, config.waitSubscribers);
+            // A subscription is registered before the connection is fully usable on every
+            // transport; a short pause keeps the first frames from racing it.
+            std::this_thread::sleep_for(std::chrono::milliseconds(100));
+        }
+        sd_notify(0, "READY=1");
+        const std::string error = pipeline.run();
+        if (!error.empty()) {
+            spdlog::error("{}", error);
+            std::cerr << "stereoispd: " << error << "\n";
+            return 1;
+        }
+        spdlog::info("stream ended");
+        return 0;
+    } catch (const UsageError& e) {
+        std::cerr << "stereoispd: " << e.what() << "\n";
+        return 2;
+    } catch (const std::exception& e) {
+        std::cerr << "stereoispd: " << e.what() << "\n";
+        return 2;
+    }
+}

@@ -1,0 +1,174 @@
+#include "daemon/pipeline.h"
+
+#include <thread>
+#include <time.h>
+
+#include <opencv2/core/utility.hpp>
+#include <spdlog/spdlog.h>
+
+#include "isp/mosaic.h"
+
+namespace stereoisp {
+
+int64_t monotonicNowNs() {
+    timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
+}
+
+namespace {
+
+class Stopwatch {
+public:
+    double elapsedMs() const {
+        return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start_).count();
+    }
+
+private:
+    std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
+};
+
+}  // namespace
+
+Pipeline::Pipeline(PairSource& source, StereoMatcher& matcher, Restorer& restorer, FrameSink& sink,
+                   PipelineOptions options)
+    : source_(source), matcher_(matcher), restorer_(restorer), sink_(sink), options_(options),
+      toMatch_(1, options.overflow), toRestore_(1, options.overflow), toPublish_(1, options.overflow) {}
+
+void Pipeline::stop() {
+    stopRequested_ = true;
+    source_.stop();
+}
+
+void Pipeline::ingestLoop() {
+    const SensorInfo& sensor = source_.sensor();
+    while (!stopRequested_) {
+        std::optional<RawPair> pair = source_.next();
+        if (!pair) break;
+        Stopwatch watch;
+        FrameJob job;
+        job.primary = normaliseSamples(pair->primary.samples, sensor.width, sensor.height, sensor.blackLevel,
+                                       sensor.whiteLevel);
+        job.secondary = normaliseSamples(pair->secondary.samples, sensor.width, sensor.height, sensor.blackLevel,
+                                         sensor.whiteLevel);
+        // The samples are no longer needed; free them before the job waits in a queue.
+        pair->primary.samples = {};
+        pair->secondary.samples = {};
+        job.pair = std::move(*pair);
+        ingestTime_.record(watch.elapsedMs());
+        ++acquired_;
+        toMatch_.push(std::move(job));
+    }
+    toMatch_.close();
+}
+
+void Pipeline::matchLoop() {
+    const SensorInfo& sensor = source_.sensor();
+    while (auto job = toMatch_.pop()) {
+        Stopwatch watch;
+        const NoiseParams noise = job->pair.noise.value_or(sensor.noise);
+        job->disparity = matcher_.match({job->primary, job->secondary, sensor.format, noise});
+        matchTime_.record(watch.elapsedMs());
+        toRestore_.push(std::move(*job));
+    }
+    toRestore_.close();
+}
+
+void Pipeline::restoreLoop() {
+    const SensorInfo& sensor = source_.sensor();
+    while (auto job = toRestore_.pop()) {
+        Stopwatch watch;
+        std::optional<WarpedView> warped;
+        if (restorer_.usesSecondary()) warped = warpToPrimary(job->secondary, job->disparity, sensor.format);
+        const NoiseParams noise = job->pair.noise.value_or(sensor.noise);
+        job->rgb = restorer_.restore({job->primary, warped ? &*warped : nullptr, sensor.format, noise});
+        restoreTime_.record(watch.elapsedMs());
+        toPublish_.push(std::move(*job));
+    }
+    toPublish_.close();
+}
+
+PipelineSnapshot Pipeline::snapshot(bool endOfStream) {
+    PipelineSnapshot stats;
+    stats.acquired = acquired_;
+    stats.published = published_;
+    stats.dropped = toMatch_.dropped() + toRestore_.dropped() + toPublish_.dropped();
+    const auto now = std::chrono::steady_clock::now();
+    const double seconds = std::chrono::duration<double>(now - lastStats_).count();
+    if (seconds > 0) stats.fps = static_cast<double>(stats.published - publishedAtLastStats_) / seconds;
+    publishedAtLastStats_ = stats.published;
+    lastStats_ = now;
+    stats.latency = latency_.summary();
+    stats.stages = {{"ingest", ingestTime_.summary()},
+                    {"match", matchTime_.summary()},
+                    {"restore", restoreTime_.summary()},
+                    {"publish", publishTime_.summary()}};
+    stats.endOfStream = endOfStream;
+    stats.threads = static_cast<unsigned>(cv::getNumThreads());
+    return stats;
+}
+
+void Pipeline::publishLoop() {
+    const SensorInfo& sensor = source_.sensor();
+    lastStats_ = std::chrono::steady_clock::now();
+    for (;;) {
+        bool closed = false;
+        auto job = toPublish_.popFor(options_.statsInterval, closed);
+        if (job) {
+            Stopwatch watch;
+            ProcessedFrame frame;
+            frame.sequence = job->pair.sequence;
+            frame.primaryCapture = job->pair.primary.captured;
+            frame.secondaryCapture = job->pair.secondary.captured;
+            frame.acquiredNs = job->pair.acquiredNs;
+            frame.rgb = std::move(job->rgb);
+            frame.disparity = std::move(job->disparity);
+            frame.maxDisparity = matcher_.maxDisparity();
+            frame.noise = job->pair.noise.value_or(sensor.noise);
+            sink_.publish(frame);
+            publishTime_.record(watch.elapsedMs());
+            latency_.record(static_cast<double>(monotonicNowNs() - frame.acquiredNs) / 1e6);
+            ++published_;
+        }
+        if (closed) break;
+        if (std::chrono::steady_clock::now() - lastStats_ >= options_.statsInterval) sink_.publishStats(snapshot(false));
+    }
+}
+
+std::string Pipeline::run() {
+    if (options_.threads > 0) cv::setNumThreads(static_cast<int>(options_.threads));
+    auto guarded = [this](const char* stage, void (Pipeline::*loop)()) {
+        return [this, stage, loop] {
+            try {
+                (this->*loop)();
+            } catch (const std::exception& e) {
+                // A stage that fails stops the stream cleanly instead of taking the process down.
+                spdlog::error("{} stage failed: {}", stage, e.what());
+                {
+                    std::lock_guard lock(errorMutex_);
+                    if (stageError_.empty()) stageError_ = std::string(stage) + " stage failed: " + e.what();
+                }
+                stop();
+                toMatch_.close();
+                toRestore_.close();
+                toPublish_.close();
+            }
+        };
+    };
+    std::thread ingest(guarded("ingest", &Pipeline::ingestLoop));
+    std::thread match(guarded("match", &Pipeline::matchLoop));
+    std::thread restore(guarded("restore", &Pipeline::restoreLoop));
+    std::thread publish(guarded("publish", &Pipeline::publishLoop));
+    ingest.join();
+    match.join();
+    restore.join();
+    publish.join();
+
+    std::string error = stageError_.empty() ? source_.error() : stageError_;
+    PipelineSnapshot last = snapshot(true);
+    last.error = error;
+    sink_.publishStats(last);
+    return error;
+}
+
+}  // namespace stereoisp

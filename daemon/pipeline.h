@@ -1,0 +1,115 @@
+#pragma once
+// The daemon's processing pipeline, one thread per stage:
+//
+//   source --ingest--> [1] --match--> [2] --warp+restore--> [3] --publish--> sink
+//
+// Each [n] is a Channel of capacity 1: with the item its consumer is working on, every stage
+// pair is double-buffered, so stage s works on frame k while stage s-1 works on frame k+1.
+// Live sources drop the oldest waiting pair when a stage falls behind (counted); replays
+// block instead, so nothing is lost unless asked.
+//
+// Ownership: a FrameJob is owned by exactly one stage at a time and moved between them;
+// no buffer is shared between threads. The matcher, the restorer and the sink are each used
+// by one stage thread only.
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "daemon/channel.h"
+#include "daemon/stage_timer.h"
+#include "isp/raw_pair.h"
+#include "isp/restorer.h"
+#include "isp/stereo_matcher.h"
+
+namespace stereoisp {
+
+struct ProcessedFrame {
+    uint64_t sequence = 0;
+    Timestamp primaryCapture, secondaryCapture;
+    int64_t acquiredNs = 0;
+    cv::Mat rgb;  // CV_32FC3, RGB order
+    Disparity disparity;
+    float maxDisparity = 0;
+    NoiseParams noise;
+};
+
+struct StageStats {
+    std::string stage;
+    TimingSummary timing;
+};
+
+struct PipelineSnapshot {
+    uint64_t acquired = 0, published = 0, dropped = 0;
+    double fps = 0;  // since the previous snapshot
+    TimingSummary latency;
+    std::vector<StageStats> stages;
+    bool endOfStream = false;
+    std::string error;
+    unsigned threads = 0;
+};
+
+// Where finished frames go. Called from the publish thread only.
+class FrameSink {
+public:
+    virtual ~FrameSink() = default;
+    virtual void publish(const ProcessedFrame& frame) = 0;
+    virtual void publishStats(const PipelineSnapshot& stats) = 0;
+};
+
+struct PipelineOptions {
+    Overflow overflow = Overflow::Block;
+    std::chrono::milliseconds statsInterval{1000};
+    unsigned threads = 0;  // for OpenCV's parallel loops; 0 = leave as is
+};
+
+class Pipeline {
+public:
+    Pipeline(PairSource& source, StereoMatcher& matcher, Restorer& restorer, FrameSink& sink,
+             PipelineOptions options);
+
+    // Runs until the source is exhausted or stop() is called, then drains the frames in
+    // flight and publishes a final end-of-stream stats message. Returns the source's error,
+    // empty when the stream ended normally.
+    std::string run();
+    // Safe from any thread, including a signal-handling thread.
+    void stop();
+
+private:
+    struct FrameJob {
+        RawPair pair;
+        cv::Mat primary, secondary;  // normalised mosaics
+        Disparity disparity;
+        cv::Mat rgb;
+    };
+
+    void ingestLoop();
+    void matchLoop();
+    void restoreLoop();
+    void publishLoop();
+    PipelineSnapshot snapshot(bool endOfStream);
+
+    PairSource& source_;
+    StereoMatcher& matcher_;
+    Restorer& restorer_;
+    FrameSink& sink_;
+    PipelineOptions options_;
+
+    Channel<FrameJob> toMatch_, toRestore_, toPublish_;
+    StageTimer ingestTime_, matchTime_, restoreTime_, publishTime_, latency_;
+    std::atomic<uint64_t> acquired_{0}, published_{0};
+    std::atomic<bool> stopRequested_{false};
+    uint64_t publishedAtLastStats_ = 0;
+    std::chrono::steady_clock::time_point lastStats_;
+    std::mutex errorMutex_;
+    std::string stageError_;  // guarded by errorMutex_ while the stage threads run
+};
+
+int64_t monotonicNowNs();
+
+}  // namespace stereoisp

@@ -1,0 +1,121 @@
+#include "daemon/publisher.h"
+
+#include <chrono>
+#include <stdexcept>
+
+#include <opencv2/core.hpp>
+
+#include "isp/metrics.h"
+#include "proto/image_message.h"
+#include "stereoisp/v1/messages.pb.h"
+
+namespace stereoisp {
+
+ZmqPublisher::ZmqPublisher(const PublisherOptions& options)
+    : options_(options), context_(1), socket_(context_, zmq::socket_type::xpub) {
+    socket_.set(zmq::sockopt::sndhwm, options.sendHighWaterMark);
+    socket_.set(zmq::sockopt::linger, options.lingerMs);
+    try {
+        socket_.bind(options.endpoint);
+    } catch (const zmq::error_t& e) {
+        throw std::runtime_error("cannot bind publish endpoint " + options.endpoint + ": " + e.what());
+    }
+    endpoint_ = socket_.get(zmq::sockopt::last_endpoint);
+}
+
+int ZmqPublisher::drainSubscriptions() {
+    int joined = 0;
+    zmq::message_t message;
+    while (socket_.recv(message, zmq::recv_flags::dontwait)) {
+        const auto* bytes = static_cast<const char*>(message.data());
+        if (message.size() >= 1 && bytes[0] == 1) {
+            const std::string topic(bytes + 1, message.size() - 1);
+            if (topic.empty() || topic == "rgb") ++joined;
+        }
+    }
+    return joined;
+}
+
+int ZmqPublisher::waitForSubscribers(int count, int timeoutMs) {
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeoutMs);
+    int joined = 0;
+    while (joined < count) {
+        const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+        if (left.count() <= 0) break;
+        zmq::pollitem_t item{socket_.handle(), 0, ZMQ_POLLIN, 0};
+        zmq::poll(&item, 1, left);
+        joined += drainSubscriptions();
+    }
+    return joined;
+}
+
+void ZmqPublisher::send(const char* topic, const std::string& payload) {
+    drainSubscriptions();  // subscription notices would otherwise pile up unread
+    socket_.send(zmq::buffer(std::string(topic)), zmq::send_flags::sndmore | zmq::send_flags::dontwait);
+    socket_.send(zmq::buffer(payload), zmq::send_flags::dontwait);
+}
+
+namespace {
+
+void fillInfo(const ProcessedFrame& frame, const PublisherOptions& options, v1::FrameInfo& info) {
+    info.set_schema_version(v1::SCHEMA_VERSION_1);
+    info.set_sequence(frame.sequence);
+    info.mutable_primary_capture()->set_monotonic_ns(frame.primaryCapture.monotonicNs);
+    info.mutable_primary_capture()->set_wall_ns(frame.primaryCapture.wallNs);
+    info.mutable_secondary_capture()->set_monotonic_ns(frame.secondaryCapture.monotonicNs);
+    info.mutable_secondary_capture()->set_wall_ns(frame.secondaryCapture.wallNs);
+    info.set_pair_skew_ns(frame.secondaryCapture.monotonicNs - frame.primaryCapture.monotonicNs);
+    info.set_latency_ns(monotonicNowNs() - frame.acquiredNs);
+    info.mutable_noise()->set_a(frame.noise.a);
+    info.mutable_noise()->set_b(frame.noise.b);
+    info.set_matcher(options.matcher);
+    info.set_restorer(options.restorer);
+    info.set_source(options.source);
+}
+
+}  // namespace
+
+void ZmqPublisher::publish(const ProcessedFrame& frame) {
+    v1::RgbFrame rgb;
+    fillInfo(frame, options_, *rgb.mutable_info());
+    if (options_.rgb16) {
+        cv::Mat rgb16;
+        frame.rgb.convertTo(rgb16, CV_16UC3, 65535.0);
+        encodeImage(rgb16, *rgb.mutable_image());
+    } else {
+        encodeImage(toRgb8(frame.rgb), *rgb.mutable_image());
+    }
+    send("rgb", rgb.SerializeAsString());
+
+    v1::DisparityFrame disparity;
+    fillInfo(frame, options_, *disparity.mutable_info());
+    encodeImage(frame.disparity.values, *disparity.mutable_disparity());
+    encodeImage(frame.disparity.valid, *disparity.mutable_validity());
+    disparity.set_max_disparity(frame.maxDisparity);
+    send("disparity", disparity.SerializeAsString());
+}
+
+void ZmqPublisher::publishStats(const PipelineSnapshot& stats) {
+    v1::PipelineStats message;
+    message.set_schema_version(v1::SCHEMA_VERSION_1);
+    message.set_pairs_acquired(stats.acquired);
+    message.set_pairs_published(stats.published);
+    message.set_pairs_dropped(stats.dropped);
+    message.set_fps(stats.fps);
+    message.set_latency_p50_ms(stats.latency.p50Ms);
+    message.set_latency_p99_ms(stats.latency.p99Ms);
+    for (const auto& stage : stats.stages) {
+        v1::StageTiming* timing = message.add_stages();
+        timing->set_stage(stage.stage);
+        timing->set_frames(stage.timing.count);
+        timing->set_mean_ms(stage.timing.meanMs);
+        timing->set_p50_ms(stage.timing.p50Ms);
+        timing->set_p99_ms(stage.timing.p99Ms);
+    }
+    message.set_end_of_stream(stats.endOfStream);
+    message.set_error(stats.error);
+    message.set_threads(stats.threads);
+    send("stats", message.SerializeAsString());
+}
+
+}  // namespace stereoisp

@@ -1,0 +1,49 @@
+#pragma once
+// Publishes processed frames over ZeroMQ as stereoisp.v1 Protobuf messages.
+// Multipart messages: topic frame ("rgb", "disparity", "stats"), then the serialised message.
+//
+// The socket is an XPUB so the daemon can wait for its first subscribers; sends never block:
+// a slow or absent subscriber loses messages at the socket's high-water mark, never stalls
+// the pipeline. Thread rules: the socket belongs to the thread that calls publish*.
+
+#include <cstdint>
+#include <string>
+
+#include <zmq.hpp>
+
+#include "daemon/pipeline.h"
+
+namespace stereoisp {
+
+struct PublisherOptions {
+    std::string endpoint = "tcp://127.0.0.1:5560";
+    int sendHighWaterMark = 16;  // messages per subscriber; an RGB frame is one message
+    bool rgb16 = false;          // "rgb16" instead of "rgb8"
+    int lingerMs = 2000;         // how long close waits to flush queued messages
+    std::string matcher, restorer, source;
+};
+
+class ZmqPublisher final : public FrameSink {
+public:
+    // Throws std::runtime_error naming the endpoint when it cannot be bound.
+    explicit ZmqPublisher(const PublisherOptions& options);
+
+    // Waits until `count` subscribers subscribed to "rgb" (or to everything), at most
+    // timeoutMs; returns how many did.
+    int waitForSubscribers(int count, int timeoutMs);
+
+    void publish(const ProcessedFrame& frame) override;
+    void publishStats(const PipelineSnapshot& stats) override;
+    const std::string& endpoint() const { return endpoint_; }
+
+private:
+    void send(const char* topic, const std::string& payload);
+    int drainSubscriptions();
+
+    PublisherOptions options_;
+    zmq::context_t context_;
+    zmq::socket_t socket_;
+    std::string endpoint_;  // as bound (a tcp port 0 resolves to the real one)
+};
+
+}  // namespace stereoisp

@@ -1,0 +1,14 @@
+# The ISP core: everything between raw samples and RGB + disparity. No networking and no
+# device I/O, so it builds and runs anywhere the pipeline or a trainer needs it.
+add_library(stereoisp_isp STATIC
+  bayer_format.cpp
+  noise.cpp
+  mosaic.cpp
+  demosaic.cpp
+  stereo_matcher.cpp
+  warp.cpp
+  restorer.cpp
+  metrics.cpp
+  synthesis.cpp)
+target_include_directories(stereoisp_isp PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(stereoisp_isp PUBLIC opencv_core opencv_imgproc PRIVATE opencv_calib3d)

@@ -1,0 +1,45 @@
+#pragma once
+// Poisson-Gaussian sensor noise (PROTOCOL.md section 1): variance(x) = a * x + b on the
+// normalised signal. Conditions name a photon level or a Gaussian sigma.
+
+#include <cstdint>
+#include <optional>
+#include <random>
+#include <string>
+
+#include <opencv2/core.hpp>
+
+namespace stereoisp {
+
+struct NoiseParams {
+    double a = 0.0;  // signal-dependent (shot noise) gain, 1 / photons-per-unit-signal
+    double b = 0.0;  // signal-independent variance (read noise)
+    double variance(double x) const { return a * (x > 0 ? x : 0) + b; }
+    bool isClean() const { return a == 0.0 && b == 0.0; }
+};
+
+// "P10": 10 photons per pixel on average, shot noise only. "G10": Gaussian with
+// sigma = 10/255. "clean": no noise.
+class NoiseCondition {
+public:
+    static std::optional<NoiseCondition> parse(const std::string& text);
+    static NoiseCondition clean() { return NoiseCondition(); }
+    static NoiseCondition photons(double alpha);
+    static NoiseCondition gaussian(double sigma255);
+
+    const std::string& name() const { return name_; }
+    // Twice the light: P10 -> P20, G10 -> G(10/sqrt 2). PROTOCOL's `oracle` row.
+    NoiseCondition doubledPhotons() const;
+    // Parameters for a clean mosaic whose mean is `meanSignal` (photon level is a mean).
+    NoiseParams paramsFor(double meanSignal) const;
+
+private:
+    std::string name_ = "clean";
+    double photons_ = 0.0;  // alpha, 0 = no shot noise
+    double sigma_ = 0.0;    // Gaussian sigma on [0, 1]
+};
+
+// Adds noise in place to a CV_32FC1 mosaic; no clipping (negative values stay).
+void addNoise(cv::Mat& mosaic, const NoiseParams& params, std::mt19937_64& rng);
+
+}  // namespace stereoisp

@@ -1,0 +1,75 @@
+#pragma once
+// The unit of work of the whole system: two synchronised raw frames and what is known
+// about the sensors that took them. Sources (replay/, capture/) produce RawPairs through the
+// PairSource interface; the pipeline (daemon/) consumes them.
+//
+// Ownership: a RawPair owns its sample buffers (std::vector); it is moved, never shared,
+// from the source to the pipeline stage working on it, so exactly one thread touches it.
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "isp/bayer_format.h"
+#include "isp/noise.h"
+
+namespace stereoisp {
+
+// Static properties of the rig, fixed for the life of a source.
+struct SensorInfo {
+    unsigned width = 0;   // pixels, both sensors
+    unsigned height = 0;
+    BayerFormat format;
+    unsigned blackLevel = 0;
+    unsigned whiteLevel = 65535;
+    NoiseParams noise;          // of the normalised signal
+    float maxDisparity = 0.f;   // search range hint in pixels, 0 = unknown
+};
+
+struct Timestamp {
+    int64_t monotonicNs = 0;
+    int64_t wallNs = 0;
+};
+
+struct RawFrame {
+    std::vector<uint16_t> samples;  // width * height, row-major, unpacked
+    Timestamp captured;
+};
+
+// Clean references of synthesised recordings, for scoring; empty for real sensors.
+struct PairTruth {
+    cv::Mat primaryRgb;  // CV_8UC3, RGB channel order
+    cv::Mat disparity;   // CV_32FC1, non-finite where unknown
+};
+
+struct RawPair {
+    uint64_t sequence = 0;
+    RawFrame primary;
+    RawFrame secondary;
+    int64_t acquiredNs = 0;  // monotonic instant the pair entered the pipeline
+    std::optional<PairTruth> truth;
+    std::string scene;
+    std::optional<NoiseParams> noise;  // this pair's noise when it differs from the sensor's
+};
+
+// A source of synchronised raw pairs. next() blocks until a pair is ready; it returns
+// nullopt at the end of the stream or once stop() was called. stop() may be called from any
+// thread; every other method belongs to the one thread that drives the source.
+class PairSource {
+public:
+    virtual ~PairSource() = default;
+    virtual const SensorInfo& sensor() const = 0;
+    virtual std::optional<RawPair> next() = 0;
+    virtual void stop() = 0;
+    // A live source may lose pairs when the pipeline falls behind; a replay must not.
+    virtual bool isLive() const = 0;
+    // Why the stream ended early (a damaged recording, a lost device); empty if it did not.
+    virtual std::string error() const { return {}; }
+    virtual std::string describe() const = 0;
+};
+
+}  // namespace stereoisp

@@ -1,0 +1,52 @@
+#pragma once
+// The joint demosaic + denoise stage: primary mosaic (and optionally the secondary warped
+// onto it) in, RGB of the primary view out. Learned restorers plug in behind this interface.
+
+#include <memory>
+#include <string>
+
+#include <opencv2/core.hpp>
+
+#include "isp/bayer_format.h"
+#include "isp/noise.h"
+#include "isp/warp.h"
+
+namespace stereoisp {
+
+struct RestoreInput {
+    const cv::Mat& primary;          // normalised mosaic, CV_32FC1
+    const WarpedView* warped;        // secondary on the primary's grid; nullptr for one view
+    const BayerFormat& format;
+    const NoiseParams& noise;
+};
+
+// Thread rules: one restorer object is used by one pipeline thread at a time.
+class Restorer {
+public:
+    virtual ~Restorer() = default;
+    virtual std::string name() const = 0;
+    virtual bool usesSecondary() const = 0;
+    // RGB (CV_32FC3, R,G,B order) of the primary view; values may leave [0, 1].
+    virtual cv::Mat restore(const RestoreInput& input) = 0;
+};
+
+// The two views averaged where they agree (PROTOCOL's `oracle` by construction there):
+// `views` counts the samples averaged per pixel (1 or 2), so the noise variance of `mosaic`
+// is variance(x) / views.
+struct FusedMosaic {
+    cv::Mat mosaic;  // CV_32FC1
+    cv::Mat views;   // CV_32FC1, 1 or 2
+};
+
+// A warped sample joins the average only where it is valid and its neighbourhood agrees with
+// the primary's within the noise: the local mean difference of the two views, per CFA plane
+// over a (2r+1)^2 window, must stay below `tolerance` standard deviations of that mean.
+FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const BayerFormat& format,
+                      const NoiseParams& noise, int radius = 2, double tolerance = 3.0);
+
+// Single view: bilinear demosaic of the primary, no denoising.
+std::unique_ptr<Restorer> makeBilinearRestorer();
+// Two views: fuseViews, then bilinear demosaic.
+std::unique_ptr<Restorer> makeFusedBilinearRestorer();
+
+}  // namespace stereoisp

@@ -1,0 +1,64 @@
+#include "isp/warp.h"
+
+#include <cmath>
+
+#include <opencv2/imgproc.hpp>
+
+#include "isp/mosaic.h"
+
+namespace stereoisp {
+
+WarpedView warpToPrimary(const cv::Mat& secondaryMosaic, const Disparity& disparity,
+                         const BayerFormat& format) {
+    CV_Assert(secondaryMosaic.type() == CV_32FC1 && disparity.values.type() == CV_32FC1 &&
+              disparity.values.size() == secondaryMosaic.size() && disparity.valid.type() == CV_8UC1);
+    const BayerPlanes source = packPlanes(secondaryMosaic, format);
+    const int w = source[0].cols, h = source[0].rows;
+    BayerPlanes warped, validPlanes;
+    cv::Mat mapX(h, w, CV_32FC1), mapY(h, w, CV_32FC1);
+    for (int p = 0; p < kBayerPlanes; ++p) {
+        const PlaneOffset offset = format.planeOffset(static_cast<BayerPlane>(p));
+        validPlanes[p].create(h, w, CV_32FC1);
+        for (int v = 0; v < h; ++v) {
+            const float* d = disparity.values.ptr<float>(2 * v + offset.y) + offset.x;
+            const uint8_t* ok = disparity.valid.ptr<uint8_t>(2 * v + offset.y) + offset.x;
+            float* mx = mapX.ptr<float>(v);
+            float* my = mapY.ptr<float>(v);
+            float* valid = validPlanes[p].ptr<float>(v);
+            for (int u = 0; u < w; ++u) {
+                // Full-resolution x - d, expressed in plane columns: (2u + ox - d - ox) / 2.
+                const float sourceU = static_cast<float>(u) - 0.5f * d[2 * u];
+                const bool inside = ok[2 * u] && sourceU >= 0.f && sourceU <= static_cast<float>(w - 1);
+                mx[u] = inside ? sourceU : -1.f;
+                my[u] = static_cast<float>(v);
+                valid[u] = inside ? 1.f : 0.f;
+            }
+        }
+        cv::remap(source[p], warped[p], mapX, mapY, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+    }
+    WarpedView out;
+    out.mosaic = unpackPlanes(warped, format);
+    unpackPlanes(validPlanes, format).convertTo(out.valid, CV_8U, 255.0);
+    return out;
+}
+
+Disparity disparityFromTruth(const cv::Mat& truth) {
+    CV_Assert(truth.type() == CV_32FC1);
+    Disparity out;
+    out.values = cv::Mat::zeros(truth.size(), CV_32FC1);
+    out.valid = cv::Mat::zeros(truth.size(), CV_8UC1);
+    for (int y = 0; y < truth.rows; ++y) {
+        const float* in = truth.ptr<float>(y);
+        float* values = out.values.ptr<float>(y);
+        uint8_t* valid = out.valid.ptr<uint8_t>(y);
+        for (int x = 0; x < truth.cols; ++x) {
+            if (std::isfinite(in[x]) && in[x] >= 0.f) {
+                values[x] = in[x];
+                valid[x] = 255;
+            }
+        }
+    }
+    return out;
+}
+
+}  // namespace stereoisp

@@ -1,0 +1,276 @@
+#include "replay/recording.h"
+
+#include <algorithm>
+#include <cerrno>
+#include <cstring>
+
+#include <zlib.h>
+
+#include "isp/mosaic.h"
+#include "proto/image_message.h"
+
+namespace fs = std::filesystem;
+
+namespace stereoisp {
+namespace {
+
+constexpr char kFileMagic[8] = {'S', 'I', 'S', 'P', 'R', 'A', 'W', '1'};
+constexpr char kRecordMagic[4] = {'S', 'R', 'E', 'C'};
+constexpr std::size_t kFilePrefix = 16;    // magic + size + crc
+constexpr std::size_t kRecordPrefix = 16;  // magic + size + crc(payload) + crc(prefix)
+constexpr uint32_t kMaxHeaderSize = 1u << 20;
+constexpr uint32_t kMaxPayloadSize = 1u << 30;
+
+uint32_t crc32Of(const void* data, std::size_t size) {
+    return static_cast<uint32_t>(::crc32(0L, static_cast<const Bytef*>(data), static_cast<uInt>(size)));
+}
+
+void putU32(std::string& out, uint32_t value) {
+    for (int i = 0; i < 4; ++i) out.push_back(static_cast<char>((value >> (8 * i)) & 0xff));
+}
+
+uint32_t getU32(const char* in) {
+    uint32_t value = 0;
+    for (int i = 0; i < 4; ++i) value |= static_cast<uint32_t>(static_cast<uint8_t>(in[i])) << (8 * i);
+    return value;
+}
+
+std::size_t frameBytes(const SensorInfo& sensor) {
+    return static_cast<std::size_t>(sensor.height) * sensor.format.bytesPerLine(sensor.width);
+}
+
+// Why a record's content does not fit the header, or "" when it does.
+std::string checkRecordContent(const v1::RawPairRecord& record, const SensorInfo& sensor) {
+    const std::size_t expected = frameBytes(sensor);
+    const std::string size = std::to_string(sensor.width) + "x" + std::to_string(sensor.height);
+    if (record.primary().size() != expected)
+        return "primary frame holds " + std::to_string(record.primary().size()) + " bytes, expected " +
+               std::to_string(expected) + " for " + size + " " + sensor.format.toString();
+    if (record.secondary().size() != expected)
+        return "secondary frame holds " + std::to_string(record.secondary().size()) + " bytes, expected " +
+               std::to_string(expected) + " for " + size + " " + sensor.format.toString();
+    if (record.has_truth()) {
+        for (const v1::Image* image : {&record.truth().primary_rgb(), &record.truth().disparity()}) {
+            if (image->data().empty()) continue;
+            if (image->width() != sensor.width || image->height() != sensor.height)
+                return "ground truth image is " + std::to_string(image->width()) + "x" +
+                       std::to_string(image->height()) + ", expected " + size;
+        }
+    }
+    return {};
+}
+
+}  // namespace
+
+SensorInfo sensorInfoFromHeader(const v1::RecordingHeader& header, const std::string& file) {
+    const auto order = BayerFormat::orderFromString(header.cfa());
+    if (!order) throw RecordingError(file + ": unknown CFA order '" + header.cfa() + "' (expected RGGB, BGGR, GRBG or GBRG)");
+    if (header.packing() != "none" && !header.packing().empty())
+        throw RecordingError(file + ": unsupported sample packing '" + header.packing() + "'");
+    SensorInfo sensor;
+    sensor.format = BayerFormat(*order, header.bit_depth());
+    if (!sensor.format.isValid())
+        throw RecordingError(file + ": unsupported bit depth " + std::to_string(header.bit_depth()));
+    if (header.width() == 0 || header.height() == 0 || header.width() % 2 || header.height() % 2 ||
+        header.width() > 16384 || header.height() > 16384)
+        throw RecordingError(file + ": bad sensor size " + std::to_string(header.width()) + "x" +
+                             std::to_string(header.height()) + " (must be even, 2..16384)");
+    if (header.white_level() <= header.black_level() || header.white_level() >= (1u << header.bit_depth()))
+        throw RecordingError(file + ": bad levels black " + std::to_string(header.black_level()) + " white " +
+                             std::to_string(header.white_level()) + " for " + std::to_string(header.bit_depth()) +
+                             "-bit samples");
+    sensor.width = header.width();
+    sensor.height = header.height();
+    sensor.blackLevel = header.black_level();
+    sensor.whiteLevel = header.white_level();
+    sensor.noise = {header.noise().a(), header.noise().b()};
+    sensor.maxDisparity = header.calibration().max_disparity();
+    return sensor;
+}
+
+std::string encodeFileHeader(const v1::RecordingHeader& header) {
+    const std::string body = header.SerializeAsString();
+    std::string out(kFileMagic, sizeof kFileMagic);
+    putU32(out, static_cast<uint32_t>(body.size()));
+    putU32(out, crc32Of(body.data(), body.size()));
+    return out + body;
+}
+
+std::string encodeRecord(const v1::RawPairRecord& record) {
+    const std::string payload = record.SerializeAsString();
+    std::string out(kRecordMagic, sizeof kRecordMagic);
+    putU32(out, static_cast<uint32_t>(payload.size()));
+    putU32(out, crc32Of(payload.data(), payload.size()));
+    putU32(out, crc32Of(out.data(), 12));
+    return out + payload;
+}
+
+RecordingWriter::RecordingWriter(const fs::path& path, const v1::RecordingHeader& header)
+    : path_(path), sensor_(sensorInfoFromHeader(header, path.string())) {
+    out_.open(path, std::ios::binary | std::ios::trunc);
+    if (!out_) throw RecordingError("cannot create recording " + path.string() + ": " + std::strerror(errno));
+    const std::string bytes = encodeFileHeader(header);
+    out_.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    out_.flush();
+    if (!out_) throw RecordingError("cannot write recording " + path.string());
+}
+
+void RecordingWriter::append(const v1::RawPairRecord& record) {
+    const std::string why = checkRecordContent(record, sensor_);
+    if (!why.empty()) throw RecordingError(path_.string() + ": refusing record " + std::to_string(records_) + ": " + why);
+    const std::string bytes = encodeRecord(record);
+    out_.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    out_.flush();
+    if (!out_) throw RecordingError("cannot append to recording " + path_.string() + " (disk full?)");
+    ++records_;
+}
+
+RecordingReader::RecordingReader(const fs::path& path) : path_(path) {
+    std::error_code ec;
+    if (!fs::exists(path, ec)) throw RecordingError("recording not found: " + path.string());
+    if (fs::is_directory(path, ec)) throw RecordingError("recording is a folder, not a file: " + path.string());
+    in_.open(path, std::ios::binary);
+    if (!in_) throw RecordingError("cannot open recording " + path.string() + ": " + std::strerror(errno));
+    fileSize_ = fs::file_size(path, ec);
+
+    const std::string prefix = readBytes(0, std::min<uint64_t>(kFilePrefix, fileSize_));
+    if (prefix.size() < sizeof kFileMagic || std::memcmp(prefix.data(), kFileMagic, sizeof kFileMagic) != 0)
+        throw RecordingError(path.string() + ": not a stereoisp recording (bad magic)");
+    if (prefix.size() < kFilePrefix) throw RecordingError(path.string() + ": file header is truncated");
+    const uint32_t headerSize = getU32(prefix.data() + 8);
+    if (headerSize > kMaxHeaderSize || kFilePrefix + headerSize > fileSize_)
+        throw RecordingError(path.string() + ": file header is truncated or its size field is corrupt");
+    const std::string body = readBytes(kFilePrefix, headerSize);
+    if (crc32Of(body.data(), body.size()) != getU32(prefix.data() + 12))
+        throw RecordingError(path.string() + ": file header is corrupt (checksum mismatch)");
+    if (!header_.ParseFromString(body)) throw RecordingError(path.string() + ": file header cannot be decoded");
+    sensor_ = sensorInfoFromHeader(header_, path.string());
+    scan(kFilePrefix + headerSize);
+}
+
+std::string RecordingReader::readBytes(uint64_t offset, std::size_t size) {
+    std::string bytes(size, '\0');
+    in_.clear();
+    in_.seekg(static_cast<std::streamoff>(offset));
+    in_.read(bytes.data(), static_cast<std::streamsize>(size));
+    bytes.resize(static_cast<std::size_t>(std::max<std::streamsize>(in_.gcount(), 0)));
+    return bytes;
+}
+
+bool RecordingReader::parseRecordAt(uint64_t offset, std::string& payload, uint32_t& size, std::string& why) {
+    const std::string prefix = readBytes(offset, kRecordPrefix);
+    if (prefix.size() < kRecordPrefix) {
+        why = "torn tail: " + std::to_string(prefix.size()) + " bytes of a record header";
+        return false;
+    }
+    if (std::memcmp(prefix.data(), kRecordMagic, 4) != 0 || crc32Of(prefix.data(), 12) != getU32(prefix.data() + 12)) {
+        why = "corrupt record header";
+        return false;
+    }
+    size = getU32(prefix.data() + 4);
+    if (size > kMaxPayloadSize) {
+        why = "corrupt record header";
+        return false;
+    }
+    payload = readBytes(offset + kRecordPrefix, size);
+    if (payload.size() < size) {
+        why = "torn tail: record cut off, " + std::to_string(payload.size()) + " of " + std::to_string(size) +
+              " payload bytes present";
+        return false;
+    }
+    if (crc32Of(payload.data(), payload.size()) != getU32(prefix.data() + 8)) {
+        why = "record checksum mismatch (corrupt data)";
+        return false;
+    }
+    return true;
+}
+
+void RecordingReader::scan(uint64_t start) {
+    uint64_t pos = start;
+    std::string payload;
+    while (pos < fileSize_) {
+        uint32_t size = 0;
+        std::string why;
+        if (parseRecordAt(pos, payload, size, why)) {
+            v1::RawPairRecord record;
+            if (!record.ParseFromString(payload)) why = "record cannot be decoded";
+            else why = checkRecordContent(record, sensor_);
+            if (why.empty()) {
+                records_.push_back({pos + kRecordPrefix, size, crc32Of(payload.data(), payload.size())});
+                pos += kRecordPrefix + size;
+                continue;
+            }
+            // The frame is intact but unusable: skip exactly this record.
+            damage_.push_back({pos, kRecordPrefix + size, "record " + std::to_string(records_.size()) + ": " + why});
+            pos += kRecordPrefix + size;
+            continue;
+        }
+        if (why.rfind("torn tail", 0) == 0) {
+            damage_.push_back({pos, fileSize_ - pos, why});
+            return;
+        }
+        // Resynchronise on the next record whose header checks out.
+        uint64_t next = pos + 1;
+        const std::size_t chunk = 1 << 16;
+        bool found = false;
+        while (next + kRecordPrefix <= fileSize_ && !found) {
+            const std::string window = readBytes(next, chunk + 3);
+            for (std::size_t i = 0; i + 4 <= window.size(); ++i) {
+                if (std::memcmp(window.data() + i, kRecordMagic, 4) != 0) continue;
+                const std::string prefix = readBytes(next + i, kRecordPrefix);
+                if (prefix.size() == kRecordPrefix && crc32Of(prefix.data(), 12) == getU32(prefix.data() + 12)) {
+                    next += i;
+                    found = true;
+                    break;
+                }
+            }
+            if (!found) next += chunk;
+        }
+        if (!found) next = fileSize_;
+        damage_.push_back({pos, next - pos, "after record " + std::to_string(records_.size()) + ": " + why});
+        pos = next;
+    }
+}
+
+v1::RawPairRecord RecordingReader::readRecord(std::size_t i) {
+    if (i >= records_.size()) throw std::out_of_range("record index out of range");
+    const std::string payload = readBytes(records_[i].offset, records_[i].size);
+    v1::RawPairRecord record;
+    if (payload.size() != records_[i].size || crc32Of(payload.data(), payload.size()) != records_[i].crc ||
+        !record.ParseFromString(payload))
+        throw RecordingError(path_.string() + ": record " + std::to_string(i) + " changed on disk while reading");
+    return record;
+}
+
+RawPair RecordingReader::read(std::size_t i) {
+    const v1::RawPairRecord record = readRecord(i);
+    RawPair pair;
+    pair.sequence = record.index();
+    pair.scene = record.scene();
+    auto unpack = [&](const std::string& bytes) {
+        return unpackSamples(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size(), sensor_.width,
+                             sensor_.height, sensor_.format);
+    };
+    pair.primary.samples = unpack(record.primary());
+    pair.secondary.samples = unpack(record.secondary());
+    pair.primary.captured = {record.primary_time().monotonic_ns(), record.primary_time().wall_ns()};
+    pair.secondary.captured = {record.secondary_time().monotonic_ns(), record.secondary_time().wall_ns()};
+    if (record.has_noise()) pair.noise = NoiseParams{record.noise().a(), record.noise().b()};
+    if (record.has_truth() && !record.truth().primary_rgb().data().empty()) {
+        PairTruth truth;
+        truth.primaryRgb = decodeImage(record.truth().primary_rgb());
+        if (!record.truth().disparity().data().empty()) truth.disparity = decodeImage(record.truth().disparity());
+        pair.truth = std::move(truth);
+    }
+    return pair;
+}
+
+std::string RecordingReader::damageSummary() const {
+    std::string text;
+    for (const auto& damage : damage_)
+        text += path_.string() + ": at byte " + std::to_string(damage.offset) + " (" + std::to_string(damage.length) +
+                " bytes): " + damage.what + "\n";
+    return text;
+}
+
+}  // namespace stereoisp

@@ -1,0 +1,97 @@
+#pragma once
+// The .sisp recording: a header, then append-only checksummed records of raw pairs.
+// Byte layout in proto/stereoisp/v1/recording.proto.
+//
+// A reader survives damage: a file cut off mid-record (kill -9, full disk) yields every
+// complete record and reports the torn tail; a corrupted record (bit flips, wrong frame size)
+// is reported and skipped, and reading resumes at the next intact record.
+
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "isp/raw_pair.h"
+#include "stereoisp/v1/recording.pb.h"
+
+namespace stereoisp {
+
+// Raised for a recording that cannot be opened at all; the message names file and problem.
+class RecordingError : public std::runtime_error {
+public:
+    using std::runtime_error::runtime_error;
+};
+
+struct RecordingDamage {
+    uint64_t offset = 0;  // byte offset where the damage starts
+    uint64_t length = 0;  // bytes skipped
+    std::string what;
+};
+
+// Checks a header and derives the sensor description from it; throws RecordingError naming
+// the field at fault (unknown CFA, zero or odd size, bad levels).
+SensorInfo sensorInfoFromHeader(const v1::RecordingHeader& header, const std::string& file);
+
+// The file header bytes: magic, size, CRC and the serialised header.
+std::string encodeFileHeader(const v1::RecordingHeader& header);
+// One record's bytes: record header and serialised payload.
+std::string encodeRecord(const v1::RawPairRecord& record);
+
+// Writes a recording. Each append() is flushed before it returns, so a crash loses at most
+// the record being written. Owns its file; closes it on destruction.
+class RecordingWriter {
+public:
+    RecordingWriter(const std::filesystem::path& path, const v1::RecordingHeader& header);
+    void append(const v1::RawPairRecord& record);
+    uint64_t records() const { return records_; }
+    const SensorInfo& sensor() const { return sensor_; }
+
+private:
+    std::filesystem::path path_;
+    std::ofstream out_;
+    SensorInfo sensor_;
+    uint64_t records_ = 0;
+};
+
+// Reads a recording. Opening scans and verifies the whole file once; afterwards read() can
+// reach any intact record. Not thread-safe: one thread reads.
+class RecordingReader {
+public:
+    explicit RecordingReader(const std::filesystem::path& path);
+
+    const v1::RecordingHeader& header() const { return header_; }
+    const SensorInfo& sensor() const { return sensor_; }
+    std::size_t size() const { return records_.size(); }
+    const std::vector<RecordingDamage>& damage() const { return damage_; }
+    uint64_t fileSize() const { return fileSize_; }
+    const std::filesystem::path& path() const { return path_; }
+
+    v1::RawPairRecord readRecord(std::size_t i);
+    // Record i as a RawPair with unpacked samples and its ground truth, if stored.
+    RawPair read(std::size_t i);
+
+    // One line per damaged span, empty when the file is intact.
+    std::string damageSummary() const;
+
+private:
+    struct Entry {
+        uint64_t offset;  // of the payload
+        uint32_t size;
+        uint32_t crc;
+    };
+    bool parseRecordAt(uint64_t offset, std::string& payload, uint32_t& size, std::string& why);
+    std::string readBytes(uint64_t offset, std::size_t size);
+    void scan(uint64_t start);
+
+    std::filesystem::path path_;
+    std::ifstream in_;
+    uint64_t fileSize_ = 0;
+    v1::RecordingHeader header_;
+    SensorInfo sensor_;
+    std::vector<Entry> records_;
+    std::vector<RecordingDamage> damage_;
+};
+
+}  // namespace stereoisp

@@ -1,0 +1,95 @@
+#include "replay/replay_source.h"
+
+#include <chrono>
+#include <cstdlib>
+#include <time.h>
+
+namespace stereoisp {
+namespace {
+
+int64_t monotonicNow() {
+    timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
+}
+
+}  // namespace
+
+std::optional<ReplayOptions::Rate> parseReplayRate(const std::string& text, double& fps) {
+    if (text == "recorded") return ReplayOptions::Rate::Recorded;
+    if (text == "max") return ReplayOptions::Rate::Max;
+    char* end = nullptr;
+    const double value = std::strtod(text.c_str(), &end);
+    if (end == text.c_str() || *end != '\0' || !(value > 0) || value > 10000) return std::nullopt;
+    fps = value;
+    return ReplayOptions::Rate::Fixed;
+}
+
+ReplaySource::ReplaySource(const std::filesystem::path& path, const ReplayOptions& options)
+    : reader_(path), options_(options) {
+    if (reader_.size() == 0)
+        throw RecordingError(path.string() + ": no intact record to replay" +
+                             (reader_.damage().empty() ? "" : " (" + reader_.damage().front().what + ")"));
+    const v1::RawPairRecord first = reader_.readRecord(0);
+    const v1::RawPairRecord last = reader_.readRecord(reader_.size() - 1);
+    firstRecordedNs_ = first.primary_time().monotonic_ns();
+    lastRecordedNs_ = last.primary_time().monotonic_ns();
+}
+
+bool ReplaySource::waitUntil(int64_t monotonicNs) {
+    std::unique_lock lock(mutex_);
+    while (!stopped_) {
+        const int64_t now = monotonicNow();
+        if (now >= monotonicNs) return true;
+        wake_.wait_for(lock, std::chrono::nanoseconds(monotonicNs - now));
+    }
+    return false;
+}
+
+std::optional<RawPair> ReplaySource::next() {
+    {
+        std::lock_guard lock(mutex_);
+        if (stopped_) return std::nullopt;
+    }
+    if (position_ == reader_.size()) {
+        if (!options_.loop) return std::nullopt;
+        const int64_t span = lastRecordedNs_ - firstRecordedNs_;
+        const int64_t period = reader_.size() > 1 ? span / static_cast<int64_t>(reader_.size() - 1) : 33333333;
+        loopOffsetNs_ += span + period;
+        position_ = 0;
+    }
+    RawPair pair = reader_.read(position_++);
+    pair.primary.captured.monotonicNs += loopOffsetNs_;
+    pair.secondary.captured.monotonicNs += loopOffsetNs_;
+
+    if (emitted_ == 0) startNs_ = monotonicNow();
+    int64_t due = startNs_;
+    if (options_.rate == ReplayOptions::Rate::Recorded)
+        due += pair.primary.captured.monotonicNs - firstRecordedNs_;
+    else if (options_.rate == ReplayOptions::Rate::Fixed)
+        due += static_cast<int64_t>(1e9 * static_cast<double>(emitted_) / options_.fps);
+    if (options_.rate != ReplayOptions::Rate::Max && !waitUntil(due)) return std::nullopt;
+
+    pair.sequence = emitted_++;
+    pair.acquiredNs = monotonicNow();
+    return pair;
+}
+
+void ReplaySource::stop() {
+    std::lock_guard lock(mutex_);
+    stopped_ = true;
+    wake_.notify_all();
+}
+
+std::string ReplaySource::error() const {
+    if (reader_.damage().empty()) return {};
+    std::string text = reader_.damageSummary();
+    if (!text.empty() && text.back() == '\n') text.pop_back();
+    return text;
+}
+
+std::string ReplaySource::describe() const {
+    return "replay:" + reader_.path().string();
+}
+
+}  // namespace stereoisp

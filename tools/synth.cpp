@@ -1,0 +1,112 @@
+#include "tools/synth.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <iostream>
+#include <random>
+
+#include "datasets/stereo_dataset.h"
+#include "isp/metrics.h"
+#include "isp/mosaic.h"
+#include "isp/synthesis.h"
+#include "proto/image_message.h"
+#include "replay/recording.h"
+
+namespace stereoisp {
+
+std::size_t synthesiseRecording(const SynthOptions& options, bool progress) {
+    const std::vector<StereoSceneFiles> files = findStereoScenes(options.input);
+    if (progress) std::cerr << "found " << files.size() << " scene(s) in " << options.input << "\n";
+    std::vector<StereoScene> scenes;
+    int width = INT32_MAX, height = INT32_MAX;
+    float maxDisparity = 0;
+    for (const auto& file : files) {
+        scenes.push_back(loadStereoScene(file));
+        width = std::min(width, scenes.back().left.cols);
+        height = std::min(height, scenes.back().left.rows);
+        for (auto it = scenes.back().disparity.begin<float>(); it != scenes.back().disparity.end<float>(); ++it)
+            if (std::isfinite(*it)) maxDisparity = std::max(maxDisparity, *it);
+    }
+    if (options.cropWidth) {
+        if (static_cast<int>(options.cropWidth) > width || static_cast<int>(options.cropHeight) > height)
+            throw std::runtime_error("--crop " + std::to_string(options.cropWidth) + "x" +
+                                     std::to_string(options.cropHeight) + " is larger than the smallest scene (" +
+                                     std::to_string(width) + "x" + std::to_string(height) + ")");
+        width = static_cast<int>(options.cropWidth);
+        height = static_cast<int>(options.cropHeight);
+    }
+    width &= ~1;
+    height &= ~1;
+
+    const BayerFormat format(options.cfa, options.bitDepth);
+    const unsigned white = (1u << options.bitDepth) - 1;
+    v1::RecordingHeader header;
+    header.set_width(static_cast<uint32_t>(width));
+    header.set_height(static_cast<uint32_t>(height));
+    header.set_cfa(BayerFormat::orderName(options.cfa));
+    header.set_bit_depth(options.bitDepth);
+    header.set_packing("none");
+    header.set_black_level(options.blackLevel);
+    header.set_white_level(white);
+    header.mutable_calibration()->set_max_disparity(std::ceil(maxDisparity * 1.1f));
+    header.set_condition(options.condition.name());
+    header.set_seed(options.seed);
+    header.set_provenance("stereoisp synth from " + options.input + " (" + std::to_string(files.size()) +
+                          " scenes, centre-cropped to " + std::to_string(width) + "x" + std::to_string(height) +
+                          ", PROTOCOL v1 section 1, condition " + options.condition.name() + ")");
+    header.set_created_by("stereoisp synth 0.1.0");
+    const auto now = std::chrono::system_clock::now().time_since_epoch();
+    const int64_t wallStart = std::chrono::duration_cast<std::chrono::nanoseconds>(now).count();
+    header.set_created_wall_ns(wallStart);
+
+    std::unique_ptr<RecordingWriter> writer;
+    const int64_t periodNs = static_cast<int64_t>(1e9 / options.fps);
+    std::size_t index = 0;
+    for (std::size_t s = 0; s < scenes.size(); ++s) {
+        const StereoScene& scene = scenes[s];
+        // A centred crop keeps disparities valid: both views lose the same columns.
+        const cv::Rect crop((scene.left.cols - width) / 2, (scene.left.rows - height) / 2, width, height);
+        const cv::Mat left = scene.left(crop), right = scene.right(crop);
+        for (unsigned r = 0; r < options.repeat; ++r, ++index) {
+            std::mt19937_64 rng(options.seed + index);
+            const NoisyRawPair raw = synthesiseRawPair(left, right, format, options.condition, rng);
+            if (!writer) {
+                header.mutable_noise()->set_a(raw.noise.a);
+                header.mutable_noise()->set_b(raw.noise.b);
+                writer = std::make_unique<RecordingWriter>(options.output, header);
+            }
+            v1::RawPairRecord record;
+            record.set_index(index);
+            record.set_scene(scene.name);
+            const int64_t t = static_cast<int64_t>(index) * periodNs;
+            for (auto* time : {record.mutable_primary_time(), record.mutable_secondary_time()}) {
+                time->set_monotonic_ns(t);
+                time->set_wall_ns(wallStart + t);
+            }
+            record.mutable_noise()->set_a(raw.noise.a);
+            record.mutable_noise()->set_b(raw.noise.b);
+            auto toBytes = [&](const cv::Mat& mosaic) {
+                const std::vector<uint16_t> samples = quantiseMosaic(mosaic, options.blackLevel, white, options.bitDepth);
+                std::string bytes(samples.size() * 2, '\0');
+                for (std::size_t i = 0; i < samples.size(); ++i) {
+                    bytes[2 * i] = static_cast<char>(samples[i] & 0xff);
+                    bytes[2 * i + 1] = static_cast<char>(samples[i] >> 8);
+                }
+                return bytes;
+            };
+            record.set_primary(toBytes(raw.primary));
+            record.set_secondary(toBytes(raw.secondary));
+            if (options.truth) {
+                encodeImage(toRgb8(cv::Mat(left.clone())), *record.mutable_truth()->mutable_primary_rgb());
+                encodeImage(scene.disparity(crop).clone(), *record.mutable_truth()->mutable_disparity());
+            }
+            writer->append(record);
+            if (progress) std::cerr << "\r" << index + 1 << "/" << scenes.size() * options.repeat << " " << scene.name << std::flush;
+        }
+    }
+    if (progress) std::cerr << "\n";
+    return index;
+}
+
+}  // namespace stereoisp

@@ -1,0 +1,29 @@
+#pragma once
+// `stereoisp synth`: RGB stereo folders -> a .sisp recording per PROTOCOL.md section 1.
+
+#include <string>
+
+#include "isp/bayer_format.h"
+#include "isp/noise.h"
+
+namespace stereoisp {
+
+struct SynthOptions {
+    std::string input;
+    std::string output;
+    NoiseCondition condition = *NoiseCondition::parse("P10");
+    BayerFormat::Order cfa = BayerFormat::Order::RGGB;
+    unsigned bitDepth = 12;
+    unsigned blackLevel = 256;
+    uint64_t seed = 1000;       // record i draws its noise from seed + i (PROTOCOL: 1000 + index)
+    unsigned cropWidth = 0;     // 0 = the largest even size all scenes share
+    unsigned cropHeight = 0;
+    unsigned repeat = 1;        // records per scene, each with its own noise draw
+    double fps = 10;
+    bool truth = true;
+};
+
+// Returns the number of records written; throws std::runtime_error naming the problem.
+std::size_t synthesiseRecording(const SynthOptions& options, bool progress);
+
+}  // namespace stereoisp
