@@ -105,7 +105,7 @@ int runSubscriber(const SubscribeOptions& options, std::ostream& log) {
 
     std::map<uint64_t, int> halves;  // sequence -> parts received (rgb, disparity)
     long complete = 0;
-    uint64_t lost = 0;
+    uint64_t lost = 0, reordered = 0;
     std::optional<uint64_t> lastRgb;
     std::vector<double> latenciesMs;
     const auto start = std::chrono::steady_clock::now();
@@ -116,6 +116,7 @@ int runSubscriber(const SubscribeOptions& options, std::ostream& log) {
         const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         log << "received " << complete << " frames in " << seconds << " s";
         if (lost) log << ", " << lost << " lost (sequence gaps)";
+        if (reordered) log << ", " << reordered << " out of order";
         if (!latenciesMs.empty())
             log << ", latency p50 " << percentile(latenciesMs, 0.5) << " ms p99 " << percentile(latenciesMs, 0.99) << " ms";
         log << "\n";
@@ -133,6 +134,7 @@ int runSubscriber(const SubscribeOptions& options, std::ostream& log) {
                 return finish(1, "unsupported schema version " + std::to_string(rgb->info().schema_version()));
             sequence = rgb->info().sequence();
             if (lastRgb && sequence > *lastRgb + 1) lost += sequence - *lastRgb - 1;
+            if (lastRgb && sequence <= *lastRgb) ++reordered;
             lastRgb = sequence;
             latenciesMs.push_back(static_cast<double>(rgb->info().latency_ns()) / 1e6);
             writeRgb(options.outDir, *rgb);

@@ -42,24 +42,30 @@ double psnr8(const cv::Mat& output, const cv::Mat& truth, int border) {
 double ssim8(const cv::Mat& output, const cv::Mat& truth, int border) {
     CV_Assert(truth.type() == CV_8UC3 && output.size() == truth.size());
     const double c1 = (0.01 * 255) * (0.01 * 255), c2 = (0.03 * 255) * (0.03 * 255);
-    cv::Mat x, y;
-    as8(output).convertTo(x, CV_64F);
-    truth.convertTo(y, CV_64F);
+    std::vector<cv::Mat> xs, ys;
+    cv::split(as8(output), xs);
+    cv::split(truth, ys);
     auto gauss = [](const cv::Mat& in) {
         cv::Mat out;
         cv::GaussianBlur(in, out, {11, 11}, 1.5, 1.5, cv::BORDER_REFLECT);
         return out;
     };
-    const cv::Mat mx = gauss(x), my = gauss(y);
-    const cv::Mat sxx = gauss(x.mul(x)) - mx.mul(mx);
-    const cv::Mat syy = gauss(y.mul(y)) - my.mul(my);
-    const cv::Mat sxy = gauss(x.mul(y)) - mx.mul(my);
-    cv::Mat num = (2 * mx.mul(my) + c1).mul(2 * sxy + c2);
-    cv::Mat den = (mx.mul(mx) + my.mul(my) + c1).mul(sxx + syy + c2);
-    cv::Mat map;
-    cv::divide(num, den, map);
-    const cv::Scalar mean = cv::mean(inner(map, border));
-    return (mean[0] + mean[1] + mean[2]) / 3.0;
+    double sum = 0;
+    for (int c = 0; c < 3; ++c) {  // single-channel maths: scalars add to every element
+        cv::Mat x, y;
+        xs[c].convertTo(x, CV_64F);
+        ys[c].convertTo(y, CV_64F);
+        const cv::Mat mx = gauss(x), my = gauss(y);
+        const cv::Mat sxx = gauss(x.mul(x)) - mx.mul(mx);
+        const cv::Mat syy = gauss(y.mul(y)) - my.mul(my);
+        const cv::Mat sxy = gauss(x.mul(y)) - mx.mul(my);
+        const cv::Mat num = (2 * mx.mul(my) + c1).mul(2 * sxy + c2);
+        const cv::Mat den = (mx.mul(mx) + my.mul(my) + c1).mul(sxx + syy + c2);
+        cv::Mat map;
+        cv::divide(num, den, map);
+        sum += cv::mean(inner(map, border))[0];
+    }
+    return sum / 3.0;
 }
 
 StereoScores scoreDisparity(const cv::Mat& disparity, const cv::Mat& valid, const cv::Mat& truth) {

@@ -22,8 +22,10 @@ FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const Ba
     const double samples = static_cast<double>(window.area());
     BayerPlanes fused, views;
     for (int p = 0; p < kBayerPlanes; ++p) {
-        cv::Mat meanDiff, meanSignal;
-        cv::blur(m[p] - s[p], meanDiff, window, {-1, -1}, cv::BORDER_REFLECT_101);
+        const cv::Mat diff = m[p] - s[p];
+        cv::Mat meanDiff, meanSquaredDiff, meanSignal;
+        cv::blur(diff, meanDiff, window, {-1, -1}, cv::BORDER_REFLECT_101);
+        cv::blur(diff.mul(diff), meanSquaredDiff, window, {-1, -1}, cv::BORDER_REFLECT_101);
         cv::blur(m[p], meanSignal, window, {-1, -1}, cv::BORDER_REFLECT_101);
         fused[p].create(m[p].size(), CV_32FC1);
         views[p].create(m[p].size(), CV_32FC1);
@@ -32,15 +34,20 @@ FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const Ba
             const float* ps = s[p].ptr<float>(v);
             const float* ok = valid[p].ptr<float>(v);
             const float* diff = meanDiff.ptr<float>(v);
+            const float* squared = meanSquaredDiff.ptr<float>(v);
             const float* signal = meanSignal.ptr<float>(v);
             float* out = fused[p].ptr<float>(v);
             float* count = views[p].ptr<float>(v);
             for (int u = 0; u < m[p].cols; ++u) {
-                // Difference of two independent views has twice the variance; its window
-                // mean has `samples` times less.
-                const double sigma = std::sqrt(2.0 * noise.variance(signal[u]) / samples);
-                const double limit = tolerance * sigma + 1.0 / 255.0;
-                const bool agree = ok[u] > 0.5f && std::abs(diff[u]) <= limit;
+                // Where the views show the same scene, their difference is pure noise of
+                // variance 2 var(x): its window mean must be near 0 (no offset) and its
+                // window energy near 2 var(x) (no texture mismatch, a chi-square bound).
+                const double diffVariance = 2.0 * noise.variance(signal[u]);
+                const double quantum = 1.0 / 255.0;
+                const bool meanAgrees = std::abs(diff[u]) <= tolerance * std::sqrt(diffVariance / samples) + quantum;
+                const bool energyAgrees =
+                    squared[u] <= diffVariance * (1.0 + tolerance * std::sqrt(2.0 / samples)) + quantum * quantum;
+                const bool agree = ok[u] > 0.5f && meanAgrees && energyAgrees;
                 out[u] = agree ? 0.5f * (pm[u] + ps[u]) : pm[u];
                 count[u] = agree ? 2.f : 1.f;
             }

@@ -39,8 +39,9 @@ struct FusedMosaic {
 };
 
 // A warped sample joins the average only where it is valid and its neighbourhood agrees with
-// the primary's within the noise: the local mean difference of the two views, per CFA plane
-// over a (2r+1)^2 window, must stay below `tolerance` standard deviations of that mean.
+// the primary's within the noise: per CFA plane over a (2r+1)^2 window, the mean difference of
+// the two views must stay within `tolerance` standard deviations of that mean, and the mean
+// squared difference within `tolerance` standard deviations of its chi-square spread.
 FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const BayerFormat& format,
                       const NoiseParams& noise, int radius = 2, double tolerance = 3.0);
 

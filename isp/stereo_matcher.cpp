@@ -50,12 +50,28 @@ public:
         const cv::Mat left = toMatchImage(binnedLuminance(input.primary, input.format), blurSigma);
         const cv::Mat right = toMatchImage(binnedLuminance(input.secondary, input.format), blurSigma);
 
-        cv::Mat fixedPoint;
-        sgbm_->compute(left, right, fixedPoint);  // CV_16S, 16 x disparity, < 0 invalid
+        // StereoSGBM leaves the first numDisparities columns invalid because it searches the
+        // whole range there. Padding both views on the left lets it search the part of the
+        // range that stays inside the image, so pixels near the left edge get a disparity too.
+        cv::Mat paddedLeft, paddedRight, paddedDisparity;
+        cv::copyMakeBorder(left, paddedLeft, 0, 0, numDisparities_, 0, cv::BORDER_REPLICATE);
+        cv::copyMakeBorder(right, paddedRight, 0, 0, numDisparities_, 0, cv::BORDER_REPLICATE);
+        sgbm_->compute(paddedLeft, paddedRight, paddedDisparity);  // CV_16S, 16 x disparity, < 0 invalid
+        cv::Mat fixedPoint = paddedDisparity.colRange(numDisparities_, paddedDisparity.cols);
+        // A match that lands in the padding has no real source pixel.
+        for (int v = 0; v < fixedPoint.rows; ++v) {
+            int16_t* row = fixedPoint.ptr<int16_t>(v);
+            for (int u = 0; u < fixedPoint.cols; ++u)
+                if (row[u] >= 0 && row[u] > 16 * u) row[u] = -16;
+        }
 
         cv::Mat binned, validBinned;
         fixedPoint.convertTo(binned, CV_32F, 2.0 / 16.0);  // x2: full-resolution pixels
         validBinned = fixedPoint >= 0;
+        // StereoSGBM reports 0 instead of "invalid" in the last columns, where its block
+        // leaves the image: measured here on shifted textures, the last blockSize/2 + 1.
+        const int edge = std::min(validBinned.cols, options_.blockSize / 2 + 1);
+        validBinned.colRange(validBinned.cols - edge, validBinned.cols).setTo(0);
         binned.setTo(0, ~validBinned);
 
         Disparity out;

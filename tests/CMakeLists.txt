@@ -1,1 +1,30 @@
+# GoogleTest suite. Unit tests link only the libraries they test; the end-to-end test runs
+# the real executables over real ZeroMQ sockets.
+find_package(GTest REQUIRED)
+include(GoogleTest)
 
+set(STEREOISP_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "The shared data folder (PROTOCOL.md)")
+
+function(stereoisp_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE GTest::gtest_main)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(${name} PRIVATE STEREOISP_DATA_DIR="${STEREOISP_DATA_DIR}")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endfunction()
+
+stereoisp_test(test_isp test_bayer_format.cpp test_mosaic.cpp test_noise.cpp test_demosaic.cpp test_warp.cpp
+  test_matcher.cpp test_metrics.cpp test_restorer.cpp)
+target_link_libraries(test_isp PRIVATE stereoisp_isp)
+
+stereoisp_test(test_replay test_recording.cpp test_replay_source.cpp test_datasets.cpp)
+target_link_libraries(test_replay PRIVATE stereoisp_replay stereoisp_datasets)
+
+stereoisp_test(test_daemon test_channel.cpp test_config.cpp test_publish.cpp test_v4l2.cpp)
+target_link_libraries(test_daemon PRIVATE stereoisp_daemon stereoisp_clients)
+
+stereoisp_test(test_end_to_end test_end_to_end.cpp)
+target_link_libraries(test_end_to_end PRIVATE stereoisp_replay stereoisp_isp opencv_imgcodecs)
+target_compile_definitions(test_end_to_end PRIVATE
+  STEREOISPD_PATH="$<TARGET_FILE:stereoispd>" STEREOISP_PATH="$<TARGET_FILE:stereoisp>")
+add_dependencies(test_end_to_end stereoispd stereoisp)

@@ -1,0 +1,100 @@
+#include <gtest/gtest.h>
+
+#include "daemon/config.h"
+#include "recording_fixture.h"
+
+using namespace stereoisp;
+using namespace stereoisp::fixtures;
+
+namespace {
+
+DaemonConfig parse(std::vector<const char*> args, const std::string& file = "") {
+    args.insert(args.begin(), "stereoispd");
+    CommandLine cli = daemonCommandLine();
+    cli.parse(static_cast<int>(args.size()), args.data());
+    if (!file.empty()) cli.mergeFile(file);
+    return parseDaemonConfig(cli);
+}
+
+std::string errorOf(std::vector<const char*> args, const std::string& file = "") {
+    try {
+        parse(args, file);
+    } catch (const UsageError& e) {
+        return e.what();
+    }
+    return "";
+}
+
+}  // namespace
+
+TEST(DaemonConfig, ParsesTheDocumentedForms) {
+    const DaemonConfig config = parse({"--source", "replay:x.sisp", "--rate", "max", "--loop", "--publish=ipc:///tmp/a"});
+    EXPECT_EQ(config.source, "replay:x.sisp");
+    EXPECT_EQ(config.replay.rate, ReplayOptions::Rate::Max);
+    EXPECT_TRUE(config.replay.loop);
+    EXPECT_EQ(config.publish, "ipc:///tmp/a");
+    EXPECT_EQ(parse({"--source", "replay:x", "--rate", "15"}).replay.fps, 15.0);
+    EXPECT_EQ(parse({"--source", "replay:x"}).restorer, "fused-bilinear");
+}
+
+TEST(DaemonConfig, BadValuesAreNamed) {
+    EXPECT_NE(errorOf({}).find("--source is required"), std::string::npos);
+    EXPECT_NE(errorOf({"--source", "camera:0"}).find("unknown source 'camera:0'"), std::string::npos);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--rate", "fast"}).find("--rate"), std::string::npos);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--threads", "0"}).find("--threads"), std::string::npos);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--format", "RGBW10"}).find("unknown Bayer format"), std::string::npos);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--restorer", "magic"}).find("unknown restorer 'magic'"), std::string::npos);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--device", "tpu"}).find("--device"), std::string::npos);
+    EXPECT_NE(errorOf({"--bogus"}).find("unknown option --bogus"), std::string::npos);
+    EXPECT_NE(errorOf({"--source"}).find("needs a value"), std::string::npos);
+}
+
+TEST(DaemonConfig, ConfigFileUnderCommandLine) {
+    TempDir dir;
+    writeFile(dir / "d.conf", "# comment\nsource = replay:file.sisp\nrate = 5   # trailing\nloop = true\nthreads = 3\n");
+    const DaemonConfig config = parse({"--threads", "1"}, (dir / "d.conf").string());
+    EXPECT_EQ(config.source, "replay:file.sisp");
+    EXPECT_DOUBLE_EQ(config.replay.fps, 5.0);
+    EXPECT_TRUE(config.replay.loop);
+    EXPECT_EQ(config.threads, 1u) << "the command line wins";
+}
+
+TEST(DaemonConfig, ConfigFileErrorsNameFileAndLine) {
+    TempDir dir;
+    writeFile(dir / "bad.conf", "source = replay:x\nthreds = 2\n");
+    EXPECT_NE(errorOf({}, (dir / "bad.conf").string()).find("line 2: unknown key 'threds'"), std::string::npos);
+    writeFile(dir / "bad2.conf", "source replay:x\n");
+    EXPECT_NE(errorOf({}, (dir / "bad2.conf").string()).find("line 1: expected 'key = value'"), std::string::npos);
+    writeFile(dir / "bad3.conf", "loop = yes\n");
+    EXPECT_NE(errorOf({}, (dir / "bad3.conf").string()).find("true or false"), std::string::npos);
+    EXPECT_NE(errorOf({}, (dir / "none.conf").string()).find("cannot read config file"), std::string::npos);
+}
+
+TEST(DaemonConfig, DropPolicyFollowsTheSource) {
+    TempDir dir;
+    writeSmallRecording(dir / "a.sisp", 1);
+    DaemonConfig config = parse({"--source", ("replay:" + (dir / "a.sisp").string()).c_str()});
+    auto source = makeSource(config);
+    EXPECT_EQ(overflowPolicy(config, *source), Overflow::Block) << "a replay loses nothing unless asked";
+    config.drop = "oldest";
+    EXPECT_EQ(overflowPolicy(config, *source), Overflow::DropOldest);
+}
+
+TEST(DaemonConfig, MissingRecordingAndMissingDevicesAreNamed) {
+    DaemonConfig config = parse({"--source", "replay:/nonexistent/x.sisp"});
+    try {
+        makeSource(config);
+        FAIL();
+    } catch (const std::exception& e) {
+        EXPECT_NE(std::string(e.what()).find("recording not found: /nonexistent/x.sisp"), std::string::npos);
+    }
+    config = parse({"--source", "v4l2:/dev/stereoisp-missing0,/dev/stereoisp-missing1"});
+    try {
+        makeSource(config);
+        FAIL();
+    } catch (const std::exception& e) {
+        EXPECT_NE(std::string(e.what()).find("/dev/stereoisp-missing0: no such device"), std::string::npos) << e.what();
+    }
+    config = parse({"--source", "v4l2:/dev/video0"});
+    EXPECT_THROW(makeSource(config), UsageError);
+}

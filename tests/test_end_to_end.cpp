@@ -1,0 +1,224 @@
+// The real programs, end to end: `stereoisp synth` makes a recording from Middlebury 2014,
+// `stereoispd` replays it through the pipeline and publishes over a real ZeroMQ ipc socket,
+// `stereoisp sub` writes what it receives; the images are then scored against the ground
+// truth stored in the recording.
+#include <cmath>
+#include <regex>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "isp/demosaic.h"
+#include "isp/metrics.h"
+#include "isp/mosaic.h"
+#include "process.h"
+#include "recording_fixture.h"
+
+using namespace stereoisp;
+using namespace stereoisp::fixtures;
+using namespace std::chrono_literals;
+
+namespace {
+
+const std::string kDaemon = STEREOISPD_PATH;
+const std::string kTool = STEREOISP_PATH;
+const std::filesystem::path kData = STEREOISP_DATA_DIR;
+
+// Disparity bounds for SGBM on binned raw at P100 over the 9 Middlebury 2014 quarter scenes,
+// all cropped to 346x276 with one search range of 178 px. Measured when this test was written:
+// mean EPE 4.5 px, per scene 1.5-4.7 px and 15.2 px on Jadeplant (disparities up to 160 px
+// in a 346 px wide image); density 39-88 %. A matcher or warp off by the binning factor
+// gives a mean EPE above 15 px.
+constexpr double kMeanEpeBoundPx = 6.0;
+constexpr double kSceneEpeBoundPx = 20.0;
+constexpr double kDensityBoundPercent = 30.0;
+
+std::string fileName(const char* stem, int i, const char* suffix = "") {
+    char name[64];
+    std::snprintf(name, sizeof name, "%s_%06d%s.png", stem, i, suffix);
+    return name;
+}
+
+class EndToEnd : public ::testing::Test {
+protected:
+    static void SetUpTestSuite() {
+        dir_ = std::make_unique<TempDir>();
+        const ProcessResult synth =
+            runProcess({kTool, "synth", (kData / "stereo/middlebury2014q").string(), "--out", recording().string(),
+                        "--condition", "P100"},
+                       *dir_ / "synth");
+        ASSERT_EQ(synth.status, 0) << synth.err;
+        ASSERT_NE(synth.out.find("wrote 9 record(s)"), std::string::npos) << synth.out;
+    }
+    static void TearDownTestSuite() { dir_.reset(); }
+    static std::filesystem::path recording() { return *dir_ / "middlebury2014q_P100.sisp"; }
+
+    struct Run {
+        ProcessResult daemon, subscriber;
+    };
+    // Starts the subscriber, then the daemon, which waits for it; returns both results.
+    Run run(const std::filesystem::path& file, const std::filesystem::path& out, std::vector<std::string> extra = {}) {
+        const std::string endpoint = "ipc://" + (*dir_ / "stream.ipc").string();
+        ChildProcess sub({kTool, "sub", endpoint, "--out", out.string(), "--timeout", "60"}, out.string() + "-sub");
+        std::vector<std::string> args{kDaemon, "--source", "replay:" + file.string(), "--rate", "max",
+                                      "--publish", endpoint, "--wait-subscribers", "1", "--wait-timeout", "30"};
+        args.insert(args.end(), extra.begin(), extra.end());
+        ChildProcess daemon(args, out.string() + "-daemon");
+        Run result;
+        result.daemon = daemon.wait(300s);
+        result.subscriber = sub.wait(60s);
+        return result;
+    }
+    static inline std::unique_ptr<TempDir> dir_;
+};
+
+}  // namespace
+
+TEST_F(EndToEnd, EveryPairArrivesInOrderAndScoresAboveBilinear) {
+    const std::filesystem::path out = *dir_ / "out";
+    const Run result = run(recording(), out);
+    ASSERT_FALSE(result.daemon.timedOut);
+    EXPECT_EQ(result.daemon.status, 0) << result.daemon.err;
+    EXPECT_EQ(result.subscriber.status, 0) << result.subscriber.out << result.subscriber.err;
+    EXPECT_NE(result.subscriber.out.find("received 9 frames"), std::string::npos) << result.subscriber.out;
+    EXPECT_EQ(result.subscriber.out.find("lost"), std::string::npos) << result.subscriber.out;
+    EXPECT_EQ(result.subscriber.out.find("out of order"), std::string::npos) << result.subscriber.out;
+
+    RecordingReader reader(recording());
+    ASSERT_EQ(reader.size(), 9u);
+    const SensorInfo& sensor = reader.sensor();
+    double epeSum = 0;
+    for (int i = 0; i < 9; ++i) {
+        const RawPair pair = reader.read(static_cast<std::size_t>(i));
+        ASSERT_TRUE(pair.truth);
+        cv::Mat bgr = cv::imread((out / fileName("rgb", i)).string(), cv::IMREAD_COLOR);
+        ASSERT_FALSE(bgr.empty()) << "missing " << fileName("rgb", i);
+        ASSERT_EQ(bgr.size(), cv::Size(static_cast<int>(sensor.width), static_cast<int>(sensor.height)));
+        cv::Mat rgb;
+        cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+
+        const cv::Mat noisy = normaliseSamples(pair.primary.samples, sensor.width, sensor.height, sensor.blackLevel,
+                                               sensor.whiteLevel);
+        const double bilinear = psnr8(demosaicBilinear(noisy, sensor.format), pair.truth->primaryRgb);
+        const double published = psnr8(rgb, pair.truth->primaryRgb);
+        EXPECT_GE(published, bilinear) << pair.scene;
+
+        const cv::Mat kitti = cv::imread((out / fileName("disparity", i)).string(), cv::IMREAD_UNCHANGED);
+        ASSERT_EQ(kitti.type(), CV_16UC1);
+        ASSERT_FALSE(cv::imread((out / fileName("disparity", i, "_color")).string()).empty());
+        cv::Mat disparity;
+        kitti.convertTo(disparity, CV_32F, 1.0 / 256);
+        const StereoScores scores = scoreDisparity(disparity, cv::Mat(kitti > 0), pair.truth->disparity);
+        EXPECT_LT(scores.epe, kSceneEpeBoundPx) << pair.scene;
+        EXPECT_GT(scores.density, kDensityBoundPercent) << pair.scene;
+        epeSum += scores.epe;
+        std::printf("  %-11s bilinear %.2f dB  published %.2f dB  EPE %.2f px  D1 %.1f %%  density %.1f %%\n",
+                    pair.scene.c_str(), bilinear, published, scores.epe, scores.d1, scores.density);
+    }
+    std::printf("  mean EPE %.2f px\n", epeSum / 9);
+    EXPECT_LT(epeSum / 9, kMeanEpeBoundPx);
+}
+
+TEST_F(EndToEnd, TruncatedRecordingPublishesEveryIntactPairThenFailsClearly) {
+    const std::string bytes = readFile(recording());
+    const std::filesystem::path cut = *dir_ / "cut.sisp";
+    writeFile(cut, bytes.substr(0, bytes.size() * 6 / 10));  // kill -9 in the middle of a record
+    RecordingReader reader(cut);
+    const std::size_t intact = reader.size();
+    ASSERT_GT(intact, 2u);
+
+    const std::filesystem::path out = *dir_ / "cut-out";
+    const Run result = run(cut, out);
+    EXPECT_EQ(result.daemon.status, 1);
+    EXPECT_NE(result.daemon.err.find("torn tail"), std::string::npos) << result.daemon.err;
+    EXPECT_NE(result.subscriber.out.find("received " + std::to_string(intact) + " frames"), std::string::npos)
+        << result.subscriber.out;
+    EXPECT_NE(result.subscriber.out.find("stream ended with an error"), std::string::npos);
+    for (std::size_t i = 0; i < intact; ++i) EXPECT_TRUE(std::filesystem::exists(out / fileName("rgb", static_cast<int>(i))));
+}
+
+TEST_F(EndToEnd, CorruptedRecordSkipsOnlyThatPair) {
+    std::string bytes = readFile(recording());
+    bytes[bytes.size() / 2] ^= 0x04;  // a bit flip in the middle of record 4
+    const std::filesystem::path flipped = *dir_ / "flipped.sisp";
+    writeFile(flipped, bytes);
+    const ProcessResult info = runProcess({kTool, "info", flipped.string()}, *dir_ / "info-flipped");
+    EXPECT_EQ(info.status, 1);
+    EXPECT_NE(info.out.find("records:     8"), std::string::npos) << info.out;
+    EXPECT_NE(info.out.find("checksum mismatch"), std::string::npos) << info.out;
+    EXPECT_NE(info.err.find("is damaged"), std::string::npos);
+
+    const Run result = run(flipped, *dir_ / "flipped-out");
+    EXPECT_EQ(result.daemon.status, 1);
+    EXPECT_NE(result.subscriber.out.find("received 8 frames"), std::string::npos) << result.subscriber.out;
+}
+
+TEST_F(EndToEnd, SigtermDrainsAndExitsZero) {
+    const std::string endpoint = "ipc://" + (*dir_ / "sigterm.ipc").string();
+    const std::filesystem::path out = *dir_ / "sigterm-out";
+    ChildProcess sub({kTool, "sub", endpoint, "--out", out.string(), "--timeout", "60"}, out.string() + "-sub");
+    ChildProcess daemon({kDaemon, "--source", "replay:" + recording().string(), "--rate", "20", "--loop", "--publish",
+                         endpoint, "--wait-subscribers", "1"},
+                        out.string() + "-daemon");
+    // Let it run until the subscriber has written frames (bounded), then ask it to stop.
+    for (int i = 0; i < 600 && !std::filesystem::exists(out / fileName("rgb", 3)); ++i) std::this_thread::sleep_for(50ms);
+    daemon.signal(SIGTERM);
+    const ProcessResult d = daemon.wait(60s);
+    const ProcessResult s = sub.wait(60s);
+    EXPECT_EQ(d.status, 0) << d.err;
+    EXPECT_NE(d.err.find("SIGTERM received"), std::string::npos) << d.err;
+    EXPECT_EQ(s.status, 0) << s.out;
+    EXPECT_NE(s.out.find("end of stream"), std::string::npos) << s.out;
+}
+
+TEST(CommandLine, BadInputGivesOneClearLineAndNonZeroExit) {
+    TempDir dir;
+    struct Case {
+        std::vector<std::string> args;
+        int status;
+        std::string message;
+    };
+    writeFile(dir / "not.sisp", "GIF89a this is an image");
+    writeFile(dir / "cfa.sisp", encodeFileHeader(smallHeader(16, 8, "RGBW")));
+    std::filesystem::create_directories(dir / "empty");
+    const std::vector<Case> cases{
+        {{kDaemon, "--source", "replay:" + (dir / "missing.sisp").string()}, 2, "recording not found"},
+        {{kDaemon, "--source", "replay:" + (dir / "not.sisp").string()}, 2, "bad magic"},
+        {{kDaemon, "--source", "replay:" + (dir / "cfa.sisp").string()}, 2, "unknown CFA order 'RGBW'"},
+        {{kDaemon, "--source", "v4l2:/dev/stereoisp-none0,/dev/stereoisp-none1"}, 2, "/dev/stereoisp-none0: no such device"},
+        {{kDaemon, "--rate", "max"}, 2, "--source is required"},
+        {{kDaemon, "--source", "replay:x", "--frobnicate"}, 2, "unknown option --frobnicate"},
+        {{kDaemon, "--source", "replay:x", "--config", (dir / "none.conf").string()}, 2, "cannot read config file"},
+        {{kTool, "info", (dir / "missing.sisp").string()}, 2, "recording not found"},
+        {{kTool, "info", (dir / "cfa.sisp").string()}, 2, "unknown CFA order"},
+        {{kTool, "synth", (dir / "empty").string(), "--out", (dir / "x.sisp").string()}, 2, "no stereo scenes"},
+        {{kTool, "synth", (kData / "stereo/middlebury2003").string(), "--out", (dir / "x.sisp").string(), "--cfa", "RGBW"},
+         2, "unknown CFA 'RGBW'"},
+        {{kTool, "synth", (kData / "stereo/middlebury2003").string(), "--out", (dir / "x.sisp").string(), "--condition",
+          "P0"},
+         2, "unknown condition"},
+        {{kTool, "sub", "ipc://" + (dir / "nobody.ipc").string(), "--out", (dir / "o").string(), "--timeout", "0.3"}, 1,
+         "no message from"},
+        {{kTool, "frobnicate"}, 2, "unknown command 'frobnicate'"},
+    };
+    int n = 0;
+    for (const Case& c : cases) {
+        const ProcessResult result = runProcess(c.args, dir / ("case" + std::to_string(n++)), 60s);
+        const std::string& text = c.args[0] == kTool && c.args[1] == "sub" ? result.out : result.err;
+        EXPECT_EQ(result.status, c.status) << c.args[1] << ": " << result.err;
+        EXPECT_NE(text.find(c.message), std::string::npos) << "expected '" << c.message << "' in: " << text;
+        EXPECT_LT(result.status, 128) << "crashed";
+    }
+}
+
+TEST(CommandLine, EveryCommandHasHelp) {
+    TempDir dir;
+    for (const auto& args : std::vector<std::vector<std::string>>{
+             {kDaemon, "--help"}, {kTool, "--help"}, {kTool, "synth", "--help"}, {kTool, "sub", "--help"},
+             {kTool, "info", "--help"}}) {
+        const ProcessResult result = runProcess(args, dir / "help", 30s);
+        EXPECT_EQ(result.status, 0) << args.back();
+        EXPECT_NE(result.out.find("usage:"), std::string::npos) << result.out;
+    }
+}

@@ -1,0 +1,77 @@
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "isp/noise.h"
+#include "isp/synthesis.h"
+#include "test_images.h"
+
+using namespace stereoisp;
+
+TEST(NoiseCondition, ParsesProtocolConditions) {
+    EXPECT_EQ(NoiseCondition::parse("P10")->name(), "P10");
+    EXPECT_EQ(NoiseCondition::parse("G10")->name(), "G10");
+    EXPECT_EQ(NoiseCondition::parse("clean")->name(), "clean");
+    EXPECT_FALSE(NoiseCondition::parse("P"));
+    EXPECT_FALSE(NoiseCondition::parse("Q10"));
+    EXPECT_FALSE(NoiseCondition::parse("P-3"));
+    EXPECT_FALSE(NoiseCondition::parse("P10x"));
+}
+
+TEST(NoiseCondition, ParametersFollowPhotonsAndSigma) {
+    // alpha = 10 photons at mean 0.4: k = 25, a = 1 / k.
+    EXPECT_NEAR(NoiseCondition::parse("P10")->paramsFor(0.4).a, 0.04, 1e-12);
+    EXPECT_EQ(NoiseCondition::parse("P10")->paramsFor(0.4).b, 0.0);
+    EXPECT_NEAR(NoiseCondition::parse("G10")->paramsFor(0.4).b, std::pow(10.0 / 255, 2), 1e-12);
+    EXPECT_TRUE(NoiseCondition::clean().paramsFor(0.4).isClean());
+}
+
+TEST(NoiseCondition, OracleDoublesThePhotons) {
+    EXPECT_EQ(NoiseCondition::parse("P10")->doubledPhotons().name(), "P20");
+    const NoiseParams g = NoiseCondition::parse("G10")->doubledPhotons().paramsFor(0.5);
+    EXPECT_NEAR(g.b, std::pow(10.0 / 255, 2) / 2, 1e-12);
+}
+
+TEST(Noise, PoissonGaussianMomentsMatchTheModel) {
+    const NoiseParams params{0.02, 0.0004};
+    cv::Mat mosaic(200, 200, CV_32FC1, cv::Scalar(0.3f));
+    std::mt19937_64 rng(7);
+    addNoise(mosaic, params, rng);
+    cv::Scalar mean, stddev;
+    cv::meanStdDev(mosaic, mean, stddev);
+    EXPECT_NEAR(mean[0], 0.3, 0.003);
+    EXPECT_NEAR(stddev[0] * stddev[0], params.variance(0.3), params.variance(0.3) * 0.05);
+}
+
+TEST(Noise, DarkPixelsAreNotClippedAtZero) {
+    cv::Mat mosaic(100, 100, CV_32FC1, cv::Scalar(0.01f));
+    std::mt19937_64 rng(8);
+    addNoise(mosaic, {0.01, 0.0004}, rng);
+    double minValue;
+    cv::minMaxLoc(mosaic, &minValue);
+    EXPECT_LT(minValue, -0.03) << "no clipping below 0 before the network";
+    EXPECT_NEAR(cv::mean(mosaic)[0], 0.01, 0.002) << "so the mean stays unbiased";
+}
+
+TEST(Noise, SameSeedSameDraw) {
+    const cv::Mat rgb = fixtures::randomTexture(32, 32, 4);
+    std::mt19937_64 a(1000), b(1000), c(1001);
+    const auto condition = *NoiseCondition::parse("P10");
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    const NoisyRawPair first = synthesiseRawPair(rgb, rgb, format, condition, a);
+    const NoisyRawPair second = synthesiseRawPair(rgb, rgb, format, condition, b);
+    const NoisyRawPair other = synthesiseRawPair(rgb, rgb, format, condition, c);
+    EXPECT_EQ(cv::norm(first.primary, second.primary, cv::NORM_INF), 0.0);
+    EXPECT_GT(cv::norm(first.primary, other.primary, cv::NORM_INF), 0.0);
+    EXPECT_GT(cv::norm(first.primary, first.secondary, cv::NORM_INF), 0.0) << "views get independent noise";
+}
+
+TEST(Synthesis, CropsToEvenSizeAndSetsPhotonLevelOnTheMean) {
+    const cv::Mat rgb = fixtures::randomTexture(33, 21, 5);
+    std::mt19937_64 rng(1);
+    const NoisyRawPair pair = synthesiseRawPair(rgb, rgb, BayerFormat(BayerFormat::Order::RGGB, 12),
+                                                *NoiseCondition::parse("P100"), rng);
+    EXPECT_EQ(pair.primary.size(), cv::Size(32, 20));
+    // a = mean / alpha, where mean is that of the clean mosaic; close to the noisy mean.
+    EXPECT_NEAR(pair.noise.a * 100, cv::mean(pair.primary)[0], 0.01);
+}

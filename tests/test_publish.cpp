@@ -1,0 +1,128 @@
+// The real publisher and the real subscriber over a real ZeroMQ ipc socket.
+#include <thread>
+
+#include <gtest/gtest.h>
+
+#include "clients/subscriber.h"
+#include "daemon/publisher.h"
+#include "proto/image_message.h"
+#include "recording_fixture.h"
+
+using namespace stereoisp;
+using namespace stereoisp::fixtures;
+
+namespace {
+
+ProcessedFrame frame(uint64_t sequence) {
+    ProcessedFrame f;
+    f.sequence = sequence;
+    f.primaryCapture = {1000, 2000};
+    f.secondaryCapture = {1500, 2500};
+    f.acquiredNs = monotonicNowNs();
+    f.rgb = cv::Mat(6, 10, CV_32FC3, cv::Scalar(0.0f, 0.5f, 1.0f));
+    f.disparity.values = cv::Mat(6, 10, CV_32FC1, cv::Scalar(3.25f));
+    f.disparity.valid = cv::Mat(6, 10, CV_8UC1, cv::Scalar(255));
+    f.maxDisparity = 64;
+    f.noise = {0.01, 0.0001};
+    return f;
+}
+
+}  // namespace
+
+TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
+    TempDir dir;
+    const std::string endpoint = "ipc://" + (dir / "p.ipc").string();
+    PublisherOptions options;
+    options.endpoint = endpoint;
+    options.matcher = "sgbm-raw";
+    options.restorer = "bilinear";
+    options.source = "replay:test";
+    ZmqPublisher publisher(options);
+    FrameSubscriber subscriber(endpoint);
+    ASSERT_EQ(publisher.waitForSubscribers(1, 5000), 1);
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    publisher.publish(frame(7));
+    PipelineSnapshot stats;
+    stats.published = 1;
+    stats.endOfStream = true;
+    stats.stages = {{"match", {1, 2.0, 2.0, 2.0}}};
+    publisher.publishStats(stats);
+
+    auto rgbMessage = subscriber.receive(std::chrono::seconds(5));
+    ASSERT_TRUE(rgbMessage);
+    const auto& rgb = std::get<v1::RgbFrame>(*rgbMessage);
+    EXPECT_EQ(rgb.info().schema_version(), v1::SCHEMA_VERSION_1);
+    EXPECT_EQ(rgb.info().sequence(), 7u);
+    EXPECT_EQ(rgb.info().pair_skew_ns(), 500);
+    EXPECT_EQ(rgb.info().primary_capture().wall_ns(), 2000);
+    EXPECT_GE(rgb.info().latency_ns(), 0);
+    EXPECT_EQ(rgb.info().matcher(), "sgbm-raw");
+    EXPECT_EQ(rgb.info().source(), "replay:test");
+    EXPECT_DOUBLE_EQ(rgb.info().noise().a(), 0.01);
+    EXPECT_EQ(rgb.image().encoding(), "rgb8");
+    EXPECT_EQ(rgb.image().step(), 30u);
+    const cv::Mat image = decodeImage(rgb.image());
+    EXPECT_EQ(image.at<cv::Vec3b>(2, 2), cv::Vec3b(0, 128, 255));
+
+    auto disparityMessage = subscriber.receive(std::chrono::seconds(5));
+    ASSERT_TRUE(disparityMessage);
+    const auto& disparity = std::get<v1::DisparityFrame>(*disparityMessage);
+    EXPECT_EQ(disparity.disparity().encoding(), "32FC1");
+    EXPECT_EQ(disparity.validity().encoding(), "mono8");
+    EXPECT_EQ(decodeImage(disparity.disparity()).at<float>(5, 9), 3.25f);
+    EXPECT_EQ(disparity.max_disparity(), 64.f);
+
+    auto statsMessage = subscriber.receive(std::chrono::seconds(5));
+    ASSERT_TRUE(statsMessage);
+    const auto& received = std::get<v1::PipelineStats>(*statsMessage);
+    EXPECT_TRUE(received.end_of_stream());
+    ASSERT_EQ(received.stages_size(), 1);
+    EXPECT_EQ(received.stages(0).stage(), "match");
+}
+
+TEST(Publisher, NeverBlocksWithoutSubscribers) {
+    TempDir dir;
+    PublisherOptions options;
+    options.endpoint = "ipc://" + (dir / "p.ipc").string();
+    options.sendHighWaterMark = 2;
+    ZmqPublisher publisher(options);
+    for (uint64_t i = 0; i < 50; ++i) publisher.publish(frame(i));  // returns: nobody listens
+    SUCCEED();
+}
+
+TEST(Publisher, SlowSubscriberLosesFramesButNotThePublisher) {
+    TempDir dir;
+    PublisherOptions options;
+    options.endpoint = "ipc://" + (dir / "p.ipc").string();
+    options.sendHighWaterMark = 4;
+    ZmqPublisher publisher(options);
+    FrameSubscriber subscriber(options.endpoint);
+    ASSERT_EQ(publisher.waitForSubscribers(1, 5000), 1);
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    for (uint64_t i = 0; i < 2000; ++i) publisher.publish(frame(i));  // nobody reads meanwhile
+    int received = 0;
+    while (subscriber.receive(std::chrono::milliseconds(300))) ++received;
+    EXPECT_GT(received, 0);
+    EXPECT_LT(received, 4000) << "the high-water mark must have dropped messages";
+}
+
+TEST(Publisher, BadEndpointIsNamed) {
+    PublisherOptions options;
+    options.endpoint = "tcp://not-an-address:x";
+    try {
+        ZmqPublisher publisher(options);
+        FAIL();
+    } catch (const std::runtime_error& e) {
+        EXPECT_NE(std::string(e.what()).find("cannot bind publish endpoint tcp://not-an-address:x"), std::string::npos);
+    }
+}
+
+TEST(ImageMessage, RefusesInconsistentSizes) {
+    v1::Image message;
+    encodeImage(cv::Mat(4, 4, CV_8UC3, cv::Scalar::all(9)), message);
+    message.set_height(5);
+    EXPECT_THROW(decodeImage(message), std::invalid_argument);
+    message.set_height(4);
+    message.set_encoding("bgr8");
+    EXPECT_THROW(decodeImage(message), std::invalid_argument);
+}

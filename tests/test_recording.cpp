@@ -1,0 +1,184 @@
+#include <gtest/gtest.h>
+
+#include "recording_fixture.h"
+
+using namespace stereoisp;
+using namespace stereoisp::fixtures;
+
+namespace {
+
+void expectIntactRecords(RecordingReader& reader, std::vector<uint16_t> firstSamples) {
+    ASSERT_EQ(reader.size(), firstSamples.size());
+    for (std::size_t i = 0; i < firstSamples.size(); ++i) {
+        const RawPair pair = reader.read(i);
+        ASSERT_EQ(pair.primary.samples.size(), 16u * 8u);
+        EXPECT_EQ(pair.primary.samples[0], firstSamples[i]);
+        EXPECT_EQ(pair.secondary.samples[5], firstSamples[i] + 1000);
+    }
+}
+
+}  // namespace
+
+TEST(Recording, RoundTripsHeaderRecordsAndTimestamps) {
+    TempDir dir;
+    writeSmallRecording(dir / "a.sisp", 3);
+    RecordingReader reader(dir / "a.sisp");
+    EXPECT_TRUE(reader.damage().empty());
+    EXPECT_EQ(reader.sensor().width, 16u);
+    EXPECT_EQ(reader.sensor().format.toString(), "RGGB12");
+    EXPECT_EQ(reader.sensor().blackLevel, 256u);
+    EXPECT_DOUBLE_EQ(reader.sensor().noise.a, 0.01);
+    EXPECT_EQ(reader.header().provenance(), "unit test");
+    expectIntactRecords(reader, {1000, 1001, 1002});
+    const RawPair pair = reader.read(2);
+    EXPECT_EQ(pair.primary.captured.monotonicNs, 2000000);
+    EXPECT_EQ(pair.secondary.captured.monotonicNs, 2000500);
+    EXPECT_EQ(pair.sequence, 2u);
+    EXPECT_FALSE(pair.truth);
+}
+
+TEST(Recording, TruncatedFileKeepsEveryCompleteRecordAndReportsTheTornTail) {
+    TempDir dir;
+    writeSmallRecording(dir / "full.sisp", 4);
+    const std::string bytes = readFile(dir / "full.sisp");
+    const std::size_t twoRecords = recordOffset(2);
+    // Cut inside the third record's header, inside its payload, and one byte short of its end.
+    for (std::size_t cut : {twoRecords + 5, twoRecords + 100, twoRecords + recordBytes(2) - 1}) {
+        writeFile(dir / "cut.sisp", bytes.substr(0, cut));
+        RecordingReader reader(dir / "cut.sisp");
+        expectIntactRecords(reader, {1000, 1001});
+        ASSERT_EQ(reader.damage().size(), 1u) << "cut at " << cut;
+        EXPECT_NE(reader.damage()[0].what.find("torn tail"), std::string::npos);
+        EXPECT_EQ(reader.damage()[0].offset, twoRecords);
+    }
+    writeFile(dir / "cut.sisp", bytes.substr(0, twoRecords));  // cut exactly between records
+    RecordingReader clean(dir / "cut.sisp");
+    EXPECT_EQ(clean.size(), 2u);
+    EXPECT_TRUE(clean.damage().empty());
+}
+
+TEST(Recording, BitFlipInAPayloadLosesOnlyThatRecord) {
+    TempDir dir;
+    writeSmallRecording(dir / "a.sisp", 4);
+    std::string bytes = readFile(dir / "a.sisp");
+    bytes[recordOffset(1) + 40] ^= 0x10;  // inside record 1's payload
+    writeFile(dir / "a.sisp", bytes);
+    RecordingReader reader(dir / "a.sisp");
+    expectIntactRecords(reader, {1000, 1002, 1003});
+    ASSERT_EQ(reader.damage().size(), 1u);
+    EXPECT_NE(reader.damage()[0].what.find("checksum"), std::string::npos);
+    EXPECT_NE(reader.damageSummary().find("a.sisp"), std::string::npos);
+}
+
+TEST(Recording, CorruptRecordHeaderIsSkippedByResynchronising) {
+    TempDir dir;
+    writeSmallRecording(dir / "a.sisp", 4);
+    std::string bytes = readFile(dir / "a.sisp");
+    bytes[recordOffset(1) + 5] ^= 0xFF;  // record 1's size field
+    writeFile(dir / "a.sisp", bytes);
+    RecordingReader reader(dir / "a.sisp");
+    expectIntactRecords(reader, {1000, 1002, 1003});
+    ASSERT_EQ(reader.damage().size(), 1u);
+    EXPECT_EQ(reader.damage()[0].length, recordBytes(1));
+}
+
+TEST(Recording, RandomBitFlipsNeverCrashAndKeepEarlierRecords) {
+    TempDir dir;
+    writeSmallRecording(dir / "a.sisp", 5);
+    const std::string original = readFile(dir / "a.sisp");
+    std::mt19937 rng(5);
+    for (int trial = 0; trial < 200; ++trial) {
+        std::string bytes = original;
+        const std::size_t at = headerBytes() + rng() % (original.size() - headerBytes());
+        bytes[at] ^= static_cast<char>(1 << (rng() % 8));
+        writeFile(dir / "b.sisp", bytes);
+        RecordingReader reader(dir / "b.sisp");
+        std::size_t damagedRecord = 0;
+        while (recordOffset(damagedRecord + 1) <= at) ++damagedRecord;
+        EXPECT_EQ(reader.size(), 4u) << "flip at " << at;
+        EXPECT_EQ(reader.damage().size(), 1u);
+        for (std::size_t i = 0; i < damagedRecord && i < reader.size(); ++i)
+            EXPECT_EQ(reader.read(i).primary.samples[0], 1000 + i);
+    }
+}
+
+TEST(Recording, RefusesFilesThatAreNotRecordings) {
+    TempDir dir;
+    writeFile(dir / "png.sisp", "\x89PNG\r\n\x1a\n and then some bytes");
+    try {
+        RecordingReader reader(dir / "png.sisp");
+        FAIL() << "accepted a file with the wrong magic";
+    } catch (const RecordingError& e) {
+        EXPECT_NE(std::string(e.what()).find("bad magic"), std::string::npos) << e.what();
+    }
+    writeFile(dir / "empty.sisp", "");
+    EXPECT_THROW(RecordingReader(dir / "empty.sisp"), RecordingError);
+    try {
+        RecordingReader reader(dir / "missing.sisp");
+        FAIL();
+    } catch (const RecordingError& e) {
+        EXPECT_NE(std::string(e.what()).find("not found"), std::string::npos);
+    }
+}
+
+TEST(Recording, CorruptHeaderIsReportedAsSuch) {
+    TempDir dir;
+    writeSmallRecording(dir / "a.sisp", 1);
+    std::string bytes = readFile(dir / "a.sisp");
+    bytes[20] ^= 0x01;
+    writeFile(dir / "a.sisp", bytes);
+    try {
+        RecordingReader reader(dir / "a.sisp");
+        FAIL();
+    } catch (const RecordingError& e) {
+        EXPECT_NE(std::string(e.what()).find("header is corrupt"), std::string::npos) << e.what();
+    }
+}
+
+TEST(Recording, UnknownCfaIsNamed) {
+    TempDir dir;
+    writeFile(dir / "a.sisp", encodeFileHeader(smallHeader(16, 8, "RGBW")) + encodeRecord(smallRecord(0)));
+    try {
+        RecordingReader reader(dir / "a.sisp");
+        FAIL();
+    } catch (const RecordingError& e) {
+        EXPECT_NE(std::string(e.what()).find("unknown CFA order 'RGBW'"), std::string::npos) << e.what();
+    }
+    EXPECT_THROW(RecordingWriter(dir / "b.sisp", smallHeader(16, 8, "RGBW")), RecordingError);
+    EXPECT_THROW(RecordingWriter(dir / "c.sisp", smallHeader(15, 8)), RecordingError) << "odd width";
+}
+
+TEST(Recording, MismatchedFrameSizesAreRefusedAndSkipped) {
+    TempDir dir;
+    RecordingWriter writer(dir / "a.sisp", smallHeader());
+    EXPECT_THROW(writer.append(smallRecord(0, 16, 6)), RecordingError);
+    writer.append(smallRecord(0));
+    // A foreign writer that ignores the header: the reader names the record and the sizes.
+    std::string bytes = readFile(dir / "a.sisp") + encodeRecord(smallRecord(1, 8, 8)) + encodeRecord(smallRecord(2));
+    writeFile(dir / "a.sisp", bytes);
+    RecordingReader reader(dir / "a.sisp");
+    ASSERT_EQ(reader.size(), 2u);
+    EXPECT_EQ(reader.read(1).primary.samples[0], 1002);
+    ASSERT_EQ(reader.damage().size(), 1u);
+    EXPECT_NE(reader.damage()[0].what.find("primary frame holds 128 bytes, expected 256"), std::string::npos)
+        << reader.damage()[0].what;
+}
+
+TEST(Recording, StoresGroundTruthAndPerRecordNoise) {
+    TempDir dir;
+    RecordingWriter writer(dir / "a.sisp", smallHeader());
+    v1::RawPairRecord record = smallRecord(0);
+    cv::Mat rgb(8, 16, CV_8UC3, cv::Scalar(1, 2, 3));
+    cv::Mat disparity(8, 16, CV_32FC1, cv::Scalar(4.5f));
+    encodeImage(rgb, *record.mutable_truth()->mutable_primary_rgb());
+    encodeImage(disparity, *record.mutable_truth()->mutable_disparity());
+    record.mutable_noise()->set_a(0.05);
+    writer.append(record);
+    RecordingReader reader(dir / "a.sisp");
+    const RawPair pair = reader.read(0);
+    ASSERT_TRUE(pair.truth);
+    EXPECT_EQ(pair.truth->primaryRgb.at<cv::Vec3b>(3, 3), cv::Vec3b(1, 2, 3));
+    EXPECT_EQ(pair.truth->disparity.at<float>(7, 15), 4.5f);
+    ASSERT_TRUE(pair.noise);
+    EXPECT_DOUBLE_EQ(pair.noise->a, 0.05);
+}

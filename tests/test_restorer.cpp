@@ -1,0 +1,67 @@
+#include <gtest/gtest.h>
+
+#include "isp/metrics.h"
+#include "isp/mosaic.h"
+#include "isp/restorer.h"
+#include "isp/synthesis.h"
+#include "test_images.h"
+
+using namespace stereoisp;
+
+namespace {
+
+struct AlignedPair {
+    cv::Mat rgb;
+    NoisyRawPair raw;
+    WarpedView warped;
+};
+
+AlignedPair alignedPair(const char* condition) {
+    AlignedPair pair;
+    pair.rgb = fixtures::randomTexture(128, 96, 31, 2.0);
+    std::mt19937_64 rng(1000);
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    pair.raw = synthesiseRawPair(pair.rgb, pair.rgb, format, *NoiseCondition::parse(condition), rng);
+    pair.warped = {pair.raw.secondary, cv::Mat(pair.rgb.size(), CV_8UC1, cv::Scalar(255))};
+    return pair;
+}
+
+}  // namespace
+
+TEST(FuseViews, AveragesAlignedViewsAndHalvesTheNoise) {
+    const AlignedPair pair = alignedPair("P10");
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    const FusedMosaic fused = fuseViews(pair.raw.primary, pair.warped, format, pair.raw.noise);
+    EXPECT_GT(cv::mean(fused.views)[0], 1.95) << "aligned views should almost always agree";
+    const cv::Mat clean = mosaicFromRgb(pair.rgb, format);
+    const double singleMse = std::pow(cv::norm(pair.raw.primary, clean), 2);
+    const double fusedMse = std::pow(cv::norm(fused.mosaic, clean), 2);
+    EXPECT_NEAR(fusedMse / singleMse, 0.5, 0.05);
+}
+
+TEST(FuseViews, RefusesAViewThatDisagrees) {
+    const AlignedPair pair = alignedPair("P100");
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    const cv::Mat other = mosaicFromRgb(fixtures::randomTexture(128, 96, 99, 2.0), format);
+    const WarpedView wrong{other, pair.warped.valid};
+    const FusedMosaic fused = fuseViews(pair.raw.primary, wrong, format, pair.raw.noise);
+    EXPECT_LT(cv::mean(fused.views)[0], 1.2);
+    WarpedView invalid = pair.warped;
+    invalid.valid.setTo(0);
+    EXPECT_EQ(cv::mean(fuseViews(pair.raw.primary, invalid, format, pair.raw.noise).views)[0], 1.0);
+}
+
+TEST(Restorers, FusedBilinearBeatsSingleViewBilinearOnAlignedViews) {
+    const AlignedPair pair = alignedPair("P10");
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    auto single = makeBilinearRestorer();
+    auto fused = makeFusedBilinearRestorer();
+    EXPECT_FALSE(single->usesSecondary());
+    EXPECT_TRUE(fused->usesSecondary());
+    const cv::Mat truth = toRgb8(pair.rgb);
+    const double one = psnr8(single->restore({pair.raw.primary, nullptr, format, pair.raw.noise}), truth);
+    const double two = psnr8(fused->restore({pair.raw.primary, &pair.warped, format, pair.raw.noise}), truth);
+    // Twice the photons are worth up to 3 dB on the noisy input.
+    EXPECT_GT(two - one, 2.0);
+    EXPECT_LT(two - one, 3.3);
+}
