@@ -20,6 +20,8 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 option(STEREOISP_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(STEREOISP_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 
+set(STEREOISP_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "The shared data folder (PROTOCOL.md)")
+
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
 find_package(Threads REQUIRED)

@@ -15,6 +15,7 @@
 #include <spdlog/spdlog.h>
 #include <systemd/sd-daemon.h>
 
+#include "common/allocator.h"
 #include "daemon/config.h"
 #include "daemon/pipeline.h"
 #include "daemon/publisher.h"
@@ -54,6 +55,7 @@ private:
 }  // namespace
 
 int main(int argc, char** argv) {
+    keepFreedFrameBuffers();
     std::signal(SIGPIPE, SIG_IGN);
     CommandLine cli = daemonCommandLine();
     DaemonConfig config;

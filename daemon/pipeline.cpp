@@ -155,6 +155,7 @@ std::string Pipeline::run() {
             }
         };
     };
+    const auto started = std::chrono::steady_clock::now();
     std::thread ingest(guarded("ingest", &Pipeline::ingestLoop));
     std::thread match(guarded("match", &Pipeline::matchLoop));
     std::thread restore(guarded("restore", &Pipeline::restoreLoop));
@@ -166,6 +167,13 @@ std::string Pipeline::run() {
 
     std::string error = stageError_.empty() ? source_.error() : stageError_;
     PipelineSnapshot last = snapshot(true);
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    spdlog::info("{} pairs in {:.2f} s ({:.1f} fps), {} dropped, latency p50 {:.1f} ms p99 {:.1f} ms", last.published,
+                 seconds, static_cast<double>(last.published) / seconds, last.dropped, last.latency.p50Ms,
+                 last.latency.p99Ms);
+    for (const auto& stage : last.stages)
+        spdlog::info("  {:<8} mean {:6.2f} ms  p50 {:6.2f} ms  p99 {:6.2f} ms", stage.stage, stage.timing.meanMs,
+                     stage.timing.p50Ms, stage.timing.p99Ms);
     last.error = error;
     sink_.publishStats(last);
     return error;

@@ -3,7 +3,6 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-set(STEREOISP_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "The shared data folder (PROTOCOL.md)")
 
 function(stereoisp_test name)
   add_executable(${name} ${ARGN})
@@ -26,5 +25,7 @@ target_link_libraries(test_daemon PRIVATE stereoisp_daemon stereoisp_clients)
 stereoisp_test(test_end_to_end test_end_to_end.cpp)
 target_link_libraries(test_end_to_end PRIVATE stereoisp_replay stereoisp_isp opencv_imgcodecs)
 target_compile_definitions(test_end_to_end PRIVATE
-  STEREOISPD_PATH="$<TARGET_FILE:stereoispd>" STEREOISP_PATH="$<TARGET_FILE:stereoisp>")
+  STEREOISPD_PATH="$<TARGET_FILE:stereoispd>" STEREOISP_PATH="$<TARGET_FILE:stereoisp>"
+  STEREOISP_PYTHON_DIR="${CMAKE_BINARY_DIR}/python"
+  STEREOISP_PYTHON_EXAMPLE="${PROJECT_SOURCE_DIR}/clients/python/subscribe.py")
 add_dependencies(test_end_to_end stereoispd stereoisp)

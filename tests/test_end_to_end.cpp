@@ -172,6 +172,23 @@ TEST_F(EndToEnd, SigtermDrainsAndExitsZero) {
     EXPECT_NE(s.out.find("end of stream"), std::string::npos) << s.out;
 }
 
+TEST_F(EndToEnd, PythonExampleSubscriberReadsTheStream) {
+    const std::string endpoint = "ipc://" + (*dir_ / "python.ipc").string();
+    const std::filesystem::path out = *dir_ / "python-out";
+    ::setenv("PYTHONPATH", STEREOISP_PYTHON_DIR, 1);
+    ChildProcess sub({"/usr/bin/python3", STEREOISP_PYTHON_EXAMPLE, endpoint, "--out", out.string()}, out.string() + "-sub");
+    ChildProcess daemon({kDaemon, "--source", "replay:" + recording().string(), "--rate", "max", "--publish", endpoint,
+                         "--wait-subscribers", "1"},
+                        out.string() + "-daemon");
+    const ProcessResult d = daemon.wait(120s);
+    const ProcessResult s = sub.wait(60s);
+    EXPECT_EQ(d.status, 0) << d.err;
+    EXPECT_EQ(s.status, 0) << s.out << s.err;
+    EXPECT_NE(s.out.find("end of stream after 9 pairs"), std::string::npos) << s.out;
+    EXPECT_NE(s.out.find("rgb      8  346x276 rgb8"), std::string::npos) << s.out;
+    EXPECT_TRUE(std::filesystem::exists(out / "rgb_000008.ppm"));
+}
+
 TEST(CommandLine, BadInputGivesOneClearLineAndNonZeroExit) {
     TempDir dir;
     struct Case {

@@ -9,6 +9,7 @@
 #include <map>
 
 #include "clients/subscriber.h"
+#include "common/allocator.h"
 #include "common/cli.h"
 #include "replay/recording.h"
 #include "tools/synth.h"
@@ -142,6 +143,7 @@ int infoCommand(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
+    keepFreedFrameBuffers();
     if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "help") {
         std::cout << kUsage;
         return argc < 2 ? 2 : 0;

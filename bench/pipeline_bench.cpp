@@ -1,0 +1,178 @@
+// Speed of each pipeline stage and of the whole pipeline (PROTOCOL.md section 5).
+// Input: FlyingThings3D TEST/A/0000/0006 centre-cropped to the benchmark size, synthesised
+// to raw at P10 (seed 1000). Run: build/bench/pipeline_bench [--benchmark_filter=...]
+#include <filesystem>
+#include <random>
+
+#include <benchmark/benchmark.h>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/core/utility.hpp>
+#include <unistd.h>
+
+#include "common/allocator.h"
+#include "daemon/pipeline.h"
+#include "daemon/publisher.h"
+#include "datasets/stereo_dataset.h"
+#include "isp/mosaic.h"
+#include "isp/restorer.h"
+#include "isp/stereo_matcher.h"
+#include "isp/synthesis.h"
+#include "isp/warp.h"
+#include "replay/replay_source.h"
+
+using namespace stereoisp;
+
+namespace {
+
+const std::filesystem::path kScene = std::filesystem::path(STEREOISP_DATA_DIR) / "stereo/flyingthings3d/frames_cleanpass/TEST/A/0000";
+const BayerFormat kFormat(BayerFormat::Order::RGGB, 12);
+
+struct Input {
+    NoisyRawPair raw;
+    Disparity disparity;
+    WarpedView warped;
+};
+
+const Input& input(int width, int height) {
+    static std::map<std::pair<int, int>, Input> cache;
+    auto [it, fresh] = cache.try_emplace({width, height});
+    if (fresh) {
+        const StereoScene scene = loadStereoScene(findStereoScenes(kScene)[0]);
+        // Sizes beyond the 960x540 scene are scaled up first; speed hardly depends on content.
+        const double scale = std::max({1.0, static_cast<double>(width) / scene.left.cols,
+                                       static_cast<double>(height) / scene.left.rows});
+        cv::Mat left, right;
+        cv::resize(scene.left, left, {}, scale, scale, cv::INTER_LINEAR);
+        cv::resize(scene.right, right, {}, scale, scale, cv::INTER_LINEAR);
+        const cv::Rect crop((left.cols - width) / 2, (left.rows - height) / 2, width, height);
+        std::mt19937_64 rng(1000);
+        it->second.raw = synthesiseRawPair(left(crop), right(crop), kFormat, *NoiseCondition::parse("P10"), rng);
+        it->second.disparity = makeSgbmRawMatcher({})->match({it->second.raw.primary, it->second.raw.secondary, kFormat, it->second.raw.noise});
+        it->second.warped = warpToPrimary(it->second.raw.secondary, it->second.disparity, kFormat);
+    }
+    return it->second;
+}
+
+void setSize(benchmark::State& state) {
+    cv::setNumThreads(2);
+    state.counters["threads"] = cv::getNumThreads();
+    state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+}
+
+void BM_Ingest(benchmark::State& state) {
+    const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+    const auto samples = quantiseMosaic(in.raw.primary, 256, 4095, 12);
+    for (auto _ : state) {
+        benchmark::DoNotOptimize(normaliseSamples(samples, in.raw.primary.cols, in.raw.primary.rows, 256, 4095));
+        benchmark::DoNotOptimize(normaliseSamples(samples, in.raw.primary.cols, in.raw.primary.rows, 256, 4095));
+    }
+    setSize(state);
+}
+
+void BM_MatchSgbmRaw(benchmark::State& state) {
+    const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+    auto matcher = makeSgbmRawMatcher({});
+    for (auto _ : state) benchmark::DoNotOptimize(matcher->match({in.raw.primary, in.raw.secondary, kFormat, in.raw.noise}));
+    setSize(state);
+}
+
+void BM_Warp(benchmark::State& state) {
+    const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+    for (auto _ : state) benchmark::DoNotOptimize(warpToPrimary(in.raw.secondary, in.disparity, kFormat));
+    setSize(state);
+}
+
+void BM_RestoreBilinear(benchmark::State& state) {
+    const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+    auto restorer = makeBilinearRestorer();
+    for (auto _ : state) benchmark::DoNotOptimize(restorer->restore({in.raw.primary, nullptr, kFormat, in.raw.noise}));
+    setSize(state);
+}
+
+void BM_RestoreFusedBilinear(benchmark::State& state) {
+    const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+    auto restorer = makeFusedBilinearRestorer();
+    for (auto _ : state) benchmark::DoNotOptimize(restorer->restore({in.raw.primary, &in.warped, kFormat, in.raw.noise}));
+    setSize(state);
+}
+
+void BM_Publish(benchmark::State& state) {
+    const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+    PublisherOptions options;
+    options.endpoint = "ipc:///tmp/stereoisp-bench-" + std::to_string(getpid()) + ".ipc";
+    ZmqPublisher publisher(options);
+    ProcessedFrame frame;
+    frame.rgb = makeBilinearRestorer()->restore({in.raw.primary, nullptr, kFormat, in.raw.noise});
+    frame.disparity = in.disparity;
+    for (auto _ : state) publisher.publish(frame);
+    setSize(state);
+}
+
+// A sink that publishes through the real publisher and counts; no subscriber is connected,
+// so this measures the pipeline, not a client.
+void BM_PipelineEndToEnd(benchmark::State& state) {
+    const int width = static_cast<int>(state.range(0)), height = static_cast<int>(state.range(1));
+    const Input& in = input(width, height);
+    const std::string file = "/tmp/stereoisp-bench-" + std::to_string(getpid()) + ".sisp";
+    constexpr int kFrames = 24;
+    {
+        v1::RecordingHeader header;
+        header.set_width(width);
+        header.set_height(height);
+        header.set_cfa("RGGB");
+        header.set_bit_depth(12);
+        header.set_packing("none");
+        header.set_black_level(256);
+        header.set_white_level(4095);
+        header.mutable_noise()->set_a(in.raw.noise.a);
+        RecordingWriter writer(file, header);
+        auto bytes = [](const cv::Mat& mosaic) {
+            const auto samples = quantiseMosaic(mosaic, 256, 4095, 12);
+            return std::string(reinterpret_cast<const char*>(samples.data()), samples.size() * 2);
+        };
+        for (int i = 0; i < kFrames; ++i) {
+            v1::RawPairRecord record;
+            record.set_index(i);
+            record.mutable_primary_time()->set_monotonic_ns(i * 33333333LL);
+            record.set_primary(bytes(in.raw.primary));
+            record.set_secondary(bytes(in.raw.secondary));
+            writer.append(record);
+        }
+    }
+    PublisherOptions options;
+    options.endpoint = "ipc:///tmp/stereoisp-bench-pipe-" + std::to_string(getpid()) + ".ipc";
+    ZmqPublisher publisher(options);
+    for (auto _ : state) {
+        ReplaySource source(file, {ReplayOptions::Rate::Max, 0, false});
+        auto matcher = makeSgbmRawMatcher({});
+        auto restorer = makeFusedBilinearRestorer();
+        PipelineOptions pipelineOptions;
+        pipelineOptions.threads = 2;
+        Pipeline pipeline(source, *matcher, *restorer, publisher, pipelineOptions);
+        pipeline.run();
+    }
+    std::filesystem::remove(file);
+    cv::setNumThreads(2);
+    state.counters["threads"] = 2;
+    state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations() * kFrames), benchmark::Counter::kIsRate);
+}
+
+#define SIZES ->Args({640, 480})->Args({1242, 374})->Args({1280, 720})->Unit(benchmark::kMillisecond)
+BENCHMARK(BM_Ingest) SIZES;
+BENCHMARK(BM_MatchSgbmRaw) SIZES;
+BENCHMARK(BM_Warp) SIZES;
+BENCHMARK(BM_RestoreBilinear) SIZES;
+BENCHMARK(BM_RestoreFusedBilinear) SIZES;
+BENCHMARK(BM_Publish) SIZES;
+BENCHMARK(BM_PipelineEndToEnd)->Args({640, 480})->Args({1280, 720})->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    keepFreedFrameBuffers();  // as stereoispd does
+    benchmark::Initialize(&argc, argv);
+    if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+    benchmark::RunSpecifiedBenchmarks();
+    benchmark::Shutdown();
+    return 0;
+}
