@@ -62,6 +62,7 @@ TEST(Restorers, FusedBilinearBeatsSingleViewBilinearOnAlignedViews) {
     const double one = psnr8(single->restore({pair.raw.primary, nullptr, format, pair.raw.noise}), truth);
     const double two = psnr8(fused->restore({pair.raw.primary, &pair.warped, format, pair.raw.noise}), truth);
     // Twice the photons are worth up to 3 dB on the noisy input.
+    std::printf("  bilinear %.2f dB, fused-bilinear %.2f dB: %+.2f dB\n", one, two, two - one);
     EXPECT_GT(two - one, 2.0);
     EXPECT_LT(two - one, 3.3);
 }
