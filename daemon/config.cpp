@@ -2,7 +2,10 @@
 
 #include <sstream>
 
+#include <algorithm>
+
 #include "capture/v4l2_camera.h"
+#include "learned/learned_restorer.h"
 
 namespace stereoisp {
 
@@ -18,7 +21,9 @@ CommandLine daemonCommandLine() {
             {"loop", "", "replay: start over at the end"},
             {"publish", "ENDPOINT", "ZeroMQ endpoint to bind (default tcp://127.0.0.1:5560; ipc://PATH works too)"},
             {"matcher", "NAME", "stereo matcher: sgbm-raw (default)"},
-            {"restorer", "NAME", "demosaic/denoise: fused-bilinear (default, both views) or bilinear (primary only)"},
+            {"restorer", "NAME", "demosaic/denoise: fused-demosaicnet, demosaicnet (primary only), stereo-demosaicnet, "
+                                 "fused-bilinear (default), bilinear (primary only)"},
+            {"model", "FILE", "weights for the learned restorers (default: the shipped models/weights/*.sispnet)"},
             {"max-disparity", "PX", "disparity search range in pixels (default: the recording's hint, else 128)"},
             {"device", "DEVICE", "where models run: cpu (default) or cuda"},
             {"threads", "N", "worker threads for parallel loops (default 2)"},
@@ -55,15 +60,19 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
     config.matcher = cli.get("matcher", config.matcher);
     if (config.matcher != "sgbm-raw") throw UsageError("unknown matcher '" + config.matcher + "' (available: sgbm-raw)");
     config.restorer = cli.get("restorer", config.restorer);
-    if (config.restorer != "fused-bilinear" && config.restorer != "bilinear")
-        throw UsageError("unknown restorer '" + config.restorer + "' (available: fused-bilinear, bilinear)");
+    static const char* const kRestorers[] = {"fused-demosaicnet", "demosaicnet", "stereo-demosaicnet", "fused-bilinear",
+                                             "bilinear"};
+    if (std::find(std::begin(kRestorers), std::end(kRestorers), config.restorer) == std::end(kRestorers))
+        throw UsageError("unknown restorer '" + config.restorer +
+                         "' (available: fused-demosaicnet, demosaicnet, stereo-demosaicnet, fused-bilinear, bilinear)");
+    config.model = cli.get("model");
     config.maxDisparity = static_cast<float>(cli.getNumber("max-disparity", 0, 0, 1024));
     config.device = cli.get("device", config.device);
     if (config.device != "cpu" && config.device != "cuda")
         throw UsageError("--device must be cpu or cuda, got '" + config.device + "'");
-    if (config.device == "cuda")
-        throw UsageError("--device cuda: the restorers of this build (" + config.restorer +
-                         ") run on the CPU only; no CUDA model is available yet");
+    if (config.device == "cuda" && config.restorer.find("demosaicnet") == std::string::npos)
+        throw UsageError("--device cuda: restorer " + config.restorer + " runs on the CPU only; the learned restorers "
+                         "(fused-demosaicnet, demosaicnet, stereo-demosaicnet) run on CUDA");
     config.threads = static_cast<unsigned>(cli.getInteger("threads", config.threads, 1, 256));
     config.drop = cli.get("drop", config.drop);
     if (config.drop != "auto" && config.drop != "never" && config.drop != "oldest")
@@ -114,9 +123,19 @@ std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const Sen
     return makeSgbmRawMatcher(options);
 }
 
+std::string defaultModel(const std::string& restorer) {
+    const char* file = restorer == "stereo-demosaicnet" ? "stereo_d5w32.sispnet" : "single_d5w32.sispnet";
+    return std::string(STEREOISP_MODEL_DIR) + "/" + file;
+}
+
 std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config) {
     if (config.restorer == "bilinear") return makeBilinearRestorer();
-    return makeFusedBilinearRestorer();
+    if (config.restorer == "fused-bilinear") return makeFusedBilinearRestorer();
+    const LearnedKind kind = config.restorer == "demosaicnet"  ? LearnedKind::Single
+                             : config.restorer == "stereo-demosaicnet" ? LearnedKind::Stereo
+                                                                       : LearnedKind::Fused;
+    const std::string model = config.model.empty() ? defaultModel(config.restorer) : config.model;
+    return makeLearnedRestorer(kind, model, config.device, static_cast<int>(config.threads));
 }
 
 Overflow overflowPolicy(const DaemonConfig& config, const PairSource& source) {

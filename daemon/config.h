@@ -20,6 +20,7 @@ struct DaemonConfig {
     std::string publish = "tcp://127.0.0.1:5560";
     std::string matcher = "sgbm-raw";
     std::string restorer = "fused-bilinear";
+    std::string model;                   // weights of the learned restorers; "" = the shipped default
     float maxDisparity = 0;              // 0 = the source's hint, else 128
     std::string device = "cpu";
     unsigned threads = 2;
@@ -47,6 +48,8 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli);
 std::unique_ptr<PairSource> makeSource(const DaemonConfig& config);
 std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const SensorInfo& sensor);
 std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config);
+// The shipped weights for a learned restorer (STEREOISP_MODEL_DIR, set at build time).
+std::string defaultModel(const std::string& restorer);
 Overflow overflowPolicy(const DaemonConfig& config, const PairSource& source);
 
 }  // namespace stereoisp

@@ -9,6 +9,9 @@ add_library(stereoisp_isp STATIC
   warp.cpp
   restorer.cpp
   metrics.cpp
-  synthesis.cpp)
+  synthesis.cpp
+  network_input.cpp
+  training_data.cpp
+  classic.cpp)
 target_include_directories(stereoisp_isp PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(stereoisp_isp PUBLIC opencv_core opencv_imgproc PRIVATE opencv_calib3d)
+target_link_libraries(stereoisp_isp PUBLIC opencv_core opencv_imgproc PRIVATE opencv_calib3d opencv_photo)

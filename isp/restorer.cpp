@@ -9,6 +9,10 @@
 
 namespace stereoisp {
 
+namespace {
+constexpr int kLevelRadius = 3;  // 7x7 plane samples (14x14 pixels) set the local brightness
+}  // namespace
+
 FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const BayerFormat& format,
                       const NoiseParams& noise, int radius, double tolerance) {
     CV_Assert(primary.size() == warped.mosaic.size() && warped.valid.size() == primary.size());
@@ -17,39 +21,59 @@ FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const Ba
     cv::Mat validFloat;
     warped.valid.convertTo(validFloat, CV_32F, 1.0 / 255.0);
     const BayerPlanes valid = packPlanes(validFloat, format);
+    const cv::Mat unitScale(primary.size(), CV_32FC1, cv::Scalar(1.f));
+    const BayerPlanes scale = packPlanes(warped.noiseScale.empty() ? unitScale : warped.noiseScale, format);
 
-    const cv::Size window(2 * radius + 1, 2 * radius + 1);
-    const double samples = static_cast<double>(window.area());
+    const cv::Size testWindow(2 * radius + 1, 2 * radius + 1);
+    const cv::Size levelWindow(2 * kLevelRadius + 1, 2 * kLevelRadius + 1);
+    const double samples = static_cast<double>(testWindow.area());
+    const double quantum = 1.0 / 255.0;
     BayerPlanes fused, views;
     for (int p = 0; p < kBayerPlanes; ++p) {
-        const cv::Mat diff = m[p] - s[p];
-        cv::Mat meanDiff, meanSquaredDiff, meanSignal;
-        cv::blur(diff, meanDiff, window, {-1, -1}, cv::BORDER_REFLECT_101);
-        cv::blur(diff.mul(diff), meanSquaredDiff, window, {-1, -1}, cv::BORDER_REFLECT_101);
-        cv::blur(m[p], meanSignal, window, {-1, -1}, cv::BORDER_REFLECT_101);
+        // Two cameras never see the same brightness (gain, vignetting, lighting): the warped
+        // view keeps only its detail, re-levelled on the primary's local mean. Low
+        // frequencies then come from the primary alone, so a view that is brighter, or
+        // wrongly matched in a flat area, cannot bias the result.
+        auto localMean = [&](const cv::Mat& plane, const cv::Mat& weight) {
+            cv::Mat sum, count, mean;
+            cv::blur(plane.mul(weight), sum, levelWindow, {-1, -1}, cv::BORDER_REFLECT_101);
+            cv::blur(weight, count, levelWindow, {-1, -1}, cv::BORDER_REFLECT_101);
+            cv::divide(sum, cv::max(count, 1e-6), mean);
+            return mean;
+        };
+        const cv::Mat ones(m[p].size(), CV_32FC1, cv::Scalar(1.f));
+        const cv::Mat primaryLevel = localMean(m[p], ones);
+        const cv::Mat levelled = s[p] - localMean(s[p], valid[p]) + primaryLevel;
+        const cv::Mat diff = m[p] - levelled;
+        cv::Mat energy, validShare;
+        cv::blur(diff.mul(diff).mul(valid[p]), energy, testWindow, {-1, -1}, cv::BORDER_REFLECT_101);
+        cv::blur(valid[p], validShare, testWindow, {-1, -1}, cv::BORDER_REFLECT_101);
         fused[p].create(m[p].size(), CV_32FC1);
         views[p].create(m[p].size(), CV_32FC1);
         for (int v = 0; v < m[p].rows; ++v) {
             const float* pm = m[p].ptr<float>(v);
-            const float* ps = s[p].ptr<float>(v);
+            const float* ps = levelled.ptr<float>(v);
             const float* ok = valid[p].ptr<float>(v);
-            const float* diff = meanDiff.ptr<float>(v);
-            const float* squared = meanSquaredDiff.ptr<float>(v);
-            const float* signal = meanSignal.ptr<float>(v);
+            const float* e = energy.ptr<float>(v);
+            const float* share = validShare.ptr<float>(v);
+            const float* level = primaryLevel.ptr<float>(v);
+            const float* warpScale = scale[p].ptr<float>(v);
             float* out = fused[p].ptr<float>(v);
             float* count = views[p].ptr<float>(v);
             for (int u = 0; u < m[p].cols; ++u) {
-                // Where the views show the same scene, their difference is pure noise of
-                // variance 2 var(x): its window mean must be near 0 (no offset) and its
-                // window energy near 2 var(x) (no texture mismatch, a chi-square bound).
-                const double diffVariance = 2.0 * noise.variance(signal[u]);
-                const double quantum = 1.0 / 255.0;
-                const bool meanAgrees = std::abs(diff[u]) <= tolerance * std::sqrt(diffVariance / samples) + quantum;
-                const bool energyAgrees =
-                    squared[u] <= diffVariance * (1.0 + tolerance * std::sqrt(2.0 / samples)) + quantum * quantum;
-                const bool agree = ok[u] > 0.5f && meanAgrees && energyAgrees;
+                // Where both views show the same scene their detail difference is noise of
+                // variance about 2 var(x); a chi-square bound on its window energy refuses
+                // views whose texture differs (occlusions, wrong disparity, specularities).
+                // (The bound keeps 2 var(x) even where interpolation made the warped sample
+                // less noisy: interpolation also softens its detail, measured to cost more
+                // accepted samples than it saves.)
+                const double diffVariance = 2.0 * noise.variance(level[u]);
+                const double bound = diffVariance * (1.0 + tolerance * std::sqrt(2.0 / samples)) + quantum * quantum;
+                const bool agree = ok[u] > 0.5f && share[u] > 0.5f && e[u] <= bound * share[u];
+                // Equal weights; the average's variance is (1 + scale) / 4 of one sample's,
+                // which `views` records as an equivalent number of averaged samples.
                 out[u] = agree ? 0.5f * (pm[u] + ps[u]) : pm[u];
-                count[u] = agree ? 2.f : 1.f;
+                count[u] = agree ? 4.f / (1.f + warpScale[u]) : 1.f;
             }
         }
     }

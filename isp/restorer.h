@@ -31,17 +31,19 @@ public:
 };
 
 // The two views averaged where they agree (PROTOCOL's `oracle` by construction there):
-// `views` counts the samples averaged per pixel (1 or 2), so the noise variance of `mosaic`
-// is variance(x) / views.
+// `views` is the equivalent number of raw samples per pixel (1 where the primary stands
+// alone, 2 to 2.67 where averaged with a warped sample, which interpolation made less noisy),
+// so the noise variance of `mosaic` is variance(x) / views.
 struct FusedMosaic {
     cv::Mat mosaic;  // CV_32FC1
-    cv::Mat views;   // CV_32FC1, 1 or 2
+    cv::Mat views;   // CV_32FC1, 1 to 2.67
 };
 
-// A warped sample joins the average only where it is valid and its neighbourhood agrees with
-// the primary's within the noise: per CFA plane over a (2r+1)^2 window, the mean difference of
-// the two views must stay within `tolerance` standard deviations of that mean, and the mean
-// squared difference within `tolerance` standard deviations of its chi-square spread.
+// Per CFA plane, the warped view is re-levelled on the primary's local mean (so brightness
+// differences between the cameras do not leak in), and a warped sample joins the average only
+// where it and its (2r+1)^2 neighbourhood are valid and the window energy of the two views'
+// difference stays within `tolerance` standard deviations of its chi-square spread under the
+// noise model.
 FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const BayerFormat& format,
                       const NoiseParams& noise, int radius = 2, double tolerance = 3.0);
 

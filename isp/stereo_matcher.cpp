@@ -43,12 +43,29 @@ public:
     float maxDisparity() const override { return 2.0f * static_cast<float>(numDisparities_); }
 
     Disparity match(const MatchInput& input) override {
+        return matchBinned(binnedLuminance(input.primary, input.format), binnedLuminance(input.secondary, input.format),
+                           input.noise, input.primary.size());
+    }
+
+    Disparity matchRgb(const cv::Mat& leftRgb, const cv::Mat& rightRgb) override {
+        auto binned = [](const cv::Mat& rgb) {
+            cv::Mat grey, half;
+            cv::cvtColor(rgb, grey, cv::COLOR_RGB2GRAY);
+            cv::resize(grey, half, {rgb.cols / 2, rgb.rows / 2}, 0, 0, cv::INTER_AREA);
+            return half;
+        };
+        return matchBinned(binned(leftRgb), binned(rightRgb), NoiseParams{}, leftRgb.size());
+    }
+
+private:
+    Disparity matchBinned(const cv::Mat& leftBinned, const cv::Mat& rightBinned, const NoiseParams& noise,
+                          cv::Size fullSize) {
         // Smooth more when the binned signal is noisy: sigma of shot noise at mid-grey,
         // relative to the signal, decides how much texture survives.
-        const double noiseStd = std::sqrt(input.noise.variance(0.25) / 4.0);
+        const double noiseStd = std::sqrt(noise.variance(0.25) / 4.0);
         const double blurSigma = noiseStd > 0.02 ? 1.0 : (noiseStd > 0.005 ? 0.6 : 0.0);
-        const cv::Mat left = toMatchImage(binnedLuminance(input.primary, input.format), blurSigma);
-        const cv::Mat right = toMatchImage(binnedLuminance(input.secondary, input.format), blurSigma);
+        const cv::Mat left = toMatchImage(leftBinned, blurSigma);
+        const cv::Mat right = toMatchImage(rightBinned, blurSigma);
 
         // StereoSGBM leaves the first numDisparities columns invalid because it searches the
         // whole range there. Padding both views on the left lets it search the part of the
@@ -75,12 +92,11 @@ public:
         binned.setTo(0, ~validBinned);
 
         Disparity out;
-        cv::resize(binned, out.values, input.primary.size(), 0, 0, cv::INTER_NEAREST);
-        cv::resize(validBinned, out.valid, input.primary.size(), 0, 0, cv::INTER_NEAREST);
+        cv::resize(binned, out.values, fullSize, 0, 0, cv::INTER_NEAREST);
+        cv::resize(validBinned, out.valid, fullSize, 0, 0, cv::INTER_NEAREST);
         return out;
     }
 
-private:
     SgbmOptions options_;
     int numDisparities_ = 64;
     cv::Ptr<cv::StereoSGBM> sgbm_;

@@ -30,6 +30,9 @@ public:
     virtual ~StereoMatcher() = default;
     virtual std::string name() const = 0;
     virtual Disparity match(const MatchInput& input) = 0;
+    // The same method on a clean RGB pair (CV_32FC3), for PROTOCOL section 3's comparison of
+    // raw-domain with RGB matching: identical resolution, range and parameters.
+    virtual Disparity matchRgb(const cv::Mat& leftRgb, const cv::Mat& rightRgb) = 0;
     virtual float maxDisparity() const = 0;
 };
 

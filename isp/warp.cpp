@@ -14,17 +14,19 @@ WarpedView warpToPrimary(const cv::Mat& secondaryMosaic, const Disparity& dispar
               disparity.values.size() == secondaryMosaic.size() && disparity.valid.type() == CV_8UC1);
     const BayerPlanes source = packPlanes(secondaryMosaic, format);
     const int w = source[0].cols, h = source[0].rows;
-    BayerPlanes warped, validPlanes;
+    BayerPlanes warped, validPlanes, scalePlanes;
     cv::Mat mapX(h, w, CV_32FC1), mapY(h, w, CV_32FC1);
     for (int p = 0; p < kBayerPlanes; ++p) {
         const PlaneOffset offset = format.planeOffset(static_cast<BayerPlane>(p));
         validPlanes[p].create(h, w, CV_32FC1);
+        scalePlanes[p].create(h, w, CV_32FC1);
         for (int v = 0; v < h; ++v) {
             const float* d = disparity.values.ptr<float>(2 * v + offset.y) + offset.x;
             const uint8_t* ok = disparity.valid.ptr<uint8_t>(2 * v + offset.y) + offset.x;
             float* mx = mapX.ptr<float>(v);
             float* my = mapY.ptr<float>(v);
             float* valid = validPlanes[p].ptr<float>(v);
+            float* scale = scalePlanes[p].ptr<float>(v);
             for (int u = 0; u < w; ++u) {
                 // Full-resolution x - d, expressed in plane columns: (2u + ox - d - ox) / 2.
                 const float sourceU = static_cast<float>(u) - 0.5f * d[2 * u];
@@ -32,6 +34,8 @@ WarpedView warpToPrimary(const cv::Mat& secondaryMosaic, const Disparity& dispar
                 mx[u] = inside ? sourceU : -1.f;
                 my[u] = static_cast<float>(v);
                 valid[u] = inside ? 1.f : 0.f;
+                const float t = sourceU - std::floor(sourceU);
+                scale[u] = t * t + (1.f - t) * (1.f - t);
             }
         }
         cv::remap(source[p], warped[p], mapX, mapY, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
@@ -39,6 +43,7 @@ WarpedView warpToPrimary(const cv::Mat& secondaryMosaic, const Disparity& dispar
     WarpedView out;
     out.mosaic = unpackPlanes(warped, format);
     unpackPlanes(validPlanes, format).convertTo(out.valid, CV_8U, 255.0);
+    out.noiseScale = unpackPlanes(scalePlanes, format);
     return out;
 }
 

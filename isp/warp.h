@@ -9,6 +9,9 @@ namespace stereoisp {
 struct WarpedView {
     cv::Mat mosaic;  // CV_32FC1, the secondary resampled onto the primary's pixel grid
     cv::Mat valid;   // CV_8UC1, 255 where the source pixel exists and the disparity is valid
+    // CV_32FC1, noise variance of each warped sample relative to one raw sample: linear
+    // interpolation at fraction t averages two samples, t^2 + (1-t)^2. Empty means 1.
+    cv::Mat noiseScale;
 };
 
 // Backward warp of the secondary mosaic onto the primary by the primary's disparity.

@@ -29,3 +29,6 @@ target_compile_definitions(test_end_to_end PRIVATE
   STEREOISP_PYTHON_DIR="${CMAKE_BINARY_DIR}/python"
   STEREOISP_PYTHON_EXAMPLE="${PROJECT_SOURCE_DIR}/clients/python/subscribe.py")
 add_dependencies(test_end_to_end stereoispd stereoisp)
+
+stereoisp_test(test_models test_models.cpp)
+target_link_libraries(test_models PRIVATE stereoisp_models stereoisp_learned stereoisp_isp stereoisp_replay)

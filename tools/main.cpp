@@ -7,12 +7,15 @@
 #include <cstdio>
 #include <iostream>
 #include <map>
+#include <sstream>
 
 #include "clients/subscriber.h"
 #include "common/allocator.h"
 #include "common/cli.h"
 #include "replay/recording.h"
+#include "tools/eval.h"
 #include "tools/synth.h"
+#include "tools/train.h"
 
 using namespace stereoisp;
 
@@ -24,7 +27,9 @@ constexpr const char* kUsage =
     "commands:\n"
     "  synth INPUT_DIR --out FILE   synthesise a raw pair recording from RGB stereo data\n"
     "  sub ENDPOINT --out DIR       write RGB + disparity published by stereoispd\n"
-    "  info FILE                    print and validate a recording\n";
+    "  info FILE                    print and validate a recording\n"
+    "  train --arch ARCH --out FILE  train a learned restorer (checkpointed, resumable)\n"
+    "  eval INPUT_DIR... --single W  PROTOCOL.md v1 quality table and stereo metrics\n";
 
 int synthCommand(int argc, char** argv) {
     CommandLine cli("usage: stereoisp synth INPUT_DIR --out FILE [--condition P10|P100|G10|clean] [--cfa RGGB] [--seed N]\n\n"
@@ -140,6 +145,98 @@ int infoCommand(int argc, char** argv) {
     return 0;
 }
 
+int trainCommand(int argc, char** argv) {
+    CommandLine cli("usage: stereoisp train --arch ARCH --out FILE [--steps N] [--minutes M] [--resume]\n\n"
+                    "Trains DemosaicNet (ARCH single:DnxWm:Fk) or Stereo DemosaicNet (stereo:DnxWm:Fk[:validity]) on\n"
+                    "patches synthesised from PROTOCOL.md's train split. Checkpoints go to FILE.ckpt/ every\n"
+                    "--validate-every steps; running the same command again resumes there. Writes FILE and a\n"
+                    "model card FILE with .md when all steps are done.",
+                    {{"arch", "ARCH", "architecture (default single:D5xW32:F16)"},
+                     {"out", "FILE", "weights to write"},
+                     {"data", "DIR", "the shared data folder (default ../shared/data)"},
+                     {"steps", "N", "training steps (default 20000)"},
+                     {"minutes", "M", "stop (resumably) after M minutes of wall time"},
+                     {"batch", "N", "patches per step (default 16)"},
+                     {"patch", "P", "patch size in pixels, even (default 64)"},
+                     {"lr", "RATE", "Adam learning rate (default 1e-4, the paper's)"},
+                     {"stage1-steps", "N", "stereo: steps of stage 1, the primary twice (default 0)"},
+                     {"seed", "N", "seed of weights and data (default 1)"},
+                     {"threads", "N", "LibTorch threads (default 2)"},
+                     {"validate-every", "N", "steps between validation + checkpoint (default 500)"},
+                     {"device", "DEVICE", "cpu (default) or cuda"}});
+    cli.parse(argc, argv, 2);
+    if (cli.has("help")) {
+        std::cout << cli.helpText();
+        return 0;
+    }
+    TrainOptions options;
+    options.architecture = cli.get("arch", options.architecture);
+    options.output = cli.get("out");
+    if (options.output.empty()) throw UsageError("train needs --out FILE");
+    options.dataDir = cli.get("data", "../shared/data");
+    options.steps = cli.getInteger("steps", options.steps, 1, 100000000);
+    options.minutes = cli.getNumber("minutes", 0, 0, 100000);
+    options.batch = static_cast<int>(cli.getInteger("batch", options.batch, 1, 4096));
+    options.patch = static_cast<int>(cli.getInteger("patch", options.patch, 16, 1024));
+    if (options.patch % 2) throw UsageError("--patch must be even");
+    options.learningRate = cli.getNumber("lr", options.learningRate, 1e-7, 1);
+    options.stage1Steps = cli.getInteger("stage1-steps", 0, 0, 100000000);
+    options.seed = static_cast<uint64_t>(cli.getInteger("seed", 1, 0, INT32_MAX));
+    options.threads = static_cast<int>(cli.getInteger("threads", 2, 1, 256));
+    options.validateEvery = cli.getInteger("validate-every", options.validateEvery, 1, 100000000);
+    options.device = cli.get("device", "cpu");
+    return runTraining(options);
+}
+
+std::vector<std::string> splitList(const std::string& text) {
+    std::vector<std::string> items;
+    std::stringstream in(text);
+    std::string item;
+    while (std::getline(in, item, ',')) if (!item.empty()) items.push_back(item);
+    return items;
+}
+
+int evalCommand(int argc, char** argv) {
+    CommandLine cli("usage: stereoisp eval INPUT_DIR... --single WEIGHTS [--condition P10] [--json FILE] [--dump DIR] [--rows ...]\n"
+                    "       stereoisp eval --images IMAGE_DIR... --single WEIGHTS [--condition clean]\n\n"
+                    "Scores every row of PROTOCOL.md v1 section 2 (bilinear, classic, single, unwarped, stereo-gt,\n"
+                    "stereo-est, same, oracle) on stereo folders in the public layouts, with gains over `single`,\n"
+                    "efficiencies and the section 3 stereo metrics; --images runs section 4 on photo folders.",
+                    {{"single", "WEIGHTS", "single-view DemosaicNet weights (for single, oracle and the fused stereo rows)"},
+                     {"stereo", "WEIGHTS", "Stereo DemosaicNet weights: adds the paper-* rows"},
+                     {"condition", "COND", "P10 (default), P100, G10, clean"},
+                     {"cfa", "ORDER", "RGGB (default), BGGR, GRBG, GBRG"},
+                     {"rows", "LIST", "comma-separated rows to run (default: all that apply)"},
+                     {"json", "FILE", "write the machine-readable results (PROTOCOL format)"},
+                     {"dump", "DIR", "write side-by-side crops: noisy bilinear, single, stereo-est, same, truth"},
+                     {"split", "TEXT", "free text naming the split, copied into the JSON"},
+                     {"images", "", "inputs are folders of photos (section 4 single-view benchmark)"},
+                     {"max-disparity", "PX", "matcher range (default: 1.1 x largest GT disparity, multiple of 32)"},
+                     {"threads", "N", "threads (default 2)"},
+                     {"device", "DEVICE", "cpu (default) or cuda"}});
+    cli.parse(argc, argv, 2);
+    if (cli.has("help")) {
+        std::cout << cli.helpText();
+        return 0;
+    }
+    EvalOptions options;
+    options.inputs = cli.positional();
+    if (options.inputs.empty()) throw UsageError("eval needs at least one INPUT_DIR");
+    options.imagesOnly = cli.has("images");
+    options.singleWeights = cli.get("single");
+    options.stereoWeights = cli.get("stereo");
+    options.condition = cli.get("condition", "P10");
+    options.cfa = cli.get("cfa", "RGGB");
+    options.rows = splitList(cli.get("rows"));
+    options.json = cli.get("json");
+    options.dump = cli.get("dump");
+    options.split = cli.get("split");
+    options.maxDisparity = static_cast<float>(cli.getNumber("max-disparity", 0, 0, 4096));
+    options.threads = static_cast<int>(cli.getInteger("threads", 2, 1, 256));
+    options.device = cli.get("device", "cpu");
+    return runEvaluation(options);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -149,10 +246,10 @@ int main(int argc, char** argv) {
         return argc < 2 ? 2 : 0;
     }
     const std::map<std::string, int (*)(int, char**)> commands{
-        {"synth", synthCommand}, {"sub", subCommand}, {"info", infoCommand}};
+        {"synth", synthCommand}, {"sub", subCommand}, {"info", infoCommand}, {"train", trainCommand}, {"eval", evalCommand}};
     const auto command = commands.find(argv[1]);
     if (command == commands.end()) {
-        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, info; see --help)\n";
+        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, info, train, eval; see --help)\n";
         return 2;
     }
     try {

@@ -1,0 +1,91 @@
+#include "isp/network_input.h"
+
+#include <cstring>
+
+#include <opencv2/imgproc.hpp>
+
+namespace stereoisp {
+
+RggbAlignment rggbAlignment(const BayerFormat& format) {
+    const PlaneOffset red = format.planeOffset(BayerPlane::R);
+    return {red.x, red.y};
+}
+
+cv::Mat RggbAlignment::pad(const cv::Mat& image) const {
+    if (!padLeft && !padTop) return image;
+    cv::Mat out;
+    cv::copyMakeBorder(image, out, padTop, padTop, padLeft, padLeft, cv::BORDER_REFLECT_101);
+    return out;
+}
+
+cv::Mat RggbAlignment::crop(const cv::Mat& image, cv::Size original) const {
+    return image(cv::Rect(padLeft, padTop, original.width, original.height));
+}
+
+cv::Mat noiseLevelPlane(const BayerPlanes& planes, const NoiseParams& noise, const cv::Mat* views) {
+    cv::Mat mean = (planes[0] + planes[1] + planes[2] + planes[3]) * 0.25;
+    cv::blur(mean, mean, {3, 3}, {-1, -1}, cv::BORDER_REFLECT_101);
+    cv::max(mean, 0.0, mean);
+    cv::Mat variance = mean * noise.a + noise.b;
+    if (views) {
+        // Mean over the tile of 1 / views: the average variance reduction of its samples.
+        cv::Mat inverse;
+        cv::divide(1.0, *views, inverse, CV_32F);
+        cv::Mat tile;
+        cv::resize(inverse, tile, planes[0].size(), 0, 0, cv::INTER_AREA);
+        variance = variance.mul(tile);
+    }
+    cv::Mat sigma;
+    cv::sqrt(variance, sigma);
+    return sigma;
+}
+
+void NetworkInput::append(const cv::Mat& plane) {
+    CV_Assert(plane.type() == CV_32FC1 && plane.rows == halfHeight && plane.cols == halfWidth);
+    const std::size_t offset = data.size();
+    data.resize(offset + plane.total());
+    for (int y = 0; y < plane.rows; ++y)
+        std::memcpy(data.data() + offset + static_cast<std::size_t>(y) * plane.cols, plane.ptr<float>(y),
+                    sizeof(float) * plane.cols);
+}
+
+static const BayerFormat kRggb(BayerFormat::Order::RGGB, 16);
+
+NetworkInput singleViewInput(const cv::Mat& rggbMosaic, const NoiseParams& noise, const cv::Mat* views) {
+    const BayerPlanes planes = packPlanes(rggbMosaic, kRggb);
+    NetworkInput input{planes[0].rows, planes[0].cols, {}};
+    input.data.reserve(5 * planes[0].total());
+    for (const auto& plane : planes) input.append(plane);
+    input.append(noiseLevelPlane(planes, noise, views));
+    return input;
+}
+
+NetworkInput stereoViewInput(const cv::Mat& rggbPrimary, const cv::Mat& rggbWarped, const cv::Mat& warpedValid,
+                             const NoiseParams& noise, bool validityPlane) {
+    const BayerPlanes primary = packPlanes(rggbPrimary, kRggb);
+    const BayerPlanes warped = packPlanes(rggbWarped, kRggb);
+    NetworkInput input{primary[0].rows, primary[0].cols, {}};
+    input.data.reserve(10 * primary[0].total());
+    for (const auto& plane : primary) input.append(plane);
+    for (const auto& plane : warped) input.append(plane);
+    input.append(noiseLevelPlane(primary, noise));
+    if (validityPlane) {
+        cv::Mat valid, tile;
+        warpedValid.convertTo(valid, CV_32F, 1.0 / 255.0);
+        cv::resize(valid, tile, primary[0].size(), 0, 0, cv::INTER_AREA);
+        input.append(tile);
+    }
+    return input;
+}
+
+cv::Mat rgbFromPlanar(const std::vector<float>& planar, int height, int width) {
+    CV_Assert(planar.size() == 3u * height * width);
+    std::vector<cv::Mat> channels;
+    for (int c = 0; c < 3; ++c)
+        channels.emplace_back(height, width, CV_32FC1, const_cast<float*>(planar.data()) + static_cast<std::size_t>(c) * height * width);
+    cv::Mat rgb;
+    cv::merge(channels, rgb);
+    return rgb;
+}
+
+}  // namespace stereoisp

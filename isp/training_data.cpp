@@ -1,0 +1,166 @@
+#include "isp/training_data.h"
+
+#include <cmath>
+
+#include <opencv2/imgproc.hpp>
+
+#include "isp/mosaic.h"
+#include "isp/warp.h"
+
+namespace stereoisp {
+namespace {
+
+const BayerFormat kRggb(BayerFormat::Order::RGGB, 16);
+
+double uniform(std::mt19937_64& rng, double lo, double hi) { return std::uniform_real_distribution<double>(lo, hi)(rng); }
+int uniformInt(std::mt19937_64& rng, int lo, int hi) { return std::uniform_int_distribution<int>(lo, hi)(rng); }
+
+}  // namespace
+
+TrainingSampler::TrainingSampler(std::vector<cv::Mat> images, int patch) : images_(std::move(images)), patch_(patch) {
+    CV_Assert(!images_.empty() && patch % 2 == 0);
+}
+
+NoiseCondition TrainingSampler::randomCondition(std::mt19937_64& rng) const {
+    const double pick = uniform(rng, 0, 1);
+    if (pick < 0.65) return NoiseCondition::photons(std::exp(uniform(rng, std::log(6.0), std::log(200.0))));
+    if (pick < 0.9) return NoiseCondition::gaussian(uniform(rng, 1.0, 20.0));
+    return NoiseCondition::clean();
+}
+
+cv::Mat TrainingSampler::randomCrop(std::mt19937_64& rng, int width, int height) const {
+    for (;;) {
+        const cv::Mat& image = images_[static_cast<std::size_t>(uniformInt(rng, 0, static_cast<int>(images_.size()) - 1))];
+        if (image.cols < width || image.rows < height) continue;
+        const int x = uniformInt(rng, 0, image.cols - width), y = uniformInt(rng, 0, image.rows - height);
+        cv::Mat crop = image(cv::Rect(x, y, width, height)).clone();
+        const int flip = uniformInt(rng, -1, 2);  // -1, 0, 1 flip; 2 none
+        if (flip < 2) cv::flip(crop, crop, flip);
+        return crop;
+    }
+}
+
+TrainingSample TrainingSampler::single(std::mt19937_64& rng, double fusedShare) const {
+    TrainingSample sample;
+    sample.target = randomCrop(rng, patch_, patch_);
+    const cv::Mat clean = mosaicFromRgb(sample.target, kRggb);
+    // The photon level is relative to the whole image's mean, as in PROTOCOL; patches are
+    // parts of images of mean brightness around 0.4.
+    const NoiseParams noise = randomCondition(rng).paramsFor(uniform(rng, 0.25, 0.55));
+    cv::Mat noisy = clean.clone();
+    addNoise(noisy, noise, rng);
+    if (uniform(rng, 0, 1) < fusedShare && !noise.isClean()) {
+        cv::Mat second = clean.clone();
+        addNoise(second, noise, rng);
+        cv::Mat views(clean.size(), CV_32FC1, cv::Scalar(1.f));
+        for (int r = uniformInt(rng, 1, 3); r > 0; --r) {
+            const int w = uniformInt(rng, patch_ / 4, patch_), h = uniformInt(rng, patch_ / 4, patch_);
+            const int x = uniformInt(rng, 0, patch_ - w), y = uniformInt(rng, 0, patch_ - h);
+            views(cv::Rect(x, y, w, h)).setTo(2.f);
+        }
+        cv::Mat averaged = (noisy + second) * 0.5;
+        averaged.copyTo(noisy, views > 1.5f);
+        sample.input = singleViewInput(noisy, noise, &views);
+    } else {
+        sample.input = singleViewInput(noisy, noise);
+    }
+    return sample;
+}
+
+StereoPatch TrainingSampler::layeredScene(std::mt19937_64& rng) const {
+    const int p = patch_;
+    const int maxDisparity = 32;
+    // Scene coordinates X: the left view is columns [margin, margin + p) of every layer; the
+    // right view's pixel xr sees scene point X with X - d(X) = xr + margin.
+    const int margin = maxDisparity;
+    const int canvasWidth = p + 2 * margin;
+    struct Layer {
+        cv::Mat texture;  // p x canvasWidth
+        cv::Mat mask;     // CV_8UC1
+        double d0 = 0, gx = 0, gy = 0;  // disparity d = d0 + gx * X + gy * y
+        double disparity(double X, int y) const { return d0 + gx * X + gy * y; }
+        // The scene point seen by right-canvas column Xr: solve X - d(X) = Xr.
+        double sourceOf(double Xr, int y) const { return (Xr + d0 + gy * y) / (1.0 - gx); }
+    };
+    std::vector<Layer> layers;
+    Layer background{randomCrop(rng, canvasWidth, p), cv::Mat(p, canvasWidth, CV_8UC1, cv::Scalar(255))};
+    background.gx = uniform(rng, -0.04, 0.04);
+    background.gy = uniform(rng, -0.06, 0.06);
+    background.d0 = uniform(rng, 0, 12) + std::max(0.0, -background.gx * canvasWidth) + std::max(0.0, -background.gy * p);
+    layers.push_back(background);
+    double front = background.d0 + std::max(0.0, background.gx) * canvasWidth + std::max(0.0, background.gy) * p;
+    for (int objects = uniformInt(rng, 0, 3); objects > 0 && front < maxDisparity - 3; --objects) {
+        Layer layer{randomCrop(rng, canvasWidth, p), cv::Mat::zeros(p, canvasWidth, CV_8UC1)};
+        layer.d0 = front = std::min(maxDisparity - 1.0, front + uniform(rng, 2, 8));
+        const cv::Point centre(margin + uniformInt(rng, 0, p), uniformInt(rng, 0, p));
+        const cv::Size axes(uniformInt(rng, 4, p / 2), uniformInt(rng, 4, p / 2));
+        cv::ellipse(layer.mask, centre, axes, uniform(rng, 0, 180), 0, 360, cv::Scalar(255), cv::FILLED);
+        layers.push_back(layer);
+    }
+    auto sample = [&](const Layer& layer, int y, double X) {
+        const double clamped = std::clamp(X, 0.0, canvasWidth - 1.0);
+        const int x0 = static_cast<int>(clamped);
+        const int x1 = std::min(canvasWidth - 1, x0 + 1);
+        const float t = static_cast<float>(clamped - x0);
+        return layer.texture.at<cv::Vec3f>(y, x0) * (1 - t) + layer.texture.at<cv::Vec3f>(y, x1) * t;
+    };
+    auto covers = [&](const Layer& layer, int y, double X) {
+        const int xi = static_cast<int>(std::lround(X));
+        return xi >= 0 && xi < canvasWidth && layer.mask.at<uint8_t>(y, xi);
+    };
+
+    StereoPatch out;
+    out.left = cv::Mat(p, p, CV_32FC3);
+    out.right = cv::Mat(p, p, CV_32FC3);
+    out.disparity = cv::Mat(p, p, CV_32FC1);
+    out.visible = cv::Mat(p, p, CV_8UC1);
+    cv::Mat leftLayer(p, p, CV_32SC1), rightLayer(p, p, CV_32SC1);
+    for (int y = 0; y < p; ++y)
+        for (int x = 0; x < p; ++x) {
+            const double X = x + margin;
+            int l = static_cast<int>(layers.size()) - 1;
+            while (l > 0 && !covers(layers[l], y, X)) --l;
+            out.left.at<cv::Vec3f>(y, x) = sample(layers[l], y, X);
+            out.disparity.at<float>(y, x) = static_cast<float>(layers[l].disparity(X, y));
+            leftLayer.at<int>(y, x) = l;
+
+            int r = static_cast<int>(layers.size()) - 1;
+            while (r > 0 && !covers(layers[r], y, layers[r].sourceOf(x + margin, y))) --r;
+            out.right.at<cv::Vec3f>(y, x) = sample(layers[r], y, layers[r].sourceOf(x + margin, y));
+            rightLayer.at<int>(y, x) = r;
+        }
+    for (int y = 0; y < p; ++y)
+        for (int x = 0; x < p; ++x) {
+            const int xr = static_cast<int>(std::lround(x - out.disparity.at<float>(y, x)));
+            out.visible.at<uint8_t>(y, x) = xr >= 0 && rightLayer.at<int>(y, xr) == leftLayer.at<int>(y, x) ? 255 : 0;
+        }
+    return out;
+}
+
+TrainingSample TrainingSampler::stereo(std::mt19937_64& rng, int stage, bool validityPlane) const {
+    TrainingSample sample;
+    const NoiseCondition condition = randomCondition(rng);
+    const NoiseParams noise = condition.paramsFor(uniform(rng, 0.25, 0.55));
+    if (stage == 1) {
+        sample.target = randomCrop(rng, patch_, patch_);
+        const cv::Mat clean = mosaicFromRgb(sample.target, kRggb);
+        cv::Mat primary = clean.clone(), secondary = clean.clone();
+        addNoise(primary, noise, rng);
+        addNoise(secondary, noise, rng);
+        const cv::Mat valid(clean.size(), CV_8UC1, cv::Scalar(255));
+        sample.input = stereoViewInput(primary, secondary, valid, noise, validityPlane);
+        return sample;
+    }
+    const StereoPatch scene = layeredScene(rng);
+    sample.target = scene.left;
+    cv::Mat primary = mosaicFromRgb(scene.left, kRggb), secondary = mosaicFromRgb(scene.right, kRggb);
+    addNoise(primary, noise, rng);
+    addNoise(secondary, noise, rng);
+    Disparity disparity = disparityFromTruth(scene.disparity);
+    disparity.valid &= scene.visible;
+    const WarpedView warped = warpToPrimary(secondary, disparity, kRggb);
+    sample.input = stereoViewInput(primary, warped.mosaic, warped.valid, noise, validityPlane);
+    return sample;
+}
+
+}  // namespace stereoisp

@@ -1,0 +1,52 @@
+#pragma once
+// Training samples for the learned restorers, synthesised on the fly (PROTOCOL.md section 1
+// noise model): natural photos cropped to patches, mosaicked, noised at a random condition;
+// for stereo, layered scenes with known disparity rendered with correct occlusions.
+
+#include <random>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "isp/network_input.h"
+#include "isp/noise.h"
+
+namespace stereoisp {
+
+struct TrainingSample {
+    NetworkInput input;
+    cv::Mat target;  // CV_32FC3 RGB, patch x patch
+};
+
+// A rendered stereo patch: left and right views and the left view's disparity.
+struct StereoPatch {
+    cv::Mat left, right;   // CV_32FC3 RGB
+    cv::Mat disparity;     // CV_32FC1, full resolution
+    cv::Mat visible;       // CV_8UC1, 255 where the left pixel is visible in the right view
+};
+
+class TrainingSampler {
+public:
+    // `images`: CV_32FC3 RGB in [0, 1], each at least patch + 64 pixels wide and patch tall.
+    TrainingSampler(std::vector<cv::Mat> images, int patch);
+
+    // Noise drawn over P6..P200, G1..G20 and clean; with probability `fusedShare` part of
+    // the patch is the average of two noise draws, with a noise plane that says so, as a
+    // fused stereo mosaic is.
+    TrainingSample single(std::mt19937_64& rng, double fusedShare = 0.5) const;
+
+    // Stereo DemosaicNet: stage 1 feeds the primary twice with independent noise, stage 2 a
+    // synthetic right view warped by its ground-truth disparity.
+    TrainingSample stereo(std::mt19937_64& rng, int stage, bool validityPlane) const;
+
+    StereoPatch layeredScene(std::mt19937_64& rng) const;
+    NoiseCondition randomCondition(std::mt19937_64& rng) const;
+    int patch() const { return patch_; }
+
+private:
+    cv::Mat randomCrop(std::mt19937_64& rng, int width, int height) const;
+    std::vector<cv::Mat> images_;
+    int patch_;
+};
+
+}  // namespace stereoisp

@@ -1,0 +1,67 @@
+#include "learned/learned_restorer.h"
+
+#include "isp/network_input.h"
+#include "models/demosaicnet.h"
+#include "models/trainer.h"
+
+namespace stereoisp {
+namespace {
+
+class LearnedRestorer final : public Restorer {
+public:
+    LearnedRestorer(LearnedKind kind, models::DemosaicNet net) : kind_(kind), net_(std::move(net)) {}
+
+    std::string name() const override {
+        switch (kind_) {
+        case LearnedKind::Single: return "demosaicnet(" + net_.architecture().describe() + ")";
+        case LearnedKind::Fused: return "fused-demosaicnet(" + net_.architecture().describe() + ")";
+        case LearnedKind::Stereo: return "stereo-demosaicnet(" + net_.architecture().describe() + ")";
+        }
+        return "learned";
+    }
+    bool usesSecondary() const override { return kind_ != LearnedKind::Single; }
+
+    cv::Mat restore(const RestoreInput& in) override {
+        const RggbAlignment align = rggbAlignment(in.format);
+        const cv::Mat primary = align.pad(in.primary);
+        NetworkInput input;
+        if (kind_ == LearnedKind::Stereo && in.warped) {
+            input = stereoViewInput(primary, align.pad(in.warped->mosaic), align.pad(in.warped->valid), in.noise,
+                                    net_.architecture().validity);
+        } else if (kind_ == LearnedKind::Fused && in.warped) {
+            const FusedMosaic fused = fuseViews(in.primary, *in.warped, in.format, in.noise);
+            const cv::Mat views = align.pad(fused.views);
+            input = singleViewInput(align.pad(fused.mosaic), in.noise, &views);
+        } else if (kind_ == LearnedKind::Stereo) {
+            // No second view: the primary stands in for it, marked invalid.
+            input = stereoViewInput(primary, primary, cv::Mat::zeros(primary.size(), CV_8UC1), in.noise,
+                                    net_.architecture().validity);
+        } else {
+            input = singleViewInput(primary, in.noise);
+        }
+        output_.resize(3u * primary.total());
+        net_.infer(input.data.data(), input.halfHeight, input.halfWidth, output_.data());
+        return align.crop(rgbFromPlanar(output_, primary.rows, primary.cols), in.primary.size()).clone();
+    }
+
+private:
+    LearnedKind kind_;
+    models::DemosaicNet net_;
+    std::vector<float> output_;  // reused between frames
+};
+
+}  // namespace
+
+std::unique_ptr<Restorer> makeLearnedRestorer(LearnedKind kind, const std::string& weights, const std::string& device,
+                                              int threads) {
+    models::setTorchThreads(threads);
+    models::DemosaicNet net = models::DemosaicNet::load(weights);
+    const bool stereoNet = net.architecture().kind == models::Architecture::Kind::Stereo;
+    if (stereoNet != (kind == LearnedKind::Stereo))
+        throw models::ModelError(weights + " holds a " + net.architecture().describe() + " network; this restorer needs a " +
+                                 (kind == LearnedKind::Stereo ? "stereo" : "single") + " one");
+    net.to(device);
+    return std::make_unique<LearnedRestorer>(kind, std::move(net));
+}
+
+}  // namespace stereoisp

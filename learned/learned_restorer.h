@@ -1,0 +1,24 @@
+#pragma once
+// Restorers backed by the LibTorch networks of models/: the single-view DemosaicNet, the
+// fused restorer (views averaged where they agree, then DemosaicNet with the per-pixel noise
+// level that averaging leaves), and the paper's Stereo DemosaicNet.
+
+#include <memory>
+#include <string>
+
+#include "isp/restorer.h"
+
+namespace stereoisp {
+
+enum class LearnedKind {
+    Single,  // "demosaicnet": primary only
+    Fused,   // "fused-demosaicnet": fuseViews, then the single-view network
+    Stereo,  // "stereo-demosaicnet": both views into Stereo DemosaicNet
+};
+
+// Loads the weights (ModelError naming the file on failure, or when the file's architecture
+// does not fit the kind) and places the network on `device` ("cpu" or "cuda").
+std::unique_ptr<Restorer> makeLearnedRestorer(LearnedKind kind, const std::string& weights, const std::string& device,
+                                              int threads);
+
+}  // namespace stereoisp

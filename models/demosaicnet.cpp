@@ -1,0 +1,293 @@
+#include "models/demosaicnet.h"
+
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include <torch/torch.h>
+
+#include "models/demosaicnet_impl.h"
+
+namespace stereoisp::models {
+
+int Architecture::inputPlanes() const {
+    return kind == Kind::Single ? 5 : 9 + (validity ? 1 : 0);
+}
+
+std::string Architecture::describe() const {
+    std::string text = std::string(kind == Kind::Single ? "single" : "stereo") + ":D" + std::to_string(depth) + "xW" +
+                       std::to_string(width) + ":F" + std::to_string(fullWidth);
+    if (validity) text += ":validity";
+    return text;
+}
+
+bool Architecture::operator==(const Architecture& o) const {
+    return kind == o.kind && depth == o.depth && width == o.width && fullWidth == o.fullWidth && validity == o.validity;
+}
+
+Architecture parseArchitecture(const std::string& text) {
+    Architecture a;
+    std::stringstream in(text);
+    std::string part;
+    std::vector<std::string> parts;
+    while (std::getline(in, part, ':')) parts.push_back(part);
+    if (parts.empty() || (parts[0] != "single" && parts[0] != "stereo"))
+        throw ModelError("architecture '" + text + "' must start with single or stereo");
+    a.kind = parts[0] == "single" ? Architecture::Kind::Single : Architecture::Kind::Stereo;
+    for (std::size_t i = 1; i < parts.size(); ++i) {
+        const std::string& p = parts[i];
+        int d = 0, w = 0;
+        if (std::sscanf(p.c_str(), "D%dxW%d", &d, &w) == 2) {
+            a.depth = d;
+            a.width = w;
+        } else if (std::sscanf(p.c_str(), "F%d", &w) == 1) {
+            a.fullWidth = w;
+        } else if (p == "validity") {
+            a.validity = true;
+        } else {
+            throw ModelError("architecture '" + text + "': cannot read '" + p + "' (expected DnxWm, Fk or validity)");
+        }
+    }
+    if (a.depth < 1 || a.depth > 64 || a.width < 4 || a.width > 512 || a.fullWidth < 3 || a.fullWidth > 512)
+        throw ModelError("architecture '" + text + "' is out of range (depth 1-64, width 4-512, full width 3-512)");
+    if (a.validity && a.kind == Architecture::Kind::Single)
+        throw ModelError("architecture '" + text + "': validity needs a stereo network");
+    return a;
+}
+
+// --- the network -------------------------------------------------------------------------
+
+DemosaicNetModuleImpl::DemosaicNetModuleImpl(const Architecture& a) : architecture(a) {
+    const bool stereo = a.kind == Architecture::Kind::Stereo;
+    int in = a.inputPlanes();
+    for (int i = 0; i < a.depth; ++i) {
+        trunk->push_back(torch::nn::Conv2d(torch::nn::Conv2dOptions(in, a.width, 3).padding(1).bias(!stereo)));
+        if (stereo) trunk->push_back(torch::nn::BatchNorm2d(a.width));
+        trunk->push_back(torch::nn::ReLU());
+        in = a.width;
+    }
+    trunk->push_back(torch::nn::Conv2d(torch::nn::Conv2dOptions(in, stereo ? 24 : 12, 3).padding(1)));
+    register_module("trunk", trunk);
+    const int fullIn = stereo ? 12 : 6;
+    full->push_back(torch::nn::Conv2d(torch::nn::Conv2dOptions(fullIn, a.fullWidth, 3).padding(1).bias(!stereo)));
+    if (stereo) full->push_back(torch::nn::BatchNorm2d(a.fullWidth));
+    full->push_back(torch::nn::ReLU());
+    full->push_back(torch::nn::Conv2d(torch::nn::Conv2dOptions(a.fullWidth, 3, 1)));
+    register_module("full", full);
+}
+
+torch::Tensor maskedMosaicFromPlanes(const torch::Tensor& planes) {
+    // pixel_shuffle puts channel c*4 + (2i + j) at colour c, sub-position (i, j). RGGB:
+    // R at (0,0), Gr at (0,1), Gb at (1,0), B at (1,1).
+    const auto sizes = planes.sizes();
+    auto spread = torch::zeros({sizes[0], 12, sizes[2], sizes[3]}, planes.options());
+    spread.select(1, 0).copy_(planes.select(1, 0));
+    spread.select(1, 5).copy_(planes.select(1, 1));
+    spread.select(1, 6).copy_(planes.select(1, 2));
+    spread.select(1, 11).copy_(planes.select(1, 3));
+    return torch::pixel_shuffle(spread, 2);
+}
+
+torch::Tensor DemosaicNetModuleImpl::forward(const torch::Tensor& input) {
+    const auto features = torch::pixel_shuffle(trunk->forward(input), 2);
+    const auto primary = maskedMosaicFromPlanes(input.narrow(1, 0, 4));
+    if (architecture.kind == Architecture::Kind::Single)
+        return full->forward(torch::cat({features, primary}, 1));
+    const auto secondary = maskedMosaicFromPlanes(input.narrow(1, 4, 4));
+    return full->forward(torch::cat({features.narrow(1, 0, 3), primary, features.narrow(1, 3, 3), secondary}, 1));
+}
+
+// --- weights file ------------------------------------------------------------------------
+
+namespace {
+
+constexpr char kMagic[8] = {'S', 'I', 'S', 'P', 'N', 'E', 'T', '1'};
+
+uint32_t crc32(const std::string& bytes) {
+    uint32_t crc = 0xFFFFFFFFu;
+    for (unsigned char c : bytes) {
+        crc ^= c;
+        for (int k = 0; k < 8; ++k) crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
+    }
+    return ~crc;
+}
+
+void putU32(std::string& out, uint32_t v) {
+    for (int i = 0; i < 4; ++i) out.push_back(static_cast<char>((v >> (8 * i)) & 0xff));
+}
+uint32_t getU32(const char* p) {
+    uint32_t v = 0;
+    for (int i = 0; i < 4; ++i) v |= static_cast<uint32_t>(static_cast<uint8_t>(p[i])) << (8 * i);
+    return v;
+}
+
+}  // namespace
+
+DemosaicNet::DemosaicNet(const Architecture& architecture, uint64_t seed) : impl_(std::make_unique<Impl>()) {
+    torch::manual_seed(seed);
+    impl_->module = DemosaicNetModule(architecture);
+}
+
+DemosaicNet::~DemosaicNet() = default;
+DemosaicNet::DemosaicNet(DemosaicNet&&) noexcept = default;
+DemosaicNet& DemosaicNet::operator=(DemosaicNet&&) noexcept = default;
+DemosaicNet::Impl& DemosaicNet::impl() { return *impl_; }
+
+const Architecture& DemosaicNet::architecture() const { return impl_->module->architecture; }
+
+int64_t DemosaicNet::parameterCount() const {
+    int64_t count = 0;
+    for (const auto& p : impl_->module->parameters()) count += p.numel();
+    return count;
+}
+
+double DemosaicNet::macsPerPixel() const {
+    const Architecture& a = architecture();
+    const bool stereo = a.kind == Architecture::Kind::Stereo;
+    double lowRes = 9.0 * a.inputPlanes() * a.width + 9.0 * a.width * a.width * (a.depth - 1) +
+                    9.0 * a.width * (stereo ? 24 : 12);
+    double fullRes = 9.0 * (stereo ? 12 : 6) * a.fullWidth + 3.0 * a.fullWidth;
+    return lowRes / 4.0 + fullRes;
+}
+
+void DemosaicNet::save(const std::string& path) const {
+    std::ostringstream tensors;
+    torch::serialize::OutputArchive archive;
+    impl_->module->to(torch::kCPU);
+    impl_->module->save(archive);
+    archive.save_to(tensors);
+    if (impl_->device != "cpu") impl_->module->to(torch::Device(impl_->device));
+    const std::string body = tensors.str();
+    const std::string arch = architecture().describe();
+    std::string out(kMagic, sizeof kMagic);
+    putU32(out, static_cast<uint32_t>(arch.size()));
+    out += arch;
+    putU32(out, static_cast<uint32_t>(body.size()));
+    putU32(out, crc32(body));
+    out += body;
+    const std::string temporary = path + ".tmp";
+    {
+        std::ofstream file(temporary, std::ios::binary | std::ios::trunc);
+        file.write(out.data(), static_cast<std::streamsize>(out.size()));
+        if (!file) throw ModelError("cannot write weights " + temporary);
+    }
+    if (std::rename(temporary.c_str(), path.c_str()) != 0) throw ModelError("cannot replace weights " + path);
+}
+
+DemosaicNet DemosaicNet::load(const std::string& path) {
+    std::ifstream file(path, std::ios::binary);
+    if (!file) throw ModelError("weights file not found: " + path);
+    const std::string bytes((std::istreambuf_iterator<char>(file)), {});
+    if (bytes.size() < 16 || std::memcmp(bytes.data(), kMagic, 8) != 0)
+        throw ModelError(path + ": not a stereoisp weights file (bad magic)");
+    const uint32_t archSize = getU32(bytes.data() + 8);
+    if (archSize > 256 || 12 + archSize + 8 > bytes.size()) throw ModelError(path + ": weights header is corrupt");
+    const std::string arch = bytes.substr(12, archSize);
+    const uint32_t bodySize = getU32(bytes.data() + 12 + archSize);
+    const uint32_t crc = getU32(bytes.data() + 16 + archSize);
+    const std::size_t bodyStart = 20 + archSize;
+    if (bodyStart + bodySize != bytes.size())
+        throw ModelError(path + ": weights file is truncated or has trailing bytes");
+    const std::string body = bytes.substr(bodyStart, bodySize);
+    if (crc32(body) != crc) throw ModelError(path + ": weights are corrupt (checksum mismatch)");
+    Architecture architecture;
+    try {
+        architecture = parseArchitecture(arch);
+    } catch (const ModelError& e) {
+        throw ModelError(path + ": " + e.what());
+    }
+    DemosaicNet net(architecture, 0);
+    // Module::load replaces tensors whatever their shape, so the shapes are checked here.
+    std::vector<std::vector<int64_t>> expected;
+    for (const auto& tensor : net.impl_->module->parameters()) expected.push_back(tensor.sizes().vec());
+    for (const auto& tensor : net.impl_->module->buffers()) expected.push_back(tensor.sizes().vec());
+    try {
+        std::istringstream stream(body);
+        torch::serialize::InputArchive archive;
+        archive.load_from(stream);
+        net.impl_->module->load(archive);
+    } catch (const c10::Error& e) {
+        throw ModelError(path + ": weights do not match architecture " + arch + " (" +
+                         std::string(e.what_without_backtrace()).substr(0, 200) + ")");
+    }
+    std::vector<std::vector<int64_t>> loaded;
+    for (const auto& tensor : net.impl_->module->parameters()) loaded.push_back(tensor.sizes().vec());
+    for (const auto& tensor : net.impl_->module->buffers()) loaded.push_back(tensor.sizes().vec());
+    if (loaded != expected) throw ModelError(path + ": weights do not match architecture " + arch + " (tensor shapes differ)");
+    return net;
+}
+
+void DemosaicNet::to(const std::string& device) {
+    if (device == "cuda" && !torch::cuda::is_available())
+        throw ModelError("--device cuda: this LibTorch build has no CUDA or no GPU is visible");
+    if (device != "cpu" && device != "cuda") throw ModelError("unknown device '" + device + "' (cpu or cuda)");
+    impl_->device = device;
+    impl_->module->to(torch::Device(device));
+    impl_->folded.reset();
+}
+
+std::string DemosaicNet::device() const { return impl_->device; }
+
+// Inference: a copy of the network with every BatchNorm folded into the convolution before
+// it (eval-mode BN is affine), so a frame runs convolutions and ReLUs only.
+void DemosaicNet::infer(const float* input, int h, int w, float* rgb) {
+    torch::NoGradGuard noGrad;
+    if (!impl_->folded) impl_->folded = foldBatchNorms(impl_->module, impl_->device);
+    const Architecture& a = architecture();
+    const auto options = torch::TensorOptions().dtype(torch::kFloat32);
+    auto x = torch::from_blob(const_cast<float*>(input), {1, a.inputPlanes(), h, w}, options);
+    if (impl_->device != "cpu") x = x.to(torch::Device(impl_->device));
+    auto y = (*impl_->folded)->forward(x).to(torch::kCPU).contiguous();
+    std::memcpy(rgb, y.data_ptr<float>(), sizeof(float) * 3 * 4 * static_cast<std::size_t>(h) * w);
+}
+
+void DemosaicNet::inferUnfolded(const float* input, int h, int w, float* rgb) {
+    torch::NoGradGuard noGrad;
+    impl_->module->eval();
+    auto x = torch::from_blob(const_cast<float*>(input), {1, architecture().inputPlanes(), h, w});
+    if (impl_->device != "cpu") x = x.to(torch::Device(impl_->device));
+    auto y = impl_->module->forward(x).to(torch::kCPU).contiguous();
+    std::memcpy(rgb, y.data_ptr<float>(), sizeof(float) * 3 * 4 * static_cast<std::size_t>(h) * w);
+}
+
+DemosaicNetModule foldBatchNorms(DemosaicNetModule& source, const std::string& device) {
+    source->eval();
+    Architecture plain = source->architecture;
+    DemosaicNetModule folded(plain);
+    // The folded copy has the stereo layer list minus the BatchNorms: rebuild as conv/ReLU.
+    auto foldSequence = [](torch::nn::Sequential& from) {
+        torch::nn::Sequential to;
+        for (std::size_t i = 0; i < from->size(); ++i) {
+            auto conv = from[i]->as<torch::nn::Conv2d>();
+            if (!conv) {
+                if (from[i]->as<torch::nn::ReLU>()) to->push_back(torch::nn::ReLU());
+                continue;
+            }
+            const auto& o = conv->options;
+            auto copy = torch::nn::Conv2d(torch::nn::Conv2dOptions(o.in_channels(), o.out_channels(), o.kernel_size())
+                                              .padding(o.padding())
+                                              .bias(true));
+            torch::Tensor weight = conv->weight.detach().clone();
+            torch::Tensor bias = conv->bias.defined() ? conv->bias.detach().clone()
+                                                      : torch::zeros({o.out_channels()}, weight.options());
+            if (i + 1 < from->size()) {
+                if (auto bn = from[i + 1]->as<torch::nn::BatchNorm2d>()) {
+                    const auto scale = bn->weight.detach() / torch::sqrt(bn->running_var + bn->options.eps());
+                    weight = weight * scale.view({-1, 1, 1, 1});
+                    bias = (bias - bn->running_mean) * scale + bn->bias.detach();
+                }
+            }
+            copy->weight.set_data(weight);
+            copy->bias.set_data(bias);
+            to->push_back(copy);
+        }
+        return to;
+    };
+    folded->trunk = folded->replace_module("trunk", foldSequence(source->trunk));
+    folded->full = folded->replace_module("full", foldSequence(source->full));
+    folded->to(torch::Device(device));
+    folded->eval();
+    return folded;
+}
+
+}  // namespace stereoisp::models

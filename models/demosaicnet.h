@@ -1,0 +1,79 @@
+#pragma once
+// DemosaicNet (Gharbi et al. 2016) and Stereo DemosaicNet (StereoISP, section 3.2) in
+// LibTorch. This header is torch-free: callers pass plain float buffers, so only the two
+// translation units of this folder pay LibTorch's compile cost. Builds with LibTorch and the
+// standard library alone (CPU or CUDA).
+//
+// Input layout (NCHW float32, half resolution h x w, full resolution 2h x 2w):
+//   single:  R, Gr, Gb, B planes of the primary in RGGB order, then the noise-level plane
+//   stereo:  the primary's 4 planes, the warped secondary's 4 planes, the noise-level plane,
+//            and with `validity` a plane that is 1 where the warped view is valid
+// Output: RGB of the primary, 3 x 2h x 2w.
+//
+// Thread rules: a network object is used by one thread at a time.
+
+#include <cstdint>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace stereoisp::models {
+
+class ModelError : public std::runtime_error {
+public:
+    using std::runtime_error::runtime_error;
+};
+
+struct Architecture {
+    enum class Kind { Single, Stereo };
+    Kind kind = Kind::Single;
+    int depth = 5;        // low-resolution conv layers before the last (12 or 24 channel) one
+    int width = 32;       // channels of those layers
+    int fullWidth = 16;   // channels of the full-resolution layer
+    bool validity = false;  // stereo: extra input plane marking valid warped pixels
+
+    int inputPlanes() const;
+    std::string describe() const;
+    bool operator==(const Architecture& other) const;
+};
+
+// "single:D5xW32:F16", "stereo:D15xW128:F16:validity" — the form used on command lines.
+Architecture parseArchitecture(const std::string& text);
+
+class DemosaicNet {
+public:
+    DemosaicNet(const Architecture& architecture, uint64_t seed);
+    ~DemosaicNet();
+    DemosaicNet(DemosaicNet&&) noexcept;
+    DemosaicNet& operator=(DemosaicNet&&) noexcept;
+
+    // Weights file: magic, architecture, checksum, tensors. A missing, corrupt or
+    // mismatched file raises ModelError naming the file and the problem.
+    static DemosaicNet load(const std::string& path);
+    void save(const std::string& path) const;
+
+    const Architecture& architecture() const;
+    int64_t parameterCount() const;
+    // Multiply-accumulates per full-resolution output pixel, for FLOP figures.
+    double macsPerPixel() const;
+
+    // "cpu" or "cuda"; ModelError when CUDA is not available in this LibTorch.
+    void to(const std::string& device);
+    std::string device() const;
+
+    // Inference on one frame (batch 1), eval mode, batch norms folded into the convolutions.
+    void infer(const float* input, int halfHeight, int halfWidth, float* rgb);
+    // The same without folding (eval-mode BatchNorm layers as trained): the reference that
+    // tests hold infer() to.
+    void inferUnfolded(const float* input, int halfHeight, int halfWidth, float* rgb);
+
+    // For the trainer: forward pass in training mode on a batch, and access to the module.
+    struct Impl;
+    Impl& impl();
+
+private:
+    std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace stereoisp::models

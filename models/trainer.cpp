@@ -1,0 +1,84 @@
+#include "models/trainer.h"
+
+#include <filesystem>
+#include <fstream>
+
+#include <torch/torch.h>
+
+#include "models/demosaicnet_impl.h"
+
+namespace stereoisp::models {
+
+struct Trainer::State {
+    std::unique_ptr<torch::optim::Adam> optimizer;
+};
+
+void setTorchThreads(int threads) {
+    if (threads > 0) torch::set_num_threads(threads);
+}
+
+Trainer::Trainer(DemosaicNet& net, double learningRate) : net_(net), state_(std::make_unique<State>()) {
+    state_->optimizer = std::make_unique<torch::optim::Adam>(net.impl().module->parameters(),
+                                                             torch::optim::AdamOptions(learningRate));
+}
+
+Trainer::~Trainer() = default;
+
+void Trainer::setLearningRate(double learningRate) {
+    for (auto& group : state_->optimizer->param_groups())
+        static_cast<torch::optim::AdamOptions&>(group.options()).lr(learningRate);
+}
+
+double Trainer::step(const TrainingBatch& batch) {
+    auto& module = net_.impl().module;
+    module->train();
+    net_.impl().folded.reset();
+    const Architecture& a = net_.architecture();
+    const torch::Device device(net_.device());
+    auto input = torch::from_blob(const_cast<float*>(batch.input.data()),
+                                  {batch.n, a.inputPlanes(), batch.halfHeight, batch.halfWidth})
+                     .to(device);
+    auto target = torch::from_blob(const_cast<float*>(batch.target.data()),
+                                   {batch.n, 3, 2 * batch.halfHeight, 2 * batch.halfWidth})
+                      .to(device);
+    state_->optimizer->zero_grad();
+    auto loss = torch::mse_loss(module->forward(input), target);
+    loss.backward();
+    state_->optimizer->step();
+    return loss.item<double>();
+}
+
+void Trainer::saveCheckpoint(const std::string& folder, int64_t step) const {
+    std::filesystem::create_directories(folder);
+    net_.save(folder + "/weights.sispnet");
+    torch::save(*state_->optimizer, folder + "/optimizer.pt.tmp");
+    std::filesystem::rename(folder + "/optimizer.pt.tmp", folder + "/optimizer.pt");
+    {
+        std::ofstream out(folder + "/step.txt.tmp");
+        out << step << "\n";
+    }
+    std::filesystem::rename(folder + "/step.txt.tmp", folder + "/step.txt");
+}
+
+int64_t Trainer::loadCheckpoint(const std::string& folder) {
+    std::ifstream stepFile(folder + "/step.txt");
+    int64_t step = 0;
+    if (!(stepFile >> step)) return 0;
+    DemosaicNet loaded = DemosaicNet::load(folder + "/weights.sispnet");
+    if (!(loaded.architecture() == net_.architecture()))
+        throw ModelError(folder + ": checkpoint is " + loaded.architecture().describe() + ", training " +
+                         net_.architecture().describe());
+    {
+        torch::NoGradGuard noGrad;
+        auto target = net_.impl().module->parameters();
+        auto source = loaded.impl().module->parameters();
+        for (std::size_t i = 0; i < target.size(); ++i) target[i].copy_(source[i]);
+        auto targetBuffers = net_.impl().module->buffers();
+        auto sourceBuffers = loaded.impl().module->buffers();
+        for (std::size_t i = 0; i < targetBuffers.size(); ++i) targetBuffers[i].copy_(sourceBuffers[i]);
+    }
+    if (std::filesystem::exists(folder + "/optimizer.pt")) torch::load(*state_->optimizer, folder + "/optimizer.pt");
+    return step;
+}
+
+}  // namespace stereoisp::models

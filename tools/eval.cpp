@@ -1,0 +1,322 @@
+#include "tools/eval.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <iostream>
+#include <map>
+#include <random>
+#include <sstream>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "datasets/stereo_dataset.h"
+#include "isp/classic.h"
+#include "isp/demosaic.h"
+#include "isp/metrics.h"
+#include "isp/synthesis.h"
+#include "learned/learned_restorer.h"
+
+namespace fs = std::filesystem;
+
+namespace stereoisp {
+namespace {
+
+// The rows of PROTOCOL section 2 in its order; "paper-*" rows run the paper's Stereo
+// DemosaicNet when --stereo weights are given.
+const std::vector<std::string> kRowOrder{"bilinear",  "classic", "single",       "unwarped",    "stereo-gt",
+                                         "stereo-est", "same",    "oracle",       "paper-unwarped", "paper-stereo-gt",
+                                         "paper-stereo-est", "paper-same"};
+const std::vector<std::string> kStereoRows{"unwarped", "stereo-gt", "stereo-est", "same", "paper-unwarped",
+                                           "paper-stereo-gt", "paper-stereo-est", "paper-same"};
+
+struct Score {
+    double psnr = 0, ssim = 0;
+};
+
+struct ImageResult {
+    std::string name;
+    std::map<std::string, Score> rows;
+    std::optional<StereoScores> raw, rgb;
+};
+
+struct Scene {
+    std::string name;
+    cv::Mat left, right, disparity;  // disparity empty for photos
+};
+
+std::vector<Scene> loadInputs(const EvalOptions& options) {
+    std::vector<Scene> scenes;
+    for (const auto& input : options.inputs) {
+        if (options.imagesOnly) {
+            std::vector<fs::path> files;
+            if (!fs::is_directory(input)) throw std::runtime_error("image folder not found: " + input);
+            for (const auto& entry : fs::directory_iterator(input)) {
+                const auto ext = entry.path().extension().string();
+                if (ext == ".png" || ext == ".tif" || ext == ".bmp" || ext == ".jpg") files.push_back(entry.path());
+            }
+            if (files.empty()) throw std::runtime_error("no images in " + input);
+            std::sort(files.begin(), files.end(), [](const fs::path& a, const fs::path& b) {
+                // kodim01..24 and 1..18.tif: numeric order where the names are numbers.
+                const std::string sa = a.stem().string(), sb = b.stem().string();
+                return sa.size() != sb.size() ? sa.size() < sb.size() : sa < sb;
+            });
+            std::cerr << "found " << files.size() << " image(s) in " << input << "\n";
+            for (const auto& file : files) scenes.push_back({file.stem().string(), cropToEven(readRgbImage(file)), {}, {}});
+            continue;
+        }
+        const auto files = findStereoScenes(input);
+        std::cerr << "found " << files.size() << " scene(s) in " << input << "\n";
+        for (const auto& file : files) {
+            StereoScene scene = loadStereoScene(file);
+            const std::string prefix = fs::path(input).filename().string();
+            scenes.push_back({prefix + "/" + scene.name, cropToEven(scene.left).clone(), cropToEven(scene.right).clone(),
+                              cropToEven(scene.disparity).clone()});
+        }
+    }
+    return scenes;
+}
+
+float searchRange(const cv::Mat& disparity, float requested) {
+    if (requested > 0) return requested;
+    double maxValue = 0;
+    for (auto it = disparity.begin<float>(); it != disparity.end<float>(); ++it)
+        if (std::isfinite(*it)) maxValue = std::max(maxValue, static_cast<double>(*it));
+    return static_cast<float>(std::ceil(maxValue * 1.1 / 32.0) * 32.0);
+}
+
+cv::Mat sideBySide(const std::vector<cv::Mat>& images, int size) {
+    std::vector<cv::Mat> crops;
+    for (const auto& image : images) {
+        const int w = std::min(size, image.cols), h = std::min(size, image.rows);
+        cv::Mat crop = (image.type() == CV_8UC3 ? image : toRgb8(image))(
+            cv::Rect((image.cols - w) / 2, (image.rows - h) / 2, w, h));
+        cv::Mat bgr;
+        cv::cvtColor(crop, bgr, cv::COLOR_RGB2BGR);
+        crops.push_back(bgr);
+    }
+    cv::Mat out;
+    cv::hconcat(crops, out);
+    return out;
+}
+
+std::string jsonNumber(double value) {
+    if (!std::isfinite(value)) return "null";
+    char text[32];
+    std::snprintf(text, sizeof text, "%.4f", value);
+    return text;
+}
+
+}  // namespace
+
+int runEvaluation(const EvalOptions& options) {
+    const auto condition = NoiseCondition::parse(options.condition);
+    if (!condition) throw std::runtime_error("unknown condition '" + options.condition + "'");
+    const auto order = BayerFormat::orderFromString(options.cfa);
+    if (!order) throw std::runtime_error("unknown CFA '" + options.cfa + "'");
+    const BayerFormat format(*order, 16);
+    const std::vector<Scene> scenes = loadInputs(options);
+
+    std::vector<std::string> rows = options.rows;
+    if (rows.empty()) {
+        for (const auto& row : kRowOrder) {
+            const bool paper = row.rfind("paper-", 0) == 0;
+            const bool stereo = std::find(kStereoRows.begin(), kStereoRows.end(), row) != kStereoRows.end();
+            if (paper && options.stereoWeights.empty()) continue;
+            if (stereo && options.imagesOnly && row != "same" && row != "paper-same") continue;
+            rows.push_back(row);
+        }
+    }
+    for (const auto& row : rows)
+        if (std::find(kRowOrder.begin(), kRowOrder.end(), row) == kRowOrder.end())
+            throw std::runtime_error("unknown row '" + row + "'");
+    auto wants = [&](const std::string& row) { return std::find(rows.begin(), rows.end(), row) != rows.end(); };
+    const bool needsNetwork = std::any_of(rows.begin(), rows.end(), [](const std::string& r) {
+        return r != "bilinear" && r != "classic";
+    });
+    if (needsNetwork && options.singleWeights.empty()) throw std::runtime_error("rows need --single WEIGHTS");
+    std::unique_ptr<Restorer> single, fused, paper;
+    if (needsNetwork) {
+        single = makeLearnedRestorer(LearnedKind::Single, options.singleWeights, options.device, options.threads);
+        fused = makeLearnedRestorer(LearnedKind::Fused, options.singleWeights, options.device, options.threads);
+    }
+    if (!options.stereoWeights.empty())
+        paper = makeLearnedRestorer(LearnedKind::Stereo, options.stereoWeights, options.device, options.threads);
+    if (!options.dump.empty()) fs::create_directories(options.dump);
+
+    std::printf("protocol v1, condition %s, CFA %s, %zu image(s)%s%s\n", condition->name().c_str(),
+                options.cfa.c_str(), scenes.size(), options.split.empty() ? "" : ", split: ",
+                options.split.c_str());
+    std::vector<ImageResult> results;
+    for (std::size_t i = 0; i < scenes.size(); ++i) {
+        const Scene& scene = scenes[i];
+        std::fprintf(stderr, "\r[%zu/%zu] %-40s", i + 1, scenes.size(), scene.name.c_str());
+        std::fflush(stderr);
+        ImageResult result;
+        result.name = scene.name;
+        const cv::Mat truth = toRgb8(scene.left);
+        const cv::Mat& rightRgb = options.imagesOnly ? scene.left : scene.right;
+        // PROTOCOL 1.5: every row of image i draws from seed 1000 + i, the primary first.
+        auto draw = [&](const NoiseCondition& c, const cv::Mat& second) {
+            std::mt19937_64 rng(1000 + i);
+            return synthesiseRawPair(scene.left, second, format, c, rng);
+        };
+        const NoisyRawPair raw = draw(*condition, rightRgb);
+        std::map<std::string, cv::Mat> outputs;
+        auto score = [&](const std::string& row, const cv::Mat& rgb) {
+            result.rows[row] = {psnr8(rgb, truth), ssim8(rgb, truth)};
+            outputs[row] = rgb;
+        };
+        const cv::Mat allValid(raw.primary.size(), CV_8UC1, cv::Scalar(255));
+        auto restoreWith = [&](Restorer& restorer, const WarpedView* warped, const NoisyRawPair& pair) {
+            return restorer.restore({pair.primary, warped, format, pair.noise});
+        };
+
+        if (wants("bilinear")) score("bilinear", demosaicBilinear(raw.primary, format));
+        if (wants("classic")) score("classic", classicRestore(raw.primary, format, raw.noise));
+        if (wants("single")) score("single", restoreWith(*single, nullptr, raw));
+        if (wants("oracle")) score("oracle", restoreWith(*single, nullptr, draw(condition->doubledPhotons(), rightRgb)));
+        if (wants("same") || wants("paper-same")) {
+            const NoisyRawPair same = draw(*condition, scene.left);
+            const WarpedView view{same.secondary, allValid};
+            if (wants("same")) score("same", restoreWith(*fused, &view, same));
+            if (wants("paper-same")) score("paper-same", restoreWith(*paper, &view, same));
+        }
+        if (!options.imagesOnly) {
+            const WarpedView unwarped{raw.secondary, allValid};
+            if (wants("unwarped")) score("unwarped", restoreWith(*fused, &unwarped, raw));
+            if (wants("paper-unwarped")) score("paper-unwarped", restoreWith(*paper, &unwarped, raw));
+            // Pixels without ground truth get no warped sample: the restorer falls back to the
+            // primary alone there (fusion counts one view, the paper network sees validity 0).
+            const WarpedView gt = warpToPrimary(raw.secondary, disparityFromTruth(scene.disparity), format);
+            if (wants("stereo-gt")) score("stereo-gt", restoreWith(*fused, &gt, raw));
+            if (wants("paper-stereo-gt")) score("paper-stereo-gt", restoreWith(*paper, &gt, raw));
+            if (wants("stereo-est") || wants("paper-stereo-est")) {
+                SgbmOptions sgbm;
+                sgbm.maxDisparity = searchRange(scene.disparity, options.maxDisparity);
+                auto matcher = makeSgbmRawMatcher(sgbm);
+                const Disparity estimate = matcher->match({raw.primary, raw.secondary, format, raw.noise});
+                const WarpedView est = warpToPrimary(raw.secondary, estimate, format);
+                if (wants("stereo-est")) score("stereo-est", restoreWith(*fused, &est, raw));
+                if (wants("paper-stereo-est")) score("paper-stereo-est", restoreWith(*paper, &est, raw));
+                result.raw = scoreDisparity(estimate.values, estimate.valid, scene.disparity);
+                const Disparity rgb = matcher->matchRgb(scene.left, scene.right);
+                result.rgb = scoreDisparity(rgb.values, rgb.valid, scene.disparity);
+            }
+        }
+        if (!options.dump.empty()) {
+            std::vector<cv::Mat> panels{demosaicBilinear(raw.primary, format)};
+            for (const char* row : {"single", "stereo-est", "same"})
+                if (outputs.count(row)) panels.push_back(outputs[row]);
+            panels.push_back(truth);
+            std::string file = scene.name;
+            std::replace(file.begin(), file.end(), '/', '_');
+            cv::imwrite((fs::path(options.dump) / (file + "_" + condition->name() + ".png")).string(), sideBySide(panels, 192));
+        }
+        results.push_back(std::move(result));
+    }
+    std::fprintf(stderr, "\n");
+
+    // Means over images of per-image scores.
+    std::map<std::string, Score> mean;
+    for (const auto& row : rows) {
+        Score sum;
+        for (const auto& result : results) {
+            sum.psnr += result.rows.at(row).psnr;
+            sum.ssim += result.rows.at(row).ssim;
+        }
+        mean[row] = {sum.psnr / results.size(), sum.ssim / results.size()};
+    }
+    const bool haveSingle = mean.count("single") > 0;
+    const double gainLimit = haveSingle && mean.count("oracle") ? mean["oracle"].psnr - mean["single"].psnr : NAN;
+
+    std::printf("\n| row | PSNR dB | SSIM | gain over single dB | efficiency |\n|---|---|---|---|---|\n");
+    for (const auto& row : rows) {
+        const bool stereoRow = std::find(kStereoRows.begin(), kStereoRows.end(), row) != kStereoRows.end();
+        std::printf("| %s | %.2f | %.4f |", row.c_str(), mean[row].psnr, mean[row].ssim);
+        if (haveSingle && row != "single") std::printf(" %+.2f |", mean[row].psnr - mean["single"].psnr);
+        else std::printf(" |");
+        if (stereoRow && std::isfinite(gainLimit) && gainLimit > 0)
+            std::printf(" %.2f |\n", (mean[row].psnr - mean["single"].psnr) / gainLimit);
+        else std::printf(" |\n");
+    }
+    std::optional<StereoScores> rawMean, rgbMean;
+    auto averageStereo = [&](auto member) {
+        StereoScores sum;
+        int n = 0;
+        for (const auto& result : results) {
+            const auto& s = result.*member;
+            if (!s) continue;
+            sum.epe += s->epe;
+            sum.d1 += s->d1;
+            sum.bad2 += s->bad2;
+            sum.density += s->density;
+            ++n;
+        }
+        if (n == 0) return std::optional<StereoScores>();
+        sum.epe /= n;
+        sum.d1 /= n;
+        sum.bad2 /= n;
+        sum.density /= n;
+        return std::optional<StereoScores>(sum);
+    };
+    rawMean = averageStereo(&ImageResult::raw);
+    rgbMean = averageStereo(&ImageResult::rgb);
+    if (rawMean) {
+        std::printf("\nstereo (sgbm-raw, mean over images) | EPE px | D1 %% | bad2 %% | density %%\n|---|---|---|---|---|\n");
+        std::printf("| raw %s | %.2f | %.1f | %.1f | %.1f |\n", condition->name().c_str(), rawMean->epe, rawMean->d1,
+                    rawMean->bad2, rawMean->density);
+        std::printf("| clean RGB | %.2f | %.1f | %.1f | %.1f |\n", rgbMean->epe, rgbMean->d1, rgbMean->bad2, rgbMean->density);
+    }
+    std::printf("\nper image PSNR dB:\n| image |");
+    for (const auto& row : rows) std::printf(" %s |", row.c_str());
+    std::printf("\n|---|");
+    for (std::size_t r = 0; r < rows.size(); ++r) std::printf("---|");
+    std::printf("\n");
+    for (const auto& result : results) {
+        std::printf("| %s |", result.name.c_str());
+        for (const auto& row : rows) std::printf(" %.2f |", result.rows.at(row).psnr);
+        std::printf("\n");
+    }
+
+    if (!options.json.empty()) {
+        std::ostringstream json;
+        auto scoreJson = [](const Score& s) { return "{\"psnr\": " + jsonNumber(s.psnr) + ", \"ssim\": " + jsonNumber(s.ssim) + "}"; };
+        auto stereoJson = [](const StereoScores& s) {
+            return "{\"epe\": " + jsonNumber(s.epe) + ", \"d1\": " + jsonNumber(s.d1) + ", \"bad2\": " + jsonNumber(s.bad2) +
+                   ", \"density\": " + jsonNumber(s.density) + "}";
+        };
+        auto escape = [](const std::string& text) {
+            std::string out;
+            for (char c : text) {
+                if (c == '"' || c == '\\') out += '\\';
+                out += c;
+            }
+            return out;
+        };
+        json << "{\"protocol\": \"v1\", \"condition\": \"" << condition->name() << "\", \"split\": \""
+             << escape(options.split) << "\", \"images\": " << results.size() << ",\n \"rows\": {";
+        for (std::size_t r = 0; r < rows.size(); ++r)
+            json << (r ? ", " : "") << "\"" << rows[r] << "\": " << scoreJson(mean[rows[r]]);
+        json << "},\n \"per_image\": [";
+        for (std::size_t i = 0; i < results.size(); ++i) {
+            json << (i ? ",\n  " : "\n  ") << "{\"name\": \"" << escape(results[i].name) << "\", \"rows\": {";
+            for (std::size_t r = 0; r < rows.size(); ++r)
+                json << (r ? ", " : "") << "\"" << rows[r] << "\": " << scoreJson(results[i].rows.at(rows[r]));
+            json << "}}";
+        }
+        json << "]";
+        if (rawMean) json << ",\n \"stereo\": {\"raw\": " << stereoJson(*rawMean) << ", \"rgb\": " << stereoJson(*rgbMean) << "}";
+        json << "}\n";
+        std::ofstream out(options.json);
+        out << json.str();
+        if (!out) throw std::runtime_error("cannot write " + options.json);
+    }
+    return 0;
+}
+
+}  // namespace stereoisp

@@ -1,0 +1,27 @@
+#pragma once
+// `stereoisp eval`: PROTOCOL.md v1 sections 2-4 on folders in the public layouts.
+
+#include <string>
+#include <vector>
+
+namespace stereoisp {
+
+struct EvalOptions {
+    std::vector<std::string> inputs;  // stereo folders, or with `imagesOnly` folders of photos
+    bool imagesOnly = false;          // section 4: single-view demosaicking benchmark
+    std::string condition = "P10";
+    std::string cfa = "RGGB";
+    std::string json;
+    std::string dump;
+    std::string split;
+    std::vector<std::string> rows;    // empty = every row that can run
+    std::string singleWeights;
+    std::string stereoWeights;        // optional: the paper's Stereo DemosaicNet, extra rows
+    float maxDisparity = 0;           // 0: 1.1 x the largest GT disparity, in multiples of 32
+    int threads = 2;
+    std::string device = "cpu";
+};
+
+int runEvaluation(const EvalOptions& options);
+
+}  // namespace stereoisp

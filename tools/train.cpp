@@ -1,0 +1,216 @@
+#include "tools/train.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <random>
+#include <sstream>
+#include <thread>
+
+#include <opencv2/imgproc.hpp>
+
+#include "datasets/stereo_dataset.h"
+#include "isp/metrics.h"
+#include "isp/training_data.h"
+#include "models/trainer.h"
+
+namespace fs = std::filesystem;
+
+namespace stereoisp {
+namespace {
+
+// PROTOCOL.md train split for colour reconstruction: the CQ100 and CBSD68 photos and the
+// left views of the train stereo scenes. The last 8 CBSD68 photos are held out to report
+// validation PSNR while training (not val-split data, which is never trained or tuned on).
+struct TrainingSet {
+    std::vector<cv::Mat> train, holdout;
+    std::vector<std::string> sources;
+};
+
+TrainingSet loadTrainingSet(const fs::path& data) {
+    TrainingSet set;
+    auto images = [](const fs::path& dir) {
+        std::vector<fs::path> files;
+        if (!fs::is_directory(dir)) throw std::runtime_error("training images not found: " + dir.string());
+        for (const auto& entry : fs::directory_iterator(dir)) {
+            const auto ext = entry.path().extension().string();
+            if (ext == ".png" || ext == ".jpg" || ext == ".tif" || ext == ".bmp") files.push_back(entry.path());
+        }
+        std::sort(files.begin(), files.end());
+        return files;
+    };
+    for (const auto& file : images(data / "images/cq100")) set.train.push_back(readRgbImage(file));
+    set.sources.push_back("images/cq100 (" + std::to_string(set.train.size()) + ")");
+    const auto cbsd = images(data / "images/cbsd68");
+    for (std::size_t i = 0; i < cbsd.size(); ++i)
+        (i + 8 < cbsd.size() ? set.train : set.holdout).push_back(readRgbImage(cbsd[i]));
+    set.sources.push_back("images/cbsd68 (" + std::to_string(cbsd.size() - 8) + ", last 8 held out for validation)");
+    int stereo = 0;
+    for (const char* scene : {"Jadeplant", "Pipes", "Shelves", "Vintage"}) {
+        const auto files = findStereoScenes(data / "stereo/middlebury2014q" / scene);
+        set.train.push_back(loadStereoScene(files[0]).left);
+        ++stereo;
+    }
+    for (const auto& files : findStereoScenes(data / "stereo/flyingthings3d/frames_cleanpass/TRAIN")) {
+        set.train.push_back(loadStereoScene(files).left);
+        ++stereo;
+    }
+    set.sources.push_back("left views of stereo/middlebury2014q {Jadeplant, Pipes, Shelves, Vintage} and "
+                          "flyingthings3d/frames_cleanpass/TRAIN (" + std::to_string(stereo) + ")");
+    return set;
+}
+
+models::TrainingBatch makeBatch(const TrainingSampler& sampler, const models::Architecture& arch, int n, int stage,
+                                std::mt19937_64& rng) {
+    models::TrainingBatch batch;
+    batch.n = n;
+    batch.halfHeight = batch.halfWidth = sampler.patch() / 2;
+    for (int i = 0; i < n; ++i) {
+        const TrainingSample sample = arch.kind == models::Architecture::Kind::Single
+                                          ? sampler.single(rng)
+                                          : sampler.stereo(rng, stage, arch.validity);
+        batch.input.insert(batch.input.end(), sample.input.data.begin(), sample.input.data.end());
+        std::vector<cv::Mat> channels;
+        cv::split(sample.target, channels);
+        for (const auto& channel : channels) batch.target.insert(batch.target.end(), channel.begin<float>(), channel.end<float>());
+    }
+    return batch;
+}
+
+// Validation: fixed patches of the held-out photos at P10 (seeded), PSNR of the network.
+double validate(models::DemosaicNet& net, const std::vector<cv::Mat>& holdout) {
+    const int size = 128;
+    double sum = 0;
+    int count = 0;
+    const BayerFormat rggb(BayerFormat::Order::RGGB, 16);
+    for (std::size_t i = 0; i < holdout.size(); ++i) {
+        const cv::Mat rgb = holdout[i](cv::Rect((holdout[i].cols - size) / 2, (holdout[i].rows - size) / 2, size, size));
+        std::mt19937_64 rng(1000 + i);
+        const NoiseParams noise = NoiseCondition::photons(10).paramsFor(cv::mean(mosaicFromRgb(rgb, rggb))[0]);
+        cv::Mat primary = mosaicFromRgb(rgb, rggb), secondary = primary.clone();
+        addNoise(primary, noise, rng);
+        addNoise(secondary, noise, rng);
+        NetworkInput input = net.architecture().kind == models::Architecture::Kind::Single
+                                 ? singleViewInput(primary, noise)
+                                 : stereoViewInput(primary, secondary, cv::Mat(primary.size(), CV_8UC1, cv::Scalar(255)),
+                                                   noise, net.architecture().validity);
+        std::vector<float> out(3 * size * size);
+        net.infer(input.data.data(), input.halfHeight, input.halfWidth, out.data());
+        sum += psnr8(rgbFromPlanar(out, size, size), toRgb8(cv::Mat(rgb.clone())));
+        ++count;
+    }
+    return sum / count;
+}
+
+std::string machineDescription() {
+    std::ifstream cpuinfo("/proc/cpuinfo");
+    std::string line, model = "unknown CPU";
+    while (std::getline(cpuinfo, line))
+        if (line.rfind("model name", 0) == 0) {
+            model = line.substr(line.find(':') + 2);
+            break;
+        }
+    return model + ", " + std::to_string(std::thread::hardware_concurrency()) + " cores";
+}
+
+std::string formatDuration(double seconds) {
+    char text[32];
+    std::snprintf(text, sizeof text, "%d:%02d:%02d", static_cast<int>(seconds / 3600),
+                  static_cast<int>(seconds / 60) % 60, static_cast<int>(seconds) % 60);
+    return text;
+}
+
+}  // namespace
+
+int runTraining(const TrainOptions& options) {
+    const models::Architecture arch = models::parseArchitecture(options.architecture);
+    models::setTorchThreads(options.threads);
+    const TrainingSet set = loadTrainingSet(options.dataDir);
+    std::cerr << "training " << arch.describe() << " on " << set.train.size() << " images, validating on "
+              << set.holdout.size() << "\n";
+    TrainingSampler sampler(set.train, options.patch);
+
+    models::DemosaicNet net(arch, options.seed);
+    net.to(options.device);
+    models::Trainer trainer(net, options.learningRate);
+    const std::string checkpoint = options.checkpoint.empty() ? options.output + ".ckpt" : options.checkpoint;
+    int64_t step = trainer.loadCheckpoint(checkpoint);
+    double previousSeconds = 0;
+    if (std::ifstream timeFile(checkpoint + "/seconds.txt"); timeFile) timeFile >> previousSeconds;
+    if (step > 0) std::cerr << "resuming " << checkpoint << " at step " << step << "\n";
+
+    const int64_t firstStep = step;
+    const auto start = std::chrono::steady_clock::now();
+    auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
+    double lossAverage = 0, lastValidation = 0;
+    std::vector<std::pair<int64_t, double>> validations;
+    auto saveState = [&] {
+        trainer.saveCheckpoint(checkpoint, step);
+        std::ofstream(checkpoint + "/seconds.txt") << previousSeconds + elapsed() << "\n";
+    };
+    while (step < options.steps) {
+        if (options.minutes > 0 && elapsed() > options.minutes * 60) break;
+        // Each step draws from its own seed, so a resumed run sees the data a straight one would.
+        std::mt19937_64 rng(options.seed * 1000003ULL + static_cast<uint64_t>(step));
+        const int stage = step < options.stage1Steps ? 1 : 2;
+        const double loss = trainer.step(makeBatch(sampler, arch, options.batch, stage, rng));
+        lossAverage = step == 0 ? loss : 0.98 * lossAverage + 0.02 * loss;
+        ++step;
+        if (step % options.validateEvery == 0 || step == options.steps) {
+            lastValidation = validate(net, set.holdout);
+            validations.emplace_back(step, lastValidation);
+            saveState();
+        }
+        if (step % 20 == 0) {
+            const int width = 30;
+            const int filled = static_cast<int>(width * static_cast<double>(step) / options.steps);
+            const double perStep = elapsed() / static_cast<double>(step - firstStep);
+            std::fprintf(stderr, "\rstep %ld/%ld [%s%s] loss %.5f val P10 %.2f dB elapsed %s ETA %s",
+                         static_cast<long>(step), options.steps, std::string(filled, '=').c_str(),
+                         std::string(width - filled, ' ').c_str(), lossAverage, lastValidation,
+                         formatDuration(previousSeconds + elapsed()).c_str(),
+                         formatDuration(perStep * static_cast<double>(options.steps - step)).c_str());
+            std::fflush(stderr);
+        }
+    }
+    std::fprintf(stderr, "\n");
+    saveState();
+    if (step < options.steps) {
+        std::cerr << "stopped at step " << step << " of " << options.steps << " (time limit); run again to resume\n";
+        return 0;
+    }
+    lastValidation = validate(net, set.holdout);
+    net.save(options.output);
+
+    const double seconds = previousSeconds + elapsed();
+    std::ofstream card(fs::path(options.output).replace_extension(".md"));
+    card << "# Model card: " << fs::path(options.output).filename().string() << "\n\n"
+         << "- Architecture: `" << arch.describe() << "` (" << net.parameterCount() << " parameters, "
+         << static_cast<long>(net.macsPerPixel()) << " multiply-adds per output pixel)\n"
+         << "- Task: joint demosaic + denoise, RGGB (other CFAs are re-phased by padding), noise level plane input\n"
+         << "- Training data (PROTOCOL.md train split only):\n";
+    for (const auto& source : set.sources) card << "  - " << source << "\n";
+    card << "- Samples: " << options.patch << "x" << options.patch << " patches synthesised on the fly "
+         << "(random crop and flip; noise P6-P200 65 %, G1-G20 25 %, clean 10 %";
+    if (arch.kind == models::Architecture::Kind::Single)
+        card << "; half of the noisy patches partly averaged from two noise draws with a matching noise plane";
+    else
+        card << "; stage 1 (" << options.stage1Steps << " steps): the primary twice; stage 2: layered synthetic stereo "
+             << "warped by ground-truth disparity";
+    card << ")\n"
+         << "- Optimiser: Adam, learning rate " << options.learningRate << ", L2 loss, batch " << options.batch
+         << ", seed " << options.seed << "\n"
+         << "- Steps: " << step << "; wall time " << formatDuration(seconds) << " on " << machineDescription() << " ("
+         << options.threads << " threads, device " << options.device << ")\n"
+         << "- Validation while training (8 held-out CBSD68 photos, 128x128 centre crops, P10, seeds 1000+i):\n";
+    for (const auto& [s, psnr] : validations) card << "  - step " << s << ": " << psnr << " dB\n";
+    card << "- Evaluation on PROTOCOL.md's val split and Kodak/McMaster: see README.md (`stereoisp eval`).\n";
+    std::cout << "wrote " << options.output << " after " << step << " steps (" << formatDuration(seconds)
+              << "), validation P10 " << lastValidation << " dB\n";
+    return 0;
+}
+
+}  // namespace stereoisp

@@ -1,0 +1,27 @@
+#pragma once
+// `stereoisp train`: trains a DemosaicNet on patches synthesised on the fly.
+
+#include <string>
+
+namespace stereoisp {
+
+struct TrainOptions {
+    std::string architecture = "single:D5xW32:F16";
+    std::string dataDir;          // the shared data folder
+    std::string output;           // weights file; the model card goes beside it (.md)
+    std::string checkpoint;       // folder; empty = output + ".ckpt"
+    long steps = 20000;
+    double minutes = 0;           // stop after this wall time (0 = no limit); resumable
+    int batch = 16;
+    int patch = 64;
+    double learningRate = 1e-4;
+    long stage1Steps = 0;         // stereo: steps of stage 1 (primary twice) before stage 2
+    uint64_t seed = 1;
+    int threads = 2;
+    long validateEvery = 500;
+    std::string device = "cpu";
+};
+
+int runTraining(const TrainOptions& options);
+
+}  // namespace stereoisp
