@@ -18,6 +18,7 @@
 #include "isp/stereo_matcher.h"
 #include "isp/synthesis.h"
 #include "isp/warp.h"
+#include "learned/learned_restorer.h"
 #include "replay/replay_source.h"
 
 using namespace stereoisp;
@@ -96,6 +97,16 @@ void BM_RestoreFusedBilinear(benchmark::State& state) {
     setSize(state);
 }
 
+// The learned restorers with the shipped single-view model (STEREOISP_SINGLE_MODEL).
+void learnedRestore(benchmark::State& state, LearnedKind kind) {
+    const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+    auto restorer = makeLearnedRestorer(kind, STEREOISP_SINGLE_MODEL, "cpu", 2);
+    for (auto _ : state) benchmark::DoNotOptimize(restorer->restore({in.raw.primary, &in.warped, kFormat, in.raw.noise}));
+    setSize(state);
+}
+void BM_RestoreDemosaicNet(benchmark::State& state) { learnedRestore(state, LearnedKind::Single); }
+void BM_RestoreFusedDemosaicNet(benchmark::State& state) { learnedRestore(state, LearnedKind::Fused); }
+
 void BM_Publish(benchmark::State& state) {
     const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
     PublisherOptions options;
@@ -163,6 +174,8 @@ BENCHMARK(BM_MatchSgbmRaw) SIZES;
 BENCHMARK(BM_Warp) SIZES;
 BENCHMARK(BM_RestoreBilinear) SIZES;
 BENCHMARK(BM_RestoreFusedBilinear) SIZES;
+BENCHMARK(BM_RestoreDemosaicNet) SIZES;
+BENCHMARK(BM_RestoreFusedDemosaicNet) SIZES;
 BENCHMARK(BM_Publish) SIZES;
 BENCHMARK(BM_PipelineEndToEnd)->Args({640, 480})->Args({1280, 720})->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 

@@ -22,7 +22,7 @@ CommandLine daemonCommandLine() {
             {"publish", "ENDPOINT", "ZeroMQ endpoint to bind (default tcp://127.0.0.1:5560; ipc://PATH works too)"},
             {"matcher", "NAME", "stereo matcher: sgbm-raw (default)"},
             {"restorer", "NAME", "demosaic/denoise: fused-demosaicnet, demosaicnet (primary only), stereo-demosaicnet, "
-                                 "fused-bilinear (default), bilinear (primary only)"},
+                                 "fused-bilinear, bilinear (primary only); default fused-demosaicnet"},
             {"model", "FILE", "weights for the learned restorers (default: the shipped models/weights/*.sispnet)"},
             {"max-disparity", "PX", "disparity search range in pixels (default: the recording's hint, else 128)"},
             {"device", "DEVICE", "where models run: cpu (default) or cuda"},

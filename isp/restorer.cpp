@@ -43,7 +43,19 @@ FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const Ba
         };
         const cv::Mat ones(m[p].size(), CV_32FC1, cv::Scalar(1.f));
         const cv::Mat primaryLevel = localMean(m[p], ones);
-        const cv::Mat levelled = s[p] - localMean(s[p], valid[p]) + primaryLevel;
+        // The level difference is itself noisy (std sqrt(2 var / N) over the N-sample window);
+        // shrinking it by that much keeps equal-brightness views nearly as they are, so
+        // no low-frequency noise is added where nothing needs correcting.
+        cv::Mat offset = primaryLevel - localMean(s[p], valid[p]);
+        for (int v = 0; v < offset.rows; ++v) {
+            float* o = offset.ptr<float>(v);
+            const float* level = primaryLevel.ptr<float>(v);
+            for (int u = 0; u < offset.cols; ++u) {
+                const float spread = static_cast<float>(std::sqrt(2.0 * noise.variance(level[u]) / levelWindow.area()));
+                o[u] = o[u] > spread ? o[u] - spread : (o[u] < -spread ? o[u] + spread : 0.f);
+            }
+        }
+        const cv::Mat levelled = s[p] + offset;
         const cv::Mat diff = m[p] - levelled;
         cv::Mat energy, validShare;
         cv::blur(diff.mul(diff).mul(valid[p]), energy, testWindow, {-1, -1}, cv::BORDER_REFLECT_101);

@@ -43,9 +43,11 @@ struct FusedMosaic {
 // differences between the cameras do not leak in), and a warped sample joins the average only
 // where it and its (2r+1)^2 neighbourhood are valid and the window energy of the two views'
 // difference stays within `tolerance` standard deviations of its chi-square spread under the
-// noise model.
+// noise model. The 9x9 window (radius 4) beat 5x5 on the train-split scenes Pipes, Shelves and
+// Vintage at P10: the loss from an unwarped (wrong) view fell from -0.51 to -0.22 dB, the gain
+// with ground-truth disparity stayed +1.04 dB and `same` went from +1.73 to +1.75 dB.
 FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const BayerFormat& format,
-                      const NoiseParams& noise, int radius = 2, double tolerance = 3.0);
+                      const NoiseParams& noise, int radius = 4, double tolerance = 3.0);
 
 // Single view: bilinear demosaic of the primary, no denoising.
 std::unique_ptr<Restorer> makeBilinearRestorer();

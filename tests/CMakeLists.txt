@@ -26,6 +26,7 @@ stereoisp_test(test_end_to_end test_end_to_end.cpp)
 target_link_libraries(test_end_to_end PRIVATE stereoisp_replay stereoisp_isp opencv_imgcodecs)
 target_compile_definitions(test_end_to_end PRIVATE
   STEREOISPD_PATH="$<TARGET_FILE:stereoispd>" STEREOISP_PATH="$<TARGET_FILE:stereoisp>"
+  STEREOISP_SINGLE_MODEL="${PROJECT_SOURCE_DIR}/models/weights/single_d5w32.sispnet"
   STEREOISP_PYTHON_DIR="${CMAKE_BINARY_DIR}/python"
   STEREOISP_PYTHON_EXAMPLE="${PROJECT_SOURCE_DIR}/clients/python/subscribe.py")
 add_dependencies(test_end_to_end stereoispd stereoisp)

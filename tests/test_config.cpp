@@ -34,7 +34,7 @@ TEST(DaemonConfig, ParsesTheDocumentedForms) {
     EXPECT_TRUE(config.replay.loop);
     EXPECT_EQ(config.publish, "ipc:///tmp/a");
     EXPECT_EQ(parse({"--source", "replay:x", "--rate", "15"}).replay.fps, 15.0);
-    EXPECT_EQ(parse({"--source", "replay:x"}).restorer, "fused-bilinear");
+    EXPECT_EQ(parse({"--source", "replay:x"}).restorer, "fused-demosaicnet");
 }
 
 TEST(DaemonConfig, BadValuesAreNamed) {

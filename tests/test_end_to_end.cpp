@@ -189,6 +189,41 @@ TEST_F(EndToEnd, PythonExampleSubscriberReadsTheStream) {
     EXPECT_TRUE(std::filesystem::exists(out / "rgb_000008.ppm"));
 }
 
+TEST(Evaluation, ProtocolRowsJsonAndDeterminism) {
+    // The shipped single-view model on Middlebury 2003 cones (val split) at P10.
+    TempDir dir;
+    const std::vector<std::string> args{kTool, "eval", (kData / "stereo/middlebury2003").string(), "--single",
+                                        STEREOISP_SINGLE_MODEL, "--condition", "P10", "--split", "val (cones)"};
+    auto runWithJson = [&](const std::string& name) {
+        std::vector<std::string> a = args;
+        a.insert(a.end(), {"--json", (dir / name).string(), "--dump", (dir / "dump").string()});
+        return runProcess(a, dir / name, 300s);
+    };
+    const ProcessResult first = runWithJson("a.json");
+    ASSERT_EQ(first.status, 0) << first.err;
+    EXPECT_NE(first.out.find("protocol v1"), std::string::npos);
+    const ProcessResult second = runWithJson("b.json");
+    ASSERT_EQ(second.status, 0) << second.err;
+    const std::string json = readFile(dir / "a.json");
+    EXPECT_EQ(json, readFile(dir / "b.json")) << "two runs must give the same numbers";
+    for (const char* key : {"\"protocol\": \"v1\"", "\"condition\": \"P10\"", "\"split\": \"val (cones)\"",
+                            "\"images\": 1", "\"per_image\"", "\"stereo\": {\"raw\"", "\"rgb\""})
+        EXPECT_NE(json.find(key), std::string::npos) << key << " in " << json;
+    auto rowPsnr = [&](const std::string& row) {
+        const auto at = json.find("\"" + row + "\": {\"psnr\": ");
+        EXPECT_NE(at, std::string::npos) << row;
+        return at == std::string::npos ? 0.0 : std::stod(json.substr(at + row.size() + 13));
+    };
+    const double bilinear = rowPsnr("bilinear"), single = rowPsnr("single"), same = rowPsnr("same"),
+                 oracle = rowPsnr("oracle"), gt = rowPsnr("stereo-gt");
+    EXPECT_GT(single, bilinear + 2.0);
+    EXPECT_GT(oracle, single);
+    EXPECT_GT(same, single);
+    EXPECT_GT(gt, single);
+    EXPECT_LE(same, oracle + 0.2) << "a fusion cannot beat twice the photons by much";
+    EXPECT_TRUE(std::filesystem::exists(dir / "dump/middlebury2003_cones_P10.png"));
+}
+
 TEST(CommandLine, BadInputGivesOneClearLineAndNonZeroExit) {
     TempDir dir;
     struct Case {
@@ -199,7 +234,12 @@ TEST(CommandLine, BadInputGivesOneClearLineAndNonZeroExit) {
     writeFile(dir / "not.sisp", "GIF89a this is an image");
     writeFile(dir / "cfa.sisp", encodeFileHeader(smallHeader(16, 8, "RGBW")));
     std::filesystem::create_directories(dir / "empty");
+    writeSmallRecording(dir / "small.sisp", 2);
+    const std::string small = "replay:" + (dir / "small.sisp").string();
     const std::vector<Case> cases{
+        {{kDaemon, "--source", small, "--device", "cuda"}, 2, "no CUDA"},
+        {{kDaemon, "--source", small, "--model", (dir / "none.sispnet").string()}, 2, "weights file not found"},
+        {{kDaemon, "--source", small, "--model", (dir / "not.sisp").string()}, 2, "not a stereoisp weights file"},
         {{kDaemon, "--source", "replay:" + (dir / "missing.sisp").string()}, 2, "recording not found"},
         {{kDaemon, "--source", "replay:" + (dir / "not.sisp").string()}, 2, "bad magic"},
         {{kDaemon, "--source", "replay:" + (dir / "cfa.sisp").string()}, 2, "unknown CFA order 'RGBW'"},

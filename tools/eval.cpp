@@ -71,9 +71,13 @@ std::vector<Scene> loadInputs(const EvalOptions& options) {
         }
         const auto files = findStereoScenes(input);
         std::cerr << "found " << files.size() << " scene(s) in " << input << "\n";
+        // Names say where a scene came from: "middlebury2014q/ArtL", "middlebury2003/cones".
+        const fs::path folder = fs::path(input).lexically_normal();
+        const fs::path base = folder.filename().empty() ? folder.parent_path() : folder;
+        const bool inputIsScene = files.size() == 1 && files[0].name == base.filename().string();
+        const std::string prefix = (inputIsScene ? base.parent_path() : base).filename().string();
         for (const auto& file : files) {
             StereoScene scene = loadStereoScene(file);
-            const std::string prefix = fs::path(input).filename().string();
             scenes.push_back({prefix + "/" + scene.name, cropToEven(scene.left).clone(), cropToEven(scene.right).clone(),
                               cropToEven(scene.disparity).clone()});
         }

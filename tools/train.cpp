@@ -146,10 +146,19 @@ int runTraining(const TrainOptions& options) {
     const auto start = std::chrono::steady_clock::now();
     auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
     double lossAverage = 0, lastValidation = 0;
+    // Validation history survives resumes: one "step psnr" line per validation.
     std::vector<std::pair<int64_t, double>> validations;
+    if (std::ifstream history(checkpoint + "/validation.txt"); history) {
+        int64_t s = 0;
+        double v = 0;
+        while (history >> s >> v)
+            if (s <= step) validations.emplace_back(s, v);
+    }
     auto saveState = [&] {
         trainer.saveCheckpoint(checkpoint, step);
         std::ofstream(checkpoint + "/seconds.txt") << previousSeconds + elapsed() << "\n";
+        std::ofstream history(checkpoint + "/validation.txt");
+        for (const auto& [s, v] : validations) history << s << " " << v << "\n";
     };
     while (step < options.steps) {
         if (options.minutes > 0 && elapsed() > options.minutes * 60) break;
