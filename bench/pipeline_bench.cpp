@@ -119,8 +119,8 @@ void BM_Publish(benchmark::State& state) {
     setSize(state);
 }
 
-// A sink that publishes through the real publisher and counts; no subscriber is connected,
-// so this measures the pipeline, not a client.
+// The real pipeline publishing through the real publisher; no subscriber is connected, so
+// this measures the pipeline, not a client.
 void BM_PipelineEndToEnd(benchmark::State& state) {
     const int width = static_cast<int>(state.range(0)), height = static_cast<int>(state.range(1));
     const Input& in = input(width, height);
@@ -156,7 +156,8 @@ void BM_PipelineEndToEnd(benchmark::State& state) {
     for (auto _ : state) {
         ReplaySource source(file, {ReplayOptions::Rate::Max, 0, false});
         auto matcher = makeSgbmRawMatcher({});
-        auto restorer = makeFusedBilinearRestorer();
+        auto restorer = state.range(2) == 0 ? makeFusedBilinearRestorer()
+                                            : makeLearnedRestorer(LearnedKind::Fused, STEREOISP_SINGLE_MODEL, "cpu", 2);
         PipelineOptions pipelineOptions;
         pipelineOptions.threads = 2;
         Pipeline pipeline(source, *matcher, *restorer, publisher, pipelineOptions);
@@ -177,7 +178,15 @@ BENCHMARK(BM_RestoreFusedBilinear) SIZES;
 BENCHMARK(BM_RestoreDemosaicNet) SIZES;
 BENCHMARK(BM_RestoreFusedDemosaicNet) SIZES;
 BENCHMARK(BM_Publish) SIZES;
-BENCHMARK(BM_PipelineEndToEnd)->Args({640, 480})->Args({1280, 720})->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+// Third argument: 0 = fused-bilinear restorer, 1 = fused-demosaicnet (the daemon's default).
+BENCHMARK(BM_PipelineEndToEnd)
+    ->Args({640, 480, 0})
+    ->Args({640, 480, 1})
+    ->Args({1280, 720, 0})
+    ->Args({1280, 720, 1})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(2.0);
 
 }  // namespace
 

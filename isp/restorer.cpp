@@ -46,16 +46,23 @@ FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const Ba
         // The level difference is itself noisy (std sqrt(2 var / N) over the N-sample window);
         // shrinking it by that much keeps equal-brightness views nearly as they are, so
         // no low-frequency noise is added where nothing needs correcting.
-        cv::Mat offset = primaryLevel - localMean(s[p], valid[p]);
-        for (int v = 0; v < offset.rows; ++v) {
-            float* o = offset.ptr<float>(v);
+        // Illumination differences are multiplicative: the correction scales the warped
+        // view (detail included) where there is light to measure, and shifts it in the dark.
+        const cv::Mat warpedLevel = localMean(s[p], valid[p]);
+        cv::Mat levelled(s[p].size(), CV_32FC1);
+        for (int v = 0; v < levelled.rows; ++v) {
             const float* level = primaryLevel.ptr<float>(v);
-            for (int u = 0; u < offset.cols; ++u) {
+            const float* theirs = warpedLevel.ptr<float>(v);
+            const float* in = s[p].ptr<float>(v);
+            float* out = levelled.ptr<float>(v);
+            for (int u = 0; u < levelled.cols; ++u) {
                 const float spread = static_cast<float>(std::sqrt(2.0 * noise.variance(level[u]) / levelWindow.area()));
-                o[u] = o[u] > spread ? o[u] - spread : (o[u] < -spread ? o[u] + spread : 0.f);
+                float o = level[u] - theirs[u];
+                o = o > spread ? o - spread : (o < -spread ? o + spread : 0.f);
+                constexpr float kDark = 0.02f;
+                out[u] = theirs[u] > kDark && level[u] > kDark ? in[u] * (theirs[u] + o) / theirs[u] : in[u] + o;
             }
         }
-        const cv::Mat levelled = s[p] + offset;
         const cv::Mat diff = m[p] - levelled;
         cv::Mat energy, validShare;
         cv::blur(diff.mul(diff).mul(valid[p]), energy, testWindow, {-1, -1}, cv::BORDER_REFLECT_101);
