@@ -6,6 +6,7 @@
 
 #include <torch/torch.h>
 
+#include "common/byte_order.h"
 #include "models/demosaicnet_impl.h"
 
 namespace stereoisp::models {
@@ -112,14 +113,6 @@ uint32_t crc32(const std::string& bytes) {
     return ~crc;
 }
 
-void putU32(std::string& out, uint32_t v) {
-    for (int i = 0; i < 4; ++i) out.push_back(static_cast<char>((v >> (8 * i)) & 0xff));
-}
-uint32_t getU32(const char* p) {
-    uint32_t v = 0;
-    for (int i = 0; i < 4; ++i) v |= static_cast<uint32_t>(static_cast<uint8_t>(p[i])) << (8 * i);
-    return v;
-}
 
 }  // namespace
 

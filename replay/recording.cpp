@@ -6,6 +6,7 @@
 
 #include <zlib.h>
 
+#include "common/byte_order.h"
 #include "isp/mosaic.h"
 #include "proto/image_message.h"
 
@@ -23,16 +24,6 @@ constexpr uint32_t kMaxPayloadSize = 1u << 30;
 
 uint32_t crc32Of(const void* data, std::size_t size) {
     return static_cast<uint32_t>(::crc32(0L, static_cast<const Bytef*>(data), static_cast<uInt>(size)));
-}
-
-void putU32(std::string& out, uint32_t value) {
-    for (int i = 0; i < 4; ++i) out.push_back(static_cast<char>((value >> (8 * i)) & 0xff));
-}
-
-uint32_t getU32(const char* in) {
-    uint32_t value = 0;
-    for (int i = 0; i < 4; ++i) value |= static_cast<uint32_t>(static_cast<uint8_t>(in[i])) << (8 * i);
-    return value;
 }
 
 std::size_t frameBytes(const SensorInfo& sensor) {

@@ -27,6 +27,13 @@ ProcessedFrame frame(uint64_t sequence) {
     return f;
 }
 
+PublisherOptions ipcOptions(const TempDir& dir, int highWaterMark) {
+    PublisherOptions options;
+    options.endpoint = "ipc://" + (dir / "p.ipc").string();
+    options.sendHighWaterMark = highWaterMark;
+    return options;
+}
+
 }  // namespace
 
 TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
@@ -80,21 +87,23 @@ TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
     EXPECT_EQ(received.stages(0).stage(), "match");
 }
 
-TEST(Publisher, NeverBlocksWithoutSubscribers) {
+TEST(Publisher, PublishingWithoutSubscribersReturnsAndLeavesTheSocketUsable) {
     TempDir dir;
-    PublisherOptions options;
-    options.endpoint = "ipc://" + (dir / "p.ipc").string();
-    options.sendHighWaterMark = 2;
+    const PublisherOptions options = ipcOptions(dir, 2);
     ZmqPublisher publisher(options);
-    for (uint64_t i = 0; i < 50; ++i) publisher.publish(frame(i));  // returns: nobody listens
-    SUCCEED();
+    for (uint64_t i = 0; i < 50; ++i) publisher.publish(frame(i));  // nobody listens: dropped
+    FrameSubscriber subscriber(options.endpoint);
+    ASSERT_EQ(publisher.waitForSubscribers(1, 5000), 1);
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    publisher.publish(frame(50));
+    auto message = subscriber.receive(std::chrono::seconds(5));
+    ASSERT_TRUE(message);
+    EXPECT_EQ(std::get<v1::RgbFrame>(*message).info().sequence(), 50u) << "earlier frames were not queued";
 }
 
 TEST(Publisher, SlowSubscriberLosesFramesButNotThePublisher) {
     TempDir dir;
-    PublisherOptions options;
-    options.endpoint = "ipc://" + (dir / "p.ipc").string();
-    options.sendHighWaterMark = 4;
+    const PublisherOptions options = ipcOptions(dir, 4);
     ZmqPublisher publisher(options);
     FrameSubscriber subscriber(options.endpoint);
     ASSERT_EQ(publisher.waitForSubscribers(1, 5000), 1);
