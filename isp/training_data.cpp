@@ -5,6 +5,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "isp/mosaic.h"
+#include "isp/restorer.h"
 #include "isp/warp.h"
 
 namespace stereoisp {
@@ -135,6 +136,21 @@ StereoPatch TrainingSampler::layeredScene(std::mt19937_64& rng) const {
             out.visible.at<uint8_t>(y, x) = xr >= 0 && rightLayer.at<int>(y, xr) == leftLayer.at<int>(y, x) ? 255 : 0;
         }
     return out;
+}
+
+TrainingSample TrainingSampler::fusedStereo(std::mt19937_64& rng) const {
+    TrainingSample sample;
+    const NoiseParams noise = randomCondition(rng).paramsFor(uniform(rng, 0.25, 0.55));
+    const StereoPatch scene = layeredScene(rng);
+    sample.target = scene.left;
+    cv::Mat primary = mosaicFromRgb(scene.left, kRggb), secondary = mosaicFromRgb(scene.right, kRggb);
+    addNoise(primary, noise, rng);
+    addNoise(secondary, noise, rng);
+    Disparity disparity = disparityFromTruth(scene.disparity);
+    disparity.valid &= scene.visible;
+    const FusedMosaic fused = fuseViews(primary, warpToPrimary(secondary, disparity, kRggb), kRggb, noise);
+    sample.input = singleViewInput(fused.mosaic, noise, &fused.views);
+    return sample;
 }
 
 TrainingSample TrainingSampler::stereo(std::mt19937_64& rng, int stage, bool validityPlane) const {

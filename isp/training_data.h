@@ -39,6 +39,11 @@ public:
     // synthetic right view warped by its ground-truth disparity.
     TrainingSample stereo(std::mt19937_64& rng, int stage, bool validityPlane) const;
 
+    // The fused restorer's real input: a layered scene, the right view warped by its
+    // ground-truth disparity and fused into the left (fuseViews), with the views map that
+    // fusion reports; target the clean left view.
+    TrainingSample fusedStereo(std::mt19937_64& rng) const;
+
     StereoPatch layeredScene(std::mt19937_64& rng) const;
     NoiseCondition randomCondition(std::mt19937_64& rng) const;
     int patch() const { return patch_; }

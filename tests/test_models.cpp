@@ -188,6 +188,26 @@ TEST(TrainingSampler, LayeredScenesHaveConsistentDisparity) {
     }
 }
 
+TEST(TrainingSampler, FusedStereoSamplesCarryTheViewsFusionReports) {
+    std::vector<cv::Mat> images;
+    for (uint64_t s = 0; s < 3; ++s) images.push_back(randomTexture(200, 80, s + 20, 1.5));
+    const TrainingSampler sampler(images, 64);
+    std::mt19937_64 rng(4);
+    int fusedSomewhere = 0;
+    for (int trial = 0; trial < 6; ++trial) {
+        const TrainingSample sample = sampler.fusedStereo(rng);
+        ASSERT_EQ(sample.input.data.size(), 5u * 32 * 32);
+        ASSERT_EQ(sample.target.size(), cv::Size(64, 64));
+        // The noise plane (plane 4) is lower where views were averaged than the single-view
+        // plane of the same mosaic would be, unless the sample is noise-free.
+        const cv::Mat plane(32, 32, CV_32FC1, const_cast<float*>(sample.input.data.data()) + 4 * 32 * 32);
+        double minValue, maxValue;
+        cv::minMaxLoc(plane, &minValue, &maxValue);
+        if (maxValue > 0 && minValue < 0.8 * maxValue) ++fusedSomewhere;
+    }
+    EXPECT_GT(fusedSomewhere, 0);
+}
+
 TEST(LearnedRestorer, OtherCfasAreRephasedToRggb) {
     // The same scene mosaicked as GRBG must restore like the RGGB mosaic of the scene
     // shifted by one column, away from the borders.

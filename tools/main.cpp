@@ -163,13 +163,19 @@ int trainCommand(int argc, char** argv) {
                      {"seed", "N", "seed of weights and data (default 1)"},
                      {"threads", "N", "LibTorch threads (default 2)"},
                      {"validate-every", "N", "steps between validation + checkpoint (default 500)"},
-                     {"device", "DEVICE", "cpu (default) or cuda"}});
+                     {"device", "DEVICE", "cpu (default) or cuda"},
+                     {"fused-share", "F", "single: share of fused stereo samples, 0..1 (default 0)"},
+                     {"init", "WEIGHTS", "start from these weights (fine-tuning)"},
+                     {"init-steps", "N", "steps the --init weights were trained, for the model card"}});
     cli.parse(argc, argv, 2);
     if (cli.has("help")) {
         std::cout << cli.helpText();
         return 0;
     }
     TrainOptions options;
+    options.fusedShare = cli.getNumber("fused-share", 0, 0, 1);
+    options.init = cli.get("init");
+    options.initSteps = cli.getInteger("init-steps", 0, 0, 100000000);
     options.architecture = cli.get("arch", options.architecture);
     options.output = cli.get("out");
     if (options.output.empty()) throw UsageError("train needs --out FILE");

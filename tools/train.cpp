@@ -64,14 +64,15 @@ TrainingSet loadTrainingSet(const fs::path& data) {
 }
 
 models::TrainingBatch makeBatch(const TrainingSampler& sampler, const models::Architecture& arch, int n, int stage,
-                                std::mt19937_64& rng) {
+                                double fusedShare, std::mt19937_64& rng) {
     models::TrainingBatch batch;
     batch.n = n;
     batch.halfHeight = batch.halfWidth = sampler.patch() / 2;
     for (int i = 0; i < n; ++i) {
-        const TrainingSample sample = arch.kind == models::Architecture::Kind::Single
-                                          ? sampler.single(rng)
-                                          : sampler.stereo(rng, stage, arch.validity);
+        const bool fused = std::uniform_real_distribution<double>(0, 1)(rng) < fusedShare;
+        const TrainingSample sample = arch.kind == models::Architecture::Kind::Stereo ? sampler.stereo(rng, stage, arch.validity)
+                                      : fused                                          ? sampler.fusedStereo(rng)
+                                                                                       : sampler.single(rng);
         batch.input.insert(batch.input.end(), sample.input.data.begin(), sample.input.data.end());
         std::vector<cv::Mat> channels;
         cv::split(sample.target, channels);
@@ -133,7 +134,10 @@ int runTraining(const TrainOptions& options) {
               << set.holdout.size() << "\n";
     TrainingSampler sampler(set.train, options.patch);
 
-    models::DemosaicNet net(arch, options.seed);
+    models::DemosaicNet net = options.init.empty() ? models::DemosaicNet(arch, options.seed)
+                                                   : models::DemosaicNet::load(options.init);
+    if (!(net.architecture() == arch))
+        throw models::ModelError(options.init + " is " + net.architecture().describe() + ", not " + arch.describe());
     net.to(options.device);
     models::Trainer trainer(net, options.learningRate);
     const std::string checkpoint = options.checkpoint.empty() ? options.output + ".ckpt" : options.checkpoint;
@@ -165,7 +169,7 @@ int runTraining(const TrainOptions& options) {
         // Each step draws from its own seed, so a resumed run sees the data a straight one would.
         std::mt19937_64 rng(options.seed * 1000003ULL + static_cast<uint64_t>(step));
         const int stage = step < options.stage1Steps ? 1 : 2;
-        const double loss = trainer.step(makeBatch(sampler, arch, options.batch, stage, rng));
+        const double loss = trainer.step(makeBatch(sampler, arch, options.batch, stage, options.fusedShare, rng));
         lossAverage = step == 0 ? loss : 0.98 * lossAverage + 0.02 * loss;
         ++step;
         if (step % options.validateEvery == 0 || step == options.steps) {
@@ -206,6 +210,10 @@ int runTraining(const TrainOptions& options) {
          << "(random crop and flip; noise P6-P200 65 %, G1-G20 25 %, clean 10 %";
     if (arch.kind == models::Architecture::Kind::Single)
         card << "; half of the noisy patches partly averaged from two noise draws with a matching noise plane";
+    if (options.fusedShare > 0)
+        card << "; " << static_cast<int>(options.fusedShare * 100 + 0.5)
+             << " % of the samples fused stereo: layered synthetic scenes, right view warped by ground-truth disparity "
+                "and fused into the left as the fused-demosaicnet restorer does";
     else
         card << "; stage 1 (" << options.stage1Steps << " steps): the primary twice; stage 2: layered synthetic stereo "
              << "warped by ground-truth disparity";
@@ -213,8 +221,11 @@ int runTraining(const TrainOptions& options) {
          << "- Optimiser: Adam, learning rate " << options.learningRate << ", L2 loss, batch " << options.batch
          << ", seed " << options.seed << "\n"
          << "- Steps: " << step << "; wall time " << formatDuration(seconds) << " on " << machineDescription() << " ("
-         << options.threads << " threads, device " << options.device << ")\n"
-         << "- Validation while training (8 held-out CBSD68 photos, 128x128 centre crops, P10, seeds 1000+i):\n";
+         << options.threads << " threads, device " << options.device << ")\n";
+    if (!options.init.empty())
+        card << "- Started from " << options.init << " (" << options.initSteps << " steps): " << options.initSteps + step
+             << " steps in all\n";
+    card << "- Validation while training (8 held-out CBSD68 photos, 128x128 centre crops, P10, seeds 1000+i):\n";
     for (const auto& [s, psnr] : validations) card << "  - step " << s << ": " << psnr << " dB\n";
     card << "- Evaluation on PROTOCOL.md's val split and Kodak/McMaster: see README.md (`stereoisp eval`).\n";
     std::cout << "wrote " << options.output << " after " << step << " steps (" << formatDuration(seconds)

@@ -20,6 +20,9 @@ struct TrainOptions {
     int threads = 2;
     long validateEvery = 500;
     std::string device = "cpu";
+    double fusedShare = 0;        // single: share of samples that are fused stereo (fusedStereo)
+    std::string init;             // start from these weights (fine-tuning); their steps count too
+    long initSteps = 0;           // steps the init weights had, for the model card
 };
 
 int runTraining(const TrainOptions& options);
