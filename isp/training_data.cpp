@@ -138,26 +138,31 @@ StereoPatch TrainingSampler::layeredScene(std::mt19937_64& rng) const {
     return out;
 }
 
-TrainingSample TrainingSampler::fusedStereo(std::mt19937_64& rng) const {
-    TrainingSample sample;
-    const NoiseParams noise = randomCondition(rng).paramsFor(uniform(rng, 0.25, 0.55));
+TrainingSampler::WarpedScene TrainingSampler::warpedScene(std::mt19937_64& rng, const NoiseParams& noise) const {
     const StereoPatch scene = layeredScene(rng);
-    sample.target = scene.left;
-    cv::Mat primary = mosaicFromRgb(scene.left, kRggb), secondary = mosaicFromRgb(scene.right, kRggb);
-    addNoise(primary, noise, rng);
+    WarpedScene out;
+    out.target = scene.left;
+    out.primary = mosaicFromRgb(scene.left, kRggb);
+    cv::Mat secondary = mosaicFromRgb(scene.right, kRggb);
+    addNoise(out.primary, noise, rng);
     addNoise(secondary, noise, rng);
     Disparity disparity = disparityFromTruth(scene.disparity);
     disparity.valid &= scene.visible;
-    const FusedMosaic fused = fuseViews(primary, warpToPrimary(secondary, disparity, kRggb), kRggb, noise);
-    sample.input = singleViewInput(fused.mosaic, noise, &fused.views);
-    return sample;
+    out.warped = warpToPrimary(secondary, disparity, kRggb);
+    return out;
+}
+
+TrainingSample TrainingSampler::fusedStereo(std::mt19937_64& rng) const {
+    const NoiseParams noise = randomCondition(rng).paramsFor(uniform(rng, 0.25, 0.55));
+    const WarpedScene scene = warpedScene(rng, noise);
+    const FusedMosaic fused = fuseViews(scene.primary, scene.warped, kRggb, noise);
+    return {singleViewInput(fused.mosaic, noise, &fused.views), scene.target};
 }
 
 TrainingSample TrainingSampler::stereo(std::mt19937_64& rng, int stage, bool validityPlane) const {
-    TrainingSample sample;
-    const NoiseCondition condition = randomCondition(rng);
-    const NoiseParams noise = condition.paramsFor(uniform(rng, 0.25, 0.55));
+    const NoiseParams noise = randomCondition(rng).paramsFor(uniform(rng, 0.25, 0.55));
     if (stage == 1) {
+        TrainingSample sample;
         sample.target = randomCrop(rng, patch_, patch_);
         const cv::Mat clean = mosaicFromRgb(sample.target, kRggb);
         cv::Mat primary = clean.clone(), secondary = clean.clone();
@@ -167,16 +172,8 @@ TrainingSample TrainingSampler::stereo(std::mt19937_64& rng, int stage, bool val
         sample.input = stereoViewInput(primary, secondary, valid, noise, validityPlane);
         return sample;
     }
-    const StereoPatch scene = layeredScene(rng);
-    sample.target = scene.left;
-    cv::Mat primary = mosaicFromRgb(scene.left, kRggb), secondary = mosaicFromRgb(scene.right, kRggb);
-    addNoise(primary, noise, rng);
-    addNoise(secondary, noise, rng);
-    Disparity disparity = disparityFromTruth(scene.disparity);
-    disparity.valid &= scene.visible;
-    const WarpedView warped = warpToPrimary(secondary, disparity, kRggb);
-    sample.input = stereoViewInput(primary, warped.mosaic, warped.valid, noise, validityPlane);
-    return sample;
+    const WarpedScene scene = warpedScene(rng, noise);
+    return {stereoViewInput(scene.primary, scene.warped.mosaic, scene.warped.valid, noise, validityPlane), scene.target};
 }
 
 }  // namespace stereoisp

@@ -10,6 +10,7 @@
 
 #include "isp/network_input.h"
 #include "isp/noise.h"
+#include "isp/warp.h"
 
 namespace stereoisp {
 
@@ -49,6 +50,12 @@ public:
     int patch() const { return patch_; }
 
 private:
+    // A layered scene with noisy views, the right one warped by the ground truth.
+    struct WarpedScene {
+        cv::Mat target, primary;
+        WarpedView warped;
+    };
+    WarpedScene warpedScene(std::mt19937_64& rng, const NoiseParams& noise) const;
     cv::Mat randomCrop(std::mt19937_64& rng, int width, int height) const;
     std::vector<cv::Mat> images_;
     int patch_;
