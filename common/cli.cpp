@@ -46,6 +46,13 @@ void CommandLine::parse(int argc, const char* const* argv, int first) {
     }
 }
 
+bool CommandLine::parseOrShowHelp(int argc, const char* const* argv, int first, std::ostream& out) {
+    parse(argc, argv, first);
+    if (!has("help")) return true;
+    out << helpText();
+    return false;
+}
+
 void CommandLine::mergeFile(const std::string& path) {
     std::ifstream in(path);
     if (!in) throw UsageError("cannot read config file " + path);

@@ -4,6 +4,7 @@
 // and errors that name the offending argument.
 
 #include <map>
+#include <ostream>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -28,6 +29,8 @@ public:
 
     // Throws UsageError on an unknown option or a missing value.
     void parse(int argc, const char* const* argv, int first = 1);
+    // parse(), then --help: prints the help to `out` and returns false (the caller exits 0).
+    bool parseOrShowHelp(int argc, const char* const* argv, int first, std::ostream& out);
     // Adds "key = value" lines (# comments) from a file; options from the command line win.
     void mergeFile(const std::string& path);
 

@@ -60,11 +60,7 @@ int main(int argc, char** argv) {
     CommandLine cli = daemonCommandLine();
     DaemonConfig config;
     try {
-        cli.parse(argc, argv);
-        if (cli.has("help")) {
-            std::cout << cli.helpText();
-            return 0;
-        }
+        if (!cli.parseOrShowHelp(argc, argv, 1, std::cout)) return 0;
         if (cli.has("version")) {
             std::cout << "stereoispd 0.1.0 (protocol v1, schema stereoisp.v1)\n";
             return 0;

@@ -187,7 +187,8 @@ void RecordingReader::scan(uint64_t start) {
             if (!record.ParseFromString(payload)) why = "record cannot be decoded";
             else why = checkRecordContent(record, sensor_);
             if (why.empty()) {
-                records_.push_back({pos + kRecordPrefix, size, crc32Of(payload.data(), payload.size())});
+                records_.push_back({pos + kRecordPrefix, size, crc32Of(payload.data(), payload.size()),
+                                    record.primary_time().monotonic_ns()});
                 pos += kRecordPrefix + size;
                 continue;
             }

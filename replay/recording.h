@@ -68,6 +68,9 @@ public:
     uint64_t fileSize() const { return fileSize_; }
     const std::filesystem::path& path() const { return path_; }
 
+    // Primary capture time of intact record i (monotonic ns), known from the opening scan.
+    int64_t primaryTimeNs(std::size_t i) const { return records_.at(i).primaryTimeNs; }
+
     v1::RawPairRecord readRecord(std::size_t i);
     // Record i as a RawPair with unpacked samples and its ground truth, if stored.
     RawPair read(std::size_t i);
@@ -80,6 +83,7 @@ private:
         uint64_t offset;  // of the payload
         uint32_t size;
         uint32_t crc;
+        int64_t primaryTimeNs;
     };
     bool parseRecordAt(uint64_t offset, std::string& payload, uint32_t& size, std::string& why);
     std::string readBytes(uint64_t offset, std::size_t size);

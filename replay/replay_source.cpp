@@ -30,10 +30,8 @@ ReplaySource::ReplaySource(const std::filesystem::path& path, const ReplayOption
     if (reader_.size() == 0)
         throw RecordingError(path.string() + ": no intact record to replay" +
                              (reader_.damage().empty() ? "" : " (" + reader_.damage().front().what + ")"));
-    const v1::RawPairRecord first = reader_.readRecord(0);
-    const v1::RawPairRecord last = reader_.readRecord(reader_.size() - 1);
-    firstRecordedNs_ = first.primary_time().monotonic_ns();
-    lastRecordedNs_ = last.primary_time().monotonic_ns();
+    firstRecordedNs_ = reader_.primaryTimeNs(0);
+    lastRecordedNs_ = reader_.primaryTimeNs(reader_.size() - 1);
 }
 
 bool ReplaySource::waitUntil(int64_t monotonicNs) {

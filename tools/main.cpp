@@ -45,11 +45,7 @@ int synthCommand(int argc, char** argv) {
                      {"repeat", "N", "records per scene, each with a new noise draw (default 1)"},
                      {"fps", "F", "frame rate of the recorded timestamps (default 10)"},
                      {"no-truth", "", "do not store the clean image and the ground-truth disparity"}});
-    cli.parse(argc, argv, 2);
-    if (cli.has("help")) {
-        std::cout << cli.helpText();
-        return 0;
-    }
+    if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     if (cli.positional().size() != 1) throw UsageError("synth needs exactly one INPUT_DIR");
     SynthOptions options;
     options.input = cli.positional()[0];
@@ -90,11 +86,7 @@ int subCommand(int argc, char** argv) {
                     {{"out", "DIR", "folder for the images (created)"},
                      {"count", "N", "stop after N frames (default: until the stream ends)"},
                      {"timeout", "S", "give up after S seconds without a message (default 10)"}});
-    cli.parse(argc, argv, 2);
-    if (cli.has("help")) {
-        std::cout << cli.helpText();
-        return 0;
-    }
+    if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     if (cli.positional().size() != 1) throw UsageError("sub needs exactly one ENDPOINT");
     SubscribeOptions options;
     options.endpoint = cli.positional()[0];
@@ -110,11 +102,7 @@ int infoCommand(int argc, char** argv) {
                     "Prints a recording's header and record count and checks every record. Exits 1 when the\n"
                     "file is damaged (the intact records are still listed), 2 when it cannot be read at all.",
                     {});
-    cli.parse(argc, argv, 2);
-    if (cli.has("help")) {
-        std::cout << cli.helpText();
-        return 0;
-    }
+    if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     if (cli.positional().size() != 1) throw UsageError("info needs exactly one FILE");
     RecordingReader reader(cli.positional()[0]);
     const auto& h = reader.header();
@@ -129,8 +117,8 @@ int infoCommand(int argc, char** argv) {
     if (!h.provenance().empty()) std::cout << "provenance:  " << h.provenance() << "\n";
     std::cout << "records:     " << reader.size() << "\n";
     if (reader.size() > 0) {
-        const auto first = reader.readRecord(0), last = reader.readRecord(reader.size() - 1);
-        const double span = static_cast<double>(last.primary_time().monotonic_ns() - first.primary_time().monotonic_ns()) / 1e9;
+        const auto first = reader.readRecord(0);
+        const double span = static_cast<double>(reader.primaryTimeNs(reader.size() - 1) - reader.primaryTimeNs(0)) / 1e9;
         std::cout << "duration:    " << span << " s";
         if (reader.size() > 1 && span > 0) std::cout << " (" << static_cast<double>(reader.size() - 1) / span << " fps)";
         std::cout << "\nground truth: " << (first.has_truth() ? "clean left image and disparity" : "none") << "\n";
@@ -167,11 +155,7 @@ int trainCommand(int argc, char** argv) {
                      {"fused-share", "F", "single: share of fused stereo samples, 0..1 (default 0)"},
                      {"init", "WEIGHTS", "start from these weights (fine-tuning)"},
                      {"init-steps", "N", "steps the --init weights were trained, for the model card"}});
-    cli.parse(argc, argv, 2);
-    if (cli.has("help")) {
-        std::cout << cli.helpText();
-        return 0;
-    }
+    if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     TrainOptions options;
     options.fusedShare = cli.getNumber("fused-share", 0, 0, 1);
     options.init = cli.get("init");
@@ -220,11 +204,7 @@ int evalCommand(int argc, char** argv) {
                      {"max-disparity", "PX", "matcher range (default: 1.1 x largest GT disparity, multiple of 32)"},
                      {"threads", "N", "threads (default 2)"},
                      {"device", "DEVICE", "cpu (default) or cuda"}});
-    cli.parse(argc, argv, 2);
-    if (cli.has("help")) {
-        std::cout << cli.helpText();
-        return 0;
-    }
+    if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     EvalOptions options;
     options.inputs = cli.positional();
     if (options.inputs.empty()) throw UsageError("eval needs at least one INPUT_DIR");
