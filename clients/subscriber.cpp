@@ -76,7 +76,7 @@ void writeDisparity(const std::string& dir, const v1::DisparityFrame& frame) {
         throw std::runtime_error("disparity message must hold 32FC1 disparity and mono8 validity of one size");
     cv::Mat kitti;
     disparity.convertTo(kitti, CV_16U, 256.0);
-    kitti.setTo(0, valid == 0);
+    kitti.setTo(0, valid != v1::DISPARITY_MEASURED);  // a KITTI map holds measurements only
     writeImage(numbered(dir, "disparity", frame.info().sequence()), kitti);
 
     const double range = frame.max_disparity() > 0 ? frame.max_disparity() : 128.0;
@@ -84,6 +84,8 @@ void writeDisparity(const std::string& dir, const v1::DisparityFrame& frame) {
     disparity.convertTo(scaled, CV_8U, 255.0 / range);
     cv::applyColorMap(scaled, colour, cv::COLORMAP_TURBO);
     colour.setTo(cv::Scalar::all(0), valid == 0);
+    cv::Mat dimmed = colour * 0.5;
+    dimmed.copyTo(colour, valid == v1::DISPARITY_FILLED);  // filled holes shown at half brightness
     writeImage(numbered(dir, "disparity", frame.info().sequence(), "_color"), colour);
 }
 

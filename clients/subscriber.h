@@ -39,7 +39,8 @@ struct SubscribeOptions {
 };
 
 // Writes rgb_NNNNNN.png, disparity_NNNNNN.png (16-bit, value = d * 256, 0 = invalid, the
-// KITTI convention) and disparity_NNNNNN_color.png; prints fps and latency to `log`.
+// KITTI convention; measured pixels only) and disparity_NNNNNN_color.png (filled holes at
+// half brightness); prints fps and latency to `log`.
 // Returns the exit status: 0 done, 1 the stream ended with an error or went silent.
 int runSubscriber(const SubscribeOptions& options, std::ostream& log);
 

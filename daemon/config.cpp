@@ -1,8 +1,8 @@
 #include "daemon/config.h"
 
-#include <sstream>
-
 #include <algorithm>
+#include <sstream>
+#include <stdexcept>
 
 #include "capture/v4l2_camera.h"
 #include "learned/learned_restorer.h"
@@ -20,7 +20,8 @@ CommandLine daemonCommandLine() {
             {"rate", "RATE", "replay pacing: recorded (default), max, or frames per second"},
             {"loop", "", "replay: start over at the end"},
             {"publish", "ENDPOINT", "ZeroMQ endpoint to bind (default tcp://127.0.0.1:5560; ipc://PATH works too)"},
-            {"matcher", "NAME", "stereo matcher: sgbm-raw (default)"},
+            {"matcher", "NAME", "stereo matcher: sgbm-raw (default), sgbm-raw-8path (2x time), sgbm-raw-nlm (most accurate, not real time)"},
+            {"no-fill", "", "matcher: publish and warp measured disparity only (default: holes filled, marked 128)"},
             {"restorer", "NAME", "demosaic/denoise: fused-demosaicnet, demosaicnet (primary only), stereo-demosaicnet, "
                                  "fused-bilinear, bilinear (primary only); default fused-demosaicnet"},
             {"model", "FILE", "weights for the learned restorers (default: the shipped models/weights/*.sispnet)"},
@@ -58,7 +59,12 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
     config.replay.loop = cli.getBool("loop");
     config.publish = cli.get("publish", config.publish);
     config.matcher = cli.get("matcher", config.matcher);
-    if (config.matcher != "sgbm-raw") throw UsageError("unknown matcher '" + config.matcher + "' (available: sgbm-raw)");
+    try {
+        makeStereoMatcher(config.matcher, {});
+    } catch (const std::invalid_argument& e) {
+        throw UsageError(e.what());
+    }
+    config.fillHoles = !cli.getBool("no-fill");
     config.restorer = cli.get("restorer", config.restorer);
     static const char* const kRestorers[] = {"fused-demosaicnet", "demosaicnet", "stereo-demosaicnet", "fused-bilinear",
                                              "bilinear"};
@@ -120,7 +126,8 @@ std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const Sen
     SgbmOptions options;
     if (config.maxDisparity > 0) options.maxDisparity = config.maxDisparity;
     else if (sensor.maxDisparity > 0) options.maxDisparity = sensor.maxDisparity;
-    return makeSgbmRawMatcher(options);
+    options.fillHoles = config.fillHoles;
+    return makeStereoMatcher(config.matcher, options);
 }
 
 std::string defaultModel(const std::string& restorer) {

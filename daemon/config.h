@@ -19,6 +19,7 @@ struct DaemonConfig {
     ReplayOptions replay;
     std::string publish = "tcp://127.0.0.1:5560";
     std::string matcher = "sgbm-raw";
+    bool fillHoles = true;
     std::string restorer = "fused-demosaicnet";
     std::string model;                   // weights of the learned restorers; "" = the shipped default
     float maxDisparity = 0;              // 0 = the source's hint, else 128

@@ -90,7 +90,8 @@ void ZmqPublisher::publish(const ProcessedFrame& frame) {
     v1::DisparityFrame disparity;
     fillInfo(frame, options_, *disparity.mutable_info());
     encodeImage(frame.disparity.values, *disparity.mutable_disparity());
-    encodeImage(frame.disparity.valid, *disparity.mutable_validity());
+    static_assert(kValidityMeasured == v1::DISPARITY_MEASURED && kValidityFilled == v1::DISPARITY_FILLED);
+    encodeImage(frame.disparity.validityCode(), *disparity.mutable_validity());
     disparity.set_max_disparity(frame.maxDisparity);
     send("disparity", disparity.SerializeAsString());
 }

@@ -8,6 +8,7 @@ add_library(stereoisp_isp STATIC
   stereo_matcher.cpp
   warp.cpp
   restorer.cpp
+  fusion.cpp
   metrics.cpp
   synthesis.cpp
   network_input.cpp

@@ -2,9 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <stdexcept>
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
+#include <opencv2/photo.hpp>
 
 #include "isp/mosaic.h"
 
@@ -16,15 +19,91 @@ cv::Mat binnedLuminance(const cv::Mat& mosaic, const BayerFormat& format) {
     return sum * 0.25;
 }
 
+cv::Mat Disparity::validityCode() const {
+    cv::Mat code = cv::Mat::zeros(valid.size(), CV_8UC1);
+    code.setTo(kValidityFilled, valid);
+    if (measured.empty()) code.setTo(kValidityMeasured, valid);
+    else code.setTo(kValidityMeasured, measured & valid);
+    return code;
+}
+
+Disparity fillHoles(const Disparity& disparity) {
+    CV_Assert(disparity.values.type() == CV_32FC1 && disparity.valid.type() == CV_8UC1);
+    Disparity out{disparity.values.clone(), disparity.valid.clone(), disparity.valid.clone()};
+    for (int y = 0; y < out.values.rows; ++y) {
+        float* d = out.values.ptr<float>(y);
+        uint8_t* ok = out.valid.ptr<uint8_t>(y);
+        const int width = out.values.cols;
+        for (int start = 0; start < width;) {
+            if (ok[start]) {
+                ++start;
+                continue;
+            }
+            int end = start;
+            while (end < width && !ok[end]) ++end;
+            const float inf = std::numeric_limits<float>::infinity();
+            const float fill = std::min(start > 0 ? d[start - 1] : inf, end < width ? d[end] : inf);
+            if (fill != inf)
+                for (int x = start; x < end; ++x) {
+                    d[x] = fill;
+                    ok[x] = 255;
+                }
+            start = end;
+        }
+    }
+    return out;
+}
+
 namespace {
 
-cv::Mat toMatchImage(const cv::Mat& luminance, double blurSigma) {
+// Edge-preserving, and as cheap as a box filter: each sample moves
+// towards its 7x7 mean by the share of the local variance that the noise explains (Lee 1980).
+void localWiener(cv::Mat& image, double noiseVariance) {
+    cv::Mat mean, meanOfSquares;
+    const cv::Size window(7, 7);
+    cv::blur(image, mean, window, {-1, -1}, cv::BORDER_REFLECT_101);
+    cv::blur(image.mul(image), meanOfSquares, window, {-1, -1}, cv::BORDER_REFLECT_101);
+    const cv::Mat variance = meanOfSquares - mean.mul(mean);
+    cv::Mat keep;
+    cv::max(variance - noiseVariance, 0.0, keep);
+    cv::divide(keep, cv::max(variance, 1e-12), keep);
+    image = mean + keep.mul(image - mean);
+}
+
+// The binned luminance as SGBM's 8-bit input: square-rooted (variance-stabilising for shot
+// noise, so one filter strength fits every brightness) and pre-filtered by `options.prefilter`
+// at the noise's standard deviation there, sqrt(a / 16 + b / 4) at mid-grey of the binned signal.
+cv::Mat toMatchImage(const cv::Mat& luminance, const SgbmOptions& options, const NoiseParams& noise) {
     cv::Mat stabilised;
     cv::max(luminance, 0.0, stabilised);
     cv::sqrt(stabilised, stabilised);
-    if (blurSigma > 0) cv::GaussianBlur(stabilised, stabilised, {0, 0}, blurSigma);
+    const double noiseStd = std::sqrt(noise.a / 16.0 + noise.b / 4.0) * options.prefilterStrength;
     cv::Mat image8;
-    stabilised.convertTo(image8, CV_8U, 255.0);
+    if (noise.isClean() || noiseStd <= 0) {
+        stabilised.convertTo(image8, CV_8U, 255.0);
+        return image8;
+    }
+    switch (options.prefilter) {
+    case SgbmOptions::Prefilter::Gaussian: {
+        // Session 1's choice: sigma in binned pixels by the linear noise std at mid-grey.
+        const double linearStd = std::sqrt(noise.variance(0.25) / 4.0);
+        const double sigma = linearStd > 0.02 ? 1.0 : (linearStd > 0.005 ? 0.6 : 0.0);
+        if (sigma > 0) cv::GaussianBlur(stabilised, stabilised, {0, 0}, sigma);
+        stabilised.convertTo(image8, CV_8U, 255.0);
+        break;
+    }
+    case SgbmOptions::Prefilter::LocalWiener:
+        localWiener(stabilised, noiseStd * noiseStd);
+        stabilised.convertTo(image8, CV_8U, 255.0);
+        break;
+    case SgbmOptions::Prefilter::NonLocalMeans: {
+        stabilised.convertTo(image8, CV_8U, 255.0);
+        cv::Mat denoised;
+        cv::fastNlMeansDenoising(image8, denoised, static_cast<float>(255.0 * noiseStd), 5, 15);
+        image8 = denoised;
+        break;
+    }
+    }
     return image8;
 }
 
@@ -34,12 +113,16 @@ public:
         const int binnedRange = static_cast<int>(std::ceil(options.maxDisparity / 2.0f));
         numDisparities_ = std::max(16, (binnedRange + 15) / 16 * 16);
         const int block = options.blockSize;
-        sgbm_ = cv::StereoSGBM::create(0, numDisparities_, block, 8 * block * block, 32 * block * block,
-                                       options.disp12MaxDiff, 0, options.uniquenessRatio,
-                                       options.speckleWindow, 2, cv::StereoSGBM::MODE_SGBM_3WAY);
+        sgbm_ = cv::StereoSGBM::create(0, numDisparities_, block, options.p1 * block * block,
+                                       options.p2 * block * block, options.disp12MaxDiff, 0, options.uniquenessRatio,
+                                       options.speckleWindow, 2,
+                                       options.fullPaths ? cv::StereoSGBM::MODE_HH : cv::StereoSGBM::MODE_SGBM_3WAY);
     }
 
-    std::string name() const override { return "sgbm-raw"; }
+    std::string name() const override {
+        if (options_.prefilter == SgbmOptions::Prefilter::NonLocalMeans) return "sgbm-raw-nlm";
+        return options_.fullPaths ? "sgbm-raw-8path" : "sgbm-raw";
+    }
     float maxDisparity() const override { return 2.0f * static_cast<float>(numDisparities_); }
 
     Disparity match(const MatchInput& input) override {
@@ -60,12 +143,8 @@ public:
 private:
     Disparity matchBinned(const cv::Mat& leftBinned, const cv::Mat& rightBinned, const NoiseParams& noise,
                           cv::Size fullSize) {
-        // Smooth more when the binned signal is noisy: sigma of shot noise at mid-grey,
-        // relative to the signal, decides how much texture survives.
-        const double noiseStd = std::sqrt(noise.variance(0.25) / 4.0);
-        const double blurSigma = noiseStd > 0.02 ? 1.0 : (noiseStd > 0.005 ? 0.6 : 0.0);
-        const cv::Mat left = toMatchImage(leftBinned, blurSigma);
-        const cv::Mat right = toMatchImage(rightBinned, blurSigma);
+        const cv::Mat left = toMatchImage(leftBinned, options_, noise);
+        const cv::Mat right = toMatchImage(rightBinned, options_, noise);
 
         // StereoSGBM leaves the first numDisparities columns invalid because it searches the
         // whole range there. Padding both views on the left lets it search the part of the
@@ -90,10 +169,13 @@ private:
         const int edge = std::min(validBinned.cols, options_.blockSize / 2 + 1);
         validBinned.colRange(validBinned.cols - edge, validBinned.cols).setTo(0);
         binned.setTo(0, ~validBinned);
+        Disparity half{binned, validBinned, {}};
+        if (options_.fillHoles) half = fillHoles(half);
 
         Disparity out;
-        cv::resize(binned, out.values, fullSize, 0, 0, cv::INTER_NEAREST);
-        cv::resize(validBinned, out.valid, fullSize, 0, 0, cv::INTER_NEAREST);
+        cv::resize(half.values, out.values, fullSize, 0, 0, cv::INTER_NEAREST);
+        cv::resize(half.valid, out.valid, fullSize, 0, 0, cv::INTER_NEAREST);
+        if (!half.measured.empty()) cv::resize(half.measured, out.measured, fullSize, 0, 0, cv::INTER_NEAREST);
         return out;
     }
 
@@ -107,5 +189,19 @@ private:
 std::unique_ptr<StereoMatcher> makeSgbmRawMatcher(const SgbmOptions& options) {
     return std::make_unique<SgbmRawMatcher>(options);
 }
+
+std::unique_ptr<StereoMatcher> makeStereoMatcher(const std::string& name, SgbmOptions options) {
+    if (name == "sgbm-raw" || name == "sgbm-raw-8path" || name == "sgbm-raw-nlm") {
+        options.fullPaths = name != "sgbm-raw";
+        if (name == "sgbm-raw-nlm") {
+            options.prefilter = SgbmOptions::Prefilter::NonLocalMeans;
+            options.prefilterStrength = 1.0;
+        }
+        return makeSgbmRawMatcher(options);
+    }
+    throw std::invalid_argument("unknown matcher '" + name + "' (available: " + stereoMatcherNames() + ")");
+}
+
+const char* stereoMatcherNames() { return "sgbm-raw, sgbm-raw-8path, sgbm-raw-nlm"; }
 
 }  // namespace stereoisp

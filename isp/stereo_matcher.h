@@ -2,6 +2,7 @@
 // Stereo matching on raw mosaics: the disparity of the primary (left) view, in pixels of
 // the full-resolution raw frame, so that primary pixel x matches secondary pixel x - d.
 
+#include <cstdint>
 #include <memory>
 #include <string>
 
@@ -14,8 +15,23 @@ namespace stereoisp {
 
 struct Disparity {
     cv::Mat values;  // CV_32FC1, full resolution, 0 where invalid
-    cv::Mat valid;   // CV_8UC1, 255 where `values` holds a disparity
+    cv::Mat valid;   // CV_8UC1, 255 where `values` holds a disparity (measured or filled)
+    // CV_8UC1, 255 where the matcher measured the disparity, 0 where it filled a hole (or has
+    // none). Empty means every valid pixel was measured.
+    cv::Mat measured;
+
+    // The validity as published: 255 measured, 128 filled, 0 none (CV_8UC1).
+    cv::Mat validityCode() const;
 };
+
+constexpr uint8_t kValidityMeasured = 255;
+constexpr uint8_t kValidityFilled = 128;
+
+// Fills the invalid runs of each row (occlusions, low texture, failed left-right checks) with
+// the smaller disparity at their two ends: a hole next to a depth edge is most often the
+// background the nearer surface hides in the other view. Runs with one end take that end.
+// `measured` is set to the input's validity.
+Disparity fillHoles(const Disparity& disparity);
 
 struct MatchInput {
     const cv::Mat& primary;    // normalised mosaic, CV_32FC1
@@ -42,12 +58,33 @@ struct SgbmOptions {
     int uniquenessRatio = 10;
     int speckleWindow = 100;
     int disp12MaxDiff = 1;       // left-right consistency, binned pixels
+    int p1 = 8, p2 = 32;         // smoothness penalties, times blockSize^2 (OpenCV's advice)
+    bool fullPaths = false;      // 8 aggregation paths (MODE_HH) instead of 3-way's 4
+    // Denoising of the square-rooted binned image before matching, at prefilterStrength
+    // times the noise std. Train split (Middlebury Jadeplant, Pipes, Shelves, Vintage,
+    // FlyingThings TRAIN, ETH3D), EPE of measured pixels P100 / P10 (clean RGB 1.88 px):
+    // Gaussian 2.66 / 4.12, LocalWiener 7x7 x1.5 2.46 / 3.93 at no extra cost, NonLocalMeans
+    // x1 2.37 / 3.37 at +110 ms per pair (not real time on 2 cores).
+    enum class Prefilter { Gaussian, LocalWiener, NonLocalMeans };
+    Prefilter prefilter = Prefilter::LocalWiener;
+    double prefilterStrength = 1.5;
+    // Fill holes (see fillHoles). The fusion's agreement test refuses the filled pixels that
+    // are wrong; on the train-split scenes at P10 filling raised the fused restorer's gain
+    // from +0.53 to +0.72 dB.
+    bool fillHoles = true;
 };
 
 // OpenCV StereoSGBM on the 2x2-binned raw: each 2x2 tile averaged to one luminance sample
 // (4x the photons, no demosaic needed), square-rooted (variance-stabilising for shot
 // noise) and scaled to 8 bits. The half-resolution result is doubled and upsampled.
 std::unique_ptr<StereoMatcher> makeSgbmRawMatcher(const SgbmOptions& options);
+
+// The matchers by name, for configuration: "sgbm-raw" (the default: 4 aggregation paths,
+// local Wiener pre-filter), "sgbm-raw-8path" (MODE_HH: twice the time) and "sgbm-raw-nlm"
+// (8 paths, non-local-means pre-filter: the most accurate, far from real time). Throws
+// std::invalid_argument naming the choices.
+std::unique_ptr<StereoMatcher> makeStereoMatcher(const std::string& name, SgbmOptions options);
+const char* stereoMatcherNames();  // "sgbm-raw, sgbm-raw-8path, sgbm-raw-nlm"
 
 // Binned luminance used by the matcher, CV_32FC1, half resolution.
 cv::Mat binnedLuminance(const cv::Mat& mosaic, const BayerFormat& format);

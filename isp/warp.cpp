@@ -1,6 +1,8 @@
 #include "isp/warp.h"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include <opencv2/imgproc.hpp>
 
@@ -8,10 +10,31 @@
 
 namespace stereoisp {
 
-WarpedView warpToPrimary(const cv::Mat& secondaryMosaic, const Disparity& disparity,
+Disparity maskOccluded(const Disparity& disparity, float tolerance) {
+    CV_Assert(disparity.values.type() == CV_32FC1 && disparity.valid.type() == CV_8UC1 &&
+              disparity.valid.size() == disparity.values.size());
+    Disparity out{disparity.values, disparity.valid.clone(), disparity.measured};
+    for (int y = 0; y < out.values.rows; ++y) {
+        const float* d = out.values.ptr<float>(y);
+        uint8_t* ok = out.valid.ptr<uint8_t>(y);
+        // Scanning from the right: a pixel whose secondary position lies right of where a
+        // pixel further right already landed is behind that (nearer) surface.
+        float leftmostLanding = std::numeric_limits<float>::infinity();
+        for (int x = out.values.cols - 1; x >= 0; --x) {
+            if (!ok[x]) continue;
+            const float landing = static_cast<float>(x) - d[x];
+            if (landing > leftmostLanding + tolerance) ok[x] = 0;
+            leftmostLanding = std::min(leftmostLanding, landing);
+        }
+    }
+    return out;
+}
+
+WarpedView warpToPrimary(const cv::Mat& secondaryMosaic, const Disparity& unmasked,
                          const BayerFormat& format) {
-    CV_Assert(secondaryMosaic.type() == CV_32FC1 && disparity.values.type() == CV_32FC1 &&
-              disparity.values.size() == secondaryMosaic.size() && disparity.valid.type() == CV_8UC1);
+    CV_Assert(secondaryMosaic.type() == CV_32FC1 && unmasked.values.type() == CV_32FC1 &&
+              unmasked.values.size() == secondaryMosaic.size() && unmasked.valid.type() == CV_8UC1);
+    const Disparity disparity = maskOccluded(unmasked);
     const BayerPlanes source = packPlanes(secondaryMosaic, format);
     const int w = source[0].cols, h = source[0].rows;
     BayerPlanes warped, validPlanes, scalePlanes;
@@ -44,6 +67,7 @@ WarpedView warpToPrimary(const cv::Mat& secondaryMosaic, const Disparity& dispar
     out.mosaic = unpackPlanes(warped, format);
     unpackPlanes(validPlanes, format).convertTo(out.valid, CV_8U, 255.0);
     out.noiseScale = unpackPlanes(scalePlanes, format);
+    if (!disparity.measured.empty()) out.measured = disparity.measured & out.valid;
     return out;
 }
 

@@ -9,7 +9,8 @@ namespace {
 
 class LearnedRestorer final : public Restorer {
 public:
-    LearnedRestorer(LearnedKind kind, models::DemosaicNet net) : kind_(kind), net_(std::move(net)) {}
+    LearnedRestorer(LearnedKind kind, models::DemosaicNet net, const FusionOptions& fusion)
+        : kind_(kind), net_(std::move(net)), fusion_(fusion) {}
 
     std::string name() const override {
         switch (kind_) {
@@ -29,7 +30,7 @@ public:
             input = stereoViewInput(primary, align.pad(in.warped->mosaic), align.pad(in.warped->valid), in.noise,
                                     net_.architecture().validity);
         } else if (kind_ == LearnedKind::Fused && in.warped) {
-            const FusedMosaic fused = fuseViews(in.primary, *in.warped, in.format, in.noise);
+            const FusedMosaic fused = fuseViews(in.primary, *in.warped, in.format, in.noise, fusion_);
             const cv::Mat views = align.pad(fused.views);
             input = singleViewInput(align.pad(fused.mosaic), in.noise, &views);
         } else if (kind_ == LearnedKind::Stereo) {
@@ -47,13 +48,14 @@ public:
 private:
     LearnedKind kind_;
     models::DemosaicNet net_;
+    FusionOptions fusion_;
     std::vector<float> output_;  // reused between frames
 };
 
 }  // namespace
 
 std::unique_ptr<Restorer> makeLearnedRestorer(LearnedKind kind, const std::string& weights, const std::string& device,
-                                              int threads) {
+                                              int threads, const FusionOptions& fusion) {
     models::setTorchThreads(threads);
     models::DemosaicNet net = models::DemosaicNet::load(weights);
     const bool stereoNet = net.architecture().kind == models::Architecture::Kind::Stereo;
@@ -61,7 +63,7 @@ std::unique_ptr<Restorer> makeLearnedRestorer(LearnedKind kind, const std::strin
         throw models::ModelError(weights + " holds a " + net.architecture().describe() + " network; this restorer needs a " +
                                  (kind == LearnedKind::Stereo ? "stereo" : "single") + " one");
     net.to(device);
-    return std::make_unique<LearnedRestorer>(kind, std::move(net));
+    return std::make_unique<LearnedRestorer>(kind, std::move(net), fusion);
 }
 
 }  // namespace stereoisp

@@ -19,6 +19,6 @@ enum class LearnedKind {
 // Loads the weights (ModelError naming the file on failure, or when the file's architecture
 // does not fit the kind) and places the network on `device` ("cpu" or "cuda").
 std::unique_ptr<Restorer> makeLearnedRestorer(LearnedKind kind, const std::string& weights, const std::string& device,
-                                              int threads);
+                                              int threads, const FusionOptions& fusion = {});
 
 }  // namespace stereoisp

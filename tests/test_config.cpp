@@ -35,6 +35,12 @@ TEST(DaemonConfig, ParsesTheDocumentedForms) {
     EXPECT_EQ(config.publish, "ipc:///tmp/a");
     EXPECT_EQ(parse({"--source", "replay:x", "--rate", "15"}).replay.fps, 15.0);
     EXPECT_EQ(parse({"--source", "replay:x"}).restorer, "fused-demosaicnet");
+    EXPECT_EQ(parse({"--source", "replay:x"}).matcher, "sgbm-raw");
+    EXPECT_TRUE(parse({"--source", "replay:x"}).fillHoles);
+    const DaemonConfig eightPaths = parse({"--source", "replay:x", "--matcher", "sgbm-raw-8path", "--no-fill"});
+    EXPECT_EQ(eightPaths.matcher, "sgbm-raw-8path");
+    EXPECT_FALSE(eightPaths.fillHoles);
+    EXPECT_EQ(makeMatcher(eightPaths, SensorInfo{})->name(), "sgbm-raw-8path");
 }
 
 TEST(DaemonConfig, BadValuesAreNamed) {
@@ -44,6 +50,8 @@ TEST(DaemonConfig, BadValuesAreNamed) {
     EXPECT_NE(errorOf({"--source", "replay:x", "--threads", "0"}).find("--threads"), std::string::npos);
     EXPECT_NE(errorOf({"--source", "replay:x", "--format", "RGBW10"}).find("unknown Bayer format"), std::string::npos);
     EXPECT_NE(errorOf({"--source", "replay:x", "--restorer", "magic"}).find("unknown restorer 'magic'"), std::string::npos);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--matcher", "census"}).find("unknown matcher 'census' (available: sgbm-raw"),
+              std::string::npos);
     EXPECT_NE(errorOf({"--source", "replay:x", "--device", "tpu"}).find("--device"), std::string::npos);
     EXPECT_NE(errorOf({"--bogus"}).find("unknown option --bogus"), std::string::npos);
     EXPECT_NE(errorOf({"--source"}).find("needs a value"), std::string::npos);

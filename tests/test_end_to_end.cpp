@@ -221,7 +221,28 @@ TEST(Evaluation, ProtocolRowsJsonAndDeterminism) {
     EXPECT_GT(same, single);
     EXPECT_GT(gt, single);
     EXPECT_LE(same, oracle + 0.2) << "a fusion cannot beat twice the photons by much";
+    EXPECT_LE(rowPsnr("same-visible"), same + 0.05) << "the second view where the secondary sees the scene";
+    EXPECT_GT(rowPsnr("same-visible"), single);
     EXPECT_TRUE(std::filesystem::exists(dir / "dump/middlebury2003_cones_P10.png"));
+}
+
+TEST(Evaluation, StereoOnlyScoresMatchingWithoutANetwork) {
+    TempDir dir;
+    const ProcessResult run = runProcess({kTool, "eval", "--stereo-only", (kData / "stereo/middlebury2003").string(),
+                                          "--condition", "P100", "--matcher", "sgbm-raw-8path", "--json",
+                                          (dir / "s.json").string()},
+                                         dir / "s", 120s);
+    ASSERT_EQ(run.status, 0) << run.err;
+    EXPECT_NE(run.out.find("raw P100, measured"), std::string::npos) << run.out;
+    EXPECT_EQ(run.out.find("PSNR"), std::string::npos) << "no restoration rows" << run.out;
+    const std::string json = readFile(dir / "s.json");
+    for (const char* key : {"\"rows\": {}", "\"stereo\": {\"raw\"", "\"raw_filled\"", "\"matcher\": \"sgbm-raw-8path\""})
+        EXPECT_NE(json.find(key), std::string::npos) << key << " in " << json;
+    const ProcessResult bad = runProcess({kTool, "eval", "--stereo-only", (kData / "stereo/middlebury2003").string(),
+                                          "--rows", "single"},
+                                         dir / "bad", 60s);
+    EXPECT_EQ(bad.status, 2);
+    EXPECT_NE(bad.err.find("--stereo-only runs section 3 alone"), std::string::npos) << bad.err;
 }
 
 TEST(CommandLine, BadInputGivesOneClearLineAndNonZeroExit) {

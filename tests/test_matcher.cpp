@@ -48,3 +48,41 @@ TEST(SgbmRawMatcher, SearchRangeCoversTheRequestInFullResolutionPixels) {
     EXPECT_GE(makeSgbmRawMatcher(options)->maxDisparity(), 100.f);
     EXPECT_EQ(static_cast<int>(makeSgbmRawMatcher(options)->maxDisparity()) % 32, 0);
 }
+
+TEST(FillHoles, FillsEachRunWithTheFartherOfItsEnds) {
+    Disparity disparity{(cv::Mat_<float>(1, 10) << 0, 0, 7, 7, 0, 0, 20, 20, 0, 0),
+                        (cv::Mat_<uint8_t>(1, 10) << 0, 0, 255, 255, 0, 0, 255, 255, 0, 0), {}};
+    const Disparity filled = fillHoles(disparity);
+    const cv::Mat expected = (cv::Mat_<float>(1, 10) << 7, 7, 7, 7, 7, 7, 20, 20, 20, 20);
+    EXPECT_EQ(cv::norm(filled.values, expected, cv::NORM_INF), 0.0);
+    EXPECT_EQ(cv::countNonZero(filled.valid), 10);
+    EXPECT_EQ(cv::norm(filled.measured, disparity.valid, cv::NORM_INF), 0.0) << "measured keeps the input's validity";
+    const cv::Mat code = filled.validityCode();
+    EXPECT_EQ(code.at<uint8_t>(0, 0), kValidityFilled);
+    EXPECT_EQ(code.at<uint8_t>(0, 2), kValidityMeasured);
+}
+
+TEST(FillHoles, LeavesARowWithoutAnyMeasurementEmpty) {
+    const Disparity none{cv::Mat::zeros(2, 8, CV_32FC1), cv::Mat::zeros(2, 8, CV_8UC1), {}};
+    EXPECT_EQ(cv::countNonZero(fillHoles(none).valid), 0);
+    EXPECT_EQ(cv::countNonZero(none.validityCode()), 0);
+}
+
+TEST(SgbmRawMatcher, FilledHolesAreMarkedAndMeasuredPixelsStayAccurate) {
+    // P10 on a fine texture: SGBM leaves holes; filling covers them but says so.
+    const cv::Mat left = fixtures::randomTexture(192, 96, 21, 1.2);
+    const cv::Mat right = fixtures::shiftedRight(left, 16);
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    std::mt19937_64 rng(1000);
+    const NoisyRawPair raw = synthesiseRawPair(left, right, format, *NoiseCondition::parse("P10"), rng);
+    SgbmOptions options;
+    options.maxDisparity = 64;
+    const Disparity disparity = makeSgbmRawMatcher(options)->match({raw.primary, raw.secondary, format, raw.noise});
+    ASSERT_FALSE(disparity.measured.empty());
+    const cv::Rect scored(80, 0, left.cols - 80, left.rows);
+    const double measured = cv::countNonZero(disparity.measured(scored)) / static_cast<double>(scored.area());
+    const double valid = cv::countNonZero(disparity.valid(scored)) / static_cast<double>(scored.area());
+    std::printf("  measured %.0f %%, valid after filling %.0f %%\n", 100 * measured, 100 * valid);
+    EXPECT_GT(valid, measured);
+    EXPECT_GT(valid, 0.99);
+}

@@ -22,34 +22,11 @@ AlignedPair alignedPair(const char* condition) {
     std::mt19937_64 rng(1000);
     const BayerFormat format(BayerFormat::Order::RGGB, 12);
     pair.raw = synthesiseRawPair(pair.rgb, pair.rgb, format, *NoiseCondition::parse(condition), rng);
-    pair.warped = {pair.raw.secondary, cv::Mat(pair.rgb.size(), CV_8UC1, cv::Scalar(255))};
+    pair.warped = {pair.raw.secondary, cv::Mat(pair.rgb.size(), CV_8UC1, cv::Scalar(255)), {}, {}};
     return pair;
 }
 
 }  // namespace
-
-TEST(FuseViews, AveragesAlignedViewsAndHalvesTheNoise) {
-    const AlignedPair pair = alignedPair("P10");
-    const BayerFormat format(BayerFormat::Order::RGGB, 12);
-    const FusedMosaic fused = fuseViews(pair.raw.primary, pair.warped, format, pair.raw.noise);
-    EXPECT_GT(cv::mean(fused.views)[0], 1.95) << "aligned views should almost always agree";
-    const cv::Mat clean = mosaicFromRgb(pair.rgb, format);
-    const double singleMse = std::pow(cv::norm(pair.raw.primary, clean), 2);
-    const double fusedMse = std::pow(cv::norm(fused.mosaic, clean), 2);
-    EXPECT_NEAR(fusedMse / singleMse, 0.5, 0.05);
-}
-
-TEST(FuseViews, RefusesAViewThatDisagrees) {
-    const AlignedPair pair = alignedPair("P100");
-    const BayerFormat format(BayerFormat::Order::RGGB, 12);
-    const cv::Mat other = mosaicFromRgb(fixtures::randomTexture(128, 96, 99, 2.0), format);
-    const WarpedView wrong{other, pair.warped.valid};
-    const FusedMosaic fused = fuseViews(pair.raw.primary, wrong, format, pair.raw.noise);
-    EXPECT_LT(cv::mean(fused.views)[0], 1.2);
-    WarpedView invalid = pair.warped;
-    invalid.valid.setTo(0);
-    EXPECT_EQ(cv::mean(fuseViews(pair.raw.primary, invalid, format, pair.raw.noise).views)[0], 1.0);
-}
 
 TEST(Restorers, FusedBilinearBeatsSingleViewBilinearOnAlignedViews) {
     const AlignedPair pair = alignedPair("P10");

@@ -1,3 +1,4 @@
+#include <random>
 #include <gtest/gtest.h>
 
 #include "isp/mosaic.h"
@@ -9,7 +10,7 @@ using namespace stereoisp;
 namespace {
 
 Disparity constantDisparity(cv::Size size, float d) {
-    return {cv::Mat(size, CV_32FC1, cv::Scalar(d)), cv::Mat(size, CV_8UC1, cv::Scalar(255))};
+    return {cv::Mat(size, CV_32FC1, cv::Scalar(d)), cv::Mat(size, CV_8UC1, cv::Scalar(255)), {}};
 }
 
 }  // namespace
@@ -37,9 +38,10 @@ TEST(Warp, ColoursNeverMixAtAnyDisparity) {
             const WarpedView warped = warpToPrimary(mosaic, constantDisparity(mosaic.size(), d), format);
             for (int y = 0; y < mosaic.rows; ++y)
                 for (int x = 0; x < mosaic.cols; ++x)
-                    if (warped.valid.at<uint8_t>(y, x))
+                    if (warped.valid.at<uint8_t>(y, x)) {
                         ASSERT_NEAR(warped.mosaic.at<float>(y, x), mosaic.at<float>(y, x), 1e-6)
                             << "d=" << d << " at " << x << "," << y;
+                    }
         }
     }
 }
@@ -77,4 +79,28 @@ TEST(Warp, TruthDisparityMarksUnknownPixels) {
     const Disparity d = disparityFromTruth(truth);
     EXPECT_EQ(cv::countNonZero(d.valid), 2);
     EXPECT_EQ(d.values.at<float>(0, 1), 0.f);
+}
+
+TEST(MaskOccluded, HidesTheBackgroundANearerSurfaceCoversInTheSecondary) {
+    // One row: background at disparity 2, a nearer strip x in [40, 60) at disparity 10. In
+    // the secondary the strip lands on [30, 50) and covers the background that primary
+    // pixels 32..39 would fetch.
+    Disparity disparity{cv::Mat(1, 100, CV_32FC1, cv::Scalar(2.f)), cv::Mat(1, 100, CV_8UC1, cv::Scalar(255)), {}};
+    disparity.values.colRange(40, 60).setTo(10.f);
+    const Disparity masked = maskOccluded(disparity);
+    for (int x = 0; x < 100; ++x) {
+        const bool hidden = x >= 34 && x < 40;  // 32 and 33 land within the 1 px tolerance
+        EXPECT_EQ(masked.valid.at<uint8_t>(0, x) == 0, hidden) << "x=" << x;
+    }
+    EXPECT_EQ(cv::countNonZero(disparity.valid), 100) << "the input stays as it was";
+}
+
+TEST(MaskOccluded, KeepsSlantedSurfacesAndTheirJitter) {
+    // A surface slanting away (disparity falling by 0.5 px per pixel) with +-0.4 px of noise
+    // never folds over itself.
+    Disparity disparity{cv::Mat(1, 200, CV_32FC1), cv::Mat(1, 200, CV_8UC1, cv::Scalar(255)), {}};
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<float> jitter(-0.4f, 0.4f);
+    for (int x = 0; x < 200; ++x) disparity.values.at<float>(0, x) = 120.f - 0.5f * x + jitter(rng);
+    EXPECT_EQ(cv::countNonZero(maskOccluded(disparity).valid), 200);
 }

@@ -29,9 +29,9 @@ namespace {
 // The rows of PROTOCOL section 2 in its order; "paper-*" rows run the paper's Stereo
 // DemosaicNet when --stereo weights are given.
 const std::vector<std::string> kRowOrder{"bilinear",  "classic", "single",       "unwarped",    "stereo-gt",
-                                         "stereo-est", "same",    "oracle",       "paper-unwarped", "paper-stereo-gt",
+                                         "stereo-est", "same",    "same-visible", "oracle",      "paper-unwarped", "paper-stereo-gt",
                                          "paper-stereo-est", "paper-same"};
-const std::vector<std::string> kStereoRows{"unwarped", "stereo-gt", "stereo-est", "same", "paper-unwarped",
+const std::vector<std::string> kStereoRows{"unwarped", "stereo-gt", "stereo-est", "same", "same-visible", "paper-unwarped",
                                            "paper-stereo-gt", "paper-stereo-est", "paper-same"};
 
 struct Score {
@@ -41,7 +41,8 @@ struct Score {
 struct ImageResult {
     std::string name;
     std::map<std::string, Score> rows;
-    std::optional<StereoScores> raw, rgb;
+    // Section 3 on the matcher's measured pixels, and with its filled holes counted too.
+    std::optional<StereoScores> raw, rgb, rawFilled, rgbFilled;
 };
 
 struct Scene {
@@ -126,7 +127,9 @@ int runEvaluation(const EvalOptions& options) {
     const std::vector<Scene> scenes = loadInputs(options);
 
     std::vector<std::string> rows = options.rows;
-    if (rows.empty()) {
+    if (options.stereoOnly && (!rows.empty() || options.imagesOnly))
+        throw std::runtime_error("--stereo-only runs section 3 alone: no --rows, no --images");
+    if (rows.empty() && !options.stereoOnly) {
         for (const auto& row : kRowOrder) {
             const bool paper = row.rfind("paper-", 0) == 0;
             const bool stereo = std::find(kStereoRows.begin(), kStereoRows.end(), row) != kStereoRows.end();
@@ -184,14 +187,15 @@ int runEvaluation(const EvalOptions& options) {
         if (wants("classic")) score("classic", classicRestore(raw.primary, format, raw.noise));
         if (wants("single")) score("single", restoreWith(*single, nullptr, raw));
         if (wants("oracle")) score("oracle", restoreWith(*single, nullptr, draw(condition->doubledPhotons(), rightRgb)));
+        std::optional<NoisyRawPair> same;
+        if (wants("same") || wants("paper-same") || wants("same-visible")) same = draw(*condition, scene.left);
         if (wants("same") || wants("paper-same")) {
-            const NoisyRawPair same = draw(*condition, scene.left);
-            const WarpedView view{same.secondary, allValid};
-            if (wants("same")) score("same", restoreWith(*fused, &view, same));
-            if (wants("paper-same")) score("paper-same", restoreWith(*paper, &view, same));
+            const WarpedView view{same->secondary, allValid, {}, {}};
+            if (wants("same")) score("same", restoreWith(*fused, &view, *same));
+            if (wants("paper-same")) score("paper-same", restoreWith(*paper, &view, *same));
         }
         if (!options.imagesOnly) {
-            const WarpedView unwarped{raw.secondary, allValid};
+            const WarpedView unwarped{raw.secondary, allValid, {}, {}};
             if (wants("unwarped")) score("unwarped", restoreWith(*fused, &unwarped, raw));
             if (wants("paper-unwarped")) score("paper-unwarped", restoreWith(*paper, &unwarped, raw));
             // Pixels without ground truth get no warped sample: the restorer falls back to the
@@ -199,17 +203,28 @@ int runEvaluation(const EvalOptions& options) {
             const WarpedView gt = warpToPrimary(raw.secondary, disparityFromTruth(scene.disparity), format);
             if (wants("stereo-gt")) score("stereo-gt", restoreWith(*fused, &gt, raw));
             if (wants("paper-stereo-gt")) score("paper-stereo-gt", restoreWith(*paper, &gt, raw));
-            if (wants("stereo-est") || wants("paper-stereo-est")) {
+            // The left view twice, the second only where the secondary camera sees the scene
+            // (inside its frame, not occluded): the ceiling the rig's geometry leaves a fusion.
+            if (wants("same-visible")) {
+                const WarpedView visible{same->secondary, gt.valid, {}, {}};
+                score("same-visible", restoreWith(*fused, &visible, *same));
+            }
+            if (options.stereoOnly || wants("stereo-est") || wants("paper-stereo-est")) {
                 SgbmOptions sgbm;
                 sgbm.maxDisparity = searchRange(scene.disparity, options.maxDisparity);
-                auto matcher = makeSgbmRawMatcher(sgbm);
+                auto matcher = makeStereoMatcher(options.matcher, sgbm);
                 const Disparity estimate = matcher->match({raw.primary, raw.secondary, format, raw.noise});
-                const WarpedView est = warpToPrimary(raw.secondary, estimate, format);
-                if (wants("stereo-est")) score("stereo-est", restoreWith(*fused, &est, raw));
-                if (wants("paper-stereo-est")) score("paper-stereo-est", restoreWith(*paper, &est, raw));
-                result.raw = scoreDisparity(estimate.values, estimate.valid, scene.disparity);
+                if (wants("stereo-est") || wants("paper-stereo-est")) {
+                    const WarpedView est = warpToPrimary(raw.secondary, estimate, format);
+                    if (wants("stereo-est")) score("stereo-est", restoreWith(*fused, &est, raw));
+                    if (wants("paper-stereo-est")) score("paper-stereo-est", restoreWith(*paper, &est, raw));
+                }
                 const Disparity rgb = matcher->matchRgb(scene.left, scene.right);
-                result.rgb = scoreDisparity(rgb.values, rgb.valid, scene.disparity);
+                auto measured = [](const Disparity& d) { return d.measured.empty() ? d.valid : d.measured; };
+                result.raw = scoreDisparity(estimate.values, measured(estimate), scene.disparity);
+                result.rgb = scoreDisparity(rgb.values, measured(rgb), scene.disparity);
+                result.rawFilled = scoreDisparity(estimate.values, estimate.valid, scene.disparity);
+                result.rgbFilled = scoreDisparity(rgb.values, rgb.valid, scene.disparity);
             }
         }
         if (!options.dump.empty()) {
@@ -238,7 +253,7 @@ int runEvaluation(const EvalOptions& options) {
     const bool haveSingle = mean.count("single") > 0;
     const double gainLimit = haveSingle && mean.count("oracle") ? mean["oracle"].psnr - mean["single"].psnr : NAN;
 
-    std::printf("\n| row | PSNR dB | SSIM | gain over single dB | efficiency |\n|---|---|---|---|---|\n");
+    if (!rows.empty()) std::printf("\n| row | PSNR dB | SSIM | gain over single dB | efficiency |\n|---|---|---|---|---|\n");
     for (const auto& row : rows) {
         const bool stereoRow = std::find(kStereoRows.begin(), kStereoRows.end(), row) != kStereoRows.end();
         std::printf("| %s | %.2f | %.4f |", row.c_str(), mean[row].psnr, mean[row].ssim);
@@ -270,21 +285,36 @@ int runEvaluation(const EvalOptions& options) {
     };
     rawMean = averageStereo(&ImageResult::raw);
     rgbMean = averageStereo(&ImageResult::rgb);
+    const auto rawFilledMean = averageStereo(&ImageResult::rawFilled);
+    const auto rgbFilledMean = averageStereo(&ImageResult::rgbFilled);
     if (rawMean) {
-        std::printf("\nstereo (sgbm-raw, mean over images) | EPE px | D1 %% | bad2 %% | density %%\n|---|---|---|---|---|\n");
-        std::printf("| raw %s | %.2f | %.1f | %.1f | %.1f |\n", condition->name().c_str(), rawMean->epe, rawMean->d1,
-                    rawMean->bad2, rawMean->density);
-        std::printf("| clean RGB | %.2f | %.1f | %.1f | %.1f |\n", rgbMean->epe, rgbMean->d1, rgbMean->bad2, rgbMean->density);
+        std::printf("\nstereo (%s, mean over images) | EPE px | D1 %% | bad2 %% | density %%\n|---|---|---|---|---|\n",
+                    options.matcher.c_str());
+        auto line = [](const std::string& label, const StereoScores& s) {
+            std::printf("| %s | %.2f | %.1f | %.1f | %.1f |\n", label.c_str(), s.epe, s.d1, s.bad2, s.density);
+        };
+        line("raw " + condition->name() + ", measured", *rawMean);
+        line("clean RGB, measured", *rgbMean);
+        line("raw " + condition->name() + ", holes filled", *rawFilledMean);
+        line("clean RGB, holes filled", *rgbFilledMean);
+        if (options.stereoOnly) {
+            std::printf("\nper image (measured) | raw EPE | raw density | RGB EPE | RGB density |\n|---|---|---|---|---|\n");
+            for (const auto& result : results)
+                std::printf("| %s | %.2f | %.1f | %.2f | %.1f |\n", result.name.c_str(), result.raw->epe, result.raw->density,
+                            result.rgb->epe, result.rgb->density);
+        }
     }
-    std::printf("\nper image PSNR dB:\n| image |");
-    for (const auto& row : rows) std::printf(" %s |", row.c_str());
-    std::printf("\n|---|");
-    for (std::size_t r = 0; r < rows.size(); ++r) std::printf("---|");
-    std::printf("\n");
-    for (const auto& result : results) {
-        std::printf("| %s |", result.name.c_str());
-        for (const auto& row : rows) std::printf(" %.2f |", result.rows.at(row).psnr);
+    if (!rows.empty()) {
+        std::printf("\nper image PSNR dB:\n| image |");
+        for (const auto& row : rows) std::printf(" %s |", row.c_str());
+        std::printf("\n|---|");
+        for (std::size_t r = 0; r < rows.size(); ++r) std::printf("---|");
         std::printf("\n");
+        for (const auto& result : results) {
+            std::printf("| %s |", result.name.c_str());
+            for (const auto& row : rows) std::printf(" %.2f |", result.rows.at(row).psnr);
+            std::printf("\n");
+        }
     }
 
     if (!options.json.empty()) {
@@ -314,7 +344,10 @@ int runEvaluation(const EvalOptions& options) {
             json << "}}";
         }
         json << "]";
-        if (rawMean) json << ",\n \"stereo\": {\"raw\": " << stereoJson(*rawMean) << ", \"rgb\": " << stereoJson(*rgbMean) << "}";
+        if (rawMean)
+            json << ",\n \"stereo\": {\"raw\": " << stereoJson(*rawMean) << ", \"rgb\": " << stereoJson(*rgbMean)
+                 << ",\n   \"raw_filled\": " << stereoJson(*rawFilledMean) << ", \"rgb_filled\": " << stereoJson(*rgbFilledMean)
+                 << ", \"matcher\": \"" << options.matcher << "\"}";
         json << "}\n";
         std::ofstream out(options.json);
         out << json.str();

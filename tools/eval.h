@@ -18,6 +18,8 @@ struct EvalOptions {
     std::string singleWeights;
     std::string stereoWeights;        // optional: the paper's Stereo DemosaicNet, extra rows
     float maxDisparity = 0;           // 0: 1.1 x the largest GT disparity, in multiples of 32
+    std::string matcher = "sgbm-raw";
+    bool stereoOnly = false;          // section 3 only: no restoration rows, no network
     int threads = 2;
     std::string device = "cpu";
 };

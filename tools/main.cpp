@@ -8,10 +8,12 @@
 #include <iostream>
 #include <map>
 #include <sstream>
+#include <stdexcept>
 
 #include "clients/subscriber.h"
 #include "common/allocator.h"
 #include "common/cli.h"
+#include "isp/stereo_matcher.h"
 #include "replay/recording.h"
 #include "tools/eval.h"
 #include "tools/synth.h"
@@ -188,7 +190,8 @@ std::vector<std::string> splitList(const std::string& text) {
 
 int evalCommand(int argc, char** argv) {
     CommandLine cli("usage: stereoisp eval INPUT_DIR... --single WEIGHTS [--condition P10] [--json FILE] [--dump DIR] [--rows ...]\n"
-                    "       stereoisp eval --images IMAGE_DIR... --single WEIGHTS [--condition clean]\n\n"
+                    "       stereoisp eval --images IMAGE_DIR... --single WEIGHTS [--condition clean]\n"
+                    "       stereoisp eval --stereo-only INPUT_DIR... [--condition P10] [--matcher NAME]\n\n"
                     "Scores every row of PROTOCOL.md v1 section 2 (bilinear, classic, single, unwarped, stereo-gt,\n"
                     "stereo-est, same, oracle) on stereo folders in the public layouts, with gains over `single`,\n"
                     "efficiencies and the section 3 stereo metrics; --images runs section 4 on photo folders.",
@@ -202,10 +205,19 @@ int evalCommand(int argc, char** argv) {
                      {"split", "TEXT", "free text naming the split, copied into the JSON"},
                      {"images", "", "inputs are folders of photos (section 4 single-view benchmark)"},
                      {"max-disparity", "PX", "matcher range (default: 1.1 x largest GT disparity, multiple of 32)"},
+                     {"matcher", "NAME", std::string("stereo matcher: ") + stereoMatcherNames() + " (default sgbm-raw)"},
+                     {"stereo-only", "", "section 3 alone (stereo metrics, no network): e.g. on ETH3D"},
                      {"threads", "N", "threads (default 2)"},
                      {"device", "DEVICE", "cpu (default) or cuda"}});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     EvalOptions options;
+    options.matcher = cli.get("matcher", "sgbm-raw");
+    try {
+        makeStereoMatcher(options.matcher, {});
+    } catch (const std::invalid_argument& e) {
+        throw UsageError(e.what());
+    }
+    options.stereoOnly = cli.has("stereo-only");
     options.inputs = cli.positional();
     if (options.inputs.empty()) throw UsageError("eval needs at least one INPUT_DIR");
     options.imagesOnly = cli.has("images");

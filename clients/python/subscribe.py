@@ -29,10 +29,12 @@ def write_ppm(path, image):
 
 def disparity_summary(frame):
     values = struct.unpack("<%df" % (frame.disparity.width * frame.disparity.height), frame.disparity.data)
-    valid = [v for v, ok in zip(values, frame.validity.data) if ok]
-    if not valid:
-        return "no valid disparity"
-    return "disparity %.1f..%.1f px, %.0f %% valid" % (min(valid), max(valid), 100.0 * len(valid) / len(values))
+    measured = [v for v, code in zip(values, frame.validity.data) if code == messages_pb2.DISPARITY_MEASURED]
+    filled = sum(1 for code in frame.validity.data if code == messages_pb2.DISPARITY_FILLED)
+    if not measured:
+        return "no measured disparity"
+    return "disparity %.1f..%.1f px, %.0f %% measured, %.0f %% filled" % (
+        min(measured), max(measured), 100.0 * len(measured) / len(values), 100.0 * filled / len(values))
 
 
 def main():

@@ -1,0 +1,95 @@
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "isp/fusion.h"
+#include "isp/mosaic.h"
+#include "isp/synthesis.h"
+#include "test_images.h"
+
+using namespace stereoisp;
+
+namespace {
+
+struct AlignedPair {
+    cv::Mat rgb;
+    NoisyRawPair raw;
+    WarpedView warped;
+};
+
+AlignedPair alignedPair(const char* condition) {
+    AlignedPair pair;
+    pair.rgb = fixtures::randomTexture(128, 96, 31, 2.0);
+    std::mt19937_64 rng(1000);
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    pair.raw = synthesiseRawPair(pair.rgb, pair.rgb, format, *NoiseCondition::parse(condition), rng);
+    pair.warped = {pair.raw.secondary, cv::Mat(pair.rgb.size(), CV_8UC1, cv::Scalar(255)), {}, {}};
+    return pair;
+}
+
+double acceptedShare(const FusedMosaic& fused) { return cv::mean(cv::Mat(fused.views > 1.5f))[0] / 255.0; }
+
+}  // namespace
+
+TEST(FuseViews, AveragesAlignedViewsAndHalvesTheNoise) {
+    const AlignedPair pair = alignedPair("P10");
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    const FusedMosaic fused = fuseViews(pair.raw.primary, pair.warped, format, pair.raw.noise);
+    EXPECT_GT(cv::mean(fused.views)[0], 1.95) << "aligned views should almost always agree";
+    const cv::Mat clean = mosaicFromRgb(pair.rgb, format);
+    const double singleMse = std::pow(cv::norm(pair.raw.primary, clean), 2);
+    const double fusedMse = std::pow(cv::norm(fused.mosaic, clean), 2);
+    EXPECT_NEAR(fusedMse / singleMse, 0.5, 0.05);
+}
+
+TEST(FuseViews, RefusesAViewThatDisagrees) {
+    const AlignedPair pair = alignedPair("P100");
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    const cv::Mat other = mosaicFromRgb(fixtures::randomTexture(128, 96, 99, 2.0), format);
+    const WarpedView wrong{other, pair.warped.valid, {}, {}};
+    const FusedMosaic fused = fuseViews(pair.raw.primary, wrong, format, pair.raw.noise);
+    EXPECT_LT(cv::mean(fused.views)[0], 1.2);
+    WarpedView invalid = pair.warped;
+    invalid.valid.setTo(0);
+    EXPECT_EQ(cv::mean(fuseViews(pair.raw.primary, invalid, format, pair.raw.noise).views)[0], 1.0);
+}
+
+TEST(FuseViews, TheCoarseTestRefusesASmoothMismatchTheFineTestLetsThrough) {
+    // Flat grey seen by both cameras, but the secondary carries a ripple (16 px period, too
+    // fine for the re-levelling to remove) of 1.3 noise sigmas: too weak for the 9x9 test on
+    // single samples, plain after 2x2 averaging.
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    const cv::Mat grey(128, 192, CV_32FC3, cv::Scalar::all(0.5));
+    cv::Mat rippled = grey.clone();
+    const auto condition = *NoiseCondition::parse("P100");
+    const double sigma = std::sqrt(condition.paramsFor(0.5).variance(0.5));
+    for (int y = 0; y < rippled.rows; ++y)
+        for (int x = 0; x < rippled.cols; ++x)
+            rippled.at<cv::Vec3f>(y, x) += cv::Vec3f::all(static_cast<float>(1.3 * sigma * std::sin(2 * CV_PI * x / 16.0)));
+    std::mt19937_64 rng(7);
+    const NoisyRawPair raw = synthesiseRawPair(grey, rippled, format, condition, rng);
+    const WarpedView view{raw.secondary, cv::Mat(grey.size(), CV_8UC1, cv::Scalar(255)), {}, {}};
+    FusionOptions fineOnly;
+    fineOnly.lowpass = 0;
+    const double fine = acceptedShare(fuseViews(raw.primary, view, format, raw.noise, fineOnly));
+    const double both = acceptedShare(fuseViews(raw.primary, view, format, raw.noise));
+    std::printf("  accepted: fine test only %.0f %%, with the coarse test %.0f %%\n", 100 * fine, 100 * both);
+    EXPECT_GT(fine, 0.6);               // measured 72 %
+    EXPECT_LT(both, 0.6 * fine);        // measured 32 %
+}
+
+TEST(FuseViews, FilledDisparityIsTestedMoreStrictly) {
+    const AlignedPair pair = alignedPair("P100");
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    // A view that differs a little everywhere: half of it marked as filled, half measured.
+    const cv::Mat clean = mosaicFromRgb(pair.rgb, format);
+    cv::Mat secondary = pair.raw.secondary + 0.6 * (mosaicFromRgb(fixtures::randomTexture(128, 96, 5, 2.0), format) - clean) * 0.1;
+    WarpedView view{secondary, pair.warped.valid, {}, cv::Mat(secondary.size(), CV_8UC1, cv::Scalar(255))};
+    view.measured.colRange(0, 64).setTo(0);
+    const FusedMosaic fused = fuseViews(pair.raw.primary, view, format, pair.raw.noise);
+    const cv::Mat accepted = fused.views > 1.5f;
+    const double filledShare = cv::mean(accepted.colRange(8, 56))[0] / 255.0;
+    const double measuredShare = cv::mean(accepted.colRange(72, 120))[0] / 255.0;
+    std::printf("  accepted: measured %.0f %%, filled %.0f %%\n", 100 * measuredShare, 100 * filledShare);
+    EXPECT_LT(filledShare, measuredShare);
+}
