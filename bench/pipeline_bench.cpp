@@ -13,6 +13,7 @@
 #include "daemon/pipeline.h"
 #include "daemon/publisher.h"
 #include "datasets/stereo_dataset.h"
+#include "isp/fusion.h"
 #include "isp/mosaic.h"
 #include "isp/restorer.h"
 #include "isp/stereo_matcher.h"
@@ -70,10 +71,19 @@ void BM_Ingest(benchmark::State& state) {
     setSize(state);
 }
 
-void BM_MatchSgbmRaw(benchmark::State& state) {
+// Third argument: the matcher, 0 = sgbm-raw (the default), 1 = sgbm-raw-8path, 2 = sgbm-raw-nlm.
+void BM_Match(benchmark::State& state) {
     const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
-    auto matcher = makeSgbmRawMatcher({});
+    static const char* const kNames[] = {"sgbm-raw", "sgbm-raw-8path", "sgbm-raw-nlm"};
+    auto matcher = makeStereoMatcher(kNames[state.range(2)], {});
+    state.SetLabel(matcher->name());
     for (auto _ : state) benchmark::DoNotOptimize(matcher->match({in.raw.primary, in.raw.secondary, kFormat, in.raw.noise}));
+    setSize(state);
+}
+
+void BM_Fuse(benchmark::State& state) {
+    const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+    for (auto _ : state) benchmark::DoNotOptimize(fuseViews(in.raw.primary, in.warped, kFormat, in.raw.noise));
     setSize(state);
 }
 
@@ -171,7 +181,10 @@ void BM_PipelineEndToEnd(benchmark::State& state) {
 
 #define SIZES ->Args({640, 480})->Args({1242, 374})->Args({1280, 720})->Unit(benchmark::kMillisecond)
 BENCHMARK(BM_Ingest) SIZES;
-BENCHMARK(BM_MatchSgbmRaw) SIZES;
+BENCHMARK(BM_Match)->ArgsProduct({{640}, {480}, {0, 1, 2}})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Match)->ArgsProduct({{1242}, {374}, {0}})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Match)->ArgsProduct({{1280}, {720}, {0}})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Fuse) SIZES;
 BENCHMARK(BM_Warp) SIZES;
 BENCHMARK(BM_RestoreBilinear) SIZES;
 BENCHMARK(BM_RestoreFusedBilinear) SIZES;

@@ -26,11 +26,12 @@ struct PlanePair {
     const cv::Mat& measured;   // 1 where the disparity was measured, 0 where filled
 };
 
-cv::Mat localMean(const cv::Mat& plane, const cv::Mat& weight, cv::Size window) {
-    cv::Mat sum, count, mean;
+// Mean of `plane` over the window at the samples where `weight` is 1, given the window
+// mean of the weight itself (`weightMean`, shared by every plane weighted alike).
+cv::Mat weightedMean(const cv::Mat& plane, const cv::Mat& weight, const cv::Mat& weightMean, cv::Size window) {
+    cv::Mat sum, mean;
     cv::blur(plane.mul(weight), sum, window, {-1, -1}, cv::BORDER_REFLECT_101);
-    cv::blur(weight, count, window, {-1, -1}, cv::BORDER_REFLECT_101);
-    cv::divide(sum, cv::max(count, 1e-6), mean);
+    cv::divide(sum, cv::max(weightMean, 1e-6), mean);
     return mean;
 }
 
@@ -38,25 +39,27 @@ cv::Mat localMean(const cv::Mat& plane, const cv::Mat& weight, cv::Size window) 
 // keeps only its detail, re-levelled on the primary's local mean. Low frequencies then come
 // from the primary alone, so a view that is brighter, or wrongly matched in a flat area,
 // cannot bias the result.
-cv::Mat levelOnPrimary(const cv::Mat& warped, const cv::Mat& valid, const cv::Mat& primaryLevel,
-                       const NoiseParams& noise, int radius = kLevelRadius) {
-    const cv::Size levelWindow(2 * radius + 1, 2 * radius + 1);
+cv::Mat levelOnPrimary(const cv::Mat& warped, const cv::Mat& warpedLevel, const cv::Mat& primaryLevel,
+                       const NoiseParams& noise, int windowArea) {
     // The level difference is itself noisy (std sqrt(2 var / N) over the N-sample window);
     // shrinking it by that much keeps equal-brightness views nearly as they are, so no
     // low-frequency noise is added where nothing needs correcting.
     // Illumination differences are multiplicative: the correction scales the warped view
     // (detail included) where there is light to measure, and shifts it in the dark.
-    const cv::Mat warpedLevel = localMean(warped, valid, levelWindow);
+    cv::Mat spread;
+    cv::max(primaryLevel, 0.0, spread);
+    spread = spread * (2.0 * noise.a / windowArea) + 2.0 * noise.b / windowArea;
+    cv::sqrt(spread, spread);
     cv::Mat levelled(warped.size(), CV_32FC1);
     for (int v = 0; v < levelled.rows; ++v) {
         const float* level = primaryLevel.ptr<float>(v);
         const float* theirs = warpedLevel.ptr<float>(v);
         const float* in = warped.ptr<float>(v);
+        const float* shrink = spread.ptr<float>(v);
         float* out = levelled.ptr<float>(v);
         for (int u = 0; u < levelled.cols; ++u) {
-            const float spread = static_cast<float>(std::sqrt(2.0 * noise.variance(level[u]) / levelWindow.area()));
             float o = level[u] - theirs[u];
-            o = o > spread ? o - spread : (o < -spread ? o + spread : 0.f);
+            o = o > shrink[u] ? o - shrink[u] : (o < -shrink[u] ? o + shrink[u] : 0.f);
             constexpr float kDark = 0.02f;
             out[u] = theirs[u] > kDark && level[u] > kDark ? in[u] * (theirs[u] + o) / theirs[u] : in[u] + o;
         }
@@ -86,7 +89,8 @@ void mergeByWindow(const PlanePair& in, const NoiseParams& noise, const FusionOp
     cv::Mat z;
     cv::divide(diff.mul(diff), diffVariance, z);
     const cv::Mat energy = windowMean(z, testWindow);
-    const cv::Mat validShare = windowMean(cv::Mat::ones(diff.size(), CV_32FC1), testWindow);
+    cv::Mat validShare;
+    cv::blur(in.valid, validShare, testWindow, {-1, -1}, cv::BORDER_REFLECT_101);
     // Coarse structure: the difference box-filtered over k x k samples, whose noise
     // variance is 1 / k^2 of the samples' (k^2 fewer independent values in the window).
     const int k = options.lowpass;
@@ -144,15 +148,21 @@ FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const Ba
     const BayerPlanes measured = packPlanes(measuredFloat, format);
 
     const cv::Size levelWindow(2 * kLevelRadius + 1, 2 * kLevelRadius + 1);
+    const cv::Size coarseWindow(2 * kCoarseLevelRadius + 1, 2 * kCoarseLevelRadius + 1);
     BayerPlanes fused, views;
     for (int p = 0; p < kBayerPlanes; ++p) {
-        const cv::Mat ones(m[p].size(), CV_32FC1, cv::Scalar(1.f));
-        const cv::Mat primaryLevel = localMean(m[p], ones, levelWindow);
+        cv::Mat primaryLevel, validShare, coarseValidShare;
+        cv::blur(m[p], primaryLevel, levelWindow, {-1, -1}, cv::BORDER_REFLECT_101);
+        cv::blur(valid[p], validShare, levelWindow, {-1, -1}, cv::BORDER_REFLECT_101);
+        cv::blur(valid[p], coarseValidShare, coarseWindow, {-1, -1}, cv::BORDER_REFLECT_101);
         // Coarse first, then fine: what the wide window corrects with little noise (the
-        // cameras' gain and colour, smooth lighting changes) the fine one need not.
-        const cv::Size coarseWindow(2 * kCoarseLevelRadius + 1, 2 * kCoarseLevelRadius + 1);
-        cv::Mat levelled = levelOnPrimary(s[p], valid[p], localMean(m[p], valid[p], coarseWindow), noise, kCoarseLevelRadius);
-        levelled = levelOnPrimary(levelled, valid[p], primaryLevel, noise);
+        // cameras' gain and colour, smooth lighting changes) the fine one need not. The
+        // coarse levels compare the two views on the same (valid) samples.
+        cv::Mat levelled = levelOnPrimary(s[p], weightedMean(s[p], valid[p], coarseValidShare, coarseWindow),
+                                          weightedMean(m[p], valid[p], coarseValidShare, coarseWindow), noise,
+                                          coarseWindow.area());
+        levelled = levelOnPrimary(levelled, weightedMean(levelled, valid[p], validShare, levelWindow), primaryLevel, noise,
+                                  levelWindow.area());
         const PlanePair pair{m[p], levelled, valid[p], primaryLevel, scale[p], measured[p]};
         mergeByWindow(pair, noise, options, fused[p], views[p]);
     }
