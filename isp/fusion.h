@@ -30,11 +30,17 @@ struct FusionOptions {
     // A second test, on the difference box-filtered over lowpass x lowpass samples (0 or 1:
     // off), in the same window: white noise shrinks by lowpass^2 there, a mismatch of coarse
     // structure does not. Such mismatches pass the first test, cost little mosaic MSE, but
-    // survive the network, which removes the white noise anyway. Train-split scenes, P10,
-    // SGBM disparity (gt / est / unwarped / same, dB over single): off +1.095 / +0.739 /
-    // -0.129 / +1.708; 2 +1.101 / +0.753 / +0.007 / +1.706; 3 +1.102 / +0.749 / 0.000 / +1.708.
-    int lowpass = 2;
-    double lowpassTolerance = 3.0;
+    // survive the network, which removes the white noise anyway. Train-split scenes (Jadeplant,
+    // Pipes, Shelves, Vintage, FlyingThings TRAIN), SGBM disparity, dB over single for
+    // gt / est / unwarped / same at P10, then P100:
+    //   off                      +1.095 / +0.739 / -0.129 / +1.708
+    //   2, tolerance 3           +1.101 / +0.753 / +0.007 / +1.706
+    //   2, tolerance 2           +1.097 / +0.818 / +0.124 / +1.698   +0.442 / +0.339 / +0.037 / +1.116
+    //   3, tolerance 2 (chosen)  +1.104 / +0.815 / +0.119 / +1.711   +0.447 / +0.341 / +0.034 / +1.122
+    //   3, tolerance 1.5         +1.098 / +0.823 / +0.175 / +1.697   +0.440 / +0.337 / +0.040 / +1.117
+    // (rows 3-5 measured after the Wiener pre-filter and the coarse levelling were in.)
+    int lowpass = 3;
+    double lowpassTolerance = 2.0;
 };
 
 // Per CFA plane, the warped view is first re-levelled on the primary's local mean, by a gain

@@ -57,7 +57,7 @@ TEST(FuseViews, RefusesAViewThatDisagrees) {
 TEST(FuseViews, TheCoarseTestRefusesASmoothMismatchTheFineTestLetsThrough) {
     // Flat grey seen by both cameras, but the secondary carries a ripple (16 px period, too
     // fine for the re-levelling to remove) of 1.3 noise sigmas: too weak for the 9x9 test on
-    // single samples, plain after 2x2 averaging.
+    // single samples, plain after averaging over 3x3.
     const BayerFormat format(BayerFormat::Order::RGGB, 12);
     const cv::Mat grey(128, 192, CV_32FC3, cv::Scalar::all(0.5));
     cv::Mat rippled = grey.clone();
@@ -75,7 +75,7 @@ TEST(FuseViews, TheCoarseTestRefusesASmoothMismatchTheFineTestLetsThrough) {
     const double both = acceptedShare(fuseViews(raw.primary, view, format, raw.noise));
     std::printf("  accepted: fine test only %.0f %%, with the coarse test %.0f %%\n", 100 * fine, 100 * both);
     EXPECT_GT(fine, 0.6);               // measured 72 %
-    EXPECT_LT(both, 0.6 * fine);        // measured 32 %
+    EXPECT_LT(both, 0.6 * fine);        // measured 7 %
 }
 
 TEST(FuseViews, FilledDisparityIsTestedMoreStrictly) {
