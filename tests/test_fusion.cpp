@@ -2,30 +2,17 @@
 
 #include <gtest/gtest.h>
 
+#include "aligned_pair.h"
 #include "isp/fusion.h"
 #include "isp/mosaic.h"
 #include "isp/synthesis.h"
 #include "test_images.h"
 
 using namespace stereoisp;
+using stereoisp::fixtures::AlignedPair;
+using stereoisp::fixtures::alignedPair;
 
 namespace {
-
-struct AlignedPair {
-    cv::Mat rgb;
-    NoisyRawPair raw;
-    WarpedView warped;
-};
-
-AlignedPair alignedPair(const char* condition) {
-    AlignedPair pair;
-    pair.rgb = fixtures::randomTexture(128, 96, 31, 2.0);
-    std::mt19937_64 rng(1000);
-    const BayerFormat format(BayerFormat::Order::RGGB, 12);
-    pair.raw = synthesiseRawPair(pair.rgb, pair.rgb, format, *NoiseCondition::parse(condition), rng);
-    pair.warped = {pair.raw.secondary, cv::Mat(pair.rgb.size(), CV_8UC1, cv::Scalar(255)), {}, {}};
-    return pair;
-}
 
 double acceptedShare(const FusedMosaic& fused) { return cv::mean(cv::Mat(fused.views > 1.5f))[0] / 255.0; }
 
