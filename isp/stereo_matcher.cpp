@@ -56,8 +56,8 @@ Disparity fillHoles(const Disparity& disparity) {
 
 namespace {
 
-// Edge-preserving, and as cheap as a box filter: each sample moves
-// towards its 7x7 mean by the share of the local variance that the noise explains (Lee 1980).
+// Edge-preserving, and as cheap as a box filter: each sample moves towards its 7x7 mean by the
+// share of the local variance that the noise explains (Lee 1980).
 void localWiener(cv::Mat& image, double noiseVariance) {
     cv::Mat mean, meanOfSquares;
     const cv::Size window(7, 7);
@@ -78,31 +78,13 @@ cv::Mat toMatchImage(const cv::Mat& luminance, const SgbmOptions& options, const
     cv::max(luminance, 0.0, stabilised);
     cv::sqrt(stabilised, stabilised);
     const double noiseStd = std::sqrt(noise.a / 16.0 + noise.b / 4.0) * options.prefilterStrength;
+    if (noiseStd > 0 && options.prefilter == SgbmOptions::Prefilter::LocalWiener) localWiener(stabilised, noiseStd * noiseStd);
     cv::Mat image8;
-    if (noise.isClean() || noiseStd <= 0) {
-        stabilised.convertTo(image8, CV_8U, 255.0);
-        return image8;
-    }
-    switch (options.prefilter) {
-    case SgbmOptions::Prefilter::Gaussian: {
-        // Session 1's choice: sigma in binned pixels by the linear noise std at mid-grey.
-        const double linearStd = std::sqrt(noise.variance(0.25) / 4.0);
-        const double sigma = linearStd > 0.02 ? 1.0 : (linearStd > 0.005 ? 0.6 : 0.0);
-        if (sigma > 0) cv::GaussianBlur(stabilised, stabilised, {0, 0}, sigma);
-        stabilised.convertTo(image8, CV_8U, 255.0);
-        break;
-    }
-    case SgbmOptions::Prefilter::LocalWiener:
-        localWiener(stabilised, noiseStd * noiseStd);
-        stabilised.convertTo(image8, CV_8U, 255.0);
-        break;
-    case SgbmOptions::Prefilter::NonLocalMeans: {
-        stabilised.convertTo(image8, CV_8U, 255.0);
+    stabilised.convertTo(image8, CV_8U, 255.0);
+    if (noiseStd > 0 && options.prefilter == SgbmOptions::Prefilter::NonLocalMeans) {
         cv::Mat denoised;
         cv::fastNlMeansDenoising(image8, denoised, static_cast<float>(255.0 * noiseStd), 5, 15);
         image8 = denoised;
-        break;
-    }
     }
     return image8;
 }

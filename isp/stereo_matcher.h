@@ -63,9 +63,9 @@ struct SgbmOptions {
     // Denoising of the square-rooted binned image before matching, at prefilterStrength
     // times the noise std. Train split (Middlebury Jadeplant, Pipes, Shelves, Vintage,
     // FlyingThings TRAIN, ETH3D), EPE of measured pixels P100 / P10 (clean RGB 1.88 px):
-    // Gaussian 2.66 / 4.12, LocalWiener 7x7 x1.5 2.46 / 3.93 at no extra cost, NonLocalMeans
-    // x1 2.37 / 3.37 at +110 ms per pair (not real time on 2 cores).
-    enum class Prefilter { Gaussian, LocalWiener, NonLocalMeans };
+    // a Gaussian by noise level (session 1) 2.66 / 4.12, LocalWiener 7x7 x1.5 2.46 / 3.93 at
+    // no extra cost, NonLocalMeans x1 2.37 / 3.37 at +110 ms per pair (not real time here).
+    enum class Prefilter { LocalWiener, NonLocalMeans };
     Prefilter prefilter = Prefilter::LocalWiener;
     double prefilterStrength = 1.5;
     // Fill holes (see fillHoles). The fusion's agreement test refuses the filled pixels that
