@@ -95,6 +95,11 @@ int main(int argc, char** argv) {
         spdlog::info("source {}: {}x{} {}, black {} white {}, noise a={:.3g} b={:.3g}", source->describe(),
                      sensor.width, sensor.height, sensor.format.toString(), sensor.blackLevel, sensor.whiteLevel,
                      sensor.noise.a, sensor.noise.b);
+        if (sensor.noise.isClean() && config.restorer != "bilinear")
+            spdlog::warn("noise model a=0 b=0: {} will treat the frames as noise-free (no denoising, and the views "
+                         "fuse only where they agree exactly); calibrate with `stereoisp noise RECORDING` and set "
+                         "noise-a / noise-b",
+                         restorer->name());
         spdlog::info("matcher {} (range {} px), restorer {}, publishing on {}", matcher->name(),
                      matcher->maxDisparity(), restorer->name(), publisher.endpoint());
 

@@ -2,7 +2,9 @@
 
 #include <cctype>
 #include <cmath>
+#include <algorithm>
 #include <cstdio>
+#include <stdexcept>
 
 namespace stereoisp {
 
@@ -69,6 +71,82 @@ void addNoise(cv::Mat& mosaic, const NoiseParams& params, std::mt19937_64& rng) 
             row[x] = static_cast<float>(value);
         }
     }
+}
+
+NoiseFit fitNoiseModel(const std::vector<cv::Mat>& frames) {
+    if (frames.size() < 2) throw std::invalid_argument("a noise fit needs at least 2 frames of a still scene");
+    for (const auto& frame : frames)
+        if (frame.type() != CV_32FC1 || frame.size() != frames[0].size())
+            throw std::invalid_argument("noise fit: every frame must be a normalised mosaic of one size");
+    cv::Mat sum = cv::Mat::zeros(frames[0].size(), CV_64FC1), sumOfSquares = sum.clone();
+    for (const auto& frame : frames) {
+        cv::Mat f;
+        frame.convertTo(f, CV_64F);
+        sum += f;
+        sumOfSquares += f.mul(f);
+    }
+    const double n = static_cast<double>(frames.size());
+    const cv::Mat mean = sum / n;
+    const cv::Mat variance = (sumOfSquares - sum.mul(sum) / n) / (n - 1.0);  // unbiased
+
+    constexpr int kBins = 64;
+    std::vector<double> count(kBins, 0.0), meanSum(kBins, 0.0), varianceSum(kBins, 0.0);
+    for (int y = 0; y < mean.rows; ++y)
+        for (int x = 0; x < mean.cols; ++x) {
+            const double m = mean.at<double>(y, x);
+            if (m <= 0.0 || m >= 1.0) continue;  // clipped or black: not on the model
+            const int bin = std::min(kBins - 1, static_cast<int>(m * kBins));
+            count[bin] += 1.0;
+            meanSum[bin] += m;
+            varianceSum[bin] += variance.at<double>(y, x);
+        }
+    // Samples clip at the sensor's black and white levels, which shrinks the variance near
+    // them (at 10 photons, white clipping halves it at 0.9): only brightness levels whose
+    // spread (2.5 sigma) stays inside the range the frames reach take part.
+    double lowest = 0, highest = 0;
+    for (const auto& frame : frames) {
+        double lo = 0, hi = 0;
+        cv::minMaxLoc(frame, &lo, &hi);
+        lowest = std::min(lowest, lo);
+        highest = std::max(highest, hi);
+    }
+    constexpr double kMinimumPixels = 50.0;
+    std::vector<bool> use(kBins, false);
+    for (int i = 0; i < kBins; ++i) {
+        if (count[i] < kMinimumPixels) continue;
+        const double m = meanSum[i] / count[i], spread = 2.5 * std::sqrt(std::max(0.0, varianceSum[i] / count[i]));
+        use[i] = m - spread > lowest && m + spread < highest;
+    }
+    // Weighted least squares for variance = a * mean + b over the bins' averages.
+    double sw = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
+    NoiseFit fit;
+    for (int i = 0; i < kBins; ++i) {
+        if (!use[i]) continue;
+        const double w = count[i], xm = meanSum[i] / count[i], yv = varianceSum[i] / count[i];
+        sw += w;
+        sx += w * xm;
+        sy += w * yv;
+        sxx += w * xm * xm;
+        sxy += w * xm * yv;
+        ++fit.bins;
+    }
+    if (fit.bins == 0)
+        throw std::invalid_argument("noise fit: no brightness level held enough pixels clear of clipping");
+    const double spread = sw * sxx - sx * sx;
+    if (fit.bins >= 2 && spread > 1e-12 * sw * sw) {
+        fit.params.a = std::max(0.0, (sw * sxy - sx * sy) / spread);
+        fit.params.b = std::max(0.0, (sy - fit.params.a * sx) / sw);
+    } else {
+        fit.params.b = sy / sw;  // one brightness only: signal-independent noise is all it shows
+    }
+    double residual = 0;
+    for (int i = 0; i < kBins; ++i) {
+        if (!use[i]) continue;
+        const double r = varianceSum[i] / count[i] - fit.params.variance(meanSum[i] / count[i]);
+        residual += count[i] * r * r;
+    }
+    fit.rms = std::sqrt(residual / sw);
+    return fit;
 }
 
 }  // namespace stereoisp

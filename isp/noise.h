@@ -6,6 +6,7 @@
 #include <optional>
 #include <random>
 #include <string>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
@@ -38,6 +39,19 @@ private:
     double photons_ = 0.0;  // alpha, 0 = no shot noise
     double sigma_ = 0.0;    // Gaussian sigma on [0, 1]
 };
+
+// The noise model of a sensor from frames of a static scene (normalised mosaics, CV_32FC1,
+// one size, at least 2): each pixel's mean and variance over the frames, averaged in 64
+// brightness bins, then variance = a * mean + b fitted by least squares weighted by the
+// pixels per bin (a and b kept >= 0), on the bins clear of black and white clipping. This is how to calibrate a camera for the daemon:
+// record a still, textured or flat scene at the gain and exposure it will run with.
+// Throws std::invalid_argument for fewer than 2 frames or mismatched sizes.
+struct NoiseFit {
+    NoiseParams params;
+    int bins = 0;      // brightness bins that held enough pixels
+    double rms = 0.0;  // root mean square of the fit's residual variance, weighted like the fit
+};
+NoiseFit fitNoiseModel(const std::vector<cv::Mat>& frames);
 
 // Adds noise in place to a CV_32FC1 mosaic; no clipping (negative values stay).
 void addNoise(cv::Mat& mosaic, const NoiseParams& params, std::mt19937_64& rng);

@@ -245,6 +245,26 @@ TEST(Evaluation, StereoOnlyScoresMatchingWithoutANetwork) {
     EXPECT_NE(bad.err.find("--stereo-only runs section 3 alone"), std::string::npos) << bad.err;
 }
 
+TEST(NoiseCalibration, FitsTheModelARecordingOfAStillSceneWasMadeWith) {
+    TempDir dir;
+    const std::string still = (dir / "still.sisp").string();
+    const ProcessResult synth = runProcess({kTool, "synth", (kData / "stereo/middlebury2003").string(), "--condition",
+                                            "P100", "--repeat", "6", "--out", still},
+                                           dir / "synth", 120s);
+    ASSERT_EQ(synth.status, 0) << synth.err;
+    const ProcessResult fit = runProcess({kTool, "noise", still}, dir / "noise", 120s);
+    ASSERT_EQ(fit.status, 0) << fit.err;
+    auto valueAfter = [&](const std::string& key) {
+        const auto at = fit.out.find(key);
+        EXPECT_NE(at, std::string::npos) << key << " in " << fit.out;
+        return at == std::string::npos ? 0.0 : std::stod(fit.out.substr(at + key.size()));
+    };
+    const double recorded = valueAfter("recorded   a="), fitted = valueAfter("noise-a = ");
+    EXPECT_NEAR(fitted, recorded, 0.05 * recorded) << fit.out;
+    const ProcessResult one = runProcess({kTool, "noise", still, "--max-frames", "1"}, dir / "one", 60s);
+    EXPECT_EQ(one.status, 2);
+}
+
 TEST(CommandLine, BadInputGivesOneClearLineAndNonZeroExit) {
     TempDir dir;
     struct Case {

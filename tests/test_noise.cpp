@@ -1,4 +1,6 @@
 #include <cmath>
+#include <cstdio>
+#include <stdexcept>
 
 #include <gtest/gtest.h>
 
@@ -74,4 +76,48 @@ TEST(Synthesis, CropsToEvenSizeAndSetsPhotonLevelOnTheMean) {
     EXPECT_EQ(pair.primary.size(), cv::Size(32, 20));
     // a = mean / alpha, where mean is that of the clean mosaic; close to the noisy mean.
     EXPECT_NEAR(pair.noise.a * 100, cv::mean(pair.primary)[0], 0.01);
+}
+
+namespace {
+
+// Frames of one still scene (a ramp from black to white) with Poisson-Gaussian noise,
+// clipped where a sensor clips: at the black floor and at white.
+std::vector<cv::Mat> stillFrames(const NoiseParams& noise, int count) {
+    cv::Mat ramp(96, 256, CV_32FC1);
+    for (int y = 0; y < ramp.rows; ++y)
+        for (int x = 0; x < ramp.cols; ++x) ramp.at<float>(y, x) = static_cast<float>(x) / (ramp.cols - 1);
+    std::mt19937_64 rng(9);
+    std::vector<cv::Mat> frames;
+    for (int i = 0; i < count; ++i) {
+        cv::Mat frame = ramp.clone();
+        addNoise(frame, noise, rng);
+        cv::min(cv::max(frame, -0.06), 1.0, frame);
+        frames.push_back(frame);
+    }
+    return frames;
+}
+
+}  // namespace
+
+TEST(NoiseFit, RecoversShotAndReadNoiseDespiteClipping) {
+    const NoiseParams truth{0.02, 4e-4};
+    const NoiseFit fit = fitNoiseModel(stillFrames(truth, 16));
+    std::printf("  fitted a=%.5f b=%.6f (true 0.02, 0.0004) over %d levels\n", fit.params.a, fit.params.b, fit.bins);
+    EXPECT_NEAR(fit.params.a, truth.a, 0.05 * truth.a);
+    EXPECT_NEAR(fit.params.b, truth.b, 0.25 * truth.b);
+    EXPECT_GT(fit.bins, 10);
+}
+
+TEST(NoiseFit, GaussianOnlyNoiseGivesNoShotTerm) {
+    const NoiseParams truth{0.0, 1e-3};
+    const NoiseFit fit = fitNoiseModel(stillFrames(truth, 8));
+    EXPECT_LT(fit.params.a, 1e-4);
+    EXPECT_NEAR(fit.params.b, truth.b, 0.05 * truth.b);
+}
+
+TEST(NoiseFit, RefusesTooFewOrMismatchedFrames) {
+    EXPECT_THROW(fitNoiseModel(stillFrames({0.01, 0}, 1)), std::invalid_argument);
+    std::vector<cv::Mat> frames = stillFrames({0.01, 0}, 3);
+    frames[1] = frames[1].colRange(0, 100).clone();
+    EXPECT_THROW(fitNoiseModel(frames), std::invalid_argument);
 }

@@ -4,6 +4,7 @@
 //   info   print and validate a recording
 // Every subcommand has --help; errors print one line and exit non-zero.
 
+#include <algorithm>
 #include <cstdio>
 #include <iostream>
 #include <map>
@@ -13,6 +14,8 @@
 #include "clients/subscriber.h"
 #include "common/allocator.h"
 #include "common/cli.h"
+#include "isp/mosaic.h"
+#include "isp/noise.h"
 #include "isp/stereo_matcher.h"
 #include "replay/recording.h"
 #include "tools/eval.h"
@@ -30,6 +33,7 @@ constexpr const char* kUsage =
     "  synth INPUT_DIR --out FILE   synthesise a raw pair recording from RGB stereo data\n"
     "  sub ENDPOINT --out DIR       write RGB + disparity published by stereoispd\n"
     "  info FILE                    print and validate a recording\n"
+    "  noise FILE                   fit the cameras' noise model from a recording of a still scene\n"
     "  train --arch ARCH --out FILE  train a learned restorer (checkpointed, resumable)\n"
     "  eval INPUT_DIR... --single W  PROTOCOL.md v1 quality table and stereo metrics\n";
 
@@ -132,6 +136,41 @@ int infoCommand(int argc, char** argv) {
         return 1;
     }
     std::cout << "status:      ok\n";
+    return 0;
+}
+
+int noiseCommand(int argc, char** argv) {
+    CommandLine cli("usage: stereoisp noise FILE [--max-frames N]\n\n"
+                    "Fits the noise model variance = a*x + b of each camera from a recording of a still scene\n"
+                    "(every record one capture of the same view, at the gain and exposure the daemon will use) and\n"
+                    "prints the noise-a / noise-b lines for stereoispd's configuration.",
+                    {{"max-frames", "N", "use at most the first N records (default 64)"}});
+    if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
+    if (cli.positional().size() != 1) throw UsageError("noise needs exactly one FILE");
+    const auto maxFrames = static_cast<std::size_t>(cli.getInteger("max-frames", 64, 2, 100000));
+    RecordingReader reader(cli.positional()[0]);
+    const SensorInfo& sensor = reader.sensor();
+    std::vector<cv::Mat> primary, secondary;
+    for (std::size_t i = 0; i < std::min(reader.size(), maxFrames); ++i) {
+        const RawPair pair = reader.read(i);
+        auto normalise = [&](const RawFrame& frame) {
+            return normaliseSamples(frame.samples, sensor.width, sensor.height, sensor.blackLevel, sensor.whiteLevel);
+        };
+        primary.push_back(normalise(pair.primary));
+        secondary.push_back(normalise(pair.secondary));
+    }
+    if (primary.size() < 2)
+        throw std::runtime_error(reader.path().string() + " holds " + std::to_string(primary.size()) +
+                                 " intact record(s); a noise fit needs at least 2 captures of a still scene");
+    const NoiseFit fits[] = {fitNoiseModel(primary), fitNoiseModel(secondary)};
+    const char* names[] = {"primary", "secondary"};
+    for (int v = 0; v < 2; ++v)
+        std::printf("%-10s a=%.4g b=%.4g (%zu frames, %d brightness levels, rms residual %.2g)\n", names[v],
+                    fits[v].params.a, fits[v].params.b, primary.size(), fits[v].bins, fits[v].rms);
+    std::printf("recorded   a=%.4g b=%.4g (the recording's header)\n", sensor.noise.a, sensor.noise.b);
+    // The daemon takes one model for both cameras (a rig runs them at one gain).
+    std::printf("\nnoise-a = %.4g\nnoise-b = %.4g\n", 0.5 * (fits[0].params.a + fits[1].params.a),
+                0.5 * (fits[0].params.b + fits[1].params.b));
     return 0;
 }
 
@@ -244,10 +283,11 @@ int main(int argc, char** argv) {
         return argc < 2 ? 2 : 0;
     }
     const std::map<std::string, int (*)(int, char**)> commands{
-        {"synth", synthCommand}, {"sub", subCommand}, {"info", infoCommand}, {"train", trainCommand}, {"eval", evalCommand}};
+        {"synth", synthCommand}, {"sub", subCommand}, {"info", infoCommand}, {"noise", noiseCommand},
+        {"train", trainCommand}, {"eval", evalCommand}};
     const auto command = commands.find(argv[1]);
     if (command == commands.end()) {
-        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, info, train, eval; see --help)\n";
+        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, info, noise, train, eval; see --help)\n";
         return 2;
     }
     try {
