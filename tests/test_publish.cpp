@@ -22,6 +22,9 @@ ProcessedFrame frame(uint64_t sequence) {
     f.rgb = cv::Mat(6, 10, CV_32FC3, cv::Scalar(0.0f, 0.5f, 1.0f));
     f.disparity.values = cv::Mat(6, 10, CV_32FC1, cv::Scalar(3.25f));
     f.disparity.valid = cv::Mat(6, 10, CV_8UC1, cv::Scalar(255));
+    f.disparity.measured = f.disparity.valid.clone();
+    f.disparity.measured.colRange(0, 3).setTo(0);  // filled holes
+    f.disparity.valid.colRange(0, 1).setTo(0);     // and one column without disparity
     f.maxDisparity = 64;
     f.noise = {0.01, 0.0001};
     return f;
@@ -77,6 +80,10 @@ TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
     EXPECT_EQ(disparity.disparity().encoding(), "32FC1");
     EXPECT_EQ(disparity.validity().encoding(), "mono8");
     EXPECT_EQ(decodeImage(disparity.disparity()).at<float>(5, 9), 3.25f);
+    const cv::Mat validity = decodeImage(disparity.validity());
+    EXPECT_EQ(validity.at<uint8_t>(2, 0), v1::DISPARITY_NONE);
+    EXPECT_EQ(validity.at<uint8_t>(2, 1), v1::DISPARITY_FILLED);
+    EXPECT_EQ(validity.at<uint8_t>(2, 5), v1::DISPARITY_MEASURED);
     EXPECT_EQ(disparity.max_disparity(), 64.f);
 
     auto statsMessage = subscriber.receive(std::chrono::seconds(5));
