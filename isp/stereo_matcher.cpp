@@ -22,8 +22,7 @@ cv::Mat binnedLuminance(const cv::Mat& mosaic, const BayerFormat& format) {
 cv::Mat Disparity::validityCode() const {
     cv::Mat code = cv::Mat::zeros(valid.size(), CV_8UC1);
     code.setTo(kValidityFilled, valid);
-    if (measured.empty()) code.setTo(kValidityMeasured, valid);
-    else code.setTo(kValidityMeasured, measured & valid);
+    code.setTo(kValidityMeasured, measuredMask());
     return code;
 }
 

@@ -20,6 +20,8 @@ struct Disparity {
     // none). Empty means every valid pixel was measured.
     cv::Mat measured;
 
+    // 255 where the disparity is valid and measured (CV_8UC1).
+    cv::Mat measuredMask() const { return measured.empty() ? valid : measured & valid; }
     // The validity as published: 255 measured, 128 filled, 0 none (CV_8UC1).
     cv::Mat validityCode() const;
 };

@@ -5,13 +5,11 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 data="${STEREOISP_DATA_DIR:-../shared/data}"
-s="$data/stereo"
-val=("$s/middlebury2014q/ArtL" "$s/middlebury2014q/Piano" "$s/middlebury2014q/PianoL" "$s/middlebury2014q/Playtable"
-     "$s/middlebury2014q/PlaytableP" "$s/middlebury2014h/ArtL" "$s/middlebury2003" "$s/flyingthings3d/frames_cleanpass/TEST")
+source scripts/val-scenes.sh
 mkdir -p results
 for matcher in sgbm-raw sgbm-raw-8path sgbm-raw-nlm; do
   for condition in P10 P100; do
-    build/tools/stereoisp eval --stereo-only "${val[@]}" --matcher "$matcher" --condition "$condition" \
+    build/tools/stereoisp eval --stereo-only "${val_scenes[@]}" --matcher "$matcher" --condition "$condition" \
       --split "val (PROTOCOL v1)" --json "results/stereo_val_${matcher}_${condition}.json" \
       > "results/stereo_val_${matcher}_${condition}.md" 2>/dev/null
     build/tools/stereoisp eval --stereo-only "$s/eth3d" --matcher "$matcher" --condition "$condition" \

@@ -5,10 +5,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 condition="$1"; shift
 data="${STEREOISP_DATA_DIR:-../shared/data}"
-s="$data/stereo"
+source scripts/val-scenes.sh
 mkdir -p results
-build/tools/stereoisp eval "$s/middlebury2014q/ArtL" "$s/middlebury2014q/Piano" "$s/middlebury2014q/PianoL" \
-  "$s/middlebury2014q/Playtable" "$s/middlebury2014q/PlaytableP" "$s/middlebury2014h/ArtL" "$s/middlebury2003" \
-  "$s/flyingthings3d/frames_cleanpass/TEST" \
+build/tools/stereoisp eval "${val_scenes[@]}" \
   --single models/weights/single_d5w32.sispnet --stereo models/weights/stereo_d5w32.sispnet --condition "$condition" --split "val (PROTOCOL v1)" \
   --json "results/val_$condition.json" "$@" | tee "results/val_$condition.md"

@@ -220,9 +220,8 @@ int runEvaluation(const EvalOptions& options) {
                     if (wants("paper-stereo-est")) score("paper-stereo-est", restoreWith(*paper, &est, raw));
                 }
                 const Disparity rgb = matcher->matchRgb(scene.left, scene.right);
-                auto measured = [](const Disparity& d) { return d.measured.empty() ? d.valid : d.measured; };
-                result.raw = scoreDisparity(estimate.values, measured(estimate), scene.disparity);
-                result.rgb = scoreDisparity(rgb.values, measured(rgb), scene.disparity);
+                result.raw = scoreDisparity(estimate.values, estimate.measuredMask(), scene.disparity);
+                result.rgb = scoreDisparity(rgb.values, rgb.measuredMask(), scene.disparity);
                 result.rawFilled = scoreDisparity(estimate.values, estimate.valid, scene.disparity);
                 result.rgbFilled = scoreDisparity(rgb.values, rgb.valid, scene.disparity);
             }
