@@ -5,7 +5,7 @@ project(stereoisp VERSION 0.1.0 LANGUAGES CXX)
 #   proto/    schemas of published messages and of the recording file
 #   isp/      core: Bayer formats, noise, stereo matching, warping, restorers (no networking, no device I/O)
 #   datasets/ readers for the public stereo data layouts of PROTOCOL.md
-#   replay/, capture/  sources of raw pairs (recorded file, V4L2 sensors)
+#   replay/, capture/  sources of raw pairs (recorded file; V4L2 and libcamera sensors)
 #   daemon/   pipeline, configuration, publishing, service
 #   clients/  subscribers
 #   tools/    the `stereoisp` command
@@ -32,6 +32,11 @@ find_package(spdlog REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
+# libcamera (Debian 12: 0.0.3) for the libcamera source; scripts/setup.sh installs it.
+option(STEREOISP_WITH_LIBCAMERA "Build the libcamera source" ON)
+if(STEREOISP_WITH_LIBCAMERA)
+  pkg_check_modules(LIBCAMERA REQUIRED IMPORTED_TARGET libcamera)
+endif()
 
 add_subdirectory(common)
 add_subdirectory(proto)

@@ -148,8 +148,9 @@ void BM_PipelineEndToEnd(benchmark::State& state) {
         header.mutable_noise()->set_a(in.raw.noise.a);
         RecordingWriter writer(file, header);
         auto bytes = [](const cv::Mat& mosaic) {
-            const auto samples = quantiseMosaic(mosaic, 256, 4095, 12);
-            return std::string(reinterpret_cast<const char*>(samples.data()), samples.size() * 2);
+            const auto packed = packSamples(quantiseMosaic(mosaic, 256, 4095, 12), static_cast<unsigned>(mosaic.cols),
+                                            static_cast<unsigned>(mosaic.rows), BayerFormat(BayerFormat::Order::RGGB, 12));
+            return std::string(packed.begin(), packed.end());
         };
         for (int i = 0; i < kFrames; ++i) {
             v1::RawPairRecord record;

@@ -1,30 +1,23 @@
 #include "capture/v4l2_camera.h"
 
 #include <cerrno>
+#include <cmath>
 #include <cstring>
-#include <ctime>
+#include <numeric>
+#include <time.h>
 
 #include <fcntl.h>
 #include <linux/videodev2.h>
-#include <poll.h>
-#include <sys/ioctl.h>
 #include <sys/mman.h>
-#include <sys/stat.h>
-#include <unistd.h>
+
+#include <spdlog/spdlog.h>
 
 #include "isp/mosaic.h"
 
 namespace stereoisp {
 namespace {
 
-int xioctl(int fd, unsigned long request, void* arg) {
-    int result;
-    do result = ::ioctl(fd, request, arg);
-    while (result == -1 && errno == EINTR);
-    return result;
-}
-
-std::string errnoText() { return std::strerror(errno); }
+std::string errnoText(int error) { return std::strerror(error); }
 
 int64_t timevalNs(const timeval& tv) { return static_cast<int64_t>(tv.tv_sec) * 1000000000LL + tv.tv_usec * 1000LL; }
 
@@ -34,169 +27,251 @@ int64_t clockNs(clockid_t clock) {
     return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
 }
 
+bool isLossErrno(int error) { return error == ENODEV || error == EIO || error == EPIPE || error == ENXIO; }
+
 }  // namespace
 
-uint32_t v4l2FourccFor(const BayerFormat& format) {
-    using O = BayerFormat::Order;
-    const bool packed = format.packing() == BayerFormat::Packing::CSI2;
-    const auto pick = [&](uint32_t rggb, uint32_t grbg, uint32_t gbrg, uint32_t bggr) {
-        switch (format.order()) {
-        case O::RGGB: return rggb;
-        case O::GRBG: return grbg;
-        case O::GBRG: return gbrg;
-        case O::BGGR: return bggr;
-        }
-        return 0u;
-    };
-    switch (format.bitDepth()) {
-    case 8: return packed ? 0u : pick(V4L2_PIX_FMT_SRGGB8, V4L2_PIX_FMT_SGRBG8, V4L2_PIX_FMT_SGBRG8, V4L2_PIX_FMT_SBGGR8);
-    case 10:
-        return packed ? pick(V4L2_PIX_FMT_SRGGB10P, V4L2_PIX_FMT_SGRBG10P, V4L2_PIX_FMT_SGBRG10P, V4L2_PIX_FMT_SBGGR10P)
-                      : pick(V4L2_PIX_FMT_SRGGB10, V4L2_PIX_FMT_SGRBG10, V4L2_PIX_FMT_SGBRG10, V4L2_PIX_FMT_SBGGR10);
-    case 12:
-        return packed ? pick(V4L2_PIX_FMT_SRGGB12P, V4L2_PIX_FMT_SGRBG12P, V4L2_PIX_FMT_SGBRG12P, V4L2_PIX_FMT_SBGGR12P)
-                      : pick(V4L2_PIX_FMT_SRGGB12, V4L2_PIX_FMT_SGRBG12, V4L2_PIX_FMT_SGBRG12, V4L2_PIX_FMT_SBGGR12);
-    case 16: return packed ? 0u : pick(V4L2_PIX_FMT_SRGGB16, V4L2_PIX_FMT_SGRBG16, V4L2_PIX_FMT_SGBRG16, V4L2_PIX_FMT_SBGGR16);
-    default: return 0;
-    }
+[[noreturn]] void V4l2Camera::fail(const std::string& step) const {
+    const int error = errno;
+    const std::string text = device_ + ": " + step + " (" + errnoText(error) + ")";
+    if (streaming_ && isLossErrno(error)) throw DeviceLost(text);
+    throw CaptureError(text);
 }
 
-V4l2Camera::V4l2Camera(const CameraConfig& config) : config_(config) {
-    const std::string& dev = config.device;
-    struct stat st {};
-    if (::stat(dev.c_str(), &st) != 0) throw CaptureError(dev + ": no such device (" + errnoText() + ")");
-    if (!S_ISCHR(st.st_mode)) throw CaptureError(dev + ": not a character device");
-    fd_ = ::open(dev.c_str(), O_RDWR | O_NONBLOCK | O_CLOEXEC);
-    if (fd_ < 0) throw CaptureError(dev + ": cannot open (" + errnoText() + ")");
+V4l2Camera::V4l2Camera(std::shared_ptr<VideoDevices> devices, std::string device, const CameraRequest& request)
+    : devices_(std::move(devices)), device_(std::move(device)), request_(request) {
+    struct stat info {};
+    if (devices_->stat(device_, &info) != 0) throw CaptureError(device_ + ": no such device (" + errnoText(errno) + ")");
+    if (!S_ISCHR(info.st_mode)) throw CaptureError(device_ + ": not a character device");
+    fd_ = devices_->open(device_, O_RDWR | O_NONBLOCK | O_CLOEXEC);
+    if (fd_ < 0) throw CaptureError(device_ + ": cannot open (" + errnoText(errno) + ")");
     try {
         v4l2_capability cap {};
-        if (xioctl(fd_, VIDIOC_QUERYCAP, &cap) < 0) throw CaptureError(dev + ": not a V4L2 device (" + errnoText() + ")");
+        if (devices_->ioctl(fd_, VIDIOC_QUERYCAP, &cap) < 0) fail("not a V4L2 device");
         const uint32_t caps = (cap.capabilities & V4L2_CAP_DEVICE_CAPS) ? cap.device_caps : cap.capabilities;
-        if (!(caps & V4L2_CAP_VIDEO_CAPTURE)) throw CaptureError(dev + ": not a single-planar video capture device");
-        if (!(caps & V4L2_CAP_STREAMING)) throw CaptureError(dev + ": does not support streaming I/O");
-
-        const uint32_t fourcc = v4l2FourccFor(config.format);
-        if (!fourcc) throw CaptureError(dev + ": V4L2 has no pixel format for " + config.format.toString());
-        v4l2_format fmt {};
-        fmt.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-        fmt.fmt.pix.width = config.width;
-        fmt.fmt.pix.height = config.height;
-        fmt.fmt.pix.pixelformat = fourcc;
-        fmt.fmt.pix.field = V4L2_FIELD_NONE;
-        if (xioctl(fd_, VIDIOC_S_FMT, &fmt) < 0) throw CaptureError(dev + ": VIDIOC_S_FMT failed (" + errnoText() + ")");
-        if (fmt.fmt.pix.pixelformat != fourcc || fmt.fmt.pix.width != config.width || fmt.fmt.pix.height != config.height)
-            throw CaptureError(dev + ": driver refused " + std::to_string(config.width) + "x" + std::to_string(config.height) +
-                               " " + config.format.toString() + ", offered " + std::to_string(fmt.fmt.pix.width) + "x" +
-                               std::to_string(fmt.fmt.pix.height));
-        stride_ = fmt.fmt.pix.bytesperline;
-
-        v4l2_requestbuffers request {};
-        request.count = config.buffers;
-        request.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-        request.memory = V4L2_MEMORY_MMAP;
-        if (xioctl(fd_, VIDIOC_REQBUFS, &request) < 0 || request.count < 2)
-            throw CaptureError(dev + ": cannot allocate capture buffers (" + errnoText() + ")");
-        for (uint32_t i = 0; i < request.count; ++i) {
-            v4l2_buffer buf {};
-            buf.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-            buf.memory = V4L2_MEMORY_MMAP;
-            buf.index = i;
-            if (xioctl(fd_, VIDIOC_QUERYBUF, &buf) < 0) throw CaptureError(dev + ": VIDIOC_QUERYBUF failed (" + errnoText() + ")");
-            void* start = ::mmap(nullptr, buf.length, PROT_READ | PROT_WRITE, MAP_SHARED, fd_, buf.m.offset);
-            if (start == MAP_FAILED) throw CaptureError(dev + ": mmap failed (" + errnoText() + ")");
-            mappings_.push_back({start, buf.length});
-            if (xioctl(fd_, VIDIOC_QBUF, &buf) < 0) throw CaptureError(dev + ": VIDIOC_QBUF failed (" + errnoText() + ")");
-        }
-        v4l2_buf_type type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-        if (xioctl(fd_, VIDIOC_STREAMON, &type) < 0) throw CaptureError(dev + ": VIDIOC_STREAMON failed (" + errnoText() + ")");
-        streaming_ = true;
+        if (caps & V4L2_CAP_VIDEO_CAPTURE) multiPlanar_ = false;
+        else if (caps & V4L2_CAP_VIDEO_CAPTURE_MPLANE) multiPlanar_ = true;
+        else throw CaptureError(device_ + ": not a video capture device (" + reinterpret_cast<const char*>(cap.card) + ")");
+        if (!(caps & V4L2_CAP_STREAMING)) throw CaptureError(device_ + ": does not support streaming I/O");
+        bufferType_ = multiPlanar_ ? V4L2_BUF_TYPE_VIDEO_CAPTURE_MPLANE : V4L2_BUF_TYPE_VIDEO_CAPTURE;
+        setFormat();
+        setFrameRate();
+        setControls();
+        startStreaming();
     } catch (...) {
-        for (const auto& mapping : mappings_) ::munmap(mapping.start, mapping.length);
-        ::close(fd_);
+        release();
         throw;
     }
 }
 
-V4l2Camera::~V4l2Camera() {
-    if (streaming_) {
-        v4l2_buf_type type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-        xioctl(fd_, VIDIOC_STREAMOFF, &type);
+void V4l2Camera::setFormat() {
+    const uint32_t fourcc = v4l2FourccFor(request_.format);
+    if (!fourcc) throw CaptureError(device_ + ": V4L2 has no pixel format for " + request_.format.toString());
+    v4l2_format fmt {};
+    fmt.type = bufferType_;
+    if (multiPlanar_) {
+        fmt.fmt.pix_mp.width = request_.width;
+        fmt.fmt.pix_mp.height = request_.height;
+        fmt.fmt.pix_mp.pixelformat = fourcc;
+        fmt.fmt.pix_mp.field = V4L2_FIELD_NONE;
+        fmt.fmt.pix_mp.num_planes = 1;
+    } else {
+        fmt.fmt.pix.width = request_.width;
+        fmt.fmt.pix.height = request_.height;
+        fmt.fmt.pix.pixelformat = fourcc;
+        fmt.fmt.pix.field = V4L2_FIELD_NONE;
     }
-    for (const auto& mapping : mappings_) ::munmap(mapping.start, mapping.length);
-    if (fd_ >= 0) ::close(fd_);
+    if (devices_->ioctl(fd_, VIDIOC_S_FMT, &fmt) < 0) fail("VIDIOC_S_FMT failed");
+    // Drivers adjust what they cannot do instead of failing: compare what came back.
+    const uint32_t gotFourcc = multiPlanar_ ? fmt.fmt.pix_mp.pixelformat : fmt.fmt.pix.pixelformat;
+    const unsigned width = multiPlanar_ ? fmt.fmt.pix_mp.width : fmt.fmt.pix.width;
+    const unsigned height = multiPlanar_ ? fmt.fmt.pix_mp.height : fmt.fmt.pix.height;
+    if (gotFourcc != fourcc) {
+        const auto offered = bayerFormatForV4l2(gotFourcc);
+        throw CaptureError(device_ + ": driver refused " + request_.format.toString() + " (" + fourccText(fourcc) +
+                           "), offered " + (offered ? offered->toString() : "non-Bayer") + " (" +
+                           fourccText(gotFourcc) + "); `stereoisp devices` lists what it supports");
+    }
+    if (width != request_.width || height != request_.height)
+        throw CaptureError(device_ + ": driver refused " + std::to_string(request_.width) + "x" +
+                           std::to_string(request_.height) + " " + request_.format.toString() + ", offered " +
+                           std::to_string(width) + "x" + std::to_string(height));
+    if (multiPlanar_ && fmt.fmt.pix_mp.num_planes != 1)
+        throw CaptureError(device_ + ": driver wants " + std::to_string(fmt.fmt.pix_mp.num_planes) +
+                           " planes for a Bayer format; one was expected");
+    stride_ = multiPlanar_ ? fmt.fmt.pix_mp.plane_fmt[0].bytesperline : fmt.fmt.pix.bytesperline;
+    if (stride_ == 0) stride_ = request_.format.bytesPerLine(width);
+    if (stride_ < request_.format.bytesPerLine(width))
+        throw CaptureError(device_ + ": driver reports " + std::to_string(stride_) + " bytes per line, less than " +
+                           std::to_string(request_.format.bytesPerLine(width)) + " for " + request_.format.toString());
 }
 
-std::optional<RawFrame> V4l2Camera::dequeue(int timeoutMs) {
+void V4l2Camera::setFrameRate() {
+    v4l2_streamparm parm {};
+    parm.type = bufferType_;
+    const bool canGet = devices_->ioctl(fd_, VIDIOC_G_PARM, &parm) == 0;
+    const bool canSet = canGet && (parm.parm.capture.capability & V4L2_CAP_TIMEPERFRAME);
+    if (request_.fps > 0) {
+        if (!canSet) {
+            spdlog::warn("{}: the driver does not set the frame interval; streaming at its own rate", device_);
+        } else {
+            // As an exact fraction: 29.97 fps is 1001/30000 s.
+            const uint32_t denominator = static_cast<uint32_t>(std::lround(request_.fps * 1000));
+            const uint32_t divisor = std::gcd(1000u, denominator);
+            parm.parm.capture.timeperframe = {1000 / divisor, denominator / divisor};
+            if (devices_->ioctl(fd_, VIDIOC_S_PARM, &parm) < 0) fail("VIDIOC_S_PARM failed");
+        }
+    }
+    const v4l2_fract& interval = parm.parm.capture.timeperframe;
+    if ((canGet || canSet) && interval.numerator > 0)
+        fps_ = static_cast<double>(interval.denominator) / interval.numerator;
+    if (request_.fps > 0 && canSet && std::abs(fps_ - request_.fps) > 0.01 * request_.fps)
+        spdlog::warn("{}: asked for {:.3g} fps, the driver set {:.3g}", device_, request_.fps, fps_);
+}
+
+void V4l2Camera::setControls() {
+    auto has = [&](uint32_t id) {
+        v4l2_queryctrl query {};
+        query.id = id;
+        return devices_->ioctl(fd_, VIDIOC_QUERYCTRL, &query) == 0 && !(query.flags & V4L2_CTRL_FLAG_DISABLED);
+    };
+    auto set = [&](uint32_t id, int32_t value, const char* what) {
+        v4l2_control control {id, value};
+        if (devices_->ioctl(fd_, VIDIOC_S_CTRL, &control) < 0) fail(std::string("cannot set ") + what);
+    };
+    auto get = [&](uint32_t id) -> std::optional<int32_t> {
+        v4l2_control control {id, 0};
+        if (devices_->ioctl(fd_, VIDIOC_G_CTRL, &control) < 0) return std::nullopt;
+        return control.value;
+    };
+    // Exposure: EXPOSURE_ABSOLUTE is in 100 us units; plain EXPOSURE is in the driver's units
+    // (sensor lines on most), so it is passed through and not reported in microseconds.
+    const bool absolute = has(V4L2_CID_EXPOSURE_ABSOLUTE);
+    const bool lines = !absolute && has(V4L2_CID_EXPOSURE);
+    if (request_.exposureUs > 0) {
+        if (absolute) set(V4L2_CID_EXPOSURE_ABSOLUTE, static_cast<int32_t>(std::lround(request_.exposureUs / 100)), "exposure");
+        else if (lines) {
+            spdlog::warn("{}: only V4L2_CID_EXPOSURE (driver units, usually lines): setting it to {}", device_,
+                         request_.exposureUs);
+            set(V4L2_CID_EXPOSURE, static_cast<int32_t>(std::lround(request_.exposureUs)), "exposure");
+        } else {
+            throw CaptureError(device_ + ": has no exposure control (V4L2_CID_EXPOSURE_ABSOLUTE or V4L2_CID_EXPOSURE); "
+                               "on CSI-2 boards the sensor's controls are on its sub-device: use the libcamera source");
+        }
+    }
+    if (absolute)
+        if (auto value = get(V4L2_CID_EXPOSURE_ABSOLUTE)) controls_.exposureUs = *value * 100.0;
+    const uint32_t gainId = has(V4L2_CID_ANALOGUE_GAIN) ? V4L2_CID_ANALOGUE_GAIN : has(V4L2_CID_GAIN) ? V4L2_CID_GAIN : 0;
+    if (request_.analogueGain > 0) {
+        if (!gainId) throw CaptureError(device_ + ": has no gain control (V4L2_CID_ANALOGUE_GAIN or V4L2_CID_GAIN)");
+        set(gainId, static_cast<int32_t>(std::lround(request_.analogueGain)), "analogue gain");
+    }
+    if (gainId)
+        if (auto value = get(gainId)) controls_.analogueGain = *value;
+    if (request_.exposureUs > 0 && absolute && std::abs(controls_.exposureUs - request_.exposureUs) > 100)
+        spdlog::warn("{}: asked for exposure {} us, the driver set {} us", device_, request_.exposureUs, controls_.exposureUs);
+    if (request_.analogueGain > 0 && controls_.analogueGain != std::round(request_.analogueGain))
+        spdlog::warn("{}: asked for gain {}, the driver set {}", device_, request_.analogueGain, controls_.analogueGain);
+}
+
+void V4l2Camera::startStreaming() {
+    v4l2_requestbuffers request {};
+    request.count = request_.buffers;
+    request.type = bufferType_;
+    request.memory = V4L2_MEMORY_MMAP;
+    if (devices_->ioctl(fd_, VIDIOC_REQBUFS, &request) < 0) fail("cannot allocate capture buffers");
+    if (request.count < 2)
+        throw CaptureError(device_ + ": driver granted " + std::to_string(request.count) + " capture buffer(s), 2 needed");
+    for (uint32_t i = 0; i < request.count; ++i) {
+        v4l2_plane plane {};
+        v4l2_buffer buf {};
+        buf.type = bufferType_;
+        buf.memory = V4L2_MEMORY_MMAP;
+        buf.index = i;
+        if (multiPlanar_) {
+            buf.m.planes = &plane;
+            buf.length = 1;
+        }
+        if (devices_->ioctl(fd_, VIDIOC_QUERYBUF, &buf) < 0) fail("VIDIOC_QUERYBUF failed");
+        const std::size_t length = multiPlanar_ ? plane.length : buf.length;
+        const off_t offset = multiPlanar_ ? plane.m.mem_offset : buf.m.offset;
+        void* start = devices_->mmap(length, PROT_READ | PROT_WRITE, MAP_SHARED, fd_, offset);
+        if (start == MAP_FAILED) fail("mmap failed");
+        mappings_.push_back({start, length});
+        if (devices_->ioctl(fd_, VIDIOC_QBUF, &buf) < 0) fail("VIDIOC_QBUF failed");
+    }
+    int type = static_cast<int>(bufferType_);
+    if (devices_->ioctl(fd_, VIDIOC_STREAMON, &type) < 0) fail("VIDIOC_STREAMON failed");
+    streaming_ = true;
+}
+
+void V4l2Camera::release() {
+    if (streaming_) {
+        int type = static_cast<int>(bufferType_);
+        devices_->ioctl(fd_, VIDIOC_STREAMOFF, &type);  // fails on a lost device; nothing to do then
+        streaming_ = false;
+    }
+    for (const auto& mapping : mappings_) devices_->munmap(mapping.start, mapping.length);
+    if (!mappings_.empty()) {
+        v4l2_requestbuffers none {};
+        none.type = bufferType_;
+        none.memory = V4L2_MEMORY_MMAP;
+        devices_->ioctl(fd_, VIDIOC_REQBUFS, &none);
+    }
+    mappings_.clear();
+    if (fd_ >= 0) devices_->close(fd_);
+    fd_ = -1;
+}
+
+V4l2Camera::~V4l2Camera() { release(); }
+
+std::optional<RawFrame> V4l2Camera::next(int timeoutMs) {
     pollfd pfd {fd_, POLLIN, 0};
-    const int ready = ::poll(&pfd, 1, timeoutMs);
-    if (ready < 0 && errno != EINTR) throw CaptureError(config_.device + ": poll failed (" + errnoText() + ")");
+    const int ready = devices_->poll(&pfd, 1, timeoutMs);
+    if (ready < 0 && errno != EINTR) fail("poll failed");
     if (ready <= 0) return std::nullopt;
+    // POLLERR: DQBUF below reports why (ENODEV, EIO).
+    v4l2_plane plane {};
     v4l2_buffer buf {};
-    buf.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    buf.type = bufferType_;
     buf.memory = V4L2_MEMORY_MMAP;
-    if (xioctl(fd_, VIDIOC_DQBUF, &buf) < 0) {
+    if (multiPlanar_) {
+        buf.m.planes = &plane;
+        buf.length = 1;
+    }
+    if (devices_->ioctl(fd_, VIDIOC_DQBUF, &buf) < 0) {
         if (errno == EAGAIN) return std::nullopt;
-        throw CaptureError(config_.device + ": VIDIOC_DQBUF failed (" + errnoText() + ")");
+        const int error = errno;
+        throw DeviceLost(device_ + ": VIDIOC_DQBUF failed (" + errnoText(error) + ")");
     }
     RawFrame frame;
     const bool monotonic = (buf.flags & V4L2_BUF_FLAG_TIMESTAMP_MASK) == V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC;
     frame.captured.monotonicNs = monotonic ? timevalNs(buf.timestamp) : clockNs(CLOCK_MONOTONIC);
     frame.captured.wallNs = clockNs(CLOCK_REALTIME) - (clockNs(CLOCK_MONOTONIC) - frame.captured.monotonicNs);
+    frame.sensorSequence = buf.sequence;
+    frame.controls = controls_;
     std::string failure;
-    try {
-        frame.samples = unpackSamples(static_cast<const uint8_t*>(mappings_[buf.index].start), buf.bytesused,
-                                      config_.width, config_.height, config_.format, stride_);
-    } catch (const std::exception& e) {
-        failure = config_.device + ": " + e.what();
-    }
-    if (xioctl(fd_, VIDIOC_QBUF, &buf) < 0) throw CaptureError(config_.device + ": VIDIOC_QBUF failed (" + errnoText() + ")");
-    if (!failure.empty()) throw CaptureError(failure);
-    return frame;
-}
-
-V4l2PairSource::V4l2PairSource(const V4l2PairConfig& config) : config_(config) {
-    if (config.primary.width != config.secondary.width || config.primary.height != config.secondary.height ||
-        config.primary.format != config.secondary.format)
-        throw CaptureError("primary and secondary sensors must share size and Bayer format");
-    primary_ = std::make_unique<V4l2Camera>(config.primary);
-    secondary_ = std::make_unique<V4l2Camera>(config.secondary);
-    sensor_.width = config.primary.width;
-    sensor_.height = config.primary.height;
-    sensor_.format = config.primary.format;
-    sensor_.blackLevel = config.blackLevel;
-    sensor_.whiteLevel = config.whiteLevel;
-    sensor_.noise = config.noise;
-}
-
-std::optional<RawPair> V4l2PairSource::next() {
-    std::optional<RawFrame> left, right;
-    try {
-        while (!stopped_) {
-            if (!left) left = primary_->dequeue(100);
-            if (!right) right = secondary_->dequeue(100);
-            if (!left || !right) continue;
-            const int64_t skew = right->captured.monotonicNs - left->captured.monotonicNs;
-            if (skew > config_.maxSkewNs) left.reset();        // primary frame too old: take the next
-            else if (-skew > config_.maxSkewNs) right.reset();  // secondary frame too old
-            else break;
+    if (buf.index >= mappings_.size()) {
+        failure = device_ + ": driver returned buffer " + std::to_string(buf.index) + " of " + std::to_string(mappings_.size());
+    } else if (buf.flags & V4L2_BUF_FLAG_ERROR) {
+        failure = device_ + ": frame " + std::to_string(buf.sequence) + " flagged as damaged by the driver";
+    } else {
+        const std::size_t offset = multiPlanar_ ? plane.data_offset : 0;
+        const std::size_t used = multiPlanar_ ? plane.bytesused : buf.bytesused;
+        try {
+            if (used < offset || used > mappings_[buf.index].length) throw std::invalid_argument("bad payload size");
+            frame.samples = unpackSamples(static_cast<const uint8_t*>(mappings_[buf.index].start) + offset, used - offset,
+                                          request_.width, request_.height, request_.format, stride_);
+        } catch (const std::exception& e) {
+            failure = device_ + ": frame " + std::to_string(buf.sequence) + ": " + e.what();
         }
-    } catch (const CaptureError& e) {
-        error_ = e.what();
-        return std::nullopt;
     }
-    if (stopped_) return std::nullopt;
-    RawPair pair;
-    pair.sequence = sequence_++;
-    pair.primary = std::move(*left);
-    pair.secondary = std::move(*right);
-    pair.acquiredNs = std::max(pair.primary.captured.monotonicNs, pair.secondary.captured.monotonicNs);
-    return pair;
-}
-
-void V4l2PairSource::stop() { stopped_ = true; }
-
-std::string V4l2PairSource::describe() const {
-    return "v4l2:" + config_.primary.device + "," + config_.secondary.device;
+    if (devices_->ioctl(fd_, VIDIOC_QBUF, &buf) < 0) {
+        const int error = errno;
+        throw DeviceLost(device_ + ": VIDIOC_QBUF failed (" + errnoText(error) + ")");
+    }
+    if (!failure.empty()) throw CorruptFrame(failure);
+    return frame;
 }
 
 }  // namespace stereoisp

@@ -1,94 +1,63 @@
 #pragma once
-// One V4L2 raw Bayer sensor streamed through memory-mapped buffers.
+// One V4L2 raw Bayer sensor streamed through memory-mapped buffers, single- or multi-planar
+// (VIDEO_CAPTURE_MPLANE is what most CSI-2 receivers on ARM boards expose).
 //
 // Ownership: the camera owns its file descriptor and its mmap'ed buffers (RAII, released in
-// the destructor). Thread rules: all methods on one thread, except that the descriptor may be
-// polled by the same thread only.
+// the destructor, also after the device was lost). Thread rules: one thread at a time.
 
-#include <atomic>
 #include <cstdint>
-#include <stdexcept>
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
-#include "isp/bayer_format.h"
-#include "isp/raw_pair.h"
+#include "capture/camera_stream.h"
+#include "capture/v4l2_formats.h"
+#include "capture/video_device.h"
 
 namespace stereoisp {
 
-class CaptureError : public std::runtime_error {
+class V4l2Camera final : public CameraStream {
 public:
-    using std::runtime_error::runtime_error;
-};
-
-struct CameraConfig {
-    std::string device;  // e.g. /dev/video0
-    unsigned width = 0;
-    unsigned height = 0;
-    BayerFormat format{BayerFormat::Order::RGGB, 10, BayerFormat::Packing::None};
-    unsigned buffers = 4;
-};
-
-// V4L2 fourcc for a Bayer format, 0 when V4L2 has none.
-uint32_t v4l2FourccFor(const BayerFormat& format);
-
-class V4l2Camera {
-public:
-    // Opens, configures and starts streaming; throws CaptureError naming the device and the
-    // failing step (missing device, not a capture device, format refused, ...).
-    explicit V4l2Camera(const CameraConfig& config);
-    ~V4l2Camera();
+    // Opens, configures (format, frame interval, controls) and starts streaming; throws
+    // CaptureError naming the device and the failing step (missing device, not a capture
+    // device, format refused, ...).
+    V4l2Camera(std::shared_ptr<VideoDevices> devices, std::string device, const CameraRequest& request);
+    ~V4l2Camera() override;
     V4l2Camera(const V4l2Camera&) = delete;
     V4l2Camera& operator=(const V4l2Camera&) = delete;
 
-    // Waits up to timeoutMs for a frame; nullopt on timeout. The frame's samples are copied
-    // out and the buffer requeued before returning.
-    std::optional<RawFrame> dequeue(int timeoutMs);
-    int fd() const { return fd_; }
-    const CameraConfig& config() const { return config_; }
+    // The frame's samples are copied out and the buffer requeued before returning.
+    std::optional<RawFrame> next(int timeoutMs) override;
+    std::string name() const override { return device_; }
+    double fps() const override { return fps_; }
+    bool multiPlanar() const { return multiPlanar_; }
+    std::size_t stride() const { return stride_; }
+    const FrameControls& controls() const { return controls_; }
 
 private:
     struct Mapping {
         void* start = nullptr;
         std::size_t length = 0;
     };
-    CameraConfig config_;
+    [[noreturn]] void fail(const std::string& step) const;
+    void setFormat();
+    void setFrameRate();
+    void setControls();
+    void startStreaming();
+    void release();
+
+    std::shared_ptr<VideoDevices> devices_;
+    std::string device_;
+    CameraRequest request_;
     int fd_ = -1;
+    bool multiPlanar_ = false;
+    uint32_t bufferType_ = 0;
     std::size_t stride_ = 0;
+    double fps_ = 0;
+    FrameControls controls_;
     std::vector<Mapping> mappings_;
     bool streaming_ = false;
-};
-
-struct V4l2PairConfig {
-    CameraConfig primary;
-    CameraConfig secondary;
-    int64_t maxSkewNs = 5000000;  // frames further apart are not a pair
-    unsigned blackLevel = 64;
-    unsigned whiteLevel = 1023;
-    NoiseParams noise;
-};
-
-// Two V4L2 sensors paired by capture timestamp: the older frame of a pair whose skew exceeds
-// maxSkewNs is dropped and the next one taken, so pairs stay synchronised.
-class V4l2PairSource final : public PairSource {
-public:
-    explicit V4l2PairSource(const V4l2PairConfig& config);
-    const SensorInfo& sensor() const override { return sensor_; }
-    std::optional<RawPair> next() override;
-    void stop() override;
-    bool isLive() const override { return true; }
-    std::string error() const override { return error_; }
-    std::string describe() const override;
-
-private:
-    V4l2PairConfig config_;
-    SensorInfo sensor_;
-    std::unique_ptr<V4l2Camera> primary_, secondary_;
-    uint64_t sequence_ = 0;
-    std::atomic<bool> stopped_{false};
-    std::string error_;
 };
 
 }  // namespace stereoisp

@@ -1,7 +1,12 @@
 # The daemon: pipeline, configuration, publishing, service.
+# Sources by name (replay:, v4l2:, libcamera:), shared with `stereoisp record`.
+add_library(stereoisp_sources STATIC sources.cpp)
+target_include_directories(stereoisp_sources PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(stereoisp_sources PUBLIC stereoisp_replay stereoisp_capture stereoisp_common)
+
 add_library(stereoisp_daemon STATIC pipeline.cpp publisher.cpp config.cpp)
 target_include_directories(stereoisp_daemon PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(stereoisp_daemon PUBLIC stereoisp_isp stereoisp_replay stereoisp_capture stereoisp_proto
+target_link_libraries(stereoisp_daemon PUBLIC stereoisp_isp stereoisp_sources stereoisp_proto
   stereoisp_common stereoisp_learned cppzmq spdlog::spdlog Threads::Threads)
 # Where the shipped weights are found: the source tree, or the installed copy.
 set(STEREOISP_MODEL_DIR "${PROJECT_SOURCE_DIR}/models/weights" CACHE PATH "Folder of the shipped .sispnet weights")

@@ -10,13 +10,13 @@
 #include "isp/raw_pair.h"
 #include "isp/restorer.h"
 #include "isp/stereo_matcher.h"
-#include "replay/replay_source.h"
+#include "daemon/sources.h"
 
 namespace stereoisp {
 
 struct DaemonConfig {
-    std::string source;                  // "replay:FILE" or "v4l2:/dev/videoA,/dev/videoB"
-    ReplayOptions replay;
+    SourceConfig source;                 // replay:FILE, v4l2:A,B or libcamera:ID0,ID1 and their options
+    std::string record;                  // also write the raw input to this recording; "" = no
     std::string publish = "tcp://127.0.0.1:5560";
     std::string matcher = "sgbm-raw";
     bool fillHoles = true;
@@ -32,12 +32,6 @@ struct DaemonConfig {
     int sendHighWaterMark = 16;
     int statsIntervalMs = 1000;
     std::string logLevel = "info";
-    // V4L2 sensors
-    unsigned width = 1280, height = 720;
-    std::string format = "RGGB10";
-    unsigned blackLevel = 64, whiteLevel = 1023;
-    NoiseParams noise;
-    double maxSkewMs = 5;
 };
 
 // The option table, shared by --help and by config-file validation.
@@ -46,7 +40,7 @@ CommandLine daemonCommandLine();
 DaemonConfig parseDaemonConfig(const CommandLine& cli);
 
 // Builders; each throws an error naming what could not be set up.
-std::unique_ptr<PairSource> makeSource(const DaemonConfig& config);
+std::unique_ptr<PairSource> makeSource(const DaemonConfig& config);  // with --record, a recording tee
 std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const SensorInfo& sensor);
 std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config);
 // The shipped weights for a learned restorer (STEREOISP_MODEL_DIR, set at build time).

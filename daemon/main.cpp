@@ -16,47 +16,18 @@
 #include <systemd/sd-daemon.h>
 
 #include "common/allocator.h"
+#include "common/signal_watcher.h"
 #include "daemon/config.h"
 #include "daemon/pipeline.h"
 #include "daemon/publisher.h"
 
 using namespace stereoisp;
 
-namespace {
-
-// Owns the signal mask and a thread that waits for SIGINT/SIGTERM; the pipeline threads
-// inherit the blocked mask, so signals reach only this thread.
-class SignalWatcher {
-public:
-    explicit SignalWatcher(std::function<void(int)> onSignal) {
-        sigemptyset(&set_);
-        sigaddset(&set_, SIGINT);
-        sigaddset(&set_, SIGTERM);
-        sigaddset(&set_, SIGUSR1);  // internal: wakes the watcher at shutdown
-        pthread_sigmask(SIG_BLOCK, &set_, nullptr);
-        thread_ = std::thread([this, onSignal] {
-            for (;;) {
-                int signal = 0;
-                if (sigwait(&set_, &signal) != 0 || signal == SIGUSR1) return;
-                onSignal(signal);
-            }
-        });
-    }
-    ~SignalWatcher() {
-        pthread_kill(thread_.native_handle(), SIGUSR1);
-        thread_.join();
-    }
-
-private:
-    sigset_t set_;
-    std::thread thread_;
-};
-
-}  // namespace
 
 int main(int argc, char** argv) {
     keepFreedFrameBuffers();
     std::signal(SIGPIPE, SIG_IGN);
+    std::signal(SIGXFSZ, SIG_IGN);  // a recording over the file-size limit fails its write, named
     CommandLine cli = daemonCommandLine();
     DaemonConfig config;
     try {

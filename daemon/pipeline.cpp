@@ -105,6 +105,7 @@ PipelineSnapshot Pipeline::snapshot(bool endOfStream) {
                     {"publish", publishTime_.summary()}};
     stats.endOfStream = endOfStream;
     stats.threads = static_cast<unsigned>(cv::getNumThreads());
+    stats.source = source_.stats();
     return stats;
 }
 
@@ -120,6 +121,10 @@ void Pipeline::publishLoop() {
             frame.sequence = job->pair.sequence;
             frame.primaryCapture = job->pair.primary.captured;
             frame.secondaryCapture = job->pair.secondary.captured;
+            frame.primaryControls = job->pair.primary.controls;
+            frame.secondaryControls = job->pair.secondary.controls;
+            frame.primarySensorSequence = job->pair.primary.sensorSequence;
+            frame.secondarySensorSequence = job->pair.secondary.sensorSequence;
             frame.acquiredNs = job->pair.acquiredNs;
             frame.rgb = std::move(job->rgb);
             frame.disparity = std::move(job->disparity);
@@ -174,6 +179,14 @@ std::string Pipeline::run() {
     for (const auto& stage : last.stages)
         spdlog::info("  {:<8} mean {:6.2f} ms  p50 {:6.2f} ms  p99 {:6.2f} ms", stage.stage, stage.timing.meanMs,
                      stage.timing.p50Ms, stage.timing.p99Ms);
+    for (const auto& camera : last.source.cameras)
+        spdlog::info("  camera {}: {} frames, {} unpaired, {} dropped by the driver, {} corrupt, lost {} times, back {} times",
+                     camera.name, camera.frames, camera.unpaired, camera.sensorDrops, camera.corrupt, camera.losses,
+                     camera.reopens);
+    if (!last.source.cameras.empty())
+        spdlog::info("  pair skew |p50| {:.0f} us |p99| {:.0f} us, mean {:.0f} us, drift {:.2f} us/s (tolerance {:.0f} us)",
+                     last.source.skew.p50AbsUs, last.source.skew.p99AbsUs, last.source.skew.meanUs,
+                     last.source.skew.driftUsPerS, last.source.skew.toleranceUs);
     last.error = error;
     sink_.publishStats(last);
     return error;

@@ -33,6 +33,8 @@ struct ProcessedFrame {
     uint64_t sequence = 0;
     Timestamp primaryCapture, secondaryCapture;
     int64_t acquiredNs = 0;
+    FrameControls primaryControls, secondaryControls;
+    uint64_t primarySensorSequence = 0, secondarySensorSequence = 0;
     cv::Mat rgb;  // CV_32FC3, RGB order
     Disparity disparity;
     float maxDisparity = 0;
@@ -52,6 +54,7 @@ struct PipelineSnapshot {
     bool endOfStream = false;
     std::string error;
     unsigned threads = 0;
+    SourceStats source;  // cameras and pair skew of a live source
 };
 
 // Where finished frames go. Called from the publish thread only.

@@ -71,6 +71,13 @@ void fillInfo(const ProcessedFrame& frame, const PublisherOptions& options, v1::
     info.set_matcher(options.matcher);
     info.set_restorer(options.restorer);
     info.set_source(options.source);
+    auto meta = [](uint64_t sequence, const FrameControls& controls, v1::FrameMeta& out) {
+        out.set_sensor_sequence(sequence);
+        out.set_exposure_us(controls.exposureUs);
+        out.set_analogue_gain(controls.analogueGain);
+    };
+    meta(frame.primarySensorSequence, frame.primaryControls, *info.mutable_primary_meta());
+    meta(frame.secondarySensorSequence, frame.secondaryControls, *info.mutable_secondary_meta());
 }
 
 }  // namespace
@@ -116,6 +123,30 @@ void ZmqPublisher::publishStats(const PipelineSnapshot& stats) {
     message.set_end_of_stream(stats.endOfStream);
     message.set_error(stats.error);
     message.set_threads(stats.threads);
+    for (const auto& camera : stats.source.cameras) {
+        v1::CameraStats* out = message.add_cameras();
+        out->set_name(camera.name);
+        out->set_state(cameraStateName(camera.state));
+        out->set_frames(camera.frames);
+        out->set_unpaired(camera.unpaired);
+        out->set_sensor_drops(camera.sensorDrops);
+        out->set_corrupt(camera.corrupt);
+        out->set_losses(camera.losses);
+        out->set_reopens(camera.reopens);
+        out->set_stalls(camera.stalls);
+        out->set_exposure_us(camera.exposureUs);
+        out->set_analogue_gain(camera.analogueGain);
+    }
+    if (!stats.source.cameras.empty()) {
+        const SkewStats& skew = stats.source.skew;
+        v1::PairSkew* out = message.mutable_pair_skew();
+        out->set_pairs(skew.pairs);
+        out->set_p50_abs_us(skew.p50AbsUs);
+        out->set_p99_abs_us(skew.p99AbsUs);
+        out->set_mean_us(skew.meanUs);
+        out->set_drift_us_per_s(skew.driftUsPerS);
+        out->set_tolerance_us(skew.toleranceUs);
+    }
     send("stats", message.SerializeAsString());
 }
 

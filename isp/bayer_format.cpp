@@ -91,8 +91,10 @@ PlaneOffset BayerFormat::planeOffset(BayerPlane plane) const {
 }
 
 std::size_t BayerFormat::bytesPerLine(unsigned width) const {
-    if (packing_ == Packing::CSI2) return (static_cast<std::size_t>(width) * bitDepth_ + 7) / 8;
-    return static_cast<std::size_t>(width) * 2;
+    // CSI-2 packs whole groups (4 samples in 5 bytes, 2 in 3): a partial group takes a full one.
+    if (packing_ == Packing::CSI2)
+        return bitDepth_ == 10 ? (static_cast<std::size_t>(width) + 3) / 4 * 5 : (static_cast<std::size_t>(width) + 1) / 2 * 3;
+    return static_cast<std::size_t>(width) * (bitDepth_ <= 8 ? 1 : 2);
 }
 
 }  // namespace stereoisp

@@ -25,7 +25,8 @@ class BayerFormat {
 public:
     enum class Order : uint8_t { RGGB, GRBG, GBRG, BGGR };
     enum class Packing : uint8_t {
-        None,  // one little-endian uint16 per sample, the value in the low bits
+        None,  // the smallest container: one byte per 8-bit sample, else a little-endian uint16
+               // with the value in the low bits (V4L2's SRGGB8 / SRGGB10 / ..., libcamera's 'None')
         CSI2,  // MIPI CSI-2 packing (10-bit: 4 samples in 5 bytes, 12-bit: 2 in 3)
     };
 

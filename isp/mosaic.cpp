@@ -110,7 +110,9 @@ std::vector<uint16_t> unpackSamples(const uint8_t* bytes, std::size_t size, unsi
     for (unsigned y = 0; y < height; ++y) {
         const uint8_t* in = bytes + y * stride;
         uint16_t* out = samples.data() + static_cast<std::size_t>(y) * width;
-        if (format.packing() == BayerFormat::Packing::None) {
+        if (format.packing() == BayerFormat::Packing::None && format.bitDepth() <= 8) {
+            for (unsigned x = 0; x < width; ++x) out[x] = static_cast<uint16_t>(in[x] & mask);
+        } else if (format.packing() == BayerFormat::Packing::None) {
             for (unsigned x = 0; x < width; ++x)
                 out[x] = static_cast<uint16_t>((in[2 * x] | (in[2 * x + 1] << 8)) & mask);
         } else if (format.bitDepth() == 10) {
@@ -130,6 +132,44 @@ std::vector<uint16_t> unpackSamples(const uint8_t* bytes, std::size_t size, unsi
         }
     }
     return samples;
+}
+
+std::vector<uint8_t> packSamples(const std::vector<uint16_t>& samples, unsigned width, unsigned height,
+                                 const BayerFormat& format, std::size_t stride) {
+    if (samples.size() != static_cast<std::size_t>(width) * height)
+        throw std::invalid_argument("cannot pack " + std::to_string(samples.size()) + " samples as " +
+                                    std::to_string(width) + "x" + std::to_string(height));
+    const std::size_t line = format.bytesPerLine(width);
+    if (stride == 0) stride = line;
+    if (stride < line) throw std::invalid_argument("stride " + std::to_string(stride) + " below one row's bytes");
+    std::vector<uint8_t> bytes(stride * height, 0);
+    for (unsigned y = 0; y < height; ++y) {
+        const uint16_t* in = samples.data() + static_cast<std::size_t>(y) * width;
+        uint8_t* out = bytes.data() + y * stride;
+        if (format.packing() == BayerFormat::Packing::None && format.bitDepth() <= 8) {
+            for (unsigned x = 0; x < width; ++x) out[x] = static_cast<uint8_t>(in[x]);
+        } else if (format.packing() == BayerFormat::Packing::None) {
+            for (unsigned x = 0; x < width; ++x) {
+                out[2 * x] = static_cast<uint8_t>(in[x] & 0xff);
+                out[2 * x + 1] = static_cast<uint8_t>(in[x] >> 8);
+            }
+        } else if (format.bitDepth() == 10) {
+            for (unsigned x = 0; x < width; ++x) {
+                uint8_t* group = out + (x / 4) * 5;
+                const unsigned i = x % 4;
+                group[i] = static_cast<uint8_t>(in[x] >> 2);
+                group[4] = static_cast<uint8_t>(group[4] | ((in[x] & 3) << (2 * i)));
+            }
+        } else {
+            for (unsigned x = 0; x < width; ++x) {
+                uint8_t* group = out + (x / 2) * 3;
+                const unsigned i = x % 2;
+                group[i] = static_cast<uint8_t>(in[x] >> 4);
+                group[2] = static_cast<uint8_t>(group[2] | ((in[x] & 15) << (4 * i)));
+            }
+        }
+    }
+    return bytes;
 }
 
 }  // namespace stereoisp

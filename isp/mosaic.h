@@ -35,5 +35,10 @@ std::vector<uint16_t> quantiseMosaic(const cv::Mat& mosaic, unsigned blackLevel,
 // when `bytes` does not hold height rows of bytesPerLine (or `stride`) bytes.
 std::vector<uint16_t> unpackSamples(const uint8_t* bytes, std::size_t size, unsigned width,
                                     unsigned height, const BayerFormat& format, std::size_t stride = 0);
+// The inverse: samples (width * height, values below 2^bitDepth) laid out in `format`'s packing,
+// rows `stride` bytes apart (0 = bytesPerLine), padding zero. Throws std::invalid_argument on a
+// sample count that does not match.
+std::vector<uint8_t> packSamples(const std::vector<uint16_t>& samples, unsigned width, unsigned height,
+                                 const BayerFormat& format, std::size_t stride = 0);
 
 }  // namespace stereoisp

@@ -16,6 +16,7 @@
 
 #include "isp/bayer_format.h"
 #include "isp/noise.h"
+#include "isp/source_stats.h"
 
 namespace stereoisp {
 
@@ -35,9 +36,17 @@ struct Timestamp {
     int64_t wallNs = 0;
 };
 
+// Sensor settings a frame was taken with, as the camera reported them; 0 = not reported.
+struct FrameControls {
+    double exposureUs = 0;
+    double analogueGain = 0;
+};
+
 struct RawFrame {
     std::vector<uint16_t> samples;  // width * height, row-major, unpacked
     Timestamp captured;
+    uint64_t sensorSequence = 0;    // the driver's frame counter (gaps = frames it dropped)
+    FrameControls controls;
 };
 
 // Clean references of synthesised recordings, for scoring; empty for real sensors.
@@ -70,6 +79,8 @@ public:
     // Why the stream ended early (a damaged recording, a lost device); empty if it did not.
     virtual std::string error() const { return {}; }
     virtual std::string describe() const = 0;
+    // Camera counters and pair timing; safe from any thread. Empty for sources without cameras.
+    virtual SourceStats stats() const { return {}; }
 };
 
 }  // namespace stereoisp

@@ -4,6 +4,8 @@
 #include <cerrno>
 #include <cstring>
 
+#include <fcntl.h>
+#include <unistd.h>
 #include <zlib.h>
 
 #include "common/byte_order.h"
@@ -98,21 +100,35 @@ std::string encodeRecord(const v1::RawPairRecord& record) {
 
 RecordingWriter::RecordingWriter(const fs::path& path, const v1::RecordingHeader& header)
     : path_(path), sensor_(sensorInfoFromHeader(header, path.string())) {
-    out_.open(path, std::ios::binary | std::ios::trunc);
-    if (!out_) throw RecordingError("cannot create recording " + path.string() + ": " + std::strerror(errno));
-    const std::string bytes = encodeFileHeader(header);
-    out_.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    out_.flush();
-    if (!out_) throw RecordingError("cannot write recording " + path.string());
+    fd_ = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (fd_ < 0) throw RecordingError("cannot create recording " + path.string() + ": " + std::strerror(errno));
+    writeAll(encodeFileHeader(header), "cannot write the header of recording ");
+}
+
+RecordingWriter::~RecordingWriter() {
+    if (fd_ >= 0) ::close(fd_);
+}
+
+void RecordingWriter::writeAll(const std::string& bytes, const std::string& what) {
+    std::size_t done = 0;
+    while (done < bytes.size()) {
+        const ssize_t written = ::write(fd_, bytes.data() + done, bytes.size() - done);
+        if (written < 0 && errno == EINTR) continue;
+        if (written <= 0) {
+            const int error = written < 0 ? errno : ENOSPC;
+            // Cut the partial record off so the file ends on a whole record where possible.
+            if (::ftruncate(fd_, static_cast<off_t>(bytes_)) == 0) ::lseek(fd_, static_cast<off_t>(bytes_), SEEK_SET);
+            throw RecordingError(what + path_.string() + ": " + std::strerror(error));
+        }
+        done += static_cast<std::size_t>(written);
+    }
+    bytes_ += bytes.size();
 }
 
 void RecordingWriter::append(const v1::RawPairRecord& record) {
     const std::string why = checkRecordContent(record, sensor_);
     if (!why.empty()) throw RecordingError(path_.string() + ": refusing record " + std::to_string(records_) + ": " + why);
-    const std::string bytes = encodeRecord(record);
-    out_.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    out_.flush();
-    if (!out_) throw RecordingError("cannot append to recording " + path_.string() + " (disk full?)");
+    writeAll(encodeRecord(record), "cannot append to recording ");
     ++records_;
 }
 
@@ -247,6 +263,12 @@ RawPair RecordingReader::read(std::size_t i) {
     pair.secondary.samples = unpack(record.secondary());
     pair.primary.captured = {record.primary_time().monotonic_ns(), record.primary_time().wall_ns()};
     pair.secondary.captured = {record.secondary_time().monotonic_ns(), record.secondary_time().wall_ns()};
+    auto meta = [](const v1::FrameMeta& in, RawFrame& frame) {
+        frame.sensorSequence = in.sensor_sequence();
+        frame.controls = {in.exposure_us(), in.analogue_gain()};
+    };
+    meta(record.primary_meta(), pair.primary);
+    meta(record.secondary_meta(), pair.secondary);
     if (record.has_noise()) pair.noise = NoiseParams{record.noise().a(), record.noise().b()};
     if (record.has_truth() && !record.truth().primary_rgb().data().empty()) {
         PairTruth truth;

@@ -39,20 +39,30 @@ std::string encodeFileHeader(const v1::RecordingHeader& header);
 // One record's bytes: record header and serialised payload.
 std::string encodeRecord(const v1::RawPairRecord& record);
 
-// Writes a recording. Each append() is flushed before it returns, so a crash loses at most
-// the record being written. Owns its file; closes it on destruction.
+// Writes a recording. Each append() reaches the kernel before it returns (one write(2) per
+// record), so a killed process loses at most the record being written, and a reader of the
+// file sees only whole records or a torn tail. Owns its file descriptor; closes it on
+// destruction. Errors name the file and the system's reason (ENOSPC, EFBIG, ...).
 class RecordingWriter {
 public:
     RecordingWriter(const std::filesystem::path& path, const v1::RecordingHeader& header);
+    ~RecordingWriter();
+    RecordingWriter(const RecordingWriter&) = delete;
+    RecordingWriter& operator=(const RecordingWriter&) = delete;
     void append(const v1::RawPairRecord& record);
     uint64_t records() const { return records_; }
+    uint64_t bytes() const { return bytes_; }
     const SensorInfo& sensor() const { return sensor_; }
+    const std::filesystem::path& path() const { return path_; }
 
 private:
+    void writeAll(const std::string& bytes, const std::string& what);
+
     std::filesystem::path path_;
-    std::ofstream out_;
+    int fd_ = -1;
     SensorInfo sensor_;
     uint64_t records_ = 0;
+    uint64_t bytes_ = 0;
 };
 
 // Reads a recording. Opening scans and verifies the whole file once; afterwards read() can

@@ -29,11 +29,11 @@ std::string errorOf(std::vector<const char*> args, const std::string& file = "")
 
 TEST(DaemonConfig, ParsesTheDocumentedForms) {
     const DaemonConfig config = parse({"--source", "replay:x.sisp", "--rate", "max", "--loop", "--publish=ipc:///tmp/a"});
-    EXPECT_EQ(config.source, "replay:x.sisp");
-    EXPECT_EQ(config.replay.rate, ReplayOptions::Rate::Max);
-    EXPECT_TRUE(config.replay.loop);
+    EXPECT_EQ(config.source.spec, "replay:x.sisp");
+    EXPECT_EQ(config.source.replay.rate, ReplayOptions::Rate::Max);
+    EXPECT_TRUE(config.source.replay.loop);
     EXPECT_EQ(config.publish, "ipc:///tmp/a");
-    EXPECT_EQ(parse({"--source", "replay:x", "--rate", "15"}).replay.fps, 15.0);
+    EXPECT_EQ(parse({"--source", "replay:x", "--rate", "15"}).source.replay.fps, 15.0);
     EXPECT_EQ(parse({"--source", "replay:x"}).restorer, "fused-demosaicnet");
     EXPECT_EQ(parse({"--source", "replay:x"}).matcher, "sgbm-raw");
     EXPECT_TRUE(parse({"--source", "replay:x"}).fillHoles);
@@ -61,9 +61,9 @@ TEST(DaemonConfig, ConfigFileUnderCommandLine) {
     TempDir dir;
     writeFile(dir / "d.conf", "# comment\nsource = replay:file.sisp\nrate = 5   # trailing\nloop = true\nthreads = 3\n");
     const DaemonConfig config = parse({"--threads", "1"}, (dir / "d.conf").string());
-    EXPECT_EQ(config.source, "replay:file.sisp");
-    EXPECT_DOUBLE_EQ(config.replay.fps, 5.0);
-    EXPECT_TRUE(config.replay.loop);
+    EXPECT_EQ(config.source.spec, "replay:file.sisp");
+    EXPECT_DOUBLE_EQ(config.source.replay.fps, 5.0);
+    EXPECT_TRUE(config.source.replay.loop);
     EXPECT_EQ(config.threads, 1u) << "the command line wins";
 }
 

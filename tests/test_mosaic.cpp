@@ -77,3 +77,33 @@ TEST(Mosaic, UnpackRefusesShortBuffers) {
     EXPECT_THROW(unpackSamples(bytes, 6, 4, 1, *BayerFormat::fromString("RGGB12")), std::invalid_argument);
     EXPECT_THROW(unpackSamples(bytes, 6, 2, 2, *BayerFormat::fromString("RGGB12"), 3), std::invalid_argument);
 }
+
+TEST(Mosaic, EightBitSamplesTakeOneByte) {
+    const BayerFormat format = *BayerFormat::fromString("GRBG8");
+    EXPECT_EQ(format.bytesPerLine(6), 6u);
+    const uint8_t bytes[] = {0, 1, 127, 128, 254, 255};
+    EXPECT_EQ(unpackSamples(bytes, sizeof bytes, 6, 1, format), (std::vector<uint16_t>{0, 1, 127, 128, 254, 255}));
+}
+
+TEST(Mosaic, Csi2RowsEndOnWholeGroups) {
+    EXPECT_EQ(BayerFormat::fromString("RGGB10P")->bytesPerLine(6), 10u);  // 4 + 2 samples: two 5-byte groups
+    EXPECT_EQ(BayerFormat::fromString("RGGB12P")->bytesPerLine(5), 9u);
+}
+
+TEST(Mosaic, PackIsTheInverseOfUnpackInEveryLayout) {
+    const unsigned width = 12, height = 3;
+    for (const char* name : {"RGGB8", "BGGR10", "GRBG12", "GBRG16", "RGGB10P", "BGGR12P", "GBRG14"}) {
+        const BayerFormat format = *BayerFormat::fromString(name);
+        std::vector<uint16_t> samples(width * height);
+        const unsigned max = (1u << format.bitDepth()) - 1;
+        for (std::size_t i = 0; i < samples.size(); ++i) samples[i] = static_cast<uint16_t>((i * 2654435761u) % (max + 1));
+        samples[0] = 0;
+        samples[1] = static_cast<uint16_t>(max);
+        for (std::size_t stride : {std::size_t{0}, format.bytesPerLine(width) + 7}) {
+            const std::vector<uint8_t> bytes = packSamples(samples, width, height, format, stride);
+            EXPECT_EQ(bytes.size(), (stride ? stride : format.bytesPerLine(width)) * height) << name;
+            EXPECT_EQ(unpackSamples(bytes.data(), bytes.size(), width, height, format, stride), samples) << name;
+        }
+    }
+    EXPECT_THROW(packSamples(std::vector<uint16_t>(5), 2, 2, *BayerFormat::fromString("RGGB12")), std::invalid_argument);
+}

@@ -1,6 +1,6 @@
-// The V4L2 code runs against the kernel's real ioctl interface; these machines have no
-// camera, so what can be checked here is that every kind of wrong device is refused with
-// a message naming it.
+// The V4L2 code against the kernel's real devices: these machines have no camera, so what is
+// checked here is that every kind of wrong device is refused with a message naming it. The
+// streaming paths run against the emulated device (test_capture.cpp).
 #include <gtest/gtest.h>
 #include <linux/videodev2.h>
 
@@ -11,12 +11,11 @@ using namespace stereoisp;
 namespace {
 
 std::string openError(const std::string& device) {
-    CameraConfig config;
-    config.device = device;
-    config.width = 640;
-    config.height = 480;
+    CameraRequest request;
+    request.width = 640;
+    request.height = 480;
     try {
-        V4l2Camera camera(config);
+        V4l2Camera camera(systemVideoDevices(), device, request);
     } catch (const CaptureError& e) {
         return e.what();
     }
@@ -41,5 +40,9 @@ TEST(V4l2Camera, BayerFormatsMapToV4l2Fourccs) {
     EXPECT_EQ(v4l2FourccFor(*BayerFormat::fromString("RGGB10")), V4L2_PIX_FMT_SRGGB10);
     EXPECT_EQ(v4l2FourccFor(*BayerFormat::fromString("BGGR12P")), V4L2_PIX_FMT_SBGGR12P);
     EXPECT_EQ(v4l2FourccFor(*BayerFormat::fromString("GBRG8")), V4L2_PIX_FMT_SGBRG8);
-    EXPECT_EQ(v4l2FourccFor(*BayerFormat::fromString("RGGB14")), 0u);
+    EXPECT_EQ(v4l2FourccFor(*BayerFormat::fromString("RGGB14")), V4L2_PIX_FMT_SRGGB14);
+    EXPECT_EQ(v4l2FourccFor(*BayerFormat::fromString("RGGB9")), 0u);
+    EXPECT_EQ(bayerFormatForV4l2(V4L2_PIX_FMT_SGRBG10P)->toString(), "GRBG10P");
+    EXPECT_FALSE(bayerFormatForV4l2(V4L2_PIX_FMT_YUYV));
+    EXPECT_EQ(fourccText(V4L2_PIX_FMT_SRGGB10P), "pRAA");
 }

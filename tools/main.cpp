@@ -2,6 +2,8 @@
 //   synth  RGB stereo folders -> raw pair recording (PROTOCOL.md section 1)
 //   sub    subscribe to a running stereoispd and write what arrives
 //   info   print and validate a recording
+//   record raw pairs from cameras or a replay into a recording
+//   devices list video nodes and libcamera cameras
 // Every subcommand has --help; errors print one line and exit non-zero.
 
 #include <algorithm>
@@ -18,6 +20,7 @@
 #include "isp/noise.h"
 #include "isp/stereo_matcher.h"
 #include "replay/recording.h"
+#include "tools/capture_tools.h"
 #include "tools/eval.h"
 #include "tools/synth.h"
 #include "tools/train.h"
@@ -33,6 +36,8 @@ constexpr const char* kUsage =
     "  synth INPUT_DIR --out FILE   synthesise a raw pair recording from RGB stereo data\n"
     "  sub ENDPOINT --out DIR       write RGB + disparity published by stereoispd\n"
     "  info FILE                    print and validate a recording\n"
+    "  record --source S --out FILE record raw pairs from cameras or a replay\n"
+    "  devices                      list V4L2 video nodes and libcamera cameras\n"
     "  noise FILE                   fit the cameras' noise model from a recording of a still scene\n"
     "  train --arch ARCH --out FILE  train a learned restorer (checkpointed, resumable)\n"
     "  eval INPUT_DIR... --single W  PROTOCOL.md v1 quality table and stereo metrics\n";
@@ -284,10 +289,10 @@ int main(int argc, char** argv) {
     }
     const std::map<std::string, int (*)(int, char**)> commands{
         {"synth", synthCommand}, {"sub", subCommand}, {"info", infoCommand}, {"noise", noiseCommand},
-        {"train", trainCommand}, {"eval", evalCommand}};
+        {"train", trainCommand}, {"eval", evalCommand}, {"record", recordCommand}, {"devices", devicesCommand}};
     const auto command = commands.find(argv[1]);
     if (command == commands.end()) {
-        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, info, noise, train, eval; see --help)\n";
+        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, info, noise, record, devices, train, eval; see --help)\n";
         return 2;
     }
     try {

@@ -87,13 +87,9 @@ std::size_t synthesiseRecording(const SynthOptions& options, bool progress) {
             record.mutable_noise()->set_a(raw.noise.a);
             record.mutable_noise()->set_b(raw.noise.b);
             auto toBytes = [&](const cv::Mat& mosaic) {
-                const std::vector<uint16_t> samples = quantiseMosaic(mosaic, options.blackLevel, white, options.bitDepth);
-                std::string bytes(samples.size() * 2, '\0');
-                for (std::size_t i = 0; i < samples.size(); ++i) {
-                    bytes[2 * i] = static_cast<char>(samples[i] & 0xff);
-                    bytes[2 * i + 1] = static_cast<char>(samples[i] >> 8);
-                }
-                return bytes;
+                const auto bytes = packSamples(quantiseMosaic(mosaic, options.blackLevel, white, options.bitDepth),
+                                               static_cast<unsigned>(mosaic.cols), static_cast<unsigned>(mosaic.rows), format);
+                return std::string(bytes.begin(), bytes.end());
             };
             record.set_primary(toBytes(raw.primary));
             record.set_secondary(toBytes(raw.secondary));

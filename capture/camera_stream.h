@@ -1,0 +1,66 @@
+#pragma once
+// One camera delivering raw frames, whatever the camera stack (V4L2, libcamera). The paired
+// source (paired_source.h) drives two of them; that is where pairing, drop accounting, stall
+// detection and reopening after a device loss live, once for every stack.
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <stdexcept>
+#include <string>
+
+#include "isp/bayer_format.h"
+#include "isp/raw_pair.h"
+
+namespace stereoisp {
+
+// A camera that cannot be set up or used; the message names the device and the failing step.
+class CaptureError : public std::runtime_error {
+public:
+    using std::runtime_error::runtime_error;
+};
+
+// The device went away or failed mid-stream (ENODEV, EIO, a libcamera disconnect): worth
+// reopening later, unlike a CaptureError at set-up.
+class DeviceLost : public CaptureError {
+public:
+    using CaptureError::CaptureError;
+};
+
+// A frame the device delivered but that cannot be used (short buffer, error flag): skipped.
+class CorruptFrame : public CaptureError {
+public:
+    using CaptureError::CaptureError;
+};
+
+// What a camera is asked for. Sizes and format must be met exactly (the restorer and the
+// matcher assume both views share them); rate and controls are requests, applied as close as
+// the driver allows and reported back.
+struct CameraRequest {
+    unsigned width = 0;
+    unsigned height = 0;
+    BayerFormat format{BayerFormat::Order::RGGB, 10, BayerFormat::Packing::None};
+    unsigned buffers = 4;
+    double fps = 0;             // 0 = the driver's default
+    double exposureUs = 0;      // 0 = leave as is
+    double analogueGain = 0;    // 0 = leave as is
+};
+
+// Thread rules: a stream is used by one thread at a time (its camera thread); it owns its
+// device handles and buffers and releases them on destruction.
+class CameraStream {
+public:
+    virtual ~CameraStream() = default;
+    // Waits up to timeoutMs for a frame: nullopt on timeout. Throws DeviceLost when the device
+    // failed, CorruptFrame for an unusable frame (the stream goes on).
+    virtual std::optional<RawFrame> next(int timeoutMs) = 0;
+    virtual std::string name() const = 0;
+    // The frame rate the device settled on, 0 when unknown.
+    virtual double fps() const { return 0; }
+};
+
+// Opens (or reopens, after a loss) one camera; throws CaptureError when it cannot.
+using CameraOpener = std::function<std::unique_ptr<CameraStream>()>;
+
+}  // namespace stereoisp

@@ -1,0 +1,235 @@
+#include "capture/paired_source.h"
+
+#include <algorithm>
+#include <cmath>
+#include <time.h>
+
+#include <spdlog/spdlog.h>
+
+namespace stereoisp {
+namespace {
+
+constexpr std::size_t kSkewWindow = 512;
+
+int64_t monotonicNs() {
+    timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
+}
+
+}  // namespace
+
+PairedCameraSource::PairedCameraSource(const SensorInfo& sensor, std::string description,
+                                       std::array<CameraOpener, 2> openers, const PairingOptions& options)
+    : sensor_(sensor), description_(std::move(description)), options_(options) {
+    for (std::size_t i = 0; i < 2; ++i) {
+        cameras_[i].open = std::move(openers[i]);
+        cameras_[i].stream = cameras_[i].open();  // throws: nothing is running yet
+        cameras_[i].stats.name = cameras_[i].stream->name();
+    }
+    double fps = options.fps;
+    if (fps <= 0) fps = std::max(cameras_[0].stream->fps(), cameras_[1].stream->fps());
+    if (fps <= 0) fps = 30;
+    toleranceNs_ = options.toleranceNs > 0 ? options.toleranceNs : static_cast<int64_t>(0.5e9 / fps);
+    stallAfter_ = options.stallAfter.count() > 0
+                      ? options.stallAfter
+                      : std::max(std::chrono::milliseconds(500), std::chrono::milliseconds(static_cast<int64_t>(1e4 / fps)));
+    skewWindow_.reserve(kSkewWindow);
+    spdlog::info("{}: pairing by {} ({} fps nominal, tolerance {:.2f} ms), stall after {} ms", description_,
+                 options.sync == SyncMode::Timestamp ? "timestamp" : "sequence number", fps, toleranceNs_ / 1e6,
+                 stallAfter_.count());
+    for (std::size_t i = 0; i < 2; ++i) cameras_[i].thread = std::thread([this, i] { cameraLoop(i); });
+}
+
+PairedCameraSource::~PairedCameraSource() {
+    stop();
+    for (auto& camera : cameras_)
+        if (camera.thread.joinable()) camera.thread.join();
+}
+
+void PairedCameraSource::stop() {
+    std::lock_guard lock(mutex_);
+    stopped_ = true;
+    wake_.notify_all();
+}
+
+bool PairedCameraSource::waitStop(std::chrono::milliseconds duration) {
+    std::unique_lock lock(mutex_);
+    return wake_.wait_for(lock, duration, [this] { return stopped_; });
+}
+
+bool PairedCameraSource::reopen(std::size_t index, std::chrono::milliseconds& delay) {
+    Camera& camera = cameras_[index];
+    if (waitStop(delay)) return false;
+    try {
+        auto stream = camera.open();
+        std::lock_guard lock(mutex_);
+        camera.stream = std::move(stream);
+        camera.haveSequence = false;
+        camera.stats.state = CameraState::Streaming;
+        ++camera.stats.reopens;
+        // Sequence numbers restart with the device: pair afresh.
+        sequenceBaseValid_ = false;
+        for (auto& other : cameras_) other.queue.clear();
+        spdlog::info("{}: camera back, streaming again", camera.stats.name);
+        delay = options_.reopenFirst;
+        return true;
+    } catch (const std::exception& e) {
+        delay = std::min(delay * 2, options_.reopenMax);
+        spdlog::warn("{}: still unavailable ({}); next try in {:.1f} s", camera.stats.name, e.what(), delay.count() / 1e3);
+        return false;
+    }
+}
+
+void PairedCameraSource::cameraLoop(std::size_t index) {
+    Camera& camera = cameras_[index];
+    std::chrono::milliseconds delay = options_.reopenFirst;
+    auto lastFrame = std::chrono::steady_clock::now();
+    for (;;) {
+        {
+            std::lock_guard lock(mutex_);
+            if (stopped_) return;
+        }
+        if (!camera.stream) {
+            if (reopen(index, delay)) lastFrame = std::chrono::steady_clock::now();
+            continue;
+        }
+        try {
+            std::optional<RawFrame> frame = camera.stream->next(options_.pollMs);
+            const auto now = std::chrono::steady_clock::now();
+            std::lock_guard lock(mutex_);
+            if (!frame) {
+                if (camera.stats.state == CameraState::Streaming && now - lastFrame > stallAfter_) {
+                    camera.stats.state = CameraState::Stalled;
+                    ++camera.stats.stalls;
+                    spdlog::warn("{}: no frame for {:.1f} s (camera stalled; pairs wait for it)", camera.stats.name,
+                                 std::chrono::duration<double>(now - lastFrame).count());
+                }
+                continue;
+            }
+            if (camera.stats.state == CameraState::Stalled)
+                spdlog::info("{}: frames again after {:.1f} s", camera.stats.name,
+                             std::chrono::duration<double>(now - lastFrame).count());
+            camera.stats.state = CameraState::Streaming;
+            lastFrame = now;
+            if (camera.haveSequence && frame->sensorSequence > camera.lastSequence + 1)
+                camera.stats.sensorDrops += frame->sensorSequence - camera.lastSequence - 1;
+            camera.haveSequence = true;
+            camera.lastSequence = frame->sensorSequence;
+            ++camera.stats.frames;
+            camera.stats.exposureUs = frame->controls.exposureUs;
+            camera.stats.analogueGain = frame->controls.analogueGain;
+            if (camera.queue.size() >= options_.queueFrames) {
+                camera.queue.pop_front();  // its partner never came: the oldest goes
+                ++camera.stats.unpaired;
+            }
+            camera.queue.push_back(std::move(*frame));
+            wake_.notify_all();
+        } catch (const CorruptFrame& e) {
+            std::lock_guard lock(mutex_);
+            if (camera.stats.corrupt++ % 100 == 0) spdlog::warn("{} (skipped; {} so far)", e.what(), camera.stats.corrupt);
+        } catch (const std::exception& e) {
+            // Anything else mid-stream is a lost device: close it and come back for it.
+            {
+                std::lock_guard lock(mutex_);
+                ++camera.stats.losses;
+                camera.stats.state = CameraState::Lost;
+                camera.queue.clear();
+            }
+            spdlog::error("{}: camera lost: {}; reopening in {:.1f} s", camera.stats.name, e.what(), delay.count() / 1e3);
+            camera.stream.reset();
+        }
+    }
+}
+
+void PairedCameraSource::recordSkew(int64_t atNs, int64_t skewNs) {
+    if (skewWindow_.size() < kSkewWindow) skewWindow_.emplace_back(atNs, skewNs);
+    else skewWindow_[skewNext_] = {atNs, skewNs};
+    skewNext_ = (skewNext_ + 1) % kSkewWindow;
+}
+
+std::optional<RawPair> PairedCameraSource::next() {
+    std::unique_lock lock(mutex_);
+    auto& left = cameras_[0].queue;
+    auto& right = cameras_[1].queue;
+    for (;;) {
+        if (stopped_) return std::nullopt;
+        while (!left.empty() && !right.empty()) {
+            const RawFrame& l = left.front();
+            const RawFrame& r = right.front();
+            int order = 0;  // < 0: drop the primary's frame, > 0: the secondary's, 0: a pair
+            if (options_.sync == SyncMode::Timestamp) {
+                const int64_t skew = r.captured.monotonicNs - l.captured.monotonicNs;
+                // The older frame of a pair too far apart can no longer find a partner: every
+                // later frame of the other camera is later still.
+                if (skew > toleranceNs_) order = -1;
+                else if (-skew > toleranceNs_) order = 1;
+            } else {
+                if (!sequenceBaseValid_) {
+                    sequenceBase_ = {l.sensorSequence, r.sensorSequence};
+                    sequenceBaseValid_ = true;
+                }
+                const int64_t kl = static_cast<int64_t>(l.sensorSequence - sequenceBase_[0]);
+                const int64_t kr = static_cast<int64_t>(r.sensorSequence - sequenceBase_[1]);
+                order = kl < kr ? -1 : kl > kr ? 1 : 0;
+            }
+            if (order < 0) {
+                left.pop_front();
+                ++cameras_[0].stats.unpaired;
+                continue;
+            }
+            if (order > 0) {
+                right.pop_front();
+                ++cameras_[1].stats.unpaired;
+                continue;
+            }
+            RawPair pair;
+            pair.sequence = pairs_++;
+            pair.primary = std::move(left.front());
+            pair.secondary = std::move(right.front());
+            left.pop_front();
+            right.pop_front();
+            pair.acquiredNs = std::max(pair.primary.captured.monotonicNs, pair.secondary.captured.monotonicNs);
+            if (pair.acquiredNs > monotonicNs()) pair.acquiredNs = monotonicNs();  // a driver's clock ahead of ours
+            recordSkew(pair.primary.captured.monotonicNs,
+                       pair.secondary.captured.monotonicNs - pair.primary.captured.monotonicNs);
+            return pair;
+        }
+        wake_.wait(lock);
+    }
+}
+
+SourceStats PairedCameraSource::stats() const {
+    std::lock_guard lock(mutex_);
+    SourceStats stats;
+    for (const auto& camera : cameras_) stats.cameras.push_back(camera.stats);
+    SkewStats& skew = stats.skew;
+    skew.pairs = pairs_;
+    skew.toleranceUs = toleranceNs_ / 1e3;
+    if (skewWindow_.empty()) return stats;
+    std::vector<double> absolute;
+    double sumT = 0, sumS = 0;
+    const double t0 = static_cast<double>(skewWindow_.front().first);
+    for (const auto& [at, value] : skewWindow_) {
+        absolute.push_back(std::abs(value) / 1e3);
+        sumT += (at - t0) / 1e9;
+        sumS += value / 1e3;
+    }
+    const double n = static_cast<double>(skewWindow_.size());
+    std::sort(absolute.begin(), absolute.end());
+    auto quantile = [&](double q) { return absolute[std::min(absolute.size() - 1, static_cast<std::size_t>(q * n))]; };
+    skew.p50AbsUs = quantile(0.5);
+    skew.p99AbsUs = quantile(0.99);
+    skew.meanUs = sumS / n;
+    // Least-squares slope of skew (us) over capture time (s).
+    double sxx = 0, sxy = 0;
+    for (const auto& [at, value] : skewWindow_) {
+        const double dt = (at - t0) / 1e9 - sumT / n;
+        sxx += dt * dt;
+        sxy += dt * (value / 1e3 - skew.meanUs);
+    }
+    skew.driftUsPerS = sxx > 0 ? sxy / sxx : 0;
+    return stats;
+}
+
+}  // namespace stereoisp

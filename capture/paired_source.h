@@ -1,0 +1,94 @@
+#pragma once
+// Two cameras as one PairSource: each camera runs on its own thread and queues its frames;
+// next() pairs them, by capture timestamp within a tolerance or by the drivers' sequence
+// numbers (hardware-triggered sensors). This one component does, for every camera stack:
+//   - pairing, with the frames left without a partner dropped and counted per camera;
+//   - pair skew statistics (p50 / p99, drift) for the stats message;
+//   - stall detection: a camera that stops delivering is logged and reported, never a silent
+//     stall of the stream;
+//   - device loss: the camera is closed and reopened with back-off (1 s doubling to 30 s by
+//     default) until it returns, while next() keeps waiting and stats keep flowing.
+//
+// Thread rules: next() on one thread (the pipeline's ingest), stop() and stats() from any.
+// Frames are moved from the camera threads to next() under one mutex; no buffer is shared.
+
+#include <array>
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "capture/camera_stream.h"
+
+namespace stereoisp {
+
+enum class SyncMode { Timestamp, Sequence };
+
+struct PairingOptions {
+    SyncMode sync = SyncMode::Timestamp;
+    int64_t toleranceNs = 0;   // timestamp sync: 0 = half a frame period
+    double fps = 0;            // nominal frame rate; 0 = what the cameras report, else 30
+    std::chrono::milliseconds reopenFirst{1000};
+    std::chrono::milliseconds reopenMax{30000};
+    std::chrono::milliseconds stallAfter{0};  // 0 = 10 frame periods, at least 500 ms
+    std::size_t queueFrames = 4;              // per camera, waiting for a partner
+    int pollMs = 50;                          // camera threads' wait per attempt (bounds stop latency)
+};
+
+class PairedCameraSource final : public PairSource {
+public:
+    // Opens both cameras now (a missing device is a CaptureError here, before anything runs)
+    // and starts their threads.
+    PairedCameraSource(const SensorInfo& sensor, std::string description, std::array<CameraOpener, 2> openers,
+                       const PairingOptions& options);
+    ~PairedCameraSource() override;
+    PairedCameraSource(const PairedCameraSource&) = delete;
+    PairedCameraSource& operator=(const PairedCameraSource&) = delete;
+
+    const SensorInfo& sensor() const override { return sensor_; }
+    std::optional<RawPair> next() override;
+    void stop() override;
+    bool isLive() const override { return true; }
+    std::string describe() const override { return description_; }
+    SourceStats stats() const override;
+    int64_t toleranceNs() const { return toleranceNs_; }
+
+private:
+    struct Camera {
+        CameraOpener open;
+        std::unique_ptr<CameraStream> stream;
+        std::deque<RawFrame> queue;      // guarded by mutex_
+        CameraStats stats;               // guarded by mutex_
+        bool haveSequence = false;       // camera thread only
+        uint64_t lastSequence = 0;
+        std::thread thread;
+    };
+    void cameraLoop(std::size_t index);
+    bool reopen(std::size_t index, std::chrono::milliseconds& delay);
+    bool waitStop(std::chrono::milliseconds duration);  // true when stopped meanwhile
+    void recordSkew(int64_t atNs, int64_t skewNs);      // caller holds mutex_
+
+    SensorInfo sensor_;
+    std::string description_;
+    PairingOptions options_;
+    int64_t toleranceNs_ = 0;
+    std::chrono::milliseconds stallAfter_{500};
+    std::array<Camera, 2> cameras_;
+
+    mutable std::mutex mutex_;
+    std::condition_variable wake_;
+    bool stopped_ = false;
+    bool sequenceBaseValid_ = false;
+    std::array<uint64_t, 2> sequenceBase_{};
+    uint64_t pairs_ = 0;
+    // Recent (capture time, skew) samples for the skew statistics.
+    std::vector<std::pair<int64_t, int64_t>> skewWindow_;
+    std::size_t skewNext_ = 0;
+};
+
+}  // namespace stereoisp

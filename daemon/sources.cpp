@@ -1,0 +1,118 @@
+#include "daemon/sources.h"
+
+#include "capture/v4l2_camera.h"
+#ifdef STEREOISP_WITH_LIBCAMERA
+#include "capture/libcamera_camera.h"
+#endif
+
+namespace stereoisp {
+namespace {
+
+std::pair<std::string, std::string> splitPair(const std::string& spec, const std::string& kind) {
+    const std::string list = spec.substr(kind.size() + 1);
+    const auto comma = list.find(',');
+    if (comma == std::string::npos || comma == 0 || comma + 1 == list.size() ||
+        list.find(',', comma + 1) != std::string::npos)
+        throw UsageError(kind + " source needs two cameras: " + kind + ":PRIMARY,SECONDARY, got '" + spec + "'");
+    return {list.substr(0, comma), list.substr(comma + 1)};
+}
+
+bool startsWith(const std::string& text, const std::string& prefix) { return text.rfind(prefix, 0) == 0; }
+
+}  // namespace
+
+std::vector<OptionSpec> sourceOptionSpecs() {
+    return {
+        {"source", "SOURCE", "replay:FILE, v4l2:/dev/videoA,/dev/videoB or libcamera:ID0,ID1 (ids or indexes as `cam -l` prints)"},
+        {"rate", "RATE", "replay pacing: recorded, max, or frames per second"},
+        {"loop", "", "replay: start over at the end"},
+        {"width", "W", "cameras: frame width (default 1280)"},
+        {"height", "H", "cameras: frame height (default 720)"},
+        {"format", "FMT", "cameras: Bayer format, e.g. RGGB10, BGGR8, GRBG12P (CSI-2 packed) (default RGGB10)"},
+        {"fps", "F", "cameras: frame rate to ask for (default 30; 0 = the driver's)"},
+        {"exposure-us", "US", "cameras: fixed exposure time (default: leave the sensor's)"},
+        {"analogue-gain", "G", "cameras: fixed analogue gain; libcamera: a multiplier, v4l2: the driver's gain value"},
+        {"buffers", "N", "cameras: capture buffers per camera (default 4)"},
+        {"sync", "MODE", "cameras: pair by timestamp (default) or by sequence (hardware-triggered sensors)"},
+        {"max-skew-ms", "MS", "cameras: largest capture-time difference within a pair (default half a frame period)"},
+        {"black-level", "N", "cameras: black level (default 64)"},
+        {"white-level", "N", "cameras: white level (default 1023)"},
+        {"noise-a", "A", "cameras: shot-noise gain a of variance a*x+b (default 0; see `stereoisp noise`)"},
+        {"noise-b", "B", "cameras: read-noise variance b (default 0)"},
+    };
+}
+
+SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replayRateDefault) {
+    SourceConfig config;
+    config.spec = cli.get("source");
+    if (config.spec.empty())
+        throw UsageError("--source is required (replay:FILE, v4l2:PRIMARY,SECONDARY or libcamera:ID0,ID1)");
+    if (!startsWith(config.spec, "replay:") && !startsWith(config.spec, "v4l2:") && !startsWith(config.spec, "libcamera:"))
+        throw UsageError("unknown source '" + config.spec + "' (expected replay:FILE, v4l2:PRIMARY,SECONDARY or libcamera:ID0,ID1)");
+    const auto rate = parseReplayRate(cli.get("rate", replayRateDefault), config.replay.fps);
+    if (!rate) throw UsageError("--rate must be recorded, max or a frame rate, got '" + cli.get("rate") + "'");
+    config.replay.rate = *rate;
+    config.replay.loop = cli.getBool("loop");
+    config.width = static_cast<unsigned>(cli.getInteger("width", config.width, 2, 16384));
+    config.height = static_cast<unsigned>(cli.getInteger("height", config.height, 2, 16384));
+    if (config.width % 2 || config.height % 2) throw UsageError("--width and --height must be even (whole 2x2 Bayer tiles)");
+    config.format = cli.get("format", config.format);
+    const auto format = BayerFormat::fromString(config.format);
+    if (!format) throw UsageError("unknown Bayer format '" + config.format + "' (e.g. RGGB10, BGGR12, GRBG10P)");
+    config.blackLevel = static_cast<unsigned>(cli.getInteger("black-level", config.blackLevel, 0, 65535));
+    config.whiteLevel = static_cast<unsigned>(cli.getInteger("white-level", config.whiteLevel, 1, 65535));
+    if (config.whiteLevel <= config.blackLevel || config.whiteLevel >= (1u << format->bitDepth()))
+        throw UsageError("--white-level " + std::to_string(config.whiteLevel) + " must exceed --black-level " +
+                         std::to_string(config.blackLevel) + " and fit " + std::to_string(format->bitDepth()) + " bits");
+    config.noise.a = cli.getNumber("noise-a", 0, 0, 1);
+    config.noise.b = cli.getNumber("noise-b", 0, 0, 1);
+    config.camera.width = config.width;
+    config.camera.height = config.height;
+    config.camera.format = *format;
+    config.camera.fps = cli.getNumber("fps", 30, 0, 1000);
+    config.camera.exposureUs = cli.getNumber("exposure-us", 0, 0, 1e8);
+    config.camera.analogueGain = cli.getNumber("analogue-gain", 0, 0, 1e6);
+    config.camera.buffers = static_cast<unsigned>(cli.getInteger("buffers", 4, 2, 32));
+    const std::string sync = cli.get("sync", "timestamp");
+    if (sync != "timestamp" && sync != "sequence") throw UsageError("--sync must be timestamp or sequence, got '" + sync + "'");
+    config.pairing.sync = sync == "timestamp" ? SyncMode::Timestamp : SyncMode::Sequence;
+    config.pairing.toleranceNs = static_cast<int64_t>(cli.getNumber("max-skew-ms", 0, 0, 1000) * 1e6);
+    config.pairing.fps = config.camera.fps;
+    return config;
+}
+
+std::unique_ptr<PairSource> makeSource(const SourceConfig& config, std::shared_ptr<VideoDevices> devices) {
+    if (startsWith(config.spec, "replay:")) return std::make_unique<ReplaySource>(config.spec.substr(7), config.replay);
+    SensorInfo sensor;
+    sensor.width = config.width;
+    sensor.height = config.height;
+    sensor.format = config.camera.format;
+    sensor.blackLevel = config.blackLevel;
+    sensor.whiteLevel = config.whiteLevel;
+    sensor.noise = config.noise;
+    sensor.maxDisparity = config.maxDisparity;
+    std::array<CameraOpener, 2> openers;
+    if (startsWith(config.spec, "v4l2:")) {
+        const auto [primary, secondary] = splitPair(config.spec, "v4l2");
+        for (std::size_t i = 0; i < 2; ++i)
+            openers[i] = [devices, device = i == 0 ? primary : secondary, request = config.camera] {
+                return std::make_unique<V4l2Camera>(devices, device, request);
+            };
+    } else {
+        const auto [primary, secondary] = splitPair(config.spec, "libcamera");
+#ifdef STEREOISP_WITH_LIBCAMERA
+        auto cameras = LibcameraCameras::start();
+        cameras->resolve(primary);  // name what is missing before anything starts
+        cameras->resolve(secondary);
+        for (std::size_t i = 0; i < 2; ++i)
+            openers[i] = [cameras, id = i == 0 ? primary : secondary, request = config.camera] {
+                return cameras->open(id, request);
+            };
+#else
+        throw UsageError("this build has no libcamera source (configure with libcamera-dev installed)");
+#endif
+    }
+    return std::make_unique<PairedCameraSource>(sensor, config.spec, std::move(openers), config.pairing);
+}
+
+}  // namespace stereoisp
