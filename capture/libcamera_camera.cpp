@@ -236,6 +236,13 @@ LibcameraCameras::~LibcameraCameras() {
 }
 
 std::shared_ptr<LibcameraCameras> LibcameraCameras::start() {
+    // libcamera aborts the process when a second CameraManager is created while one exists,
+    // so the one instance is shared while anybody holds it: the only process-wide state here,
+    // and libcamera's rule, not ours.
+    static std::mutex mutex;
+    static std::weak_ptr<LibcameraCameras> running;
+    std::lock_guard lock(mutex);
+    if (auto existing = running.lock()) return existing;
     // libcamera logs every INFO line to stderr; keep its errors unless the user chose levels.
     ::setenv("LIBCAMERA_LOG_LEVELS", "*:ERROR", 0);
     std::shared_ptr<LibcameraCameras> cameras(new LibcameraCameras());  // private constructor
@@ -245,6 +252,7 @@ std::shared_ptr<LibcameraCameras> LibcameraCameras::start() {
         cameras->impl_->manager.reset();
         throw CaptureError(std::string("libcamera: camera manager failed to start (") + std::strerror(-result) + ")");
     }
+    running = cameras;
     return cameras;
 }
 

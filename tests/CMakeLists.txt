@@ -22,6 +22,9 @@ target_link_libraries(test_replay PRIVATE stereoisp_replay stereoisp_datasets)
 stereoisp_test(test_daemon test_channel.cpp test_config.cpp test_publish.cpp test_v4l2.cpp)
 target_link_libraries(test_daemon PRIVATE stereoisp_daemon stereoisp_clients)
 
+stereoisp_test(test_capture test_capture.cpp emulated_v4l2.cpp test_libcamera.cpp)
+target_link_libraries(test_capture PRIVATE stereoisp_daemon opencv_imgcodecs)
+
 stereoisp_test(test_end_to_end test_end_to_end.cpp)
 target_link_libraries(test_end_to_end PRIVATE stereoisp_replay stereoisp_isp opencv_imgcodecs)
 target_compile_definitions(test_end_to_end PRIVATE

@@ -1,0 +1,594 @@
+#include "emulated_v4l2.h"
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <thread>
+#include <time.h>
+
+#include <linux/videodev2.h>
+#include <sys/mman.h>
+#include <fcntl.h>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "capture/v4l2_formats.h"
+#include "isp/mosaic.h"
+
+namespace stereoisp::testing {
+namespace {
+
+int64_t monotonicNs() {
+    timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
+}
+
+int refuse(int error) {
+    errno = error;
+    return -1;
+}
+
+constexpr int32_t kExposureMin = 1, kExposureMax = 10000;  // 100 us units
+constexpr int32_t kGainMin = 0, kGainMax = 255;
+
+void copyText(uint8_t* out, std::size_t size, const std::string& text) {
+    std::memset(out, 0, size);
+    std::memcpy(out, text.data(), std::min(size - 1, text.size()));
+}
+
+}  // namespace
+
+EmulatedV4l2::EmulatedV4l2() : epochNs_(monotonicNs()) {}
+
+EmulatedV4l2::~EmulatedV4l2() = default;
+
+void EmulatedV4l2::add(EmulatedSensor sensor) {
+    std::lock_guard lock(mutex_);
+    auto device = std::make_unique<Device>();
+    device->rng.seed(sensor.seed);
+    device->spec = std::move(sensor);
+    resetNegotiation(*device);
+    devices_[device->spec.path] = std::move(device);
+}
+
+void EmulatedV4l2::resetNegotiation(Device& device) {
+    device.fps = device.spec.rates.empty() ? 30 : device.spec.rates.front();
+    device.exposure = 100;
+    device.gain = 16;
+    if (!device.spec.fourccs.empty() && !device.spec.sizes.empty())
+        setFormat(device, device.spec.fourccs.front(), device.spec.sizes.front().first, device.spec.sizes.front().second);
+}
+
+EmulatedV4l2::Negotiated EmulatedV4l2::negotiate(const Device& device, uint32_t fourcc, unsigned width,
+                                                 unsigned height) const {
+    Negotiated out;
+    const auto& formats = device.spec.fourccs;
+    // Drivers do not fail S_FMT for a format they lack: they substitute one they have.
+    out.fourcc = std::find(formats.begin(), formats.end(), fourcc) != formats.end() ? fourcc : formats.front();
+    auto distance = [&](const std::pair<unsigned, unsigned>& s) {
+        return std::abs(static_cast<long>(s.first) - static_cast<long>(width)) +
+               std::abs(static_cast<long>(s.second) - static_cast<long>(height));
+    };
+    auto nearest = device.spec.sizes.front();
+    for (const auto& size : device.spec.sizes)
+        if (distance(size) < distance(nearest)) nearest = size;
+    out.width = nearest.first;
+    out.height = nearest.second;
+    const std::size_t align = std::max(1u, device.spec.strideAlign);
+    out.stride = (bayerFormatForV4l2(out.fourcc)->bytesPerLine(out.width) + align - 1) / align * align;
+    out.sizeimage = out.stride * out.height;
+    return out;
+}
+
+void EmulatedV4l2::setFormat(Device& device, uint32_t fourcc, unsigned width, unsigned height) {
+    const Negotiated format = negotiate(device, fourcc, width, height);
+    device.fourcc = format.fourcc;
+    device.width = format.width;
+    device.height = format.height;
+    device.stride = format.stride;
+    device.sizeimage = format.sizeimage;
+    device.frame = packSamples(samplesOf(device), device.width, device.height, *bayerFormatForV4l2(device.fourcc),
+                               device.stride);
+}
+
+std::vector<uint16_t> EmulatedV4l2::samplesOf(const Device& device) const {
+    const BayerFormat format = *bayerFormatForV4l2(device.fourcc);
+    std::vector<uint16_t> samples(static_cast<std::size_t>(device.width) * device.height);
+    const cv::Mat& scene = device.spec.scene;
+    for (unsigned y = 0; y < device.height; ++y)
+        for (unsigned x = 0; x < device.width; ++x) {
+            // Tiled by whole 2x2 tiles so the CFA phase stays the scene's.
+            const int sy = static_cast<int>(y % (scene.rows & ~1)), sx = static_cast<int>(x % (scene.cols & ~1));
+            const uint16_t value = scene.at<uint16_t>(sy, sx);
+            samples[static_cast<std::size_t>(y) * device.width + x] = static_cast<uint16_t>(value >> (16 - format.bitDepth()));
+        }
+    return samples;
+}
+
+std::vector<uint16_t> EmulatedV4l2::expectedSamples(const std::string& path) const {
+    std::lock_guard lock(mutex_);
+    const Device* device = byPath(path);
+    return device ? samplesOf(*device) : std::vector<uint16_t>{};
+}
+
+uint64_t EmulatedV4l2::framesDelivered(const std::string& path) const {
+    std::lock_guard lock(mutex_);
+    const Device* device = byPath(path);
+    return device ? device->delivered : 0;
+}
+
+int EmulatedV4l2::openCount(const std::string& path) const {
+    std::lock_guard lock(mutex_);
+    const Device* device = byPath(path);
+    return device ? device->opens : 0;
+}
+
+void EmulatedV4l2::fail(const std::string& path, int error, std::chrono::milliseconds goneFor) {
+    std::lock_guard lock(mutex_);
+    Device* device = byPath(path);
+    if (!device) return;
+    device->failed = true;
+    device->failErrno = error;
+    device->present = false;
+    device->returnsAt = std::chrono::steady_clock::now() + goneFor;
+}
+
+void EmulatedV4l2::freeze(const std::string& path, bool frozen) {
+    std::lock_guard lock(mutex_);
+    if (Device* device = byPath(path)) device->frozen = frozen;
+}
+
+EmulatedV4l2::Device* EmulatedV4l2::byFd(int fd) {
+    for (auto& [path, device] : devices_)
+        if (device->fd == fd && fd >= 0) return device.get();
+    return nullptr;
+}
+
+EmulatedV4l2::Device* EmulatedV4l2::byPath(const std::string& path) {
+    const auto it = devices_.find(path);
+    return it == devices_.end() ? nullptr : it->second.get();
+}
+
+const EmulatedV4l2::Device* EmulatedV4l2::byPath(const std::string& path) const {
+    const auto it = devices_.find(path);
+    return it == devices_.end() ? nullptr : it->second.get();
+}
+
+void EmulatedV4l2::refreshPresence(Device& device) {
+    // A failed node comes back fresh once its absence is over and its last user closed it.
+    if (!device.present && device.fd < 0 && std::chrono::steady_clock::now() >= device.returnsAt) {
+        device.present = true;
+        device.failed = false;
+        device.spec.failAtFrame.reset();
+        resetNegotiation(device);
+    }
+}
+
+int EmulatedV4l2::stat(const std::string& path, struct stat* info) {
+    std::lock_guard lock(mutex_);
+    Device* device = byPath(path);
+    if (device) refreshPresence(*device);
+    if (!device || !device->present) return refuse(ENOENT);
+    std::memset(info, 0, sizeof *info);
+    info->st_mode = S_IFCHR | 0660;
+    return 0;
+}
+
+int EmulatedV4l2::open(const std::string& path, int flags) {
+    std::lock_guard lock(mutex_);
+    Device* device = byPath(path);
+    if (device) refreshPresence(*device);
+    if (!device || !device->present) return refuse(ENOENT);
+    if (device->fd >= 0) return refuse(EBUSY);  // one user at a time is enough here
+    device->fd = nextFd_++;
+    device->nonBlocking = (flags & O_NONBLOCK) != 0;
+    ++device->opens;
+    return device->fd;
+}
+
+int EmulatedV4l2::close(int fd) {
+    std::lock_guard lock(mutex_);
+    Device* device = byFd(fd);
+    if (!device) return refuse(EBADF);
+    // Closing releases everything the descriptor held, as the kernel does.
+    device->streaming = false;
+    device->waitingForTrigger = false;
+    device->buffers.clear();
+    device->queued.clear();
+    device->done.clear();
+    device->fd = -1;
+    return 0;
+}
+
+int64_t EmulatedV4l2::dueNs(const Device& device, uint64_t frame) const {
+    if (device.waitingForTrigger) return INT64_MAX;
+    return device.clockStartNs + static_cast<int64_t>(static_cast<double>(frame) * 1e9 / device.fps);
+}
+
+void EmulatedV4l2::streamOn(Device& device, int64_t nowNs) {
+    device.streaming = true;
+    device.nextFrame = 0;
+    const double period = 1e9 / device.fps;
+    // The first tick after now of a clock that started at `origin`.
+    auto nextTick = [&](int64_t origin) {
+        return origin + static_cast<int64_t>((std::floor((nowNs - origin) / period) + 1) * period);
+    };
+    if (!device.spec.triggered) {
+        device.clockStartNs = nextTick(epochNs_ + device.spec.phaseNs);
+        return;
+    }
+    if (triggerStartNs_ > 0) {  // the trigger runs: join at its next pulse
+        device.clockStartNs = nextTick(triggerStartNs_) + device.spec.phaseNs;
+        return;
+    }
+    for (auto& [path, other] : devices_)
+        if (other->spec.triggered && other->present && !other->streaming) {
+            device.waitingForTrigger = true;  // pulses start once every triggered sensor streams
+            return;
+        }
+    triggerStartNs_ = nowNs;
+    for (auto& [path, other] : devices_)
+        if (other->spec.triggered && other->streaming) {
+            other->waitingForTrigger = false;
+            other->nextFrame = 0;
+            other->clockStartNs = nowNs + static_cast<int64_t>(period) + other->spec.phaseNs;
+        }
+}
+
+void EmulatedV4l2::advance(Device& device, int64_t nowNs) {
+    while (device.streaming && !device.failed && dueNs(device, device.nextFrame) <= nowNs) {
+        const uint64_t sequence = device.nextFrame++;
+        if (device.spec.failAtFrame && sequence >= *device.spec.failAtFrame) {
+            device.failed = true;
+            device.failErrno = device.spec.failErrno;
+            device.present = false;
+            device.returnsAt = std::chrono::steady_clock::now() + device.spec.goneFor;
+            return;
+        }
+        if (device.frozen || device.spec.lostFrames.count(sequence) || device.queued.empty()) continue;
+        Buffer& buffer = device.buffers[device.queued.front()];
+        device.done.push_back(device.queued.front());
+        device.queued.erase(device.queued.begin());
+        std::copy(device.frame.begin(), device.frame.end(), buffer.memory.begin());
+        buffer.state = Buffer::State::Done;
+        buffer.bytesused = static_cast<uint32_t>(device.sizeimage);
+        buffer.sequence = static_cast<uint32_t>(sequence);
+        std::uniform_int_distribution<int64_t> jitter(-device.spec.jitterNs, device.spec.jitterNs);
+        buffer.timestampNs = dueNs(device, sequence) + (device.spec.jitterNs ? jitter(device.rng) : 0);
+        ++device.delivered;
+    }
+}
+
+int EmulatedV4l2::ioctl(int fd, unsigned long request, void* arg) {
+    std::lock_guard lock(mutex_);
+    Device* device = byFd(fd);
+    if (!device) return refuse(EBADF);
+    // Frames due since the last call happened meanwhile: into the buffers queued then, or lost.
+    advance(*device, monotonicNs());
+    if (device->failed) return refuse(device->failErrno);
+    return handle(*device, request, arg);
+}
+
+int EmulatedV4l2::handle(Device& d, unsigned long request, void* arg) {
+    const uint32_t type = d.spec.multiPlanar ? V4L2_BUF_TYPE_VIDEO_CAPTURE_MPLANE : V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    switch (request) {
+    case VIDIOC_QUERYCAP: {
+        auto* cap = static_cast<v4l2_capability*>(arg);
+        std::memset(cap, 0, sizeof *cap);
+        copyText(cap->driver, sizeof cap->driver, "stereoisp-emu");
+        copyText(cap->card, sizeof cap->card, d.spec.card);
+        copyText(cap->bus_info, sizeof cap->bus_info, "platform:" + d.spec.path);
+        cap->version = 0x060100;
+        cap->device_caps = d.spec.capture ? (type == V4L2_BUF_TYPE_VIDEO_CAPTURE ? V4L2_CAP_VIDEO_CAPTURE
+                                                                                  : V4L2_CAP_VIDEO_CAPTURE_MPLANE) |
+                                                V4L2_CAP_STREAMING
+                                          : V4L2_CAP_VIDEO_OUTPUT;
+        cap->capabilities = cap->device_caps | V4L2_CAP_DEVICE_CAPS;
+        return 0;
+    }
+    case VIDIOC_ENUM_FMT: {
+        auto* desc = static_cast<v4l2_fmtdesc*>(arg);
+        if (desc->type != type || desc->index >= d.spec.fourccs.size()) return refuse(EINVAL);
+        desc->pixelformat = d.spec.fourccs[desc->index];
+        desc->flags = 0;
+        copyText(desc->description, sizeof desc->description,
+                 "Bayer " + bayerFormatForV4l2(desc->pixelformat)->toString());
+        return 0;
+    }
+    case VIDIOC_ENUM_FRAMESIZES: {
+        auto* size = static_cast<v4l2_frmsizeenum*>(arg);
+        const auto& formats = d.spec.fourccs;
+        if (std::find(formats.begin(), formats.end(), size->pixel_format) == formats.end() ||
+            size->index >= d.spec.sizes.size())
+            return refuse(EINVAL);
+        size->type = V4L2_FRMSIZE_TYPE_DISCRETE;
+        size->discrete = {d.spec.sizes[size->index].first, d.spec.sizes[size->index].second};
+        return 0;
+    }
+    case VIDIOC_ENUM_FRAMEINTERVALS: {
+        auto* ival = static_cast<v4l2_frmivalenum*>(arg);
+        if (ival->index >= d.spec.rates.size()) return refuse(EINVAL);
+        ival->type = V4L2_FRMIVAL_TYPE_DISCRETE;
+        ival->discrete = {1000, static_cast<uint32_t>(std::lround(d.spec.rates[ival->index] * 1000))};
+        return 0;
+    }
+    case VIDIOC_G_FMT:
+    case VIDIOC_S_FMT:
+    case VIDIOC_TRY_FMT: {
+        auto* fmt = static_cast<v4l2_format*>(arg);
+        if (fmt->type != type) return refuse(EINVAL);
+        if (request == VIDIOC_S_FMT && !d.buffers.empty()) return refuse(EBUSY);
+        Negotiated reply{d.fourcc, d.width, d.height, d.stride, d.sizeimage};
+        if (request != VIDIOC_G_FMT) {
+            const bool mp = d.spec.multiPlanar;
+            reply = negotiate(d, mp ? fmt->fmt.pix_mp.pixelformat : fmt->fmt.pix.pixelformat,
+                              mp ? fmt->fmt.pix_mp.width : fmt->fmt.pix.width,
+                              mp ? fmt->fmt.pix_mp.height : fmt->fmt.pix.height);
+            if (request == VIDIOC_S_FMT) setFormat(d, reply.fourcc, reply.width, reply.height);
+        }
+        if (d.spec.multiPlanar) {
+            auto& mp = fmt->fmt.pix_mp;
+            mp.pixelformat = reply.fourcc;
+            mp.width = reply.width;
+            mp.height = reply.height;
+            mp.field = V4L2_FIELD_NONE;
+            mp.num_planes = 1;
+            mp.plane_fmt[0].bytesperline = static_cast<uint32_t>(reply.stride);
+            mp.plane_fmt[0].sizeimage = static_cast<uint32_t>(reply.sizeimage);
+        } else {
+            auto& pix = fmt->fmt.pix;
+            pix.pixelformat = reply.fourcc;
+            pix.width = reply.width;
+            pix.height = reply.height;
+            pix.field = V4L2_FIELD_NONE;
+            pix.bytesperline = static_cast<uint32_t>(reply.stride);
+            pix.sizeimage = static_cast<uint32_t>(reply.sizeimage);
+        }
+        return 0;
+    }
+    case VIDIOC_G_PARM:
+    case VIDIOC_S_PARM: {
+        auto* parm = static_cast<v4l2_streamparm*>(arg);
+        if (parm->type != type) return refuse(EINVAL);
+        if (request == VIDIOC_S_PARM) {
+            if (!d.spec.timePerFrame) return refuse(ENOTTY);
+            const auto& tpf = parm->parm.capture.timeperframe;
+            if (tpf.numerator > 0 && tpf.denominator > 0) {
+                const double wanted = static_cast<double>(tpf.denominator) / tpf.numerator;
+                double best = d.spec.rates.front();
+                for (double rate : d.spec.rates)
+                    if (std::abs(rate - wanted) < std::abs(best - wanted)) best = rate;
+                d.fps = best;
+            }
+        }
+        std::memset(&parm->parm, 0, sizeof parm->parm);
+        parm->parm.capture.capability = d.spec.timePerFrame ? V4L2_CAP_TIMEPERFRAME : 0;
+        parm->parm.capture.timeperframe = {1000, static_cast<uint32_t>(std::lround(d.fps * 1000))};
+        return 0;
+    }
+    case VIDIOC_QUERYCTRL: {
+        auto* query = static_cast<v4l2_queryctrl*>(arg);
+        if (!d.spec.controls) return refuse(EINVAL);
+        if (query->id == V4L2_CID_EXPOSURE_ABSOLUTE) {
+            *query = {};
+            query->id = V4L2_CID_EXPOSURE_ABSOLUTE;
+            query->type = V4L2_CTRL_TYPE_INTEGER;
+            copyText(query->name, sizeof query->name, "Exposure Time, Absolute");
+            query->minimum = kExposureMin, query->maximum = kExposureMax, query->step = 1, query->default_value = 100;
+            return 0;
+        }
+        if (query->id == V4L2_CID_ANALOGUE_GAIN) {
+            *query = {};
+            query->id = V4L2_CID_ANALOGUE_GAIN;
+            query->type = V4L2_CTRL_TYPE_INTEGER;
+            copyText(query->name, sizeof query->name, "Analogue Gain");
+            query->minimum = kGainMin, query->maximum = kGainMax, query->step = 1, query->default_value = 16;
+            return 0;
+        }
+        return refuse(EINVAL);
+    }
+    case VIDIOC_G_CTRL:
+    case VIDIOC_S_CTRL: {
+        auto* control = static_cast<v4l2_control*>(arg);
+        int32_t* value = !d.spec.controls                             ? nullptr
+                         : control->id == V4L2_CID_EXPOSURE_ABSOLUTE ? &d.exposure
+                         : control->id == V4L2_CID_ANALOGUE_GAIN     ? &d.gain
+                                                                     : nullptr;
+        if (!value) return refuse(EINVAL);
+        if (request == VIDIOC_S_CTRL) {
+            const bool exposure = control->id == V4L2_CID_EXPOSURE_ABSOLUTE;
+            *value = std::clamp(control->value, exposure ? kExposureMin : kGainMin, exposure ? kExposureMax : kGainMax);
+        }
+        control->value = *value;
+        return 0;
+    }
+    case VIDIOC_REQBUFS: {
+        auto* req = static_cast<v4l2_requestbuffers*>(arg);
+        if (req->type != type || req->memory != V4L2_MEMORY_MMAP) return refuse(EINVAL);
+        if (d.streaming) return refuse(EBUSY);
+        for (const auto& buffer : d.buffers)
+            if (buffer.mappings > 0) return refuse(EBUSY);
+        d.buffers.clear();
+        d.queued.clear();
+        d.done.clear();
+        if (req->count == 0) return 0;
+        req->count = std::clamp<uint32_t>(req->count, 2, 8);
+        const std::size_t page = 4096;
+        d.bufferSpan = (d.sizeimage + page - 1) / page * page;
+        d.buffers.resize(req->count);
+        for (auto& buffer : d.buffers) buffer.memory.assign(d.sizeimage, 0);
+        return 0;
+    }
+    case VIDIOC_QUERYBUF:
+    case VIDIOC_QBUF:
+    case VIDIOC_DQBUF: {
+        auto* buf = static_cast<v4l2_buffer*>(arg);
+        if (buf->type != type || buf->memory != V4L2_MEMORY_MMAP) return refuse(EINVAL);
+        const bool mp = d.spec.multiPlanar;
+        if (mp && (buf->m.planes == nullptr || buf->length < 1)) return refuse(EINVAL);
+        if (request == VIDIOC_DQBUF) {
+            if (!d.streaming) return refuse(EINVAL);
+            advance(d, monotonicNs());
+            if (d.failed) return refuse(d.failErrno);
+            if (d.done.empty()) return refuse(EAGAIN);  // descriptors here are non-blocking
+            buf->index = static_cast<uint32_t>(d.done.front());
+            d.done.erase(d.done.begin());
+        }
+        if (buf->index >= d.buffers.size()) return refuse(EINVAL);
+        Buffer& buffer = d.buffers[buf->index];
+        if (request == VIDIOC_QBUF) {
+            if (buffer.state != Buffer::State::User) return refuse(EINVAL);
+            buffer.state = Buffer::State::Queued;
+            d.queued.push_back(buf->index);
+        } else if (request == VIDIOC_DQBUF) {
+            buffer.state = Buffer::State::User;
+        }
+        const uint32_t index = buf->index;
+        v4l2_plane* planes = mp ? buf->m.planes : nullptr;
+        const uint32_t length = buf->length;
+        std::memset(buf, 0, sizeof *buf);
+        buf->index = index;
+        buf->type = type;
+        buf->memory = V4L2_MEMORY_MMAP;
+        buf->field = V4L2_FIELD_NONE;
+        buf->flags = V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC | (buffer.mappings ? V4L2_BUF_FLAG_MAPPED : 0) |
+                     (buffer.state == Buffer::State::Queued ? V4L2_BUF_FLAG_QUEUED : 0) |
+                     (buffer.state == Buffer::State::Done ? V4L2_BUF_FLAG_DONE : 0);
+        buf->sequence = buffer.sequence;
+        buf->timestamp.tv_sec = buffer.timestampNs / 1000000000LL;
+        buf->timestamp.tv_usec = (buffer.timestampNs % 1000000000LL) / 1000;
+        const uint32_t offset = static_cast<uint32_t>(index * d.bufferSpan);
+        if (mp) {
+            buf->m.planes = planes;
+            buf->length = length;
+            std::memset(planes, 0, sizeof *planes);
+            planes[0].length = static_cast<uint32_t>(d.sizeimage);
+            planes[0].m.mem_offset = offset;
+            planes[0].bytesused = request == VIDIOC_DQBUF ? buffer.bytesused : 0;
+        } else {
+            buf->length = static_cast<uint32_t>(d.sizeimage);
+            buf->m.offset = offset;
+            buf->bytesused = request == VIDIOC_DQBUF ? buffer.bytesused : 0;
+        }
+        return 0;
+    }
+    case VIDIOC_STREAMON:
+    case VIDIOC_STREAMOFF: {
+        if (*static_cast<int*>(arg) != static_cast<int>(type)) return refuse(EINVAL);
+        if (request == VIDIOC_STREAMON) {
+            if (d.buffers.empty()) return refuse(EINVAL);
+            if (!d.streaming) streamOn(d, monotonicNs());
+        } else {
+            d.streaming = false;
+            d.waitingForTrigger = false;
+            d.queued.clear();
+            d.done.clear();
+            for (auto& buffer : d.buffers) buffer.state = Buffer::State::User;
+        }
+        return 0;
+    }
+    default:
+        return refuse(ENOTTY);
+    }
+}
+
+void* EmulatedV4l2::mmap(std::size_t length, int prot, int flags, int fd, off_t offset) {
+    std::lock_guard lock(mutex_);
+    Device* device = byFd(fd);
+    if (!device || device->failed || device->bufferSpan == 0 || !(flags & MAP_SHARED)) {
+        errno = device && device->failed ? ENODEV : EINVAL;
+        return MAP_FAILED;
+    }
+    const std::size_t index = static_cast<std::size_t>(offset) / device->bufferSpan;
+    if (static_cast<std::size_t>(offset) % device->bufferSpan || index >= device->buffers.size() ||
+        length > device->buffers[index].memory.size()) {
+        errno = EINVAL;
+        return MAP_FAILED;
+    }
+    ++device->buffers[index].mappings;
+    return device->buffers[index].memory.data();
+}
+
+int EmulatedV4l2::munmap(void* address, std::size_t length) {
+    std::lock_guard lock(mutex_);
+    for (auto& [path, device] : devices_)
+        for (auto& buffer : device->buffers)
+            if (buffer.memory.data() == address && buffer.mappings > 0) {
+                --buffer.mappings;
+                return 0;
+            }
+    return 0;  // buffers of a closed descriptor are already gone, as the kernel's would be unmapped
+}
+
+int EmulatedV4l2::poll(pollfd* fds, nfds_t count, int timeoutMs) {
+    const int64_t deadline = monotonicNs() + static_cast<int64_t>(timeoutMs) * 1000000;
+    for (;;) {
+        int ready = 0;
+        int64_t wakeNs = deadline;
+        {
+            std::lock_guard lock(mutex_);
+            const int64_t now = monotonicNs();
+            for (nfds_t i = 0; i < count; ++i) {
+                fds[i].revents = 0;
+                Device* device = byFd(fds[i].fd);
+                if (!device) {
+                    fds[i].revents = POLLNVAL;
+                } else {
+                    advance(*device, now);
+                    if (device->failed) fds[i].revents = POLLERR;
+                    else if (!device->done.empty()) fds[i].revents = static_cast<short>(fds[i].events & (POLLIN | POLLRDNORM));
+                    else if (device->streaming) wakeNs = std::min(wakeNs, dueNs(*device, device->nextFrame));
+                }
+                if (fds[i].revents) ++ready;
+            }
+        }
+        const int64_t now = monotonicNs();
+        if (ready > 0 || now >= deadline) return ready;
+        std::this_thread::sleep_for(std::chrono::nanoseconds(std::max<int64_t>(wakeNs - now, 100000)));
+    }
+}
+
+std::vector<std::string> EmulatedV4l2::listNodes() {
+    std::lock_guard lock(mutex_);
+    std::vector<std::string> nodes;
+    for (auto& [path, device] : devices_) {
+        refreshPresence(*device);
+        if (device->present) nodes.push_back(path);
+    }
+    return nodes;
+}
+
+cv::Mat realBayerScene() {
+    const cv::Mat raw = cv::imread(std::string(STEREOISP_DATA_DIR) + "/raw/bayer_small.png", cv::IMREAD_UNCHANGED);
+    if (raw.empty() || raw.type() != CV_16UC1) return {};
+    cv::Mat scene;
+    raw.convertTo(scene, CV_16UC1, 64.0);  // 10-bit values to 16-bit scale (saturating)
+    return scene;
+}
+
+cv::Mat synthesisedBayerScene(unsigned width, unsigned height) {
+    cv::Mat rgb(static_cast<int>(height), static_cast<int>(width), CV_32FC3);
+    for (int y = 0; y < rgb.rows; ++y)
+        for (int x = 0; x < rgb.cols; ++x) {
+            const int bar = x * 8 / rgb.cols;
+            const float ramp = static_cast<float>(y) / static_cast<float>(rgb.rows - 1);
+            rgb.at<cv::Vec3f>(y, x) = {(bar & 1) ? ramp : 0.1f, (bar & 2) ? ramp : 0.2f, (bar & 4) ? ramp : 0.05f};
+        }
+    const cv::Mat mosaic = mosaicFromRgb(rgb, BayerFormat(BayerFormat::Order::RGGB, 16));
+    cv::Mat scene;
+    mosaic.convertTo(scene, CV_16UC1, 65535.0);
+    return scene;
+}
+
+}  // namespace stereoisp::testing
+
+namespace stereoisp::testing {
+
+cv::Mat defaultScene() {
+    cv::Mat real = realBayerScene();
+    return real.empty() ? synthesisedBayerScene(344, 256) : real;
+}
+
+}  // namespace stereoisp::testing

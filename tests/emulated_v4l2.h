@@ -1,0 +1,163 @@
+#pragma once
+// An in-process V4L2 device for tests: these machines have no /dev/video nodes and cannot load
+// kernel modules (vivid, v4l2loopback), so the capture code runs against this emulation through
+// the VideoDevices seam. It follows the kernel's documented behaviour (V4L2 API, "Streaming I/O
+// (Memory Mapping)", VIDIOC_* pages) for what the capture code uses:
+//   - QUERYCAP with device_caps, single- or multi-planar capture;
+//   - ENUM_FMT / ENUM_FRAMESIZES / ENUM_FRAMEINTERVALS, EINVAL past the last index;
+//   - S_FMT / TRY_FMT adjust: an unsupported pixel format becomes the first supported one, a
+//     size the nearest supported one, bytesperline is padded to the driver's alignment;
+//     EINVAL for a buffer type the device does not have, EBUSY once buffers exist;
+//   - S_PARM picks the nearest supported frame interval, QUERYCTRL / S_CTRL clamp integer
+//     controls to their range and step;
+//   - REQBUFS (EBUSY while streaming or mapped), QUERYBUF, mmap by offset, QBUF / DQBUF with
+//     buffer ownership checked (EINVAL for a buffer already queued), EAGAIN on an empty done
+//     queue of a non-blocking descriptor, STREAMON / STREAMOFF returning every buffer;
+//   - frames on a clock at the configured rate, monotonic timestamps with jitter, sequence
+//     numbers that skip frames the sensor lost or that found no queued buffer;
+//   - ENODEV / EIO mid-stream: every later ioctl fails, poll reports POLLERR, the node is gone
+//     (ENOENT) for a while and then comes back fresh.
+// Frame content: a 16-bit scene (e.g. ../shared/data/raw/bayer_small.png) cropped or tiled to
+// the negotiated size, scaled to the format's bit depth and packed in its layout.
+//
+// Thread-safe: one mutex guards every device; poll sleeps without holding it.
+
+#include <chrono>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <random>
+#include <set>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "capture/video_device.h"
+#include "isp/bayer_format.h"
+
+namespace stereoisp::testing {
+
+cv::Mat defaultScene();
+
+struct EmulatedSensor {
+    std::string path = "/dev/video0";
+    std::string card = "emulated raw sensor";
+    bool multiPlanar = false;
+    bool capture = true;                      // false: a node that is not a capture device
+    std::vector<uint32_t> fourccs;            // supported pixel formats, the first is the default
+    std::vector<std::pair<unsigned, unsigned>> sizes{{344, 256}};
+    unsigned strideAlign = 1;                 // bytesperline rounded up to a multiple of this
+    std::vector<double> rates{100};           // selectable frame rates; the first is the default
+    bool timePerFrame = true;                 // V4L2_CAP_TIMEPERFRAME
+    bool controls = true;                     // EXPOSURE_ABSOLUTE and ANALOGUE_GAIN
+    // Frame clocks: free-running sensors tick on a clock shared by the emulation, offset by
+    // phaseNs, so the skew between two of them is exactly the phase difference. Triggered
+    // sensors tick together once all triggered ones stream, sequence numbers counting
+    // triggers; phaseNs is then the delay of their timestamps.
+    bool triggered = false;
+    int64_t phaseNs = 0;
+    int64_t jitterNs = 0;                     // timestamps jitter uniformly within +-jitterNs
+    std::set<uint64_t> lostFrames;            // sequence numbers the sensor loses
+    std::optional<uint64_t> failAtFrame;      // fails when this frame is due (once)
+    int failErrno = ENODEV;                   // ENODEV or EIO
+    std::chrono::milliseconds goneFor{0};     // after failing: absent this long, then back
+    uint32_t seed = 1;
+    cv::Mat scene = defaultScene();           // CV_16UC1 at full 16-bit scale, even size
+};
+
+class EmulatedV4l2 final : public VideoDevices {
+public:
+    EmulatedV4l2();
+    ~EmulatedV4l2() override;
+    void add(EmulatedSensor sensor);
+
+    // Test controls.
+    void fail(const std::string& path, int error, std::chrono::milliseconds goneFor);
+    void freeze(const std::string& path, bool frozen);  // open and streaming, but no frames
+    // The samples a frame carries at the negotiated size and bit depth.
+    std::vector<uint16_t> expectedSamples(const std::string& path) const;
+    uint64_t framesDelivered(const std::string& path) const;
+    int openCount(const std::string& path) const;
+
+    // VideoDevices
+    int stat(const std::string& path, struct stat* info) override;
+    int open(const std::string& path, int flags) override;
+    int close(int fd) override;
+    int ioctl(int fd, unsigned long request, void* arg) override;
+    void* mmap(std::size_t length, int prot, int flags, int fd, off_t offset) override;
+    int munmap(void* address, std::size_t length) override;
+    int poll(pollfd* fds, nfds_t count, int timeoutMs) override;
+    std::vector<std::string> listNodes() override;
+
+private:
+    struct Buffer {
+        enum class State { User, Queued, Done } state = State::User;
+        std::vector<uint8_t> memory;
+        uint32_t bytesused = 0;
+        uint32_t sequence = 0;
+        int64_t timestampNs = 0;
+        int mappings = 0;
+    };
+    struct Device {
+        EmulatedSensor spec;
+        bool present = true;
+        std::chrono::steady_clock::time_point returnsAt;
+        int fd = -1;
+        bool nonBlocking = false;
+        bool failed = false;
+        int failErrno = 0;
+        bool frozen = false;
+        int opens = 0;
+        // negotiated
+        uint32_t fourcc = 0;
+        unsigned width = 0, height = 0;
+        std::size_t stride = 0, sizeimage = 0;
+        double fps = 0;
+        int32_t exposure = 100, gain = 16;
+        std::vector<uint8_t> frame;  // packed content, sizeimage bytes
+        std::vector<Buffer> buffers;
+        std::size_t bufferSpan = 0;  // bytes between buffers' mmap offsets
+        std::vector<std::size_t> queued, done;
+        bool streaming = false;
+        int64_t clockStartNs = 0;
+        bool waitingForTrigger = false;
+        uint64_t nextFrame = 0;
+        uint64_t delivered = 0;
+        std::mt19937 rng;
+    };
+
+    struct Negotiated {
+        uint32_t fourcc = 0;
+        unsigned width = 0, height = 0;
+        std::size_t stride = 0, sizeimage = 0;
+    };
+    Negotiated negotiate(const Device& device, uint32_t fourcc, unsigned width, unsigned height) const;
+    std::vector<uint16_t> samplesOf(const Device& device) const;
+    void resetNegotiation(Device& device);
+    void setFormat(Device& device, uint32_t fourcc, unsigned width, unsigned height);
+    void advance(Device& device, int64_t nowNs);
+    int64_t dueNs(const Device& device, uint64_t frame) const;
+    Device* byFd(int fd);
+    Device* byPath(const std::string& path);
+    const Device* byPath(const std::string& path) const;
+    void refreshPresence(Device& device);
+    int handle(Device& device, unsigned long request, void* arg);
+
+    void streamOn(Device& device, int64_t nowNs);
+
+    mutable std::mutex mutex_;
+    std::map<std::string, std::unique_ptr<Device>> devices_;
+    const int64_t epochNs_;
+    int64_t triggerStartNs_ = 0;  // 0: the trigger has not started
+    int nextFd_ = 1000;
+};
+
+// The real 10-bit Bayer crop of ../shared/data (GRBG-phased, 344x256), scaled to 16 bits.
+cv::Mat realBayerScene();
+// A Bayer mosaic (RGGB, 16-bit) of a synthetic colour test chart: bars and a ramp.
+cv::Mat synthesisedBayerScene(unsigned width, unsigned height);
+
+}  // namespace stereoisp::testing

@@ -1,0 +1,472 @@
+// The capture code streaming from the emulated V4L2 device (emulated_v4l2.h): every Bayer
+// format single- and multi-planar, the driver's adjustments, frame rate and controls, buffer
+// ownership, pairing by timestamp and by sequence, drops, stalls, device loss and return, the
+// device listing, and a pipeline fed by two emulated cameras.
+#include <cmath>
+#include <thread>
+
+#include <gtest/gtest.h>
+#include <fcntl.h>
+#include <linux/videodev2.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include "capture/device_list.h"
+#include "capture/paired_source.h"
+#include "capture/v4l2_camera.h"
+#include "daemon/pipeline.h"
+#include "daemon/sources.h"
+#include "emulated_v4l2.h"
+#include "isp/restorer.h"
+#include "isp/stereo_matcher.h"
+
+using namespace stereoisp;
+using namespace stereoisp::testing;
+using namespace std::chrono_literals;
+
+namespace {
+
+constexpr uint32_t kAllBayerFourccs[] = {
+    V4L2_PIX_FMT_SRGGB8,   V4L2_PIX_FMT_SGRBG8,   V4L2_PIX_FMT_SGBRG8,   V4L2_PIX_FMT_SBGGR8,
+    V4L2_PIX_FMT_SRGGB10,  V4L2_PIX_FMT_SGRBG10,  V4L2_PIX_FMT_SGBRG10,  V4L2_PIX_FMT_SBGGR10,
+    V4L2_PIX_FMT_SRGGB12,  V4L2_PIX_FMT_SGRBG12,  V4L2_PIX_FMT_SGBRG12,  V4L2_PIX_FMT_SBGGR12,
+    V4L2_PIX_FMT_SRGGB14,  V4L2_PIX_FMT_SRGGB16,  V4L2_PIX_FMT_SBGGR16,
+    V4L2_PIX_FMT_SRGGB10P, V4L2_PIX_FMT_SGRBG10P, V4L2_PIX_FMT_SGBRG10P, V4L2_PIX_FMT_SBGGR10P,
+    V4L2_PIX_FMT_SRGGB12P, V4L2_PIX_FMT_SGRBG12P, V4L2_PIX_FMT_SGBRG12P, V4L2_PIX_FMT_SBGGR12P,
+};
+
+EmulatedSensor sensor(const std::string& path, uint32_t fourcc = V4L2_PIX_FMT_SRGGB10, bool multiPlanar = false) {
+    EmulatedSensor spec;
+    spec.path = path;
+    spec.fourccs = {fourcc};
+    spec.sizes = {{320, 240}, {640, 480}};
+    spec.multiPlanar = multiPlanar;
+    spec.rates = {200, 100, 50, 30};
+    return spec;
+}
+
+CameraRequest request(const std::string& format = "RGGB10", unsigned width = 320, unsigned height = 240) {
+    CameraRequest r;
+    r.width = width;
+    r.height = height;
+    r.format = *BayerFormat::fromString(format);
+    r.fps = 0;
+    r.buffers = 8;  // 160 ms of slack at 50 fps: a loaded CI machine must not lose frames here
+    return r;
+}
+
+std::string errorOf(const std::function<void()>& what) {
+    try {
+        what();
+    } catch (const std::exception& e) {
+        return e.what();
+    }
+    return "";
+}
+
+RawFrame nextFrame(CameraStream& camera) {
+    for (int i = 0; i < 100; ++i)
+        if (auto frame = camera.next(100)) return std::move(*frame);
+    ADD_FAILURE() << camera.name() << ": no frame within 10 s";
+    return {};
+}
+
+SensorInfo sensorInfo(const CameraRequest& r) {
+    SensorInfo info;
+    info.width = r.width;
+    info.height = r.height;
+    info.format = r.format;
+    info.blackLevel = 16;
+    info.whiteLevel = (1u << r.format.bitDepth()) - 1;
+    info.noise = {1e-4, 1e-6};
+    return info;
+}
+
+std::unique_ptr<PairedCameraSource> pairedSource(std::shared_ptr<EmulatedV4l2> devices, const CameraRequest& r,
+                                                 PairingOptions options) {
+    std::array<CameraOpener, 2> openers;
+    const char* paths[] = {"/dev/video0", "/dev/video1"};
+    for (int i = 0; i < 2; ++i)
+        openers[i] = [devices, path = std::string(paths[i]), r] { return std::make_unique<V4l2Camera>(devices, path, r); };
+    return std::make_unique<PairedCameraSource>(sensorInfo(r), "v4l2:emulated", std::move(openers), options);
+}
+
+PairingOptions fastPairing() {
+    PairingOptions options;
+    options.reopenFirst = 50ms;
+    options.reopenMax = 200ms;
+    options.pollMs = 20;
+    return options;
+}
+
+}  // namespace
+
+TEST(EmulatedCapture, StreamsEveryBayerFormatSingleAndMultiPlanar) {
+    for (bool multiPlanar : {false, true})
+        for (uint32_t fourcc : kAllBayerFourccs) {
+            auto devices = std::make_shared<EmulatedV4l2>();
+            EmulatedSensor spec = sensor("/dev/video0", fourcc, multiPlanar);
+            spec.strideAlign = 64;  // rows padded for DMA, as many receivers do
+            devices->add(spec);
+            const BayerFormat format = *bayerFormatForV4l2(fourcc);
+            const std::string name = format.toString() + (multiPlanar ? " mplane" : "");
+            V4l2Camera camera(devices, "/dev/video0", request(format.toString()));
+            EXPECT_EQ(camera.multiPlanar(), multiPlanar) << name;
+            EXPECT_EQ(camera.stride() % 64, 0u) << name;
+            const std::vector<uint16_t> expected = devices->expectedSamples("/dev/video0");
+            for (int i = 0; i < 3; ++i) {
+                const RawFrame frame = nextFrame(camera);
+                ASSERT_EQ(frame.samples.size(), 320u * 240u) << name;
+                EXPECT_TRUE(frame.samples == expected) << name << ": samples differ from what the device sent";
+            }
+            // Real content, not a constant: the scene spans most of the format's range.
+            const auto [lo, hi] = std::minmax_element(expected.begin(), expected.end());
+            EXPECT_GT(*hi - *lo, (1 << format.bitDepth()) / 4) << name;
+        }
+}
+
+TEST(EmulatedCapture, RealBayerCropIsTheContent) {
+    const cv::Mat scene = realBayerScene();
+    ASSERT_FALSE(scene.empty()) << "../shared/data/raw/bayer_small.png";
+    auto devices = std::make_shared<EmulatedV4l2>();
+    EmulatedSensor spec = sensor("/dev/video0", V4L2_PIX_FMT_SGRBG10P);
+    spec.sizes = {{256, 344}};
+    spec.scene = scene;
+    devices->add(spec);
+    V4l2Camera camera(devices, "/dev/video0", request("GRBG10P", 256, 344));
+    const RawFrame frame = nextFrame(camera);
+    const cv::Mat raw = cv::imread(std::string(STEREOISP_DATA_DIR) + "/raw/bayer_small.png", cv::IMREAD_UNCHANGED);
+    int same = 0;
+    for (int y = 0; y < raw.rows; ++y)
+        for (int x = 0; x < raw.cols; ++x)
+            same += frame.samples[static_cast<std::size_t>(y) * 256 + x] == std::min<int>(raw.at<uint16_t>(y, x), 1023);
+    EXPECT_EQ(same, raw.rows * raw.cols) << "every sample of the 10-bit crop arrives unchanged through CSI-2 packing";
+}
+
+TEST(EmulatedCapture, DriverAdjustmentsAreRefusedWithWhatItOffers) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    devices->add(sensor("/dev/video0", V4L2_PIX_FMT_SRGGB10));
+    EXPECT_NE(errorOf([&] { V4l2Camera(devices, "/dev/video0", request("RGGB10", 1280, 720)); })
+                  .find("driver refused 1280x720 RGGB10, offered 640x480"),
+              std::string::npos);
+    EXPECT_NE(errorOf([&] { V4l2Camera(devices, "/dev/video0", request("BGGR12P")); })
+                  .find("driver refused BGGR12P (pBCC), offered RGGB10 (RG10)"),
+              std::string::npos);
+    EmulatedSensor output = sensor("/dev/video1");
+    output.capture = false;
+    devices->add(output);
+    EXPECT_NE(errorOf([&] { V4l2Camera(devices, "/dev/video1", request()); }).find("/dev/video1: not a video capture device"),
+              std::string::npos);
+    EXPECT_NE(errorOf([&] { V4l2Camera(devices, "/dev/video7", request()); }).find("/dev/video7: no such device"),
+              std::string::npos);
+}
+
+TEST(EmulatedCapture, FrameRateAndControlsAreSetAndReportedAsTheDriverChose) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    devices->add(sensor("/dev/video0"));
+    CameraRequest r = request();
+    r.fps = 100;
+    r.exposureUs = 2000;
+    r.analogueGain = 300;  // above the control's range: the driver clamps to 255
+    devices->add(sensor("/dev/video1"));
+    V4l2Camera camera(devices, "/dev/video0", r);
+    EXPECT_DOUBLE_EQ(camera.fps(), 100);
+    EXPECT_DOUBLE_EQ(camera.controls().exposureUs, 2000);
+    EXPECT_DOUBLE_EQ(camera.controls().analogueGain, 255);
+    const RawFrame first = nextFrame(camera);
+    const RawFrame second = nextFrame(camera);
+    EXPECT_DOUBLE_EQ(first.controls.exposureUs, 2000);
+    // Consecutive frames, or one apart when the reader was late; timestamps follow the rate.
+    const double periods = (second.captured.monotonicNs - first.captured.monotonicNs) / 1e7;
+    EXPECT_NEAR(periods, static_cast<double>(second.sensorSequence - first.sensorSequence), 0.01);
+
+    r.fps = 38;  // the driver offers 30, 50, 100 and 200: it picks 30
+    EXPECT_DOUBLE_EQ(V4l2Camera(devices, "/dev/video1", r).fps(), 30) << "";
+
+    EmulatedSensor bare = sensor("/dev/video2");
+    bare.controls = false;
+    bare.timePerFrame = false;
+    devices->add(bare);
+    CameraRequest plain = request();
+    plain.fps = 30;  // refused politely: a warning, and the driver's rate
+    EXPECT_DOUBLE_EQ(V4l2Camera(devices, "/dev/video2", plain).fps(), 200);
+    plain.exposureUs = 1000;
+    EXPECT_NE(errorOf([&] { V4l2Camera(devices, "/dev/video2", plain); }).find("/dev/video2: has no exposure control"),
+              std::string::npos);
+}
+
+// The emulation itself must keep the kernel's rules, or the tests above prove nothing.
+TEST(EmulatedCapture, BufferOwnershipFollowsTheKernelsRules) {
+    EmulatedV4l2 devices;
+    devices.add(sensor("/dev/video0"));
+    const int fd = devices.open("/dev/video0", O_RDWR | O_NONBLOCK);
+    ASSERT_GE(fd, 0);
+    v4l2_format fmt {};
+    fmt.type = V4L2_BUF_TYPE_VIDEO_CAPTURE_MPLANE;
+    EXPECT_EQ(devices.ioctl(fd, VIDIOC_G_FMT, &fmt), -1);
+    EXPECT_EQ(errno, EINVAL) << "a single-planar device has no multi-planar format";
+    v4l2_fmtdesc desc {};
+    desc.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    desc.index = 1;
+    EXPECT_EQ(devices.ioctl(fd, VIDIOC_ENUM_FMT, &desc), -1);
+    EXPECT_EQ(errno, EINVAL) << "past the last format";
+    v4l2_requestbuffers req {};
+    req.count = 3;
+    req.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    req.memory = V4L2_MEMORY_USERPTR;
+    EXPECT_EQ(devices.ioctl(fd, VIDIOC_REQBUFS, &req), -1) << "only MMAP is offered";
+    req.memory = V4L2_MEMORY_MMAP;
+    ASSERT_EQ(devices.ioctl(fd, VIDIOC_REQBUFS, &req), 0);
+    EXPECT_EQ(req.count, 3u);
+    v4l2_buffer buf {};
+    buf.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    buf.memory = V4L2_MEMORY_MMAP;
+    buf.index = 0;
+    ASSERT_EQ(devices.ioctl(fd, VIDIOC_QBUF, &buf), 0);
+    EXPECT_EQ(devices.ioctl(fd, VIDIOC_QBUF, &buf), -1);
+    EXPECT_EQ(errno, EINVAL) << "a buffer already queued";
+    int type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    ASSERT_EQ(devices.ioctl(fd, VIDIOC_STREAMON, &type), 0);
+    EXPECT_EQ(devices.ioctl(fd, VIDIOC_REQBUFS, &req), -1);
+    EXPECT_EQ(errno, EBUSY) << "buffers cannot change while streaming";
+    EXPECT_EQ(devices.ioctl(fd, VIDIOC_DQBUF, &buf), -1);
+    EXPECT_EQ(errno, EAGAIN) << "no frame is due yet";
+    pollfd pfd {fd, POLLIN, 0};
+    ASSERT_EQ(devices.poll(&pfd, 1, 1000), 1);
+    ASSERT_EQ(devices.ioctl(fd, VIDIOC_DQBUF, &buf), 0);
+    EXPECT_EQ(buf.index, 0u);
+    EXPECT_EQ(buf.bytesused, 320u * 240u * 2u);
+    EXPECT_TRUE(buf.flags & V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC);
+    // Buffers 1 and 2 were never queued: the sensor's frames found nowhere to go and are lost,
+    // which shows as a sequence gap once a buffer is back.
+    std::this_thread::sleep_for(30ms);
+    ASSERT_EQ(devices.ioctl(fd, VIDIOC_QBUF, &buf), 0);
+    ASSERT_EQ(devices.poll(&pfd, 1, 1000), 1);
+    const uint32_t first = buf.sequence;
+    ASSERT_EQ(devices.ioctl(fd, VIDIOC_DQBUF, &buf), 0);
+    EXPECT_GT(buf.sequence, first + 1);
+    ASSERT_EQ(devices.ioctl(fd, VIDIOC_STREAMOFF, &type), 0);
+    req.count = 0;
+    EXPECT_EQ(devices.ioctl(fd, VIDIOC_REQBUFS, &req), 0);
+    EXPECT_EQ(devices.close(fd), 0);
+}
+
+TEST(PairedCameras, TimestampPairingHoldsUnderPhaseOffsetAndJitter) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    EmulatedSensor left = sensor("/dev/video0"), right = sensor("/dev/video1");
+    right.phaseNs = 1500000;  // 1.5 ms behind
+    left.jitterNs = right.jitterNs = 300000;
+    right.seed = 2;
+    devices->add(left);
+    devices->add(right);
+    CameraRequest r = request();
+    r.fps = 50;
+    auto source = pairedSource(devices, r, fastPairing());
+    EXPECT_EQ(source->toleranceNs(), 10000000) << "half a frame period at 50 fps";
+    for (int i = 0; i < 40; ++i) {
+        auto pair = source->next();
+        ASSERT_TRUE(pair);
+        EXPECT_EQ(pair->sequence, static_cast<uint64_t>(i));
+        const int64_t skew = pair->secondary.captured.monotonicNs - pair->primary.captured.monotonicNs;
+        EXPECT_LE(std::abs(skew), source->toleranceNs());
+    }
+    const SourceStats stats = source->stats();
+    ASSERT_EQ(stats.cameras.size(), 2u);
+    EXPECT_EQ(stats.skew.pairs, 40u);
+    EXPECT_NEAR(stats.skew.meanUs, 1500, 300) << "the phase offset, measured";
+    EXPECT_LE(stats.skew.p99AbsUs, 2100);
+    EXPECT_EQ(stats.cameras[0].name, "/dev/video0");
+    EXPECT_EQ(stats.cameras[0].state, CameraState::Streaming);
+}
+
+TEST(PairedCameras, FramesOneSensorLostLeaveTheOthersUnpairedAndCounted) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    EmulatedSensor left = sensor("/dev/video0"), right = sensor("/dev/video1");
+    left.lostFrames = {5, 6, 7};
+    devices->add(left);
+    devices->add(right);
+    CameraRequest r = request();
+    r.fps = 50;
+    auto source = pairedSource(devices, r, fastPairing());
+    for (int i = 0; i < 30; ++i) {
+        auto pair = source->next();
+        ASSERT_TRUE(pair);
+        // Both tick on one clock with no phase or jitter: a pair from the same instant.
+        EXPECT_EQ(pair->primary.captured.monotonicNs, pair->secondary.captured.monotonicNs)
+            << "pairs stay matched after the gap";
+    }
+    const SourceStats stats = source->stats();
+    EXPECT_EQ(stats.cameras[0].sensorDrops, 3u);
+    EXPECT_EQ(stats.cameras[1].unpaired, 3u) << "the secondary's frames at the primary's lost instants";
+    // The secondary started streaming a moment later and may have missed the first instant.
+    EXPECT_LE(stats.cameras[0].unpaired, 1u);
+}
+
+TEST(PairedCameras, SequencePairingForTriggeredSensors) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    EmulatedSensor left = sensor("/dev/video0"), right = sensor("/dev/video1");
+    // A trigger line fires both; the secondary's timestamps are taken late (its driver stamps
+    // at end of frame), so timestamp pairing with a small tolerance would fail.
+    left.triggered = right.triggered = true;
+    right.phaseNs = 4000000;
+    right.lostFrames = {10};
+    devices->add(left);
+    devices->add(right);
+    CameraRequest r = request();
+    r.fps = 50;
+    PairingOptions options = fastPairing();
+    options.sync = SyncMode::Sequence;
+    options.toleranceNs = 1000000;
+    r.fps = 50;
+    auto source = pairedSource(devices, r, options);
+    for (int i = 0; i < 25; ++i) {
+        auto pair = source->next();
+        ASSERT_TRUE(pair);
+        EXPECT_EQ(pair->primary.sensorSequence, pair->secondary.sensorSequence);
+    }
+    EXPECT_EQ(source->stats().cameras[0].unpaired, 1u) << "the primary's frame 10 had no partner";
+    EXPECT_EQ(source->stats().cameras[1].sensorDrops, 1u);
+}
+
+TEST(PairedCameras, LostDeviceIsReopenedWithBackoffAndPairingResumes) {
+    for (int error : {ENODEV, EIO}) {
+        auto devices = std::make_shared<EmulatedV4l2>();
+        EmulatedSensor left = sensor("/dev/video0"), right = sensor("/dev/video1");
+        right.failAtFrame = 15;
+        right.failErrno = error;
+        right.goneFor = 250ms;  // unplugged for a quarter second: the first reopen attempts fail
+        devices->add(left);
+        devices->add(right);
+        CameraRequest r = request();
+        r.fps = 50;
+        auto source = pairedSource(devices, r, fastPairing());
+        int pairs = 0;
+        uint64_t lastSequence = 0;
+        while (pairs < 40) {
+            auto pair = source->next();
+            ASSERT_TRUE(pair);
+            lastSequence = pair->secondary.sensorSequence;
+            ++pairs;
+        }
+        const SourceStats stats = source->stats();
+        EXPECT_EQ(stats.cameras[1].losses, 1u) << std::strerror(error);
+        EXPECT_EQ(stats.cameras[1].reopens, 1u);
+        EXPECT_EQ(stats.cameras[1].state, CameraState::Streaming);
+        EXPECT_GE(devices->openCount("/dev/video1"), 2);
+        EXPECT_LT(lastSequence, 30u) << "the secondary's sequence restarted with the reopened device";
+        EXPECT_GT(stats.cameras[0].unpaired, 5u) << "the primary's frames while the secondary was gone";
+    }
+}
+
+TEST(PairedCameras, StalledCameraIsReportedAndStopStillReturns) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    devices->add(sensor("/dev/video0"));
+    devices->add(sensor("/dev/video1"));
+    CameraRequest r = request();
+    r.fps = 100;
+    PairingOptions options = fastPairing();
+    options.stallAfter = 100ms;
+    auto source = pairedSource(devices, r, options);
+    ASSERT_TRUE(source->next());
+    devices->freeze("/dev/video1", true);
+    std::this_thread::sleep_for(300ms);
+    EXPECT_EQ(source->stats().cameras[1].state, CameraState::Stalled);
+    EXPECT_EQ(source->stats().cameras[1].stalls, 1u);
+    devices->freeze("/dev/video1", false);
+    for (int i = 0; i < 5; ++i) ASSERT_TRUE(source->next());
+    EXPECT_EQ(source->stats().cameras[1].state, CameraState::Streaming);
+    // A consumer blocked in next() is released by stop() from another thread.
+    devices->freeze("/dev/video1", true);
+    std::thread stopper([&] {
+        std::this_thread::sleep_for(100ms);
+        source->stop();
+    });
+    EXPECT_FALSE(source->next());
+    stopper.join();
+}
+
+TEST(PairedCameras, MissingDeviceAtStartIsAClearError) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    devices->add(sensor("/dev/video0"));
+    EXPECT_NE(errorOf([&] { pairedSource(devices, request(), fastPairing()); }).find("/dev/video1: no such device"),
+              std::string::npos);
+}
+
+TEST(DeviceList, ShowsFormatsSizesAndRatesLikeV4l2Ctl) {
+    EmulatedV4l2 devices;
+    EmulatedSensor csi = sensor("/dev/video0", V4L2_PIX_FMT_SRGGB10P, true);
+    csi.fourccs.push_back(V4L2_PIX_FMT_SRGGB8);
+    csi.card = "unicam";
+    devices.add(csi);
+    EmulatedSensor output = sensor("/dev/video1");
+    output.capture = false;
+    devices.add(output);
+    const std::string text = formatDeviceList(listVideoDevices(devices));
+    EXPECT_NE(text.find("/dev/video0: unicam (stereoisp-emu, platform:/dev/video0), multi-planar"), std::string::npos) << text;
+    EXPECT_NE(text.find("pRAA  RGGB10P"), std::string::npos) << text;
+    EXPECT_NE(text.find("RGGB  RGGB8"), std::string::npos) << text;
+    EXPECT_NE(text.find("640x480 (200, 100, 50, 30 fps)"), std::string::npos) << text;
+    EXPECT_NE(text.find("/dev/video1: emulated raw sensor (stereoisp-emu, platform:/dev/video1), not a capture device"),
+              std::string::npos)
+        << text;
+    EmulatedV4l2 none;
+    EXPECT_EQ(formatDeviceList(listVideoDevices(none)), "no V4L2 video devices (/dev/video*)\n");
+}
+
+TEST(SourceSpec, V4l2SpecOpensBothCamerasThroughTheSeam) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    devices->add(sensor("/dev/video0", V4L2_PIX_FMT_SBGGR12P, true));
+    devices->add(sensor("/dev/video1", V4L2_PIX_FMT_SBGGR12P, true));
+    const char* args[] = {"x", "--source", "v4l2:/dev/video0,/dev/video1", "--width", "320", "--height", "240",
+                          "--format", "BGGR12P", "--fps", "100", "--white-level", "4095"};
+    CommandLine cli("x", sourceOptionSpecs());
+    cli.parse(13, args);
+    auto source = makeSource(parseSourceConfig(cli), devices);
+    EXPECT_TRUE(source->isLive());
+    EXPECT_EQ(source->sensor().format.toString(), "BGGR12P");
+    auto pair = source->next();
+    ASSERT_TRUE(pair);
+    EXPECT_EQ(pair->primary.samples, devices->expectedSamples("/dev/video0"));
+    EXPECT_EQ(source->stats().cameras.size(), 2u);
+}
+
+namespace {
+
+class CollectingSink final : public FrameSink {
+public:
+    void publish(const ProcessedFrame& frame) override {
+        frames.push_back(frame.sequence);
+        ASSERT_EQ(frame.rgb.size(), cv::Size(320, 240));
+    }
+    void publishStats(const PipelineSnapshot& stats) override { last = stats; }
+    std::vector<uint64_t> frames;
+    PipelineSnapshot last;
+};
+
+}  // namespace
+
+TEST(PairedCameras, PipelineOverTwoEmulatedCamerasPublishesPairsAndCameraStats) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    devices->add(sensor("/dev/video0"));
+    devices->add(sensor("/dev/video1"));
+    CameraRequest r = request();
+    r.fps = 30;
+    auto source = pairedSource(devices, r, fastPairing());
+    auto matcher = makeSgbmRawMatcher({});
+    auto restorer = makeFusedBilinearRestorer();
+    CollectingSink sink;
+    PipelineOptions options;
+    options.overflow = Overflow::DropOldest;
+    options.statsInterval = 100ms;
+    Pipeline pipeline(*source, *matcher, *restorer, sink, options);
+    std::thread stopper([&] {
+        std::this_thread::sleep_for(1500ms);
+        pipeline.stop();
+    });
+    EXPECT_EQ(pipeline.run(), "");
+    stopper.join();
+    EXPECT_GE(sink.frames.size(), 10u) << "about 45 pairs in 1.5 s at 30 fps";
+    EXPECT_TRUE(std::is_sorted(sink.frames.begin(), sink.frames.end()));
+    ASSERT_EQ(sink.last.source.cameras.size(), 2u);
+    EXPECT_GE(sink.last.source.cameras[1].frames, sink.frames.size());
+    EXPECT_EQ(sink.last.source.skew.pairs, sink.last.acquired);
+}
