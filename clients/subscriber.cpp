@@ -145,7 +145,18 @@ int runSubscriber(const SubscribeOptions& options, std::ostream& log) {
             writeDisparity(options.outDir, *disparity);
         } else {
             const auto& stats = std::get<v1::PipelineStats>(*message);
+            // A live source reports its cameras: say when one is not streaming.
+            for (const auto& camera : stats.cameras())
+                if (camera.state() != "streaming")
+                    log << "camera " << camera.name() << " " << camera.state() << " (" << camera.frames() << " frames, "
+                        << camera.unpaired() << " unpaired, lost " << camera.losses() << " times)\n";
             if (stats.end_of_stream()) {
+                for (const auto& camera : stats.cameras())
+                    log << "camera " << camera.name() << ": " << camera.frames() << " frames, " << camera.unpaired()
+                        << " unpaired, " << camera.sensor_drops() << " dropped by the driver\n";
+                if (stats.has_pair_skew())
+                    log << "pair skew |p50| " << stats.pair_skew().p50_abs_us() << " us, |p99| "
+                        << stats.pair_skew().p99_abs_us() << " us, drift " << stats.pair_skew().drift_us_per_s() << " us/s\n";
                 if (!stats.error().empty()) return finish(1, "stream ended with an error: " + stats.error());
                 return finish(0, "end of stream");
             }

@@ -25,13 +25,14 @@ target_link_libraries(test_daemon PRIVATE stereoisp_daemon stereoisp_clients)
 stereoisp_test(test_capture test_capture.cpp emulated_v4l2.cpp test_libcamera.cpp)
 target_link_libraries(test_capture PRIVATE stereoisp_daemon opencv_imgcodecs)
 
-stereoisp_test(test_end_to_end test_end_to_end.cpp)
+stereoisp_test(test_end_to_end test_end_to_end.cpp test_record.cpp)
 target_link_libraries(test_end_to_end PRIVATE stereoisp_replay stereoisp_isp opencv_imgcodecs)
 target_compile_definitions(test_end_to_end PRIVATE
   STEREOISPD_PATH="$<TARGET_FILE:stereoispd>" STEREOISP_PATH="$<TARGET_FILE:stereoisp>"
   STEREOISP_SINGLE_MODEL="${PROJECT_SOURCE_DIR}/models/weights/single_d5w32.sispnet"
   STEREOISP_PYTHON_DIR="${CMAKE_BINARY_DIR}/python"
-  STEREOISP_PYTHON_EXAMPLE="${PROJECT_SOURCE_DIR}/clients/python/subscribe.py")
+  STEREOISP_PYTHON_EXAMPLE="${PROJECT_SOURCE_DIR}/clients/python/subscribe.py"
+  STEREOISP_SAMPLE_RECORDING="${PROJECT_SOURCE_DIR}/data/sample/artl_p100.sisp")
 add_dependencies(test_end_to_end stereoispd stereoisp)
 
 stereoisp_test(test_models test_models.cpp)

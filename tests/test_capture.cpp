@@ -316,7 +316,6 @@ TEST(PairedCameras, SequencePairingForTriggeredSensors) {
     PairingOptions options = fastPairing();
     options.sync = SyncMode::Sequence;
     options.toleranceNs = 1000000;
-    r.fps = 50;
     auto source = pairedSource(devices, r, options);
     for (int i = 0; i < 25; ++i) {
         auto pair = source->next();

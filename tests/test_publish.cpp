@@ -27,6 +27,9 @@ ProcessedFrame frame(uint64_t sequence) {
     f.disparity.valid.colRange(0, 1).setTo(0);     // and one column without disparity
     f.maxDisparity = 64;
     f.noise = {0.01, 0.0001};
+    f.primarySensorSequence = 41;
+    f.secondarySensorSequence = 40;
+    f.primaryControls = {8000, 2.5};
     return f;
 }
 
@@ -56,6 +59,17 @@ TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
     stats.published = 1;
     stats.endOfStream = true;
     stats.stages = {{"match", {1, 2.0, 2.0, 2.0}}};
+    CameraStats lost;
+    lost.name = "/dev/video1";
+    lost.state = CameraState::Lost;
+    lost.frames = 90;
+    lost.unpaired = 3;
+    lost.sensorDrops = 2;
+    lost.losses = 1;
+    stats.source.cameras = {CameraStats{}, lost};
+    stats.source.skew.pairs = 88;
+    stats.source.skew.p99AbsUs = 120;
+    stats.source.skew.driftUsPerS = -0.5;
     publisher.publishStats(stats);
 
     auto rgbMessage = subscriber.receive(std::chrono::seconds(5));
@@ -69,6 +83,10 @@ TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
     EXPECT_EQ(rgb.info().matcher(), "sgbm-raw");
     EXPECT_EQ(rgb.info().source(), "replay:test");
     EXPECT_DOUBLE_EQ(rgb.info().noise().a(), 0.01);
+    EXPECT_EQ(rgb.info().primary_meta().sensor_sequence(), 41u);
+    EXPECT_EQ(rgb.info().secondary_meta().sensor_sequence(), 40u);
+    EXPECT_DOUBLE_EQ(rgb.info().primary_meta().exposure_us(), 8000);
+    EXPECT_DOUBLE_EQ(rgb.info().primary_meta().analogue_gain(), 2.5);
     EXPECT_EQ(rgb.image().encoding(), "rgb8");
     EXPECT_EQ(rgb.image().step(), 30u);
     const cv::Mat image = decodeImage(rgb.image());
@@ -92,6 +110,17 @@ TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
     EXPECT_TRUE(received.end_of_stream());
     ASSERT_EQ(received.stages_size(), 1);
     EXPECT_EQ(received.stages(0).stage(), "match");
+    ASSERT_EQ(received.cameras_size(), 2);
+    EXPECT_EQ(received.cameras(0).state(), "streaming");
+    EXPECT_EQ(received.cameras(1).name(), "/dev/video1");
+    EXPECT_EQ(received.cameras(1).state(), "lost");
+    EXPECT_EQ(received.cameras(1).frames(), 90u);
+    EXPECT_EQ(received.cameras(1).unpaired(), 3u);
+    EXPECT_EQ(received.cameras(1).sensor_drops(), 2u);
+    EXPECT_EQ(received.cameras(1).losses(), 1u);
+    EXPECT_EQ(received.pair_skew().pairs(), 88u);
+    EXPECT_DOUBLE_EQ(received.pair_skew().p99_abs_us(), 120);
+    EXPECT_DOUBLE_EQ(received.pair_skew().drift_us_per_s(), -0.5);
 }
 
 TEST(Publisher, PublishingWithoutSubscribersReturnsAndLeavesTheSocketUsable) {
