@@ -8,7 +8,6 @@
 #include <deque>
 #include <map>
 #include <mutex>
-#include <time.h>
 
 #include <sys/mman.h>
 
@@ -22,6 +21,7 @@
 #include <spdlog/spdlog.h>
 
 #include "capture/libcamera_formats.h"
+#include "common/clock.h"
 #include "isp/mosaic.h"
 
 namespace stereoisp {
@@ -31,12 +31,6 @@ struct LibcameraCameras::Impl {
 };
 
 namespace {
-
-int64_t clockNs(clockid_t clock) {
-    timespec ts;
-    clock_gettime(clock, &ts);
-    return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
-}
 
 class LibcameraStream final : public CameraStream {
 public:
@@ -166,7 +160,7 @@ private:
         const libcamera::ControlList& metadata = request->metadata();
         const int64_t sensorNs = metadata.get(libcamera::controls::SensorTimestamp).value_or(static_cast<int64_t>(meta.timestamp));
         frame.captured.monotonicNs = sensorNs;
-        frame.captured.wallNs = clockNs(CLOCK_REALTIME) - (clockNs(CLOCK_MONOTONIC) - sensorNs);
+        frame.captured.wallNs = wallNsOf(sensorNs);
         frame.sensorSequence = meta.sequence;
         if (auto exposure = metadata.get(libcamera::controls::ExposureTime)) frame.controls.exposureUs = *exposure;
         if (auto gain = metadata.get(libcamera::controls::AnalogueGain)) frame.controls.analogueGain = *gain;

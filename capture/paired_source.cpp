@@ -2,20 +2,15 @@
 
 #include <algorithm>
 #include <cmath>
-#include <time.h>
 
 #include <spdlog/spdlog.h>
+
+#include "common/clock.h"
 
 namespace stereoisp {
 namespace {
 
 constexpr std::size_t kSkewWindow = 512;
-
-int64_t monotonicNs() {
-    timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
-}
 
 }  // namespace
 

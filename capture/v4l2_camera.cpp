@@ -4,7 +4,6 @@
 #include <cmath>
 #include <cstring>
 #include <numeric>
-#include <time.h>
 
 #include <fcntl.h>
 #include <linux/videodev2.h>
@@ -12,6 +11,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "common/clock.h"
 #include "isp/mosaic.h"
 
 namespace stereoisp {
@@ -20,12 +20,6 @@ namespace {
 std::string errnoText(int error) { return std::strerror(error); }
 
 int64_t timevalNs(const timeval& tv) { return static_cast<int64_t>(tv.tv_sec) * 1000000000LL + tv.tv_usec * 1000LL; }
-
-int64_t clockNs(clockid_t clock) {
-    timespec ts;
-    clock_gettime(clock, &ts);
-    return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
-}
 
 bool isLossErrno(int error) { return error == ENODEV || error == EIO || error == EPIPE || error == ENXIO; }
 
@@ -246,8 +240,8 @@ std::optional<RawFrame> V4l2Camera::next(int timeoutMs) {
     }
     RawFrame frame;
     const bool monotonic = (buf.flags & V4L2_BUF_FLAG_TIMESTAMP_MASK) == V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC;
-    frame.captured.monotonicNs = monotonic ? timevalNs(buf.timestamp) : clockNs(CLOCK_MONOTONIC);
-    frame.captured.wallNs = clockNs(CLOCK_REALTIME) - (clockNs(CLOCK_MONOTONIC) - frame.captured.monotonicNs);
+    frame.captured.monotonicNs = monotonic ? timevalNs(buf.timestamp) : monotonicNs();
+    frame.captured.wallNs = wallNsOf(frame.captured.monotonicNs);
     frame.sensorSequence = buf.sequence;
     frame.controls = controls_;
     std::string failure;

@@ -6,15 +6,12 @@
 #include <opencv2/core/utility.hpp>
 #include <spdlog/spdlog.h>
 
+#include "common/clock.h"
 #include "isp/mosaic.h"
 
 namespace stereoisp {
 
-int64_t monotonicNowNs() {
-    timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
-}
+int64_t monotonicNowNs() { return monotonicNs(); }
 
 namespace {
 
@@ -27,6 +24,20 @@ public:
 private:
     std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
 };
+
+// Cameras' counters and the pair skew, at the end and once a minute: drift shows in the log.
+void logSourceStats(const SourceStats& source) {
+    for (const auto& camera : source.cameras)
+        spdlog::info("  camera {} {}: {} frames, {} unpaired, {} dropped by the driver, {} corrupt, lost {} times, back {} times",
+                     camera.name, cameraStateName(camera.state), camera.frames, camera.unpaired, camera.sensorDrops,
+                     camera.corrupt, camera.losses, camera.reopens);
+    if (!source.cameras.empty())
+        spdlog::info("  pair skew |p50| {:.0f} us |p99| {:.0f} us, mean {:.0f} us, drift {:.2f} us/s (tolerance {:.0f} us)",
+                     source.skew.p50AbsUs, source.skew.p99AbsUs, source.skew.meanUs, source.skew.driftUsPerS,
+                     source.skew.toleranceUs);
+}
+
+constexpr auto kSourceLogInterval = std::chrono::seconds(60);
 
 }  // namespace
 
@@ -112,6 +123,7 @@ PipelineSnapshot Pipeline::snapshot(bool endOfStream) {
 void Pipeline::publishLoop() {
     const SensorInfo& sensor = source_.sensor();
     lastStats_ = std::chrono::steady_clock::now();
+    auto lastSourceLog = lastStats_;
     for (;;) {
         bool closed = false;
         auto job = toPublish_.popFor(options_.statsInterval, closed);
@@ -136,7 +148,15 @@ void Pipeline::publishLoop() {
             ++published_;
         }
         if (closed) break;
-        if (std::chrono::steady_clock::now() - lastStats_ >= options_.statsInterval) sink_.publishStats(snapshot(false));
+        if (std::chrono::steady_clock::now() - lastStats_ >= options_.statsInterval) {
+            const PipelineSnapshot stats = snapshot(false);
+            sink_.publishStats(stats);
+            if (!stats.source.cameras.empty() && std::chrono::steady_clock::now() - lastSourceLog >= kSourceLogInterval) {
+                lastSourceLog = std::chrono::steady_clock::now();
+                spdlog::info("{} pairs, {} dropped in the pipeline, {:.1f} fps", stats.published, stats.dropped, stats.fps);
+                logSourceStats(stats.source);
+            }
+        }
     }
 }
 
@@ -179,14 +199,7 @@ std::string Pipeline::run() {
     for (const auto& stage : last.stages)
         spdlog::info("  {:<8} mean {:6.2f} ms  p50 {:6.2f} ms  p99 {:6.2f} ms", stage.stage, stage.timing.meanMs,
                      stage.timing.p50Ms, stage.timing.p99Ms);
-    for (const auto& camera : last.source.cameras)
-        spdlog::info("  camera {}: {} frames, {} unpaired, {} dropped by the driver, {} corrupt, lost {} times, back {} times",
-                     camera.name, camera.frames, camera.unpaired, camera.sensorDrops, camera.corrupt, camera.losses,
-                     camera.reopens);
-    if (!last.source.cameras.empty())
-        spdlog::info("  pair skew |p50| {:.0f} us |p99| {:.0f} us, mean {:.0f} us, drift {:.2f} us/s (tolerance {:.0f} us)",
-                     last.source.skew.p50AbsUs, last.source.skew.p99AbsUs, last.source.skew.meanUs,
-                     last.source.skew.driftUsPerS, last.source.skew.toleranceUs);
+    logSourceStats(last.source);
     last.error = error;
     sink_.publishStats(last);
     return error;

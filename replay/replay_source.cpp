@@ -2,16 +2,10 @@
 
 #include <chrono>
 #include <cstdlib>
-#include <time.h>
+#include "common/clock.h"
 
 namespace stereoisp {
 namespace {
-
-int64_t monotonicNow() {
-    timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
-}
 
 }  // namespace
 
@@ -34,12 +28,12 @@ ReplaySource::ReplaySource(const std::filesystem::path& path, const ReplayOption
     lastRecordedNs_ = reader_.primaryTimeNs(reader_.size() - 1);
 }
 
-bool ReplaySource::waitUntil(int64_t monotonicNs) {
+bool ReplaySource::waitUntil(int64_t dueNs) {
     std::unique_lock lock(mutex_);
     while (!stopped_) {
-        const int64_t now = monotonicNow();
-        if (now >= monotonicNs) return true;
-        wake_.wait_for(lock, std::chrono::nanoseconds(monotonicNs - now));
+        const int64_t now = monotonicNs();
+        if (now >= dueNs) return true;
+        wake_.wait_for(lock, std::chrono::nanoseconds(dueNs - now));
     }
     return false;
 }
@@ -60,7 +54,7 @@ std::optional<RawPair> ReplaySource::next() {
     pair.primary.captured.monotonicNs += loopOffsetNs_;
     pair.secondary.captured.monotonicNs += loopOffsetNs_;
 
-    if (emitted_ == 0) startNs_ = monotonicNow();
+    if (emitted_ == 0) startNs_ = monotonicNs();
     int64_t due = startNs_;
     if (options_.rate == ReplayOptions::Rate::Recorded)
         due += pair.primary.captured.monotonicNs - firstRecordedNs_;
@@ -69,7 +63,7 @@ std::optional<RawPair> ReplaySource::next() {
     if (options_.rate != ReplayOptions::Rate::Max && !waitUntil(due)) return std::nullopt;
 
     pair.sequence = emitted_++;
-    pair.acquiredNs = monotonicNow();
+    pair.acquiredNs = monotonicNs();
     return pair;
 }
 

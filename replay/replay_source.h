@@ -37,7 +37,7 @@ public:
     const RecordingReader& reader() const { return reader_; }
 
 private:
-    bool waitUntil(int64_t monotonicNs);  // false when stopped
+    bool waitUntil(int64_t dueNs);  // false when stopped
 
     RecordingReader reader_;
     ReplayOptions options_;

@@ -8,7 +8,8 @@ function(stereoisp_test name)
   add_executable(${name} ${ARGN})
   target_link_libraries(${name} PRIVATE GTest::gtest_main)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-  target_compile_definitions(${name} PRIVATE STEREOISP_DATA_DIR="${STEREOISP_DATA_DIR}")
+  target_compile_definitions(${name} PRIVATE STEREOISP_DATA_DIR="${STEREOISP_DATA_DIR}"
+    STEREOISP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endfunction()
 

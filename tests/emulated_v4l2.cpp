@@ -14,16 +14,11 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "capture/v4l2_formats.h"
+#include "common/clock.h"
 #include "isp/mosaic.h"
 
 namespace stereoisp::testing {
 namespace {
-
-int64_t monotonicNs() {
-    timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
-}
 
 int refuse(int error) {
     errno = error;
@@ -371,20 +366,23 @@ int EmulatedV4l2::handle(Device& d, unsigned long request, void* arg) {
     case VIDIOC_QUERYCTRL: {
         auto* query = static_cast<v4l2_queryctrl*>(arg);
         if (!d.spec.controls) return refuse(EINVAL);
-        if (query->id == V4L2_CID_EXPOSURE_ABSOLUTE) {
+        struct Control {
+            uint32_t id;
+            const char* name;
+            int32_t min, max, initial;
+        };
+        static constexpr Control kControls[] = {
+            {V4L2_CID_EXPOSURE_ABSOLUTE, "Exposure Time, Absolute", kExposureMin, kExposureMax, 100},
+            {V4L2_CID_ANALOGUE_GAIN, "Analogue Gain", kGainMin, kGainMax, 16},
+        };
+        for (const Control& control : kControls) {
+            if (query->id != control.id) continue;
             *query = {};
-            query->id = V4L2_CID_EXPOSURE_ABSOLUTE;
+            query->id = control.id;
             query->type = V4L2_CTRL_TYPE_INTEGER;
-            copyText(query->name, sizeof query->name, "Exposure Time, Absolute");
-            query->minimum = kExposureMin, query->maximum = kExposureMax, query->step = 1, query->default_value = 100;
-            return 0;
-        }
-        if (query->id == V4L2_CID_ANALOGUE_GAIN) {
-            *query = {};
-            query->id = V4L2_CID_ANALOGUE_GAIN;
-            query->type = V4L2_CTRL_TYPE_INTEGER;
-            copyText(query->name, sizeof query->name, "Analogue Gain");
-            query->minimum = kGainMin, query->maximum = kGainMax, query->step = 1, query->default_value = 16;
+            copyText(query->name, sizeof query->name, control.name);
+            query->minimum = control.min, query->maximum = control.max, query->step = 1;
+            query->default_value = control.initial;
             return 0;
         }
         return refuse(EINVAL);

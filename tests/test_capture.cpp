@@ -90,6 +90,13 @@ std::unique_ptr<PairedCameraSource> pairedSource(std::shared_ptr<EmulatedV4l2> d
     return std::make_unique<PairedCameraSource>(sensorInfo(r), "v4l2:emulated", std::move(openers), options);
 }
 
+std::shared_ptr<EmulatedV4l2> twoSensors() {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    devices->add(sensor("/dev/video0"));
+    devices->add(sensor("/dev/video1"));
+    return devices;
+}
+
 PairingOptions fastPairing() {
     PairingOptions options;
     options.reopenFirst = 50ms;
@@ -357,9 +364,7 @@ TEST(PairedCameras, LostDeviceIsReopenedWithBackoffAndPairingResumes) {
 }
 
 TEST(PairedCameras, StalledCameraIsReportedAndStopStillReturns) {
-    auto devices = std::make_shared<EmulatedV4l2>();
-    devices->add(sensor("/dev/video0"));
-    devices->add(sensor("/dev/video1"));
+    auto devices = twoSensors();
     CameraRequest r = request();
     r.fps = 100;
     PairingOptions options = fastPairing();
@@ -444,9 +449,7 @@ public:
 }  // namespace
 
 TEST(PairedCameras, PipelineOverTwoEmulatedCamerasPublishesPairsAndCameraStats) {
-    auto devices = std::make_shared<EmulatedV4l2>();
-    devices->add(sensor("/dev/video0"));
-    devices->add(sensor("/dev/video1"));
+    auto devices = twoSensors();
     CameraRequest r = request();
     r.fps = 30;
     auto source = pairedSource(devices, r, fastPairing());

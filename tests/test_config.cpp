@@ -106,3 +106,32 @@ TEST(DaemonConfig, MissingRecordingAndMissingDevicesAreNamed) {
     config = parse({"--source", "v4l2:/dev/video0"});
     EXPECT_THROW(makeSource(config), UsageError);
 }
+
+TEST(DaemonConfig, CameraOptionsAndSourceSchemes) {
+    const DaemonConfig cameras = parse({"--source", "libcamera:0,1", "--sync", "sequence", "--fps", "60", "--exposure-us",
+                                        "8000", "--analogue-gain", "2.5", "--format", "GBRG12P", "--white-level", "4095",
+                                        "--max-skew-ms", "2", "--record", "/tmp/raw.sisp"});
+    EXPECT_EQ(cameras.source.spec, "libcamera:0,1");
+    EXPECT_EQ(cameras.source.pairing.sync, SyncMode::Sequence);
+    EXPECT_EQ(cameras.source.pairing.toleranceNs, 2000000);
+    EXPECT_DOUBLE_EQ(cameras.source.camera.fps, 60);
+    EXPECT_DOUBLE_EQ(cameras.source.camera.exposureUs, 8000);
+    EXPECT_DOUBLE_EQ(cameras.source.camera.analogueGain, 2.5);
+    EXPECT_EQ(cameras.source.camera.format.toString(), "GBRG12P");
+    EXPECT_EQ(cameras.record, "/tmp/raw.sisp");
+    EXPECT_EQ(parse({"--source", "v4l2:/dev/a,/dev/b"}).source.pairing.toleranceNs, 0) << "0: half a frame period";
+    EXPECT_NE(errorOf({"--source", "v4l2:/dev/a", "--sync", "trigger"}).find("--sync must be timestamp or sequence"),
+              std::string::npos);
+    EXPECT_NE(errorOf({"--source", "v4l2:/dev/a", "--width", "641"}).find("must be even"), std::string::npos);
+    EXPECT_NE(errorOf({"--source", "v4l2:/dev/a", "--format", "RGGB10", "--white-level", "4095"}).find("fit 10 bits"),
+              std::string::npos);
+    EXPECT_THROW(makeSource(parse({"--source", "libcamera:0"})), UsageError);
+    EXPECT_THROW(makeSource(parse({"--source", "v4l2:/dev/a,/dev/b,/dev/c"})), UsageError);
+}
+
+TEST(DaemonConfig, TheShippedConfigFileParses) {
+    const DaemonConfig config = parse({}, std::string(STEREOISP_SOURCE_DIR) + "/daemon/stereoispd.conf");
+    EXPECT_EQ(config.source.spec, "v4l2:/dev/video0,/dev/video1");
+    EXPECT_EQ(config.source.pairing.sync, SyncMode::Timestamp);
+    EXPECT_GT(config.source.noise.a, 0);
+}
