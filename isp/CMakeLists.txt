@@ -13,6 +13,9 @@ add_library(stereoisp_isp STATIC
   synthesis.cpp
   network_input.cpp
   training_data.cpp
-  classic.cpp)
+  classic.cpp
+  stereo_rig.cpp
+  calibration_file.cpp
+  rectification.cpp)
 target_include_directories(stereoisp_isp PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(stereoisp_isp PUBLIC opencv_core opencv_imgproc PRIVATE opencv_calib3d opencv_photo)

@@ -9,6 +9,8 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/photo.hpp>
 
+#include "isp/rectification.h"
+
 #include "isp/mosaic.h"
 
 namespace stereoisp {
@@ -107,8 +109,13 @@ public:
     float maxDisparity() const override { return 2.0f * static_cast<float>(numDisparities_); }
 
     Disparity match(const MatchInput& input) override {
-        return matchBinned(binnedLuminance(input.primary, input.format), binnedLuminance(input.secondary, input.format),
-                           input.noise, input.primary.size());
+        cv::Mat left = binnedLuminance(input.primary, input.format);
+        cv::Mat right = binnedLuminance(input.secondary, input.format);
+        if (input.rectifier) {
+            left = input.rectifier->rectifyBinned(left, 0);
+            right = input.rectifier->rectifyBinned(right, 1);
+        }
+        return matchBinned(left, right, input.noise, input.primary.size());
     }
 
     Disparity matchRgb(const cv::Mat& leftRgb, const cv::Mat& rightRgb) override {

@@ -35,11 +35,16 @@ constexpr uint8_t kValidityFilled = 128;
 // `measured` is set to the input's validity.
 Disparity fillHoles(const Disparity& disparity);
 
+class StereoRectifier;
+
 struct MatchInput {
     const cv::Mat& primary;    // normalised mosaic, CV_32FC1
     const cv::Mat& secondary;  // normalised mosaic, same size
     const BayerFormat& format;
     const NoiseParams& noise;
+    // For a rig that is not rectified: the views are rectified before matching and the
+    // disparity is in the rectified frame (isp/rectification.h). Null: the pair is rectified.
+    const StereoRectifier* rectifier = nullptr;
 };
 
 // Thread rules: one matcher object is used by one pipeline thread at a time.

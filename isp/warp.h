@@ -34,6 +34,12 @@ Disparity maskOccluded(const Disparity& disparity, float tolerance = 1.0f);
 WarpedView warpToPrimary(const cv::Mat& secondaryMosaic, const Disparity& disparity,
                          const BayerFormat& format);
 
+// The general form: `coordinates` (CV_32FC2, full-resolution pixels) says for each primary
+// pixel where in the secondary mosaic its sample comes from; `valid` (CV_8UC1) where it has
+// one, `measured` (optional) as in Disparity. Per CFA plane, bilinear in both directions.
+WarpedView warpByCoordinates(const cv::Mat& secondaryMosaic, const cv::Mat& coordinates, const cv::Mat& valid,
+                             const cv::Mat& measured, const BayerFormat& format);
+
 // Disparity from a ground-truth map that may hold non-finite values (unknown).
 Disparity disparityFromTruth(const cv::Mat& truth);
 

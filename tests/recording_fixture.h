@@ -11,26 +11,9 @@
 #include "isp/mosaic.h"
 #include "proto/image_message.h"
 #include "replay/recording.h"
+#include "temp_dir.h"
 
 namespace stereoisp::fixtures {
-
-class TempDir {
-public:
-    TempDir() {
-        std::string pattern = (std::filesystem::temp_directory_path() / "stereoisp-test-XXXXXX").string();
-        if (!mkdtemp(pattern.data())) throw std::runtime_error("mkdtemp failed");
-        path_ = pattern;
-    }
-    ~TempDir() {
-        std::error_code ec;
-        std::filesystem::remove_all(path_, ec);
-    }
-    std::filesystem::path operator/(const std::string& name) const { return path_ / name; }
-    const std::filesystem::path& path() const { return path_; }
-
-private:
-    std::filesystem::path path_;
-};
 
 inline v1::RecordingHeader smallHeader(unsigned width = 16, unsigned height = 8, const std::string& cfa = "RGGB") {
     v1::RecordingHeader header;
@@ -68,16 +51,6 @@ inline v1::RawPairRecord smallRecord(uint64_t i, unsigned width = 16, unsigned h
 inline void writeSmallRecording(const std::filesystem::path& path, int records) {
     RecordingWriter writer(path, smallHeader());
     for (int i = 0; i < records; ++i) writer.append(smallRecord(static_cast<uint64_t>(i)));
-}
-
-inline std::string readFile(const std::filesystem::path& path) {
-    std::ifstream in(path, std::ios::binary);
-    return std::string(std::istreambuf_iterator<char>(in), {});
-}
-
-inline void writeFile(const std::filesystem::path& path, const std::string& bytes) {
-    std::ofstream out(path, std::ios::binary | std::ios::trunc);
-    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
 }
 
 // Size of the file header and of one small record, from the encoders themselves.

@@ -1,0 +1,218 @@
+// Calibration files (ROS pair, OpenCV YAML / XML) and rectification in the raw domain: a rig
+// with distortion, 1.5 degrees of relative rotation and 1 % focal difference, seen through a
+// scene whose rectified disparity is known.
+#include <random>
+#include <regex>
+
+#include <gtest/gtest.h>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "isp/calibration_file.h"
+#include "isp/mosaic.h"
+#include "isp/rectification.h"
+#include "isp/warp.h"
+#include "temp_dir.h"
+
+using namespace stereoisp;
+using namespace stereoisp::fixtures;
+
+namespace {
+
+cv::Matx33d rotation(double rx, double ry, double rz) {  // degrees
+    cv::Mat R;
+    cv::Rodrigues(cv::Vec3d(rx, ry, rz) * (CV_PI / 180.0), R);
+    return cv::Matx33d(R);
+}
+
+// Native cameras of a realistic rig around a rectified model (f 280 px, baseline 0.1 m).
+StereoRig realisticRig(const cv::Size& size) {
+    const double f = 280;
+    StereoRig rig;
+    rig.imageSize = size;
+    rig.primary.K = cv::Matx33d(f * 1.005, 0, size.width / 2.0 + 2, 0, f * 1.005, size.height / 2.0 - 1.5, 0, 0, 1);
+    rig.secondary.K = cv::Matx33d(f * 0.995, 0, size.width / 2.0 - 3, 0, f * 0.995, size.height / 2.0 + 2, 0, 0, 1);
+    rig.primary.distortion = {-0.2, 0.05, 0.0005, -0.0003, 0};
+    rig.secondary.distortion = {-0.18, 0.04, -0.0002, 0.0004, 0};
+    rig.primary.R = rotation(0.4, -0.6, 0.3);
+    rig.secondary.R = rotation(-0.5, 0.7, -0.9);  // 1.5 degrees between them
+    const cv::Matx34d P(f, 0, size.width / 2.0, 0, 0, f, size.height / 2.0, 0, 0, 0, 1, 0);
+    rig.primary.P = P;
+    rig.secondary.P = P;
+    rig.secondary.P(0, 3) = -f * 0.1;
+    // x2 = R x1 + T from the rectifying rotations: native -> rectified -> shifted -> native.
+    rig.R = rig.secondary.R.t() * rig.primary.R;
+    rig.T = rig.secondary.R.t() * cv::Vec3d(-0.1, 0, 0);
+    return rig;
+}
+
+// A textured rectified pair whose disparity is `d` everywhere: right(x) = left(x + d).
+void rectifiedPair(const cv::Size& size, float d, cv::Mat& left, cv::Mat& right) {
+    cv::Mat noise(size.height / 6, (size.width + 64) / 6, CV_32FC3);
+    cv::RNG rng(3);
+    rng.fill(noise, cv::RNG::UNIFORM, 0.1, 0.9);
+    cv::Mat wide;
+    cv::resize(noise, wide, {size.width + 64, size.height}, 0, 0, cv::INTER_CUBIC);
+    left = wide(cv::Rect(32, 0, size.width, size.height)).clone();
+    // right(x) = wide(x + 32 + d): the left pixel x matches right pixel x - d.
+    cv::Mat mapX(size, CV_32FC1), mapY(size, CV_32FC1);
+    for (int y = 0; y < size.height; ++y)
+        for (int x = 0; x < size.width; ++x) {
+            mapX.at<float>(y, x) = static_cast<float>(x) + 32.f + d;
+            mapY.at<float>(y, x) = static_cast<float>(y);
+        }
+    cv::remap(wide, right, mapX, mapY, cv::INTER_CUBIC, cv::BORDER_REFLECT);
+}
+
+double rmsOver(const cv::Mat& a, const cv::Mat& b, const cv::Mat& mask) {
+    cv::Mat diff = a - b;
+    return std::sqrt(cv::mean(diff.mul(diff), mask)[0]);
+}
+
+}  // namespace
+
+TEST(Calibration, OpenCvAndRosFilesRoundTrip) {
+    TempDir dir;
+    const StereoRig rig = realisticRig({320, 240});
+    for (const char* name : {"rig.yaml", "rig.xml"}) {
+        writeOpenCvCalibration(rig, (dir / name).string());
+        const StereoRig back = readCalibration((dir / name).string(), {320, 240});
+        EXPECT_LT(cv::norm(back.primary.K - rig.primary.K), 1e-9) << name;
+        EXPECT_LT(cv::norm(back.secondary.P - rig.secondary.P), 1e-9) << name;
+        EXPECT_LT(cv::norm(back.secondary.R - rig.secondary.R), 1e-9) << name;
+        EXPECT_EQ(back.primary.distortion, rig.primary.distortion) << name;
+        EXPECT_NEAR(back.baseline(), 0.1, 1e-12);
+    }
+    writeRosCalibration(rig, (dir / "left.yaml").string(), (dir / "right.yaml").string());
+    const StereoRig ros = readCalibration((dir / "left.yaml").string() + "," + (dir / "right.yaml").string());
+    EXPECT_EQ(ros.imageSize, cv::Size(320, 240));
+    EXPECT_LT(cv::norm(ros.secondary.K - rig.secondary.K), 1e-9);
+    EXPECT_LT(cv::norm(ros.primary.R - rig.primary.R), 1e-9);
+    EXPECT_EQ(ros.secondary.distortionModel, "plumb_bob");
+    EXPECT_NEAR(ros.focal(), 280, 1e-9);
+}
+
+TEST(Calibration, StereoCalibrationWithoutRectificationIsRectifiedByOpenCv) {
+    TempDir dir;
+    const StereoRig rig = realisticRig({320, 240});
+    writeFile(dir / "m.yaml", [&] {
+        cv::FileStorage out("", cv::FileStorage::WRITE | cv::FileStorage::MEMORY | cv::FileStorage::FORMAT_YAML);
+        out << "M1" << cv::Mat(rig.primary.K) << "D1" << cv::Mat(rig.primary.distortion) << "M2"
+            << cv::Mat(rig.secondary.K) << "D2" << cv::Mat(rig.secondary.distortion) << "R" << cv::Mat(*rig.R) << "T"
+            << cv::Mat(*rig.T);
+        return out.releaseAndGetString();
+    }());
+    const StereoRig derived = readCalibration((dir / "m.yaml").string(), {320, 240});
+    EXPECT_NEAR(derived.baseline(), 0.1, 1e-6);
+    // A point in front of the rig lands on the same rectified row in both cameras.
+    const cv::Vec3d point(0.05, -0.03, 2.0);
+    auto row = [&](const CameraGeometry& c, const cv::Vec3d& inCamera) {
+        std::vector<cv::Point3d> object{cv::Point3d(inCamera)};
+        std::vector<cv::Point2d> image, rectified;
+        cv::projectPoints(object, cv::Vec3d(), cv::Vec3d(), cv::Mat(c.K), c.distortion, image);
+        cv::undistortPoints(image, rectified, cv::Mat(c.K), c.distortion, cv::Mat(c.R), cv::Mat(c.P));
+        return rectified[0].y;
+    };
+    const cv::Vec3d inSecondary = *rig.R * point + *rig.T;
+    EXPECT_NEAR(row(derived.primary, point), row(derived.secondary, inSecondary), 0.01);
+}
+
+TEST(Calibration, BadFilesAreNamedWithTheProblem) {
+    TempDir dir;
+    const StereoRig rig = realisticRig({320, 240});
+    auto error = [&](const std::string& spec, cv::Size size = {}) {
+        try {
+            readCalibration(spec, size);
+        } catch (const CalibrationError& e) {
+            return std::string(e.what());
+        }
+        return std::string();
+    };
+    writeOpenCvCalibration(rig, (dir / "rig.yaml").string());
+    EXPECT_NE(error((dir / "rig.yaml").string(), {640, 480}).find("calibrated for 320x240, the sensor delivers 640x480"),
+              std::string::npos);
+    EXPECT_NE(error((dir / "missing.yaml").string()).find("cannot read calibration"), std::string::npos);
+    writeRosCalibration(rig, (dir / "l.yaml").string(), (dir / "r.yaml").string());
+    EXPECT_NE(error((dir / "l.yaml").string()).find("give LEFT.yaml,RIGHT.yaml"), std::string::npos);
+    std::string text = readFile(dir / "l.yaml");
+    writeFile(dir / "fish.yaml", std::regex_replace(text, std::regex("plumb_bob"), "equidistant"));
+    EXPECT_NE(error((dir / "fish.yaml").string() + "," + (dir / "r.yaml").string()).find("unknown distortion model 'equidistant'"),
+              std::string::npos);
+    writeFile(dir / "nan.yaml", std::regex_replace(text, std::regex("data: \\[280"), "data: [.nan"));
+    EXPECT_NE(error((dir / "nan.yaml").string() + "," + (dir / "r.yaml").string()).find("non-finite"), std::string::npos);
+    writeFile(dir / "zero.yaml", "M1: [0,0,0, 0,0,0, 0,0,1]\nM2: [1,0,0, 0,1,0, 0,0,1]\nD1: [0,0,0,0,0]\nD2: [0,0,0,0,0]\n"
+                                 "R: [1,0,0, 0,1,0, 0,0,1]\nT: [-0.1, 0, 0]\nimage_width: 320\nimage_height: 240\n");
+    EXPECT_NE(error((dir / "zero.yaml").string()).find("fx, fy > 0"), std::string::npos);
+    writeFile(dir / "junk.yaml", "this: [is not\n");
+    EXPECT_NE(error((dir / "junk.yaml").string()).find("junk.yaml"), std::string::npos);
+}
+
+TEST(Rectification, ComposedWarpBringsTheSecondaryOntoThePrimarysNativeGrid) {
+    const cv::Size size(320, 240);
+    const StereoRig rig = realisticRig(size);
+    const float d = 12.0f;
+    cv::Mat left, right;
+    rectifiedPair(size, d, left, right);
+    cv::Mat insideLeft, insideRight;
+    const cv::Mat nativeLeft = nativeFromRectified(left, rig, 0, false, &insideLeft);
+    const cv::Mat nativeRight = nativeFromRectified(right, rig, 1, false, &insideRight);
+    const BayerFormat format(BayerFormat::Order::RGGB, 16);
+    const cv::Mat primary = mosaicFromRgb(nativeLeft, format), secondary = mosaicFromRgb(nativeRight, format);
+    const StereoRectifier rectifier(rig);
+
+    Disparity truth{cv::Mat(size, CV_32FC1, cv::Scalar(d)), cv::Mat(size, CV_8UC1, cv::Scalar(255)), {}};
+    const WarpedView warped = warpThroughRectification(secondary, truth, rectifier, format);
+    const cv::Mat compare = warped.valid & insideLeft;
+    ASSERT_GT(cv::countNonZero(compare), size.area() * 0.7);
+    const double rectifiedRms = rmsOver(warped.mosaic, primary, compare);
+    // Without rectification (the pair taken as rectified) the rows do not meet.
+    const WarpedView naive = warpToPrimary(secondary, truth, format);
+    const double naiveRms = rmsOver(naive.mosaic, primary, naive.valid & insideLeft);
+    // The yardstick: a rectified pair at a half-pixel disparity, warped by the plain row warp;
+    // what remains there is the per-plane interpolation error alone.
+    cv::Mat halfLeft, halfRight;
+    rectifiedPair(size, d + 0.5f, halfLeft, halfRight);
+    const Disparity half{cv::Mat(size, CV_32FC1, cv::Scalar(d + 0.5f)), truth.valid, {}};
+    const WarpedView reference = warpToPrimary(mosaicFromRgb(halfRight, format), half, format);
+    const double interpolationRms = rmsOver(reference.mosaic, mosaicFromRgb(halfLeft, format), reference.valid);
+    // Three interpolations stand between the two here (each native view synthesised from its
+    // rectified image, then the warp), one in the yardstick.
+    EXPECT_LT(rectifiedRms, 3.0 * interpolationRms) << "interpolation error " << interpolationRms;
+
+    // The geometry itself is exact: a primary pixel's match, taken back into the secondary's
+    // rectified frame, lies d to the left of the primary pixel's rectified position.
+    cv::Mat valid, measuredMap;
+    const cv::Mat coordinates = rectifier.secondaryCoordinates(truth, valid, measuredMap);
+    std::vector<cv::Point2f> secondaryNative, primaryRectified, back;
+    for (int y = 8; y < size.height - 8; y += 16)
+        for (int x = 8; x < size.width - 8; x += 16) {
+            const cv::Point2f c = coordinates.at<cv::Point2f>(y, x);
+            if (c.x < 0 || c.y < 0 || c.x > size.width - 1 || c.y > size.height - 1) continue;  // not seen by the secondary
+            secondaryNative.push_back(c);
+            primaryRectified.push_back(rectifier.primaryToRectified().at<cv::Point2f>(y, x));
+        }
+    cv::undistortPoints(secondaryNative, back, cv::Mat(rig.secondary.K), rig.secondary.distortion, cv::Mat(rig.secondary.R),
+                        cv::Mat(rig.secondary.P), cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 1e-6));
+    ASSERT_GT(back.size(), 200u);
+    double worst = 0;
+    for (std::size_t i = 0; i < back.size(); ++i)
+        worst = std::max(worst, cv::norm(back[i] - (primaryRectified[i] - cv::Point2f(d, 0))));
+    EXPECT_LT(worst, 0.05) << "pixels";
+    EXPECT_GT(naiveRms, 4 * rectifiedRms);
+
+    // The matcher on the rectified binned views finds the disparity in the rectified frame.
+    SgbmOptions options;
+    options.maxDisparity = 32;
+    auto matcher = makeSgbmRawMatcher(options);
+    const NoiseParams clean;
+    const Disparity estimate = matcher->match({primary, secondary, format, clean, &rectifier});
+    const Disparity seen = rectifier.toPrimaryNative(estimate);
+    cv::Mat measured = seen.measuredMask() & insideLeft;
+    std::vector<float> values;
+    for (int y = 0; y < size.height; ++y)
+        for (int x = 0; x < size.width; ++x)
+            if (measured.at<uint8_t>(y, x)) values.push_back(seen.values.at<float>(y, x));
+    ASSERT_GT(values.size(), size.area() * 0.5);
+    std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
+    EXPECT_NEAR(values[values.size() / 2], d, 0.5);
+}
