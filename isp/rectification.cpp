@@ -33,6 +33,21 @@ cv::Mat nativeToRectified(const StereoRig& rig, int camera) {
 StereoRectifier::StereoRectifier(const StereoRig& rig) : rig_(rig) {
     validateRig(rig_);
     const cv::Size full = rig_.imageSize;
+    // The rectified frame is the sensor's size; shifting both cameras' principal points alike
+    // leaves every disparity unchanged, so centre the primary's view in it.
+    const cv::Mat seen = nativeToRectified(rig_, 0);
+    double minX = 1e9, maxX = -1e9, minY = 1e9, maxY = -1e9;
+    for (int y = 0; y < seen.rows; ++y)
+        for (int x = 0; x < seen.cols; ++x) {
+            const cv::Point2f p = seen.at<cv::Point2f>(y, x);
+            minX = std::min<double>(minX, p.x), maxX = std::max<double>(maxX, p.x);
+            minY = std::min<double>(minY, p.y), maxY = std::max<double>(maxY, p.y);
+        }
+    const double shiftX = (full.width - 1) / 2.0 - (minX + maxX) / 2, shiftY = (full.height - 1) / 2.0 - (minY + maxY) / 2;
+    for (CameraGeometry* c : {&rig_.primary, &rig_.secondary}) {
+        c->P(0, 2) += shiftX;
+        c->P(1, 2) += shiftY;
+    }
     const cv::Size half(full.width / 2, full.height / 2);
     for (int camera = 0; camera < 2; ++camera) {
         const CameraGeometry& c = cameraOf(rig_, camera);

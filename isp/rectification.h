@@ -29,6 +29,9 @@ class StereoRectifier {
 public:
     explicit StereoRectifier(const StereoRig& rig);
 
+    // The rig as rectified here: the calibration's, with both principal points shifted alike
+    // so that the primary's view is centred in a rectified frame of the sensor's size
+    // (disparities are unchanged by that shift).
     const StereoRig& rig() const { return rig_; }
     // Camera 0 (primary) or 1: its native binned image (half resolution, CV_32FC1) resampled
     // onto the rectified binned grid (linear; outside the native frame: the nearest edge).

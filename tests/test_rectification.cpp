@@ -162,7 +162,11 @@ TEST(Rectification, ComposedWarpBringsTheSecondaryOntoThePrimarysNativeGrid) {
 
     Disparity truth{cv::Mat(size, CV_32FC1, cv::Scalar(d)), cv::Mat(size, CV_8UC1, cv::Scalar(255)), {}};
     const WarpedView warped = warpThroughRectification(secondary, truth, rectifier, format);
-    const cv::Mat compare = warped.valid & insideLeft;
+    // Compare where both synthesised views hold scene content (not the black beyond their data).
+    cv::Mat secondarySees;
+    insideRight.convertTo(secondarySees, CV_32F, 1.0 / 255);
+    const WarpedView seenBySecondary = warpThroughRectification(secondarySees, truth, rectifier, format);
+    const cv::Mat compare = warped.valid & insideLeft & (seenBySecondary.mosaic > 0.999f);
     ASSERT_GT(cv::countNonZero(compare), size.area() * 0.7);
     const double rectifiedRms = rmsOver(warped.mosaic, primary, compare);
     // Without rectification (the pair taken as rectified) the rows do not meet.
@@ -191,8 +195,8 @@ TEST(Rectification, ComposedWarpBringsTheSecondaryOntoThePrimarysNativeGrid) {
             secondaryNative.push_back(c);
             primaryRectified.push_back(rectifier.primaryToRectified().at<cv::Point2f>(y, x));
         }
-    cv::undistortPoints(secondaryNative, back, cv::Mat(rig.secondary.K), rig.secondary.distortion, cv::Mat(rig.secondary.R),
-                        cv::Mat(rig.secondary.P), cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 1e-6));
+    const CameraGeometry& s = rectifier.rig().secondary;  // the rectifier's frame
+    cv::undistortPoints(secondaryNative, back, cv::Mat(s.K), s.distortion, cv::Mat(s.R), cv::Mat(s.P), cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 1e-6));
     ASSERT_GT(back.size(), 200u);
     double worst = 0;
     for (std::size_t i = 0; i < back.size(); ++i)
