@@ -32,6 +32,7 @@ CommandLine daemonCommandLine() {
         {"hwm", "N", "ZeroMQ send high-water mark in messages per subscriber (default 16)"},
         {"stats-interval", "MS", "stats message period (default 1000)"},
         {"log-level", "LEVEL", "trace, debug, info (default), warn, error"},
+        {"frame-id", "ID", "frame id of the primary camera in published camera models (default stereoisp_primary)"},
         {"version", "", "print the version and exit"},
     };
     options.insert(options.end(), daemon.begin(), daemon.end());
@@ -82,6 +83,7 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
     config.sendHighWaterMark = static_cast<int>(cli.getInteger("hwm", config.sendHighWaterMark, 1, 100000));
     config.statsIntervalMs = static_cast<int>(cli.getInteger("stats-interval", config.statsIntervalMs, 10, 3600000));
     config.logLevel = cli.get("log-level", config.logLevel);
+    config.frameId = cli.get("frame-id", config.frameId);
     return config;
 }
 

@@ -32,6 +32,7 @@ struct DaemonConfig {
     int sendHighWaterMark = 16;
     int statsIntervalMs = 1000;
     std::string logLevel = "info";
+    std::string frameId = "stereoisp_primary";
 };
 
 // The option table, shared by --help and by config-file validation.

@@ -20,6 +20,8 @@
 #include "daemon/config.h"
 #include "daemon/pipeline.h"
 #include "daemon/publisher.h"
+#include "isp/calibration_file.h"
+#include "isp/rectification.h"
 
 using namespace stereoisp;
 
@@ -52,6 +54,18 @@ int main(int argc, char** argv) {
         std::unique_ptr<PairSource> source = makeSource(config);
         const SensorInfo& sensor = source->sensor();
         std::unique_ptr<StereoMatcher> matcher = makeMatcher(config, sensor);
+        // A recording carries its rig; --calibration overrides it (and is the only way for cameras).
+        std::optional<StereoRig> rig = sensor.rig;
+        if (!config.source.calibration.empty())
+            rig = readCalibration(config.source.calibration,
+                                  {static_cast<int>(sensor.width), static_cast<int>(sensor.height)});
+        std::unique_ptr<StereoRectifier> rectifier;
+        if (rig) {
+            rectifier = std::make_unique<StereoRectifier>(*rig);
+            spdlog::info("calibrated rig: rectified focal {:.1f} px, baseline {:.4g} m, doffs {:.2f} px; matching on "
+                         "rectified views, output in the primary's native geometry",
+                         rig->focal(), rig->baseline(), rig->doffs());
+        }
         std::unique_ptr<Restorer> restorer = makeRestorer(config);
 
         PublisherOptions publishOptions;
@@ -61,6 +75,9 @@ int main(int argc, char** argv) {
         publishOptions.matcher = matcher->name();
         publishOptions.restorer = restorer->name();
         publishOptions.source = source->describe();
+        if (rig)
+            publishOptions.camera = PublishedCamera{rig->focal(), rig->primary.P(1, 1), rig->cx(), rig->cy(),
+                                                    rig->baseline(), rig->doffs(), config.frameId, true};
         ZmqPublisher publisher(publishOptions);
 
         spdlog::info("source {}: {}x{} {}, black {} white {}, noise a={:.3g} b={:.3g}", source->describe(),
@@ -78,6 +95,7 @@ int main(int argc, char** argv) {
         options.overflow = overflowPolicy(config, *source);
         options.statsInterval = std::chrono::milliseconds(config.statsIntervalMs);
         options.threads = config.threads;
+        options.rectifier = rectifier.get();
         Pipeline pipeline(*source, *matcher, *restorer, publisher, options);
 
         SignalWatcher signals([&](int signal) {

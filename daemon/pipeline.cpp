@@ -8,6 +8,8 @@
 
 #include "common/clock.h"
 #include "isp/mosaic.h"
+#include "isp/rectification.h"
+#include "isp/warp.h"
 
 namespace stereoisp {
 
@@ -78,7 +80,7 @@ void Pipeline::matchLoop() {
     while (auto job = toMatch_.pop()) {
         Stopwatch watch;
         const NoiseParams noise = job->pair.noise.value_or(sensor.noise);
-        job->disparity = matcher_.match({job->primary, job->secondary, sensor.format, noise});
+        job->disparity = matcher_.match({job->primary, job->secondary, sensor.format, noise, options_.rectifier});
         matchTime_.record(watch.elapsedMs());
         toRestore_.push(std::move(*job));
     }
@@ -90,7 +92,12 @@ void Pipeline::restoreLoop() {
     while (auto job = toRestore_.pop()) {
         Stopwatch watch;
         std::optional<WarpedView> warped;
-        if (restorer_.usesSecondary()) warped = warpToPrimary(job->secondary, job->disparity, sensor.format);
+        if (restorer_.usesSecondary())
+            warped = options_.rectifier
+                         ? warpThroughRectification(job->secondary, job->disparity, *options_.rectifier, sensor.format)
+                         : warpToPrimary(job->secondary, job->disparity, sensor.format);
+        // Subscribers get the disparity aligned with the RGB: the primary's native pixels.
+        if (options_.rectifier) job->disparity = options_.rectifier->toPrimaryNative(job->disparity);
         const NoiseParams noise = job->pair.noise.value_or(sensor.noise);
         job->rgb = restorer_.restore({job->primary, warped ? &*warped : nullptr, sensor.format, noise});
         restoreTime_.record(watch.elapsedMs());

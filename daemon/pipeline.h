@@ -65,8 +65,13 @@ public:
     virtual void publishStats(const PipelineSnapshot& stats) = 0;
 };
 
+class StereoRectifier;
+
 struct PipelineOptions {
     Overflow overflow = Overflow::Block;
+    // A calibrated rig whose frames are not rectified: matching on rectified views, the
+    // secondary mapped through the rig, disparity published in the primary's native geometry.
+    const StereoRectifier* rectifier = nullptr;
     std::chrono::milliseconds statsInterval{1000};
     unsigned threads = 0;  // for OpenCV's parallel loops; 0 = leave as is
 };
@@ -87,7 +92,7 @@ private:
     struct FrameJob {
         RawPair pair;
         cv::Mat primary, secondary;  // normalised mosaics
-        Disparity disparity;
+        Disparity disparity;         // the matcher's (rectified frame with a rectifier), then as published
         cv::Mat rgb;
     };
 

@@ -100,6 +100,17 @@ void ZmqPublisher::publish(const ProcessedFrame& frame) {
     static_assert(kValidityMeasured == v1::DISPARITY_MEASURED && kValidityFilled == v1::DISPARITY_FILLED);
     encodeImage(frame.disparity.validityCode(), *disparity.mutable_validity());
     disparity.set_max_disparity(frame.maxDisparity);
+    if (const auto& camera = options_.camera) {
+        v1::RectifiedCameraModel* model = disparity.mutable_camera();
+        model->set_fx(camera->fx);
+        model->set_fy(camera->fy);
+        model->set_cx(camera->cx);
+        model->set_cy(camera->cy);
+        model->set_baseline_m(camera->baselineM);
+        model->set_doffs(camera->doffs);
+        model->set_frame_id(camera->frameId);
+        model->set_native_geometry(camera->nativeGeometry);
+    }
     send("disparity", disparity.SerializeAsString());
 }
 

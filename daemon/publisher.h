@@ -7,6 +7,7 @@
 // the pipeline. Thread rules: the socket belongs to the thread that calls publish*.
 
 #include <cstdint>
+#include <optional>
 #include <string>
 
 #include <zmq.hpp>
@@ -15,12 +16,20 @@
 
 namespace stereoisp {
 
+// The rectified camera model published with every disparity (DisparityFrame.camera).
+struct PublishedCamera {
+    double fx = 0, fy = 0, cx = 0, cy = 0, baselineM = 0, doffs = 0;
+    std::string frameId;
+    bool nativeGeometry = true;
+};
+
 struct PublisherOptions {
     std::string endpoint = "tcp://127.0.0.1:5560";
     int sendHighWaterMark = 16;  // messages per subscriber; an RGB frame is one message
     bool rgb16 = false;          // "rgb16" instead of "rgb8"
     int lingerMs = 2000;         // how long close waits to flush queued messages
     std::string matcher, restorer, source;
+    std::optional<PublishedCamera> camera;  // none for an uncalibrated (rectified) pair
 };
 
 class ZmqPublisher final : public FrameSink {

@@ -1,6 +1,7 @@
 #include "daemon/sources.h"
 
 #include "capture/v4l2_camera.h"
+#include "isp/calibration_file.h"
 #ifdef STEREOISP_WITH_LIBCAMERA
 #include "capture/libcamera_camera.h"
 #endif
@@ -39,6 +40,9 @@ std::vector<OptionSpec> sourceOptionSpecs() {
         {"white-level", "N", "cameras: white level (default 1023)"},
         {"noise-a", "A", "cameras: shot-noise gain a of variance a*x+b (default 0; see `stereoisp noise`)"},
         {"noise-b", "B", "cameras: read-noise variance b (default 0)"},
+        {"calibration", "FILE[,FILE]", "the rig's calibration: an OpenCV stereo file (M1 D1 M2 D2 R T) or a ROS "
+                                       "camera_info pair LEFT,RIGHT; frames are rectified through it (default: a "
+                                       "recording's own, else the pair is taken as rectified)"},
     };
 }
 
@@ -78,6 +82,7 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
     config.pairing.sync = sync == "timestamp" ? SyncMode::Timestamp : SyncMode::Sequence;
     config.pairing.toleranceNs = static_cast<int64_t>(cli.getNumber("max-skew-ms", 0, 0, 1000) * 1e6);
     config.pairing.fps = config.camera.fps;
+    config.calibration = cli.get("calibration");
     return config;
 }
 
@@ -91,6 +96,8 @@ std::unique_ptr<PairSource> makeSource(const SourceConfig& config, std::shared_p
     sensor.whiteLevel = config.whiteLevel;
     sensor.noise = config.noise;
     sensor.maxDisparity = config.maxDisparity;
+    if (!config.calibration.empty())
+        sensor.rig = readCalibration(config.calibration, {static_cast<int>(sensor.width), static_cast<int>(sensor.height)});
     std::array<CameraOpener, 2> openers;
     if (startsWith(config.spec, "v4l2:")) {
         const auto [primary, secondary] = splitPair(config.spec, "v4l2");

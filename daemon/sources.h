@@ -26,6 +26,7 @@ struct SourceConfig {
     unsigned blackLevel = 64, whiteLevel = 1023;
     NoiseParams noise;
     float maxDisparity = 0;  // search-range hint stored with recordings; 0 = unknown
+    std::string calibration; // "FILE" (OpenCV) or "LEFT,RIGHT" (ROS); "" = rectified or the recording's
     CameraRequest camera;    // size and format filled from the fields above
     PairingOptions pairing;
 };

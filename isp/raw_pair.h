@@ -17,6 +17,7 @@
 #include "isp/bayer_format.h"
 #include "isp/noise.h"
 #include "isp/source_stats.h"
+#include "isp/stereo_rig.h"
 
 namespace stereoisp {
 
@@ -29,6 +30,7 @@ struct SensorInfo {
     unsigned whiteLevel = 65535;
     NoiseParams noise;          // of the normalised signal
     float maxDisparity = 0.f;   // search range hint in pixels, 0 = unknown
+    std::optional<StereoRig> rig;  // set when the frames are not rectified (isp/rectification.h)
 };
 
 struct Timestamp {

@@ -48,6 +48,7 @@ StereoRectifier::StereoRectifier(const StereoRig& rig) : rig_(rig) {
         c->P(0, 2) += shiftX;
         c->P(1, 2) += shiftY;
     }
+    shift_ = {shiftX, shiftY};
     const cv::Size half(full.width / 2, full.height / 2);
     for (int camera = 0; camera < 2; ++camera) {
         const CameraGeometry& c = cameraOf(rig_, camera);
@@ -69,6 +70,13 @@ StereoRectifier::StereoRectifier(const StereoRig& rig) : rig_(rig) {
 cv::Mat StereoRectifier::rectifyBinned(const cv::Mat& nativeBinned, int camera) const {
     cv::Mat out;
     cv::remap(nativeBinned, out, binnedMapX_[camera], binnedMapY_[camera], cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+    return out;
+}
+
+cv::Mat StereoRectifier::toRectifierFrame(const cv::Mat& calibrationFrame) const {
+    const cv::Matx23d move(1, 0, shift_.x, 0, 1, shift_.y);
+    cv::Mat out;
+    cv::warpAffine(calibrationFrame, out, move, rig_.imageSize, cv::INTER_NEAREST, cv::BORDER_CONSTANT, cv::Scalar::all(0));
     return out;
 }
 
@@ -107,6 +115,10 @@ WarpedView warpThroughRectification(const cv::Mat& secondaryMosaic, const Dispar
     cv::Mat valid, measured;
     const cv::Mat coordinates = rectifier.secondaryCoordinates(maskOccluded(rectifiedDisparity), valid, measured);
     return warpByCoordinates(secondaryMosaic, coordinates, valid, measured, format);
+}
+
+cv::Size rectifiedCanvas(const StereoRig& rig) {
+    return {static_cast<int>(std::lround(2 * rig.primary.P(0, 2) + 1)), static_cast<int>(std::lround(2 * rig.primary.P(1, 2) + 1))};
 }
 
 cv::Mat nativeFromRectified(const cv::Mat& rectified, const StereoRig& rig, int camera, bool nearest, cv::Mat* inside) {

@@ -43,9 +43,13 @@ public:
     cv::Mat secondaryCoordinates(const Disparity& rectified, cv::Mat& valid, cv::Mat& measured) const;
     // Primary native pixel -> rectified coordinates (CV_32FC2), for tests and tools.
     const cv::Mat& primaryToRectified() const { return primaryToRectified_; }
+    // A map in the calibration's rectified frame (e.g. a dataset's ground-truth disparity)
+    // moved into this rectifier's frame (see rig()); nearest-neighbour, 0 outside.
+    cv::Mat toRectifierFrame(const cv::Mat& calibrationFrame) const;
 
 private:
     StereoRig rig_;
+    cv::Point2d shift_;                      // rig_'s principal points minus the calibration's
     cv::Mat binnedMapX_[2], binnedMapY_[2];  // rectified binned grid -> native binned
     cv::Mat primaryToRectified_;             // full resolution
     cv::Mat secondaryFromRectified_;         // rectified secondary grid -> secondary native, full resolution
@@ -56,6 +60,10 @@ private:
 // there first (maskOccluded).
 WarpedView warpThroughRectification(const cv::Mat& secondaryMosaic, const Disparity& rectifiedDisparity,
                                     const StereoRectifier& rectifier, const BayerFormat& format);
+
+// Offline (synthesis, evaluation). The rectified image a calibration's projection matrices
+// refer to is centred on the primary's rectified principal point: its size.
+cv::Size rectifiedCanvas(const StereoRig& rig);
 
 // Offline (synthesis, evaluation): what camera `camera` of the rig sees of a rectified image,
 // for each of its native pixels; `inside` (optional) is 255 where that pixel falls inside the

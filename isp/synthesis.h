@@ -7,6 +7,7 @@
 
 #include "isp/bayer_format.h"
 #include "isp/noise.h"
+#include "isp/stereo_rig.h"
 
 namespace stereoisp {
 
@@ -15,6 +16,21 @@ struct NoisyRawPair {
     cv::Mat secondary;
     NoiseParams noise;
 };
+
+// A rectified dataset pair as a calibrated rig's native cameras would have seen it.
+struct UnrectifiedPair {
+    cv::Mat left, right;          // native views, CV_32FC3 (black where they see beyond the data)
+    cv::Mat disparity;            // the rectified disparity seen from each primary native pixel,
+                                  // non-finite where unknown or outside the data (CV_32FC1)
+    cv::Mat rectifiedDisparity;   // the dataset's, cropped to the rig's rectified canvas
+    cv::Mat rectifiedLeft, rectifiedRight;  // the dataset's views, cropped likewise
+    double outsideShare = 0;      // share of primary native pixels that see beyond the data
+};
+
+// Centre-crops the pair to the rig's rectified canvas (rectifiedCanvas) and resamples each
+// view into its camera's native frame. Throws std::invalid_argument when the scene is smaller
+// than the canvas.
+UnrectifiedPair unrectifyPair(const cv::Mat& left, const cv::Mat& right, const cv::Mat& disparity, const StereoRig& rig);
 
 // Crop to even width and height (drop the last row / column).
 cv::Mat cropToEven(const cv::Mat& image);

@@ -40,6 +40,8 @@ v1::RecordingHeader headerForSensor(const SensorInfo& sensor, const RecorderOpti
     header.mutable_noise()->set_a(sensor.noise.a);
     header.mutable_noise()->set_b(sensor.noise.b);
     header.mutable_calibration()->set_max_disparity(sensor.maxDisparity);
+    if (sensor.rig) *header.mutable_calibration()->mutable_rig() = rigToMessage(*sensor.rig);
+    else header.mutable_calibration()->clear_rig();
     if (!options.provenance.empty()) header.set_provenance(options.provenance);
     header.set_created_by("stereoisp 0.1.0 recorder");
     header.set_created_wall_ns(wallNowNs());

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cmath>
 #include <cstring>
 
 #include <fcntl.h>
@@ -53,7 +54,54 @@ std::string checkRecordContent(const v1::RawPairRecord& record, const SensorInfo
     return {};
 }
 
+template <int M, int N>
+void putMatrix(const cv::Matx<double, M, N>& m, google::protobuf::RepeatedField<double>& out) {
+    for (int i = 0; i < M * N; ++i) out.Add(m.val[i]);
+}
+
+template <int M, int N>
+cv::Matx<double, M, N> getMatrix(const google::protobuf::RepeatedField<double>& in, const char* what) {
+    if (in.size() != M * N)
+        throw std::invalid_argument(std::string(what) + " has " + std::to_string(in.size()) + " values, expected " +
+                                    std::to_string(M * N));
+    cv::Matx<double, M, N> m;
+    for (int i = 0; i < M * N; ++i) m.val[i] = in.Get(i);
+    return m;
+}
+
 }  // namespace
+
+v1::StereoRigModel rigToMessage(const StereoRig& rig) {
+    v1::StereoRigModel message;
+    message.set_width(static_cast<uint32_t>(rig.imageSize.width));
+    message.set_height(static_cast<uint32_t>(rig.imageSize.height));
+    auto camera = [](const CameraGeometry& c, v1::CameraGeometry& out) {
+        putMatrix(c.K, *out.mutable_k());
+        for (double d : c.distortion) out.add_distortion(d);
+        out.set_distortion_model(c.distortionModel);
+        putMatrix(c.R, *out.mutable_r());
+        putMatrix(c.P, *out.mutable_p());
+    };
+    camera(rig.primary, *message.mutable_primary());
+    camera(rig.secondary, *message.mutable_secondary());
+    return message;
+}
+
+StereoRig rigFromMessage(const v1::StereoRigModel& message) {
+    StereoRig rig;
+    rig.imageSize = {static_cast<int>(message.width()), static_cast<int>(message.height())};
+    auto camera = [](const v1::CameraGeometry& in, CameraGeometry& c) {
+        c.K = getMatrix<3, 3>(in.k(), "camera matrix");
+        c.distortion.assign(in.distortion().begin(), in.distortion().end());
+        c.distortionModel = in.distortion_model();
+        c.R = getMatrix<3, 3>(in.r(), "rectification matrix");
+        c.P = getMatrix<3, 4>(in.p(), "projection matrix");
+    };
+    camera(message.primary(), rig.primary);
+    camera(message.secondary(), rig.secondary);
+    validateRig(rig);
+    return rig;
+}
 
 SensorInfo sensorInfoFromHeader(const v1::RecordingHeader& header, const std::string& file) {
     const auto order = BayerFormat::orderFromString(header.cfa());
@@ -78,6 +126,20 @@ SensorInfo sensorInfoFromHeader(const v1::RecordingHeader& header, const std::st
     sensor.whiteLevel = header.white_level();
     sensor.noise = {header.noise().a(), header.noise().b()};
     sensor.maxDisparity = header.calibration().max_disparity();
+    if (!std::isfinite(sensor.maxDisparity) || sensor.maxDisparity < 0 || sensor.maxDisparity > 1024)
+        throw RecordingError(file + ": disparity hint " + std::to_string(sensor.maxDisparity) +
+                             " px is outside 0..1024 (the matcher's largest range)");
+    if (header.calibration().has_rig()) {
+        try {
+            sensor.rig = rigFromMessage(header.calibration().rig());
+        } catch (const std::invalid_argument& e) {
+            throw RecordingError(file + ": calibration: " + e.what());
+        }
+        if (sensor.rig->imageSize != cv::Size(static_cast<int>(sensor.width), static_cast<int>(sensor.height)))
+            throw RecordingError(file + ": calibration describes " + std::to_string(sensor.rig->imageSize.width) + "x" +
+                                 std::to_string(sensor.rig->imageSize.height) + ", the frames are " +
+                                 std::to_string(sensor.width) + "x" + std::to_string(sensor.height));
+    }
     return sensor;
 }
 

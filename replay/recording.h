@@ -34,6 +34,11 @@ struct RecordingDamage {
 // the field at fault (unknown CFA, zero or odd size, bad levels).
 SensorInfo sensorInfoFromHeader(const v1::RecordingHeader& header, const std::string& file);
 
+// A calibrated rig in the schema and back; rigFromMessage throws std::invalid_argument
+// naming what is wrong (wrong counts, non-finite or singular matrices).
+v1::StereoRigModel rigToMessage(const StereoRig& rig);
+StereoRig rigFromMessage(const v1::StereoRigModel& message);
+
 // The file header bytes: magic, size, CRC and the serialised header.
 std::string encodeFileHeader(const v1::RecordingHeader& header);
 // One record's bytes: record header and serialised payload.

@@ -11,6 +11,7 @@
 
 #include "isp/demosaic.h"
 #include "isp/metrics.h"
+#include "isp/calibration_file.h"
 #include "isp/mosaic.h"
 #include "process.h"
 #include "recording_fixture.h"
@@ -319,4 +320,78 @@ TEST(CommandLine, EveryCommandHasHelp) {
         EXPECT_EQ(result.status, 0) << args.back();
         EXPECT_NE(result.out.find("usage:"), std::string::npos) << result.out;
     }
+}
+
+namespace {
+
+struct RigRun {
+    double meanEpe = 0, meanGainOverBilinear = 0;
+};
+
+// Scores what `sub` wrote for a recording against the truth stored in it.
+RigRun scoreRun(const std::filesystem::path& file, const std::filesystem::path& out, int frames) {
+    RecordingReader reader(file);
+    const SensorInfo& sensor = reader.sensor();
+    RigRun run;
+    for (int i = 0; i < frames; ++i) {
+        const RawPair pair = reader.read(static_cast<std::size_t>(i));
+        cv::Mat bgr = cv::imread((out / fileName("rgb", i)).string(), cv::IMREAD_COLOR), rgb;
+        if (bgr.empty()) return {1e9, -1e9};
+        cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+        const cv::Mat noisy =
+            normaliseSamples(pair.primary.samples, sensor.width, sensor.height, sensor.blackLevel, sensor.whiteLevel);
+        run.meanGainOverBilinear +=
+            (psnr8(rgb, pair.truth->primaryRgb) - psnr8(demosaicBilinear(noisy, sensor.format), pair.truth->primaryRgb)) / frames;
+        const cv::Mat kitti = cv::imread((out / fileName("disparity", i)).string(), cv::IMREAD_UNCHANGED);
+        cv::Mat disparity;
+        kitti.convertTo(disparity, CV_32F, 1.0 / 256);
+        run.meanEpe += scoreDisparity(disparity, cv::Mat(kitti > 0), pair.truth->disparity).epe / frames;
+    }
+    return run;
+}
+
+}  // namespace
+
+// Middlebury 2014 un-rectified through a realistic rig (lens distortion, 1.5 degrees between
+// the cameras, 1 % focal difference): the daemon takes the rig from the recording, matches on
+// rectified views and publishes in the primary's native geometry. Measured when written (P100,
+// 9 scenes, fused-bilinear): mean EPE 5.7 px and +0.86 dB over bilinear with the rig, 21.5 px
+// and +0.35 dB with the pair taken as rectified.
+TEST_F(EndToEnd, CalibratedRigIsRectifiedOnTheWayThrough) {
+    const std::filesystem::path source = std::filesystem::path(STEREOISP_SOURCE_DIR);
+    const auto rigFile = *dir_ / "rig_P100.sisp";
+    const ProcessResult synth = runProcess({kTool, "synth", (kData / "stereo/middlebury2014q").string(), "--out",
+                                            rigFile.string(), "--condition", "P100", "--calibration",
+                                            (source / "data/calibration/val_rig.yaml").string()},
+                                           *dir_ / "synth-rig");
+    ASSERT_EQ(synth.status, 0) << synth.err;
+    RecordingReader reader(rigFile);
+    ASSERT_TRUE(reader.sensor().rig) << "the rig is stored in the header";
+    EXPECT_EQ(reader.sensor().width, 312u);
+
+    const Run rig = run(rigFile, *dir_ / "rig-out", {"--restorer", "fused-bilinear"});
+    ASSERT_EQ(rig.daemon.status, 0) << rig.daemon.err;
+    EXPECT_NE(rig.daemon.err.find("calibrated rig: rectified focal 700.0 px, baseline 0.1 m"), std::string::npos)
+        << rig.daemon.err;
+    const RigRun rectified = scoreRun(rigFile, *dir_ / "rig-out", 9);
+
+    // The same rig as a ROS camera_info pair gives the same result.
+    const Run ros = run(rigFile, *dir_ / "ros-out",
+                        {"--restorer", "fused-bilinear", "--calibration",
+                         (source / "data/calibration/val_rig_left.yaml").string() + "," +
+                             (source / "data/calibration/val_rig_right.yaml").string()});
+    ASSERT_EQ(ros.daemon.status, 0) << ros.daemon.err;
+    EXPECT_NEAR(scoreRun(rigFile, *dir_ / "ros-out", 9).meanEpe, rectified.meanEpe, 0.05);
+
+    // A calibration that says the pair is rectified already: what the daemon did before.
+    writeOpenCvCalibration(rectifiedRig({312, 248}, 700, 0.1, 155.5, 123.5), (*dir_ / "flat.yaml").string());
+    const Run flat = run(rigFile, *dir_ / "flat-out", {"--restorer", "fused-bilinear", "--calibration",
+                                                      (*dir_ / "flat.yaml").string()});
+    ASSERT_EQ(flat.daemon.status, 0) << flat.daemon.err;
+    const RigRun ignored = scoreRun(rigFile, *dir_ / "flat-out", 9);
+    std::printf("  with the rig: mean EPE %.2f px, %+.2f dB over bilinear; taken as rectified: %.2f px, %+.2f dB\n",
+                rectified.meanEpe, rectified.meanGainOverBilinear, ignored.meanEpe, ignored.meanGainOverBilinear);
+    EXPECT_LT(rectified.meanEpe, kMeanEpeBoundPx);
+    EXPECT_GT(ignored.meanEpe, 2 * rectified.meanEpe);
+    EXPECT_GT(rectified.meanGainOverBilinear, ignored.meanGainOverBilinear);
 }

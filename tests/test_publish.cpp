@@ -50,6 +50,7 @@ TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
     options.matcher = "sgbm-raw";
     options.restorer = "bilinear";
     options.source = "replay:test";
+    options.camera = PublishedCamera{700, 700, 160, 120, 0.1, 2.5, "left_optical", true};
     ZmqPublisher publisher(options);
     FrameSubscriber subscriber(endpoint);
     ASSERT_EQ(publisher.waitForSubscribers(1, 5000), 1);
@@ -103,6 +104,13 @@ TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
     EXPECT_EQ(validity.at<uint8_t>(2, 1), v1::DISPARITY_FILLED);
     EXPECT_EQ(validity.at<uint8_t>(2, 5), v1::DISPARITY_MEASURED);
     EXPECT_EQ(disparity.max_disparity(), 64.f);
+    EXPECT_DOUBLE_EQ(disparity.camera().fx(), 700);
+    EXPECT_DOUBLE_EQ(disparity.camera().baseline_m(), 0.1);
+    EXPECT_DOUBLE_EQ(disparity.camera().doffs(), 2.5);
+    EXPECT_EQ(disparity.camera().frame_id(), "left_optical");
+    EXPECT_TRUE(disparity.camera().native_geometry());
+    // depth = fx * B / (d + doffs): 700 * 0.1 / (3.25 + 2.5) m at every pixel here.
+    EXPECT_NEAR(disparity.camera().fx() * disparity.camera().baseline_m() / (3.25 + disparity.camera().doffs()), 12.17, 0.01);
 
     auto statsMessage = subscriber.receive(std::chrono::seconds(5));
     ASSERT_TRUE(statsMessage);

@@ -1,6 +1,7 @@
 #include "tools/capture_tools.h"
 
 #include <atomic>
+#include <cstdio>
 #include <chrono>
 #include <condition_variable>
 #include <csignal>
@@ -12,8 +13,11 @@
 
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
+#include <opencv2/calib3d.hpp>
 
 #include "capture/device_list.h"
+#include "isp/calibration_file.h"
+#include "isp/rectification.h"
 #include "common/cli.h"
 #include "common/signal_watcher.h"
 #include "daemon/sources.h"
@@ -162,6 +166,86 @@ int devicesCommand(int argc, char** argv) {
 #else
     std::cout << "libcamera: not in this build\n";
 #endif
+    return 0;
+}
+
+int rigCommand(int argc, char** argv) {
+    CommandLine cli("usage: stereoisp rig --out FILE [--ros LEFT,RIGHT] [--size WxH] [--focal F] [--k1 K] [--rotation DEG]\n"
+                    "                     [--focal-difference F] [--baseline M] [--margin PX]\n\n"
+                    "Writes the calibration of a realistic, unrectified rig (lens distortion, relative rotation, focal\n"
+                    "difference, principal points off centre) around a rectified model, for `synth --calibration` and\n"
+                    "`eval --calibration`: test data with a known answer. The rectified canvas (the dataset image the\n"
+                    "rig's projection matrices refer to) is the sensor size plus the margin on every side.",
+                    {{"out", "FILE", "OpenCV stereo calibration to write (.yaml or .xml)"},
+                     {"ros", "LEFT,RIGHT", "also write the ROS camera_info pair"},
+                     {"size", "WxH", "native sensor size (default 312x248: its canvas fits every val scene)"},
+                     {"focal", "F", "rectified focal length, pixels (default 700)"},
+                     {"k1", "K", "radial distortion of the primary; the secondary's is 0.9 K (default -0.2)"},
+                     {"rotation", "DEG", "rotation between the two cameras, degrees (default 1.5)"},
+                     {"focal-difference", "F", "relative focal difference between the cameras (default 0.01)"},
+                     {"baseline", "M", "metres (default 0.1)"},
+                     {"margin", "PX", "rectified canvas margin on each side (default 14)"}});
+    if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
+    const std::string out = cli.get("out");
+    if (out.empty()) throw UsageError("rig needs --out FILE");
+    unsigned w = 312, h = 248;
+    char extra = 0;
+    if (cli.has("size") && (std::sscanf(cli.get("size").c_str(), "%ux%u%c", &w, &h, &extra) != 2 || w < 16 || h < 16 ||
+                            w % 2 || h % 2))
+        throw UsageError("--size must be WxH, even, at least 16x16, got '" + cli.get("size") + "'");
+    const double f = cli.getNumber("focal", 700, 10, 1e5);
+    const double k1 = cli.getNumber("k1", -0.2, -2, 2);
+    const double angle = cli.getNumber("rotation", 1.5, 0, 20);
+    const double df = cli.getNumber("focal-difference", 0.01, 0, 0.5);
+    const double baseline = cli.getNumber("baseline", 0.1, 1e-4, 100);
+    const double margin = cli.getNumber("margin", 14, 0, 1000);
+    const cv::Size size(static_cast<int>(w), static_cast<int>(h));
+    // Each camera turned by about half the relative rotation, about all three axes.
+    const cv::Vec3d axisPrimary(0.4, -0.6, 0.3), axisSecondary(-0.5, 0.7, -0.9);
+    cv::Mat Rp, Rs, relative;
+    auto turn = [&](double scale) {
+        cv::Rodrigues(axisPrimary * (scale * CV_PI / 180), Rp);
+        cv::Rodrigues(axisSecondary * (scale * CV_PI / 180), Rs);
+        cv::Rodrigues(cv::Mat(Rs.t() * Rp), relative);
+        return cv::norm(relative) * 180 / CV_PI;
+    };
+    const double unit = turn(1.0);
+    turn(unit > 0 ? angle / unit : 0);  // nearly linear at these angles
+    StereoRig rig;
+    rig.imageSize = size;
+    const double cx = (w - 1) / 2.0, cy = (h - 1) / 2.0;
+    rig.primary.K = cv::Matx33d(f * (1 + df / 2), 0, cx + 2.5, 0, f * (1 + df / 2), cy - 1.5, 0, 0, 1);
+    rig.secondary.K = cv::Matx33d(f * (1 - df / 2), 0, cx - 3.0, 0, f * (1 - df / 2), cy + 2.0, 0, 0, 1);
+    rig.primary.distortion = {k1, -k1 / 4, 0.0005, -0.0003, 0};
+    rig.secondary.distortion = {0.9 * k1, -0.9 * k1 / 4, -0.0002, 0.0004, 0};
+    rig.primary.R = cv::Matx33d(Rp);
+    rig.secondary.R = cv::Matx33d(Rs);
+    const cv::Matx34d P(f, 0, cx + margin, 0, 0, f, cy + margin, 0, 0, 0, 1, 0);
+    rig.primary.P = P;
+    rig.secondary.P = P;
+    rig.secondary.P(0, 3) = -f * baseline;
+    rig.R = rig.secondary.R.t() * rig.primary.R;
+    rig.T = rig.secondary.R.t() * cv::Vec3d(-baseline, 0, 0);
+    validateRig(rig);
+    writeOpenCvCalibration(rig, out);
+    if (cli.has("ros")) {
+        const std::string ros = cli.get("ros");
+        const auto comma = ros.find(',');
+        if (comma == std::string::npos) throw UsageError("--ros needs LEFT,RIGHT");
+        writeRosCalibration(rig, ros.substr(0, comma), ros.substr(comma + 1));
+    }
+    cv::Rodrigues(cv::Mat(*rig.R), relative);  // as written
+    const cv::Size canvas = rectifiedCanvas(rig);
+    double outside = 0;
+    for (int camera = 0; camera < 2; ++camera) {
+        cv::Mat inside;
+        nativeFromRectified(cv::Mat(canvas, CV_32FC1, cv::Scalar(1)), rig, camera, false, &inside);
+        outside = std::max(outside, 1.0 - cv::countNonZero(inside) / static_cast<double>(inside.total()));
+    }
+    std::printf("wrote %s: %ux%u sensor, rectified canvas %dx%d, f %.1f px (%.2f %% apart), k1 %.3g, %.2f degrees between "
+                "the cameras, baseline %.3g m; %.2f %% of native pixels see beyond the canvas\n",
+                out.c_str(), w, h, canvas.width, canvas.height, f, 100 * df, k1, cv::norm(relative) * 180 / CV_PI, baseline,
+                100 * outside);
     return 0;
 }
 

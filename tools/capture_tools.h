@@ -5,5 +5,6 @@ namespace stereoisp {
 
 int recordCommand(int argc, char** argv);
 int devicesCommand(int argc, char** argv);
+int rigCommand(int argc, char** argv);
 
 }  // namespace stereoisp

@@ -17,7 +17,9 @@
 #include "datasets/stereo_dataset.h"
 #include "isp/classic.h"
 #include "isp/demosaic.h"
+#include "isp/calibration_file.h"
 #include "isp/metrics.h"
+#include "isp/rectification.h"
 #include "isp/synthesis.h"
 #include "learned/learned_restorer.h"
 
@@ -47,10 +49,20 @@ struct ImageResult {
 
 struct Scene {
     std::string name;
-    cv::Mat left, right, disparity;  // disparity empty for photos
+    cv::Mat left, right, disparity;  // disparity empty for photos; native geometry with a rig
+    // With a rig: the dataset's rectified pair and disparity, cropped to the rig's canvas.
+    cv::Mat rectifiedLeft, rectifiedRight, rectifiedDisparity;
 };
 
-std::vector<Scene> loadInputs(const EvalOptions& options) {
+cv::Mat centreCrop(const cv::Mat& image, int width, int height, const std::string& name) {
+    if (width <= 0) return image;
+    if (image.cols < width || image.rows < height)
+        throw std::runtime_error(name + ": " + std::to_string(image.cols) + "x" + std::to_string(image.rows) +
+                                 " is smaller than --crop " + std::to_string(width) + "x" + std::to_string(height));
+    return image(cv::Rect((image.cols - width) / 2, (image.rows - height) / 2, width, height)).clone();
+}
+
+std::vector<Scene> loadInputs(const EvalOptions& options, const std::optional<StereoRig>& rig) {
     std::vector<Scene> scenes;
     for (const auto& input : options.inputs) {
         if (options.imagesOnly) {
@@ -79,8 +91,21 @@ std::vector<Scene> loadInputs(const EvalOptions& options) {
         const std::string prefix = (inputIsScene ? base.parent_path() : base).filename().string();
         for (const auto& file : files) {
             StereoScene scene = loadStereoScene(file);
-            scenes.push_back({prefix + "/" + scene.name, cropToEven(scene.left).clone(), cropToEven(scene.right).clone(),
-                              cropToEven(scene.disparity).clone()});
+            const std::string name = prefix + "/" + scene.name;
+            auto crop = [&](const cv::Mat& m) {
+                return cropToEven(centreCrop(m, options.cropWidth, options.cropHeight, name)).clone();
+            };
+            if (!rig) {
+                scenes.push_back({name, crop(scene.left), crop(scene.right), crop(scene.disparity), {}, {}, {}});
+                continue;
+            }
+            try {
+                UnrectifiedPair native = unrectifyPair(scene.left, scene.right, scene.disparity, *rig);
+                scenes.push_back({name, native.left, native.right, native.disparity, native.rectifiedLeft,
+                                  native.rectifiedRight, native.rectifiedDisparity});
+            } catch (const std::invalid_argument& e) {
+                throw std::runtime_error(name + ": " + e.what());
+            }
         }
     }
     return scenes;
@@ -124,7 +149,14 @@ int runEvaluation(const EvalOptions& options) {
     const auto order = BayerFormat::orderFromString(options.cfa);
     if (!order) throw std::runtime_error("unknown CFA '" + options.cfa + "'");
     const BayerFormat format(*order, 16);
-    const std::vector<Scene> scenes = loadInputs(options);
+    std::optional<StereoRig> rig;
+    std::unique_ptr<StereoRectifier> rectifier;
+    if (!options.calibration.empty()) {
+        if (options.imagesOnly || options.cropWidth) throw std::runtime_error("--calibration takes stereo folders, no --crop");
+        rig = readCalibration(options.calibration);
+        rectifier = std::make_unique<StereoRectifier>(*rig);
+    }
+    const std::vector<Scene> scenes = loadInputs(options, rig);
 
     std::vector<std::string> rows = options.rows;
     if (options.stereoOnly && (!rows.empty() || options.imagesOnly))
@@ -200,7 +232,13 @@ int runEvaluation(const EvalOptions& options) {
             if (wants("paper-unwarped")) score("paper-unwarped", restoreWith(*paper, &unwarped, raw));
             // Pixels without ground truth get no warped sample: the restorer falls back to the
             // primary alone there (fusion counts one view, the paper network sees validity 0).
-            const WarpedView gt = warpToPrimary(raw.secondary, disparityFromTruth(scene.disparity), format);
+            // With a rig, the secondary comes through the rectified ground truth, as the daemon's
+            // estimate would (warpThroughRectification).
+            const WarpedView gt =
+                rectifier ? warpThroughRectification(raw.secondary,
+                                                     disparityFromTruth(rectifier->toRectifierFrame(scene.rectifiedDisparity)),
+                                                     *rectifier, format)
+                          : warpToPrimary(raw.secondary, disparityFromTruth(scene.disparity), format);
             if (wants("stereo-gt")) score("stereo-gt", restoreWith(*fused, &gt, raw));
             if (wants("paper-stereo-gt")) score("paper-stereo-gt", restoreWith(*paper, &gt, raw));
             // The left view twice, the second only where the secondary camera sees the scene
@@ -213,17 +251,23 @@ int runEvaluation(const EvalOptions& options) {
                 SgbmOptions sgbm;
                 sgbm.maxDisparity = searchRange(scene.disparity, options.maxDisparity);
                 auto matcher = makeStereoMatcher(options.matcher, sgbm);
-                const Disparity estimate = matcher->match({raw.primary, raw.secondary, format, raw.noise});
+                const Disparity matched = matcher->match({raw.primary, raw.secondary, format, raw.noise, rectifier.get()});
                 if (wants("stereo-est") || wants("paper-stereo-est")) {
-                    const WarpedView est = warpToPrimary(raw.secondary, estimate, format);
+                    const WarpedView est = rectifier ? warpThroughRectification(raw.secondary, matched, *rectifier, format)
+                                                     : warpToPrimary(raw.secondary, matched, format);
                     if (wants("stereo-est")) score("stereo-est", restoreWith(*fused, &est, raw));
                     if (wants("paper-stereo-est")) score("paper-stereo-est", restoreWith(*paper, &est, raw));
                 }
-                const Disparity rgb = matcher->matchRgb(scene.left, scene.right);
+                // Scored in the primary's native geometry, as published; clean RGB matching on
+                // the dataset's rectified pair is the reference either way.
+                const Disparity estimate = rectifier ? rectifier->toPrimaryNative(matched) : matched;
+                const Disparity rgb = rectifier ? matcher->matchRgb(scene.rectifiedLeft, scene.rectifiedRight)
+                                                : matcher->matchRgb(scene.left, scene.right);
+                const cv::Mat& rgbTruth = rectifier ? scene.rectifiedDisparity : scene.disparity;
                 result.raw = scoreDisparity(estimate.values, estimate.measuredMask(), scene.disparity);
-                result.rgb = scoreDisparity(rgb.values, rgb.measuredMask(), scene.disparity);
+                result.rgb = scoreDisparity(rgb.values, rgb.measuredMask(), rgbTruth);
                 result.rawFilled = scoreDisparity(estimate.values, estimate.valid, scene.disparity);
-                result.rgbFilled = scoreDisparity(rgb.values, rgb.valid, scene.disparity);
+                result.rgbFilled = scoreDisparity(rgb.values, rgb.valid, rgbTruth);
             }
         }
         if (!options.dump.empty()) {

@@ -38,6 +38,7 @@ constexpr const char* kUsage =
     "  info FILE                    print and validate a recording\n"
     "  record --source S --out FILE record raw pairs from cameras or a replay\n"
     "  devices                      list V4L2 video nodes and libcamera cameras\n"
+    "  rig --out FILE               write a realistic unrectified rig's calibration (test data)\n"
     "  noise FILE                   fit the cameras' noise model from a recording of a still scene\n"
     "  train --arch ARCH --out FILE  train a learned restorer (checkpointed, resumable)\n"
     "  eval INPUT_DIR... --single W  PROTOCOL.md v1 quality table and stereo metrics\n";
@@ -55,7 +56,9 @@ int synthCommand(int argc, char** argv) {
                      {"crop", "WxH", "centre-crop every scene to this size (default: the largest all share)"},
                      {"repeat", "N", "records per scene, each with a new noise draw (default 1)"},
                      {"fps", "F", "frame rate of the recorded timestamps (default 10)"},
-                     {"no-truth", "", "do not store the clean image and the ground-truth disparity"}});
+                     {"no-truth", "", "do not store the clean image and the ground-truth disparity"},
+                     {"calibration", "FILE[,FILE]", "un-rectify every pair as this rig's native cameras see it (OpenCV "
+                                                    "file or ROS pair; its sensor size replaces --crop); stored in the header"}});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     if (cli.positional().size() != 1) throw UsageError("synth needs exactly one INPUT_DIR");
     SynthOptions options;
@@ -76,6 +79,7 @@ int synthCommand(int argc, char** argv) {
     options.repeat = static_cast<unsigned>(cli.getInteger("repeat", 1, 1, 100000));
     options.fps = cli.getNumber("fps", 10, 0.01, 10000);
     options.truth = !cli.has("no-truth");
+    options.calibration = cli.get("calibration");
     if (cli.has("crop")) {
         unsigned w = 0, h = 0;
         char extra = 0;
@@ -252,9 +256,21 @@ int evalCommand(int argc, char** argv) {
                      {"matcher", "NAME", std::string("stereo matcher: ") + stereoMatcherNames() + " (default sgbm-raw)"},
                      {"stereo-only", "", "section 3 alone (stereo metrics, no network): e.g. on ETH3D"},
                      {"threads", "N", "threads (default 2)"},
-                     {"device", "DEVICE", "cpu (default) or cuda"}});
+                     {"device", "DEVICE", "cpu (default) or cuda"},
+                     {"calibration", "FILE[,FILE]", "un-rectify every scene through this rig (see `stereoisp rig`) and score "
+                                                    "the whole path in the primary's native geometry"},
+                     {"crop", "WxH", "centre-crop every scene first (the rectified comparison for --calibration)"}});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     EvalOptions options;
+    options.calibration = cli.get("calibration");
+    if (cli.has("crop")) {
+        unsigned w = 0, h = 0;
+        char extra = 0;
+        if (std::sscanf(cli.get("crop").c_str(), "%ux%u%c", &w, &h, &extra) != 2 || w < 16 || h < 16)
+            throw UsageError("--crop must be WxH (at least 16x16), got '" + cli.get("crop") + "'");
+        options.cropWidth = static_cast<int>(w);
+        options.cropHeight = static_cast<int>(h);
+    }
     options.matcher = cli.get("matcher", "sgbm-raw");
     try {
         makeStereoMatcher(options.matcher, {});
@@ -289,10 +305,11 @@ int main(int argc, char** argv) {
     }
     const std::map<std::string, int (*)(int, char**)> commands{
         {"synth", synthCommand}, {"sub", subCommand}, {"info", infoCommand}, {"noise", noiseCommand},
-        {"train", trainCommand}, {"eval", evalCommand}, {"record", recordCommand}, {"devices", devicesCommand}};
+        {"train", trainCommand}, {"eval", evalCommand}, {"record", recordCommand}, {"devices", devicesCommand},
+        {"rig", rigCommand}};
     const auto command = commands.find(argv[1]);
     if (command == commands.end()) {
-        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, info, noise, record, devices, train, eval; see --help)\n";
+        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, info, noise, record, devices, rig, train, eval; see --help)\n";
         return 2;
     }
     try {

@@ -8,6 +8,7 @@
 
 #include "datasets/stereo_dataset.h"
 #include "isp/metrics.h"
+#include "isp/calibration_file.h"
 #include "isp/mosaic.h"
 #include "isp/synthesis.h"
 #include "proto/image_message.h"
@@ -38,6 +39,13 @@ std::size_t synthesiseRecording(const SynthOptions& options, bool progress) {
     }
     width &= ~1;
     height &= ~1;
+    std::optional<StereoRig> rig;
+    if (!options.calibration.empty()) {
+        rig = readCalibration(options.calibration);
+        width = rig->imageSize.width;
+        height = rig->imageSize.height;
+        if (width % 2 || height % 2) throw std::runtime_error(options.calibration + ": the sensor size must be even");
+    }
 
     const BayerFormat format(options.cfa, options.bitDepth);
     const unsigned white = (1u << options.bitDepth) - 1;
@@ -50,10 +58,13 @@ std::size_t synthesiseRecording(const SynthOptions& options, bool progress) {
     header.set_black_level(options.blackLevel);
     header.set_white_level(white);
     header.mutable_calibration()->set_max_disparity(std::ceil(maxDisparity * 1.1f));
+    if (rig) *header.mutable_calibration()->mutable_rig() = rigToMessage(*rig);
     header.set_condition(options.condition.name());
     header.set_seed(options.seed);
     header.set_provenance("stereoisp synth from " + options.input + " (" + std::to_string(files.size()) +
-                          " scenes, centre-cropped to " + std::to_string(width) + "x" + std::to_string(height) +
+                          " scenes, " + (rig ? "un-rectified through " + options.calibration + " to "
+                                            : std::string("centre-cropped to ")) +
+                          std::to_string(width) + "x" + std::to_string(height) +
                           ", PROTOCOL v1 section 1, condition " + options.condition.name() + ")");
     header.set_created_by("stereoisp synth 0.1.0");
     const auto now = std::chrono::system_clock::now().time_since_epoch();
@@ -67,7 +78,22 @@ std::size_t synthesiseRecording(const SynthOptions& options, bool progress) {
         const StereoScene& scene = scenes[s];
         // A centred crop keeps disparities valid: both views lose the same columns.
         const cv::Rect crop((scene.left.cols - width) / 2, (scene.left.rows - height) / 2, width, height);
-        const cv::Mat left = scene.left(crop), right = scene.right(crop);
+        cv::Mat left, right, disparity;
+        if (rig) {
+            // As the rig's native cameras would have seen the scene.
+            UnrectifiedPair native;
+            try {
+                native = unrectifyPair(scene.left, scene.right, scene.disparity, *rig);
+            } catch (const std::invalid_argument& e) {
+                throw std::runtime_error(scene.name + ": " + e.what());
+            }
+            if (native.outsideShare > 0 && progress)
+                std::cerr << scene.name << ": " << 100 * native.outsideShare
+                          << " % of the primary's pixels see beyond the data (black, no truth)\n";
+            left = native.left, right = native.right, disparity = native.disparity;
+        } else {
+            left = scene.left(crop), right = scene.right(crop), disparity = scene.disparity(crop).clone();
+        }
         for (unsigned r = 0; r < options.repeat; ++r, ++index) {
             std::mt19937_64 rng(options.seed + index);
             const NoisyRawPair raw = synthesiseRawPair(left, right, format, options.condition, rng);
@@ -95,7 +121,7 @@ std::size_t synthesiseRecording(const SynthOptions& options, bool progress) {
             record.set_secondary(toBytes(raw.secondary));
             if (options.truth) {
                 encodeImage(toRgb8(cv::Mat(left.clone())), *record.mutable_truth()->mutable_primary_rgb());
-                encodeImage(scene.disparity(crop).clone(), *record.mutable_truth()->mutable_disparity());
+                encodeImage(disparity, *record.mutable_truth()->mutable_disparity());
             }
             writer->append(record);
             if (progress) std::cerr << "\r" << index + 1 << "/" << scenes.size() * options.repeat << " " << scene.name << std::flush;

@@ -21,6 +21,7 @@ struct SynthOptions {
     unsigned repeat = 1;        // records per scene, each with its own noise draw
     double fps = 10;
     bool truth = true;
+    std::string calibration;    // un-rectify every pair with this rig (its native size wins over crop)
 };
 
 // Returns the number of records written; throws std::runtime_error naming the problem.
