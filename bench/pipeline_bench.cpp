@@ -15,6 +15,7 @@
 #include "datasets/stereo_dataset.h"
 #include "isp/fusion.h"
 #include "isp/mosaic.h"
+#include "isp/rectification.h"
 #include "isp/restorer.h"
 #include "isp/stereo_matcher.h"
 #include "isp/synthesis.h"
@@ -90,6 +91,42 @@ void BM_Fuse(benchmark::State& state) {
 void BM_Warp(benchmark::State& state) {
     const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
     for (auto _ : state) benchmark::DoNotOptimize(warpToPrimary(in.raw.secondary, in.disparity, kFormat));
+    setSize(state);
+}
+
+// What a calibrated, unrectified rig adds per pair (issue target: at most 3 ms at 640x480):
+// rectifying both binned views before matching, the composed warp instead of the row warp,
+// and the disparity brought into the primary's native geometry for publishing.
+const StereoRectifier& rectifierFor(int width, int height) {
+    static std::map<std::pair<int, int>, std::unique_ptr<StereoRectifier>> cache;
+    auto& rectifier = cache[{width, height}];
+    if (!rectifier) {
+        RealisticRigOptions options;
+        options.size = {width, height};
+        options.focal = 1.2 * width;
+        rectifier = std::make_unique<StereoRectifier>(realisticRig(options));
+    }
+    return *rectifier;
+}
+
+void BM_RectifyBinnedViews(benchmark::State& state) {
+    const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+    const StereoRectifier& rectifier = rectifierFor(in.raw.primary.cols, in.raw.primary.rows);
+    const cv::Mat left = binnedLuminance(in.raw.primary, kFormat), right = binnedLuminance(in.raw.secondary, kFormat);
+    for (auto _ : state) {
+        benchmark::DoNotOptimize(rectifier.rectifyBinned(left, 0));
+        benchmark::DoNotOptimize(rectifier.rectifyBinned(right, 1));
+    }
+    setSize(state);
+}
+
+void BM_WarpThroughRig(benchmark::State& state) {
+    const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+    const StereoRectifier& rectifier = rectifierFor(in.raw.primary.cols, in.raw.primary.rows);
+    for (auto _ : state) {
+        benchmark::DoNotOptimize(warpThroughRectification(in.raw.secondary, in.disparity, rectifier, kFormat));
+        benchmark::DoNotOptimize(rectifier.toPrimaryNative(in.disparity));
+    }
     setSize(state);
 }
 
@@ -187,6 +224,8 @@ BENCHMARK(BM_Match)->ArgsProduct({{1242}, {374}, {0}})->Unit(benchmark::kMillise
 BENCHMARK(BM_Match)->ArgsProduct({{1280}, {720}, {0}})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Fuse) SIZES;
 BENCHMARK(BM_Warp) SIZES;
+BENCHMARK(BM_RectifyBinnedViews) SIZES;
+BENCHMARK(BM_WarpThroughRig) SIZES;
 BENCHMARK(BM_RestoreBilinear) SIZES;
 BENCHMARK(BM_RestoreFusedBilinear) SIZES;
 BENCHMARK(BM_RestoreDemosaicNet) SIZES;

@@ -61,6 +61,15 @@ StereoRectifier::StereoRectifier(const StereoRig& rig) : rig_(rig) {
         binnedMapY_[camera] = (mapY - 0.5) * 0.5;
     }
     primaryToRectified_ = nativeToRectified(rig_, 0);
+    nearestRectified_.create(full, CV_32SC1);
+    for (int y = 0; y < full.height; ++y) {
+        const cv::Point2f* r = primaryToRectified_.ptr<cv::Point2f>(y);
+        int32_t* index = nearestRectified_.ptr<int32_t>(y);
+        for (int x = 0; x < full.width; ++x) {
+            const int u = static_cast<int>(std::lround(r[x].x)), v = static_cast<int>(std::lround(r[x].y));
+            index[x] = u >= 0 && v >= 0 && u < full.width && v < full.height ? v * full.width + u : -1;
+        }
+    }
     const CameraGeometry& s = rig_.secondary;
     const cv::Matx33d sP(s.P(0, 0), s.P(0, 1), s.P(0, 2), s.P(1, 0), s.P(1, 1), s.P(1, 2), 0, 0, 1);
     cv::initUndistortRectifyMap(cv::Mat(s.K), s.distortion, cv::Mat(s.R), cv::Mat(sP), full, CV_32FC2,
@@ -81,30 +90,53 @@ cv::Mat StereoRectifier::toRectifierFrame(const cv::Mat& calibrationFrame) const
 }
 
 Disparity StereoRectifier::toPrimaryNative(const Disparity& rectified) const {
-    Disparity out;
-    cv::remap(rectified.values, out.values, primaryToRectified_, cv::noArray(), cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);
-    cv::remap(rectified.valid, out.valid, primaryToRectified_, cv::noArray(), cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);
-    if (!rectified.measured.empty())
-        cv::remap(rectified.measured, out.measured, primaryToRectified_, cv::noArray(), cv::INTER_NEAREST,
-                  cv::BORDER_CONSTANT, 0);
+    // A gather through the nearest-pixel index computed once: no coordinates per frame.
+    const cv::Size size = rig_.imageSize;
+    CV_Assert(rectified.values.size() == size && rectified.values.isContinuous() && rectified.valid.isContinuous());
+    Disparity out{cv::Mat(size, CV_32FC1), cv::Mat(size, CV_8UC1), {}};
+    const bool measured = !rectified.measured.empty();
+    if (measured) out.measured.create(size, CV_8UC1);
+    const float* values = rectified.values.ptr<float>();
+    const uint8_t* valid = rectified.valid.ptr<uint8_t>();
+    const uint8_t* known = measured ? rectified.measured.ptr<uint8_t>() : nullptr;
+    const int32_t* index = nearestRectified_.ptr<int32_t>();
+    float* outValues = out.values.ptr<float>();
+    uint8_t* outValid = out.valid.ptr<uint8_t>();
+    uint8_t* outMeasured = measured ? out.measured.ptr<uint8_t>() : nullptr;
+    for (int i = 0; i < size.area(); ++i) {
+        const int32_t k = index[i];
+        outValues[i] = k >= 0 ? values[k] : 0.f;
+        outValid[i] = k >= 0 ? valid[k] : 0;
+        if (measured) outMeasured[i] = k >= 0 ? known[k] : 0;
+    }
     return out;
 }
 
 cv::Mat StereoRectifier::secondaryCoordinates(const Disparity& rectified, cv::Mat& valid, cv::Mat& measured) const {
     const Disparity native = toPrimaryNative(rectified);
     const cv::Size size = rig_.imageSize;
-    // Where each primary pixel's match lies in the secondary's rectified image...
-    cv::Mat target(size, CV_32FC2);
+    // Where each primary pixel's match lies in the secondary's rectified image, and there in
+    // its native frame: the rectified-to-native map sampled bilinearly, in the same pass.
+    cv::Mat coordinates(size, CV_32FC2);
+    const float maxX = static_cast<float>(size.width - 1), maxY = static_cast<float>(size.height - 1);
     for (int y = 0; y < size.height; ++y) {
         const cv::Point2f* r = primaryToRectified_.ptr<cv::Point2f>(y);
         const float* d = native.values.ptr<float>(y);
-        cv::Point2f* t = target.ptr<cv::Point2f>(y);
-        for (int x = 0; x < size.width; ++x) t[x] = {r[x].x - d[x], r[x].y};
+        const uint8_t* ok = native.valid.ptr<uint8_t>(y);
+        cv::Point2f* out = coordinates.ptr<cv::Point2f>(y);
+        for (int x = 0; x < size.width; ++x) {
+            const float tx = r[x].x - d[x], ty = r[x].y;
+            if (!ok[x] || !(tx >= 0.f && ty >= 0.f && tx < maxX && ty < maxY)) {
+                out[x] = {-1e6f, -1e6f};
+                continue;
+            }
+            const int u = static_cast<int>(tx), v = static_cast<int>(ty);
+            const float fx = tx - static_cast<float>(u), fy = ty - static_cast<float>(v);
+            const cv::Point2f* row0 = secondaryFromRectified_.ptr<cv::Point2f>(v) + u;
+            const cv::Point2f* row1 = secondaryFromRectified_.ptr<cv::Point2f>(v + 1) + u;
+            out[x] = (row0[0] * (1.f - fx) + row0[1] * fx) * (1.f - fy) + (row1[0] * (1.f - fx) + row1[1] * fx) * fy;
+        }
     }
-    // ... and there in its native frame.
-    cv::Mat coordinates;
-    cv::remap(secondaryFromRectified_, coordinates, target, cv::noArray(), cv::INTER_LINEAR, cv::BORDER_CONSTANT,
-              cv::Scalar(-1e6, -1e6));
     valid = native.valid;
     measured = native.measured;
     return coordinates;
@@ -112,9 +144,33 @@ cv::Mat StereoRectifier::secondaryCoordinates(const Disparity& rectified, cv::Ma
 
 WarpedView warpThroughRectification(const cv::Mat& secondaryMosaic, const Disparity& rectifiedDisparity,
                                     const StereoRectifier& rectifier, const BayerFormat& format) {
-    cv::Mat valid, measured;
-    const cv::Mat coordinates = rectifier.secondaryCoordinates(maskOccluded(rectifiedDisparity), valid, measured);
-    return warpByCoordinates(secondaryMosaic, coordinates, valid, measured, format);
+    return rectifier.warp(secondaryMosaic, maskOccluded(rectifiedDisparity), format);
+}
+
+WarpedView StereoRectifier::warp(const cv::Mat& secondaryMosaic, const Disparity& rectified, const BayerFormat& format) const {
+    const cv::Size size = rig_.imageSize;
+    CV_Assert(rectified.values.size() == size && rectified.values.isContinuous() && rectified.valid.isContinuous());
+    const float* values = rectified.values.ptr<float>();
+    const uint8_t* valid = rectified.valid.ptr<uint8_t>();
+    const float maxX = static_cast<float>(size.width - 1), maxY = static_cast<float>(size.height - 1);
+    cv::Mat measured;
+    if (!rectified.measured.empty()) measured = toPrimaryNative(rectified).measured;
+    // One pass per sample: the nearest rectified disparity, the match's rectified position, and
+    // the rectified-to-native map of the secondary sampled there bilinearly.
+    return warpPlanesFrom(secondaryMosaic, format, measured, [&](int x, int y, float& sx, float& sy) {
+        const int32_t k = nearestRectified_.at<int32_t>(y, x);
+        if (k < 0 || !valid[k]) return false;
+        const cv::Point2f r = primaryToRectified_.at<cv::Point2f>(y, x);
+        const float tx = r.x - values[k], ty = r.y;
+        if (!(tx >= 0.f && ty >= 0.f && tx < maxX && ty < maxY)) return false;
+        const int u = static_cast<int>(tx), v = static_cast<int>(ty);
+        const float fx = tx - static_cast<float>(u), fy = ty - static_cast<float>(v);
+        const cv::Point2f* row0 = secondaryFromRectified_.ptr<cv::Point2f>(v) + u;
+        const cv::Point2f* row1 = secondaryFromRectified_.ptr<cv::Point2f>(v + 1) + u;
+        const cv::Point2f s = (row0[0] * (1.f - fx) + row0[1] * fx) * (1.f - fy) + (row1[0] * (1.f - fx) + row1[1] * fx) * fy;
+        sx = s.x, sy = s.y;
+        return true;
+    });
 }
 
 cv::Size rectifiedCanvas(const StereoRig& rig) {

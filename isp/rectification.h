@@ -41,6 +41,9 @@ public:
     // For each primary native pixel, where its match lies in the secondary's native frame
     // (CV_32FC2, full-resolution pixels); `valid` 255 where the disparity there was valid.
     cv::Mat secondaryCoordinates(const Disparity& rectified, cv::Mat& valid, cv::Mat& measured) const;
+    // The secondary mosaic on the primary's native grid by a rectified disparity (see
+    // warpThroughRectification, which masks occlusions first).
+    WarpedView warp(const cv::Mat& secondaryMosaic, const Disparity& rectified, const BayerFormat& format) const;
     // Primary native pixel -> rectified coordinates (CV_32FC2), for tests and tools.
     const cv::Mat& primaryToRectified() const { return primaryToRectified_; }
     // A map in the calibration's rectified frame (e.g. a dataset's ground-truth disparity)
@@ -52,6 +55,7 @@ private:
     cv::Point2d shift_;                      // rig_'s principal points minus the calibration's
     cv::Mat binnedMapX_[2], binnedMapY_[2];  // rectified binned grid -> native binned
     cv::Mat primaryToRectified_;             // full resolution
+    cv::Mat nearestRectified_;               // CV_32SC1: index of the nearest rectified pixel, -1 outside
     cv::Mat secondaryFromRectified_;         // rectified secondary grid -> secondary native, full resolution
 };
 

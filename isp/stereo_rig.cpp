@@ -89,6 +89,39 @@ StereoRig rigFromStereoCalibration(const cv::Size& size, const cv::Matx33d& K1, 
     return rig;
 }
 
+StereoRig realisticRig(const RealisticRigOptions& o) {
+    // Each camera turned by about half the relative rotation, about all three axes.
+    const cv::Vec3d axisPrimary(0.4, -0.6, 0.3), axisSecondary(-0.5, 0.7, -0.9);
+    cv::Mat Rp, Rs, relative;
+    auto turn = [&](double scale) {
+        cv::Rodrigues(axisPrimary * (scale * CV_PI / 180), Rp);
+        cv::Rodrigues(axisSecondary * (scale * CV_PI / 180), Rs);
+        cv::Rodrigues(cv::Mat(Rs.t() * Rp), relative);
+        return cv::norm(relative) * 180 / CV_PI;
+    };
+    const double unit = turn(1.0);
+    turn(unit > 0 ? o.rotationDeg / unit : 0);  // nearly linear at these angles
+    StereoRig rig;
+    rig.imageSize = o.size;
+    const double f = o.focal, df = o.focalDifference;
+    const double cx = (o.size.width - 1) / 2.0, cy = (o.size.height - 1) / 2.0;
+    rig.primary.K = cv::Matx33d(f * (1 + df / 2), 0, cx + 2.5, 0, f * (1 + df / 2), cy - 1.5, 0, 0, 1);
+    rig.secondary.K = cv::Matx33d(f * (1 - df / 2), 0, cx - 3.0, 0, f * (1 - df / 2), cy + 2.0, 0, 0, 1);
+    rig.primary.distortion = {o.k1, -o.k1 / 4, 0.0005, -0.0003, 0};
+    rig.secondary.distortion = {0.9 * o.k1, -0.9 * o.k1 / 4, -0.0002, 0.0004, 0};
+    rig.primary.R = cv::Matx33d(Rp);
+    rig.secondary.R = cv::Matx33d(Rs);
+    const cv::Matx34d P(f, 0, cx + o.margin, 0, 0, f, cy + o.margin, 0, 0, 0, 1, 0);
+    rig.primary.P = P;
+    rig.secondary.P = P;
+    rig.secondary.P(0, 3) = -f * o.baseline;
+    // x2 = R x1 + T: native 1 -> rectified -> shifted by the baseline -> native 2.
+    rig.R = rig.secondary.R.t() * rig.primary.R;
+    rig.T = rig.secondary.R.t() * cv::Vec3d(-o.baseline, 0, 0);
+    validateRig(rig);
+    return rig;
+}
+
 StereoRig rectifiedRig(const cv::Size& size, double focal, double baseline, double cx, double cy) {
     StereoRig rig;
     rig.imageSize = size;

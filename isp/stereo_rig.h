@@ -47,6 +47,21 @@ StereoRig rigFromStereoCalibration(const cv::Size& size, const cv::Matx33d& K1, 
                                    const cv::Matx33d& K2, const std::vector<double>& D2, const cv::Matx33d& R,
                                    const cv::Vec3d& T);
 
+// Test data with a known answer: a realistic unrectified rig around a rectified model (lens
+// distortion, a rotation between the cameras about all three axes, a focal difference,
+// principal points off centre). The rectified projection refers to a canvas `margin` pixels
+// larger than the sensor on every side (see rectifiedCanvas in isp/rectification.h).
+struct RealisticRigOptions {
+    cv::Size size{312, 248};
+    double focal = 700;            // rectified, pixels
+    double k1 = -0.2;              // the secondary's is 0.9 k1
+    double rotationDeg = 1.5;      // between the cameras
+    double focalDifference = 0.01;
+    double baseline = 0.1;         // metres
+    double margin = 14;
+};
+StereoRig realisticRig(const RealisticRigOptions& options);
+
 // A rig that is rectified already (identity rotations, no distortion), for tests and for
 // datasets whose pairs come rectified.
 StereoRig rectifiedRig(const cv::Size& size, double focal, double baseline, double cx, double cy);

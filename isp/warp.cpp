@@ -73,44 +73,13 @@ WarpedView warpToPrimary(const cv::Mat& secondaryMosaic, const Disparity& unmask
 
 WarpedView warpByCoordinates(const cv::Mat& secondaryMosaic, const cv::Mat& coordinates, const cv::Mat& valid,
                              const cv::Mat& measured, const BayerFormat& format) {
-    CV_Assert(secondaryMosaic.type() == CV_32FC1 && coordinates.type() == CV_32FC2 &&
-              coordinates.size() == secondaryMosaic.size() && valid.type() == CV_8UC1);
-    const BayerPlanes source = packPlanes(secondaryMosaic, format);
-    const int w = source[0].cols, h = source[0].rows;
-    BayerPlanes warped, validPlanes, scalePlanes;
-    cv::Mat mapX(h, w, CV_32FC1), mapY(h, w, CV_32FC1);
-    for (int p = 0; p < kBayerPlanes; ++p) {
-        const PlaneOffset offset = format.planeOffset(static_cast<BayerPlane>(p));
-        validPlanes[p].create(h, w, CV_32FC1);
-        scalePlanes[p].create(h, w, CV_32FC1);
-        for (int v = 0; v < h; ++v) {
-            const cv::Point2f* c = coordinates.ptr<cv::Point2f>(2 * v + offset.y) + offset.x;
-            const uint8_t* ok = valid.ptr<uint8_t>(2 * v + offset.y) + offset.x;
-            float* mx = mapX.ptr<float>(v);
-            float* my = mapY.ptr<float>(v);
-            float* validOut = validPlanes[p].ptr<float>(v);
-            float* scale = scalePlanes[p].ptr<float>(v);
-            for (int u = 0; u < w; ++u) {
-                // The same plane of the secondary: full-resolution (x, y) is plane ((x - ox) / 2, (y - oy) / 2).
-                const float su = 0.5f * (c[2 * u].x - static_cast<float>(offset.x));
-                const float sv = 0.5f * (c[2 * u].y - static_cast<float>(offset.y));
-                const bool inside = ok[2 * u] && su >= 0.f && sv >= 0.f && su <= static_cast<float>(w - 1) &&
-                                    sv <= static_cast<float>(h - 1);
-                mx[u] = inside ? su : -1.f;
-                my[u] = inside ? sv : -1.f;
-                validOut[u] = inside ? 1.f : 0.f;
-                const float tx = su - std::floor(su), ty = sv - std::floor(sv);
-                scale[u] = (tx * tx + (1.f - tx) * (1.f - tx)) * (ty * ty + (1.f - ty) * (1.f - ty));
-            }
-        }
-        cv::remap(source[p], warped[p], mapX, mapY, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
-    }
-    WarpedView out;
-    out.mosaic = unpackPlanes(warped, format);
-    unpackPlanes(validPlanes, format).convertTo(out.valid, CV_8U, 255.0);
-    out.noiseScale = unpackPlanes(scalePlanes, format);
-    if (!measured.empty()) out.measured = measured & out.valid;
-    return out;
+    CV_Assert(coordinates.type() == CV_32FC2 && coordinates.size() == secondaryMosaic.size() && valid.type() == CV_8UC1);
+    return warpPlanesFrom(secondaryMosaic, format, measured, [&](int x, int y, float& sx, float& sy) {
+        if (!valid.at<uint8_t>(y, x)) return false;
+        const cv::Point2f c = coordinates.at<cv::Point2f>(y, x);
+        sx = c.x, sy = c.y;
+        return true;
+    });
 }
 
 Disparity disparityFromTruth(const cv::Mat& truth) {

@@ -1,5 +1,11 @@
 #pragma once
+#include <cmath>
+
 #include <opencv2/core.hpp>
+#include <opencv2/core/utility.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "isp/mosaic.h"
 
 #include "isp/bayer_format.h"
 #include "isp/stereo_matcher.h"
@@ -33,6 +39,57 @@ Disparity maskOccluded(const Disparity& disparity, float tolerance = 1.0f);
 // so colours never mix. Interpolation is linear along the row (the pair is rectified).
 WarpedView warpToPrimary(const cv::Mat& secondaryMosaic, const Disparity& disparity,
                          const BayerFormat& format);
+
+// The warp for any geometry: `source(x, y, sx, sy)` gives for primary pixel (x, y) the
+// full-resolution position (sx, sy) of its match in the secondary mosaic, or false when it has
+// none. Sampled per CFA plane (a red sample from red samples only), bilinear in both
+// directions; `measured` (optional, primary pixels) as in Disparity. A template so the
+// per-pixel call is inlined.
+template <typename Source>
+WarpedView warpPlanesFrom(const cv::Mat& secondaryMosaic, const BayerFormat& format, const cv::Mat& measured,
+                          Source&& source) {
+    CV_Assert(secondaryMosaic.type() == CV_32FC1);
+    const BayerPlanes planes = packPlanes(secondaryMosaic, format);
+    const int w = planes[0].cols, h = planes[0].rows;
+    BayerPlanes warped, validPlanes, scalePlanes;
+    // The four planes are independent: one task each.
+    cv::parallel_for_(cv::Range(0, kBayerPlanes), [&](const cv::Range& range) {
+      for (int p = range.start; p < range.end; ++p) {
+        cv::Mat mapX(h, w, CV_32FC1), mapY(h, w, CV_32FC1);
+        const PlaneOffset offset = format.planeOffset(static_cast<BayerPlane>(p));
+        validPlanes[p].create(h, w, CV_32FC1);
+        scalePlanes[p].create(h, w, CV_32FC1);
+        for (int v = 0; v < h; ++v) {
+            float* mx = mapX.ptr<float>(v);
+            float* my = mapY.ptr<float>(v);
+            float* validOut = validPlanes[p].ptr<float>(v);
+            float* scale = scalePlanes[p].ptr<float>(v);
+            for (int u = 0; u < w; ++u) {
+                float sx = 0, sy = 0;
+                // The same plane of the secondary: full-resolution (x, y) is plane ((x - ox) / 2, (y - oy) / 2).
+                const bool found = source(2 * u + offset.x, 2 * v + offset.y, sx, sy);
+                const float su = 0.5f * (sx - static_cast<float>(offset.x));
+                const float sv = 0.5f * (sy - static_cast<float>(offset.y));
+                const bool inside = found && su >= 0.f && sv >= 0.f && su <= static_cast<float>(w - 1) &&
+                                    sv <= static_cast<float>(h - 1);
+                // Outside: a coordinate far beyond the border, which remap fills with 0 cheaply.
+                mx[u] = inside ? su : -10.f;
+                my[u] = inside ? sv : -10.f;
+                validOut[u] = inside ? 1.f : 0.f;
+                const float tx = su - std::floor(su), ty = sv - std::floor(sv);
+                scale[u] = inside ? (tx * tx + (1.f - tx) * (1.f - tx)) * (ty * ty + (1.f - ty) * (1.f - ty)) : 1.f;
+            }
+        }
+        cv::remap(planes[p], warped[p], mapX, mapY, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+      }
+    });
+    WarpedView out;
+    out.mosaic = unpackPlanes(warped, format);
+    unpackPlanes(validPlanes, format).convertTo(out.valid, CV_8U, 255.0);
+    out.noiseScale = unpackPlanes(scalePlanes, format);
+    if (!measured.empty()) out.measured = measured & out.valid;
+    return out;
+}
 
 // The general form: `coordinates` (CV_32FC2, full-resolution pixels) says for each primary
 // pixel where in the secondary mosaic its sample comes from; `valid` (CV_8UC1) where it has

@@ -19,31 +19,13 @@ using namespace stereoisp::fixtures;
 
 namespace {
 
-cv::Matx33d rotation(double rx, double ry, double rz) {  // degrees
-    cv::Mat R;
-    cv::Rodrigues(cv::Vec3d(rx, ry, rz) * (CV_PI / 180.0), R);
-    return cv::Matx33d(R);
-}
-
-// Native cameras of a realistic rig around a rectified model (f 280 px, baseline 0.1 m).
+// A realistic rig around a rectified model (f 280 px, baseline 0.1 m, the canvas the sensor's size).
 StereoRig realisticRig(const cv::Size& size) {
-    const double f = 280;
-    StereoRig rig;
-    rig.imageSize = size;
-    rig.primary.K = cv::Matx33d(f * 1.005, 0, size.width / 2.0 + 2, 0, f * 1.005, size.height / 2.0 - 1.5, 0, 0, 1);
-    rig.secondary.K = cv::Matx33d(f * 0.995, 0, size.width / 2.0 - 3, 0, f * 0.995, size.height / 2.0 + 2, 0, 0, 1);
-    rig.primary.distortion = {-0.2, 0.05, 0.0005, -0.0003, 0};
-    rig.secondary.distortion = {-0.18, 0.04, -0.0002, 0.0004, 0};
-    rig.primary.R = rotation(0.4, -0.6, 0.3);
-    rig.secondary.R = rotation(-0.5, 0.7, -0.9);  // 1.5 degrees between them
-    const cv::Matx34d P(f, 0, size.width / 2.0, 0, 0, f, size.height / 2.0, 0, 0, 0, 1, 0);
-    rig.primary.P = P;
-    rig.secondary.P = P;
-    rig.secondary.P(0, 3) = -f * 0.1;
-    // x2 = R x1 + T from the rectifying rotations: native -> rectified -> shifted -> native.
-    rig.R = rig.secondary.R.t() * rig.primary.R;
-    rig.T = rig.secondary.R.t() * cv::Vec3d(-0.1, 0, 0);
-    return rig;
+    RealisticRigOptions options;
+    options.size = size;
+    options.focal = 280;
+    options.margin = 0;
+    return stereoisp::realisticRig(options);
 }
 
 // A textured rectified pair whose disparity is `d` everywhere: right(x) = left(x + d).

@@ -200,33 +200,15 @@ int rigCommand(int argc, char** argv) {
     const double baseline = cli.getNumber("baseline", 0.1, 1e-4, 100);
     const double margin = cli.getNumber("margin", 14, 0, 1000);
     const cv::Size size(static_cast<int>(w), static_cast<int>(h));
-    // Each camera turned by about half the relative rotation, about all three axes.
-    const cv::Vec3d axisPrimary(0.4, -0.6, 0.3), axisSecondary(-0.5, 0.7, -0.9);
-    cv::Mat Rp, Rs, relative;
-    auto turn = [&](double scale) {
-        cv::Rodrigues(axisPrimary * (scale * CV_PI / 180), Rp);
-        cv::Rodrigues(axisSecondary * (scale * CV_PI / 180), Rs);
-        cv::Rodrigues(cv::Mat(Rs.t() * Rp), relative);
-        return cv::norm(relative) * 180 / CV_PI;
-    };
-    const double unit = turn(1.0);
-    turn(unit > 0 ? angle / unit : 0);  // nearly linear at these angles
-    StereoRig rig;
-    rig.imageSize = size;
-    const double cx = (w - 1) / 2.0, cy = (h - 1) / 2.0;
-    rig.primary.K = cv::Matx33d(f * (1 + df / 2), 0, cx + 2.5, 0, f * (1 + df / 2), cy - 1.5, 0, 0, 1);
-    rig.secondary.K = cv::Matx33d(f * (1 - df / 2), 0, cx - 3.0, 0, f * (1 - df / 2), cy + 2.0, 0, 0, 1);
-    rig.primary.distortion = {k1, -k1 / 4, 0.0005, -0.0003, 0};
-    rig.secondary.distortion = {0.9 * k1, -0.9 * k1 / 4, -0.0002, 0.0004, 0};
-    rig.primary.R = cv::Matx33d(Rp);
-    rig.secondary.R = cv::Matx33d(Rs);
-    const cv::Matx34d P(f, 0, cx + margin, 0, 0, f, cy + margin, 0, 0, 0, 1, 0);
-    rig.primary.P = P;
-    rig.secondary.P = P;
-    rig.secondary.P(0, 3) = -f * baseline;
-    rig.R = rig.secondary.R.t() * rig.primary.R;
-    rig.T = rig.secondary.R.t() * cv::Vec3d(-baseline, 0, 0);
-    validateRig(rig);
+    RealisticRigOptions options;
+    options.size = {static_cast<int>(w), static_cast<int>(h)};
+    options.focal = f;
+    options.k1 = k1;
+    options.rotationDeg = angle;
+    options.focalDifference = df;
+    options.baseline = baseline;
+    options.margin = margin;
+    const StereoRig rig = realisticRig(options);
     writeOpenCvCalibration(rig, out);
     if (cli.has("ros")) {
         const std::string ros = cli.get("ros");
@@ -234,6 +216,7 @@ int rigCommand(int argc, char** argv) {
         if (comma == std::string::npos) throw UsageError("--ros needs LEFT,RIGHT");
         writeRosCalibration(rig, ros.substr(0, comma), ros.substr(comma + 1));
     }
+    cv::Mat relative;
     cv::Rodrigues(cv::Mat(*rig.R), relative);  // as written
     const cv::Size canvas = rectifiedCanvas(rig);
     double outside = 0;
