@@ -1,4 +1,4 @@
-// `stereoisp record` and `stereoispd --record`, run as the real programs: a copy of a replay is
+// `stereoisp record`, `stereoispd --record` and `stereoisp calibrate`, run as the real programs: a copy of a replay is
 // bit-exact, rotation splits without losing a pair, SIGTERM closes cleanly, SIGKILL and a full
 // disk leave every complete record readable, and missing cameras are named.
 #include <random>
@@ -6,6 +6,8 @@
 
 #include <gtest/gtest.h>
 
+#include "chessboard_recording.h"
+#include "isp/calibration_file.h"
 #include "process.h"
 #include "recording_fixture.h"
 
@@ -213,4 +215,40 @@ TEST(Record, MissingCamerasAreNamedAndExitTwo) {
     const ProcessResult devices = runProcess({kTool, "devices"}, dir / "devices");
     EXPECT_EQ(devices.status, 0) << devices.err;
     EXPECT_NE(devices.out.find("libcamera: no cameras"), std::string::npos) << devices.out;
+}
+
+// issue targets for `calibrate` on a rendered P100 chessboard recording of a known rig:
+// focal lengths within 0.5 %, baseline within 1 %, RMS reprojection error below 0.3 px.
+TEST(Calibrate, RecoversAKnownRigFromARenderedChessboardRecording) {
+    TempDir dir;
+    RealisticRigOptions truth;
+    truth.size = {640, 480};
+    truth.focal = 800;
+    truth.margin = 0;
+    const StereoRig rig = realisticRig(truth);
+    writeChessboardRecording(dir / "board.sisp", rig, 20, 11);
+    const ProcessResult r = runProcess({kTool, "calibrate", (dir / "board.sisp").string(), "--board", "9x6", "--square",
+                                        "0.03", "--out", (dir / "rig.yaml").string(), "--ros",
+                                        (dir / "l.yaml").string() + "," + (dir / "r.yaml").string()},
+                                       dir / "calibrate", 300s);
+    ASSERT_EQ(r.status, 0) << r.err << r.out;
+    std::printf("%s", r.out.c_str());
+    const StereoRig found = readCalibration((dir / "rig.yaml").string());
+    EXPECT_NEAR(found.primary.K(0, 0) / rig.primary.K(0, 0), 1.0, 0.005);
+    EXPECT_NEAR(found.primary.K(1, 1) / rig.primary.K(1, 1), 1.0, 0.005);
+    EXPECT_NEAR(found.secondary.K(0, 0) / rig.secondary.K(0, 0), 1.0, 0.005);
+    EXPECT_NEAR(cv::norm(*found.T) / cv::norm(*rig.T), 1.0, 0.01);
+    double rms = 0;
+    ASSERT_EQ(std::sscanf(r.out.substr(r.out.find("RMS reprojection error")).c_str(), "RMS reprojection error %lf", &rms), 1);
+    EXPECT_LT(rms, 0.3);
+    EXPECT_TRUE(std::filesystem::exists(dir / "l.yaml"));
+
+    // A recording without the board is refused with what was searched.
+    const ProcessResult none = runProcess({kTool, "calibrate", kSample.string(), "--board", "9x6", "--square", "0.03",
+                                           "--out", (dir / "none.yaml").string()},
+                                          dir / "none");
+    EXPECT_EQ(none.status, 2);
+    EXPECT_NE(none.err.find("board was found in both views of 0 of 3 record(s); at least 8 are needed"), std::string::npos)
+        << none.err;
+    EXPECT_FALSE(std::filesystem::exists(dir / "none.yaml"));
 }

@@ -20,6 +20,7 @@
 #include "isp/noise.h"
 #include "isp/stereo_matcher.h"
 #include "replay/recording.h"
+#include "tools/calibrate.h"
 #include "tools/capture_tools.h"
 #include "tools/eval.h"
 #include "tools/synth.h"
@@ -39,6 +40,7 @@ constexpr const char* kUsage =
     "  record --source S --out FILE record raw pairs from cameras or a replay\n"
     "  devices                      list V4L2 video nodes and libcamera cameras\n"
     "  rig --out FILE               write a realistic unrectified rig's calibration (test data)\n"
+    "  calibrate FILE --board CxR --square M --out FILE   stereo calibration from a chessboard recording\n"
     "  noise FILE                   fit the cameras' noise model from a recording of a still scene\n"
     "  train --arch ARCH --out FILE  train a learned restorer (checkpointed, resumable)\n"
     "  eval INPUT_DIR... --single W  PROTOCOL.md v1 quality table and stereo metrics\n";
@@ -228,6 +230,59 @@ int trainCommand(int argc, char** argv) {
     return runTraining(options);
 }
 
+int calibrateCommand(int argc, char** argv) {
+    CommandLine cli("usage: stereoisp calibrate RECORDING --board COLSxROWS --square METRES --out FILE [--ros LEFT,RIGHT]\n\n"
+                    "Stereo calibration from a recording of a chessboard (made with `stereoisp record`, the board held\n"
+                    "still at 15-30 poses that cover the image, both cameras seeing all of it). Finds the board's inner\n"
+                    "corners in the demosaicked views, calibrates each camera and then the pair (OpenCV, k3 fixed),\n"
+                    "drops views whose error is far above the rest, and writes an OpenCV stereo calibration file\n"
+                    "(and the ROS camera_info pair). Prints the RMS reprojection error, each view's error and how\n"
+                    "much of the image the corners covered.",
+                    {{"board", "COLSxROWS", "inner corners of the chessboard, e.g. 9x6"},
+                     {"square", "METRES", "side of one square"},
+                     {"out", "FILE", "OpenCV stereo calibration to write (.yaml or .xml)"},
+                     {"ros", "LEFT,RIGHT", "also write the ROS camera_info pair"},
+                     {"min-views", "N", "boards needed in both views (default 8)"},
+                     {"dump", "DIR", "write every view with the corners found drawn, to see what was detected"}});
+    if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
+    if (cli.positional().size() != 1) throw UsageError("calibrate needs exactly one RECORDING");
+    CalibrateOptions options;
+    options.recording = cli.positional()[0];
+    unsigned cols = 0, rows = 0;
+    char extra = 0;
+    if (std::sscanf(cli.get("board").c_str(), "%ux%u%c", &cols, &rows, &extra) != 2 || cols < 3 || rows < 3)
+        throw UsageError("--board must be COLSxROWS inner corners (at least 3x3), got '" + cli.get("board") + "'");
+    options.board = {static_cast<int>(cols), static_cast<int>(rows)};
+    options.squareM = cli.getNumber("square", 0, 1e-4, 10);
+    if (options.squareM <= 0) throw UsageError("calibrate needs --square METRES");
+    options.out = cli.get("out");
+    if (options.out.empty()) throw UsageError("calibrate needs --out FILE");
+    options.dump = cli.get("dump");
+    options.ros = cli.get("ros");
+    if (!options.ros.empty() && options.ros.find(',') == std::string::npos) throw UsageError("--ros needs LEFT,RIGHT");
+    options.minViews = static_cast<int>(cli.getInteger("min-views", options.minViews, 3, 10000));
+    const CalibrationReport report = calibrateRig(options);
+    const StereoRig& rig = report.rig;
+    std::printf("board found in %d of %d record(s); %zu used, %zu dropped as outliers", report.found, report.searched,
+                report.views.size(), report.dropped.size());
+    for (int d : report.dropped) std::printf(" %d", d);
+    std::printf("\nRMS reprojection error %.3f px\nper view (record: px):", report.rms);
+    for (std::size_t v = 0; v < report.views.size(); ++v) std::printf(" %d: %.3f", report.views[v], report.viewErrors[v]);
+    std::printf("\nboard coverage of the image (6x4 cells): primary %.0f %%, secondary %.0f %%\n", 100 * report.coverage[0],
+                100 * report.coverage[1]);
+    std::printf("primary   fx %.2f fy %.2f cx %.2f cy %.2f  k1 %.4f k2 %.4f\n", rig.primary.K(0, 0), rig.primary.K(1, 1),
+                rig.primary.K(0, 2), rig.primary.K(1, 2), rig.primary.distortion[0], rig.primary.distortion[1]);
+    std::printf("secondary fx %.2f fy %.2f cx %.2f cy %.2f  k1 %.4f k2 %.4f\n", rig.secondary.K(0, 0),
+                rig.secondary.K(1, 1), rig.secondary.K(0, 2), rig.secondary.K(1, 2), rig.secondary.distortion[0],
+                rig.secondary.distortion[1]);
+    std::printf("baseline %.5f m, rectified focal %.2f px\nwrote %s%s%s\n", cv::norm(*rig.T), rig.focal(),
+                options.out.c_str(), options.ros.empty() ? "" : " and ", options.ros.c_str());
+    if (report.coverage[0] < 0.5 || report.coverage[1] < 0.5)
+        std::cerr << "stereoisp calibrate: the corners covered less than half of the image; distortion at the edges is "
+                     "extrapolated (show the board near the corners too)\n";
+    return 0;
+}
+
 std::vector<std::string> splitList(const std::string& text) {
     std::vector<std::string> items;
     std::stringstream in(text);
@@ -306,10 +361,10 @@ int main(int argc, char** argv) {
     const std::map<std::string, int (*)(int, char**)> commands{
         {"synth", synthCommand}, {"sub", subCommand}, {"info", infoCommand}, {"noise", noiseCommand},
         {"train", trainCommand}, {"eval", evalCommand}, {"record", recordCommand}, {"devices", devicesCommand},
-        {"rig", rigCommand}};
+        {"rig", rigCommand}, {"calibrate", calibrateCommand}};
     const auto command = commands.find(argv[1]);
     if (command == commands.end()) {
-        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, info, noise, record, devices, rig, train, eval; see --help)\n";
+        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, info, noise, record, devices, rig, calibrate, train, eval; see --help)\n";
         return 2;
     }
     try {
