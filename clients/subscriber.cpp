@@ -28,27 +28,32 @@ FrameSubscriber::FrameSubscriber(const std::string& endpoint) : context_(1), soc
 }
 
 std::optional<StreamMessage> FrameSubscriber::receive(std::chrono::milliseconds timeout) {
-    zmq::pollitem_t item{socket_.handle(), 0, ZMQ_POLLIN, 0};
-    if (zmq::poll(&item, 1, timeout) == 0) return std::nullopt;
-    zmq::message_t topic, payload;
-    if (!socket_.recv(topic, zmq::recv_flags::dontwait)) return std::nullopt;
-    if (!topic.more()) throw std::runtime_error("message without payload frame (topic " + topic.to_string() + ")");
-    (void)socket_.recv(payload);
-    while (payload.more()) {  // tolerate extra frames from a newer schema
-        zmq::message_t extra;
-        (void)socket_.recv(extra);
-        if (!extra.more()) break;
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    for (;;) {
+        const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+        zmq::pollitem_t item{socket_.handle(), 0, ZMQ_POLLIN, 0};
+        if (zmq::poll(&item, 1, std::max(left, std::chrono::milliseconds(0))) == 0) return std::nullopt;
+        zmq::message_t topic, payload;
+        if (!socket_.recv(topic, zmq::recv_flags::dontwait)) return std::nullopt;
+        if (!topic.more()) throw std::runtime_error("message without payload frame (topic " + topic.to_string() + ")");
+        (void)socket_.recv(payload);
+        while (payload.more()) {  // tolerate extra frames from a newer schema
+            zmq::message_t extra;
+            (void)socket_.recv(extra);
+            if (!extra.more()) break;
+        }
+        const std::string name = topic.to_string();
+        auto decode = [&](auto message) -> StreamMessage {
+            if (!message.ParseFromArray(payload.data(), static_cast<int>(payload.size())))
+                throw std::runtime_error("cannot decode '" + name + "' message");
+            return message;
+        };
+        if (name == "rgb") return decode(v1::RgbFrame());
+        if (name == "disparity") return decode(v1::DisparityFrame());
+        if (name == "stats") return decode(v1::PipelineStats());
+        // A topic this subscriber does not know (prefix matching delivers e.g. a newer daemon's
+        // "rgb..." topics): skipped.
     }
-    const std::string name = topic.to_string();
-    auto decode = [&](auto message) -> StreamMessage {
-        if (!message.ParseFromArray(payload.data(), static_cast<int>(payload.size())))
-            throw std::runtime_error("cannot decode '" + name + "' message");
-        return message;
-    };
-    if (name == "rgb") return decode(v1::RgbFrame());
-    if (name == "disparity") return decode(v1::DisparityFrame());
-    if (name == "stats") return decode(v1::PipelineStats());
-    throw std::runtime_error("unknown topic '" + name + "'");
 }
 
 namespace {

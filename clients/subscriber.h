@@ -22,8 +22,8 @@ public:
     // Connects and subscribes to rgb, disparity and stats; throws std::runtime_error naming
     // the endpoint when it is malformed.
     explicit FrameSubscriber(const std::string& endpoint);
-    // Next message, or nullopt when none arrived within `timeout`. Throws std::runtime_error
-    // for a message that is not a stereoisp.v1 message (unknown topic, undecodable).
+    // Next message, or nullopt when none arrived within `timeout`; topics it does not know
+    // are skipped. Throws std::runtime_error for a message that cannot be decoded.
     std::optional<StreamMessage> receive(std::chrono::milliseconds timeout);
 
 private:

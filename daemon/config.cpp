@@ -32,6 +32,9 @@ CommandLine daemonCommandLine() {
         {"hwm", "N", "ZeroMQ send high-water mark in messages per subscriber (default 16)"},
         {"stats-interval", "MS", "stats message period (default 1000)"},
         {"log-level", "LEVEL", "trace, debug, info (default), warn, error"},
+        {"publish-rectified", "", "calibrated rigs: also publish rectified_rgb and rectified_disparity (rectified frame)"},
+        {"publish-depth", "", "calibrated rigs: also publish depth (metres, 32FC1, NaN where unmeasured: REP 117)"},
+        {"depth-filled", "", "depth: include the filled disparities too"},
         {"frame-id", "ID", "frame id of the primary camera in published camera models (default stereoisp_primary)"},
         {"version", "", "print the version and exit"},
     };
@@ -84,6 +87,9 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
     config.statsIntervalMs = static_cast<int>(cli.getInteger("stats-interval", config.statsIntervalMs, 10, 3600000));
     config.logLevel = cli.get("log-level", config.logLevel);
     config.frameId = cli.get("frame-id", config.frameId);
+    config.publishRectified = cli.getBool("publish-rectified");
+    config.publishDepth = cli.getBool("publish-depth");
+    config.depthFilled = cli.getBool("depth-filled");
     return config;
 }
 

@@ -33,6 +33,9 @@ struct DaemonConfig {
     int statsIntervalMs = 1000;
     std::string logLevel = "info";
     std::string frameId = "stereoisp_primary";
+    bool publishRectified = false;
+    bool publishDepth = false;
+    bool depthFilled = false;
 };
 
 // The option table, shared by --help and by config-file validation.

@@ -75,9 +75,18 @@ int main(int argc, char** argv) {
         publishOptions.matcher = matcher->name();
         publishOptions.restorer = restorer->name();
         publishOptions.source = source->describe();
-        if (rig)
+        if ((config.publishRectified || config.publishDepth) && !rig)
+            throw UsageError("--publish-rectified and --publish-depth need a calibrated rig (--calibration, or a "
+                             "recording that carries one)");
+        if (rig) {
             publishOptions.camera = PublishedCamera{rig->focal(), rig->primary.P(1, 1), rig->cx(), rig->cy(),
                                                     rig->baseline(), rig->doffs(), config.frameId, true};
+            const StereoRig& frame = rectifier->rig();  // the rectified frame as published
+            publishOptions.rectifiedCamera = PublishedCamera{frame.focal(), frame.primary.P(1, 1), frame.cx(), frame.cy(),
+                                                             frame.baseline(), frame.doffs(), config.frameId, false};
+        }
+        publishOptions.depth = config.publishDepth;
+        publishOptions.depthFilled = config.depthFilled;
         ZmqPublisher publisher(publishOptions);
 
         spdlog::info("source {}: {}x{} {}, black {} white {}, noise a={:.3g} b={:.3g}", source->describe(),
@@ -96,6 +105,7 @@ int main(int argc, char** argv) {
         options.statsInterval = std::chrono::milliseconds(config.statsIntervalMs);
         options.threads = config.threads;
         options.rectifier = rectifier.get();
+        options.rectifiedOutput = config.publishRectified;
         Pipeline pipeline(*source, *matcher, *restorer, publisher, options);
 
         SignalWatcher signals([&](int signal) {

@@ -97,9 +97,13 @@ void Pipeline::restoreLoop() {
                          ? warpThroughRectification(job->secondary, job->disparity, *options_.rectifier, sensor.format)
                          : warpToPrimary(job->secondary, job->disparity, sensor.format);
         // Subscribers get the disparity aligned with the RGB: the primary's native pixels.
-        if (options_.rectifier) job->disparity = options_.rectifier->toPrimaryNative(job->disparity);
+        if (options_.rectifier) {
+            if (options_.rectifiedOutput) job->disparityRectified = job->disparity;
+            job->disparity = options_.rectifier->toPrimaryNative(job->disparity);
+        }
         const NoiseParams noise = job->pair.noise.value_or(sensor.noise);
         job->rgb = restorer_.restore({job->primary, warped ? &*warped : nullptr, sensor.format, noise});
+        if (options_.rectifier && options_.rectifiedOutput) job->rgbRectified = options_.rectifier->rectifyPrimary(job->rgb);
         restoreTime_.record(watch.elapsedMs());
         toPublish_.push(std::move(*job));
     }
@@ -147,6 +151,8 @@ void Pipeline::publishLoop() {
             frame.acquiredNs = job->pair.acquiredNs;
             frame.rgb = std::move(job->rgb);
             frame.disparity = std::move(job->disparity);
+            frame.rgbRectified = std::move(job->rgbRectified);
+            frame.disparityRectified = std::move(job->disparityRectified);
             frame.maxDisparity = matcher_.maxDisparity();
             frame.noise = job->pair.noise.value_or(sensor.noise);
             sink_.publish(frame);

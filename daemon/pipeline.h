@@ -36,7 +36,10 @@ struct ProcessedFrame {
     FrameControls primaryControls, secondaryControls;
     uint64_t primarySensorSequence = 0, secondarySensorSequence = 0;
     cv::Mat rgb;  // CV_32FC3, RGB order
-    Disparity disparity;
+    Disparity disparity;  // in the geometry of `rgb`
+    // With a calibrated rig and --publish-rectified: both in the rectified frame.
+    cv::Mat rgbRectified;
+    Disparity disparityRectified;
     float maxDisparity = 0;
     NoiseParams noise;
 };
@@ -72,6 +75,7 @@ struct PipelineOptions {
     // A calibrated rig whose frames are not rectified: matching on rectified views, the
     // secondary mapped through the rig, disparity published in the primary's native geometry.
     const StereoRectifier* rectifier = nullptr;
+    bool rectifiedOutput = false;  // also the RGB and disparity in the rectified frame
     std::chrono::milliseconds statsInterval{1000};
     unsigned threads = 0;  // for OpenCV's parallel loops; 0 = leave as is
 };
@@ -93,6 +97,8 @@ private:
         RawPair pair;
         cv::Mat primary, secondary;  // normalised mosaics
         Disparity disparity;         // the matcher's (rectified frame with a rectifier), then as published
+        Disparity disparityRectified;
+        cv::Mat rgbRectified;
         cv::Mat rgb;
     };
 

@@ -1,6 +1,7 @@
 #include "daemon/publisher.h"
 
 #include <chrono>
+#include <limits>
 #include <stdexcept>
 
 #include <opencv2/core.hpp>
@@ -80,38 +81,74 @@ void fillInfo(const ProcessedFrame& frame, const PublisherOptions& options, v1::
     meta(frame.secondarySensorSequence, frame.secondaryControls, *info.mutable_secondary_meta());
 }
 
+
+void setCamera(const PublishedCamera& camera, v1::RectifiedCameraModel& model) {
+    model.set_fx(camera.fx);
+    model.set_fy(camera.fy);
+    model.set_cx(camera.cx);
+    model.set_cy(camera.cy);
+    model.set_baseline_m(camera.baselineM);
+    model.set_doffs(camera.doffs);
+    model.set_frame_id(camera.frameId);
+    model.set_native_geometry(camera.nativeGeometry);
+}
+
+// REP 117: NaN without a measurement, +Inf beyond the far limit.
+cv::Mat depthOf(const Disparity& disparity, const PublishedCamera& camera, bool filled) {
+    const cv::Mat use = filled ? disparity.valid : disparity.measuredMask();
+    cv::Mat depth(disparity.values.size(), CV_32FC1);
+    const double fb = camera.fx * camera.baselineM;
+    for (int y = 0; y < depth.rows; ++y) {
+        const float* d = disparity.values.ptr<float>(y);
+        const uint8_t* ok = use.ptr<uint8_t>(y);
+        float* out = depth.ptr<float>(y);
+        for (int x = 0; x < depth.cols; ++x) {
+            const double shifted = d[x] + camera.doffs;
+            out[x] = !ok[x] ? std::numeric_limits<float>::quiet_NaN()
+                     : shifted <= 0 ? std::numeric_limits<float>::infinity()
+                                    : static_cast<float>(fb / shifted);
+        }
+    }
+    return depth;
+}
+
 }  // namespace
 
-void ZmqPublisher::publish(const ProcessedFrame& frame) {
+void ZmqPublisher::sendPair(const char* rgbTopic, const char* disparityTopic, const ProcessedFrame& frame,
+                            const cv::Mat& image, const Disparity& values, const std::optional<PublishedCamera>& camera) {
     v1::RgbFrame rgb;
     fillInfo(frame, options_, *rgb.mutable_info());
     if (options_.rgb16) {
         cv::Mat rgb16;
-        frame.rgb.convertTo(rgb16, CV_16UC3, 65535.0);
+        image.convertTo(rgb16, CV_16UC3, 65535.0);
         encodeImage(rgb16, *rgb.mutable_image());
     } else {
-        encodeImage(toRgb8(frame.rgb), *rgb.mutable_image());
+        encodeImage(toRgb8(image), *rgb.mutable_image());
     }
-    send("rgb", rgb.SerializeAsString());
+    send(rgbTopic, rgb.SerializeAsString());
 
     v1::DisparityFrame disparity;
     fillInfo(frame, options_, *disparity.mutable_info());
-    encodeImage(frame.disparity.values, *disparity.mutable_disparity());
+    encodeImage(values.values, *disparity.mutable_disparity());
     static_assert(kValidityMeasured == v1::DISPARITY_MEASURED && kValidityFilled == v1::DISPARITY_FILLED);
-    encodeImage(frame.disparity.validityCode(), *disparity.mutable_validity());
+    encodeImage(values.validityCode(), *disparity.mutable_validity());
     disparity.set_max_disparity(frame.maxDisparity);
-    if (const auto& camera = options_.camera) {
-        v1::RectifiedCameraModel* model = disparity.mutable_camera();
-        model->set_fx(camera->fx);
-        model->set_fy(camera->fy);
-        model->set_cx(camera->cx);
-        model->set_cy(camera->cy);
-        model->set_baseline_m(camera->baselineM);
-        model->set_doffs(camera->doffs);
-        model->set_frame_id(camera->frameId);
-        model->set_native_geometry(camera->nativeGeometry);
+    if (camera) setCamera(*camera, *disparity.mutable_camera());
+    send(disparityTopic, disparity.SerializeAsString());
+}
+
+void ZmqPublisher::publish(const ProcessedFrame& frame) {
+    sendPair("rgb", "disparity", frame, frame.rgb, frame.disparity, options_.camera);
+    if (options_.depth && options_.camera) {
+        v1::DepthFrame depth;
+        fillInfo(frame, options_, *depth.mutable_info());
+        encodeImage(depthOf(frame.disparity, *options_.camera, options_.depthFilled), *depth.mutable_depth());
+        setCamera(*options_.camera, *depth.mutable_camera());
+        send("depth", depth.SerializeAsString());
     }
-    send("disparity", disparity.SerializeAsString());
+    if (!frame.rgbRectified.empty())
+        sendPair("rectified_rgb", "rectified_disparity", frame, frame.rgbRectified, frame.disparityRectified,
+                 options_.rectifiedCamera);
 }
 
 void ZmqPublisher::publishStats(const PipelineSnapshot& stats) {

@@ -30,6 +30,9 @@ struct PublisherOptions {
     int lingerMs = 2000;         // how long close waits to flush queued messages
     std::string matcher, restorer, source;
     std::optional<PublishedCamera> camera;  // none for an uncalibrated (rectified) pair
+    std::optional<PublishedCamera> rectifiedCamera;  // the rectified frame's, for the rectified_* topics
+    bool depth = false;                     // publish "depth" (needs `camera`)
+    bool depthFilled = false;               // include filled disparities in it
 };
 
 class ZmqPublisher final : public FrameSink {
@@ -47,6 +50,8 @@ public:
 
 private:
     void send(const char* topic, const std::string& payload);
+    void sendPair(const char* rgbTopic, const char* disparityTopic, const ProcessedFrame& frame, const cv::Mat& rgb,
+                  const Disparity& disparity, const std::optional<PublishedCamera>& camera);
     int drainSubscriptions();
 
     PublisherOptions options_;

@@ -74,11 +74,21 @@ StereoRectifier::StereoRectifier(const StereoRig& rig) : rig_(rig) {
     const cv::Matx33d sP(s.P(0, 0), s.P(0, 1), s.P(0, 2), s.P(1, 0), s.P(1, 1), s.P(1, 2), 0, 0, 1);
     cv::initUndistortRectifyMap(cv::Mat(s.K), s.distortion, cv::Mat(s.R), cv::Mat(sP), full, CV_32FC2,
                                 secondaryFromRectified_, cv::noArray());
+    const CameraGeometry& p = rig_.primary;
+    const cv::Matx33d pP(p.P(0, 0), p.P(0, 1), p.P(0, 2), p.P(1, 0), p.P(1, 1), p.P(1, 2), 0, 0, 1);
+    cv::initUndistortRectifyMap(cv::Mat(p.K), p.distortion, cv::Mat(p.R), cv::Mat(pP), full, CV_32FC2,
+                                primaryFromRectified_, cv::noArray());
 }
 
 cv::Mat StereoRectifier::rectifyBinned(const cv::Mat& nativeBinned, int camera) const {
     cv::Mat out;
     cv::remap(nativeBinned, out, binnedMapX_[camera], binnedMapY_[camera], cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+    return out;
+}
+
+cv::Mat StereoRectifier::rectifyPrimary(const cv::Mat& native) const {
+    cv::Mat out;
+    cv::remap(native, out, primaryFromRectified_, cv::noArray(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar::all(0));
     return out;
 }
 

@@ -46,6 +46,9 @@ public:
     WarpedView warp(const cv::Mat& secondaryMosaic, const Disparity& rectified, const BayerFormat& format) const;
     // Primary native pixel -> rectified coordinates (CV_32FC2), for tests and tools.
     const cv::Mat& primaryToRectified() const { return primaryToRectified_; }
+    // An image of the primary's native geometry (e.g. the restored RGB) in the rectified
+    // frame, as ROS stereo_image_proc publishes it (linear; black outside the view).
+    cv::Mat rectifyPrimary(const cv::Mat& native) const;
     // A map in the calibration's rectified frame (e.g. a dataset's ground-truth disparity)
     // moved into this rectifier's frame (see rig()); nearest-neighbour, 0 outside.
     cv::Mat toRectifierFrame(const cv::Mat& calibrationFrame) const;
@@ -57,6 +60,7 @@ private:
     cv::Mat primaryToRectified_;             // full resolution
     cv::Mat nearestRectified_;               // CV_32SC1: index of the nearest rectified pixel, -1 outside
     cv::Mat secondaryFromRectified_;         // rectified secondary grid -> secondary native, full resolution
+    cv::Mat primaryFromRectified_;           // rectified primary grid -> primary native, full resolution
 };
 
 // The secondary warped onto the primary's native sensor grid through the rig (see above).

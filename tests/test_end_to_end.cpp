@@ -377,7 +377,7 @@ TEST_F(EndToEnd, CalibratedRigIsRectifiedOnTheWayThrough) {
 
     // The same rig as a ROS camera_info pair gives the same result.
     const Run ros = run(rigFile, *dir_ / "ros-out",
-                        {"--restorer", "fused-bilinear", "--calibration",
+                        {"--restorer", "fused-bilinear", "--publish-rectified", "--publish-depth", "--calibration",
                          (source / "data/calibration/val_rig_left.yaml").string() + "," +
                              (source / "data/calibration/val_rig_right.yaml").string()});
     ASSERT_EQ(ros.daemon.status, 0) << ros.daemon.err;
@@ -394,4 +394,10 @@ TEST_F(EndToEnd, CalibratedRigIsRectifiedOnTheWayThrough) {
     EXPECT_LT(rectified.meanEpe, kMeanEpeBoundPx);
     EXPECT_GT(ignored.meanEpe, 2 * rectified.meanEpe);
     EXPECT_GT(rectified.meanGainOverBilinear, ignored.meanGainOverBilinear);
+
+    const ProcessResult depth = runProcess({kDaemon, "--source", "replay:" + recording().string(), "--publish-depth",
+                                            "--publish", "ipc://" + (*dir_ / "depth.ipc").string()},
+                                           *dir_ / "no-rig-depth");
+    EXPECT_EQ(depth.status, 2);
+    EXPECT_NE(depth.err.find("--publish-rectified and --publish-depth need a calibrated rig"), std::string::npos) << depth.err;
 }

@@ -1,4 +1,6 @@
 // The real publisher and the real subscriber over a real ZeroMQ ipc socket.
+#include <cmath>
+#include <map>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -6,6 +8,7 @@
 #include "clients/subscriber.h"
 #include "daemon/publisher.h"
 #include "proto/image_message.h"
+#include "stereoisp/v1/messages.pb.h"
 #include "recording_fixture.h"
 
 using namespace stereoisp;
@@ -178,4 +181,44 @@ TEST(ImageMessage, RefusesInconsistentSizes) {
     message.set_height(4);
     message.set_encoding("bgr8");
     EXPECT_THROW(decodeImage(message), std::invalid_argument);
+}
+
+TEST(Publisher, DepthAndRectifiedTopicsForACalibratedRig) {
+    TempDir dir;
+    PublisherOptions options = ipcOptions(dir, 16);
+    options.camera = PublishedCamera{700, 700, 160, 120, 0.1, 2.5, "left", true};
+    options.rectifiedCamera = PublishedCamera{700, 700, 150, 110, 0.1, 2.5, "left", false};
+    options.depth = true;
+    ZmqPublisher publisher(options);
+    zmq::context_t context;
+    zmq::socket_t sub(context, zmq::socket_type::sub);
+    for (const char* topic : {"depth", "rectified_rgb", "rectified_disparity"}) sub.set(zmq::sockopt::subscribe, topic);
+    sub.set(zmq::sockopt::rcvtimeo, 5000);
+    sub.connect(options.endpoint);
+    EXPECT_EQ(publisher.waitForSubscribers(1, 300), 0) << "counts rgb subscribers only";
+    ProcessedFrame f = frame(3);
+    f.rgbRectified = f.rgb.clone();
+    f.disparityRectified = f.disparity;
+    publisher.publish(f);
+    std::map<std::string, std::string> received;
+    for (int i = 0; i < 3; ++i) {
+        zmq::message_t topic, payload;
+        ASSERT_TRUE(sub.recv(topic));
+        ASSERT_TRUE(sub.recv(payload));
+        received[topic.to_string()] = payload.to_string();
+    }
+    v1::DepthFrame depth;
+    ASSERT_TRUE(depth.ParseFromString(received["depth"]));
+    const cv::Mat metres = decodeImage(depth.depth());
+    EXPECT_NEAR(metres.at<float>(2, 5), 700 * 0.1 / (3.25 + 2.5), 1e-4) << "measured: fx B / (d + doffs)";
+    EXPECT_TRUE(std::isnan(metres.at<float>(2, 1))) << "filled disparities are left out";
+    EXPECT_TRUE(std::isnan(metres.at<float>(2, 0))) << "no disparity";
+    EXPECT_EQ(depth.camera().frame_id(), "left");
+    v1::DisparityFrame rectified;
+    ASSERT_TRUE(rectified.ParseFromString(received["rectified_disparity"]));
+    EXPECT_FALSE(rectified.camera().native_geometry());
+    EXPECT_DOUBLE_EQ(rectified.camera().cx(), 150);
+    v1::RgbFrame rgb;
+    ASSERT_TRUE(rgb.ParseFromString(received["rectified_rgb"]));
+    EXPECT_EQ(rgb.info().sequence(), 3u);
 }
