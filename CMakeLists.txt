@@ -25,7 +25,7 @@ set(STEREOISP_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "The sh
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
 find_package(Threads REQUIRED)
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs calib3d photo)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs calib3d photo aruco)
 find_package(Protobuf REQUIRED)
 find_package(cppzmq REQUIRED)
 find_package(spdlog REQUIRED)

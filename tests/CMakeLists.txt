@@ -27,7 +27,7 @@ stereoisp_test(test_capture test_capture.cpp emulated_v4l2.cpp test_libcamera.cp
 target_link_libraries(test_capture PRIVATE stereoisp_daemon opencv_imgcodecs)
 
 stereoisp_test(test_end_to_end test_end_to_end.cpp test_record.cpp)
-target_link_libraries(test_end_to_end PRIVATE stereoisp_replay stereoisp_isp opencv_imgcodecs opencv_calib3d)
+target_link_libraries(test_end_to_end PRIVATE stereoisp_replay stereoisp_isp opencv_imgcodecs opencv_calib3d opencv_aruco)
 target_compile_definitions(test_end_to_end PRIVATE
   STEREOISPD_PATH="$<TARGET_FILE:stereoispd>" STEREOISP_PATH="$<TARGET_FILE:stereoisp>"
   STEREOISP_SINGLE_MODEL="${PROJECT_SOURCE_DIR}/models/weights/single_d5w32.sispnet"

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <random>
 
+#include <opencv2/aruco/charuco.hpp>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -18,7 +19,36 @@ namespace stereoisp::fixtures {
 struct ChessboardScene {
     cv::Size board{9, 6};  // inner corners
     double square = 0.03;  // metres
+    // A printed board instead of the analytic chessboard (e.g. a ChArUco board's draw()):
+    // grey CV_32FC1 covering [0, width] x [0, height] metres of the board's coordinates.
+    cv::Mat texture;
+    double textureWidthM = 0, textureHeightM = 0;
+    bool textureYUp = false;  // board y grows towards the image's top row
 };
+
+// The ChArUco board of `squares` squares as a scene, oriented as its corners are defined.
+inline ChessboardScene charucoScene(const cv::Size& squares, double square, double marker, int dictionary) {
+    const auto board = cv::aruco::CharucoBoard::create(squares.width, squares.height, static_cast<float>(square),
+                                                       static_cast<float>(marker), cv::aruco::getPredefinedDictionary(dictionary));
+    const int ppm = 3000;  // pixels per metre of the printed board
+    cv::Mat image;
+    board->draw({static_cast<int>(squares.width * square * ppm), static_cast<int>(squares.height * square * ppm)}, image, 0, 1);
+    ChessboardScene scene;
+    image.convertTo(scene.texture, CV_32F, 0.77 / 255.0, 0.08);
+    scene.textureWidthM = squares.width * square;
+    scene.textureHeightM = squares.height * square;
+    // Which way does the board's y run in its own drawing? Detect corner 0 on the flat print.
+    std::vector<std::vector<cv::Point2f>> markers;
+    std::vector<int> ids;
+    cv::aruco::detectMarkers(image, board->dictionary, markers, ids);
+    cv::Mat corners, cornerIds;
+    cv::aruco::interpolateCornersCharuco(markers, ids, image, board, corners, cornerIds);
+    for (std::size_t i = 0; i < cornerIds.total(); ++i)
+        if (cornerIds.at<int>(static_cast<int>(i)) == 0)
+            scene.textureYUp = std::abs(corners.at<cv::Point2f>(static_cast<int>(i)).y - board->chessboardCorners[0].y * ppm) > 2;
+    scene.square = square;
+    return scene;
+}
 
 // Normalised ray (x, y, 1) of each supersample of each native pixel of `camera`.
 inline std::vector<cv::Point2f> cameraRays(const CameraGeometry& camera, const cv::Size& size) {
@@ -51,9 +81,19 @@ inline cv::Mat renderBoard(const std::vector<cv::Point2f>& rays, const cv::Size&
                 const cv::Vec3d onBoard = R.t() * (along * dir - t);
                 const double u = onBoard[0], v = onBoard[1];
                 float value = 0.3f;  // the room
-                if (u >= -2 * sq && v >= -2 * sq && u <= maxU + sq && v <= maxV + sq) value = 0.85f;  // white margin
-                if (u >= -sq && v >= -sq && u < maxU && v < maxV)
-                    value = ((static_cast<int>(std::floor(u / sq)) + static_cast<int>(std::floor(v / sq))) & 1) ? 0.85f : 0.08f;
+                if (!scene.texture.empty()) {
+                    const double w = scene.textureWidthM, h = scene.textureHeightM;
+                    if (u >= -sq && v >= -sq && u <= w + sq && v <= h + sq) value = 0.85f;  // white margin
+                    if (u >= 0 && v >= 0 && u < w && v < h) {
+                        const int px = static_cast<int>(u / w * scene.texture.cols);
+                        const int row = static_cast<int>(v / h * scene.texture.rows);
+                        value = scene.texture.at<float>(scene.textureYUp ? scene.texture.rows - 1 - row : row, px);
+                    }
+                } else {
+                    if (u >= -2 * sq && v >= -2 * sq && u <= maxU + sq && v <= maxV + sq) value = 0.85f;  // white margin
+                    if (u >= -sq && v >= -sq && u < maxU && v < maxV)
+                        value = ((static_cast<int>(std::floor(u / sq)) + static_cast<int>(std::floor(v / sq))) & 1) ? 0.85f : 0.08f;
+                }
                 sum += value;
             }
             grey.at<float>(y, x) = sum / 4;
@@ -79,7 +119,9 @@ inline void writeChessboardRecording(const std::filesystem::path& path, const St
     std::unique_ptr<PairRecorder> recorder;
     std::mt19937_64 rng(seed);
     std::uniform_real_distribution<double> unit(-1, 1), depth(0.75, 1.2);
-    const cv::Vec3d centre((scene.board.width - 1) * scene.square / 2, (scene.board.height - 1) * scene.square / 2, 0);
+    const cv::Vec3d centre = scene.texture.empty()
+                                 ? cv::Vec3d((scene.board.width - 1) * scene.square / 2, (scene.board.height - 1) * scene.square / 2, 0)
+                                 : cv::Vec3d(scene.textureWidthM / 2, scene.textureHeightM / 2, 0);
     for (int p = 0; p < poses; ++p) {
         cv::Mat rotation;
         cv::Rodrigues(cv::Vec3d(0.45 * unit(rng), 0.45 * unit(rng), 0.2 * unit(rng)), rotation);

@@ -252,3 +252,29 @@ TEST(Calibrate, RecoversAKnownRigFromARenderedChessboardRecording) {
         << none.err;
     EXPECT_FALSE(std::filesystem::exists(dir / "none.yaml"));
 }
+
+// A ChArUco board, partly outside the view at some poses: the corners both cameras found count.
+TEST(Calibrate, RecoversTheRigFromAChArUcoRecording) {
+    TempDir dir;
+    RealisticRigOptions truth;
+    truth.size = {640, 480};
+    truth.focal = 800;
+    truth.margin = 0;
+    const StereoRig rig = realisticRig(truth);
+    writeChessboardRecording(dir / "charuco.sisp", rig, 20, 5, charucoScene({10, 7}, 0.03, 0.022, cv::aruco::DICT_5X5_100));
+    const ProcessResult r = runProcess({kTool, "calibrate", (dir / "charuco.sisp").string(), "--charuco", "10x7", "--square",
+                                        "0.03", "--marker", "0.022", "--out", (dir / "rig.yaml").string()},
+                                       dir / "calibrate", 300s);
+    ASSERT_EQ(r.status, 0) << r.err << r.out;
+    std::printf("%s", r.out.c_str());
+    const StereoRig found = readCalibration((dir / "rig.yaml").string());
+    EXPECT_NEAR(found.primary.K(0, 0) / rig.primary.K(0, 0), 1.0, 0.005);
+    EXPECT_NEAR(found.secondary.K(1, 1) / rig.secondary.K(1, 1), 1.0, 0.005);
+    EXPECT_NEAR(cv::norm(*found.T) / cv::norm(*rig.T), 1.0, 0.01);
+    const ProcessResult bad = runProcess({kTool, "calibrate", (dir / "charuco.sisp").string(), "--charuco", "10x7",
+                                          "--square", "0.03", "--marker", "0.022", "--dictionary", "DICT_9X9", "--out",
+                                          (dir / "x.yaml").string()},
+                                         dir / "bad");
+    EXPECT_EQ(bad.status, 2);
+    EXPECT_NE(bad.err.find("unknown --dictionary 'DICT_9X9'"), std::string::npos) << bad.err;
+}

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <stdexcept>
 
+#include <opencv2/aruco/charuco.hpp>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -30,12 +31,33 @@ cv::Mat greyView(const RawFrame& frame, const SensorInfo& sensor) {
     return out;
 }
 
-bool findBoard(const cv::Mat& grey, const cv::Size& board, std::vector<cv::Point2f>& corners) {
-    if (!cv::findChessboardCorners(grey, board, corners,
+// One view's detection: corners in the image and the board points they are.
+struct Detection {
+    std::vector<cv::Point2f> image;
+    std::vector<int> ids;  // ChArUco corner ids; chessboard: 0 .. n - 1
+};
+
+bool findChessboard(const cv::Mat& grey, const cv::Size& board, Detection& found) {
+    if (!cv::findChessboardCorners(grey, board, found.image,
                                    cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_FAST_CHECK))
         return false;
-    cv::cornerSubPix(grey, corners, {5, 5}, {-1, -1},
+    cv::cornerSubPix(grey, found.image, {5, 5}, {-1, -1},
                      cv::TermCriteria(cv::TermCriteria::EPS | cv::TermCriteria::COUNT, 50, 0.01));
+    found.ids.resize(found.image.size());
+    for (std::size_t i = 0; i < found.ids.size(); ++i) found.ids[i] = static_cast<int>(i);
+    return true;
+}
+
+bool findCharuco(const cv::Mat& grey, const cv::Ptr<cv::aruco::CharucoBoard>& board, Detection& found) {
+    std::vector<std::vector<cv::Point2f>> markers;
+    std::vector<int> markerIds;
+    cv::aruco::detectMarkers(grey, board->dictionary, markers, markerIds);
+    if (markerIds.size() < 4) return false;
+    cv::Mat corners, ids;
+    cv::aruco::interpolateCornersCharuco(markers, markerIds, grey, board, corners, ids);
+    if (ids.total() < 6) return false;
+    found.image.assign(corners.begin<cv::Point2f>(), corners.end<cv::Point2f>());
+    found.ids.assign(ids.begin<int>(), ids.end<int>());
     return true;
 }
 
@@ -56,57 +78,100 @@ double coverageOf(const std::vector<std::vector<cv::Point2f>>& views, const cv::
 
 }  // namespace
 
+int arucoDictionary(const std::string& name) {
+    static const std::pair<const char*, int> kNames[] = {
+        {"DICT_4X4_50", cv::aruco::DICT_4X4_50},     {"DICT_4X4_100", cv::aruco::DICT_4X4_100},
+        {"DICT_4X4_250", cv::aruco::DICT_4X4_250},   {"DICT_5X5_50", cv::aruco::DICT_5X5_50},
+        {"DICT_5X5_100", cv::aruco::DICT_5X5_100},   {"DICT_5X5_250", cv::aruco::DICT_5X5_250},
+        {"DICT_6X6_50", cv::aruco::DICT_6X6_50},     {"DICT_6X6_100", cv::aruco::DICT_6X6_100},
+        {"DICT_6X6_250", cv::aruco::DICT_6X6_250},   {"DICT_ARUCO_ORIGINAL", cv::aruco::DICT_ARUCO_ORIGINAL}};
+    for (const auto& [text, id] : kNames)
+        if (name == text) return id;
+    return -1;
+}
+
 CalibrationReport calibrateRig(const CalibrateOptions& options) {
     RecordingReader reader(options.recording);
     const SensorInfo& sensor = reader.sensor();
     const cv::Size size(static_cast<int>(sensor.width), static_cast<int>(sensor.height));
-    std::vector<cv::Point3f> board;
-    for (int r = 0; r < options.board.height; ++r)
-        for (int c = 0; c < options.board.width; ++c)
-            board.emplace_back(static_cast<float>(c * options.squareM), static_cast<float>(r * options.squareM), 0.f);
+    const bool charuco = options.charuco.area() > 0;
+    cv::Ptr<cv::aruco::CharucoBoard> charucoBoard;
+    std::vector<cv::Point3f> board;  // board point of each id
+    std::string boardName;
+    if (charuco) {
+        const int dictionary = arucoDictionary(options.dictionary);
+        if (dictionary < 0) throw std::runtime_error("unknown ArUco dictionary '" + options.dictionary + "'");
+        charucoBoard = cv::aruco::CharucoBoard::create(options.charuco.width, options.charuco.height,
+                                                       static_cast<float>(options.squareM), static_cast<float>(options.markerM),
+                                                       cv::aruco::getPredefinedDictionary(dictionary));
+        board = charucoBoard->chessboardCorners;
+        boardName = std::to_string(options.charuco.width) + "x" + std::to_string(options.charuco.height) + " ChArUco";
+    } else {
+        for (int r = 0; r < options.board.height; ++r)
+            for (int c = 0; c < options.board.width; ++c)
+                board.emplace_back(static_cast<float>(c * options.squareM), static_cast<float>(r * options.squareM), 0.f);
+        boardName = std::to_string(options.board.width) + "x" + std::to_string(options.board.height);
+    }
+    auto find = [&](const cv::Mat& grey, Detection& found) {
+        return charuco ? findCharuco(grey, charucoBoard, found) : findChessboard(grey, options.board, found);
+    };
 
     CalibrationReport report;
+    // Per used view: the board points both cameras saw, and where each saw them.
+    std::vector<std::vector<cv::Point3f>> objects;
     std::vector<std::vector<cv::Point2f>> left, right;
     std::vector<int> records;
     for (std::size_t i = 0; i < reader.size(); ++i) {
         const RawPair pair = reader.read(i);
         ++report.searched;
-        std::vector<cv::Point2f> l, r;
+        Detection l, r;
         const cv::Mat greyLeft = greyView(pair.primary, sensor), greyRight = greyView(pair.secondary, sensor);
-        const bool foundLeft = findBoard(greyLeft, options.board, l);
-        const bool foundRight = foundLeft && findBoard(greyRight, options.board, r);
+        const bool foundLeft = find(greyLeft, l);
+        const bool foundRight = foundLeft && find(greyRight, r);
         if (!options.dump.empty()) {
             std::filesystem::create_directories(options.dump);
             for (int camera = 0; camera < 2; ++camera) {
                 cv::Mat colour;
                 cv::cvtColor(camera ? greyRight : greyLeft, colour, cv::COLOR_GRAY2BGR);
-                if (camera ? foundRight : foundLeft) cv::drawChessboardCorners(colour, options.board, camera ? r : l, true);
+                const Detection& d = camera ? r : l;
+                for (const auto& p : d.image) cv::circle(colour, p, 3, {0, 0, 255}, 1, cv::LINE_AA);
                 char name[64];
                 std::snprintf(name, sizeof name, "view_%04zu_%s.png", i, camera ? "secondary" : "primary");
                 cv::imwrite((std::filesystem::path(options.dump) / name).string(), colour);
             }
         }
         if (!foundLeft || !foundRight) continue;
-        left.push_back(l);
-        right.push_back(r);
+        // The corners both cameras found (all of them for a chessboard).
+        std::vector<cv::Point3f> object;
+        std::vector<cv::Point2f> inLeft, inRight;
+        for (std::size_t a = 0; a < l.ids.size(); ++a)
+            for (std::size_t b = 0; b < r.ids.size(); ++b)
+                if (l.ids[a] == r.ids[b]) {
+                    object.push_back(board.at(static_cast<std::size_t>(l.ids[a])));
+                    inLeft.push_back(l.image[a]);
+                    inRight.push_back(r.image[b]);
+                }
+        if (object.size() < 6) continue;
+        objects.push_back(object);
+        left.push_back(inLeft);
+        right.push_back(inRight);
         records.push_back(static_cast<int>(i));
     }
     report.found = static_cast<int>(left.size());
     if (report.found < options.minViews)
-        throw std::runtime_error(options.recording + ": the " + std::to_string(options.board.width) + "x" +
-                                 std::to_string(options.board.height) + " board was found in both views of " +
+        throw std::runtime_error(options.recording + ": the " + boardName + " board was found in both views of " +
                                  std::to_string(report.found) + " of " + std::to_string(report.searched) +
                                  " record(s); at least " + std::to_string(options.minViews) + " are needed");
 
     const int flags = cv::CALIB_FIX_K3;
     auto calibrate = [&](const std::vector<int>& use, std::vector<double>& errors) {
-        std::vector<std::vector<cv::Point3f>> objects(use.size(), board);
+        std::vector<std::vector<cv::Point3f>> object;
         std::vector<std::vector<cv::Point2f>> l, r;
-        for (int k : use) l.push_back(left[k]), r.push_back(right[k]);
+        for (int k : use) object.push_back(objects[k]), l.push_back(left[k]), r.push_back(right[k]);
         cv::Mat K1, D1, K2, D2, R, T, E, F, perView;
-        cv::calibrateCamera(objects, l, size, K1, D1, cv::noArray(), cv::noArray(), flags);
-        cv::calibrateCamera(objects, r, size, K2, D2, cv::noArray(), cv::noArray(), flags);
-        const double rms = cv::stereoCalibrate(objects, l, r, K1, D1, K2, D2, size, R, T, E, F, perView,
+        cv::calibrateCamera(object, l, size, K1, D1, cv::noArray(), cv::noArray(), flags);
+        cv::calibrateCamera(object, r, size, K2, D2, cv::noArray(), cv::noArray(), flags);
+        const double rms = cv::stereoCalibrate(object, l, r, K1, D1, K2, D2, size, R, T, E, F, perView,
                                                flags | cv::CALIB_USE_INTRINSIC_GUESS,
                                                cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 100, 1e-7));
         errors.clear();

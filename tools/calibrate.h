@@ -12,8 +12,11 @@ namespace stereoisp {
 
 struct CalibrateOptions {
     std::string recording;
-    cv::Size board;         // inner corners, columns x rows
+    cv::Size board;         // chessboard: inner corners, columns x rows
+    cv::Size charuco;       // or a ChArUco board: squares, columns x rows (then `board` is unused)
     double squareM = 0;     // square side, metres
+    double markerM = 0;     // ChArUco marker side, metres
+    std::string dictionary = "DICT_5X5_100";  // ChArUco marker dictionary
     std::string out;        // OpenCV calibration file
     std::string ros;        // "LEFT,RIGHT", optional
     std::string dump;       // folder for the grey views with the corners found drawn, optional
@@ -33,5 +36,8 @@ struct CalibrationReport {
 
 // Throws std::runtime_error naming the recording and the problem (too few boards, ...).
 CalibrationReport calibrateRig(const CalibrateOptions& options);
+
+// The ArUco dictionary by OpenCV's name ("DICT_5X5_100", ...); -1 when unknown.
+int arucoDictionary(const std::string& name);
 
 }  // namespace stereoisp

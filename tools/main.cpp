@@ -231,7 +231,8 @@ int trainCommand(int argc, char** argv) {
 }
 
 int calibrateCommand(int argc, char** argv) {
-    CommandLine cli("usage: stereoisp calibrate RECORDING --board COLSxROWS --square METRES --out FILE [--ros LEFT,RIGHT]\n\n"
+    CommandLine cli("usage: stereoisp calibrate RECORDING (--board COLSxROWS | --charuco COLSxROWS --marker M) --square M\n"
+                    "                           --out FILE [--ros LEFT,RIGHT]\n\n"
                     "Stereo calibration from a recording of a chessboard (made with `stereoisp record`, the board held\n"
                     "still at 15-30 poses that cover the image, both cameras seeing all of it). Finds the board's inner\n"
                     "corners in the demosaicked views, calibrates each camera and then the pair (OpenCV, k3 fixed),\n"
@@ -239,6 +240,9 @@ int calibrateCommand(int argc, char** argv) {
                     "(and the ROS camera_info pair). Prints the RMS reprojection error, each view's error and how\n"
                     "much of the image the corners covered.",
                     {{"board", "COLSxROWS", "inner corners of the chessboard, e.g. 9x6"},
+                     {"charuco", "COLSxROWS", "or a ChArUco board: its squares, e.g. 10x7 (corners seen in part count)"},
+                     {"marker", "METRES", "ChArUco: side of one marker"},
+                     {"dictionary", "NAME", "ChArUco: marker dictionary (default DICT_5X5_100)"},
                      {"square", "METRES", "side of one square"},
                      {"out", "FILE", "OpenCV stereo calibration to write (.yaml or .xml)"},
                      {"ros", "LEFT,RIGHT", "also write the ROS camera_info pair"},
@@ -248,11 +252,24 @@ int calibrateCommand(int argc, char** argv) {
     if (cli.positional().size() != 1) throw UsageError("calibrate needs exactly one RECORDING");
     CalibrateOptions options;
     options.recording = cli.positional()[0];
-    unsigned cols = 0, rows = 0;
-    char extra = 0;
-    if (std::sscanf(cli.get("board").c_str(), "%ux%u%c", &cols, &rows, &extra) != 2 || cols < 3 || rows < 3)
-        throw UsageError("--board must be COLSxROWS inner corners (at least 3x3), got '" + cli.get("board") + "'");
-    options.board = {static_cast<int>(cols), static_cast<int>(rows)};
+    auto boardSize = [&](const char* option, unsigned minimum) {
+        unsigned cols = 0, rows = 0;
+        char extra = 0;
+        if (std::sscanf(cli.get(option).c_str(), "%ux%u%c", &cols, &rows, &extra) != 2 || cols < minimum || rows < minimum)
+            throw UsageError(std::string("--") + option + " must be COLSxROWS (at least " + std::to_string(minimum) + "x" +
+                             std::to_string(minimum) + "), got '" + cli.get(option) + "'");
+        return cv::Size(static_cast<int>(cols), static_cast<int>(rows));
+    };
+    if (cli.has("board") == cli.has("charuco")) throw UsageError("calibrate needs --board COLSxROWS or --charuco COLSxROWS");
+    if (cli.has("board")) options.board = boardSize("board", 3);
+    if (cli.has("charuco")) {
+        options.charuco = boardSize("charuco", 3);
+        options.markerM = cli.getNumber("marker", 0, 1e-4, 10);
+        if (options.markerM <= 0) throw UsageError("--charuco needs --marker METRES");
+        options.dictionary = cli.get("dictionary", options.dictionary);
+        if (arucoDictionary(options.dictionary) < 0)
+            throw UsageError("unknown --dictionary '" + options.dictionary + "' (e.g. DICT_5X5_100, DICT_6X6_250, DICT_4X4_50)");
+    }
     options.squareM = cli.getNumber("square", 0, 1e-4, 10);
     if (options.squareM <= 0) throw UsageError("calibrate needs --square METRES");
     options.out = cli.get("out");
