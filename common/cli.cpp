@@ -3,6 +3,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 
 namespace stereoisp {
@@ -54,12 +55,23 @@ bool CommandLine::parseOrShowHelp(int argc, const char* const* argv, int first, 
 }
 
 void CommandLine::mergeFile(const std::string& path) {
-    std::ifstream in(path);
+    // A configuration is a small text file: refuse what cannot be one before reading it
+    // (a folder reads as empty, /dev/zero never ends).
+    constexpr std::uintmax_t kMaxBytes = 1 << 20;
+    std::error_code ec;
+    const auto status = std::filesystem::status(path, ec);
+    if (ec || !std::filesystem::exists(status)) throw UsageError("cannot read config file " + path + " (not found)");
+    if (!std::filesystem::is_regular_file(status)) throw UsageError("config file " + path + " is not a regular file");
+    if (std::filesystem::file_size(path, ec) > kMaxBytes)
+        throw UsageError("config file " + path + " is larger than 1 MiB: not a configuration");
+    std::ifstream in(path, std::ios::binary);
     if (!in) throw UsageError("cannot read config file " + path);
     std::string line;
     int number = 0;
     while (std::getline(in, line)) {
         ++number;
+        if (line.find('\0') != std::string::npos)
+            throw UsageError(path + " line " + std::to_string(number) + ": holds a NUL byte (not a text file?)");
         if (const auto hash = line.find('#'); hash != std::string::npos) line.erase(hash);
         const auto trim = [](std::string text) {
             const auto begin = text.find_first_not_of(" \t\r");
@@ -94,7 +106,7 @@ double CommandLine::getNumber(const std::string& name, double fallback, double m
     char* end = nullptr;
     errno = 0;
     const double value = std::strtod(text.c_str(), &end);
-    if (text.empty() || *end != '\0' || errno || !std::isfinite(value) || value < min || value > max)
+    if (!isPlainDecimal(text) || *end != '\0' || errno || !std::isfinite(value) || value < min || value > max)
         throw UsageError("--" + name + " must be a number from " + std::to_string(min) + " to " +
                          std::to_string(max) + ", got '" + text + "'");
     return value;
@@ -106,7 +118,8 @@ long CommandLine::getInteger(const std::string& name, long fallback, long min, l
     char* end = nullptr;
     errno = 0;
     const long value = std::strtol(text.c_str(), &end, 10);
-    if (text.empty() || *end != '\0' || errno || value < min || value > max)
+    if (text.empty() || text.find_first_not_of("+-0123456789") != std::string::npos || *end != '\0' || errno ||
+        value < min || value > max)
         throw UsageError("--" + name + " must be a whole number from " + std::to_string(min) + " to " +
                          std::to_string(max) + ", got '" + text + "'");
     return value;

@@ -17,6 +17,27 @@ public:
     using std::runtime_error::runtime_error;
 };
 
+// A number as people write them: optional sign, digits, optional fraction and exponent.
+// strtod alone also takes "0x10", "inf" and "nan", which no option means.
+inline bool isPlainDecimal(const std::string& text) {
+    std::size_t i = 0, digits = 0;
+    if (i < text.size() && (text[i] == '+' || text[i] == '-')) ++i;
+    while (i < text.size() && text[i] >= '0' && text[i] <= '9') ++i, ++digits;
+    if (i < text.size() && text[i] == '.') {
+        ++i;
+        while (i < text.size() && text[i] >= '0' && text[i] <= '9') ++i, ++digits;
+    }
+    if (digits == 0) return false;
+    if (i < text.size() && (text[i] == 'e' || text[i] == 'E')) {
+        ++i;
+        if (i < text.size() && (text[i] == '+' || text[i] == '-')) ++i;
+        std::size_t exponent = 0;
+        while (i < text.size() && text[i] >= '0' && text[i] <= '9') ++i, ++exponent;
+        if (exponent == 0) return false;
+    }
+    return i == text.size();
+}
+
 struct OptionSpec {
     std::string name;       // without the leading dashes
     std::string valueName;  // empty for a flag

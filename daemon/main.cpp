@@ -22,6 +22,7 @@
 #include "daemon/publisher.h"
 #include "isp/calibration_file.h"
 #include "isp/rectification.h"
+#include "replay/recording.h"
 
 using namespace stereoisp;
 
@@ -136,6 +137,9 @@ int main(int argc, char** argv) {
     } catch (const UsageError& e) {
         std::cerr << "stereoispd: " << e.what() << "\n";
         return 2;
+    } catch (const DamagedRecording& e) {
+        std::cerr << "stereoispd: " << e.what() << "\n";
+        return 1;  // damaged input, not a configuration error: systemd may restart
     } catch (const std::exception& e) {
         std::cerr << "stereoispd: " << e.what() << "\n";
         return 2;

@@ -1,6 +1,13 @@
 #include "daemon/publisher.h"
 
 #include <chrono>
+#include <cstring>
+#include <string_view>
+
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <sys/un.h>
+#include <unistd.h>
 #include <limits>
 #include <stdexcept>
 
@@ -12,16 +19,72 @@
 
 namespace stereoisp {
 
+namespace {
+
+// The topics this publisher sends; a subscription is accepted only when it is a prefix of one
+// (or empty: everything), so no client can make the socket keep arbitrary topics.
+constexpr const char* kTopics[] = {"rgb", "disparity", "stats", "depth", "rectified_rgb", "rectified_disparity"};
+constexpr int kMaxInboundBytes = 256;  // a subscription message: 1 byte + a topic
+
+bool acceptedTopic(const std::string& topic) {
+    for (const char* known : kTopics)
+        if (std::string_view(known).substr(0, topic.size()) == topic) return true;
+    return false;
+}
+
+// tcp ports must be 0..65535 (0 or * = any free one); libzmq would wrap 99999 round silently.
+void checkEndpoint(const std::string& endpoint) {
+    if (endpoint.rfind("tcp://", 0) != 0) return;
+    const auto colon = endpoint.rfind(':');
+    const std::string port = colon == std::string::npos ? "" : endpoint.substr(colon + 1);
+    if (port == "*") return;
+    if (port.empty() || port.size() > 5 || port.find_first_not_of("0123456789") != std::string::npos ||
+        std::stoul(port) > 65535)
+        throw std::runtime_error("cannot bind publish endpoint " + endpoint + ": port '" + port +
+                                 "' is not a number from 0 to 65535");
+}
+
+// An ipc socket file that exists: a live daemon owns it (refused), or it is stale (removed).
+void claimIpcPath(const std::string& endpoint) {
+    if (endpoint.rfind("ipc://", 0) != 0) return;
+    const std::string path = endpoint.substr(6);
+    struct stat info {};
+    if (::lstat(path.c_str(), &info) != 0) return;
+    if (!S_ISSOCK(info.st_mode))
+        throw std::runtime_error("cannot bind publish endpoint " + endpoint + ": " + path + " exists and is not a socket");
+    sockaddr_un address {};
+    address.sun_family = AF_UNIX;
+    if (path.size() >= sizeof address.sun_path) return;  // libzmq will say
+    std::strcpy(address.sun_path, path.c_str());
+    const int probe = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    const bool live = probe >= 0 && ::connect(probe, reinterpret_cast<sockaddr*>(&address), sizeof address) == 0;
+    if (probe >= 0) ::close(probe);
+    if (live) throw std::runtime_error("cannot bind publish endpoint " + endpoint + ": in use by another process");
+    ::unlink(path.c_str());  // stale: left by a process that is gone
+}
+
+}  // namespace
+
 ZmqPublisher::ZmqPublisher(const PublisherOptions& options)
     : options_(options), context_(1), socket_(context_, zmq::socket_type::xpub) {
     socket_.set(zmq::sockopt::sndhwm, options.sendHighWaterMark);
     socket_.set(zmq::sockopt::linger, options.lingerMs);
+    socket_.set(zmq::sockopt::maxmsgsize, int64_t{kMaxInboundBytes});  // a peer sending more is disconnected
+    socket_.set(zmq::sockopt::xpub_manual, 1);                 // subscriptions pass acceptedTopic first
+    checkEndpoint(options.endpoint);
+    claimIpcPath(options.endpoint);
     try {
         socket_.bind(options.endpoint);
     } catch (const zmq::error_t& e) {
         throw std::runtime_error("cannot bind publish endpoint " + options.endpoint + ": " + e.what());
     }
     endpoint_ = socket_.get(zmq::sockopt::last_endpoint);
+    if (endpoint_.rfind("ipc://", 0) == 0) ipcPath_ = endpoint_.substr(6);
+}
+
+ZmqPublisher::~ZmqPublisher() {
+    socket_.close();
+    if (!ipcPath_.empty()) ::unlink(ipcPath_.c_str());  // no stale socket left behind
 }
 
 int ZmqPublisher::drainSubscriptions() {
@@ -29,10 +92,13 @@ int ZmqPublisher::drainSubscriptions() {
     zmq::message_t message;
     while (socket_.recv(message, zmq::recv_flags::dontwait)) {
         const auto* bytes = static_cast<const char*>(message.data());
-        if (message.size() >= 1 && bytes[0] == 1) {
-            const std::string topic(bytes + 1, message.size() - 1);
-            if (topic.empty() || topic == "rgb") ++joined;
-        }
+        if (message.size() < 1 || (bytes[0] != 0 && bytes[0] != 1)) continue;
+        const std::string topic(bytes + 1, message.size() - 1);
+        if (!acceptedTopic(topic)) continue;  // nothing is kept for a topic that is never sent
+        // In manual mode the subscription applies to the peer whose message was just read.
+        if (bytes[0] == 1) socket_.set(zmq::sockopt::subscribe, topic);
+        else socket_.set(zmq::sockopt::unsubscribe, topic);
+        if (bytes[0] == 1 && (topic.empty() || topic == "rgb")) ++joined;
     }
     return joined;
 }

@@ -37,8 +37,12 @@ struct PublisherOptions {
 
 class ZmqPublisher final : public FrameSink {
 public:
-    // Throws std::runtime_error naming the endpoint when it cannot be bound.
+    // Throws std::runtime_error naming the endpoint when it cannot be bound: a bad port, an ipc
+    // path a live process owns (a stale socket file is replaced).
     explicit ZmqPublisher(const PublisherOptions& options);
+    ~ZmqPublisher() override;
+    ZmqPublisher(const ZmqPublisher&) = delete;
+    ZmqPublisher& operator=(const ZmqPublisher&) = delete;
 
     // Waits until `count` subscribers subscribed to "rgb" (or to everything), at most
     // timeoutMs; returns how many did.
@@ -58,6 +62,7 @@ private:
     zmq::context_t context_;
     zmq::socket_t socket_;
     std::string endpoint_;  // as bound (a tcp port 0 resolves to the real one)
+    std::string ipcPath_;   // the socket file to remove at the end, for ipc endpoints
 };
 
 }  // namespace stereoisp

@@ -241,12 +241,14 @@ bool RecordingReader::parseRecordAt(uint64_t offset, std::string& payload, uint3
         why = "corrupt record header";
         return false;
     }
-    payload = readBytes(offset + kRecordPrefix, size);
-    if (payload.size() < size) {
-        why = "torn tail: record cut off, " + std::to_string(payload.size()) + " of " + std::to_string(size) +
-              " payload bytes present";
+    // Never allocate what the file cannot hold: a size field that points past the end is a
+    // cut-off last record, or a corrupt header with intact records after it (scan decides).
+    const uint64_t present = fileSize_ - std::min(fileSize_, offset + kRecordPrefix);
+    if (size > present) {
+        why = "record cut off, " + std::to_string(present) + " of " + std::to_string(size) + " payload bytes present";
         return false;
     }
+    payload = readBytes(offset + kRecordPrefix, size);
     if (crc32Of(payload.data(), payload.size()) != getU32(prefix.data() + 8)) {
         why = "record checksum mismatch (corrupt data)";
         return false;
@@ -279,6 +281,7 @@ void RecordingReader::scan(uint64_t start) {
             damage_.push_back({pos, fileSize_ - pos, why});
             return;
         }
+        const bool cutOff = why.rfind("record cut off", 0) == 0;
         // Resynchronise on the next record whose header checks out.
         uint64_t next = pos + 1;
         const std::size_t chunk = 1 << 16;
@@ -297,6 +300,10 @@ void RecordingReader::scan(uint64_t start) {
             if (!found) next += chunk;
         }
         if (!found) next = fileSize_;
+        if (!found && cutOff) {  // nothing after it: the writer was stopped mid-record
+            damage_.push_back({pos, fileSize_ - pos, "torn tail: " + why});
+            return;
+        }
         damage_.push_back({pos, next - pos, "after record " + std::to_string(records_.size()) + ": " + why});
         pos = next;
     }
@@ -333,10 +340,15 @@ RawPair RecordingReader::read(std::size_t i) {
     meta(record.secondary_meta(), pair.secondary);
     if (record.has_noise()) pair.noise = NoiseParams{record.noise().a(), record.noise().b()};
     if (record.has_truth() && !record.truth().primary_rgb().data().empty()) {
-        PairTruth truth;
-        truth.primaryRgb = decodeImage(record.truth().primary_rgb());
-        if (!record.truth().disparity().data().empty()) truth.disparity = decodeImage(record.truth().disparity());
-        pair.truth = std::move(truth);
+        // A damaged reference costs the scoring, never the pair.
+        try {
+            PairTruth truth;
+            truth.primaryRgb = decodeImage(record.truth().primary_rgb());
+            if (!record.truth().disparity().data().empty()) truth.disparity = decodeImage(record.truth().disparity());
+            pair.truth = std::move(truth);
+        } catch (const std::invalid_argument& e) {
+            ++truthDropped_;
+        }
     }
     return pair;
 }

@@ -24,6 +24,12 @@ public:
     using std::runtime_error::runtime_error;
 };
 
+// The file is a recording but damaged beyond use (no intact record): bad input, not bad set-up.
+class DamagedRecording : public RecordingError {
+public:
+    using RecordingError::RecordingError;
+};
+
 struct RecordingDamage {
     uint64_t offset = 0;  // byte offset where the damage starts
     uint64_t length = 0;  // bytes skipped
@@ -92,6 +98,8 @@ public:
 
     // One line per damaged span, empty when the file is intact.
     std::string damageSummary() const;
+    // Records whose ground truth could not be decoded (their pairs were still read).
+    uint64_t truthDropped() const { return truthDropped_; }
 
 private:
     struct Entry {
@@ -111,6 +119,7 @@ private:
     SensorInfo sensor_;
     std::vector<Entry> records_;
     std::vector<RecordingDamage> damage_;
+    uint64_t truthDropped_ = 0;
 };
 
 }  // namespace stereoisp

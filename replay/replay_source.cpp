@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cstdlib>
+#include "common/cli.h"
 #include "common/clock.h"
 
 namespace stereoisp {
@@ -14,7 +15,7 @@ std::optional<ReplayOptions::Rate> parseReplayRate(const std::string& text, doub
     if (text == "max") return ReplayOptions::Rate::Max;
     char* end = nullptr;
     const double value = std::strtod(text.c_str(), &end);
-    if (end == text.c_str() || *end != '\0' || !(value > 0) || value > 10000) return std::nullopt;
+    if (!isPlainDecimal(text) || end == text.c_str() || *end != '\0' || !(value > 0) || value > 10000) return std::nullopt;
     fps = value;
     return ReplayOptions::Rate::Fixed;
 }
@@ -22,7 +23,7 @@ std::optional<ReplayOptions::Rate> parseReplayRate(const std::string& text, doub
 ReplaySource::ReplaySource(const std::filesystem::path& path, const ReplayOptions& options)
     : reader_(path), options_(options) {
     if (reader_.size() == 0)
-        throw RecordingError(path.string() + ": no intact record to replay" +
+        throw DamagedRecording(path.string() + ": no intact record to replay" +
                              (reader_.damage().empty() ? "" : " (" + reader_.damage().front().what + ")"));
     firstRecordedNs_ = reader_.primaryTimeNs(0);
     lastRecordedNs_ = reader_.primaryTimeNs(reader_.size() - 1);

@@ -135,3 +135,20 @@ TEST(DaemonConfig, TheShippedConfigFileParses) {
     EXPECT_EQ(config.source.pairing.sync, SyncMode::Timestamp);
     EXPECT_GT(config.source.noise.a, 0);
 }
+
+// Issue: --config /dev/zero grew memory without bound, a folder read as an empty file, a NUL
+// byte cut a value short, and --rate 0x10 was taken for 16.
+TEST(DaemonConfig, FilesThatAreNoConfigurationAreRefused) {
+    TempDir dir;
+    EXPECT_NE(errorOf({}, "/dev/zero").find("/dev/zero is not a regular file"), std::string::npos);
+    EXPECT_NE(errorOf({}, dir.path().string()).find("is not a regular file"), std::string::npos);
+    writeFile(dir / "nul.conf", std::string("source = replay:a.sisp\nthreads = 2\0 9\n", 38));
+    EXPECT_NE(errorOf({}, (dir / "nul.conf").string()).find("line 2: holds a NUL byte"), std::string::npos);
+    writeFile(dir / "big.conf", std::string(2 << 20, '#'));
+    EXPECT_NE(errorOf({}, (dir / "big.conf").string()).find("larger than 1 MiB"), std::string::npos);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--rate", "0x10"}).find("--rate must be"), std::string::npos);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--rate", "inf"}).find("--rate must be"), std::string::npos);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--threads", "0x2"}).find("--threads"), std::string::npos);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--wait-timeout", "nan"}).find("--wait-timeout"), std::string::npos);
+    EXPECT_EQ(parse({"--source", "replay:x", "--rate", "2.5e1"}).source.replay.fps, 25.0);
+}

@@ -1,9 +1,14 @@
 // The real publisher and the real subscriber over a real ZeroMQ ipc socket.
 #include <cmath>
+#include <cstring>
+#include <fstream>
 #include <map>
 #include <thread>
 
 #include <gtest/gtest.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <unistd.h>
 
 #include "clients/subscriber.h"
 #include "daemon/publisher.h"
@@ -221,4 +226,87 @@ TEST(Publisher, DepthAndRectifiedTopicsForACalibratedRig) {
     v1::RgbFrame rgb;
     ASSERT_TRUE(rgb.ParseFromString(received["rectified_rgb"]));
     EXPECT_EQ(rgb.info().sequence(), 3u);
+}
+
+namespace {
+
+long residentKiB() {
+    std::ifstream status("/proc/self/status");
+    std::string line;
+    while (std::getline(status, line))
+        if (line.rfind("VmRSS:", 0) == 0) return std::stol(line.substr(6));
+    return 0;
+}
+
+}  // namespace
+
+// Issue: any local client could grow the daemon's memory without bound through subscriptions
+// (measured: 400 topics of 50 KB, +440 MB, never returned).
+TEST(Publisher, HostileSubscriptionsCostNoMemoryAndHurtNoOtherSubscriber) {
+    TempDir dir;
+    PublisherOptions options = ipcOptions(dir, 16);
+    ZmqPublisher publisher(options);
+    FrameSubscriber good(options.endpoint);
+    ASSERT_EQ(publisher.waitForSubscribers(1, 5000), 1);
+    const long before = residentKiB();
+    zmq::context_t context;
+    std::vector<zmq::socket_t> hostile;
+    for (int client = 0; client < 4; ++client) {
+        hostile.emplace_back(context, zmq::socket_type::sub);
+        hostile.back().connect(options.endpoint);
+        for (int i = 0; i < 100; ++i) {
+            std::string topic(50000, 'x');
+            topic += std::to_string(i);
+            hostile.back().set(zmq::sockopt::subscribe, topic);  // far beyond the inbound limit
+        }
+    }
+    zmq::socket_t many(context, zmq::socket_type::sub);
+    many.connect(options.endpoint);
+    for (int i = 0; i < 20000; ++i) many.set(zmq::sockopt::subscribe, "topic-" + std::to_string(i));  // small, unknown
+    for (int i = 0; i < 50; ++i) {
+        publisher.publish(frame(static_cast<uint64_t>(i)));
+        std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    const long grown = residentKiB() - before;
+    EXPECT_LT(grown, 30 * 1024) << "KiB; the hostile clients' subscriptions were 20 MB of topics and 20000 names";
+    int frames = 0;
+    while (auto message = good.receive(std::chrono::milliseconds(500)))
+        if (std::holds_alternative<v1::RgbFrame>(*message)) ++frames;
+    EXPECT_GE(frames, 10) << "the well-behaved subscriber still gets frames";
+}
+
+TEST(Publisher, EndpointsAreCheckedAndIpcSocketsOwned) {
+    TempDir dir;
+    auto bindError = [](const std::string& endpoint) {
+        try {
+            PublisherOptions options;
+            options.endpoint = endpoint;
+            ZmqPublisher publisher(options);
+        } catch (const std::exception& e) {
+            return std::string(e.what());
+        }
+        return std::string();
+    };
+    EXPECT_NE(bindError("tcp://127.0.0.1:99999").find("port '99999' is not a number from 0 to 65535"), std::string::npos);
+    EXPECT_NE(bindError("tcp://127.0.0.1:-1").find("port '-1'"), std::string::npos);
+    const std::string endpoint = "ipc://" + (dir / "owned.ipc").string();
+    {
+        PublisherOptions options;
+        options.endpoint = endpoint;
+        ZmqPublisher first(options);
+        EXPECT_NE(bindError(endpoint).find("in use by another process"), std::string::npos)
+            << "a second daemon must not take the first one's subscribers";
+    }
+    EXPECT_FALSE(std::filesystem::exists(dir / "owned.ipc")) << "no stale socket left behind";
+    // A stale socket file (its owner was killed) is replaced.
+    const int fd = ::socket(AF_UNIX, SOCK_STREAM, 0);
+    sockaddr_un address {};
+    address.sun_family = AF_UNIX;
+    std::strcpy(address.sun_path, (dir / "owned.ipc").c_str());
+    ASSERT_EQ(::bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof address), 0);
+    ::close(fd);
+    ASSERT_TRUE(std::filesystem::exists(dir / "owned.ipc"));
+    EXPECT_EQ(bindError(endpoint), "");
+    writeFile(dir / "plain.ipc", "not a socket");
+    EXPECT_NE(bindError("ipc://" + (dir / "plain.ipc").string()).find("exists and is not a socket"), std::string::npos);
 }

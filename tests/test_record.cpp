@@ -278,3 +278,20 @@ TEST(Calibrate, RecoversTheRigFromAChArUcoRecording) {
     EXPECT_EQ(bad.status, 2);
     EXPECT_NE(bad.err.find("unknown --dictionary 'DICT_9X9'"), std::string::npos) << bad.err;
 }
+
+// Issue: a recording without one intact record exited 2, the code systemd does not restart.
+TEST(Record, RecordingWithoutAnIntactRecordIsDamagedInputExitOne) {
+    TempDir dir;
+    std::string bytes = readFile(kSample);
+    for (std::size_t i = 4096; i < bytes.size(); i += 4096) bytes[i] = static_cast<char>(bytes[i] ^ 0x5a);  // every record
+    writeFile(dir / "broken.sisp", bytes);
+    const ProcessResult daemon = runProcess({kDaemon, "--source", "replay:" + (dir / "broken.sisp").string(), "--publish",
+                                             "ipc://" + (dir / "d.ipc").string()},
+                                            dir / "daemon");
+    EXPECT_EQ(daemon.status, 1) << daemon.err;
+    EXPECT_NE(daemon.err.find("no intact record to replay"), std::string::npos) << daemon.err;
+    const ProcessResult missing = runProcess({kDaemon, "--source", "replay:" + (dir / "none.sisp").string(), "--publish",
+                                              "ipc://" + (dir / "d.ipc").string()},
+                                             dir / "missing");
+    EXPECT_EQ(missing.status, 2) << "a missing file is set-up, not damage";
+}

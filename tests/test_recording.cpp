@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
+#include <zlib.h>
 
+#include "common/byte_order.h"
 #include "recording_fixture.h"
 
 using namespace stereoisp;
@@ -181,4 +183,62 @@ TEST(Recording, StoresGroundTruthAndPerRecordNoise) {
     EXPECT_EQ(pair.truth->disparity.at<float>(7, 15), 4.5f);
     ASSERT_TRUE(pair.noise);
     EXPECT_DOUBLE_EQ(pair.noise->a, 0.05);
+}
+
+// Issue: a size field far beyond the file behind a valid prefix checksum made the reader
+// allocate it (1.2 GB) and give up on everything after it.
+TEST(Recording, OversizedRecordHeaderIsSkippedWithoutAllocatingIt) {
+    TempDir dir;
+    writeSmallRecording(dir / "a.sisp", 4);
+    std::string bytes = readFile(dir / "a.sisp");
+    std::string bogus = "SREC";
+    putU32(bogus, (1u << 30) - 1);  // within the format's limit, far beyond this file
+    putU32(bogus, 0);
+    putU32(bogus, static_cast<uint32_t>(::crc32(0L, reinterpret_cast<const Bytef*>(bogus.data()), 12)));
+    bytes.insert(recordOffset(2), bogus);
+    writeFile(dir / "a.sisp", bytes);
+    RecordingReader reader(dir / "a.sisp");
+    expectIntactRecords(reader, {1000, 1001, 1002, 1003});
+    ASSERT_EQ(reader.damage().size(), 1u);
+    EXPECT_EQ(reader.damage()[0].length, 16u) << reader.damageSummary();
+
+    // Cut inside the last record's payload: still a torn tail, named so.
+    writeSmallRecording(dir / "b.sisp", 3);
+    bytes = readFile(dir / "b.sisp");
+    writeFile(dir / "b.sisp", bytes.substr(0, bytes.size() - 10));
+    RecordingReader torn(dir / "b.sisp");
+    EXPECT_EQ(torn.size(), 2u);
+    ASSERT_EQ(torn.damage().size(), 1u);
+    EXPECT_EQ(torn.damage()[0].what.rfind("torn tail", 0), 0u) << torn.damageSummary();
+}
+
+// Issue: a ground-truth image with the wrong byte count (checksums valid) stopped the replay.
+TEST(Recording, DamagedGroundTruthDropsTheTruthNotThePair) {
+    TempDir dir;
+    RecordingWriter writer(dir / "a.sisp", smallHeader());
+    v1::RawPairRecord record = smallRecord(0);
+    encodeImage(cv::Mat(8, 16, CV_8UC3, cv::Scalar(1, 2, 3)), *record.mutable_truth()->mutable_primary_rgb());
+    record.mutable_truth()->mutable_primary_rgb()->mutable_data()->resize(100);  // 384 expected
+    writer.append(record);
+    writer.append(smallRecord(1));
+    RecordingReader reader(dir / "a.sisp");
+    ASSERT_EQ(reader.size(), 2u);
+    const RawPair pair = reader.read(0);
+    EXPECT_FALSE(pair.truth);
+    EXPECT_EQ(pair.primary.samples[0], 1000);
+    EXPECT_EQ(reader.truthDropped(), 1u);
+}
+
+// Issue: a disparity hint of 1e5 crashed the matcher; the header is range-checked now.
+TEST(Recording, DisparityHintBeyondTheMatchersRangeIsRefused) {
+    TempDir dir;
+    v1::RecordingHeader header = smallHeader();
+    header.mutable_calibration()->set_max_disparity(1e5f);
+    writeFile(dir / "a.sisp", encodeFileHeader(header) + encodeRecord(smallRecord(0)));
+    try {
+        RecordingReader reader(dir / "a.sisp");
+        FAIL();
+    } catch (const RecordingError& e) {
+        EXPECT_NE(std::string(e.what()).find("disparity hint 100000"), std::string::npos) << e.what();
+    }
 }

@@ -389,6 +389,9 @@ int main(int argc, char** argv) {
     } catch (const UsageError& e) {
         std::cerr << "stereoisp " << argv[1] << ": " << e.what() << " (see stereoisp " << argv[1] << " --help)\n";
         return 2;
+    } catch (const DamagedRecording& e) {
+        std::cerr << "stereoisp " << argv[1] << ": " << e.what() << "\n";
+        return 1;
     } catch (const std::exception& e) {
         std::cerr << "stereoisp " << argv[1] << ": " << e.what() << "\n";
         return 2;
