@@ -53,17 +53,39 @@ void Pipeline::stop() {
     source_.stop();
 }
 
+constexpr int kMaxConsecutiveFailures = 8;
+
+bool Pipeline::forEachPair(const char* stage, int& consecutiveFailures, const std::function<void()>& work) {
+    try {
+        work();
+        consecutiveFailures = 0;
+        return true;
+    } catch (const std::exception& e) {
+        const uint64_t failed = ++failed_;
+        if (++consecutiveFailures >= kMaxConsecutiveFailures)
+            throw std::runtime_error(std::string(e.what()) + " (" + std::to_string(consecutiveFailures) +
+                                     " pairs in a row)");
+        if (failed <= 10 || failed % 100 == 0)
+            spdlog::warn("{} stage: pair dropped: {} ({} failed so far)", stage, e.what(), failed);
+        return false;
+    }
+}
+
 void Pipeline::ingestLoop() {
     const SensorInfo& sensor = source_.sensor();
+    int failures = 0;
     while (!stopRequested_) {
         std::optional<RawPair> pair = source_.next();
         if (!pair) break;
         Stopwatch watch;
         FrameJob job;
-        job.primary = normaliseSamples(pair->primary.samples, sensor.width, sensor.height, sensor.blackLevel,
-                                       sensor.whiteLevel);
-        job.secondary = normaliseSamples(pair->secondary.samples, sensor.width, sensor.height, sensor.blackLevel,
-                                         sensor.whiteLevel);
+        if (!forEachPair("ingest", failures, [&] {
+                job.primary = normaliseSamples(pair->primary.samples, sensor.width, sensor.height, sensor.blackLevel,
+                                               sensor.whiteLevel);
+                job.secondary = normaliseSamples(pair->secondary.samples, sensor.width, sensor.height,
+                                                 sensor.blackLevel, sensor.whiteLevel);
+            }))
+            continue;
         // The samples are no longer needed; free them before the job waits in a queue.
         pair->primary.samples = {};
         pair->secondary.samples = {};
@@ -77,10 +99,14 @@ void Pipeline::ingestLoop() {
 
 void Pipeline::matchLoop() {
     const SensorInfo& sensor = source_.sensor();
+    int failures = 0;
     while (auto job = toMatch_.pop()) {
         Stopwatch watch;
         const NoiseParams noise = job->pair.noise.value_or(sensor.noise);
-        job->disparity = matcher_.match({job->primary, job->secondary, sensor.format, noise, options_.rectifier});
+        if (!forEachPair("match", failures, [&] {
+                job->disparity = matcher_.match({job->primary, job->secondary, sensor.format, noise, options_.rectifier});
+            }))
+            continue;
         matchTime_.record(watch.elapsedMs());
         toRestore_.push(std::move(*job));
     }
@@ -89,25 +115,29 @@ void Pipeline::matchLoop() {
 
 void Pipeline::restoreLoop() {
     const SensorInfo& sensor = source_.sensor();
+    int failures = 0;
     while (auto job = toRestore_.pop()) {
         Stopwatch watch;
-        std::optional<WarpedView> warped;
-        if (restorer_.usesSecondary())
-            warped = options_.rectifier
-                         ? warpThroughRectification(job->secondary, job->disparity, *options_.rectifier, sensor.format)
-                         : warpToPrimary(job->secondary, job->disparity, sensor.format);
-        // Subscribers get the disparity aligned with the RGB: the primary's native pixels.
-        if (options_.rectifier) {
-            if (options_.rectifiedOutput) job->disparityRectified = job->disparity;
-            job->disparity = options_.rectifier->toPrimaryNative(job->disparity);
-        }
-        const NoiseParams noise = job->pair.noise.value_or(sensor.noise);
-        job->rgb = restorer_.restore({job->primary, warped ? &*warped : nullptr, sensor.format, noise});
-        if (options_.rectifier && options_.rectifiedOutput) job->rgbRectified = options_.rectifier->rectifyPrimary(job->rgb);
+        if (!forEachPair("restore", failures, [&] { restoreOne(*job, sensor); })) continue;
         restoreTime_.record(watch.elapsedMs());
         toPublish_.push(std::move(*job));
     }
     toPublish_.close();
+}
+
+void Pipeline::restoreOne(FrameJob& job, const SensorInfo& sensor) {
+    std::optional<WarpedView> warped;
+    if (restorer_.usesSecondary())
+        warped = options_.rectifier ? warpThroughRectification(job.secondary, job.disparity, *options_.rectifier, sensor.format)
+                                    : warpToPrimary(job.secondary, job.disparity, sensor.format);
+    // Subscribers get the disparity aligned with the RGB: the primary's native pixels.
+    if (options_.rectifier) {
+        if (options_.rectifiedOutput) job.disparityRectified = job.disparity;
+        job.disparity = options_.rectifier->toPrimaryNative(job.disparity);
+    }
+    const NoiseParams noise = job.pair.noise.value_or(sensor.noise);
+    job.rgb = restorer_.restore({job.primary, warped ? &*warped : nullptr, sensor.format, noise});
+    if (options_.rectifier && options_.rectifiedOutput) job.rgbRectified = options_.rectifier->rectifyPrimary(job.rgb);
 }
 
 PipelineSnapshot Pipeline::snapshot(bool endOfStream) {
@@ -115,6 +145,7 @@ PipelineSnapshot Pipeline::snapshot(bool endOfStream) {
     stats.acquired = acquired_;
     stats.published = published_;
     stats.dropped = toMatch_.dropped() + toRestore_.dropped() + toPublish_.dropped();
+    stats.failed = failed_;
     const auto now = std::chrono::steady_clock::now();
     const double seconds = std::chrono::duration<double>(now - lastStats_).count();
     if (seconds > 0) stats.fps = static_cast<double>(stats.published - publishedAtLastStats_) / seconds;
@@ -206,9 +237,9 @@ std::string Pipeline::run() {
     std::string error = stageError_.empty() ? source_.error() : stageError_;
     PipelineSnapshot last = snapshot(true);
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-    spdlog::info("{} pairs in {:.2f} s ({:.1f} fps), {} dropped, latency p50 {:.1f} ms p99 {:.1f} ms", last.published,
-                 seconds, static_cast<double>(last.published) / seconds, last.dropped, last.latency.p50Ms,
-                 last.latency.p99Ms);
+    spdlog::info("{} pairs in {:.2f} s ({:.1f} fps), {} dropped, {} failed, latency p50 {:.1f} ms p99 {:.1f} ms",
+                 last.published, seconds, static_cast<double>(last.published) / seconds, last.dropped, last.failed,
+                 last.latency.p50Ms, last.latency.p99Ms);
     for (const auto& stage : last.stages)
         spdlog::info("  {:<8} mean {:6.2f} ms  p50 {:6.2f} ms  p99 {:6.2f} ms", stage.stage, stage.timing.meanMs,
                      stage.timing.p50Ms, stage.timing.p99Ms);

@@ -15,6 +15,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <functional>
 #include <mutex>
 #include <string>
 #include <vector>
@@ -51,6 +52,7 @@ struct StageStats {
 
 struct PipelineSnapshot {
     uint64_t acquired = 0, published = 0, dropped = 0;
+    uint64_t failed = 0;  // pairs a stage threw on: dropped, the stream went on
     double fps = 0;  // since the previous snapshot
     TimingSummary latency;
     std::vector<StageStats> stages;
@@ -106,6 +108,11 @@ private:
     void matchLoop();
     void restoreLoop();
     void publishLoop();
+    // One pair's work in a stage. A pair the stage throws on is counted and dropped; only a
+    // run of failures (a stage that cannot work at all) ends the stream. Returns false when
+    // the pair was dropped.
+    bool forEachPair(const char* stage, int& consecutiveFailures, const std::function<void()>& work);
+    void restoreOne(FrameJob& job, const SensorInfo& sensor);
     PipelineSnapshot snapshot(bool endOfStream);
 
     PairSource& source_;
@@ -116,7 +123,7 @@ private:
 
     Channel<FrameJob> toMatch_, toRestore_, toPublish_;
     StageTimer ingestTime_, matchTime_, restoreTime_, publishTime_, latency_;
-    std::atomic<uint64_t> acquired_{0}, published_{0};
+    std::atomic<uint64_t> acquired_{0}, published_{0}, failed_{0};
     std::atomic<bool> stopRequested_{false};
     uint64_t publishedAtLastStats_ = 0;
     std::chrono::steady_clock::time_point lastStats_;

@@ -20,7 +20,7 @@ target_link_libraries(test_isp PRIVATE stereoisp_isp)
 stereoisp_test(test_replay test_recording.cpp test_replay_source.cpp test_datasets.cpp)
 target_link_libraries(test_replay PRIVATE stereoisp_replay stereoisp_datasets ZLIB::ZLIB)
 
-stereoisp_test(test_daemon test_channel.cpp test_config.cpp test_publish.cpp test_v4l2.cpp)
+stereoisp_test(test_daemon test_channel.cpp test_config.cpp test_publish.cpp test_v4l2.cpp test_pipeline.cpp)
 target_link_libraries(test_daemon PRIVATE stereoisp_daemon stereoisp_clients)
 
 stereoisp_test(test_capture test_capture.cpp emulated_v4l2.cpp test_libcamera.cpp)

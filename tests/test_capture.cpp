@@ -11,6 +11,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "capture/device_list.h"
+#include "collecting_sink.h"
 #include "capture/paired_source.h"
 #include "capture/v4l2_camera.h"
 #include "daemon/pipeline.h"
@@ -21,6 +22,7 @@
 
 using namespace stereoisp;
 using namespace stereoisp::testing;
+using stereoisp::fixtures::CollectingSink;
 using namespace std::chrono_literals;
 
 namespace {
@@ -433,21 +435,6 @@ TEST(SourceSpec, V4l2SpecOpensBothCamerasThroughTheSeam) {
     EXPECT_EQ(source->stats().cameras.size(), 2u);
 }
 
-namespace {
-
-class CollectingSink final : public FrameSink {
-public:
-    void publish(const ProcessedFrame& frame) override {
-        frames.push_back(frame.sequence);
-        ASSERT_EQ(frame.rgb.size(), cv::Size(320, 240));
-    }
-    void publishStats(const PipelineSnapshot& stats) override { last = stats; }
-    std::vector<uint64_t> frames;
-    PipelineSnapshot last;
-};
-
-}  // namespace
-
 TEST(PairedCameras, PipelineOverTwoEmulatedCamerasPublishesPairsAndCameraStats) {
     auto devices = twoSensors();
     CameraRequest r = request();
@@ -468,6 +455,7 @@ TEST(PairedCameras, PipelineOverTwoEmulatedCamerasPublishesPairsAndCameraStats) 
     stopper.join();
     EXPECT_GE(sink.frames.size(), 10u) << "about 45 pairs in 1.5 s at 30 fps";
     EXPECT_TRUE(std::is_sorted(sink.frames.begin(), sink.frames.end()));
+    EXPECT_EQ(sink.size, cv::Size(320, 240));
     ASSERT_EQ(sink.last.source.cameras.size(), 2u);
     EXPECT_GE(sink.last.source.cameras[1].frames, sink.frames.size());
     EXPECT_EQ(sink.last.source.skew.pairs, sink.last.acquired);
