@@ -19,6 +19,8 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(STEREOISP_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(STEREOISP_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+# The parsers alone, with ASan + UBSan, and their libFuzzer targets (clang): scripts/fuzz.sh.
+option(STEREOISP_FUZZ "Build only the input parsers and the fuzz targets of fuzz/" OFF)
 
 set(STEREOISP_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "The shared data folder (PROTOCOL.md)")
 
@@ -36,6 +38,15 @@ pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 option(STEREOISP_WITH_LIBCAMERA "Build the libcamera source" ON)
 if(STEREOISP_WITH_LIBCAMERA)
   pkg_check_modules(LIBCAMERA REQUIRED IMPORTED_TARGET libcamera)
+endif()
+
+if(STEREOISP_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+  foreach(folder common proto isp replay capture daemon clients fuzz)
+    add_subdirectory(${folder})
+  endforeach()
+  return()
 endif()
 
 add_subdirectory(common)

@@ -27,6 +27,18 @@ FrameSubscriber::FrameSubscriber(const std::string& endpoint) : context_(1), soc
     }
 }
 
+std::optional<StreamMessage> decodeStreamMessage(const std::string& topic, const void* payload, std::size_t size) {
+    auto decode = [&](auto message) -> StreamMessage {
+        if (size > static_cast<std::size_t>(INT32_MAX) || !message.ParseFromArray(payload, static_cast<int>(size)))
+            throw std::runtime_error("cannot decode '" + topic + "' message");
+        return message;
+    };
+    if (topic == "rgb") return decode(v1::RgbFrame());
+    if (topic == "disparity") return decode(v1::DisparityFrame());
+    if (topic == "stats") return decode(v1::PipelineStats());
+    return std::nullopt;
+}
+
 std::optional<StreamMessage> FrameSubscriber::receive(std::chrono::milliseconds timeout) {
     const auto deadline = std::chrono::steady_clock::now() + timeout;
     for (;;) {
@@ -42,15 +54,7 @@ std::optional<StreamMessage> FrameSubscriber::receive(std::chrono::milliseconds 
             (void)socket_.recv(extra);
             if (!extra.more()) break;
         }
-        const std::string name = topic.to_string();
-        auto decode = [&](auto message) -> StreamMessage {
-            if (!message.ParseFromArray(payload.data(), static_cast<int>(payload.size())))
-                throw std::runtime_error("cannot decode '" + name + "' message");
-            return message;
-        };
-        if (name == "rgb") return decode(v1::RgbFrame());
-        if (name == "disparity") return decode(v1::DisparityFrame());
-        if (name == "stats") return decode(v1::PipelineStats());
+        if (auto message = decodeStreamMessage(topic.to_string(), payload.data(), payload.size())) return message;
         // A topic this subscriber does not know (prefix matching delivers e.g. a newer daemon's
         // "rgb..." topics): skipped.
     }

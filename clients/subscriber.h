@@ -16,6 +16,10 @@ namespace stereoisp {
 
 using StreamMessage = std::variant<v1::RgbFrame, v1::DisparityFrame, v1::PipelineStats>;
 
+// One message as it came off the wire: nullopt for a topic this subscriber does not know;
+// throws std::runtime_error for a payload that cannot be decoded.
+std::optional<StreamMessage> decodeStreamMessage(const std::string& topic, const void* payload, std::size_t size);
+
 // Owns its context and socket. Thread rules: one thread uses a subscriber.
 class FrameSubscriber {
 public:

@@ -4,6 +4,10 @@ add_library(stereoisp_sources STATIC sources.cpp)
 target_include_directories(stereoisp_sources PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(stereoisp_sources PUBLIC stereoisp_replay stereoisp_capture stereoisp_common)
 
+if(STEREOISP_FUZZ)
+  return()  # the fuzz build takes the sources table only
+endif()
+
 add_library(stereoisp_daemon STATIC pipeline.cpp publisher.cpp config.cpp)
 target_include_directories(stereoisp_daemon PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(stereoisp_daemon PUBLIC stereoisp_isp stereoisp_sources stereoisp_proto

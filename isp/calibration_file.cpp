@@ -63,25 +63,28 @@ cv::Matx<double, M, N> matrix(const cv::FileNode& node, const std::string& file,
     return out;
 }
 
-cv::Size sizeOf(const cv::FileStorage& storage) {
+cv::Size sizeOf(const cv::FileStorage& storage, const std::string& file) {
     const int width = storage["image_width"].empty() ? 0 : static_cast<int>(storage["image_width"]);
     const int height = storage["image_height"].empty() ? 0 : static_cast<int>(storage["image_height"]);
+    if (width < 0 || height < 0 || width > 65536 || height > 65536)
+        throw CalibrationError(file + ": image size " + std::to_string(width) + "x" + std::to_string(height) +
+                               " is not a sensor's (1..65536 a side)");
     return {width, height};
 }
 
 cv::Size agreeOnSize(const cv::Size& fromFile, const cv::Size& sensor, const std::string& file) {
-    if (fromFile.area() > 0 && sensor.area() > 0 && fromFile != sensor)
+    if (fromFile.area() > 0 && sensor.width > 0 && sensor.height > 0 && fromFile != sensor)
         throw CalibrationError(file + ": calibrated for " + std::to_string(fromFile.width) + "x" +
                                std::to_string(fromFile.height) + ", the sensor delivers " + std::to_string(sensor.width) +
                                "x" + std::to_string(sensor.height));
     const cv::Size size = fromFile.area() > 0 ? fromFile : sensor;
-    if (size.area() <= 0) throw CalibrationError(file + ": no image size (image_width, image_height) and no sensor to take it from");
+    if (size.width <= 0 || size.height <= 0) throw CalibrationError(file + ": no image size (image_width, image_height) and no sensor to take it from");
     return size;
 }
 
 CameraGeometry rosCamera(const std::string& file, const cv::Size& sensor, cv::Size& size) {
     cv::FileStorage storage = openStorage(file);
-    size = agreeOnSize(sizeOf(storage), sensor, file);
+    size = agreeOnSize(sizeOf(storage, file), sensor, file);
     CameraGeometry camera;
     camera.K = matrix<3, 3>(storage["camera_matrix"], file, "camera_matrix");
     camera.distortionModel = storage["distortion_model"].empty() ? "plumb_bob" : std::string(storage["distortion_model"]);
@@ -119,7 +122,7 @@ StereoRig readCalibration(const std::string& spec, const cv::Size& sensorSize) {
     cv::FileStorage storage = openStorage(spec);
     if (storage["M1"].empty() && !storage["camera_matrix"].empty())
         throw CalibrationError(spec + ": a ROS camera_info file describes one camera; give LEFT.yaml,RIGHT.yaml");
-    const cv::Size size = agreeOnSize(sizeOf(storage), sensorSize, spec);
+    const cv::Size size = agreeOnSize(sizeOf(storage, spec), sensorSize, spec);
     const auto K1 = matrix<3, 3>(storage["M1"], spec, "M1");
     const auto K2 = matrix<3, 3>(storage["M2"], spec, "M2");
     const auto D1 = numbers(storage["D1"], spec, "D1");

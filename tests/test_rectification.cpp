@@ -125,6 +125,10 @@ TEST(Calibration, BadFilesAreNamedWithTheProblem) {
     writeFile(dir / "zero.yaml", "M1: [0,0,0, 0,0,0, 0,0,1]\nM2: [1,0,0, 0,1,0, 0,0,1]\nD1: [0,0,0,0,0]\nD2: [0,0,0,0,0]\n"
                                  "R: [1,0,0, 0,1,0, 0,0,1]\nT: [-0.1, 0, 0]\nimage_width: 320\nimage_height: 240\n");
     EXPECT_NE(error((dir / "zero.yaml").string()).find("fx, fy > 0"), std::string::npos);
+    // Found by fuzz_calibration: a size whose area overflows int.
+    writeFile(dir / "huge.yaml", "image_width: 2147483647\nimage_height: 480\nM1: [1,0,0, 0,1,0, 0,0,1]\n");
+    EXPECT_NE(error((dir / "huge.yaml").string(), {640, 480}).find("image size 2147483647x480 is not a sensor's"),
+              std::string::npos);
     writeFile(dir / "junk.yaml", "this: [is not\n");
     EXPECT_NE(error((dir / "junk.yaml").string()).find("junk.yaml"), std::string::npos);
 }
