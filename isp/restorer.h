@@ -19,6 +19,9 @@ struct RestoreInput {
     const WarpedView* warped;        // secondary on the primary's grid; nullptr for one view
     const BayerFormat& format;
     const NoiseParams& noise;
+    // For a primary that is already a fusion of views (e.g. fused in linear light before a
+    // tone change): how many samples each pixel averages, as FusedMosaic::views. Null: one.
+    const cv::Mat* views = nullptr;
 };
 
 // Thread rules: one restorer object is used by one pipeline thread at a time.

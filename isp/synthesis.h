@@ -1,6 +1,7 @@
 #pragma once
 // Raw pairs synthesised from RGB stereo data, PROTOCOL.md section 1.
 
+#include <array>
 #include <random>
 
 #include <opencv2/core.hpp>
@@ -16,6 +17,19 @@ struct NoisyRawPair {
     cv::Mat secondary;
     NoiseParams noise;
 };
+
+// PROTOCOL.md section 6: sRGB images unprocessed into a sensor's linear raw (Brooks et al.
+// 2019). One draw of metadata per image (both views share it: one rig).
+struct LinearRawMetadata {
+    cv::Matx33d rgbToCamera;                    // rows normalised to sum 1
+    cv::Matx33d cameraToSrgb;                   // its inverse
+    std::array<double, 3> whiteBalance{1, 1, 1};  // red_gain * rgb_gain, rgb_gain, blue_gain * rgb_gain
+};
+// Draws, in this order: the four XYZ-to-camera weights, rgb_gain, red_gain, blue_gain.
+LinearRawMetadata drawLinearRawMetadata(std::mt19937_64& rng);
+// Inverse smoothstep, inverse gamma 2.2, rgb2cam, gains divided out with the highlight-
+// preserving mask (inflection 0.9), clip to [0, 1]. CV_32FC3 in and out.
+cv::Mat unprocessToLinear(const cv::Mat& srgb, const LinearRawMetadata& metadata);
 
 // A rectified dataset pair as a calibrated rig's native cameras would have seen it.
 struct UnrectifiedPair {

@@ -37,6 +37,9 @@ public:
             // No second view: the primary stands in for it, marked invalid.
             input = stereoViewInput(primary, primary, cv::Mat::zeros(primary.size(), CV_8UC1), in.noise,
                                     net_.architecture().validity);
+        } else if (in.views) {
+            const cv::Mat views = align.pad(*in.views);
+            input = singleViewInput(primary, in.noise, &views);
         } else {
             input = singleViewInput(primary, in.noise);
         }

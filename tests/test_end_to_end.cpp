@@ -401,3 +401,23 @@ TEST_F(EndToEnd, CalibratedRigIsRectifiedOnTheWayThrough) {
     EXPECT_EQ(depth.status, 2);
     EXPECT_NE(depth.err.find("--publish-rectified and --publish-depth need a calibrated rig"), std::string::npos) << depth.err;
 }
+
+// PROTOCOL section 6 against the independent implementation it quotes: plain bilinear with
+// the true metadata scores 17.98 dB at LP10 on the 9 Middlebury 2014 quarter scenes (20.30
+// at P10). Random draws differ between implementations, so within 0.3 dB.
+TEST(Evaluation, LinearRawConditionMatchesTheProtocolsReference) {
+    TempDir dir;
+    const ProcessResult r = runProcess(
+        {kTool, "eval", (kData / "stereo/middlebury2014q").string(), "--rows", "bilinear", "--condition", "LP10"}, dir / "lp10");
+    ASSERT_EQ(r.status, 0) << r.err;
+    EXPECT_NE(r.out.find("protocol v1.1, condition LP10"), std::string::npos) << r.out;
+    double psnr = 0;
+    const auto at = r.out.find("| bilinear |");
+    ASSERT_NE(at, std::string::npos) << r.out;
+    ASSERT_EQ(std::sscanf(r.out.c_str() + at, "| bilinear | %lf", &psnr), 1);
+    EXPECT_NEAR(psnr, 17.98, 0.3);
+    const ProcessResult bad = runProcess({kTool, "eval", (kData / "stereo/middlebury2014q").string(), "--rows", "classic",
+                                          "--condition", "LP10"},
+                                         dir / "bad");
+    EXPECT_NE(bad.err.find("row 'classic' is not one of section 6's"), std::string::npos) << bad.err;
+}

@@ -8,6 +8,7 @@
 #include <functional>
 #include <iostream>
 #include <map>
+#include <numeric>
 #include <random>
 #include <sstream>
 
@@ -18,6 +19,7 @@
 #include "isp/classic.h"
 #include "isp/demosaic.h"
 #include "isp/calibration_file.h"
+#include "isp/colour.h"
 #include "isp/metrics.h"
 #include "isp/rectification.h"
 #include "isp/synthesis.h"
@@ -34,7 +36,54 @@ const std::vector<std::string> kRowOrder{"bilinear",  "classic", "single",      
                                          "stereo-est", "same",    "same-visible", "oracle",      "paper-unwarped", "paper-stereo-gt",
                                          "paper-stereo-est", "paper-same"};
 const std::vector<std::string> kStereoRows{"unwarped", "stereo-gt", "stereo-est", "same", "same-visible", "paper-unwarped",
-                                           "paper-stereo-gt", "paper-stereo-est", "paper-same"};
+                                           "paper-stereo-gt", "paper-stereo-est", "paper-same", "stereo-est-awb"};
+// PROTOCOL section 6 (linear raw): its rows in order.
+const std::vector<std::string> kLinearRows{"bilinear", "single", "stereo-gt", "stereo-est", "same", "oracle",
+                                           "single-awb", "stereo-est-awb"};
+
+// LP<alpha> (photons on the linear mosaic), LREAD (Brooks et al.'s shot / read pair), Lclean.
+struct LinearCondition {
+    std::string name;
+    double photons = 0;
+    bool shotRead = false;
+};
+
+std::optional<LinearCondition> parseLinearCondition(const std::string& text) {
+    if (text.size() < 2 || text[0] != 'L') return std::nullopt;
+    if (text == "Lclean") return LinearCondition{text, 0, false};
+    if (text == "LREAD") return LinearCondition{text, 0, true};
+    const auto photons = NoiseCondition::parse(text.substr(1));
+    if (!photons || photons->name()[0] != 'P') return std::nullopt;
+    return LinearCondition{text, std::stod(text.substr(2)), false};
+}
+
+// One image under a linear condition: every row re-draws metadata, then noise, from the
+// image's seed, so they all see the same camera.
+struct LinearDraw {
+    LinearRawMetadata metadata;
+    NoisyRawPair raw;  // linear, not white balanced
+};
+
+LinearDraw drawLinear(const cv::Mat& left, const cv::Mat& right, const BayerFormat& format, const LinearCondition& condition,
+                      uint64_t seed, bool doubled) {
+    std::mt19937_64 rng(seed);
+    LinearDraw draw;
+    draw.metadata = drawLinearRawMetadata(rng);
+    NoiseParams noise;
+    if (condition.shotRead) {
+        const double logShot = std::uniform_real_distribution<double>(std::log(1e-4), std::log(1.2e-2))(rng);
+        const double logRead = 2.18 * logShot + 1.20 + std::normal_distribution<double>(0.0, 0.26)(rng);
+        noise = {std::exp(logShot), std::exp(logRead)};
+    }
+    draw.raw.primary = mosaicFromRgb(unprocessToLinear(left, draw.metadata), format);
+    draw.raw.secondary = mosaicFromRgb(unprocessToLinear(right, draw.metadata), format);
+    if (condition.photons > 0) noise = NoiseCondition::photons(condition.photons).paramsFor(cv::mean(draw.raw.primary)[0]);
+    if (doubled) noise = {noise.a / 2, noise.b / 2};  // twice the photons: the oracle
+    draw.raw.noise = noise;
+    addNoise(draw.raw.primary, noise, rng);
+    addNoise(draw.raw.secondary, noise, rng);
+    return draw;
+}
 
 struct Score {
     double psnr = 0, ssim = 0;
@@ -143,9 +192,136 @@ std::string jsonNumber(double value) {
 
 }  // namespace
 
+// PROTOCOL section 6: linear raw by unprocessing, restored and processed back to sRGB.
+// The sRGB-mosaic networks run on the white-balanced mosaic gamma-encoded, where they were
+// trained, with the noise carried through the gamma (isp/colour.h); matching runs on the
+// linear mosaic, as in the daemon.
+int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condition) {
+    const auto order = BayerFormat::orderFromString(options.cfa);
+    if (!order) throw std::runtime_error("unknown CFA '" + options.cfa + "'");
+    const BayerFormat format(*order, 16);
+    if (options.imagesOnly || options.stereoOnly || !options.calibration.empty())
+        throw std::runtime_error("linear conditions take stereo folders (no --images, --stereo-only, --calibration)");
+    const std::vector<Scene> scenes = loadInputs(options, std::nullopt);
+    std::vector<std::string> rows = options.rows.empty() ? kLinearRows : options.rows;
+    for (const auto& row : rows)
+        if (std::find(kLinearRows.begin(), kLinearRows.end(), row) == kLinearRows.end())
+            throw std::runtime_error("row '" + row + "' is not one of section 6's");
+    auto wants = [&](const std::string& row) { return std::find(rows.begin(), rows.end(), row) != rows.end(); };
+    const bool needsNetwork = std::any_of(rows.begin(), rows.end(), [](const std::string& r) { return r != "bilinear"; });
+    if (needsNetwork && options.singleWeights.empty()) throw std::runtime_error("rows need --single WEIGHTS");
+    std::unique_ptr<Restorer> single;
+    if (needsNetwork) single = makeLearnedRestorer(LearnedKind::Single, options.singleWeights, options.device, options.threads);
+    std::printf("protocol v1.1, condition %s, CFA %s, %zu image(s)%s%s\n", condition.name.c_str(), options.cfa.c_str(),
+                scenes.size(), options.split.empty() ? "" : ", split: ", options.split.c_str());
+    std::map<std::string, std::vector<double>> psnr;
+    std::vector<double> deltaE;
+    std::vector<std::string> names;
+    for (std::size_t i = 0; i < scenes.size(); ++i) {
+        const Scene& scene = scenes[i];
+        std::fprintf(stderr, "\r[%zu/%zu] %-40s", i + 1, scenes.size(), scene.name.c_str());
+        names.push_back(scene.name);
+        const cv::Mat truth = toRgb8(scene.left);
+        const LinearDraw draw = drawLinear(scene.left, scene.right, format, condition, 1000 + i, false);
+        const std::array<double, 3>& gains = draw.metadata.whiteBalance;
+        // White balance, the network domain, restore, back to linear, colour, gamma, tone.
+        // A second view is fused in the raw linear domain, where the noise model holds (fusing
+        // the gamma-encoded views gained nothing, NOTES.md); the fusion is then balanced and encoded.
+        auto develop = [&](Restorer& restorer, const cv::Mat& primary, const WarpedView* warped, const NoiseParams& noise,
+                           const std::array<double, 3>& wb) {
+            // Fused before white balance: there the noise model holds for every CFA colour.
+            cv::Mat raw = primary;
+            std::optional<cv::Mat> views;
+            if (warped) {
+                FusedMosaic fused = fuseViews(primary, *warped, format, noise);
+                raw = fused.mosaic;
+                views = fused.views;
+            }
+            const cv::Mat balanced = whiteBalanceMosaic(raw, format, wb);
+            const double level = cv::mean(whiteBalanceMosaic(primary, format, wb))[0];
+            const NoiseParams encodedNoise = noiseAfterGamma(noise, level, wb[1]);
+            const cv::Mat rgb =
+                restorer.restore({gammaEncode(balanced), nullptr, format, encodedNoise, views ? &*views : nullptr});
+            return cameraToDisplay(gammaDecode(rgb), draw.metadata.cameraToSrgb);
+        };
+        auto score = [&](const std::string& row, const cv::Mat& rgb) { psnr[row].push_back(psnr8(rgb, truth)); };
+        const cv::Mat allValid(draw.raw.primary.size(), CV_8UC1, cv::Scalar(255));
+        if (wants("bilinear"))
+            score("bilinear", cameraToDisplay(demosaicBilinear(whiteBalanceMosaic(draw.raw.primary, format, gains), format),
+                                              draw.metadata.cameraToSrgb));
+        if (wants("single")) score("single", develop(*single, draw.raw.primary, nullptr, draw.raw.noise, gains));
+        if (wants("oracle")) {
+            const LinearDraw twice = drawLinear(scene.left, scene.right, format, condition, 1000 + i, true);
+            score("oracle", develop(*single, twice.raw.primary, nullptr, twice.raw.noise, gains));
+        }
+        if (wants("same")) {
+            const LinearDraw same = drawLinear(scene.left, scene.left, format, condition, 1000 + i, false);
+            const WarpedView view{same.raw.secondary, allValid, {}, {}};
+            score("same", develop(*single, same.raw.primary, &view, same.raw.noise, gains));
+        }
+        if (wants("stereo-gt")) {
+            const WarpedView gt = warpToPrimary(draw.raw.secondary, disparityFromTruth(scene.disparity), format);
+            score("stereo-gt", develop(*single, draw.raw.primary, &gt, draw.raw.noise, gains));
+        }
+        // Automatic white balance from the image: red and blue against green from a bilinear
+        // demosaic of the raw; the exposure gain (rgb_gain) stays the camera's.
+        const std::array<double, 3> estimated = [&] {
+            cv::Mat rgb = demosaicBilinear(draw.raw.primary, format), smooth;
+            cv::blur(rgb, smooth, {5, 5});
+            const auto wb = estimateWhiteBalance(smooth);
+            return std::array<double, 3>{wb[0] * gains[1], gains[1], wb[2] * gains[1]};
+        }();
+        if (wants("single-awb")) score("single-awb", develop(*single, draw.raw.primary, nullptr, draw.raw.noise, estimated));
+        if (wants("stereo-est") || wants("stereo-est-awb")) {
+            SgbmOptions sgbm;
+            sgbm.maxDisparity = searchRange(scene.disparity, options.maxDisparity);
+            auto matcher = makeStereoMatcher(options.matcher, sgbm);
+            const Disparity estimate = matcher->match({draw.raw.primary, draw.raw.secondary, format, draw.raw.noise});
+            const WarpedView est = warpToPrimary(draw.raw.secondary, estimate, format);
+            if (wants("stereo-est")) score("stereo-est", develop(*single, draw.raw.primary, &est, draw.raw.noise, gains));
+            if (wants("stereo-est-awb")) {
+                const cv::Mat rgb = develop(*single, draw.raw.primary, &est, draw.raw.noise, estimated);
+                score("stereo-est-awb", rgb);
+                cv::Mat truthRgb;
+                scene.left.convertTo(truthRgb, CV_32FC3);
+                deltaE.push_back(meanCiede2000(rgb, truthRgb));
+            }
+        }
+    }
+    std::fprintf(stderr, "\n");
+    auto mean = [](const std::vector<double>& v) { return v.empty() ? NAN : std::accumulate(v.begin(), v.end(), 0.0) / v.size(); };
+    const double single_ = psnr.count("single") ? mean(psnr["single"]) : NAN;
+    const double limit = psnr.count("oracle") ? mean(psnr["oracle"]) - single_ : NAN;
+    std::printf("\n| row | PSNR dB | gain over single dB | efficiency |\n|---|---|---|---|\n");
+    for (const auto& row : rows) {
+        const double value = mean(psnr[row]);
+        const bool stereo = row == "stereo-gt" || row == "stereo-est" || row == "same" || row == "stereo-est-awb";
+        std::printf("| %s | %.2f |", row.c_str(), value);
+        if (std::isfinite(single_) && row != "single") std::printf(" %+.2f |", value - single_);
+        else std::printf(" |");
+        if (stereo && std::isfinite(limit) && limit > 0) std::printf(" %.2f |\n", (value - single_) / limit);
+        else std::printf(" |\n");
+    }
+    if (!deltaE.empty()) std::printf("\nmean CIEDE2000 of stereo-est-awb: %.2f\n", mean(deltaE));
+    std::printf("\nper image PSNR dB:\n| image |");
+    for (const auto& row : rows) std::printf(" %s |", row.c_str());
+    std::printf("%s\n|---|", deltaE.empty() ? "" : " deltaE |");
+    for (std::size_t r = 0; r < rows.size() + (deltaE.empty() ? 0 : 1); ++r) std::printf("---|");
+    std::printf("\n");
+    for (std::size_t i = 0; i < names.size(); ++i) {
+        std::printf("| %s |", names[i].c_str());
+        for (const auto& row : rows) std::printf(" %.2f |", psnr[row][i]);
+        if (!deltaE.empty()) std::printf(" %.2f |", deltaE[i]);
+        std::printf("\n");
+    }
+    return 0;
+}
+
 int runEvaluation(const EvalOptions& options) {
-    const auto condition = NoiseCondition::parse(options.condition);
-    if (!condition) throw std::runtime_error("unknown condition '" + options.condition + "'");
+    const auto linear = parseLinearCondition(options.condition);
+    const auto condition = linear ? NoiseCondition::parse("clean") : NoiseCondition::parse(options.condition);
+    if (!condition) throw std::runtime_error("unknown condition '" + options.condition + "' (P10, P100, G10, clean, LP10, LP100, LREAD, Lclean)");
+    if (linear) return runLinearEvaluation(options, *linear);
     const auto order = BayerFormat::orderFromString(options.cfa);
     if (!order) throw std::runtime_error("unknown CFA '" + options.cfa + "'");
     const BayerFormat format(*order, 16);

@@ -1,0 +1,153 @@
+#include "isp/colour.h"
+
+#include <cmath>
+
+#include <opencv2/imgproc.hpp>
+
+namespace stereoisp {
+
+cv::Mat whiteBalanceMosaic(const cv::Mat& mosaic, const BayerFormat& format, const std::array<double, 3>& gains) {
+    CV_Assert(mosaic.type() == CV_32FC1);
+    cv::Mat out(mosaic.size(), CV_32FC1);
+    const float tile[2][2] = {{static_cast<float>(gains[static_cast<int>(format.colourAt(0, 0))]),
+                               static_cast<float>(gains[static_cast<int>(format.colourAt(1, 0))])},
+                              {static_cast<float>(gains[static_cast<int>(format.colourAt(0, 1))]),
+                               static_cast<float>(gains[static_cast<int>(format.colourAt(1, 1))])}};
+    for (int y = 0; y < mosaic.rows; ++y) {
+        const float* in = mosaic.ptr<float>(y);
+        float* o = out.ptr<float>(y);
+        for (int x = 0; x < mosaic.cols; ++x) o[x] = in[x] * tile[y & 1][x & 1];
+    }
+    return out;
+}
+
+cv::Mat cameraToDisplay(const cv::Mat& cameraRgb, const cv::Matx33d& cameraToSrgb) {
+    CV_Assert(cameraRgb.type() == CV_32FC3);
+    cv::Mat linear;
+    cv::transform(cameraRgb, linear, cv::Matx33f(cameraToSrgb));
+    cv::Mat out(linear.size(), CV_32FC3);
+    for (int y = 0; y < linear.rows; ++y) {
+        const cv::Vec3f* in = linear.ptr<cv::Vec3f>(y);
+        cv::Vec3f* o = out.ptr<cv::Vec3f>(y);
+        for (int x = 0; x < linear.cols; ++x)
+            for (int c = 0; c < 3; ++c) {
+                const float v = std::pow(std::max(std::min(in[x][c], 1.f), 1e-8f), 1.f / 2.2f);
+                o[x][c] = 3.f * v * v - 2.f * v * v * v;
+            }
+    }
+    return out;
+}
+
+cv::Mat gammaEncode(const cv::Mat& linear) {
+    cv::Mat clipped, out;
+    cv::max(linear, 1e-8, clipped);
+    cv::pow(clipped, 1.0 / 2.2, out);
+    return out;
+}
+
+cv::Mat gammaDecode(const cv::Mat& encoded) {
+    cv::Mat clipped, out;
+    cv::max(encoded, 0.0, clipped);
+    cv::pow(clipped, 2.2, out);
+    return out;
+}
+
+NoiseParams noiseAfterGamma(const NoiseParams& linear, double meanSignal, double gain) {
+    // y = (g x)^(1/2.2): dy/dx at the mean level m (of g x) is (1/2.2) m^(1/2.2 - 1) g, and
+    // var(x) = a m / g + b there.
+    const double m = std::max(meanSignal, 1e-4);
+    const double slope = (1.0 / 2.2) * std::pow(m, 1.0 / 2.2 - 1.0);
+    NoiseParams out;
+    out.b = slope * slope * (gain * linear.a * m + gain * gain * linear.b);
+    return out;
+}
+
+std::array<double, 3> estimateWhiteBalance(const cv::Mat& cameraRgb) {
+    CV_Assert(cameraRgb.type() == CV_32FC3);
+    // Grey world, re-weighted: pixels far from grey under the current gains are coloured
+    // objects, not the light. (Grey edge, Minkowski 6, was worse on the val scenes: LP100
+    // single-awb 23.94 against 25.08 dB.)
+    cv::Vec3d gains(1, 1, 1);
+    for (int iteration = 0; iteration < 4; ++iteration) {
+        cv::Vec3d sum(0, 0, 0);
+        double weight = 0;
+        for (int y = 0; y < cameraRgb.rows; y += 2)
+            for (int x = 0; x < cameraRgb.cols; x += 2) {
+                const cv::Vec3f p = cameraRgb.at<cv::Vec3f>(y, x);
+                const double r = p[0] * gains[0], g = p[1], b = p[2] * gains[2];
+                const double luma = (r + g + b) / 3;
+                if (luma < 0.02 || std::max({p[0], p[1], p[2]}) > 0.95f) continue;  // noise floor, clipping
+                const double chroma = (std::abs(r - g) + std::abs(b - g)) / luma;
+                const double w = iteration == 0 ? 1.0 : 1.0 / (1.0 + 4.0 * chroma * chroma);
+                sum += cv::Vec3d(p[0], p[1], p[2]) * w;
+                weight += w;
+            }
+        if (weight <= 0 || sum[0] <= 0 || sum[2] <= 0) break;
+        gains = {sum[1] / sum[0], 1.0, sum[1] / sum[2]};
+    }
+    return {gains[0], 1.0, gains[2]};
+}
+
+namespace {
+
+cv::Vec3d srgbToLab(const cv::Vec3f& srgb) {
+    auto linear = [](double c) { return c <= 0.04045 ? c / 12.92 : std::pow((c + 0.055) / 1.055, 2.4); };
+    const double r = linear(std::clamp<double>(srgb[0], 0, 1)), g = linear(std::clamp<double>(srgb[1], 0, 1)),
+                 b = linear(std::clamp<double>(srgb[2], 0, 1));
+    const double X = (0.4124564 * r + 0.3575761 * g + 0.1804375 * b) / 0.95047;
+    const double Y = 0.2126729 * r + 0.7151522 * g + 0.0721750 * b;
+    const double Z = (0.0193339 * r + 0.1191920 * g + 0.9503041 * b) / 1.08883;
+    auto f = [](double t) { return t > 216.0 / 24389.0 ? std::cbrt(t) : (24389.0 / 27.0 * t + 16.0) / 116.0; };
+    return {116 * f(Y) - 16, 500 * (f(X) - f(Y)), 200 * (f(Y) - f(Z))};
+}
+
+}  // namespace
+
+// Sharma, Wu and Dalal (2005).
+double ciede2000(const cv::Vec3d& lab1, const cv::Vec3d& lab2) {
+    const double L1 = lab1[0], a1 = lab1[1], b1 = lab1[2], L2 = lab2[0], a2 = lab2[1], b2 = lab2[2];
+    const double C1 = std::hypot(a1, b1), C2 = std::hypot(a2, b2), Cm = (C1 + C2) / 2;
+    const double G = 0.5 * (1 - std::sqrt(std::pow(Cm, 7) / (std::pow(Cm, 7) + std::pow(25.0, 7))));
+    const double a1p = (1 + G) * a1, a2p = (1 + G) * a2;
+    const double C1p = std::hypot(a1p, b1), C2p = std::hypot(a2p, b2);
+    auto hue = [](double b, double a) {
+        if (a == 0 && b == 0) return 0.0;
+        double h = std::atan2(b, a) * 180 / CV_PI;
+        return h < 0 ? h + 360 : h;
+    };
+    const double h1p = hue(b1, a1p), h2p = hue(b2, a2p);
+    const double dLp = L2 - L1, dCp = C2p - C1p;
+    double dhp = 0;
+    if (C1p * C2p != 0) {
+        dhp = h2p - h1p;
+        if (dhp > 180) dhp -= 360;
+        else if (dhp < -180) dhp += 360;
+    }
+    const double dHp = 2 * std::sqrt(C1p * C2p) * std::sin(dhp * CV_PI / 360);
+    const double Lpm = (L1 + L2) / 2, Cpm = (C1p + C2p) / 2;
+    double hpm = h1p + h2p;
+    if (C1p * C2p != 0) {
+        if (std::abs(h1p - h2p) <= 180) hpm = (h1p + h2p) / 2;
+        else hpm = h1p + h2p < 360 ? (h1p + h2p + 360) / 2 : (h1p + h2p - 360) / 2;
+    }
+    const double rad = CV_PI / 180;
+    const double T = 1 - 0.17 * std::cos((hpm - 30) * rad) + 0.24 * std::cos(2 * hpm * rad) +
+                     0.32 * std::cos((3 * hpm + 6) * rad) - 0.20 * std::cos((4 * hpm - 63) * rad);
+    const double dTheta = 30 * std::exp(-std::pow((hpm - 275) / 25, 2));
+    const double Rc = 2 * std::sqrt(std::pow(Cpm, 7) / (std::pow(Cpm, 7) + std::pow(25.0, 7)));
+    const double Sl = 1 + 0.015 * std::pow(Lpm - 50, 2) / std::sqrt(20 + std::pow(Lpm - 50, 2));
+    const double Sc = 1 + 0.045 * Cpm, Sh = 1 + 0.015 * Cpm * T;
+    const double Rt = -std::sin(2 * dTheta * rad) * Rc;
+    return std::sqrt(std::pow(dLp / Sl, 2) + std::pow(dCp / Sc, 2) + std::pow(dHp / Sh, 2) + Rt * (dCp / Sc) * (dHp / Sh));
+}
+
+double meanCiede2000(const cv::Mat& srgbA, const cv::Mat& srgbB) {
+    CV_Assert(srgbA.type() == CV_32FC3 && srgbB.type() == CV_32FC3 && srgbA.size() == srgbB.size());
+    double sum = 0;
+    for (int y = 0; y < srgbA.rows; ++y)
+        for (int x = 0; x < srgbA.cols; ++x)
+            sum += ciede2000(srgbToLab(srgbA.at<cv::Vec3f>(y, x)), srgbToLab(srgbB.at<cv::Vec3f>(y, x)));
+    return sum / static_cast<double>(srgbA.total());
+}
+
+}  // namespace stereoisp

@@ -1,0 +1,46 @@
+#pragma once
+// From a sensor's linear raw to display sRGB, the stages of a camera pipeline (PROTOCOL.md
+// section 6, after Brooks et al. 2019): white balance on the mosaic, then after restoration
+// the colour correction from camera RGB to linear sRGB, gamma 1/2.2 and a global smoothstep
+// tone curve. Each stage is a plain function on cv::Mat; the metadata is a value type.
+
+#include <array>
+
+#include <opencv2/core.hpp>
+
+#include "isp/bayer_format.h"
+#include "isp/noise.h"
+
+namespace stereoisp {
+
+struct ColourMetadata {
+    std::array<double, 3> whiteBalance{1, 1, 1};  // gains on camera R, G, B
+    cv::Matx33d cameraToSrgb = cv::Matx33d::eye();  // white-balanced camera RGB -> linear sRGB
+    bool estimated = false;                       // the gains came from automatic white balance
+};
+
+// Each sample times the gain of its CFA colour.
+cv::Mat whiteBalanceMosaic(const cv::Mat& mosaic, const BayerFormat& format, const std::array<double, 3>& gains);
+
+// Linear camera RGB (CV_32FC3, white balanced) -> display sRGB in [0, 1]: colour matrix,
+// clip, gamma 1/2.2, smoothstep 3x^2 - 2x^3.
+cv::Mat cameraToDisplay(const cv::Mat& cameraRgb, const cv::Matx33d& cameraToSrgb);
+
+// The network domain for linear input: the white-balanced mosaic gamma-encoded (x^(1/2.2)),
+// where the sRGB-mosaic networks were trained, with the noise carried through the gamma
+// (delta method at the mosaic's mean level, green's gain: shot noise is nearly stabilised by
+// the gamma, so the result is mostly the constant term). And the way back to linear.
+cv::Mat gammaEncode(const cv::Mat& linear);
+cv::Mat gammaDecode(const cv::Mat& encoded);
+NoiseParams noiseAfterGamma(const NoiseParams& linear, double meanSignal, double gain);
+
+// Automatic white balance: grey world over the pixels that are neither near black nor
+// clipped and whose chroma is not an outlier (iteratively re-weighted), as gains with green 1.
+std::array<double, 3> estimateWhiteBalance(const cv::Mat& cameraRgb);
+
+// Mean CIEDE2000 colour difference between two sRGB images in [0, 1] (D65).
+double meanCiede2000(const cv::Mat& srgbA, const cv::Mat& srgbB);
+// CIEDE2000 of two CIELAB colours (Sharma, Wu and Dalal 2005).
+double ciede2000(const cv::Vec3d& lab1, const cv::Vec3d& lab2);
+
+}  // namespace stereoisp

@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# PROTOCOL.md section 6 (linear raw) on the val split with the shipped single-view network.
+# usage: scripts/eval-linear.sh CONDITION (LP10, LP100, LREAD, Lclean); writes results/linear_CONDITION.md
+set -euo pipefail
+cd "$(dirname "$0")/.."
+condition="$1"; shift
+data="${STEREOISP_DATA_DIR:-../shared/data}"
+source scripts/val-scenes.sh
+mkdir -p results
+build/tools/stereoisp eval "${val_scenes[@]}" --single models/weights/single_d5w32.sispnet --condition "$condition" \
+  --split "val (PROTOCOL v1.1)" "$@" | tee "results/linear_$condition.md"

@@ -1,0 +1,73 @@
+// The colour stages of a camera pipeline and PROTOCOL section 6's unprocessing.
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "isp/colour.h"
+#include "isp/metrics.h"
+#include "isp/mosaic.h"
+#include "isp/synthesis.h"
+#include "test_images.h"
+
+using namespace stereoisp;
+
+namespace {
+
+cv::Mat smoothColours(int width, int height) {
+    cv::Mat rgb(height, width, CV_32FC3);
+    for (int y = 0; y < height; ++y)
+        for (int x = 0; x < width; ++x)
+            rgb.at<cv::Vec3f>(y, x) = {0.1f + 0.7f * x / width, 0.2f + 0.6f * y / height, 0.5f + 0.3f * std::sin(0.05f * (x + y))};
+    return rgb;
+}
+
+}  // namespace
+
+TEST(Colour, UnprocessingIsUndoneByWhiteBalanceColourMatrixGammaAndTone) {
+    const cv::Mat srgb = smoothColours(64, 48);
+    for (uint64_t seed : {1000u, 1001u, 1002u}) {
+        std::mt19937_64 rng(seed);
+        const LinearRawMetadata metadata = drawLinearRawMetadata(rng);
+        EXPECT_GT(metadata.whiteBalance[0], metadata.whiteBalance[1]) << "red gain 1.9-2.4 times green's";
+        const cv::Mat linear = unprocessToLinear(srgb, metadata);
+        cv::Mat balanced;
+        cv::multiply(linear, cv::Scalar(metadata.whiteBalance[0], metadata.whiteBalance[1], metadata.whiteBalance[2]), balanced);
+        const cv::Mat back = cameraToDisplay(balanced, metadata.cameraToSrgb);
+        EXPECT_GT(psnr8(back, toRgb8(srgb)), 45.0) << "seed " << seed;
+    }
+}
+
+TEST(Colour, WhiteBalanceActsOnEachCfaColour) {
+    const BayerFormat format(BayerFormat::Order::GRBG, 12);
+    const cv::Mat mosaic(4, 4, CV_32FC1, cv::Scalar(0.25f));
+    const cv::Mat out = whiteBalanceMosaic(mosaic, format, {2.0, 1.0, 1.5});
+    EXPECT_FLOAT_EQ(out.at<float>(0, 0), 0.25f);   // G
+    EXPECT_FLOAT_EQ(out.at<float>(0, 1), 0.5f);    // R
+    EXPECT_FLOAT_EQ(out.at<float>(1, 0), 0.375f);  // B
+    EXPECT_FLOAT_EQ(out.at<float>(1, 1), 0.25f);   // G
+}
+
+TEST(Colour, AutomaticWhiteBalanceFindsTheLightDespiteAColouredObject) {
+    // A grey world lit by a warm light, with a saturated green object over a fifth of it.
+    cv::Mat camera(60, 80, CV_32FC3);
+    cv::RNG rng(4);
+    for (int y = 0; y < camera.rows; ++y)
+        for (int x = 0; x < camera.cols; ++x) {
+            const float grey = 0.1f + 0.6f * static_cast<float>(rng.uniform(0.0, 1.0));
+            camera.at<cv::Vec3f>(y, x) = {grey / 2.1f, grey, grey / 1.7f};
+        }
+    camera(cv::Rect(0, 0, 40, 24)).setTo(cv::Scalar(0.05, 0.5, 0.05));
+    const auto gains = estimateWhiteBalance(camera);
+    EXPECT_NEAR(gains[0], 2.1, 0.1);
+    EXPECT_DOUBLE_EQ(gains[1], 1.0);
+    EXPECT_NEAR(gains[2], 1.7, 0.08);
+}
+
+TEST(Colour, Ciede2000MatchesSharmasTestData) {
+    // Sharma, Wu and Dalal (2005), table 1: pairs 1, 7 and 17.
+    EXPECT_NEAR(ciede2000({50.0, 2.6772, -79.7751}, {50.0, 0.0, -82.7485}), 2.0425, 1e-4);
+    EXPECT_NEAR(ciede2000({50.0, 0.0, 0.0}, {50.0, -1.0, 2.0}), 2.3669, 1e-4);
+    EXPECT_NEAR(ciede2000({50.0, 2.5, 0.0}, {73.0, 25.0, -18.0}), 27.1492, 1e-4);
+    const cv::Mat image = smoothColours(16, 16);
+    EXPECT_DOUBLE_EQ(meanCiede2000(image, image), 0.0);
+}
