@@ -1,6 +1,7 @@
 #include "daemon/config.h"
 
 #include <algorithm>
+#include <cstdio>
 #include <sstream>
 #include <stdexcept>
 
@@ -35,6 +36,8 @@ CommandLine daemonCommandLine() {
         {"publish-rectified", "", "calibrated rigs: also publish rectified_rgb and rectified_disparity (rectified frame)"},
         {"publish-depth", "", "calibrated rigs: also publish depth (metres, 32FC1, NaN where unmeasured: REP 117)"},
         {"depth-filled", "", "depth: include the filled disparities too"},
+        {"white-balance", "WB", "linear raw: auto (estimated per frame, smoothed over time) or R,G,B gains (default: "
+                                "the recording's or --colour-matrix camera's metadata)"},
         {"frame-id", "ID", "frame id of the primary camera in published camera models (default stereoisp_primary)"},
         {"version", "", "print the version and exit"},
     };
@@ -87,6 +90,14 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
     config.statsIntervalMs = static_cast<int>(cli.getInteger("stats-interval", config.statsIntervalMs, 10, 3600000));
     config.logLevel = cli.get("log-level", config.logLevel);
     config.frameId = cli.get("frame-id", config.frameId);
+    config.whiteBalance = cli.get("white-balance");
+    if (!config.whiteBalance.empty() && config.whiteBalance != "auto") {
+        double r = 0, g = 0, b = 0;
+        char extra = 0;
+        if (std::sscanf(config.whiteBalance.c_str(), "%lf,%lf,%lf%c", &r, &g, &b, &extra) != 3 || !(r > 0) || !(g > 0) ||
+            !(b > 0) || r > 100 || g > 100 || b > 100)
+            throw UsageError("--white-balance must be auto or three gains R,G,B in (0, 100], got '" + config.whiteBalance + "'");
+    }
     config.publishRectified = cli.getBool("publish-rectified");
     config.publishDepth = cli.getBool("publish-depth");
     config.depthFilled = cli.getBool("depth-filled");
@@ -115,7 +126,23 @@ std::string defaultModel(const std::string& restorer) {
     return std::string(STEREOISP_MODEL_DIR) + "/" + file;
 }
 
-std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config) {
+std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorInfo& sensor) {
+    if (sensor.colour) {
+        if (config.restorer == "stereo-demosaicnet")
+            throw UsageError("stereo-demosaicnet has no linear-raw path; use fused-demosaicnet, demosaicnet, fused-bilinear "
+                             "or bilinear for linear raw");
+        const bool learned = config.restorer.find("demosaicnet") != std::string::npos;
+        const std::string model = config.model.empty() ? defaultModel("demosaicnet") : config.model;
+        std::unique_ptr<Restorer> inner = learned ? makeLearnedRestorer(LearnedKind::Single, model, config.device,
+                                                                        static_cast<int>(config.threads))
+                                                  : makeBilinearRestorer();
+        ColourMetadata colour = *sensor.colour;
+        if (!config.whiteBalance.empty() && config.whiteBalance != "auto")
+            std::sscanf(config.whiteBalance.c_str(), "%lf,%lf,%lf", &colour.whiteBalance[0], &colour.whiteBalance[1],
+                        &colour.whiteBalance[2]);
+        return makeLinearColourRestorer(std::move(inner), config.restorer.rfind("fused-", 0) == 0, colour,
+                                        config.whiteBalance == "auto");
+    }
     if (config.restorer == "bilinear") return makeBilinearRestorer();
     if (config.restorer == "fused-bilinear") return makeFusedBilinearRestorer();
     const LearnedKind kind = config.restorer == "demosaicnet"  ? LearnedKind::Single

@@ -33,6 +33,7 @@ struct DaemonConfig {
     int statsIntervalMs = 1000;
     std::string logLevel = "info";
     std::string frameId = "stereoisp_primary";
+    std::string whiteBalance;            // linear raw: "" = the metadata's, "auto", or "R,G,B" gains
     bool publishRectified = false;
     bool publishDepth = false;
     bool depthFilled = false;
@@ -46,7 +47,9 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli);
 // Builders; each throws an error naming what could not be set up.
 std::unique_ptr<PairSource> makeSource(const DaemonConfig& config);  // with --record, a recording tee
 std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const SensorInfo& sensor);
-std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config);
+// For linear raw (the sensor carries colour metadata) the restorer is wrapped in the colour
+// stages; a restorer without a linear-raw path is refused.
+std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorInfo& sensor);
 // The shipped weights for a learned restorer (STEREOISP_MODEL_DIR, set at build time).
 std::string defaultModel(const std::string& restorer);
 Overflow overflowPolicy(const DaemonConfig& config, const PairSource& source);

@@ -67,7 +67,7 @@ int main(int argc, char** argv) {
                          "rectified views, output in the primary's native geometry",
                          rig->focal(), rig->baseline(), rig->doffs());
         }
-        std::unique_ptr<Restorer> restorer = makeRestorer(config);
+        std::unique_ptr<Restorer> restorer = makeRestorer(config, sensor);
 
         PublisherOptions publishOptions;
         publishOptions.endpoint = config.publish;
@@ -93,6 +93,10 @@ int main(int argc, char** argv) {
         spdlog::info("source {}: {}x{} {}, black {} white {}, noise a={:.3g} b={:.3g}", source->describe(),
                      sensor.width, sensor.height, sensor.format.toString(), sensor.blackLevel, sensor.whiteLevel,
                      sensor.noise.a, sensor.noise.b);
+        if (sensor.colour)
+            spdlog::info("linear raw: white balance {} ({:.3f}, {:.3f}, {:.3f}), colour matrix to sRGB, gamma and tone",
+                         config.whiteBalance == "auto" ? "automatic, from" : "fixed", sensor.colour->whiteBalance[0],
+                         sensor.colour->whiteBalance[1], sensor.colour->whiteBalance[2]);
         if (sensor.noise.isClean() && config.restorer != "bilinear")
             spdlog::warn("noise model a=0 b=0: {} will treat the frames as noise-free (no denoising, and the views "
                          "fuse only where they agree exactly); calibrate with `stereoisp noise RECORDING` and set "

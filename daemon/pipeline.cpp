@@ -137,6 +137,7 @@ void Pipeline::restoreOne(FrameJob& job, const SensorInfo& sensor) {
     }
     const NoiseParams noise = job.pair.noise.value_or(sensor.noise);
     job.rgb = restorer_.restore({job.primary, warped ? &*warped : nullptr, sensor.format, noise});
+    job.colour = restorer_.colourUsed();
     if (options_.rectifier && options_.rectifiedOutput) job.rgbRectified = options_.rectifier->rectifyPrimary(job.rgb);
 }
 
@@ -183,6 +184,7 @@ void Pipeline::publishLoop() {
             frame.rgb = std::move(job->rgb);
             frame.disparity = std::move(job->disparity);
             frame.rgbRectified = std::move(job->rgbRectified);
+            frame.colour = job->colour;
             frame.disparityRectified = std::move(job->disparityRectified);
             frame.maxDisparity = matcher_.maxDisparity();
             frame.noise = job->pair.noise.value_or(sensor.noise);

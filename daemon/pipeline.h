@@ -41,6 +41,7 @@ struct ProcessedFrame {
     // With a calibrated rig and --publish-rectified: both in the rectified frame.
     cv::Mat rgbRectified;
     Disparity disparityRectified;
+    std::optional<ColourMetadata> colour;  // linear raw: the white balance and matrix applied
     float maxDisparity = 0;
     NoiseParams noise;
 };
@@ -101,6 +102,7 @@ private:
         Disparity disparity;         // the matcher's (rectified frame with a rectifier), then as published
         Disparity disparityRectified;
         cv::Mat rgbRectified;
+        std::optional<ColourMetadata> colour;
         cv::Mat rgb;
     };
 

@@ -145,8 +145,14 @@ void fillInfo(const ProcessedFrame& frame, const PublisherOptions& options, v1::
     };
     meta(frame.primarySensorSequence, frame.primaryControls, *info.mutable_primary_meta());
     meta(frame.secondarySensorSequence, frame.secondaryControls, *info.mutable_secondary_meta());
+    if (frame.colour) {
+        v1::ColourInfo* colour = info.mutable_colour();
+        colour->set_domain("linear");
+        for (double g : frame.colour->whiteBalance) colour->add_white_balance(g);
+        for (double v : frame.colour->cameraToSrgb.val) colour->add_camera_to_srgb(v);
+        colour->set_estimated(frame.colour->estimated);
+    }
 }
-
 
 void setCamera(const PublishedCamera& camera, v1::RectifiedCameraModel& model) {
     model.set_fx(camera.fx);

@@ -15,6 +15,7 @@
 #include <opencv2/core.hpp>
 
 #include "isp/bayer_format.h"
+#include "isp/colour.h"
 #include "isp/noise.h"
 #include "isp/source_stats.h"
 #include "isp/stereo_rig.h"
@@ -31,6 +32,9 @@ struct SensorInfo {
     NoiseParams noise;          // of the normalised signal
     float maxDisparity = 0.f;   // search range hint in pixels, 0 = unknown
     std::optional<StereoRig> rig;  // set when the frames are not rectified (isp/rectification.h)
+    // Set when the samples are linear light (a sensor, PROTOCOL section 6), not the paper's
+    // mosaicked sRGB: the colour stages to apply after restoration.
+    std::optional<ColourMetadata> colour;
 };
 
 struct Timestamp {

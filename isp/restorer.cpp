@@ -1,5 +1,9 @@
 #include "isp/restorer.h"
 
+#include <cmath>
+
+#include <opencv2/imgproc.hpp>
+
 #include "isp/demosaic.h"
 #include "isp/mosaic.h"
 
@@ -31,5 +35,66 @@ public:
 
 std::unique_ptr<Restorer> makeBilinearRestorer() { return std::make_unique<BilinearRestorer>(); }
 std::unique_ptr<Restorer> makeFusedBilinearRestorer() { return std::make_unique<FusedBilinearRestorer>(); }
+
+namespace {
+
+class LinearColourRestorer final : public Restorer {
+public:
+    LinearColourRestorer(std::unique_ptr<Restorer> inner, bool fuse, const ColourMetadata& colour, bool automatic)
+        : inner_(std::move(inner)), fuse_(fuse), colour_(colour), automatic_(automatic) {}
+    std::string name() const override { return (fuse_ ? "linear-fused(" : "linear(") + inner_->name() + ")"; }
+    bool usesSecondary() const override { return fuse_; }
+    std::optional<ColourMetadata> colourUsed() const override { return used_; }
+
+    cv::Mat restore(const RestoreInput& in) override {
+        ColourMetadata colour = colour_;
+        if (automatic_) colour.whiteBalance = smoothedWhiteBalance(in.primary, in.format), colour.estimated = true;
+        // Fused before white balance: there the noise model holds for every CFA colour.
+        cv::Mat raw = in.primary;
+        std::optional<cv::Mat> views;
+        if (fuse_ && in.warped) {
+            FusedMosaic fused = fuseViews(in.primary, *in.warped, in.format, in.noise);
+            raw = fused.mosaic;
+            views = fused.views;
+        }
+        const auto& wb = colour.whiteBalance;
+        const cv::Mat balanced = whiteBalanceMosaic(raw, in.format, wb);
+        const NoiseParams encodedNoise = noiseAfterGamma(in.noise, cv::mean(whiteBalanceMosaic(in.primary, in.format, wb))[0], wb[1]);
+        const cv::Mat rgb = inner_->restore({gammaEncode(balanced), nullptr, in.format, encodedNoise, views ? &*views : nullptr});
+        used_ = colour;
+        return cameraToDisplay(gammaDecode(rgb), colour.cameraToSrgb);
+    }
+
+private:
+    // Per frame an estimate, over time an exponential average of the log gains: a static scene
+    // gets steady gains (no flicker); a new light is followed within about 20 frames.
+    std::array<double, 3> smoothedWhiteBalance(const cv::Mat& mosaic, const BayerFormat& format) {
+        cv::Mat rgb = demosaicBilinear(mosaic, format), smooth;
+        cv::blur(rgb, smooth, {5, 5});
+        const auto estimate = estimateWhiteBalance(smooth);
+        const double exposure = colour_.whiteBalance[1];  // the camera's brightness gain stays
+        for (int c = 0; c < 3; ++c) {
+            const double target = std::log(estimate[c] * exposure);
+            logGains_[c] = frames_ == 0 ? target : logGains_[c] + 0.1 * (target - logGains_[c]);
+        }
+        ++frames_;
+        return {std::exp(logGains_[0]), std::exp(logGains_[1]), std::exp(logGains_[2])};
+    }
+
+    std::unique_ptr<Restorer> inner_;
+    bool fuse_;
+    ColourMetadata colour_;
+    bool automatic_;
+    std::array<double, 3> logGains_{0, 0, 0};
+    uint64_t frames_ = 0;
+    std::optional<ColourMetadata> used_;
+};
+
+}  // namespace
+
+std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, bool fuse,
+                                                   const ColourMetadata& colour, bool automaticWhiteBalance) {
+    return std::make_unique<LinearColourRestorer>(std::move(singleView), fuse, colour, automaticWhiteBalance);
+}
 
 }  // namespace stereoisp

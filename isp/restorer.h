@@ -3,11 +3,13 @@
 // onto it) in, RGB of the primary view out. Learned restorers plug in behind this interface.
 
 #include <memory>
+#include <optional>
 #include <string>
 
 #include <opencv2/core.hpp>
 
 #include "isp/bayer_format.h"
+#include "isp/colour.h"
 #include "isp/noise.h"
 #include "isp/fusion.h"
 #include "isp/warp.h"
@@ -32,7 +34,17 @@ public:
     virtual bool usesSecondary() const = 0;
     // RGB (CV_32FC3, R,G,B order) of the primary view; values may leave [0, 1].
     virtual cv::Mat restore(const RestoreInput& input) = 0;
+    // For linear raw: the white balance and matrix the last restore() applied.
+    virtual std::optional<ColourMetadata> colourUsed() const { return std::nullopt; }
 };
+
+// Linear raw to display sRGB around a single-view restorer: the views fused in the raw
+// linear domain (when `fuse`), white balance (fixed, or estimated per frame and smoothed over
+// time when `automaticWhiteBalance`), the network domain (gamma-encoded, isp/colour.h), the
+// inner restorer told how many views each pixel averages, then linearise, colour matrix,
+// gamma and tone.
+std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, bool fuse,
+                                                   const ColourMetadata& colour, bool automaticWhiteBalance);
 
 // Single view: bilinear demosaic of the primary, no denoising.
 std::unique_ptr<Restorer> makeBilinearRestorer();

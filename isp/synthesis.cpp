@@ -84,6 +84,25 @@ cv::Mat unprocessToLinear(const cv::Mat& srgb, const LinearRawMetadata& metadata
     return out;
 }
 
+std::optional<LinearCondition> parseLinearCondition(const std::string& text) {
+    if (text.size() < 2 || text[0] != 'L') return std::nullopt;
+    if (text == "Lclean") return LinearCondition{text, 0, false};
+    if (text == "LREAD") return LinearCondition{text, 0, true};
+    const auto photons = NoiseCondition::parse(text.substr(1));
+    if (!photons || photons->name()[0] != 'P') return std::nullopt;
+    return LinearCondition{text, std::stod(text.substr(2)), false};
+}
+
+NoiseParams linearNoiseFor(const LinearCondition& condition, const cv::Mat& primaryMosaic, std::mt19937_64& rng) {
+    if (condition.shotRead) {
+        const double logShot = std::uniform_real_distribution<double>(std::log(1e-4), std::log(1.2e-2))(rng);
+        const double logRead = 2.18 * logShot + 1.20 + std::normal_distribution<double>(0.0, 0.26)(rng);
+        return {std::exp(logShot), std::exp(logRead)};
+    }
+    if (condition.photons > 0) return NoiseCondition::photons(condition.photons).paramsFor(cv::mean(primaryMosaic)[0]);
+    return {};
+}
+
 UnrectifiedPair unrectifyPair(const cv::Mat& left, const cv::Mat& right, const cv::Mat& disparity, const StereoRig& rig) {
     const cv::Size canvas = rectifiedCanvas(rig);
     if (left.cols < canvas.width || left.rows < canvas.height)

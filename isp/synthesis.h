@@ -2,6 +2,8 @@
 // Raw pairs synthesised from RGB stereo data, PROTOCOL.md section 1.
 
 #include <array>
+#include <string>
+#include <optional>
 #include <random>
 
 #include <opencv2/core.hpp>
@@ -30,6 +32,16 @@ LinearRawMetadata drawLinearRawMetadata(std::mt19937_64& rng);
 // Inverse smoothstep, inverse gamma 2.2, rgb2cam, gains divided out with the highlight-
 // preserving mask (inflection 0.9), clip to [0, 1]. CV_32FC3 in and out.
 cv::Mat unprocessToLinear(const cv::Mat& srgb, const LinearRawMetadata& metadata);
+
+// Section 6's noise conditions: LP<alpha> (photons on the linear mosaic), LREAD (Brooks et
+// al.'s shot / read pair, drawn from `rng`), Lclean.
+struct LinearCondition {
+    std::string name;
+    double photons = 0;
+    bool shotRead = false;
+};
+std::optional<LinearCondition> parseLinearCondition(const std::string& text);
+NoiseParams linearNoiseFor(const LinearCondition& condition, const cv::Mat& primaryMosaic, std::mt19937_64& rng);
 
 // A rectified dataset pair as a calibrated rig's native cameras would have seen it.
 struct UnrectifiedPair {

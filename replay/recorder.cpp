@@ -42,6 +42,8 @@ v1::RecordingHeader headerForSensor(const SensorInfo& sensor, const RecorderOpti
     header.mutable_calibration()->set_max_disparity(sensor.maxDisparity);
     if (sensor.rig) *header.mutable_calibration()->mutable_rig() = rigToMessage(*sensor.rig);
     else header.mutable_calibration()->clear_rig();
+    if (sensor.colour) *header.mutable_colour() = colourToMessage(*sensor.colour);
+    else header.clear_colour();
     if (!options.provenance.empty()) header.set_provenance(options.provenance);
     header.set_created_by("stereoisp 0.1.0 recorder");
     header.set_created_wall_ns(wallNowNs());

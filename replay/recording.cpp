@@ -103,6 +103,34 @@ StereoRig rigFromMessage(const v1::StereoRigModel& message) {
     return rig;
 }
 
+v1::ColourInfo colourToMessage(const ColourMetadata& colour) {
+    v1::ColourInfo message;
+    message.set_domain("linear");
+    for (double g : colour.whiteBalance) message.add_white_balance(g);
+    for (double v : colour.cameraToSrgb.val) message.add_camera_to_srgb(v);
+    message.set_estimated(colour.estimated);
+    return message;
+}
+
+std::optional<ColourMetadata> colourFromMessage(const v1::ColourInfo& message) {
+    if (message.domain().empty() || message.domain() == "srgb-mosaic") return std::nullopt;
+    if (message.domain() != "linear")
+        throw std::invalid_argument("unknown colour domain '" + message.domain() + "' (srgb-mosaic or linear)");
+    if (message.white_balance_size() != 3) throw std::invalid_argument("white balance needs 3 gains");
+    ColourMetadata colour;
+    for (int c = 0; c < 3; ++c) {
+        colour.whiteBalance[c] = message.white_balance(c);
+        if (!(colour.whiteBalance[c] > 0) || !std::isfinite(colour.whiteBalance[c]) || colour.whiteBalance[c] > 1e3)
+            throw std::invalid_argument("white-balance gain " + std::to_string(colour.whiteBalance[c]) + " is not in (0, 1000]");
+    }
+    colour.cameraToSrgb = getMatrix<3, 3>(message.camera_to_srgb(), "colour matrix");
+    for (double v : colour.cameraToSrgb.val)
+        if (!std::isfinite(v)) throw std::invalid_argument("colour matrix holds a non-finite value");
+    if (std::abs(cv::determinant(colour.cameraToSrgb)) < 1e-9) throw std::invalid_argument("colour matrix is singular");
+    colour.estimated = message.estimated();
+    return colour;
+}
+
 SensorInfo sensorInfoFromHeader(const v1::RecordingHeader& header, const std::string& file) {
     const auto order = BayerFormat::orderFromString(header.cfa());
     if (!order) throw RecordingError(file + ": unknown CFA order '" + header.cfa() + "' (expected RGGB, BGGR, GRBG or GBRG)");
@@ -129,6 +157,11 @@ SensorInfo sensorInfoFromHeader(const v1::RecordingHeader& header, const std::st
     if (!std::isfinite(sensor.maxDisparity) || sensor.maxDisparity < 0 || sensor.maxDisparity > 1024)
         throw RecordingError(file + ": disparity hint " + std::to_string(sensor.maxDisparity) +
                              " px is outside 0..1024 (the matcher's largest range)");
+    try {
+        sensor.colour = colourFromMessage(header.colour());
+    } catch (const std::invalid_argument& e) {
+        throw RecordingError(file + ": colour: " + e.what());
+    }
     if (header.calibration().has_rig()) {
         try {
             sensor.rig = rigFromMessage(header.calibration().rig());

@@ -44,6 +44,11 @@ SensorInfo sensorInfoFromHeader(const v1::RecordingHeader& header, const std::st
 // naming what is wrong (wrong counts, non-finite or singular matrices).
 v1::StereoRigModel rigToMessage(const StereoRig& rig);
 StereoRig rigFromMessage(const v1::StereoRigModel& message);
+// Colour metadata of linear raw in the schema and back; colourFromMessage returns nullopt for
+// the sRGB-mosaic domain and throws std::invalid_argument for an unknown domain, gains that
+// are not positive and finite, or a matrix that is singular or non-finite.
+v1::ColourInfo colourToMessage(const ColourMetadata& colour);
+std::optional<ColourMetadata> colourFromMessage(const v1::ColourInfo& message);
 
 // The file header bytes: magic, size, CRC and the serialised header.
 std::string encodeFileHeader(const v1::RecordingHeader& header);

@@ -6,6 +6,8 @@
 #include "isp/colour.h"
 #include "isp/metrics.h"
 #include "isp/mosaic.h"
+#include "isp/noise.h"
+#include "isp/restorer.h"
 #include "isp/synthesis.h"
 #include "test_images.h"
 
@@ -70,4 +72,29 @@ TEST(Colour, Ciede2000MatchesSharmasTestData) {
     EXPECT_NEAR(ciede2000({50.0, 2.5, 0.0}, {73.0, 25.0, -18.0}), 27.1492, 1e-4);
     const cv::Mat image = smoothColours(16, 16);
     EXPECT_DOUBLE_EQ(meanCiede2000(image, image), 0.0);
+}
+
+// A stream of a still scene with fresh noise in every frame: the automatic white balance must
+// settle and then hold (no flicker), where the per-frame estimate alone would wander.
+TEST(Colour, AutomaticWhiteBalanceDoesNotFlickerOnAStillScene) {
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    cv::Mat camera = smoothColours(96, 64);
+    cv::multiply(camera, cv::Scalar(1 / 2.0, 1.0, 1 / 1.6), camera);  // a warm light
+    const cv::Mat clean = mosaicFromRgb(camera, format);
+    ColourMetadata colour;
+    auto restorer = makeLinearColourRestorer(makeBilinearRestorer(), false, colour, true);
+    std::mt19937_64 rng(9);
+    const NoiseParams noise{0.002, 1e-5};
+    std::vector<std::array<double, 3>> gains;
+    for (int frame = 0; frame < 40; ++frame) {
+        cv::Mat noisy = clean.clone();
+        addNoise(noisy, noise, rng);
+        restorer->restore({noisy, nullptr, format, noise});
+        ASSERT_TRUE(restorer->colourUsed());
+        EXPECT_TRUE(restorer->colourUsed()->estimated);
+        gains.push_back(restorer->colourUsed()->whiteBalance);
+    }
+    for (int frame = 20; frame < 40; ++frame)
+        for (int c : {0, 2}) EXPECT_NEAR(gains[frame][c] / gains[frame - 1][c], 1.0, 0.003) << "frame " << frame;
+    EXPECT_NEAR(gains.back()[0] / gains.back()[2], 2.0 / 1.6, 0.25) << "red against blue follows the light";
 }

@@ -152,3 +152,19 @@ TEST(DaemonConfig, FilesThatAreNoConfigurationAreRefused) {
     EXPECT_NE(errorOf({"--source", "replay:x", "--wait-timeout", "nan"}).find("--wait-timeout"), std::string::npos);
     EXPECT_EQ(parse({"--source", "replay:x", "--rate", "2.5e1"}).source.replay.fps, 25.0);
 }
+
+TEST(DaemonConfig, LinearRawRestorersAndWhiteBalance) {
+    EXPECT_EQ(parse({"--source", "replay:x", "--white-balance", "auto"}).whiteBalance, "auto");
+    EXPECT_EQ(parse({"--source", "replay:x", "--white-balance", "2.1,1,1.7"}).whiteBalance, "2.1,1,1.7");
+    EXPECT_NE(errorOf({"--source", "replay:x", "--white-balance", "warm"}).find("--white-balance must be auto or three gains"),
+              std::string::npos);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--white-balance", "2,0,1"}).find("--white-balance"), std::string::npos);
+    SensorInfo linear;
+    linear.colour = ColourMetadata{};
+    DaemonConfig config = parse({"--source", "replay:x", "--restorer", "fused-bilinear"});
+    const auto restorer = makeRestorer(config, linear);
+    EXPECT_EQ(restorer->name(), "linear-fused(bilinear)");
+    EXPECT_TRUE(restorer->usesSecondary());
+    config.restorer = "stereo-demosaicnet";
+    EXPECT_THROW(makeRestorer(config, linear), UsageError);
+}

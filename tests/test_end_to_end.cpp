@@ -421,3 +421,55 @@ TEST(Evaluation, LinearRawConditionMatchesTheProtocolsReference) {
                                          dir / "bad");
     EXPECT_NE(bad.err.find("row 'classic' is not one of section 6's"), std::string::npos) << bad.err;
 }
+
+// Linear raw through the daemon: a recording synthesised per PROTOCOL section 6 (LP100) carries
+// its camera's white balance and colour matrix; stereoispd balances, restores, corrects and
+// tone-maps, so what subscribers get is an sRGB image close to the original, not a dark, green
+// linear one.
+TEST(EndToEnd_Linear, LinearRawIsDevelopedToSrgbWithTheRecordingsColour) {
+    TempDir dir;
+    const auto file = dir / "lp100.sisp";
+    const ProcessResult synth = runProcess({kTool, "synth", (kData / "stereo/middlebury2014q").string(), "--out",
+                                            file.string(), "--condition", "LP100", "--crop", "346x276"},
+                                           dir / "synth");
+    ASSERT_EQ(synth.status, 0) << synth.err;
+    RecordingReader reader(file);
+    ASSERT_TRUE(reader.sensor().colour);
+    const SensorInfo& sensor = reader.sensor();
+    auto runDaemon = [&](const std::string& name, std::vector<std::string> extra) {
+        const std::string endpoint = "ipc://" + (dir / (name + ".ipc")).string();
+        ChildProcess sub({kTool, "sub", endpoint, "--out", (dir / name).string(), "--timeout", "60"}, dir / (name + "-sub"));
+        std::vector<std::string> args{kDaemon, "--source", "replay:" + file.string(), "--rate", "max", "--publish",
+                                      endpoint, "--wait-subscribers", "1", "--wait-timeout", "30"};
+        args.insert(args.end(), extra.begin(), extra.end());
+        const ProcessResult daemon = runProcess(args, dir / (name + "-daemon"), 300s);
+        sub.wait(60s);
+        EXPECT_EQ(daemon.status, 0) << daemon.err;
+        double mean = 0;
+        for (int i = 0; i < 9; ++i) {
+            const RawPair pair = reader.read(static_cast<std::size_t>(i));
+            cv::Mat bgr = cv::imread((dir / name / fileName("rgb", i)).string(), cv::IMREAD_COLOR), rgb;
+            if (bgr.empty()) return -1.0;
+            cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+            mean += psnr8(rgb, pair.truth->primaryRgb) / 9;
+        }
+        return mean;
+    };
+    const double learned = runDaemon("learned", {});
+    const double awb = runDaemon("awb", {"--white-balance", "auto"});
+    const double bilinear = runDaemon("bilinear", {"--restorer", "bilinear"});
+    // What the daemon published before it knew linear raw: the samples demosaicked as they are.
+    double undeveloped = 0;
+    for (int i = 0; i < 9; ++i) {
+        const RawPair pair = reader.read(static_cast<std::size_t>(i));
+        const cv::Mat mosaic = normaliseSamples(pair.primary.samples, sensor.width, sensor.height, sensor.blackLevel,
+                                                sensor.whiteLevel);
+        undeveloped += psnr8(demosaicBilinear(mosaic, sensor.format), pair.truth->primaryRgb) / 9;
+    }
+    std::printf("  LP100 through stereoispd: fused-demosaicnet %.2f dB, with automatic white balance %.2f dB, "
+                "bilinear %.2f dB; the linear samples undeveloped %.2f dB\n",
+                learned, awb, bilinear, undeveloped);
+    EXPECT_GT(bilinear, undeveloped + 5);
+    EXPECT_GT(learned, bilinear + 2);
+    EXPECT_GT(awb, undeveloped + 3);
+}

@@ -41,22 +41,6 @@ const std::vector<std::string> kStereoRows{"unwarped", "stereo-gt", "stereo-est"
 const std::vector<std::string> kLinearRows{"bilinear", "single", "stereo-gt", "stereo-est", "same", "oracle",
                                            "single-awb", "stereo-est-awb"};
 
-// LP<alpha> (photons on the linear mosaic), LREAD (Brooks et al.'s shot / read pair), Lclean.
-struct LinearCondition {
-    std::string name;
-    double photons = 0;
-    bool shotRead = false;
-};
-
-std::optional<LinearCondition> parseLinearCondition(const std::string& text) {
-    if (text.size() < 2 || text[0] != 'L') return std::nullopt;
-    if (text == "Lclean") return LinearCondition{text, 0, false};
-    if (text == "LREAD") return LinearCondition{text, 0, true};
-    const auto photons = NoiseCondition::parse(text.substr(1));
-    if (!photons || photons->name()[0] != 'P') return std::nullopt;
-    return LinearCondition{text, std::stod(text.substr(2)), false};
-}
-
 // One image under a linear condition: every row re-draws metadata, then noise, from the
 // image's seed, so they all see the same camera.
 struct LinearDraw {
@@ -69,15 +53,9 @@ LinearDraw drawLinear(const cv::Mat& left, const cv::Mat& right, const BayerForm
     std::mt19937_64 rng(seed);
     LinearDraw draw;
     draw.metadata = drawLinearRawMetadata(rng);
-    NoiseParams noise;
-    if (condition.shotRead) {
-        const double logShot = std::uniform_real_distribution<double>(std::log(1e-4), std::log(1.2e-2))(rng);
-        const double logRead = 2.18 * logShot + 1.20 + std::normal_distribution<double>(0.0, 0.26)(rng);
-        noise = {std::exp(logShot), std::exp(logRead)};
-    }
     draw.raw.primary = mosaicFromRgb(unprocessToLinear(left, draw.metadata), format);
     draw.raw.secondary = mosaicFromRgb(unprocessToLinear(right, draw.metadata), format);
-    if (condition.photons > 0) noise = NoiseCondition::photons(condition.photons).paramsFor(cv::mean(draw.raw.primary)[0]);
+    NoiseParams noise = linearNoiseFor(condition, draw.raw.primary, rng);
     if (doubled) noise = {noise.a / 2, noise.b / 2};  // twice the photons: the oracle
     draw.raw.noise = noise;
     addNoise(draw.raw.primary, noise, rng);

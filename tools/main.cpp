@@ -51,7 +51,8 @@ int synthCommand(int argc, char** argv) {
                     "layouts), mosaics and adds noise per PROTOCOL.md section 1, and writes one record per scene\n"
                     "with the clean left image and ground-truth disparity alongside.",
                     {{"out", "FILE", "recording to write (.sisp)"},
-                     {"condition", "COND", "P10 (default), P100, G10, clean, or P<photons> / G<sigma*255>"},
+                     {"condition", "COND", "P10 (default), P100, G10, clean, P<photons> / G<sigma*255>; or linear raw "
+                                           "(PROTOCOL section 6): LP10, LP100, LREAD, Lclean"},
                      {"cfa", "ORDER", "RGGB (default), BGGR, GRBG, GBRG"},
                      {"seed", "N", "noise seed; record i uses N + i (default 1000, as PROTOCOL's evaluation)"},
                      {"bit-depth", "BITS", "sample bit depth, 10..16 (default 12)"},
@@ -68,7 +69,8 @@ int synthCommand(int argc, char** argv) {
     options.output = cli.get("out");
     if (options.output.empty()) throw UsageError("synth needs --out FILE");
     if (cli.has("condition")) {
-        const auto condition = NoiseCondition::parse(cli.get("condition"));
+        options.linear = parseLinearCondition(cli.get("condition"));
+        const auto condition = options.linear ? NoiseCondition::parse("clean") : NoiseCondition::parse(cli.get("condition"));
         if (!condition) throw UsageError("unknown condition '" + cli.get("condition") + "' (P10, P100, G10, clean)");
         options.condition = *condition;
     }
@@ -129,6 +131,13 @@ int infoCommand(int argc, char** argv) {
               << h.black_level() << ", white " << h.white_level() << "\n"
               << "noise:       a=" << h.noise().a() << " b=" << h.noise().b()
               << (h.condition().empty() ? "" : " (condition " + h.condition() + ")") << "\n";
+    if (sensor.colour)
+        std::cout << "colour:      linear raw, white balance " << sensor.colour->whiteBalance[0] << ", "
+                  << sensor.colour->whiteBalance[1] << ", " << sensor.colour->whiteBalance[2]
+                  << ", colour matrix to sRGB given\n";
+    if (sensor.rig)
+        std::cout << "rig:         calibrated, rectified focal " << sensor.rig->focal() << " px, baseline "
+                  << sensor.rig->baseline() << " m\n";
     if (h.calibration().max_disparity() > 0)
         std::cout << "disparity:   up to " << h.calibration().max_disparity() << " px\n";
     if (!h.provenance().empty()) std::cout << "provenance:  " << h.provenance() << "\n";

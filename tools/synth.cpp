@@ -59,13 +59,21 @@ std::size_t synthesiseRecording(const SynthOptions& options, bool progress) {
     header.set_white_level(white);
     header.mutable_calibration()->set_max_disparity(std::ceil(maxDisparity * 1.1f));
     if (rig) *header.mutable_calibration()->mutable_rig() = rigToMessage(*rig);
-    header.set_condition(options.condition.name());
+    const std::string conditionName = options.linear ? options.linear->name : options.condition.name();
+    header.set_condition(conditionName);
+    std::optional<LinearRawMetadata> metadata;
+    if (options.linear) {
+        std::mt19937_64 cameraRng(options.seed);
+        metadata = drawLinearRawMetadata(cameraRng);
+        *header.mutable_colour() = colourToMessage({metadata->whiteBalance, metadata->cameraToSrgb, false});
+    }
     header.set_seed(options.seed);
     header.set_provenance("stereoisp synth from " + options.input + " (" + std::to_string(files.size()) +
                           " scenes, " + (rig ? "un-rectified through " + options.calibration + " to "
                                             : std::string("centre-cropped to ")) +
                           std::to_string(width) + "x" + std::to_string(height) +
-                          ", PROTOCOL v1 section 1, condition " + options.condition.name() + ")");
+                          (options.linear ? ", PROTOCOL v1.1 section 6, condition " : ", PROTOCOL v1 section 1, condition ") +
+                          conditionName + ")");
     header.set_created_by("stereoisp synth 0.1.0");
     const auto now = std::chrono::system_clock::now().time_since_epoch();
     const int64_t wallStart = std::chrono::duration_cast<std::chrono::nanoseconds>(now).count();
@@ -96,7 +104,16 @@ std::size_t synthesiseRecording(const SynthOptions& options, bool progress) {
         }
         for (unsigned r = 0; r < options.repeat; ++r, ++index) {
             std::mt19937_64 rng(options.seed + index);
-            const NoisyRawPair raw = synthesiseRawPair(left, right, format, options.condition, rng);
+            NoisyRawPair raw;
+            if (metadata) {
+                raw.primary = mosaicFromRgb(unprocessToLinear(cropToEven(left), *metadata), format);
+                raw.secondary = mosaicFromRgb(unprocessToLinear(cropToEven(right), *metadata), format);
+                raw.noise = linearNoiseFor(*options.linear, raw.primary, rng);
+                addNoise(raw.primary, raw.noise, rng);
+                addNoise(raw.secondary, raw.noise, rng);
+            } else {
+                raw = synthesiseRawPair(left, right, format, options.condition, rng);
+            }
             if (!writer) {
                 header.mutable_noise()->set_a(raw.noise.a);
                 header.mutable_noise()->set_b(raw.noise.b);

@@ -5,6 +5,7 @@
 
 #include "isp/bayer_format.h"
 #include "isp/noise.h"
+#include "isp/synthesis.h"
 
 namespace stereoisp {
 
@@ -12,6 +13,9 @@ struct SynthOptions {
     std::string input;
     std::string output;
     NoiseCondition condition = *NoiseCondition::parse("P10");
+    // PROTOCOL section 6 instead: linear raw of one camera (metadata drawn once from `seed`,
+    // stored in the header), noise in linear light.
+    std::optional<LinearCondition> linear;
     BayerFormat::Order cfa = BayerFormat::Order::RGGB;
     unsigned bitDepth = 12;
     unsigned blackLevel = 256;
