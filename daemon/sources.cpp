@@ -1,5 +1,7 @@
 #include "daemon/sources.h"
 
+#include <sstream>
+
 #include "capture/v4l2_camera.h"
 #include "isp/calibration_file.h"
 #ifdef STEREOISP_WITH_LIBCAMERA
@@ -40,6 +42,9 @@ std::vector<OptionSpec> sourceOptionSpecs() {
         {"white-level", "N", "cameras: white level (default 1023)"},
         {"noise-a", "A", "cameras: shot-noise gain a of variance a*x+b (default 0; see `stereoisp noise`)"},
         {"noise-b", "B", "cameras: read-noise variance b (default 0)"},
+        {"colour-matrix", "M00,...,M22", "cameras: the samples are linear light; this 3x3 matrix (row-major) takes "
+                                         "white-balanced camera RGB to linear sRGB (e.g. a DNG's or the sensor vendor's); "
+                                         "white balance with --white-balance"},
         {"calibration", "FILE[,FILE]", "the rig's calibration: an OpenCV stereo file (M1 D1 M2 D2 R T) or a ROS "
                                        "camera_info pair LEFT,RIGHT; frames are rectified through it (default: a "
                                        "recording's own, else the pair is taken as rectified)"},
@@ -83,6 +88,20 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
     config.pairing.toleranceNs = static_cast<int64_t>(cli.getNumber("max-skew-ms", 0, 0, 1000) * 1e6);
     config.pairing.fps = config.camera.fps;
     config.calibration = cli.get("calibration");
+    if (cli.has("colour-matrix")) {
+        cv::Matx33d m;
+        std::stringstream list(cli.get("colour-matrix"));
+        std::string item;
+        int n = 0;
+        while (std::getline(list, item, ',')) {
+            if (n == 9 || !isPlainDecimal(item)) n = 10;
+            else m.val[n++] = std::stod(item);
+        }
+        if (n != 9 || std::abs(cv::determinant(m)) < 1e-9)
+            throw UsageError("--colour-matrix must be 9 comma-separated numbers of an invertible matrix, got '" +
+                             cli.get("colour-matrix") + "'");
+        config.colourMatrix = m;
+    }
     return config;
 }
 
@@ -96,6 +115,7 @@ std::unique_ptr<PairSource> makeSource(const SourceConfig& config, std::shared_p
     sensor.whiteLevel = config.whiteLevel;
     sensor.noise = config.noise;
     sensor.maxDisparity = config.maxDisparity;
+    if (config.colourMatrix) sensor.colour = ColourMetadata{{1, 1, 1}, *config.colourMatrix, false};
     if (!config.calibration.empty())
         sensor.rig = readCalibration(config.calibration, {static_cast<int>(sensor.width), static_cast<int>(sensor.height)});
     std::array<CameraOpener, 2> openers;

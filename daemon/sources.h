@@ -27,6 +27,7 @@ struct SourceConfig {
     NoiseParams noise;
     float maxDisparity = 0;  // search-range hint stored with recordings; 0 = unknown
     std::string calibration; // "FILE" (OpenCV) or "LEFT,RIGHT" (ROS); "" = rectified or the recording's
+    std::optional<cv::Matx33d> colourMatrix;  // cameras: linear raw with this camera -> sRGB matrix
     CameraRequest camera;    // size and format filled from the fields above
     PairingOptions pairing;
 };

@@ -423,12 +423,15 @@ TEST(SourceSpec, V4l2SpecOpensBothCamerasThroughTheSeam) {
     devices->add(sensor("/dev/video0", V4L2_PIX_FMT_SBGGR12P, true));
     devices->add(sensor("/dev/video1", V4L2_PIX_FMT_SBGGR12P, true));
     const char* args[] = {"x", "--source", "v4l2:/dev/video0,/dev/video1", "--width", "320", "--height", "240",
-                          "--format", "BGGR12P", "--fps", "100", "--white-level", "4095"};
+                          "--format", "BGGR12P", "--fps", "100", "--white-level", "4095", "--colour-matrix",
+                          "1.6,-0.4,-0.2,-0.2,1.4,-0.2,0,-0.4,1.4"};
     CommandLine cli("x", sourceOptionSpecs());
-    cli.parse(13, args);
+    cli.parse(15, args);
     auto source = makeSource(parseSourceConfig(cli), devices);
     EXPECT_TRUE(source->isLive());
     EXPECT_EQ(source->sensor().format.toString(), "BGGR12P");
+    ASSERT_TRUE(source->sensor().colour) << "linear raw: the colour stages will run";
+    EXPECT_DOUBLE_EQ(source->sensor().colour->cameraToSrgb(1, 1), 1.4);
     auto pair = source->next();
     ASSERT_TRUE(pair);
     EXPECT_EQ(pair->primary.samples, devices->expectedSamples("/dev/video0"));

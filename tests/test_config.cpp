@@ -168,3 +168,15 @@ TEST(DaemonConfig, LinearRawRestorersAndWhiteBalance) {
     config.restorer = "stereo-demosaicnet";
     EXPECT_THROW(makeRestorer(config, linear), UsageError);
 }
+
+TEST(DaemonConfig, CamerasDeliveringLinearRawTakeAColourMatrix) {
+    const DaemonConfig config =
+        parse({"--source", "v4l2:/dev/a,/dev/b", "--colour-matrix", "1.8,-0.6,-0.2,-0.3,1.5,-0.2,0.0,-0.5,1.5"});
+    ASSERT_TRUE(config.source.colourMatrix);
+    EXPECT_DOUBLE_EQ((*config.source.colourMatrix)(0, 0), 1.8);
+    EXPECT_DOUBLE_EQ((*config.source.colourMatrix)(2, 1), -0.5);
+    EXPECT_NE(errorOf({"--source", "v4l2:/dev/a,/dev/b", "--colour-matrix", "1,0,0,0,1,0"}).find("--colour-matrix must be 9"),
+              std::string::npos);
+    EXPECT_NE(errorOf({"--source", "v4l2:/dev/a,/dev/b", "--colour-matrix", "1,1,1,1,1,1,1,1,1"}).find("invertible"),
+              std::string::npos);
+}
