@@ -38,8 +38,15 @@ std::vector<double> numbers(const cv::FileNode& node, const std::string& file, c
         if (node.isMap() && !node["data"].empty()) node["data"] >> values;  // ROS: {rows, cols, data}
         else if (node.isSeq()) node >> values;
         else {
+            // OpenCV: !!opencv-matrix. Its size first: OpenCV would allocate whatever it says
+            // (found by fuzz_calibration: rows x cols of 48 GB).
+            const long rows = node["rows"].empty() ? -1 : static_cast<int>(node["rows"]);
+            const long cols = node["cols"].empty() ? -1 : static_cast<int>(node["cols"]);
+            if (rows < 1 || cols < 1 || rows * cols > 64)
+                throw CalibrationError(file + ": '" + key + "' is a " + std::to_string(rows) + "x" + std::to_string(cols) +
+                                       " matrix; a calibration's are at most 64 values");
             cv::Mat m;
-            node >> m;  // OpenCV: !!opencv-matrix
+            node >> m;
             if (m.empty()) throw CalibrationError(file + ": '" + key + "' is not a matrix");
             m.convertTo(m, CV_64F);
             values.assign(m.begin<double>(), m.end<double>());
