@@ -217,15 +217,20 @@ TEST(Record, MissingCamerasAreNamedAndExitTwo) {
     EXPECT_NE(devices.out.find("libcamera: no cameras"), std::string::npos) << devices.out;
 }
 
-// issue targets for `calibrate` on a rendered P100 chessboard recording of a known rig:
-// focal lengths within 0.5 %, baseline within 1 %, RMS reprojection error below 0.3 px.
-TEST(Calibrate, RecoversAKnownRigFromARenderedChessboardRecording) {
-    TempDir dir;
+// The known rig the calibration tests render their boards through: 640x480, f 800 px.
+StereoRig calibrationTestRig() {
     RealisticRigOptions truth;
     truth.size = {640, 480};
     truth.focal = 800;
     truth.margin = 0;
-    const StereoRig rig = realisticRig(truth);
+    return realisticRig(truth);
+}
+
+// issue targets for `calibrate` on a rendered P100 chessboard recording of a known rig:
+// focal lengths within 0.5 %, baseline within 1 %, RMS reprojection error below 0.3 px.
+TEST(Calibrate, RecoversAKnownRigFromARenderedChessboardRecording) {
+    TempDir dir;
+    const StereoRig rig = calibrationTestRig();
     writeChessboardRecording(dir / "board.sisp", rig, 20, 11);
     const ProcessResult r = runProcess({kTool, "calibrate", (dir / "board.sisp").string(), "--board", "9x6", "--square",
                                         "0.03", "--out", (dir / "rig.yaml").string(), "--ros",
@@ -256,11 +261,7 @@ TEST(Calibrate, RecoversAKnownRigFromARenderedChessboardRecording) {
 // A ChArUco board, partly outside the view at some poses: the corners both cameras found count.
 TEST(Calibrate, RecoversTheRigFromAChArUcoRecording) {
     TempDir dir;
-    RealisticRigOptions truth;
-    truth.size = {640, 480};
-    truth.focal = 800;
-    truth.margin = 0;
-    const StereoRig rig = realisticRig(truth);
+    const StereoRig rig = calibrationTestRig();
     writeChessboardRecording(dir / "charuco.sisp", rig, 20, 5, charucoScene({10, 7}, 0.03, 0.022, cv::aruco::DICT_5X5_100));
     const ProcessResult r = runProcess({kTool, "calibrate", (dir / "charuco.sisp").string(), "--charuco", "10x7", "--square",
                                         "0.03", "--marker", "0.022", "--out", (dir / "rig.yaml").string()},
