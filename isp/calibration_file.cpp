@@ -21,6 +21,19 @@ cv::FileStorage openStorage(const std::string& file) {
     std::string text = slurp(file);
     const bool xml = text.find("<?xml") != std::string::npos || text.find("<opencv_storage>") != std::string::npos;
     if (!xml && text.rfind("%YAML", 0) != 0) text = "%YAML:1.0\n---\n" + text;
+    // OpenCV 4.6's parser loops for ever on a %YAML directive not ended by a line break
+    // ("%YAML:1.0ws: 3", found by fuzz_calibration): only a well-formed directive goes to it.
+    if (!xml) {
+        std::size_t i = 5;
+        const bool separator = i < text.size() && (text[i] == ':' || text[i] == ' ');
+        i += separator ? 1 : 0;
+        const bool version = text.compare(i, 2, "1.") == 0;
+        i += 2;
+        while (version && i < text.size() && text[i] >= '0' && text[i] <= '9') ++i;
+        while (i < text.size() && (text[i] == ' ' || text[i] == '\t' || text[i] == '\r')) ++i;
+        if (!separator || !version || i >= text.size() || text[i] != '\n')
+            throw CalibrationError(file + ": malformed %YAML directive (expected '%YAML:1.0' on a line of its own)");
+    }
     try {
         cv::FileStorage storage(text, cv::FileStorage::READ | cv::FileStorage::MEMORY |
                                           (xml ? cv::FileStorage::FORMAT_XML : cv::FileStorage::FORMAT_YAML));
