@@ -1,5 +1,6 @@
 #include "isp/calibration_file.h"
 
+#include <cctype>
 #include <fstream>
 #include <sstream>
 
@@ -16,24 +17,56 @@ std::string slurp(const std::string& file) {
     return text.str();
 }
 
+void checkYamlShape(const std::string& text, const std::string& file) {
+    std::istringstream in(text);
+    std::string line;
+    int number = 0, depth = 0;
+    auto refuse = [&](const std::string& why) {
+        throw CalibrationError(file + " line " + std::to_string(number) + ": " + why + " (not a calibration file)");
+    };
+    while (std::getline(in, line)) {
+        ++number;
+        if (!line.empty() && line.back() == '\r') line.pop_back();
+        const auto begin = line.find_first_not_of(" \t");
+        if (begin == std::string::npos || line[begin] == '#') continue;
+        const std::string body = line.substr(begin);
+        if (number == 1 && body.rfind("%YAML", 0) == 0) {
+            if (body != "%YAML:1.0" && body != "%YAML 1.0" && body != "%YAML:1.2" && body != "%YAML 1.2")
+                refuse("malformed %YAML directive");
+            continue;
+        }
+        if (body == "---" || body == "...") continue;
+        std::string values = body;
+        if (depth == 0) {
+            const auto colon = body.find(':');
+            if (colon == std::string::npos || colon == 0) refuse("expected 'key: value'");
+            for (std::size_t i = 0; i < colon; ++i)
+                if (!std::isalnum(static_cast<unsigned char>(body[i])) && body[i] != '_') refuse("bad key");
+            values = body.substr(colon + 1);
+        } else if (values.find_first_not_of("0123456789+-.eE, \t[]") != std::string::npos) {
+            refuse("a sequence holds something other than numbers");
+        }
+        for (char c : values) {
+            if (c == '[') ++depth;
+            if (c == ']' && --depth < 0) refuse("']' without '['");
+            if (c == '{' || c == '}' || c == '&' || c == '*' || c == '|' || c == '>' || (static_cast<unsigned char>(c) < 32 && c != '\t'))
+                refuse("YAML this reader does not take");
+        }
+        if (depth > 1) refuse("nested sequences");
+    }
+    if (depth != 0) refuse("unterminated '['");
+}
+
 // cv::FileStorage wants a %YAML directive that ROS files do not carry.
 cv::FileStorage openStorage(const std::string& file) {
     std::string text = slurp(file);
     const bool xml = text.find("<?xml") != std::string::npos || text.find("<opencv_storage>") != std::string::npos;
     if (!xml && text.rfind("%YAML", 0) != 0) text = "%YAML:1.0\n---\n" + text;
-    // OpenCV 4.6's parser loops for ever on a %YAML directive not ended by a line break
-    // ("%YAML:1.0ws: 3", found by fuzz_calibration): only a well-formed directive goes to it.
-    if (!xml) {
-        std::size_t i = 5;
-        const bool separator = i < text.size() && (text[i] == ':' || text[i] == ' ');
-        i += separator ? 1 : 0;
-        const bool version = text.compare(i, 2, "1.") == 0;
-        i += 2;
-        while (version && i < text.size() && text[i] >= '0' && text[i] <= '9') ++i;
-        while (i < text.size() && (text[i] == ' ' || text[i] == '\t' || text[i] == '\r')) ++i;
-        if (!separator || !version || i >= text.size() || text[i] != '\n')
-            throw CalibrationError(file + ": malformed %YAML directive (expected '%YAML:1.0' on a line of its own)");
-    }
+    // OpenCV 4.6's YAML parser loops for ever on some malformed files (fuzz_calibration found
+    // "%YAML:1.0ws: 3" and "---YAML:1.0"), so only the shape calibration files have reaches
+    // it: a directive line, document markers, "key: value" lines and numeric flow-sequence
+    // continuations.
+    if (!xml) checkYamlShape(text, file);
     try {
         cv::FileStorage storage(text, cv::FileStorage::READ | cv::FileStorage::MEMORY |
                                           (xml ? cv::FileStorage::FORMAT_XML : cv::FileStorage::FORMAT_YAML));
