@@ -19,6 +19,12 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(STEREOISP_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(STEREOISP_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+# AddressSanitizer + UndefinedBehaviorSanitizer for everything built (scripts/sanitize.sh).
+option(STEREOISP_SANITIZE "Build with ASan and UBSan" OFF)
+if(STEREOISP_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 # The parsers alone, with ASan + UBSan, and their libFuzzer targets (clang): scripts/fuzz.sh.
 option(STEREOISP_FUZZ "Build only the input parsers and the fuzz targets of fuzz/" OFF)
 
