@@ -60,7 +60,13 @@ void checkYamlShape(const std::string& text, const std::string& file) {
 // cv::FileStorage wants a %YAML directive that ROS files do not carry.
 cv::FileStorage openStorage(const std::string& file) {
     std::string text = slurp(file);
-    const bool xml = text.find("<?xml") != std::string::npos || text.find("<opencv_storage>") != std::string::npos;
+    // Calibration files are ASCII text; OpenCV's parsers get nothing else (fuzz_calibration).
+    for (unsigned char c : text)
+        if (c >= 0x7f || (c < 0x20 && c != '\n' && c != '\r' && c != '\t'))
+            throw CalibrationError(file + ": holds bytes that are not text (not a calibration file)");
+    const auto start = text.find_first_not_of(" \t\r\n");
+    const bool xml = start != std::string::npos &&
+                     (text.compare(start, 5, "<?xml") == 0 || text.compare(start, 16, "<opencv_storage>") == 0);
     if (!xml && text.rfind("%YAML", 0) != 0) text = "%YAML:1.0\n---\n" + text;
     // OpenCV 4.6's YAML parser loops for ever on some malformed files (fuzz_calibration found
     // "%YAML:1.0ws: 3" and "---YAML:1.0"), so only the shape calibration files have reaches

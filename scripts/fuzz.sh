@@ -7,6 +7,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 runs="${1:-20000}"
+# A fixed seed makes a run repeatable (the test command's must not find something new by
+# chance); STEREOISP_FUZZ_SEED=0 explores with a random seed.
+seed="${STEREOISP_FUZZ_SEED:-1}"
 build_dir="${STEREOISP_FUZZ_DIR:-build-fuzz}"
 CC=clang CXX=clang++ cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSTEREOISP_FUZZ=ON >/dev/null
 targets=(recording config calibration messages)
@@ -18,7 +21,7 @@ for target in "${targets[@]}"; do
   log="$build_dir/fuzz_$target.log"
   mkdir -p "$work"
   # libFuzzer exits non-zero on a crash, a sanitizer report, a timeout or an over-limit allocation
-  if "$build_dir/fuzz/fuzz_$target" -runs="$runs" -timeout=1 -malloc_limit_mb=64 -rss_limit_mb=2048 -max_len=65536 \
+  if "$build_dir/fuzz/fuzz_$target" -runs="$runs" -seed="$seed" -timeout=1 -malloc_limit_mb=64 -rss_limit_mb=2048 -max_len=65536 \
        -artifact_prefix="$build_dir/" -print_final_stats=1 "$work" "fuzz/corpus/$target" fuzz/regressions/$target >"$log" 2>&1; then
     echo "fuzz_$target: $(grep -E 'stat::number_of_executed_units' "$log" | awk '{print $2}') executions, no failure"
   else
