@@ -17,6 +17,17 @@ public:
     using std::runtime_error::runtime_error;
 };
 
+// "640x480" (or COLSxROWS): two whole numbers and nothing else. False when `text` is not that.
+inline bool parseWxH(const std::string& text, unsigned& width, unsigned& height) {
+    const auto x = text.find('x');
+    if (x == std::string::npos || x == 0 || x + 1 == text.size() || text.size() > 20) return false;
+    for (std::size_t i = 0; i < text.size(); ++i)
+        if (i != x && (text[i] < '0' || text[i] > '9')) return false;
+    width = static_cast<unsigned>(std::stoul(text.substr(0, x)));
+    height = static_cast<unsigned>(std::stoul(text.substr(x + 1)));
+    return true;
+}
+
 // A number as people write them: optional sign, digits, optional fraction and exponent.
 // strtod alone also takes "0x10", "inf" and "nan", which no option means.
 inline bool isPlainDecimal(const std::string& text) {

@@ -189,8 +189,7 @@ int rigCommand(int argc, char** argv) {
     const std::string out = cli.get("out");
     if (out.empty()) throw UsageError("rig needs --out FILE");
     unsigned w = 312, h = 248;
-    char extra = 0;
-    if (cli.has("size") && (std::sscanf(cli.get("size").c_str(), "%ux%u%c", &w, &h, &extra) != 2 || w < 16 || h < 16 ||
+    if (cli.has("size") && (!parseWxH(cli.get("size"), w, h) || w < 16 || h < 16 ||
                             w % 2 || h % 2))
         throw UsageError("--size must be WxH, even, at least 16x16, got '" + cli.get("size") + "'");
     const double f = cli.getNumber("focal", 700, 10, 1e5);

@@ -86,8 +86,7 @@ int synthCommand(int argc, char** argv) {
     options.calibration = cli.get("calibration");
     if (cli.has("crop")) {
         unsigned w = 0, h = 0;
-        char extra = 0;
-        if (std::sscanf(cli.get("crop").c_str(), "%ux%u%c", &w, &h, &extra) != 2 || w < 16 || h < 16)
+        if (!parseWxH(cli.get("crop"), w, h) || w < 16 || h < 16)
             throw UsageError("--crop must be WxH (at least 16x16), got '" + cli.get("crop") + "'");
         options.cropWidth = w;
         options.cropHeight = h;
@@ -263,8 +262,7 @@ int calibrateCommand(int argc, char** argv) {
     options.recording = cli.positional()[0];
     auto boardSize = [&](const char* option, unsigned minimum) {
         unsigned cols = 0, rows = 0;
-        char extra = 0;
-        if (std::sscanf(cli.get(option).c_str(), "%ux%u%c", &cols, &rows, &extra) != 2 || cols < minimum || rows < minimum)
+        if (!parseWxH(cli.get(option), cols, rows) || cols < minimum || rows < minimum)
             throw UsageError(std::string("--") + option + " must be COLSxROWS (at least " + std::to_string(minimum) + "x" +
                              std::to_string(minimum) + "), got '" + cli.get(option) + "'");
         return cv::Size(static_cast<int>(cols), static_cast<int>(rows));
@@ -346,8 +344,7 @@ int evalCommand(int argc, char** argv) {
     options.calibration = cli.get("calibration");
     if (cli.has("crop")) {
         unsigned w = 0, h = 0;
-        char extra = 0;
-        if (std::sscanf(cli.get("crop").c_str(), "%ux%u%c", &w, &h, &extra) != 2 || w < 16 || h < 16)
+        if (!parseWxH(cli.get("crop"), w, h) || w < 16 || h < 16)
             throw UsageError("--crop must be WxH (at least 16x16), got '" + cli.get("crop") + "'");
         options.cropWidth = static_cast<int>(w);
         options.cropHeight = static_cast<int>(h);
