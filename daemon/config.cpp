@@ -121,9 +121,25 @@ std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const Sen
     return makeStereoMatcher(config.matcher, options);
 }
 
-std::string defaultModel(const std::string& restorer) {
-    const char* file = restorer == "stereo-demosaicnet" ? "stereo_d5w32.sispnet" : "single_d5w32.sispnet";
+// The shipped default networks (models/weights/, each with its model card).
+constexpr const char* kSrgbMosaicModel = "single_d5w32.sispnet";
+constexpr const char* kLinearRawModel = "realtime_u3w16_linear.sispnet";
+
+std::string defaultModel(const std::string& restorer, bool linearRaw) {
+    const char* file = restorer == "stereo-demosaicnet" ? "stereo_d5w32.sispnet"
+                       : linearRaw                      ? kLinearRawModel
+                                                        : kSrgbMosaicModel;
     return std::string(STEREOISP_MODEL_DIR) + "/" + file;
+}
+
+// A network restores the domain it was trained on; the other one would give a wrong image
+// without any error, so it is refused here with the model that fits.
+std::unique_ptr<Restorer> checkedDomain(std::unique_ptr<Restorer> restorer, const std::string& model, bool linearRaw) {
+    const bool linearModel = restorer->domain() == Restorer::Domain::LinearRaw;
+    if (linearModel == linearRaw) return restorer;
+    throw UsageError(model + " was trained on " + (linearModel ? "linear raw" : "the paper's sRGB mosaics") +
+                     ", but this source delivers " + (linearRaw ? "linear raw" : "sRGB mosaics") + "; use " +
+                     defaultModel("demosaicnet", linearRaw) + " or leave --model out");
 }
 
 std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorInfo& sensor) {
@@ -132,10 +148,12 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
             throw UsageError("stereo-demosaicnet has no linear-raw path; use fused-demosaicnet, demosaicnet, fused-bilinear "
                              "or bilinear for linear raw");
         const bool learned = config.restorer.find("demosaicnet") != std::string::npos;
-        const std::string model = config.model.empty() ? defaultModel("demosaicnet") : config.model;
-        std::unique_ptr<Restorer> inner = learned ? makeLearnedRestorer(LearnedKind::Single, model, config.device,
-                                                                        static_cast<int>(config.threads))
-                                                  : makeBilinearRestorer();
+        const std::string model = config.model.empty() ? defaultModel("demosaicnet", true) : config.model;
+        std::unique_ptr<Restorer> inner =
+            learned ? checkedDomain(makeLearnedRestorer(LearnedKind::Single, model, config.device,
+                                                        static_cast<int>(config.threads)),
+                                    model, true)
+                    : makeBilinearRestorer();
         ColourMetadata colour = *sensor.colour;
         if (!config.whiteBalance.empty() && config.whiteBalance != "auto")
             std::sscanf(config.whiteBalance.c_str(), "%lf,%lf,%lf", &colour.whiteBalance[0], &colour.whiteBalance[1],
@@ -148,8 +166,8 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
     const LearnedKind kind = config.restorer == "demosaicnet"  ? LearnedKind::Single
                              : config.restorer == "stereo-demosaicnet" ? LearnedKind::Stereo
                                                                        : LearnedKind::Fused;
-    const std::string model = config.model.empty() ? defaultModel(config.restorer) : config.model;
-    return makeLearnedRestorer(kind, model, config.device, static_cast<int>(config.threads));
+    const std::string model = config.model.empty() ? defaultModel(config.restorer, false) : config.model;
+    return checkedDomain(makeLearnedRestorer(kind, model, config.device, static_cast<int>(config.threads)), model, false);
 }
 
 Overflow overflowPolicy(const DaemonConfig& config, const PairSource& source) {

@@ -49,20 +49,10 @@ public:
     cv::Mat restore(const RestoreInput& in) override {
         ColourMetadata colour = colour_;
         if (automatic_) colour.whiteBalance = smoothedWhiteBalance(in.primary, in.format), colour.estimated = true;
-        // Fused before white balance: there the noise model holds for every CFA colour.
-        cv::Mat raw = in.primary;
-        std::optional<cv::Mat> views;
-        if (fuse_ && in.warped) {
-            FusedMosaic fused = fuseViews(in.primary, *in.warped, in.format, in.noise);
-            raw = fused.mosaic;
-            views = fused.views;
-        }
-        const auto& wb = colour.whiteBalance;
-        const cv::Mat balanced = whiteBalanceMosaic(raw, in.format, wb);
-        const NoiseParams encodedNoise = noiseAfterGamma(in.noise, cv::mean(whiteBalanceMosaic(in.primary, in.format, wb))[0], wb[1]);
-        const cv::Mat rgb = inner_->restore({gammaEncode(balanced), nullptr, in.format, encodedNoise, views ? &*views : nullptr});
+        const cv::Mat camera = restoreLinearRaw(*inner_, in.primary, fuse_ ? in.warped : nullptr, in.format, in.noise,
+                                                colour.whiteBalance);
         used_ = colour;
-        return cameraToDisplay(gammaDecode(rgb), colour.cameraToSrgb);
+        return cameraToDisplay(camera, colour.cameraToSrgb);
     }
 
 private:
@@ -91,6 +81,26 @@ private:
 };
 
 }  // namespace
+
+cv::Mat restoreLinearRaw(Restorer& singleView, const cv::Mat& primary, const WarpedView* warped,
+                         const BayerFormat& format, const NoiseParams& noise, const std::array<double, 3>& wb) {
+    cv::Mat raw = primary;
+    std::optional<cv::Mat> views;
+    if (warped) {
+        FusedMosaic fused = fuseViews(primary, *warped, format, noise);
+        raw = fused.mosaic;
+        views = fused.views;
+    }
+    const cv::Mat* viewsPointer = views ? &*views : nullptr;
+    if (singleView.domain() == Restorer::Domain::LinearRaw) {
+        cv::Mat rgb = singleView.restore({raw, nullptr, format, noise, viewsPointer});
+        cv::multiply(rgb, cv::Scalar(wb[0], wb[1], wb[2]), rgb);
+        return rgb;
+    }
+    const cv::Mat balanced = whiteBalanceMosaic(raw, format, wb);
+    const NoiseParams encodedNoise = noiseAfterGamma(noise, cv::mean(whiteBalanceMosaic(primary, format, wb))[0], wb[1]);
+    return gammaDecode(singleView.restore({gammaEncode(balanced), nullptr, format, encodedNoise, viewsPointer}));
+}
 
 std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, bool fuse,
                                                    const ColourMetadata& colour, bool automaticWhiteBalance) {

@@ -36,7 +36,20 @@ public:
     virtual cv::Mat restore(const RestoreInput& input) = 0;
     // For linear raw: the white balance and matrix the last restore() applied.
     virtual std::optional<ColourMetadata> colourUsed() const { return std::nullopt; }
+    // What restore() expects: the paper's gamma-encoded sRGB mosaic (all restorers so far),
+    // or a sensor's linear raw, not white balanced, giving linear camera RGB (networks
+    // trained on unprocessed raw).
+    enum class Domain { SrgbMosaic, LinearRaw };
+    virtual Domain domain() const { return Domain::SrgbMosaic; }
 };
+
+// One linear raw view (fused with `warped` when given, in the raw linear domain where the
+// noise model holds for every CFA colour) restored by a single-view restorer in its own
+// domain, white balanced by `whiteBalance`: linear camera RGB, ready for the colour matrix.
+// An sRGB-mosaic restorer gets the white-balanced mosaic gamma-encoded, with the noise
+// carried through the gamma; a linear-raw one gets the raw and its exact noise.
+cv::Mat restoreLinearRaw(Restorer& singleView, const cv::Mat& primary, const WarpedView* warped,
+                         const BayerFormat& format, const NoiseParams& noise, const std::array<double, 3>& whiteBalance);
 
 // Linear raw to display sRGB around a single-view restorer: the views fused in the raw
 // linear domain (when `fuse`), white balance (fixed, or estimated per frame and smoothed over

@@ -6,6 +6,7 @@
 
 #include "isp/mosaic.h"
 #include "isp/restorer.h"
+#include "isp/synthesis.h"
 #include "isp/warp.h"
 
 namespace stereoisp {
@@ -24,9 +25,13 @@ TrainingSampler::TrainingSampler(std::vector<cv::Mat> images, int patch) : image
 
 NoiseCondition TrainingSampler::randomCondition(std::mt19937_64& rng) const {
     const double pick = uniform(rng, 0, 1);
-    if (pick < 0.65) return NoiseCondition::photons(std::exp(uniform(rng, std::log(6.0), std::log(200.0))));
-    if (pick < 0.9) return NoiseCondition::gaussian(uniform(rng, 1.0, 20.0));
+    if (pick < 0.6) return NoiseCondition::photons(std::exp(uniform(rng, std::log(6.0), std::log(1000.0))));
+    if (pick < 0.8) return NoiseCondition::gaussian(uniform(rng, 1.0, 20.0));
     return NoiseCondition::clean();
+}
+
+std::string TrainingSampler::describeNoise() {
+    return "noise P6-P1000 (log-uniform) 60 %, G1-G20 20 %, clean 20 %";
 }
 
 cv::Mat TrainingSampler::randomCrop(std::mt19937_64& rng, int width, int height) const {
@@ -41,6 +46,27 @@ cv::Mat TrainingSampler::randomCrop(std::mt19937_64& rng, int width, int height)
     }
 }
 
+cv::Mat TrainingSampler::averagedViews(const cv::Mat& clean, cv::Mat& noisy, const NoiseParams& noise,
+                                       std::mt19937_64& rng) const {
+    // The fusion reports 2 to 2.67 views (the warped view is interpolated, so it is less
+    // noisy than one sample): a*n1 + a*n2 + b*n3 of three draws, 2a + b = 1, has the
+    // variance of one draw over v for b = (1 - sqrt(6 / v - 2)) / 3, v in [2, 3].
+    const double v = uniform(rng, 2.0, 2.67);
+    const double b = (1.0 - std::sqrt(std::max(0.0, 6.0 / v - 2.0))) / 3.0, a = (1.0 - b) / 2.0;
+    cv::Mat second = clean.clone(), third = clean.clone();
+    addNoise(second, noise, rng);
+    addNoise(third, noise, rng);
+    cv::Mat views(clean.size(), CV_32FC1, cv::Scalar(1.f));
+    for (int r = uniformInt(rng, 1, 3); r > 0; --r) {
+        const int w = uniformInt(rng, patch_ / 4, patch_), h = uniformInt(rng, patch_ / 4, patch_);
+        const int x = uniformInt(rng, 0, patch_ - w), y = uniformInt(rng, 0, patch_ - h);
+        views(cv::Rect(x, y, w, h)).setTo(static_cast<float>(v));
+    }
+    cv::Mat averaged = (noisy + second) * a + third * b;
+    averaged.copyTo(noisy, views > 1.5f);
+    return views;
+}
+
 TrainingSample TrainingSampler::single(std::mt19937_64& rng, double fusedShare) const {
     TrainingSample sample;
     sample.target = randomCrop(rng, patch_, patch_);
@@ -51,16 +77,48 @@ TrainingSample TrainingSampler::single(std::mt19937_64& rng, double fusedShare) 
     cv::Mat noisy = clean.clone();
     addNoise(noisy, noise, rng);
     if (uniform(rng, 0, 1) < fusedShare && !noise.isClean()) {
-        cv::Mat second = clean.clone();
-        addNoise(second, noise, rng);
-        cv::Mat views(clean.size(), CV_32FC1, cv::Scalar(1.f));
-        for (int r = uniformInt(rng, 1, 3); r > 0; --r) {
-            const int w = uniformInt(rng, patch_ / 4, patch_), h = uniformInt(rng, patch_ / 4, patch_);
-            const int x = uniformInt(rng, 0, patch_ - w), y = uniformInt(rng, 0, patch_ - h);
-            views(cv::Rect(x, y, w, h)).setTo(2.f);
-        }
-        cv::Mat averaged = (noisy + second) * 0.5;
-        averaged.copyTo(noisy, views > 1.5f);
+        const cv::Mat views = averagedViews(clean, noisy, noise, rng);
+        sample.input = singleViewInput(noisy, noise, &views);
+    } else {
+        sample.input = singleViewInput(noisy, noise);
+    }
+    return sample;
+}
+
+NoiseParams TrainingSampler::randomLinearNoise(std::mt19937_64& rng, double meanSignal) {
+    const double pick = uniform(rng, 0, 1);
+    if (pick < 0.4) {
+        // Brooks et al.'s shot / read pair (PROTOCOL section 6 LREAD), shot range widened
+        // to 2e-2 for the darkest scenes.
+        const double logShot = uniform(rng, std::log(1e-4), std::log(2e-2));
+        const double logRead = 2.18 * logShot + 1.20 + std::normal_distribution<double>(0.0, 0.26)(rng);
+        return {std::exp(logShot), std::exp(logRead)};
+    }
+    if (pick < 0.8) {
+        // LP<alpha> relative to a whole image's mean, of which the patch mean is a sample.
+        const double photons = std::exp(uniform(rng, std::log(3.0), std::log(1000.0)));
+        return NoiseCondition::photons(photons).paramsFor(meanSignal * uniform(rng, 0.6, 1.6));
+    }
+    return {};
+}
+
+std::string TrainingSampler::describeLinearNoise() {
+    return "linear raw unprocessed from the sRGB photos (Brooks et al.: random XYZ-to-camera mix of 4 matrices, "
+           "gains, highlight-preserving inverse tone and gamma, PROTOCOL section 6); noise: shot/read pairs "
+           "(log shot 1e-4..2e-2, read from it as LREAD) 40 %, LP3-LP1000 (log-uniform, relative to 0.6-1.6x the "
+           "patch mean) 40 %, clean 20 %";
+}
+
+TrainingSample TrainingSampler::linearRaw(std::mt19937_64& rng, double fusedShare) const {
+    const LinearRawMetadata metadata = drawLinearRawMetadata(rng);
+    TrainingSample sample;
+    sample.target = unprocessToLinear(randomCrop(rng, patch_, patch_), metadata);
+    const cv::Mat clean = mosaicFromRgb(sample.target, kRggb);
+    const NoiseParams noise = randomLinearNoise(rng, cv::mean(clean)[0]);
+    cv::Mat noisy = clean.clone();
+    addNoise(noisy, noise, rng);
+    if (uniform(rng, 0, 1) < fusedShare && !noise.isClean()) {
+        const cv::Mat views = averagedViews(clean, noisy, noise, rng);
         sample.input = singleViewInput(noisy, noise, &views);
     } else {
         sample.input = singleViewInput(noisy, noise);

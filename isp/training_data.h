@@ -4,6 +4,7 @@
 // for stereo, layered scenes with known disparity rendered with correct occlusions.
 
 #include <random>
+#include <string>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -31,10 +32,17 @@ public:
     // `images`: CV_32FC3 RGB in [0, 1], each at least patch + 64 pixels wide and patch tall.
     TrainingSampler(std::vector<cv::Mat> images, int patch);
 
-    // Noise drawn over P6..P200, G1..G20 and clean; with probability `fusedShare` part of
-    // the patch is the average of two noise draws, with a noise plane that says so, as a
-    // fused stereo mosaic is.
+    // Noise drawn as describeNoise() says; with probability `fusedShare` parts of the patch
+    // carry the noise of 2 to 2.67 views averaged, with a noise plane that says so, as a
+    // fused stereo mosaic does.
     TrainingSample single(std::mt19937_64& rng, double fusedShare = 0.5) const;
+
+    // Linear raw (PROTOCOL section 6): the photo unprocessed into a random camera's linear
+    // raw, mosaicked, noised with sensor noise (shot/read or photons); target the clean linear
+    // camera RGB (not white balanced). Views averaged as in single().
+    TrainingSample linearRaw(std::mt19937_64& rng, double fusedShare = 0.5) const;
+    static NoiseParams randomLinearNoise(std::mt19937_64& rng, double meanSignal);
+    static std::string describeLinearNoise();
 
     // Stereo DemosaicNet: stage 1 feeds the primary twice with independent noise, stage 2 a
     // synthetic right view warped by its ground-truth disparity.
@@ -47,6 +55,7 @@ public:
 
     StereoPatch layeredScene(std::mt19937_64& rng) const;
     NoiseCondition randomCondition(std::mt19937_64& rng) const;
+    static std::string describeNoise();  // the mix randomCondition draws from, for model cards
     int patch() const { return patch_; }
 
 private:
@@ -56,6 +65,8 @@ private:
         WarpedView warped;
     };
     WarpedScene warpedScene(std::mt19937_64& rng, const NoiseParams& noise) const;
+    // Replaces rectangles of `noisy` by the average of 2-2.67 views; returns the views map.
+    cv::Mat averagedViews(const cv::Mat& clean, cv::Mat& noisy, const NoiseParams& noise, std::mt19937_64& rng) const;
     cv::Mat randomCrop(std::mt19937_64& rng, int width, int height) const;
     std::vector<cv::Mat> images_;
     int patch_;

@@ -21,6 +21,10 @@ public:
         return "learned";
     }
     bool usesSecondary() const override { return kind_ != LearnedKind::Single; }
+    Domain domain() const override {
+        return net_.architecture().domain == models::Architecture::Domain::LinearRaw ? Domain::LinearRaw
+                                                                                     : Domain::SrgbMosaic;
+    }
 
     cv::Mat restore(const RestoreInput& in) override {
         const RggbAlignment align = rggbAlignment(in.format);

@@ -1,5 +1,6 @@
 #include "models/demosaicnet.h"
 
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -16,14 +17,20 @@ int Architecture::inputPlanes() const {
 }
 
 std::string Architecture::describe() const {
-    std::string text = std::string(kind == Kind::Single ? "single" : "stereo") + ":D" + std::to_string(depth) + "xW" +
-                       std::to_string(width) + ":F" + std::to_string(fullWidth);
+    std::string text = kind == Kind::Single ? "single" : "stereo";
+    if (topology == Topology::UNet)
+        text += ":U" + std::to_string(scales) + "xW" + std::to_string(width);
+    else
+        text += ":D" + std::to_string(depth) + "xW" + std::to_string(width) + ":F" + std::to_string(fullWidth);
     if (validity) text += ":validity";
+    if (domain == Domain::LinearRaw) text += ":linear";
     return text;
 }
 
 bool Architecture::operator==(const Architecture& o) const {
-    return kind == o.kind && depth == o.depth && width == o.width && fullWidth == o.fullWidth && validity == o.validity;
+    if (kind != o.kind || topology != o.topology || width != o.width || validity != o.validity || domain != o.domain)
+        return false;
+    return topology == Topology::UNet ? scales == o.scales : depth == o.depth && fullWidth == o.fullWidth;
 }
 
 Architecture parseArchitecture(const std::string& text) {
@@ -35,22 +42,37 @@ Architecture parseArchitecture(const std::string& text) {
     if (parts.empty() || (parts[0] != "single" && parts[0] != "stereo"))
         throw ModelError("architecture '" + text + "' must start with single or stereo");
     a.kind = parts[0] == "single" ? Architecture::Kind::Single : Architecture::Kind::Stereo;
+    bool flatOnly = false;
     for (std::size_t i = 1; i < parts.size(); ++i) {
         const std::string& p = parts[i];
         int d = 0, w = 0;
-        if (std::sscanf(p.c_str(), "D%dxW%d", &d, &w) == 2) {
+        char tail = 0;
+        if (std::sscanf(p.c_str(), "D%dxW%d%c", &d, &w, &tail) == 2) {
+            a.topology = Architecture::Topology::Flat;
             a.depth = d;
             a.width = w;
-        } else if (std::sscanf(p.c_str(), "F%d", &w) == 1) {
+        } else if (std::sscanf(p.c_str(), "U%dxW%d%c", &d, &w, &tail) == 2) {
+            a.topology = Architecture::Topology::UNet;
+            a.scales = d;
+            a.width = w;
+        } else if (std::sscanf(p.c_str(), "F%d%c", &w, &tail) == 1) {
             a.fullWidth = w;
+            flatOnly = true;
         } else if (p == "validity") {
             a.validity = true;
+        } else if (p == "linear") {
+            a.domain = Architecture::Domain::LinearRaw;
         } else {
-            throw ModelError("architecture '" + text + "': cannot read '" + p + "' (expected DnxWm, Fk or validity)");
+            throw ModelError("architecture '" + text + "': cannot read '" + p +
+                             "' (expected DnxWm, UnxWm, Fk, validity or linear)");
         }
     }
     if (a.depth < 1 || a.depth > 64 || a.width < 4 || a.width > 512 || a.fullWidth < 3 || a.fullWidth > 512)
         throw ModelError("architecture '" + text + "' is out of range (depth 1-64, width 4-512, full width 3-512)");
+    if (a.topology == Architecture::Topology::UNet && (a.scales < 2 || a.scales > 4 || a.width > 128))
+        throw ModelError("architecture '" + text + "' is out of range (unet: 2-4 scales, width 4-128)");
+    if (a.topology == Architecture::Topology::UNet && flatOnly)
+        throw ModelError("architecture '" + text + "': Fk is for the flat topology only");
     if (a.validity && a.kind == Architecture::Kind::Single)
         throw ModelError("architecture '" + text + "': validity needs a stereo network");
     return a;
@@ -58,7 +80,7 @@ Architecture parseArchitecture(const std::string& text) {
 
 // --- the network -------------------------------------------------------------------------
 
-DemosaicNetModuleImpl::DemosaicNetModuleImpl(const Architecture& a) : architecture(a) {
+DemosaicNetModule::DemosaicNetModule(const Architecture& a) : RestorationModule(a) {
     const bool stereo = a.kind == Architecture::Kind::Stereo;
     int in = a.inputPlanes();
     for (int i = 0; i < a.depth; ++i) {
@@ -89,7 +111,7 @@ torch::Tensor maskedMosaicFromPlanes(const torch::Tensor& planes) {
     return torch::pixel_shuffle(spread, 2);
 }
 
-torch::Tensor DemosaicNetModuleImpl::forward(const torch::Tensor& input) {
+torch::Tensor DemosaicNetModule::forward(const torch::Tensor& input) {
     const auto features = torch::pixel_shuffle(trunk->forward(input), 2);
     const auto primary = maskedMosaicFromPlanes(input.narrow(1, 0, 4));
     if (architecture.kind == Architecture::Kind::Single)
@@ -118,7 +140,12 @@ uint32_t crc32(const std::string& bytes) {
 
 DemosaicNet::DemosaicNet(const Architecture& architecture, uint64_t seed) : impl_(std::make_unique<Impl>()) {
     torch::manual_seed(seed);
-    impl_->module = DemosaicNetModule(architecture);
+    impl_->module = makeModule(architecture);
+}
+
+std::shared_ptr<RestorationModule> makeModule(const Architecture& architecture) {
+    if (architecture.topology == Architecture::Topology::UNet) return makePackedUNet(architecture);
+    return std::make_shared<DemosaicNetModule>(architecture);
 }
 
 DemosaicNet::~DemosaicNet() = default;
@@ -137,6 +164,17 @@ int64_t DemosaicNet::parameterCount() const {
 double DemosaicNet::macsPerPixel() const {
     const Architecture& a = architecture();
     const bool stereo = a.kind == Architecture::Kind::Stereo;
+    if (a.topology == Architecture::Topology::UNet) {
+        // Per half-resolution position; level l has width * 2^l channels and 4^-l positions.
+        double perHalf = 9.0 * a.inputPlanes() * a.width + 9.0 * a.width * a.width + 9.0 * a.width * 12;
+        for (int l = 1; l < a.scales; ++l) {
+            const double c = a.width << l, above = a.width << (l - 1), share = std::pow(0.25, l);
+            perHalf += share * (9.0 * (above + 1) * c + 9.0 * c * c);      // down: stride-2 conv, conv
+            perHalf += std::pow(0.25, l - 1) * (c * above + 9.0 * above * above);  // up: 2x2 transposed, conv
+        }
+        perHalf += 9.0 * 4 * 12;  // the bilinear base, a fixed packed convolution
+        return perHalf / 4.0;
+    }
     double lowRes = 9.0 * a.inputPlanes() * a.width + 9.0 * a.width * a.width * (a.depth - 1) +
                     9.0 * a.width * (stereo ? 24 : 12);
     double fullRes = 9.0 * (stereo ? 12 : 6) * a.fullWidth + 3.0 * a.fullWidth;
@@ -216,7 +254,7 @@ void DemosaicNet::to(const std::string& device) {
     if (device != "cpu" && device != "cuda") throw ModelError("unknown device '" + device + "' (cpu or cuda)");
     impl_->device = device;
     impl_->module->to(torch::Device(device));
-    impl_->folded.reset();
+    impl_->inference.reset();
 }
 
 std::string DemosaicNet::device() const { return impl_->device; }
@@ -225,12 +263,12 @@ std::string DemosaicNet::device() const { return impl_->device; }
 // it (eval-mode BN is affine), so a frame runs convolutions and ReLUs only.
 void DemosaicNet::infer(const float* input, int h, int w, float* rgb) {
     torch::NoGradGuard noGrad;
-    if (!impl_->folded) impl_->folded = foldBatchNorms(impl_->module, impl_->device);
+    if (!impl_->inference) impl_->inference = impl_->module->inferenceCopy(impl_->device);
     const Architecture& a = architecture();
     const auto options = torch::TensorOptions().dtype(torch::kFloat32);
     auto x = torch::from_blob(const_cast<float*>(input), {1, a.inputPlanes(), h, w}, options);
     if (impl_->device != "cpu") x = x.to(torch::Device(impl_->device));
-    auto y = (*impl_->folded)->forward(x).to(torch::kCPU).contiguous();
+    auto y = impl_->inference->forward(x).to(torch::kCPU).contiguous();
     std::memcpy(rgb, y.data_ptr<float>(), sizeof(float) * 3 * 4 * static_cast<std::size_t>(h) * w);
 }
 
@@ -243,10 +281,9 @@ void DemosaicNet::inferUnfolded(const float* input, int h, int w, float* rgb) {
     std::memcpy(rgb, y.data_ptr<float>(), sizeof(float) * 3 * 4 * static_cast<std::size_t>(h) * w);
 }
 
-DemosaicNetModule foldBatchNorms(DemosaicNetModule& source, const std::string& device) {
-    source->eval();
-    Architecture plain = source->architecture;
-    DemosaicNetModule folded(plain);
+std::shared_ptr<RestorationModule> DemosaicNetModule::inferenceCopy(const std::string& device) {
+    eval();
+    auto folded = std::make_shared<DemosaicNetModule>(architecture);
     // The folded copy has the stereo layer list minus the BatchNorms: rebuild as conv/ReLU.
     auto foldSequence = [](torch::nn::Sequential& from) {
         torch::nn::Sequential to;
@@ -276,8 +313,8 @@ DemosaicNetModule foldBatchNorms(DemosaicNetModule& source, const std::string& d
         }
         return to;
     };
-    folded->trunk = folded->replace_module("trunk", foldSequence(source->trunk));
-    folded->full = folded->replace_module("full", foldSequence(source->full));
+    folded->trunk = folded->replace_module("trunk", foldSequence(trunk));
+    folded->full = folded->replace_module("full", foldSequence(full));
     folded->to(torch::Device(device));
     folded->eval();
     return folded;

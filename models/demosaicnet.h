@@ -1,6 +1,6 @@
 #pragma once
-// DemosaicNet (Gharbi et al. 2016) and Stereo DemosaicNet (StereoISP, section 3.2) in
-// LibTorch. This header is torch-free: callers pass plain float buffers, so only the two
+// DemosaicNet (Gharbi et al. 2016), Stereo DemosaicNet (StereoISP, section 3.2) and a U-Net
+// on the packed Bayer planes, in LibTorch. This header is torch-free: callers pass plain float buffers, so only the two
 // translation units of this folder pay LibTorch's compile cost. Builds with LibTorch and the
 // standard library alone (CPU or CUDA).
 //
@@ -9,6 +9,12 @@
 //   stereo:  the primary's 4 planes, the warped secondary's 4 planes, the noise-level plane,
 //            and with `validity` a plane that is 1 where the warped view is valid
 // Output: RGB of the primary, 3 x 2h x 2w.
+//
+// Topologies: `flat` is DemosaicNet's stack of 3x3 convolutions at half resolution and one
+// at full resolution; `unet` sees the packed planes at `scales` resolutions (half, quarter,
+// eighth, each twice the channels of the one above, the noise plane fed to every scale) and
+// predicts a correction to a bilinear demosaic, so its receptive field grows 2x per scale
+// at a quarter of the cost.
 //
 // Thread rules: a network object is used by one thread at a time.
 
@@ -27,10 +33,17 @@ public:
 
 struct Architecture {
     enum class Kind { Single, Stereo };
+    enum class Topology { Flat, UNet };
+    // What the network was trained to restore: the paper's gamma-encoded sRGB mosaic, or a
+    // sensor's linear raw in its own colour space (not white balanced), output linear camera RGB.
+    enum class Domain { SrgbMosaic, LinearRaw };
     Kind kind = Kind::Single;
-    int depth = 5;        // low-resolution conv layers before the last (12 or 24 channel) one
-    int width = 32;       // channels of those layers
-    int fullWidth = 16;   // channels of the full-resolution layer
+    Domain domain = Domain::SrgbMosaic;
+    Topology topology = Topology::Flat;
+    int depth = 5;        // flat: low-resolution conv layers before the last (12 or 24 channel) one
+    int width = 32;       // flat: channels of those layers; unet: channels at half resolution
+    int fullWidth = 16;   // flat: channels of the full-resolution layer
+    int scales = 3;       // unet: resolutions (2..4)
     bool validity = false;  // stereo: extra input plane marking valid warped pixels
 
     int inputPlanes() const;
@@ -38,7 +51,8 @@ struct Architecture {
     bool operator==(const Architecture& other) const;
 };
 
-// "single:D5xW32:F16", "stereo:D15xW128:F16:validity" — the form used on command lines.
+// "single:D5xW32:F16", "stereo:D15xW128:F16:validity" (flat), "single:U3xW16" (unet),
+// "single:U3xW16:linear" (trained on linear raw) — the form used on command lines.
 Architecture parseArchitecture(const std::string& text);
 
 class DemosaicNet {

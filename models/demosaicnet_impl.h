@@ -1,7 +1,8 @@
 #pragma once
-// LibTorch side of DemosaicNet, shared by demosaicnet.cpp and trainer.cpp only.
+// LibTorch side of the restoration networks, shared by the translation units of this folder
+// only (demosaicnet.cpp, packed_unet.cpp, trainer.cpp).
 
-#include <optional>
+#include <memory>
 #include <string>
 
 #include <torch/torch.h>
@@ -10,25 +11,36 @@
 
 namespace stereoisp::models {
 
-struct DemosaicNetModuleImpl : torch::nn::Module {
-    explicit DemosaicNetModuleImpl(const Architecture& architecture);
-    torch::Tensor forward(const torch::Tensor& input);
-
+// What every network topology offers the wrapper and the trainer.
+struct RestorationModule : torch::nn::Module {
+    explicit RestorationModule(const Architecture& a) : architecture(a) {}
+    virtual torch::Tensor forward(const torch::Tensor& input) = 0;
+    // An eval-mode copy for inference on `device` (batch norms folded where there are any).
+    virtual std::shared_ptr<RestorationModule> inferenceCopy(const std::string& device) = 0;
     Architecture architecture;
+};
+
+// DemosaicNet's flat stack (Gharbi et al.): half-resolution trunk, full-resolution head.
+struct DemosaicNetModule : RestorationModule {
+    explicit DemosaicNetModule(const Architecture& architecture);
+    torch::Tensor forward(const torch::Tensor& input) override;
+    std::shared_ptr<RestorationModule> inferenceCopy(const std::string& device) override;
+
     torch::nn::Sequential trunk;  // half resolution: conv (+BN) + ReLU ..., last conv to 12 / 24
     torch::nn::Sequential full;   // full resolution: conv (+BN) + ReLU, 1x1 to RGB
 };
-TORCH_MODULE(DemosaicNetModule);
+
+// A U-Net on the packed 2x2 planes, residual over a bilinear demosaic (packed_unet.cpp).
+std::shared_ptr<RestorationModule> makePackedUNet(const Architecture& architecture);
+
+std::shared_ptr<RestorationModule> makeModule(const Architecture& architecture);
 
 // The masked mosaic (3 x 2h x 2w, zeros where not sampled) of 4 RGGB planes.
 torch::Tensor maskedMosaicFromPlanes(const torch::Tensor& planes);
 
-// An eval-mode copy with BatchNorms folded into the preceding convolutions.
-DemosaicNetModule foldBatchNorms(DemosaicNetModule& source, const std::string& device);
-
 struct DemosaicNet::Impl {
-    DemosaicNetModule module{nullptr};
-    std::optional<DemosaicNetModule> folded;
+    std::shared_ptr<RestorationModule> module;
+    std::shared_ptr<RestorationModule> inference;  // made on first infer(), dropped on training
     std::string device = "cpu";
 };
 

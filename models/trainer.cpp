@@ -1,5 +1,6 @@
 #include "models/trainer.h"
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
@@ -32,7 +33,7 @@ void Trainer::setLearningRate(double learningRate) {
 double Trainer::step(const TrainingBatch& batch) {
     auto& module = net_.impl().module;
     module->train();
-    net_.impl().folded.reset();
+    net_.impl().inference.reset();
     const Architecture& a = net_.architecture();
     const torch::Device device(net_.device());
     auto input = torch::from_blob(const_cast<float*>(batch.input.data()),
@@ -42,7 +43,20 @@ double Trainer::step(const TrainingBatch& batch) {
                                    {batch.n, 3, 2 * batch.halfHeight, 2 * batch.halfWidth})
                       .to(device);
     state_->optimizer->zero_grad();
-    auto loss = torch::mse_loss(module->forward(input), target);
+    torch::Tensor output = module->forward(input);
+    if (a.domain == Architecture::Domain::LinearRaw) {
+        // Linear light: the loss is taken after a gamma 1/2.2 (as the image will be seen), so
+        // shadows count as much as highlights; below 0 the curve continues along its tangent
+        // at 0 so that negative outputs still get a gradient.
+        auto encode = [](const torch::Tensor& x) {
+            constexpr double eps = 1e-3, g = 1 / 2.2;
+            const double at0 = std::pow(eps, g), slope = g * std::pow(eps, g - 1);
+            return torch::where(x > 0, torch::pow(x.clamp_min(0) + eps, g), at0 + slope * x);
+        };
+        output = encode(output);
+        target = encode(target);
+    }
+    auto loss = torch::mse_loss(output, target);
     loss.backward();
     state_->optimizer->step();
     return loss.item<double>();

@@ -21,7 +21,7 @@ stereoisp_test(test_replay test_recording.cpp test_replay_source.cpp test_datase
 target_link_libraries(test_replay PRIVATE stereoisp_replay stereoisp_datasets ZLIB::ZLIB)
 
 stereoisp_test(test_daemon test_channel.cpp test_config.cpp test_publish.cpp test_v4l2.cpp test_pipeline.cpp)
-target_link_libraries(test_daemon PRIVATE stereoisp_daemon stereoisp_clients)
+target_link_libraries(test_daemon PRIVATE stereoisp_daemon stereoisp_clients stereoisp_models)
 
 stereoisp_test(test_capture test_capture.cpp emulated_v4l2.cpp test_libcamera.cpp)
 target_link_libraries(test_capture PRIVATE stereoisp_daemon opencv_imgcodecs)
@@ -36,5 +36,9 @@ target_compile_definitions(test_end_to_end PRIVATE
   STEREOISP_SAMPLE_RECORDING="${PROJECT_SOURCE_DIR}/data/sample/artl_p100.sisp")
 add_dependencies(test_end_to_end stereoispd stereoisp)
 
-stereoisp_test(test_models test_models.cpp)
+stereoisp_test(test_models test_models.cpp test_packed_unet.cpp)
 target_link_libraries(test_models PRIVATE stereoisp_models stereoisp_learned stereoisp_isp stereoisp_replay)
+# test_packed_unet reaches into the network's layers (zeroes the head), so it sees LibTorch.
+find_package(Torch REQUIRED)
+target_link_libraries(test_models PRIVATE ${TORCH_LIBRARIES})
+target_compile_options(test_models PRIVATE -Wno-unused-parameter -Wno-sign-compare)

@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include "daemon/config.h"
+#include "models/demosaicnet.h"
 #include "recording_fixture.h"
 
 using namespace stereoisp;
@@ -167,6 +168,29 @@ TEST(DaemonConfig, LinearRawRestorersAndWhiteBalance) {
     EXPECT_TRUE(restorer->usesSecondary());
     config.restorer = "stereo-demosaicnet";
     EXPECT_THROW(makeRestorer(config, linear), UsageError);
+}
+
+TEST(DaemonConfig, ANetworkIsRefusedOnTheDomainItWasNotTrainedOn) {
+    TempDir dir;
+    const std::string linearModel = (dir / "linear.sispnet").string(), srgbModel = (dir / "srgb.sispnet").string();
+    models::DemosaicNet(models::parseArchitecture("single:U2xW4:linear"), 1).save(linearModel);
+    models::DemosaicNet(models::parseArchitecture("single:U2xW4"), 1).save(srgbModel);
+    SensorInfo srgb, linear;
+    linear.colour = ColourMetadata{};
+    auto errorOf = [&](const std::string& model, const SensorInfo& sensor) {
+        try {
+            makeRestorer(parse({"--source", "replay:x", "--restorer", "fused-demosaicnet", "--model", model.c_str()}), sensor);
+        } catch (const UsageError& e) {
+            return std::string(e.what());
+        }
+        return std::string();
+    };
+    EXPECT_NE(errorOf(linearModel, srgb).find("trained on linear raw, but this source delivers sRGB mosaics"),
+              std::string::npos);
+    EXPECT_NE(errorOf(srgbModel, linear).find("trained on the paper's sRGB mosaics, but this source delivers linear raw"),
+              std::string::npos);
+    EXPECT_EQ(errorOf(linearModel, linear), "");
+    EXPECT_EQ(errorOf(srgbModel, srgb), "");
 }
 
 TEST(DaemonConfig, CamerasDeliveringLinearRawTakeAColourMatrix) {

@@ -207,20 +207,8 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
         // the gamma-encoded views gained nothing, NOTES.md); the fusion is then balanced and encoded.
         auto develop = [&](Restorer& restorer, const cv::Mat& primary, const WarpedView* warped, const NoiseParams& noise,
                            const std::array<double, 3>& wb) {
-            // Fused before white balance: there the noise model holds for every CFA colour.
-            cv::Mat raw = primary;
-            std::optional<cv::Mat> views;
-            if (warped) {
-                FusedMosaic fused = fuseViews(primary, *warped, format, noise);
-                raw = fused.mosaic;
-                views = fused.views;
-            }
-            const cv::Mat balanced = whiteBalanceMosaic(raw, format, wb);
-            const double level = cv::mean(whiteBalanceMosaic(primary, format, wb))[0];
-            const NoiseParams encodedNoise = noiseAfterGamma(noise, level, wb[1]);
-            const cv::Mat rgb =
-                restorer.restore({gammaEncode(balanced), nullptr, format, encodedNoise, views ? &*views : nullptr});
-            return cameraToDisplay(gammaDecode(rgb), draw.metadata.cameraToSrgb);
+            return cameraToDisplay(restoreLinearRaw(restorer, primary, warped, format, noise, wb),
+                                   draw.metadata.cameraToSrgb);
         };
         auto score = [&](const std::string& row, const cv::Mat& rgb) { psnr[row].push_back(psnr8(rgb, truth)); };
         const cv::Mat allValid(draw.raw.primary.size(), CV_8UC1, cv::Scalar(255));

@@ -195,7 +195,8 @@ int noiseCommand(int argc, char** argv) {
 
 int trainCommand(int argc, char** argv) {
     CommandLine cli("usage: stereoisp train --arch ARCH --out FILE [--steps N] [--minutes M] [--resume]\n\n"
-                    "Trains DemosaicNet (ARCH single:DnxWm:Fk) or Stereo DemosaicNet (stereo:DnxWm:Fk[:validity]) on\n"
+                    "Trains DemosaicNet (ARCH single:DnxWm:Fk), a U-Net on the packed planes (single:UnxWm, n scales)\n"
+                    "or Stereo DemosaicNet (stereo:DnxWm:Fk[:validity]) on "
                     "patches synthesised from PROTOCOL.md's train split. Checkpoints go to FILE.ckpt/ every\n"
                     "--validate-every steps; running the same command again resumes there. Writes FILE and a\n"
                     "model card FILE with .md when all steps are done.",
@@ -207,6 +208,7 @@ int trainCommand(int argc, char** argv) {
                      {"batch", "N", "patches per step (default 16)"},
                      {"patch", "P", "patch size in pixels, even (default 64)"},
                      {"lr", "RATE", "Adam learning rate (default 1e-4, the paper's)"},
+                     {"schedule", "S", "learning rate: constant (default) or cosine (to 2 % at the last step)"},
                      {"stage1-steps", "N", "stereo: steps of stage 1, the primary twice (default 0)"},
                      {"seed", "N", "seed of weights and data (default 1)"},
                      {"threads", "N", "LibTorch threads (default 2)"},
@@ -230,6 +232,9 @@ int trainCommand(int argc, char** argv) {
     options.patch = static_cast<int>(cli.getInteger("patch", options.patch, 16, 1024));
     if (options.patch % 2) throw UsageError("--patch must be even");
     options.learningRate = cli.getNumber("lr", options.learningRate, 1e-7, 1);
+    options.schedule = cli.get("schedule", "constant");
+    if (options.schedule != "constant" && options.schedule != "cosine")
+        throw UsageError("--schedule must be constant or cosine, not '" + options.schedule + "'");
     options.stage1Steps = cli.getInteger("stage1-steps", 0, 0, 100000000);
     options.seed = static_cast<uint64_t>(cli.getInteger("seed", 1, 0, INT32_MAX));
     options.threads = static_cast<int>(cli.getInteger("threads", 2, 1, 256));

@@ -10,10 +10,13 @@
 #include <sstream>
 #include <thread>
 
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "datasets/stereo_dataset.h"
+#include "isp/colour.h"
 #include "isp/metrics.h"
+#include "isp/synthesis.h"
 #include "isp/training_data.h"
 #include "models/trainer.h"
 
@@ -22,8 +25,8 @@ namespace fs = std::filesystem;
 namespace stereoisp {
 namespace {
 
-// PROTOCOL.md train split for colour reconstruction: the CQ100 and CBSD68 photos and the
-// left views of the train stereo scenes. The last 8 CBSD68 photos are held out to report
+// PROTOCOL.md train split for colour reconstruction: the CQ100, CBSD68, WED-CDM100 and
+// Urban100-train photos and the left views of the train stereo scenes. The last 8 CBSD68 photos are held out to report
 // validation PSNR while training (not val-split data, which is never trained or tuned on).
 struct TrainingSet {
     std::vector<cv::Mat> train, holdout;
@@ -42,8 +45,11 @@ TrainingSet loadTrainingSet(const fs::path& data) {
         std::sort(files.begin(), files.end());
         return files;
     };
-    for (const auto& file : images(data / "images/cq100")) set.train.push_back(readRgbImage(file));
-    set.sources.push_back("images/cq100 (" + std::to_string(set.train.size()) + ")");
+    for (const char* folder : {"images/cq100", "images/wed-cdm100", "images/urban100-train"}) {
+        const auto files = images(data / folder);
+        for (const auto& file : files) set.train.push_back(readRgbImage(file));
+        set.sources.push_back(std::string(folder) + " (" + std::to_string(files.size()) + ")");
+    }
     const auto cbsd = images(data / "images/cbsd68");
     for (std::size_t i = 0; i < cbsd.size(); ++i)
         (i + 8 < cbsd.size() ? set.train : set.holdout).push_back(readRgbImage(cbsd[i]));
@@ -70,7 +76,9 @@ models::TrainingBatch makeBatch(const TrainingSampler& sampler, const models::Ar
     batch.halfHeight = batch.halfWidth = sampler.patch() / 2;
     for (int i = 0; i < n; ++i) {
         const bool fused = std::uniform_real_distribution<double>(0, 1)(rng) < fusedShare;
+        const bool linear = arch.domain == models::Architecture::Domain::LinearRaw;
         const TrainingSample sample = arch.kind == models::Architecture::Kind::Stereo ? sampler.stereo(rng, stage, arch.validity)
+                                      : linear                                         ? sampler.linearRaw(rng)
                                       : fused                                          ? sampler.fusedStereo(rng)
                                                                                        : sampler.single(rng);
         batch.input.insert(batch.input.end(), sample.input.data.begin(), sample.input.data.end());
@@ -90,6 +98,24 @@ double validate(models::DemosaicNet& net, const std::vector<cv::Mat>& holdout) {
     for (std::size_t i = 0; i < holdout.size(); ++i) {
         const cv::Mat rgb = holdout[i](cv::Rect((holdout[i].cols - size) / 2, (holdout[i].rows - size) / 2, size, size));
         std::mt19937_64 rng(1000 + i);
+        if (net.architecture().domain == models::Architecture::Domain::LinearRaw) {
+            // LP10 on the image unprocessed with a seeded camera; PSNR after the camera
+            // pipeline with the true metadata, against the original.
+            const LinearRawMetadata metadata = drawLinearRawMetadata(rng);
+            const cv::Mat mosaic = mosaicFromRgb(unprocessToLinear(rgb.clone(), metadata), rggb);
+            cv::Mat noisy = mosaic.clone();
+            const NoiseParams noise = NoiseCondition::photons(10).paramsFor(cv::mean(mosaic)[0]);
+            addNoise(noisy, noise, rng);
+            const NetworkInput input = singleViewInput(noisy, noise);
+            std::vector<float> out(3 * size * size);
+            net.infer(input.data.data(), input.halfHeight, input.halfWidth, out.data());
+            cv::Mat camera = rgbFromPlanar(out, size, size);
+            const auto& wb = metadata.whiteBalance;
+            cv::multiply(camera, cv::Scalar(wb[0], wb[1], wb[2]), camera);
+            sum += psnr8(cameraToDisplay(camera, metadata.cameraToSrgb), toRgb8(cv::Mat(rgb.clone())));
+            ++count;
+            continue;
+        }
         const NoiseParams noise = NoiseCondition::photons(10).paramsFor(cv::mean(mosaicFromRgb(rgb, rggb))[0]);
         cv::Mat primary = mosaicFromRgb(rgb, rggb), secondary = primary.clone();
         addNoise(primary, noise, rng);
@@ -106,6 +132,14 @@ double validate(models::DemosaicNet& net, const std::vector<cv::Mat>& holdout) {
     return sum / count;
 }
 
+// Constant, or cosine from the base rate down to 2 % of it at the last step; a function of
+// the step alone, so a resumed run follows the same schedule.
+double learningRateAt(const TrainOptions& options, int64_t step) {
+    if (options.schedule != "cosine") return options.learningRate;
+    const double progress = std::min(1.0, static_cast<double>(step) / static_cast<double>(options.steps));
+    return options.learningRate * (0.02 + 0.98 * 0.5 * (1.0 + std::cos(M_PI * progress)));
+}
+
 std::string machineDescription() {
     std::ifstream cpuinfo("/proc/cpuinfo");
     std::string line, model = "unknown CPU";
@@ -115,6 +149,41 @@ std::string machineDescription() {
             break;
         }
     return model + ", " + std::to_string(std::thread::hardware_concurrency()) + " cores";
+}
+
+// The validation curve as a PNG for the model card: PSNR against step, axes labelled.
+void writeValidationPlot(const std::vector<std::pair<int64_t, double>>& points, const std::string& title,
+                         const fs::path& file) {
+    if (points.empty()) return;
+    const int width = 640, height = 360, left = 60, right = 20, top = 30, bottom = 40;
+    cv::Mat plot(height, width, CV_8UC3, cv::Scalar(255, 255, 255));
+    double lo = points.front().second, hi = lo;
+    for (const auto& [s, v] : points) lo = std::min(lo, v), hi = std::max(hi, v);
+    lo = std::floor(lo * 2) / 2;
+    hi = std::max(lo + 0.5, std::ceil(hi * 2) / 2);
+    const double lastStep = static_cast<double>(points.back().first);
+    auto at = [&](int64_t s, double v) {
+        return cv::Point(left + static_cast<int>((width - left - right) * static_cast<double>(s) / lastStep),
+                         top + static_cast<int>((height - top - bottom) * (hi - v) / (hi - lo)));
+    };
+    const cv::Scalar ink(40, 40, 40), grid(220, 220, 220), curve(180, 90, 20);
+    for (double v = lo; v <= hi + 1e-9; v += 0.5) {
+        cv::line(plot, at(0, v), at(points.back().first, v), grid);
+        char label[16];
+        std::snprintf(label, sizeof label, "%.1f", v);
+        cv::putText(plot, label, at(0, v) + cv::Point(-50, 4), cv::FONT_HERSHEY_SIMPLEX, 0.4, ink);
+    }
+    for (int i = 0; i <= 4; ++i) {
+        const int64_t s = static_cast<int64_t>(lastStep * i / 4);
+        cv::putText(plot, std::to_string(s), at(s, lo) + cv::Point(-15, 18), cv::FONT_HERSHEY_SIMPLEX, 0.4, ink);
+    }
+    for (std::size_t i = 1; i < points.size(); ++i)
+        cv::line(plot, at(points[i - 1].first, points[i - 1].second), at(points[i].first, points[i].second), curve, 2,
+                 cv::LINE_AA);
+    cv::rectangle(plot, at(0, hi), at(points.back().first, lo), ink);
+    cv::putText(plot, title, {left, 20}, cv::FONT_HERSHEY_SIMPLEX, 0.5, ink);
+    cv::putText(plot, "step", {width / 2, height - 6}, cv::FONT_HERSHEY_SIMPLEX, 0.4, ink);
+    cv::imwrite(file.string(), plot);
 }
 
 std::string formatDuration(double seconds) {
@@ -169,6 +238,7 @@ int runTraining(const TrainOptions& options) {
         // Each step draws from its own seed, so a resumed run sees the data a straight one would.
         std::mt19937_64 rng(options.seed * 1000003ULL + static_cast<uint64_t>(step));
         const int stage = step < options.stage1Steps ? 1 : 2;
+        trainer.setLearningRate(learningRateAt(options, step));
         const double loss = trainer.step(makeBatch(sampler, arch, options.batch, stage, options.fusedShare, rng));
         lossAverage = step == 0 ? loss : 0.98 * lossAverage + 0.02 * loss;
         ++step;
@@ -204,29 +274,45 @@ int runTraining(const TrainOptions& options) {
          << "- Architecture: `" << arch.describe() << "` (" << net.parameterCount() << " parameters, "
          << static_cast<long>(net.macsPerPixel()) << " multiply-adds per output pixel)\n"
          << "- Task: joint demosaic + denoise, RGGB (other CFAs are re-phased by padding), noise level plane input\n"
+         << "- Domain: "
+         << (arch.domain == models::Architecture::Domain::LinearRaw
+                 ? "linear raw in the camera's colour space, not white balanced, black level removed, in [0, 1]; "
+                   "output linear camera RGB (white balance, colour matrix and tone follow); loss after gamma 1/2.2"
+                 : "the paper's gamma-encoded sRGB mosaic; output sRGB")
+         << "\n"
          << "- Training data (PROTOCOL.md train split only):\n";
     for (const auto& source : set.sources) card << "  - " << source << "\n";
     card << "- Samples: " << options.patch << "x" << options.patch << " patches synthesised on the fly "
-         << "(random crop and flip; noise P6-P200 65 %, G1-G20 25 %, clean 10 %";
+         << "(random crop and flip; "
+         << (arch.domain == models::Architecture::Domain::LinearRaw ? TrainingSampler::describeLinearNoise()
+                                                                     : TrainingSampler::describeNoise());
     if (arch.kind == models::Architecture::Kind::Single)
-        card << "; half of the noisy patches partly averaged from two noise draws with a matching noise plane";
+        card << "; half of the noisy patches with parts carrying the noise of 2-2.67 averaged views and a matching "
+                "noise plane";
     if (options.fusedShare > 0)
         card << "; " << static_cast<int>(options.fusedShare * 100 + 0.5)
              << " % of the samples fused stereo: layered synthetic scenes, right view warped by ground-truth disparity "
                 "and fused into the left as the fused-demosaicnet restorer does";
-    else
+    else if (arch.kind == models::Architecture::Kind::Stereo)
         card << "; stage 1 (" << options.stage1Steps << " steps): the primary twice; stage 2: layered synthetic stereo "
              << "warped by ground-truth disparity";
     card << ")\n"
-         << "- Optimiser: Adam, learning rate " << options.learningRate << ", L2 loss, batch " << options.batch
+         << "- Optimiser: Adam, learning rate " << options.learningRate
+         << (options.schedule == "cosine" ? " with cosine decay to 2 % at the last step" : " constant")
+         << ", L2 loss, batch " << options.batch
          << ", seed " << options.seed << "\n"
          << "- Steps: " << step << "; wall time " << formatDuration(seconds) << " on " << machineDescription() << " ("
          << options.threads << " threads, device " << options.device << ")\n";
     if (!options.init.empty())
         card << "- Started from " << options.init << " (" << options.initSteps << " steps): " << options.initSteps + step
              << " steps in all\n";
-    card << "- Validation while training (8 held-out CBSD68 photos, 128x128 centre crops, P10, seeds 1000+i):\n";
+    card << "- Validation while training (8 held-out CBSD68 photos, 128x128 centre crops, "
+         << (arch.domain == models::Architecture::Domain::LinearRaw ? "unprocessed, LP10, true metadata" : "P10")
+         << ", seeds 1000+i):\n";
     for (const auto& [s, psnr] : validations) card << "  - step " << s << ": " << psnr << " dB\n";
+    const fs::path plot = fs::path(options.output).replace_extension(".validation.png");
+    writeValidationPlot(validations, arch.describe() + ": held-out PSNR (dB) while training", plot);
+    card << "- Validation curve: ![validation](" << plot.filename().string() << ")\n";
     card << "- Evaluation on PROTOCOL.md's val split and Kodak/McMaster: see README.md (`stereoisp eval`).\n";
     std::cout << "wrote " << options.output << " after " << step << " steps (" << formatDuration(seconds)
               << "), validation P10 " << lastValidation << " dB\n";

@@ -15,6 +15,8 @@ struct TrainOptions {
     int batch = 16;
     int patch = 64;
     double learningRate = 1e-4;
+    std::string schedule = "constant";  // or "cosine"
+
     long stage1Steps = 0;         // stereo: steps of stage 1 (primary twice) before stage 2
     uint64_t seed = 1;
     int threads = 2;
