@@ -73,6 +73,45 @@ void addNoise(cv::Mat& mosaic, const NoiseParams& params, std::mt19937_64& rng) 
     }
 }
 
+namespace {
+
+// Weighted least squares for variance = a * mean + b over the brightness bins' averages.
+NoiseFit fitBins(const std::vector<double>& count, const std::vector<double>& meanSum,
+                 const std::vector<double>& varianceSum, const std::vector<bool>& use) {
+    const int kBins = static_cast<int>(count.size());
+    double sw = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
+    NoiseFit fit;
+    for (int i = 0; i < kBins; ++i) {
+        if (!use[i]) continue;
+        const double w = count[i], xm = meanSum[i] / count[i], yv = varianceSum[i] / count[i];
+        sw += w;
+        sx += w * xm;
+        sy += w * yv;
+        sxx += w * xm * xm;
+        sxy += w * xm * yv;
+        ++fit.bins;
+    }
+    if (fit.bins == 0)
+        throw std::invalid_argument("noise fit: no brightness level held enough pixels clear of clipping");
+    const double spread = sw * sxx - sx * sx;
+    if (fit.bins >= 2 && spread > 1e-12 * sw * sw) {
+        fit.params.a = std::max(0.0, (sw * sxy - sx * sy) / spread);
+        fit.params.b = std::max(0.0, (sy - fit.params.a * sx) / sw);
+    } else {
+        fit.params.b = sy / sw;  // one brightness only: signal-independent noise is all it shows
+    }
+    double residual = 0;
+    for (int i = 0; i < kBins; ++i) {
+        if (!use[i]) continue;
+        const double r = varianceSum[i] / count[i] - fit.params.variance(meanSum[i] / count[i]);
+        residual += count[i] * r * r;
+    }
+    fit.rms = std::sqrt(residual / sw);
+    return fit;
+}
+
+}  // namespace
+
 NoiseFit fitNoiseModel(const std::vector<cv::Mat>& frames) {
     if (frames.size() < 2) throw std::invalid_argument("a noise fit needs at least 2 frames of a still scene");
     for (const auto& frame : frames)
@@ -117,36 +156,47 @@ NoiseFit fitNoiseModel(const std::vector<cv::Mat>& frames) {
         const double m = meanSum[i] / count[i], spread = 2.5 * std::sqrt(std::max(0.0, varianceSum[i] / count[i]));
         use[i] = m - spread > lowest && m + spread < highest;
     }
-    // Weighted least squares for variance = a * mean + b over the bins' averages.
-    double sw = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
-    NoiseFit fit;
+    return fitBins(count, meanSum, varianceSum, use);
+}
+
+NoiseFit estimateNoiseFromGreens(const cv::Mat& mosaic, const BayerFormat& format) {
+    if (mosaic.type() != CV_32FC1 || mosaic.rows < 8 || mosaic.cols < 8)
+        throw std::invalid_argument("single-frame noise estimate: needs a normalised mosaic of at least 8x8");
+    // The two greens of a 2x2 block lie on a diagonal: (0,0)-(1,1) or (1,0)-(0,1).
+    const bool onMainDiagonal = format.colourAt(0, 0) == CfaColour::Green;
+    const int gx = onMainDiagonal ? 0 : 1, gy = 0, ox = onMainDiagonal ? 1 : 0, oy = 1;
+    constexpr int kBins = 64;
+    std::vector<std::vector<float>> differences(kBins);
+    std::vector<double> count(kBins, 0.0), meanSum(kBins, 0.0);
+    double lowest = 0, highest = 0;
+    cv::minMaxLoc(mosaic, &lowest, &highest);
+    for (int y = 0; y + 1 < mosaic.rows; y += 2)
+        for (int x = 0; x + 1 < mosaic.cols; x += 2) {
+            const float a = mosaic.at<float>(y + gy, x + gx), b = mosaic.at<float>(y + oy, x + ox);
+            const double m = 0.5 * (a + b);
+            if (m <= 0.0 || m >= 1.0) continue;
+            const int bin = std::min(kBins - 1, static_cast<int>(m * kBins));
+            differences[bin].push_back(a - b);
+            count[bin] += 1.0;
+            meanSum[bin] += m;
+        }
+    // Per bin the variance of one sample from the lower quartile of the absolute differences:
+    // texture only ever widens them, so the flattest quarter says most about the noise. For
+    // a Gaussian difference of spread s, that quartile is 0.3186 s; var(a - b) = 2 sigma^2.
+    std::vector<double> varianceSum(kBins, 0.0);
+    std::vector<bool> use(kBins, false);
     for (int i = 0; i < kBins; ++i) {
-        if (!use[i]) continue;
-        const double w = count[i], xm = meanSum[i] / count[i], yv = varianceSum[i] / count[i];
-        sw += w;
-        sx += w * xm;
-        sy += w * yv;
-        sxx += w * xm * xm;
-        sxy += w * xm * yv;
-        ++fit.bins;
+        if (count[i] < 50.0) continue;
+        auto& d = differences[i];
+        for (float& v : d) v = std::abs(v);
+        std::nth_element(d.begin(), d.begin() + d.size() / 4, d.end());
+        const double sigmaOfDifference = d[d.size() / 4] / 0.3186;
+        const double variance = 0.5 * sigmaOfDifference * sigmaOfDifference;
+        varianceSum[i] = variance * count[i];
+        const double m = meanSum[i] / count[i], spread = 2.5 * std::sqrt(variance);
+        use[i] = m - spread > lowest && m + spread < highest;
     }
-    if (fit.bins == 0)
-        throw std::invalid_argument("noise fit: no brightness level held enough pixels clear of clipping");
-    const double spread = sw * sxx - sx * sx;
-    if (fit.bins >= 2 && spread > 1e-12 * sw * sw) {
-        fit.params.a = std::max(0.0, (sw * sxy - sx * sy) / spread);
-        fit.params.b = std::max(0.0, (sy - fit.params.a * sx) / sw);
-    } else {
-        fit.params.b = sy / sw;  // one brightness only: signal-independent noise is all it shows
-    }
-    double residual = 0;
-    for (int i = 0; i < kBins; ++i) {
-        if (!use[i]) continue;
-        const double r = varianceSum[i] / count[i] - fit.params.variance(meanSum[i] / count[i]);
-        residual += count[i] * r * r;
-    }
-    fit.rms = std::sqrt(residual / sw);
-    return fit;
+    return fitBins(count, meanSum, varianceSum, use);
 }
 
 }  // namespace stereoisp

@@ -10,6 +10,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "isp/bayer_format.h"
+
 namespace stereoisp {
 
 struct NoiseParams {
@@ -52,6 +54,12 @@ struct NoiseFit {
     double rms = 0.0;  // root mean square of the fit's residual variance, weighted like the fit
 };
 NoiseFit fitNoiseModel(const std::vector<cv::Mat>& frames);
+
+// The same model from one frame (a raw still): the two green samples of each 2x2 block see
+// nearly the same light, so their difference is mostly noise; its robust spread per
+// brightness level (its lower quartile, which texture disturbs least) gives the variance.
+// Texture finer than the block still raises the estimate somewhat.
+NoiseFit estimateNoiseFromGreens(const cv::Mat& normalisedMosaic, const BayerFormat& format);
 
 // Adds noise in place to a CV_32FC1 mosaic; no clipping (negative values stay).
 void addNoise(cv::Mat& mosaic, const NoiseParams& params, std::mt19937_64& rng);

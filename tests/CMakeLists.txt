@@ -26,8 +26,10 @@ target_link_libraries(test_daemon PRIVATE stereoisp_daemon stereoisp_clients ste
 stereoisp_test(test_capture test_capture.cpp emulated_v4l2.cpp test_libcamera.cpp)
 target_link_libraries(test_capture PRIVATE stereoisp_daemon opencv_imgcodecs)
 
-stereoisp_test(test_end_to_end test_end_to_end.cpp test_record.cpp)
-target_link_libraries(test_end_to_end PRIVATE stereoisp_replay stereoisp_isp opencv_imgcodecs opencv_calib3d opencv_aruco)
+find_package(TIFF REQUIRED)
+stereoisp_test(test_end_to_end test_end_to_end.cpp test_record.cpp test_import.cpp dng_writer.cpp)
+target_link_libraries(test_end_to_end PRIVATE stereoisp_replay stereoisp_isp stereoisp_datasets opencv_imgcodecs opencv_calib3d
+  opencv_aruco TIFF::TIFF)
 target_compile_definitions(test_end_to_end PRIVATE
   STEREOISPD_PATH="$<TARGET_FILE:stereoispd>" STEREOISP_PATH="$<TARGET_FILE:stereoisp>"
   STEREOISP_SINGLE_MODEL="${PROJECT_SOURCE_DIR}/models/weights/single_d5w32.sispnet"

@@ -22,6 +22,7 @@
 #include "replay/recording.h"
 #include "tools/calibrate.h"
 #include "tools/capture_tools.h"
+#include "tools/import.h"
 #include "tools/eval.h"
 #include "tools/synth.h"
 #include "tools/train.h"
@@ -38,6 +39,7 @@ constexpr const char* kUsage =
     "  sub ENDPOINT --out DIR       write RGB + disparity published by stereoispd\n"
     "  info FILE                    print and validate a recording\n"
     "  record --source S --out FILE record raw pairs from cameras or a replay\n"
+    "  import P.dng S.dng ... --out FILE  raw stills (DNG, camera raw) into a recording\n"
     "  devices                      list V4L2 video nodes and libcamera cameras\n"
     "  rig --out FILE               write a realistic unrectified rig's calibration (test data)\n"
     "  calibrate FILE --board CxR --square M --out FILE   stereo calibration from a chessboard recording\n"
@@ -388,11 +390,12 @@ int main(int argc, char** argv) {
     }
     const std::map<std::string, int (*)(int, char**)> commands{
         {"synth", synthCommand}, {"sub", subCommand}, {"info", infoCommand}, {"noise", noiseCommand},
-        {"train", trainCommand}, {"eval", evalCommand}, {"record", recordCommand}, {"devices", devicesCommand},
+        {"train", trainCommand}, {"eval", evalCommand}, {"record", recordCommand}, {"import", importCommand},
+        {"devices", devicesCommand},
         {"rig", rigCommand}, {"calibrate", calibrateCommand}};
     const auto command = commands.find(argv[1]);
     if (command == commands.end()) {
-        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, info, noise, record, devices, rig, calibrate, train, eval; see --help)\n";
+        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, info, noise, record, import, devices, rig, calibrate, train, eval; see --help)\n";
         return 2;
     }
     try {

@@ -1,0 +1,110 @@
+#include "replay/raw_still.h"
+
+#include <algorithm>
+#include <cmath>
+#include <memory>
+
+#include <libraw/libraw.h>
+
+namespace stereoisp {
+namespace {
+
+std::string trimmed(const char* text) {
+    std::string s(text);
+    while (!s.empty() && s.back() == ' ') s.pop_back();
+    return s;
+}
+
+}  // namespace
+
+RawStill readRawStill(const std::filesystem::path& file) {
+    const std::string name = file.string();
+    auto fail = [&](const std::string& why) { return RawStillError(name + ": " + why); };
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(file, ec)) throw fail("not found or not a regular file");
+    // LibRaw's object is large (hundreds of KiB): on the heap, owned here.
+    auto raw = std::make_unique<LibRaw>();
+    if (const int rc = raw->open_file(name.c_str()); rc != LIBRAW_SUCCESS)
+        throw fail(std::string("cannot be read as a raw image (") + libraw_strerror(rc) + ")");
+    if (const int rc = raw->unpack(); rc != LIBRAW_SUCCESS)
+        throw fail(std::string("raw data cannot be decoded (") + libraw_strerror(rc) + ")");
+    const auto& d = raw->imgdata;
+    if (!d.rawdata.raw_image || d.idata.filters == 0)
+        throw fail("holds no Bayer mosaic (a demosaicked, linear or multi-channel image)");
+    if (d.idata.filters < 1000) throw fail("has a non-Bayer colour filter array (e.g. X-Trans); only 2x2 Bayer is supported");
+    if (d.idata.colors != 3) throw fail("is not an RGB sensor (" + std::to_string(d.idata.colors) + " colours)");
+
+    RawStill still;
+    still.width = d.sizes.width & ~1u;
+    still.height = d.sizes.height & ~1u;
+    if (still.width < 16 || still.height < 16 || d.sizes.left_margin + still.width > d.sizes.raw_width ||
+        d.sizes.top_margin + still.height > d.sizes.raw_height)
+        throw fail("has an unusable image area (" + std::to_string(d.sizes.width) + "x" + std::to_string(d.sizes.height) + ")");
+    // Colour of each 2x2 position: LibRaw numbers R 0, G 1, B 2, second G 3.
+    int colours[2][2];
+    for (int y = 0; y < 2; ++y)
+        for (int x = 0; x < 2; ++x) {
+            const int c = raw->COLOR(y, x);
+            colours[y][x] = c == 3 ? 1 : c;
+        }
+    using Order = BayerFormat::Order;
+    std::optional<Order> order;
+    const int r = colours[0][0] * 1000 + colours[0][1] * 100 + colours[1][0] * 10 + colours[1][1];
+    if (r == 112) order = Order::RGGB;
+    else if (r == 2110) order = Order::BGGR;
+    else if (r == 1021) order = Order::GRBG;
+    else if (r == 1201) order = Order::GBRG;
+    if (!order) throw fail("has a CFA pattern that is not one of RGGB, BGGR, GRBG, GBRG");
+
+    const unsigned white = static_cast<unsigned>(d.color.maximum);
+    if (white == 0 || white > 65535) throw fail("has no usable white level");
+    int bits = 8;
+    while (bits < 16 && (1u << bits) - 1 < white) ++bits;
+    still.format = BayerFormat(*order, bits);
+    still.whiteLevel = white;
+
+    // Black per sample: the common level, per colour, and a repeating pattern (DNG BlackLevel
+    // with BlackLevelRepeatDim).
+    const unsigned* cblack = d.color.cblack;
+    const unsigned patternH = cblack[4], patternW = cblack[5];
+    auto blackAt = [&](unsigned y, unsigned x) {
+        unsigned b = d.color.black + cblack[raw->COLOR(static_cast<int>(y), static_cast<int>(x))];
+        if (patternH > 0 && patternW > 0 && patternH * patternW <= 4096)
+            b += cblack[6 + (y % patternH) * patternW + x % patternW];
+        return b;
+    };
+    unsigned lowest = 65535;
+    for (unsigned y = 0; y < std::min(still.height, 64u); ++y)
+        for (unsigned x = 0; x < std::min(still.width, 64u); ++x) lowest = std::min(lowest, blackAt(y, x));
+    if (lowest >= white) throw fail("has a black level (" + std::to_string(lowest) + ") at or above its white level");
+    still.blackLevel = lowest;
+    still.samples.resize(static_cast<std::size_t>(still.width) * still.height);
+    const std::size_t pitch = d.sizes.raw_pitch / 2;
+    for (unsigned y = 0; y < still.height; ++y) {
+        const uint16_t* row = d.rawdata.raw_image + (y + d.sizes.top_margin) * pitch + d.sizes.left_margin;
+        uint16_t* out = still.samples.data() + static_cast<std::size_t>(y) * still.width;
+        for (unsigned x = 0; x < still.width; ++x) {
+            const unsigned excess = blackAt(y, x) - lowest;
+            out[x] = static_cast<uint16_t>(std::min<unsigned>(white, row[x] > excess ? row[x] - excess : 0));
+        }
+    }
+
+    // As-shot white balance: LibRaw's camera multipliers (from AsShotNeutral in a DNG).
+    const float* mul = d.color.cam_mul;
+    if (mul[0] > 0 && mul[1] > 0 && mul[2] > 0 && std::isfinite(mul[0]) && std::isfinite(mul[2]))
+        still.colour.whiteBalance = {mul[0] / mul[1], 1.0, mul[2] / mul[1]};
+    // rgb_cam: white-balanced camera RGB -> linear sRGB, rows summing to 1 (from the file's
+    // colour matrices); LibRaw leaves the identity where the file has none.
+    cv::Matx33d matrix;
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) matrix(i, j) = d.color.rgb_cam[i][j];
+    still.hasColourMatrix = cv::norm(matrix - cv::Matx33d::eye()) > 1e-6;
+    if (std::abs(cv::determinant(matrix)) < 1e-6) throw fail("has a singular colour matrix");
+    still.colour.cameraToSrgb = matrix;
+    still.camera = trimmed(d.idata.make) + " " + trimmed(d.idata.model);
+    still.exposureUs = d.other.shutter > 0 ? d.other.shutter * 1e6 : 0;
+    still.iso = d.other.iso_speed;
+    return still;
+}
+
+}  // namespace stereoisp

@@ -1,0 +1,44 @@
+#pragma once
+// Raw stills from cameras and phones (DNG / TIFF-EP and the raw formats LibRaw reads), as
+// the samples and metadata a recording holds: the visible Bayer area, its CFA order, black
+// and white levels, as-shot white balance and the colour matrix to sRGB.
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "isp/bayer_format.h"
+#include "isp/colour.h"
+
+namespace stereoisp {
+
+// The file cannot be used; the message names it and the reason (not a raw file, not a
+// Bayer sensor, no white level, ...).
+class RawStillError : public std::runtime_error {
+public:
+    using std::runtime_error::runtime_error;
+};
+
+struct RawStill {
+    unsigned width = 0, height = 0;  // visible area, even
+    BayerFormat format;              // CFA order of the visible area; bits from the white level
+    std::vector<uint16_t> samples;   // width * height; one black level for every CFA colour
+    unsigned blackLevel = 0;
+    unsigned whiteLevel = 0;
+    // As shot: white balance gains (green 1) and white-balanced camera RGB -> linear sRGB.
+    // hasColourMatrix is false when the file has none (identity then, and the import says so).
+    ColourMetadata colour;
+    bool hasColourMatrix = false;
+    std::string camera;              // make and model
+    double exposureUs = 0;           // 0 when unknown
+    double iso = 0;
+};
+
+// Reads one raw still. Per-CFA-colour black levels are brought to the lowest of them (the
+// samples of the others are lowered by the difference), so one black level holds.
+RawStill readRawStill(const std::filesystem::path& file);
+
+}  // namespace stereoisp

@@ -1,0 +1,51 @@
+#include "dng_writer.h"
+
+#include <stdexcept>
+
+#include <tiffio.h>
+
+namespace stereoisp::fixtures {
+
+void writeDng(const std::filesystem::path& file, const DngContent& c) {
+    TIFF* tif = TIFFOpen(file.c_str(), "w");
+    if (!tif) throw std::runtime_error("cannot create " + file.string());
+    const uint8_t dngVersion[4] = {1, 4, 0, 0}, backward[4] = {1, 1, 0, 0};
+    const uint16_t repeat[2] = {2, 2};
+    float black = static_cast<float>(c.blackLevel);
+    uint32_t white = c.whiteLevel;
+    float neutral[3], matrix[9];
+    for (int i = 0; i < 3; ++i) neutral[i] = static_cast<float>(c.asShotNeutral[i]);
+    for (int i = 0; i < 9; ++i) matrix[i] = static_cast<float>(c.colorMatrix1[i]);
+    TIFFSetField(tif, TIFFTAG_SUBFILETYPE, 0);
+    TIFFSetField(tif, TIFFTAG_IMAGEWIDTH, c.width);
+    TIFFSetField(tif, TIFFTAG_IMAGELENGTH, c.height);
+    TIFFSetField(tif, TIFFTAG_BITSPERSAMPLE, 16);
+    TIFFSetField(tif, TIFFTAG_SAMPLESPERPIXEL, 1);
+    TIFFSetField(tif, TIFFTAG_COMPRESSION, COMPRESSION_NONE);
+    TIFFSetField(tif, TIFFTAG_PHOTOMETRIC, PHOTOMETRIC_CFA);
+    TIFFSetField(tif, TIFFTAG_PLANARCONFIG, PLANARCONFIG_CONTIG);
+    TIFFSetField(tif, TIFFTAG_ROWSPERSTRIP, c.height);
+    TIFFSetField(tif, TIFFTAG_MAKE, c.make.c_str());
+    TIFFSetField(tif, TIFFTAG_MODEL, c.model.c_str());
+    TIFFSetField(tif, TIFFTAG_DNGVERSION, dngVersion);
+    TIFFSetField(tif, TIFFTAG_DNGBACKWARDVERSION, backward);
+    TIFFSetField(tif, TIFFTAG_UNIQUECAMERAMODEL, (c.make + " " + c.model).c_str());
+    TIFFSetField(tif, TIFFTAG_CFAREPEATPATTERNDIM, repeat);
+    TIFFSetField(tif, TIFFTAG_CFAPATTERN, 4, c.cfa.data());
+    TIFFSetField(tif, TIFFTAG_BLACKLEVEL, 1, &black);
+    TIFFSetField(tif, TIFFTAG_WHITELEVEL, 1, &white);
+    TIFFSetField(tif, TIFFTAG_COLORMATRIX1, 9, matrix);
+    TIFFSetField(tif, TIFFTAG_ASSHOTNEUTRAL, 3, neutral);
+    TIFFSetField(tif, TIFFTAG_CALIBRATIONILLUMINANT1, 21);  // D65
+    std::vector<uint16_t> row(c.width);
+    for (unsigned y = 0; y < c.height; ++y) {
+        for (unsigned x = 0; x < c.width; ++x) row[x] = c.samples[static_cast<std::size_t>(y) * c.width + x];
+        if (TIFFWriteScanline(tif, row.data(), y, 0) < 0) {
+            TIFFClose(tif);
+            throw std::runtime_error("cannot write " + file.string());
+        }
+    }
+    TIFFClose(tif);
+}
+
+}  // namespace stereoisp::fixtures

@@ -1,0 +1,183 @@
+// Raw stills in: DNG files written through libtiff (as rpicam-still writes them) are read by
+// LibRaw with their levels, CFA, white balance and colour matrix, imported into a recording,
+// and developed by the daemon; bad stills are named and leave no file behind.
+#include <random>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "datasets/stereo_dataset.h"
+#include "dng_writer.h"
+#include "isp/demosaic.h"
+#include "isp/metrics.h"
+#include "isp/mosaic.h"
+#include "isp/synthesis.h"
+#include "process.h"
+#include "recording_fixture.h"
+#include "replay/raw_still.h"
+
+using namespace stereoisp;
+using namespace stereoisp::fixtures;
+using namespace std::chrono_literals;
+
+namespace {
+
+const std::string kDaemon = STEREOISPD_PATH;
+const std::string kTool = STEREOISP_PATH;
+const std::filesystem::path kScenes = std::filesystem::path(STEREOISP_DATA_DIR) / "stereo/middlebury2014q";
+
+// sRGB D65 -> XYZ, to turn a camera's RGB matrix into the XYZ matrix a DNG stores.
+const cv::Matx33d kRgbToXyz(0.4124564, 0.3575761, 0.1804375, 0.2126729, 0.7151522, 0.0721750, 0.0193339, 0.1191920,
+                            0.9503041);
+
+// A linear raw still of `rgb` as a 12-bit sensor with black 256 would deliver it.
+DngContent stillOf(const cv::Mat& rgb, const LinearRawMetadata& metadata, const NoiseParams& noise, uint64_t seed) {
+    const BayerFormat rggb(BayerFormat::Order::RGGB, 12);
+    cv::Mat mosaic = mosaicFromRgb(unprocessToLinear(rgb, metadata), rggb);
+    std::mt19937_64 rng(seed);
+    addNoise(mosaic, noise, rng);
+    DngContent dng;
+    dng.width = static_cast<unsigned>(mosaic.cols);
+    dng.height = static_cast<unsigned>(mosaic.rows);
+    dng.blackLevel = 256;
+    dng.whiteLevel = 4095;
+    for (int y = 0; y < mosaic.rows; ++y)
+        for (int x = 0; x < mosaic.cols; ++x)
+            dng.samples.push_back(static_cast<uint16_t>(
+                std::clamp(std::lround(256 + mosaic.at<float>(y, x) * (4095 - 256)), 0L, 4095L)));
+    for (int c = 0; c < 3; ++c) dng.asShotNeutral[c] = 1.0 / metadata.whiteBalance[c];
+    const cv::Matx33d xyzToCamera = metadata.rgbToCamera * kRgbToXyz.inv();
+    for (int i = 0; i < 9; ++i) dng.colorMatrix1[i] = xyzToCamera(i / 3, i % 3);
+    return dng;
+}
+
+LinearRawMetadata cameraWithUnitGreenGain(uint64_t seed) {
+    std::mt19937_64 rng(seed);
+    LinearRawMetadata metadata = drawLinearRawMetadata(rng);
+    // A DNG's neutral has no exposure gain (that is BaselineExposure): green's gain is 1.
+    const double green = metadata.whiteBalance[1];
+    for (double& gain : metadata.whiteBalance) gain /= green;
+    return metadata;
+}
+
+}  // namespace
+
+TEST(RawStill, ReadsTheLevelsPatternBalanceAndMatrixADngStates) {
+    TempDir dir;
+    const cv::Mat rgb = loadStereoScene(findStereoScenes(kScenes / "ArtL")[0]).left(cv::Rect(0, 0, 64, 48)).clone();
+    const LinearRawMetadata metadata = cameraWithUnitGreenGain(3);
+    DngContent dng = stillOf(rgb, metadata, {1e-3, 1e-5}, 1);
+    dng.cfa = {1, 0, 2, 1};  // GRBG
+    writeDng(dir / "a.dng", dng);
+    const RawStill still = readRawStill(dir / "a.dng");
+    EXPECT_EQ(still.width, 64u);
+    EXPECT_EQ(still.height, 48u);
+    EXPECT_EQ(still.format.order(), BayerFormat::Order::GRBG);
+    EXPECT_EQ(still.format.bitDepth(), 12u);
+    EXPECT_EQ(still.blackLevel, 256u);
+    EXPECT_EQ(still.whiteLevel, 4095u);
+    EXPECT_TRUE(still.samples == dng.samples);
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(still.colour.whiteBalance[c], metadata.whiteBalance[c], 1e-3) << c;
+    EXPECT_TRUE(still.hasColourMatrix);
+    EXPECT_LT(cv::norm(still.colour.cameraToSrgb - metadata.cameraToSrgb), 1e-3);
+    EXPECT_EQ(still.camera, "StereoISP Test Sensor");
+}
+
+TEST(RawStill, FilesThatAreNotBayerRawAreNamed) {
+    TempDir dir;
+    auto errorOf = [](const std::filesystem::path& file) {
+        try {
+            readRawStill(file);
+        } catch (const RawStillError& e) {
+            return std::string(e.what());
+        }
+        return std::string();
+    };
+    EXPECT_NE(errorOf(dir / "none.dng").find("none.dng: not found"), std::string::npos);
+    cv::imwrite((dir / "photo.png").string(), cv::Mat(16, 16, CV_8UC3, cv::Scalar(1, 2, 3)));
+    std::filesystem::rename(dir / "photo.png", dir / "photo.dng");
+    EXPECT_NE(errorOf(dir / "photo.dng").find("photo.dng: cannot be read as a raw image"), std::string::npos);
+    writeFile(dir / "cut.dng", "II*\0garbage");
+    EXPECT_NE(errorOf(dir / "cut.dng").find("cut.dng"), std::string::npos);
+}
+
+TEST(Import, RawStillPairsReplayAsLinearRawThroughTheDaemon) {
+    TempDir dir;
+    const StereoScene scene = loadStereoScene(findStereoScenes(kScenes / "ArtL")[0]);
+    const cv::Rect crop(10, 10, 320, 240);  // ArtL at quarter size is 347x277
+    const LinearRawMetadata metadata = cameraWithUnitGreenGain(7);
+    const NoiseParams noise{2e-3, 4e-5};
+    writeDng(dir / "left0.dng", stillOf(scene.left(crop).clone(), metadata, noise, 1));
+    writeDng(dir / "right0.dng", stillOf(scene.right(crop).clone(), metadata, noise, 2));
+    writeDng(dir / "left1.dng", stillOf(scene.left(crop).clone(), metadata, noise, 3));
+    writeDng(dir / "right1.dng", stillOf(scene.right(crop).clone(), metadata, noise, 4));
+    const auto file = dir / "stills.sisp";
+    const ProcessResult imported =
+        runProcess({kTool, "import", (dir / "left0.dng").string(), (dir / "right0.dng").string(),
+                    (dir / "left1.dng").string(), (dir / "right1.dng").string(), "--out", file.string(), "--max-disparity",
+                    "64"},
+                   dir / "import");
+    ASSERT_EQ(imported.status, 0) << imported.err;
+    RecordingReader reader(file);
+    ASSERT_EQ(reader.size(), 2u);
+    const SensorInfo& sensor = reader.sensor();
+    ASSERT_TRUE(sensor.colour);
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(sensor.colour->whiteBalance[c], metadata.whiteBalance[c], 1e-3);
+    EXPECT_LT(cv::norm(sensor.colour->cameraToSrgb - metadata.cameraToSrgb), 1e-3);
+    // The single-frame estimate sees pixel-scale texture as noise (1.7x here, on a quarter-size
+    // Middlebury view full of fine detail): within a factor 2 of the truth, never below it by much.
+    EXPECT_GT(sensor.noise.a, noise.a / 1.2);
+    EXPECT_LT(sensor.noise.a, noise.a * 2.0);
+    std::printf("  noise estimated from one still: a=%.3g b=%.3g (true %.3g, %.3g)\n", sensor.noise.a, sensor.noise.b,
+                noise.a, noise.b);
+    EXPECT_NE(imported.out.find("noise estimated"), std::string::npos);
+
+    const std::string endpoint = "ipc://" + (dir / "import.ipc").string();
+    ChildProcess sub({kTool, "sub", endpoint, "--out", (dir / "out").string(), "--timeout", "60"}, dir / "sub");
+    const ProcessResult daemon = runProcess({kDaemon, "--source", "replay:" + file.string(), "--rate", "max", "--publish",
+                                             endpoint, "--restorer", "fused-bilinear", "--wait-subscribers", "1",
+                                             "--wait-timeout", "30"},
+                                            dir / "daemon", 120s);
+    sub.wait(60s);
+    ASSERT_EQ(daemon.status, 0) << daemon.err;
+    const cv::Mat bgr = cv::imread((dir / "out" / "rgb_000000.png").string(), cv::IMREAD_COLOR);
+    ASSERT_FALSE(bgr.empty());
+    cv::Mat rgb;
+    cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+    // Developed with the stills' own colour, against the photo; and what the raw looks like
+    // demosaicked as it is.
+    const cv::Mat truth = toRgb8(scene.left(crop).clone());
+    const RawPair pair = reader.read(0);
+    const cv::Mat raw = normaliseSamples(pair.primary.samples, sensor.width, sensor.height, sensor.blackLevel,
+                                         sensor.whiteLevel);
+    const double developed = psnr8(rgb, truth), undeveloped = psnr8(demosaicBilinear(raw, sensor.format), truth);
+    std::printf("  imported DNG pair through stereoispd (fused-bilinear): %.2f dB, undeveloped %.2f dB\n", developed,
+                undeveloped);
+    EXPECT_GT(developed, undeveloped + 5);
+    EXPECT_GT(developed, 22.0);  // a wrong balance or matrix gives < 20 here
+}
+
+TEST(Import, MismatchedStillsAreNamedAndNoRecordingIsLeft) {
+    TempDir dir;
+    DngContent small;
+    small.width = 32;
+    small.height = 32;
+    small.samples.assign(32 * 32, 1000);
+    small.whiteLevel = 4095;
+    DngContent large = small;
+    large.width = 48;
+    large.samples.assign(48 * 32, 1000);
+    writeDng(dir / "p.dng", small);
+    writeDng(dir / "s.dng", large);
+    const auto out = dir / "x.sisp";
+    const ProcessResult r =
+        runProcess({kTool, "import", (dir / "p.dng").string(), (dir / "s.dng").string(), "--out", out.string()}, dir / "r");
+    EXPECT_EQ(r.status, 2);
+    EXPECT_NE(r.err.find("s.dng has size 48x32 but"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("p.dng has 32x32"), std::string::npos) << r.err;
+    EXPECT_FALSE(std::filesystem::exists(out));
+    const ProcessResult odd = runProcess({kTool, "import", (dir / "p.dng").string(), "--out", out.string()}, dir / "o");
+    EXPECT_EQ(odd.status, 2);
+    EXPECT_NE(odd.err.find("stills come in pairs"), std::string::npos) << odd.err;
+}
