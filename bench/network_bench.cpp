@@ -1,6 +1,6 @@
 // Inference speed of restoration network topologies, weights random (speed does not depend
 // on them): multiply-adds per pixel, ms per frame and the GMAC/s reached.
-// Run: build/bench/network_bench [--size WxH] [--threads N] [--repeat N] ARCH...
+// Run: build/bench/network_bench [--size WxH] [--threads N] [--precision fp32|bf16] [--repeat N] ARCH...
 //   e.g. network_bench single:D5xW32:F16 single:U3xW16
 #include <algorithm>
 #include <chrono>
@@ -18,6 +18,8 @@ using namespace stereoisp;
 int main(int argc, char** argv) {
     keepFreedFrameBuffers();
     int width = 640, height = 480, threads = 2, repeat = 20;
+    models::Precision precision = models::Precision::Float32;
+    std::string precisionName = "fp32";
     std::vector<std::string> architectures;
     for (int i = 1; i < argc; ++i) {
         const std::string arg = argv[i];
@@ -28,6 +30,9 @@ int main(int argc, char** argv) {
             }
         } else if (arg == "--threads" && i + 1 < argc) {
             threads = std::max(1, std::atoi(argv[++i]));
+        } else if (arg == "--precision" && i + 1 < argc) {
+            precisionName = argv[++i];
+            precision = models::parsePrecision(precisionName);
         } else if (arg == "--repeat" && i + 1 < argc) {
             repeat = std::max(1, std::atoi(argv[++i]));
         } else {
@@ -37,11 +42,12 @@ int main(int argc, char** argv) {
     if (architectures.empty()) architectures = {"single:D5xW32:F16", "single:U3xW16"};
     models::setTorchThreads(threads);
     const int h = height / 2, w = width / 2;
-    std::printf("%dx%d, %d threads, median of %d frames\n", width, height, threads, repeat);
+    std::printf("%dx%d, %d threads, %s, median of %d frames\n", width, height, threads, precisionName.c_str(), repeat);
     std::printf("%-24s %10s %10s %9s %9s\n", "architecture", "params", "MAC/px", "ms/frame", "GMAC/s");
     for (const std::string& text : architectures) {
         try {
             models::DemosaicNet net(models::parseArchitecture(text), 1);
+            net.setPrecision(precision);
             std::vector<float> input(static_cast<std::size_t>(net.architecture().inputPlanes()) * h * w);
             std::mt19937 rng(1);
             std::uniform_real_distribution<float> uniform(0.f, 1.f);

@@ -147,7 +147,10 @@ void BM_RestoreFusedBilinear(benchmark::State& state) {
 // The learned restorers with the shipped single-view model (STEREOISP_SINGLE_MODEL).
 void learnedRestore(benchmark::State& state, LearnedKind kind) {
     const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
-    auto restorer = makeLearnedRestorer(kind, STEREOISP_SINGLE_MODEL, "cpu", 2);
+    // Third argument: 0 the default network in fp32, 1 in bf16, 2 the previous default (D5xW32).
+    const char* model = state.range(2) == 2 ? STEREOISP_PREVIOUS_MODEL : STEREOISP_SINGLE_MODEL;
+    auto restorer = makeLearnedRestorer(kind, model, "cpu", 2, {}, state.range(2) == 1 ? "bf16" : "fp32");
+    state.SetLabel(restorer->name());
     for (auto _ : state) benchmark::DoNotOptimize(restorer->restore({in.raw.primary, &in.warped, kFormat, in.raw.noise}));
     setSize(state);
 }
@@ -204,8 +207,12 @@ void BM_PipelineEndToEnd(benchmark::State& state) {
     for (auto _ : state) {
         ReplaySource source(file, {ReplayOptions::Rate::Max, 0, false});
         auto matcher = makeSgbmRawMatcher({});
-        auto restorer = state.range(2) == 0 ? makeFusedBilinearRestorer()
-                                            : makeLearnedRestorer(LearnedKind::Fused, STEREOISP_SINGLE_MODEL, "cpu", 2);
+        const int64_t variant = state.range(2);
+        auto restorer = variant == 0 ? makeFusedBilinearRestorer()
+                                     : makeLearnedRestorer(LearnedKind::Fused,
+                                                           variant == 3 ? STEREOISP_PREVIOUS_MODEL : STEREOISP_SINGLE_MODEL,
+                                                           "cpu", 2, {}, variant == 2 ? "bf16" : "fp32");
+        state.SetLabel(restorer->name());
         PipelineOptions pipelineOptions;
         pipelineOptions.threads = 2;
         Pipeline pipeline(source, *matcher, *restorer, publisher, pipelineOptions);
@@ -228,15 +235,16 @@ BENCHMARK(BM_RectifyBinnedViews) SIZES;
 BENCHMARK(BM_WarpThroughRig) SIZES;
 BENCHMARK(BM_RestoreBilinear) SIZES;
 BENCHMARK(BM_RestoreFusedBilinear) SIZES;
-BENCHMARK(BM_RestoreDemosaicNet) SIZES;
-BENCHMARK(BM_RestoreFusedDemosaicNet) SIZES;
+#define LEARNED_SIZES ->ArgsProduct({{640}, {480}, {0, 1, 2}})->Args({1242, 374, 0})->Args({1242, 374, 1}) \
+    ->Args({1280, 720, 0})->Args({1280, 720, 1})->Unit(benchmark::kMillisecond)
+BENCHMARK(BM_RestoreDemosaicNet) LEARNED_SIZES;
+BENCHMARK(BM_RestoreFusedDemosaicNet) LEARNED_SIZES;
 BENCHMARK(BM_Publish) SIZES;
-// Third argument: 0 = fused-bilinear restorer, 1 = fused-demosaicnet (the daemon's default).
+// Third argument: 0 = fused-bilinear restorer, 1 = fused-demosaicnet (the daemon's default),
+// 2 = the same in bf16, 3 = fused-demosaicnet with the previous default network (D5xW32).
 BENCHMARK(BM_PipelineEndToEnd)
-    ->Args({640, 480, 0})
-    ->Args({640, 480, 1})
-    ->Args({1280, 720, 0})
-    ->Args({1280, 720, 1})
+    ->ArgsProduct({{640}, {480}, {0, 1, 2, 3}})
+    ->ArgsProduct({{1280}, {720}, {0, 1, 2, 3}})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()
     ->MinTime(2.0);

@@ -25,6 +25,7 @@ CommandLine daemonCommandLine() {
         {"model", "FILE", "weights for the learned restorers (default: the shipped models/weights/*.sispnet)"},
         {"max-disparity", "PX", "disparity search range in pixels (default: the recording's hint, else 128)"},
         {"device", "DEVICE", "where models run: cpu (default) or cuda"},
+        {"precision", "P", "learned restorers' arithmetic: fp32 (default) or bf16 (faster on AVX512-BF16 CPUs and GPUs)"},
         {"threads", "N", "worker threads for parallel loops (default 2)"},
         {"drop", "POLICY", "when a stage falls behind: auto (drop oldest for live sources only), never, oldest"},
         {"wait-subscribers", "N", "hold the source until N subscribers joined (default 0)"},
@@ -72,6 +73,9 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
     config.maxDisparity = static_cast<float>(cli.getNumber("max-disparity", 0, 0, 1024));
     config.source.maxDisparity = config.maxDisparity;
     config.device = cli.get("device", config.device);
+    config.precision = cli.get("precision", config.precision);
+    if (config.precision != "fp32" && config.precision != "bf16")
+        throw UsageError("--precision must be fp32 or bf16, got '" + config.precision + "'");
     if (config.device != "cpu" && config.device != "cuda")
         throw UsageError("--device must be cpu or cuda, got '" + config.device + "'");
     if (config.device == "cuda" && config.restorer.find("demosaicnet") == std::string::npos)
@@ -151,7 +155,7 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
         const std::string model = config.model.empty() ? defaultModel("demosaicnet", true) : config.model;
         std::unique_ptr<Restorer> inner =
             learned ? checkedDomain(makeLearnedRestorer(LearnedKind::Single, model, config.device,
-                                                        static_cast<int>(config.threads)),
+                                                        static_cast<int>(config.threads), {}, config.precision),
                                     model, true)
                     : makeBilinearRestorer();
         ColourMetadata colour = *sensor.colour;
@@ -167,7 +171,9 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
                              : config.restorer == "stereo-demosaicnet" ? LearnedKind::Stereo
                                                                        : LearnedKind::Fused;
     const std::string model = config.model.empty() ? defaultModel(config.restorer, false) : config.model;
-    return checkedDomain(makeLearnedRestorer(kind, model, config.device, static_cast<int>(config.threads)), model, false);
+    return checkedDomain(
+        makeLearnedRestorer(kind, model, config.device, static_cast<int>(config.threads), {}, config.precision), model,
+        false);
 }
 
 Overflow overflowPolicy(const DaemonConfig& config, const PairSource& source) {

@@ -14,9 +14,9 @@ public:
 
     std::string name() const override {
         switch (kind_) {
-        case LearnedKind::Single: return "demosaicnet(" + net_.architecture().describe() + ")";
-        case LearnedKind::Fused: return "fused-demosaicnet(" + net_.architecture().describe() + ")";
-        case LearnedKind::Stereo: return "stereo-demosaicnet(" + net_.architecture().describe() + ")";
+        case LearnedKind::Single: return "demosaicnet(" + describeNet() + ")";
+        case LearnedKind::Fused: return "fused-demosaicnet(" + describeNet() + ")";
+        case LearnedKind::Stereo: return "stereo-demosaicnet(" + describeNet() + ")";
         }
         return "learned";
     }
@@ -53,6 +53,9 @@ public:
     }
 
 private:
+    std::string describeNet() const {
+        return net_.architecture().describe() + (net_.precision() == models::Precision::BFloat16 ? ", bf16" : "");
+    }
     LearnedKind kind_;
     models::DemosaicNet net_;
     FusionOptions fusion_;
@@ -62,7 +65,7 @@ private:
 }  // namespace
 
 std::unique_ptr<Restorer> makeLearnedRestorer(LearnedKind kind, const std::string& weights, const std::string& device,
-                                              int threads, const FusionOptions& fusion) {
+                                              int threads, const FusionOptions& fusion, const std::string& precision) {
     models::setTorchThreads(threads);
     models::DemosaicNet net = models::DemosaicNet::load(weights);
     const bool stereoNet = net.architecture().kind == models::Architecture::Kind::Stereo;
@@ -70,6 +73,7 @@ std::unique_ptr<Restorer> makeLearnedRestorer(LearnedKind kind, const std::strin
         throw models::ModelError(weights + " holds a " + net.architecture().describe() + " network; this restorer needs a " +
                                  (kind == LearnedKind::Stereo ? "stereo" : "single") + " one");
     net.to(device);
+    net.setPrecision(models::parsePrecision(precision));
     return std::make_unique<LearnedRestorer>(kind, std::move(net), fusion);
 }
 

@@ -111,7 +111,12 @@ torch::Tensor maskedMosaicFromPlanes(const torch::Tensor& planes) {
     return torch::pixel_shuffle(spread, 2);
 }
 
-torch::Tensor DemosaicNetModule::forward(const torch::Tensor& input) {
+torch::Tensor DemosaicNetModule::forward(const torch::Tensor& original) {
+    const torch::Tensor input = original.to(trunk->parameters().front().scalar_type());
+    return forwardIn(input).to(original.scalar_type());
+}
+
+torch::Tensor DemosaicNetModule::forwardIn(const torch::Tensor& input) {
     const auto features = torch::pixel_shuffle(trunk->forward(input), 2);
     const auto primary = maskedMosaicFromPlanes(input.narrow(1, 0, 4));
     if (architecture.kind == Architecture::Kind::Single)
@@ -259,16 +264,40 @@ void DemosaicNet::to(const std::string& device) {
 
 std::string DemosaicNet::device() const { return impl_->device; }
 
+void DemosaicNet::setPrecision(Precision precision) {
+    impl_->precision = precision;
+    impl_->inference.reset();
+}
+
+Precision DemosaicNet::precision() const { return impl_->precision; }
+
+Precision parsePrecision(const std::string& text) {
+    if (text == "fp32") return Precision::Float32;
+    if (text == "bf16") return Precision::BFloat16;
+    throw ModelError("unknown precision '" + text + "' (fp32 or bf16)");
+}
+
 // Inference: a copy of the network with every BatchNorm folded into the convolution before
 // it (eval-mode BN is affine), so a frame runs convolutions and ReLUs only.
 void DemosaicNet::infer(const float* input, int h, int w, float* rgb) {
     torch::NoGradGuard noGrad;
-    if (!impl_->inference) impl_->inference = impl_->module->inferenceCopy(impl_->device);
+    if (!impl_->inference) {
+        impl_->inference = impl_->module->inferenceCopy(impl_->device);
+        if (impl_->precision == Precision::BFloat16) impl_->inference->to(torch::kBFloat16);
+        // Channels-last convolution weights: oneDNN's direct convolutions, twice as fast here
+        // in bfloat16. Not for transposed convolutions: LibTorch 1.13 then misreads their
+        // [in, out, k, k] weights in bfloat16 (a shape error).
+        torch::NoGradGuard noGrad;
+        for (const auto& module : impl_->inference->modules())
+            if (auto* conv = module->as<torch::nn::Conv2d>())
+                conv->weight.set_data(conv->weight.data().contiguous(at::MemoryFormat::ChannelsLast));
+    }
     const Architecture& a = architecture();
     const auto options = torch::TensorOptions().dtype(torch::kFloat32);
     auto x = torch::from_blob(const_cast<float*>(input), {1, a.inputPlanes(), h, w}, options);
     if (impl_->device != "cpu") x = x.to(torch::Device(impl_->device));
-    auto y = impl_->inference->forward(x).to(torch::kCPU).contiguous();
+    x = x.contiguous(at::MemoryFormat::ChannelsLast);
+    auto y = impl_->inference->forward(x).to(torch::kCPU).to(torch::kFloat32).contiguous();
     std::memcpy(rgb, y.data_ptr<float>(), sizeof(float) * 3 * 4 * static_cast<std::size_t>(h) * w);
 }
 

@@ -55,6 +55,11 @@ struct Architecture {
 // "single:U3xW16:linear" (trained on linear raw) — the form used on command lines.
 Architecture parseArchitecture(const std::string& text);
 
+// Inference precision. bfloat16 runs the convolutions at twice the rate on CPUs with
+// AVX512-BF16 (and on GPUs); the U-Net keeps its bilinear base in float32 either way.
+enum class Precision { Float32, BFloat16 };
+Precision parsePrecision(const std::string& text);  // "fp32" or "bf16"; ModelError otherwise
+
 class DemosaicNet {
 public:
     DemosaicNet(const Architecture& architecture, uint64_t seed);
@@ -75,6 +80,8 @@ public:
     // "cpu" or "cuda"; ModelError when CUDA is not available in this LibTorch.
     void to(const std::string& device);
     std::string device() const;
+    void setPrecision(Precision precision);  // of infer(); training stays float32
+    Precision precision() const;
 
     // Inference on one frame (batch 1), eval mode, batch norms folded into the convolutions.
     void infer(const float* input, int halfHeight, int halfWidth, float* rgb);

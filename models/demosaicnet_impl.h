@@ -23,8 +23,9 @@ struct RestorationModule : torch::nn::Module {
 // DemosaicNet's flat stack (Gharbi et al.): half-resolution trunk, full-resolution head.
 struct DemosaicNetModule : RestorationModule {
     explicit DemosaicNetModule(const Architecture& architecture);
-    torch::Tensor forward(const torch::Tensor& input) override;
+    torch::Tensor forward(const torch::Tensor& input) override;  // in the weights' precision
     std::shared_ptr<RestorationModule> inferenceCopy(const std::string& device) override;
+    torch::Tensor forwardIn(const torch::Tensor& input);
 
     torch::nn::Sequential trunk;  // half resolution: conv (+BN) + ReLU ..., last conv to 12 / 24
     torch::nn::Sequential full;   // full resolution: conv (+BN) + ReLU, 1x1 to RGB
@@ -42,6 +43,7 @@ struct DemosaicNet::Impl {
     std::shared_ptr<RestorationModule> module;
     std::shared_ptr<RestorationModule> inference;  // made on first infer(), dropped on training
     std::string device = "cpu";
+    Precision precision = Precision::Float32;
 };
 
 }  // namespace stereoisp::models

@@ -62,7 +62,10 @@ struct PackedUNet : RestorationModule {
         const int64_t multiple = int64_t{1} << (architecture.scales - 1);
         const int64_t h = input.size(2), w = input.size(3);
         const int64_t padH = (multiple - h % multiple) % multiple, padW = (multiple - w % multiple) % multiple;
-        torch::Tensor x = padH || padW ? torch::replication_pad2d(input, {0, padW, 0, padH}) : input;
+        const torch::Tensor padded = padH || padW ? torch::replication_pad2d(input, {0, padW, 0, padH}) : input;
+        // The bilinear base in the input's precision (float), the correction in the weights'
+        // (bfloat16 for fast inference): reduced precision only touches the small residual.
+        const torch::Tensor x = padded.to(head->weight.scalar_type());
         torch::Tensor noise = x.narrow(1, noisePlane_, 1);
         std::vector<torch::Tensor> skips;
         torch::Tensor features = encoders[0]->forward(x);
@@ -72,19 +75,35 @@ struct PackedUNet : RestorationModule {
             noise = torch::avg_pool2d(noise, 2);
         }
         for (std::size_t l = encoders.size() - 1; l >= 1; --l) {
-            features = torch::relu(ups[l - 1]->forward(features) + skips[l - 1]);
+            features = torch::relu(upsample(l - 1, features) + skips[l - 1]);
             features = decoders[l - 1]->forward(features);
         }
-        const torch::Tensor base = torch::conv2d(x.narrow(1, 0, 4), bilinear, {}, 1, 1);
-        torch::Tensor rgb = torch::pixel_shuffle(head->forward(features) + base, 2);
+        const torch::Tensor base = torch::conv2d(padded.narrow(1, 0, 4), bilinear.to(padded.scalar_type()), {}, 1, 1);
+        torch::Tensor rgb = torch::pixel_shuffle(head->forward(features).to(padded.scalar_type()) + base, 2);
         if (padH || padW) rgb = rgb.narrow(2, 0, 2 * h).narrow(3, 0, 2 * w);
         return rgb;
     }
 
+    // The 2x2 stride-2 transposed convolution as what it is, a 1x1 convolution to four
+    // sub-positions and a pixel shuffle: the same weights, and a path LibTorch 1.13 runs in
+    // bfloat16 channels-last (its transposed convolution there fails on a shape check).
+    torch::Tensor upsample(std::size_t index, const torch::Tensor& features) {
+        const auto& up = ups[index];
+        const torch::Tensor& w = up->weight;  // [in, out, 2, 2]
+        const torch::Tensor weight = w.permute({1, 2, 3, 0}).reshape({w.size(1) * 4, w.size(0), 1, 1});
+        const torch::Tensor bias = up->bias.repeat_interleave(4);
+        return torch::pixel_shuffle(torch::conv2d(features, weight.contiguous(features.suggest_memory_format()), bias), 2);
+    }
+
     std::shared_ptr<RestorationModule> inferenceCopy(const std::string& device) override {
-        // No batch norms: the network itself, in eval mode, serves inference.
-        eval();
-        return std::static_pointer_cast<RestorationModule>(shared_from_this());
+        // No batch norms: a plain copy (so that its precision and layout can change).
+        auto copy = std::make_shared<PackedUNet>(architecture);
+        torch::NoGradGuard noGrad;
+        auto to = copy->parameters(), from = parameters();
+        for (std::size_t i = 0; i < to.size(); ++i) to[i].copy_(from[i]);
+        copy->to(torch::Device(device));
+        copy->eval();
+        return copy;
     }
 
     std::vector<nn::Sequential> encoders, decoders;

@@ -7,5 +7,6 @@ condition="$1"; shift
 data="${STEREOISP_DATA_DIR:-../shared/data}"
 source scripts/val-scenes.sh
 mkdir -p results
-build/tools/stereoisp eval "${val_scenes[@]}" --single models/weights/single_d5w32.sispnet --condition "$condition" \
+model="${STEREOISP_LINEAR_MODEL:-models/weights/realtime_u3w16_linear.sispnet}"  # the shipped default; set it to score another
+build/tools/stereoisp eval "${val_scenes[@]}" --single "$model" --condition "$condition" \
   --split "val (PROTOCOL v1.1)" "$@" | tee "results/linear_$condition.md"

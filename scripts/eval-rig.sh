@@ -10,10 +10,11 @@ data="${STEREOISP_DATA_DIR:-../shared/data}"
 source scripts/val-scenes.sh
 rows="single,oracle,stereo-gt,stereo-est"
 run() {
-  build/tools/stereoisp eval "${val_scenes[@]}" --single models/weights/single_d5w32.sispnet --condition "$condition" \
+  build/tools/stereoisp eval "${val_scenes[@]}" --single "$model" --condition "$condition" \
     --rows "$rows" --split "val (PROTOCOL v1)" "$@"
 }
 mkdir -p results
+model="${STEREOISP_SINGLE_MODEL:-models/weights/realtime_u3w16.sispnet}"  # the shipped default; set it to score another
 {
   echo "# val $condition: rectified (centre crop 312x248) against un-rectified through data/calibration/val_rig.yaml"
   echo; echo "## rectified"; run --crop 312x248

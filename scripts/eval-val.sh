@@ -7,6 +7,7 @@ condition="$1"; shift
 data="${STEREOISP_DATA_DIR:-../shared/data}"
 source scripts/val-scenes.sh
 mkdir -p results
+model="${STEREOISP_SINGLE_MODEL:-models/weights/realtime_u3w16.sispnet}"  # the shipped default; set it to score another
 build/tools/stereoisp eval "${val_scenes[@]}" \
-  --single models/weights/single_d5w32.sispnet --stereo models/weights/stereo_d5w32.sispnet --condition "$condition" --split "val (PROTOCOL v1)" \
+  --single "$model" --stereo models/weights/stereo_d5w32.sispnet --condition "$condition" --split "val (PROTOCOL v1)" \
   --json "results/val_$condition.json" "$@" | tee "results/val_$condition.md"

@@ -102,6 +102,25 @@ TEST(PackedUNet, WithoutCorrectionItIsTheBilinearDemosaic) {
     EXPECT_GT(cv::norm(restored(inner), rgb(inner), cv::NORM_INF), 1e-3);  // bilinear is not the truth
 }
 
+TEST(PackedUNet, BFloat16InferenceStaysCloseToFloat32) {
+    // Every layer runs (random weights, so the correction is not small): bfloat16 carries 8
+    // significant bits, so the outputs agree to about 1 % of their range.
+    DemosaicNet net(models::parseArchitecture("single:U3xW8"), 4);
+    const auto input = uniformInput(5, 12, 16, 2);
+    std::vector<float> full(3u * 4 * 12 * 16), reduced(full.size());
+    net.infer(input.data(), 12, 16, full.data());
+    net.setPrecision(models::Precision::BFloat16);
+    net.infer(input.data(), 12, 16, reduced.data());
+    double worst = 0, range = 0;
+    for (std::size_t i = 0; i < full.size(); ++i) {
+        worst = std::max(worst, static_cast<double>(std::abs(full[i] - reduced[i])));
+        range = std::max(range, static_cast<double>(std::abs(full[i])));
+    }
+    EXPECT_LT(worst, 0.02 * range);
+    EXPECT_GT(worst, 0.0);  // it did run in reduced precision
+    EXPECT_THROW(models::parsePrecision("fp16"), models::ModelError);
+}
+
 TEST(LinearRawTraining, SamplesAreUnprocessedAndTheLossFalls) {
     std::vector<cv::Mat> images;
     for (uint64_t s = 0; s < 4; ++s) images.push_back(randomTexture(160, 96, s + 30, 2.0));

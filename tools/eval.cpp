@@ -189,7 +189,7 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
     const bool needsNetwork = std::any_of(rows.begin(), rows.end(), [](const std::string& r) { return r != "bilinear"; });
     if (needsNetwork && options.singleWeights.empty()) throw std::runtime_error("rows need --single WEIGHTS");
     std::unique_ptr<Restorer> single;
-    if (needsNetwork) single = makeLearnedRestorer(LearnedKind::Single, options.singleWeights, options.device, options.threads);
+    if (needsNetwork) single = makeLearnedRestorer(LearnedKind::Single, options.singleWeights, options.device, options.threads, {}, options.precision);
     std::printf("protocol v1.1, condition %s, CFA %s, %zu image(s)%s%s\n", condition.name.c_str(), options.cfa.c_str(),
                 scenes.size(), options.split.empty() ? "" : ", split: ", options.split.c_str());
     std::map<std::string, std::vector<double>> psnr;
@@ -322,11 +322,11 @@ int runEvaluation(const EvalOptions& options) {
     if (needsNetwork && options.singleWeights.empty()) throw std::runtime_error("rows need --single WEIGHTS");
     std::unique_ptr<Restorer> single, fused, paper;
     if (needsNetwork) {
-        single = makeLearnedRestorer(LearnedKind::Single, options.singleWeights, options.device, options.threads);
-        fused = makeLearnedRestorer(LearnedKind::Fused, options.singleWeights, options.device, options.threads);
+        single = makeLearnedRestorer(LearnedKind::Single, options.singleWeights, options.device, options.threads, {}, options.precision);
+        fused = makeLearnedRestorer(LearnedKind::Fused, options.singleWeights, options.device, options.threads, {}, options.precision);
     }
     if (!options.stereoWeights.empty())
-        paper = makeLearnedRestorer(LearnedKind::Stereo, options.stereoWeights, options.device, options.threads);
+        paper = makeLearnedRestorer(LearnedKind::Stereo, options.stereoWeights, options.device, options.threads, {}, options.precision);
     if (!options.dump.empty()) fs::create_directories(options.dump);
 
     std::printf("protocol v1, condition %s, CFA %s, %zu image(s)%s%s\n", condition->name().c_str(),

@@ -22,6 +22,7 @@ struct EvalOptions {
     bool stereoOnly = false;          // section 3 only: no restoration rows, no network
     int threads = 2;
     std::string device = "cpu";
+    std::string precision = "fp32";
     std::string calibration;          // un-rectify each scene through this rig, score in native geometry
     int cropWidth = 0, cropHeight = 0;  // centre-crop each scene first (0 = whole scene)
 };

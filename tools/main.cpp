@@ -343,6 +343,7 @@ int evalCommand(int argc, char** argv) {
                      {"stereo-only", "", "section 3 alone (stereo metrics, no network): e.g. on ETH3D"},
                      {"threads", "N", "threads (default 2)"},
                      {"device", "DEVICE", "cpu (default) or cuda"},
+                     {"precision", "P", "learned restorers: fp32 (default) or bf16"},
                      {"calibration", "FILE[,FILE]", "un-rectify every scene through this rig (see `stereoisp rig`) and score "
                                                     "the whole path in the primary's native geometry"},
                      {"crop", "WxH", "centre-crop every scene first (the rectified comparison for --calibration)"}});
@@ -377,6 +378,7 @@ int evalCommand(int argc, char** argv) {
     options.maxDisparity = static_cast<float>(cli.getNumber("max-disparity", 0, 0, 4096));
     options.threads = static_cast<int>(cli.getInteger("threads", 2, 1, 256));
     options.device = cli.get("device", "cpu");
+    options.precision = cli.get("precision", "fp32");
     return runEvaluation(options);
 }
 
