@@ -21,4 +21,5 @@ target_link_libraries(stereoispd PRIVATE stereoisp_daemon PkgConfig::SYSTEMD)
 install(TARGETS stereoispd RUNTIME DESTINATION bin)
 install(FILES stereoispd.service DESTINATION lib/systemd/system)
 install(FILES stereoispd.conf DESTINATION /etc/stereoispd)
-install(DIRECTORY ${PROJECT_SOURCE_DIR}/models/weights/ DESTINATION share/stereoisp/models FILES_MATCHING PATTERN "*.sispnet" PATTERN "*.md")
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/models/weights/ DESTINATION share/stereoisp/models FILES_MATCHING PATTERN "*.sispnet"
+  PATTERN "*.md" PATTERN "*.png" PATTERN "*.ckpt" EXCLUDE)

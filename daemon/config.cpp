@@ -21,7 +21,8 @@ CommandLine daemonCommandLine() {
         {"matcher", "NAME", "stereo matcher: sgbm-raw (default), sgbm-raw-8path (2x time), sgbm-raw-nlm (most accurate, not real time)"},
         {"no-fill", "", "matcher: publish and warp measured disparity only (default: holes filled, marked 128)"},
         {"restorer", "NAME", "demosaic/denoise: fused-demosaicnet, demosaicnet (primary only), stereo-demosaicnet, "
-                             "fused-bilinear, bilinear (primary only); default fused-demosaicnet"},
+                             "fused-bilinear, bilinear (primary only), classic (primary only: OpenCV demosaic + "
+                             "non-local means); default fused-demosaicnet"},
         {"model", "FILE", "weights for the learned restorers (default: the shipped models/weights/*.sispnet)"},
         {"max-disparity", "PX", "disparity search range in pixels (default: the recording's hint, else 128)"},
         {"device", "DEVICE", "where models run: cpu (default) or cuda"},
@@ -65,10 +66,10 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
     config.fillHoles = !cli.getBool("no-fill");
     config.restorer = cli.get("restorer", config.restorer);
     static const char* const kRestorers[] = {"fused-demosaicnet", "demosaicnet", "stereo-demosaicnet", "fused-bilinear",
-                                             "bilinear"};
+                                             "bilinear", "classic"};
     if (std::find(std::begin(kRestorers), std::end(kRestorers), config.restorer) == std::end(kRestorers))
         throw UsageError("unknown restorer '" + config.restorer +
-                         "' (available: fused-demosaicnet, demosaicnet, stereo-demosaicnet, fused-bilinear, bilinear)");
+                         "' (available: fused-demosaicnet, demosaicnet, stereo-demosaicnet, fused-bilinear, bilinear, classic)");
     config.model = cli.get("model");
     config.maxDisparity = static_cast<float>(cli.getNumber("max-disparity", 0, 0, 1024));
     config.source.maxDisparity = config.maxDisparity;
@@ -167,6 +168,7 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
     }
     if (config.restorer == "bilinear") return makeBilinearRestorer();
     if (config.restorer == "fused-bilinear") return makeFusedBilinearRestorer();
+    if (config.restorer == "classic") return makeClassicRestorer();
     const LearnedKind kind = config.restorer == "demosaicnet"  ? LearnedKind::Single
                              : config.restorer == "stereo-demosaicnet" ? LearnedKind::Stereo
                                                                        : LearnedKind::Fused;

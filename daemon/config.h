@@ -51,8 +51,9 @@ std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const Sen
 // For linear raw (the sensor carries colour metadata) the restorer is wrapped in the colour
 // stages; a restorer without a linear-raw path is refused.
 std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorInfo& sensor);
-// The shipped weights for a learned restorer (STEREOISP_MODEL_DIR, set at build time).
-std::string defaultModel(const std::string& restorer);
+// The shipped weights for a learned restorer and the domain of the samples (linear raw or
+// the paper's sRGB mosaics), from STEREOISP_MODEL_DIR (set at build time).
+std::string defaultModel(const std::string& restorer, bool linearRaw);
 Overflow overflowPolicy(const DaemonConfig& config, const PairSource& source);
 
 }  // namespace stereoisp

@@ -4,6 +4,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "isp/classic.h"
 #include "isp/demosaic.h"
 #include "isp/mosaic.h"
 
@@ -31,9 +32,19 @@ public:
     }
 };
 
+class ClassicRestorer final : public Restorer {
+public:
+    std::string name() const override { return "classic"; }
+    bool usesSecondary() const override { return false; }
+    cv::Mat restore(const RestoreInput& input) override {
+        return classicRestore(input.primary, input.format, input.noise);
+    }
+};
+
 }  // namespace
 
 std::unique_ptr<Restorer> makeBilinearRestorer() { return std::make_unique<BilinearRestorer>(); }
+std::unique_ptr<Restorer> makeClassicRestorer() { return std::make_unique<ClassicRestorer>(); }
 std::unique_ptr<Restorer> makeFusedBilinearRestorer() { return std::make_unique<FusedBilinearRestorer>(); }
 
 namespace {

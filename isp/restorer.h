@@ -63,5 +63,8 @@ std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> sin
 std::unique_ptr<Restorer> makeBilinearRestorer();
 // Two views: fuseViews, then bilinear demosaic.
 std::unique_ptr<Restorer> makeFusedBilinearRestorer();
+// Single view, the classic peer (PROTOCOL's `classic` row): OpenCV's edge-aware demosaic,
+// then non-local means at the known noise level (isp/classic.h).
+std::unique_ptr<Restorer> makeClassicRestorer();
 
 }  // namespace stereoisp

@@ -1,5 +1,6 @@
 #include "models/demosaicnet.h"
 
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -270,6 +271,24 @@ void DemosaicNet::setPrecision(Precision precision) {
 }
 
 Precision DemosaicNet::precision() const { return impl_->precision; }
+
+double convolutionPeakGmacs(Precision precision, int repeat) {
+    torch::NoGradGuard noGrad;
+    const auto type = precision == Precision::BFloat16 ? torch::kBFloat16 : torch::kFloat32;
+    const int64_t c = 64, h = 120, w = 160;
+    const auto cl = at::MemoryFormat::ChannelsLast;
+    auto x = torch::rand({1, c, h, w}).to(type).contiguous(cl);
+    auto weight = torch::rand({c, c, 3, 3}).to(type).contiguous(cl);
+    auto bias = torch::rand({c}).to(type);
+    double best = 1e30;
+    for (int i = 0; i < repeat + 3; ++i) {
+        const auto start = std::chrono::steady_clock::now();
+        auto y = torch::conv2d(x, weight, bias, 1, 1);
+        const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        if (i >= 3) best = std::min(best, seconds);  // the first calls pick and build kernels
+    }
+    return 9.0 * c * c * h * w / best / 1e9;
+}
 
 Precision parsePrecision(const std::string& text) {
     if (text == "fp32") return Precision::Float32;

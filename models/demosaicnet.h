@@ -97,4 +97,9 @@ private:
     std::unique_ptr<Impl> impl_;
 };
 
+// The machine's convolution peak as LibTorch reaches it: a 64-to-64-channel 3x3 convolution
+// on a 160x120 channels-last map (as wide as anything the shipped networks run), best of
+// `repeat`, in multiply-adds per second (x 1e9). For benchmarks: how close a network gets.
+double convolutionPeakGmacs(Precision precision, int repeat = 20);
+
 }  // namespace stereoisp::models

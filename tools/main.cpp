@@ -22,6 +22,7 @@
 #include "replay/recording.h"
 #include "tools/calibrate.h"
 #include "tools/capture_tools.h"
+#include "tools/bench.h"
 #include "tools/import.h"
 #include "tools/eval.h"
 #include "tools/synth.h"
@@ -45,7 +46,8 @@ constexpr const char* kUsage =
     "  calibrate FILE --board CxR --square M --out FILE   stereo calibration from a chessboard recording\n"
     "  noise FILE                   fit the cameras' noise model from a recording of a still scene\n"
     "  train --arch ARCH --out FILE  train a learned restorer (checkpointed, resumable)\n"
-    "  eval INPUT_DIR... --single W  PROTOCOL.md v1 quality table and stereo metrics\n";
+    "  eval INPUT_DIR... --single W  PROTOCOL.md v1 quality table and stereo metrics\n"
+    "  bench                        the pipelines side by side: fps, latency, stages, PSNR, GMAC/s\n";
 
 int synthCommand(int argc, char** argv) {
     CommandLine cli("usage: stereoisp synth INPUT_DIR --out FILE [--condition P10|P100|G10|clean] [--cfa RGGB] [--seed N]\n\n"
@@ -196,7 +198,7 @@ int noiseCommand(int argc, char** argv) {
 }
 
 int trainCommand(int argc, char** argv) {
-    CommandLine cli("usage: stereoisp train --arch ARCH --out FILE [--steps N] [--minutes M] [--resume]\n\n"
+    CommandLine cli("usage: stereoisp train --arch ARCH --out FILE [--steps N] [--minutes M]\n\n"
                     "Trains DemosaicNet (ARCH single:DnxWm:Fk), a U-Net on the packed planes (single:UnxWm, n scales)\n"
                     "or Stereo DemosaicNet (stereo:DnxWm:Fk[:validity]) on "
                     "patches synthesised from PROTOCOL.md's train split. Checkpoints go to FILE.ckpt/ every\n"
@@ -382,6 +384,36 @@ int evalCommand(int argc, char** argv) {
     return runEvaluation(options);
 }
 
+int benchCommand(int argc, char** argv) {
+    CommandLine cli("usage: stereoisp bench [--sizes WxH,...] [--pipelines LIST] [--frames N] [--json FILE] [--plot FILE]\n\n"
+                    "Runs the daemon's pipeline in this process, one run per pipeline and size on the same recording\n"
+                    "(a scene synthesised at P10, a new noise draw per frame): fps as fast as it goes, capture-to-publish\n"
+                    "latency p50/p99, per-stage p50, PSNR against the clean view; for the first size also paced like a\n"
+                    "camera (--paced-fps, dropping the oldest); for the networks their multiply-adds and the GMAC/s\n"
+                    "they reach against the machine's measured convolution peak. The first frames (warm-up) are not\n"
+                    "counted. A pipeline is a restorer name, with @bf16 for reduced precision.",
+                    {{"scene", "DIR", "stereo scene (default ../shared/data/stereo/flyingthings3d/frames_cleanpass/TEST/A/0000)"},
+                     {"sizes", "LIST", "frame sizes (default 640x480,1242x375,1280x720; a smaller scene is scaled up)"},
+                     {"pipelines", "LIST", "default fused-demosaicnet,fused-demosaicnet@bf16,fused-bilinear,demosaicnet,classic"},
+                     {"frames", "N", "pairs per run (default 40)"},
+                     {"paced-fps", "FPS", "input rate of the paced run, 0 = none (default 30)"},
+                     {"json", "FILE", "write the figures as JSON"},
+                     {"plot", "FILE", "write fps per pipeline and size as a PNG"}});
+    if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
+    if (!cli.positional().empty()) throw UsageError("unexpected argument '" + cli.positional().front() + "'");
+    BenchOptions options;
+    options.scene = cli.get("scene", "../shared/data/stereo/flyingthings3d/frames_cleanpass/TEST/A/0000");
+    options.sizes = splitList(cli.get("sizes", "640x480,1242x375,1280x720"));
+    options.pipelines =
+        splitList(cli.get("pipelines", "fused-demosaicnet,fused-demosaicnet@bf16,fused-bilinear,demosaicnet,classic"));
+    options.frames = static_cast<int>(cli.getInteger("frames", 40, kBenchMinimumFrames, 100000));
+    options.pacedFps = cli.getNumber("paced-fps", 30, 0, 1000);
+    options.json = cli.get("json");
+    options.plot = cli.get("plot");
+    if (options.sizes.empty() || options.pipelines.empty()) throw UsageError("--sizes and --pipelines must not be empty");
+    return runBench(options);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -392,12 +424,12 @@ int main(int argc, char** argv) {
     }
     const std::map<std::string, int (*)(int, char**)> commands{
         {"synth", synthCommand}, {"sub", subCommand}, {"info", infoCommand}, {"noise", noiseCommand},
-        {"train", trainCommand}, {"eval", evalCommand}, {"record", recordCommand}, {"import", importCommand},
+        {"train", trainCommand}, {"eval", evalCommand}, {"record", recordCommand}, {"import", importCommand}, {"bench", benchCommand},
         {"devices", devicesCommand},
         {"rig", rigCommand}, {"calibrate", calibrateCommand}};
     const auto command = commands.find(argv[1]);
     if (command == commands.end()) {
-        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, info, noise, record, import, devices, rig, calibrate, train, eval; see --help)\n";
+        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, info, noise, record, import, devices, rig, calibrate, train, eval, bench; see --help)\n";
         return 2;
     }
     try {

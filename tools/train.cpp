@@ -13,6 +13,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "common/machine.h"
 #include "datasets/stereo_dataset.h"
 #include "isp/colour.h"
 #include "isp/metrics.h"
@@ -138,17 +139,6 @@ double learningRateAt(const TrainOptions& options, int64_t step) {
     if (options.schedule != "cosine") return options.learningRate;
     const double progress = std::min(1.0, static_cast<double>(step) / static_cast<double>(options.steps));
     return options.learningRate * (0.02 + 0.98 * 0.5 * (1.0 + std::cos(M_PI * progress)));
-}
-
-std::string machineDescription() {
-    std::ifstream cpuinfo("/proc/cpuinfo");
-    std::string line, model = "unknown CPU";
-    while (std::getline(cpuinfo, line))
-        if (line.rfind("model name", 0) == 0) {
-            model = line.substr(line.find(':') + 2);
-            break;
-        }
-    return model + ", " + std::to_string(std::thread::hardware_concurrency()) + " cores";
 }
 
 // The validation curve as a PNG for the model card: PSNR against step, axes labelled.
