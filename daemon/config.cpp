@@ -26,7 +26,8 @@ CommandLine daemonCommandLine() {
         {"model", "FILE", "weights for the learned restorers (default: the shipped models/weights/*.sispnet)"},
         {"max-disparity", "PX", "disparity search range in pixels (default: the recording's hint, else 128)"},
         {"device", "DEVICE", "where models run: cpu (default) or cuda"},
-        {"precision", "P", "learned restorers' arithmetic: fp32 (default) or bf16 (faster on AVX512-BF16 CPUs and GPUs)"},
+        {"precision", "P", "learned restorers' arithmetic: auto (default: bf16 where the CPU has AVX512-BF16 or AMX, "
+                           "else fp32), fp32 or bf16"},
         {"threads", "N", "worker threads for parallel loops (default 2)"},
         {"drop", "POLICY", "when a stage falls behind: auto (drop oldest for live sources only), never, oldest"},
         {"wait-subscribers", "N", "hold the source until N subscribers joined (default 0)"},
@@ -75,8 +76,8 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
     config.source.maxDisparity = config.maxDisparity;
     config.device = cli.get("device", config.device);
     config.precision = cli.get("precision", config.precision);
-    if (config.precision != "fp32" && config.precision != "bf16")
-        throw UsageError("--precision must be fp32 or bf16, got '" + config.precision + "'");
+    if (config.precision != "auto" && config.precision != "fp32" && config.precision != "bf16")
+        throw UsageError("--precision must be auto, fp32 or bf16, got '" + config.precision + "'");
     if (config.device != "cpu" && config.device != "cuda")
         throw UsageError("--device must be cpu or cuda, got '" + config.device + "'");
     if (config.device == "cuda" && config.restorer.find("demosaicnet") == std::string::npos)
@@ -127,7 +128,7 @@ std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const Sen
 }
 
 // The shipped default networks (models/weights/, each with its model card).
-constexpr const char* kSrgbMosaicModel = "single_d5w32.sispnet";
+constexpr const char* kSrgbMosaicModel = "realtime_u3w16.sispnet";
 constexpr const char* kLinearRawModel = "realtime_u3w16_linear.sispnet";
 
 std::string defaultModel(const std::string& restorer, bool linearRaw) {

@@ -24,7 +24,7 @@ struct DaemonConfig {
     std::string model;                   // weights of the learned restorers; "" = the shipped default
     float maxDisparity = 0;              // 0 = the source's hint, else 128
     std::string device = "cpu";
-    std::string precision = "fp32";  // of the learned restorers: fp32 or bf16
+    std::string precision = "auto";  // of the learned restorers: auto, fp32 or bf16
     unsigned threads = 2;
     std::string drop = "auto";           // auto | never | oldest
     int waitSubscribers = 0;

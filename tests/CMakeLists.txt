@@ -32,7 +32,7 @@ target_link_libraries(test_end_to_end PRIVATE stereoisp_replay stereoisp_isp ste
   opencv_aruco TIFF::TIFF)
 target_compile_definitions(test_end_to_end PRIVATE
   STEREOISPD_PATH="$<TARGET_FILE:stereoispd>" STEREOISP_PATH="$<TARGET_FILE:stereoisp>"
-  STEREOISP_SINGLE_MODEL="${PROJECT_SOURCE_DIR}/models/weights/single_d5w32.sispnet"
+  STEREOISP_SINGLE_MODEL="${PROJECT_SOURCE_DIR}/models/weights/realtime_u3w16.sispnet"
   STEREOISP_PYTHON_DIR="${CMAKE_BINARY_DIR}/python"
   STEREOISP_PYTHON_EXAMPLE="${PROJECT_SOURCE_DIR}/clients/python/subscribe.py"
   STEREOISP_SAMPLE_RECORDING="${PROJECT_SOURCE_DIR}/data/sample/artl_p100.sisp")
