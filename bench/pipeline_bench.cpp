@@ -13,6 +13,7 @@
 #include "daemon/pipeline.h"
 #include "daemon/publisher.h"
 #include "datasets/stereo_dataset.h"
+#include "isp/colour.h"
 #include "isp/fusion.h"
 #include "isp/mosaic.h"
 #include "isp/rectification.h"
@@ -144,6 +145,20 @@ void BM_RestoreFusedBilinear(benchmark::State& state) {
     setSize(state);
 }
 
+// Linear raw's colour stages around the restorer (isp/colour.h): white balance on the
+// mosaic, then colour matrix, gamma and tone on the restored RGB.
+void BM_ColourStages(benchmark::State& state) {
+    const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+    const cv::Mat rgb = makeBilinearRestorer()->restore({in.raw.primary, nullptr, kFormat, in.raw.noise});
+    const std::array<double, 3> gains{2.1, 1.0, 1.7};
+    const cv::Matx33d matrix(1.8, -0.6, -0.2, -0.3, 1.5, -0.2, 0.0, -0.5, 1.5);
+    for (auto _ : state) {
+        benchmark::DoNotOptimize(whiteBalanceMosaic(in.raw.primary, kFormat, gains));
+        benchmark::DoNotOptimize(cameraToDisplay(rgb, matrix));
+    }
+    setSize(state);
+}
+
 // The learned restorers with the shipped single-view model (STEREOISP_SINGLE_MODEL).
 void learnedRestore(benchmark::State& state, LearnedKind kind) {
     const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
@@ -240,6 +255,7 @@ BENCHMARK(BM_RestoreFusedBilinear) SIZES;
 BENCHMARK(BM_RestoreDemosaicNet) LEARNED_SIZES;
 BENCHMARK(BM_RestoreFusedDemosaicNet) LEARNED_SIZES;
 BENCHMARK(BM_Publish) SIZES;
+BENCHMARK(BM_ColourStages) SIZES;
 // Third argument: 0 = fused-bilinear restorer, 1 = fused-demosaicnet (the daemon's default),
 // 2 = the same in bf16, 3 = fused-demosaicnet with the previous default network (D5xW32).
 BENCHMARK(BM_PipelineEndToEnd)

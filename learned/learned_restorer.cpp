@@ -73,7 +73,7 @@ std::unique_ptr<Restorer> makeLearnedRestorer(LearnedKind kind, const std::strin
         throw models::ModelError(weights + " holds a " + net.architecture().describe() + " network; this restorer needs a " +
                                  (kind == LearnedKind::Stereo ? "stereo" : "single") + " one");
     net.to(device);
-    net.setPrecision(models::parsePrecision(precision));
+    net.setPrecision(models::resolvePrecision(precision, device));
     return std::make_unique<LearnedRestorer>(kind, std::move(net), fusion);
 }
 

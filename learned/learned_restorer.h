@@ -18,7 +18,7 @@ enum class LearnedKind {
 
 // Loads the weights (ModelError naming the file on failure, or when the file's architecture
 // does not fit the kind) and places the network on `device` ("cpu" or "cuda"), inferring in
-// `precision` ("fp32" or "bf16", models/demosaicnet.h).
+// `precision` ("fp32", "bf16" or "auto": bf16 where the CPU has it natively; models/demosaicnet.h).
 std::unique_ptr<Restorer> makeLearnedRestorer(LearnedKind kind, const std::string& weights, const std::string& device,
                                               int threads, const FusionOptions& fusion = {},
                                               const std::string& precision = "fp32");

@@ -290,6 +290,20 @@ double convolutionPeakGmacs(Precision precision, int repeat) {
     return 9.0 * c * c * h * w / best / 1e9;
 }
 
+Precision resolvePrecision(const std::string& text, const std::string& device) {
+    if (text != "auto") return parsePrecision(text);
+    if (device != "cpu") return Precision::Float32;
+    // Emulated bfloat16 is slower than fp32, so only where the CPU does it natively.
+    std::ifstream cpuinfo("/proc/cpuinfo");
+    std::string line;
+    while (std::getline(cpuinfo, line))
+        if (line.rfind("flags", 0) == 0)
+            return line.find(" avx512_bf16") != std::string::npos || line.find(" amx_bf16") != std::string::npos
+                       ? Precision::BFloat16
+                       : Precision::Float32;
+    return Precision::Float32;
+}
+
 Precision parsePrecision(const std::string& text) {
     if (text == "fp32") return Precision::Float32;
     if (text == "bf16") return Precision::BFloat16;

@@ -59,6 +59,9 @@ Architecture parseArchitecture(const std::string& text);
 // AVX512-BF16 (and on GPUs); the U-Net keeps its bilinear base in float32 either way.
 enum class Precision { Float32, BFloat16 };
 Precision parsePrecision(const std::string& text);  // "fp32" or "bf16"; ModelError otherwise
+// "auto": bf16 on a CPU with native bfloat16 arithmetic (AVX512-BF16 or AMX), else fp32 (GPUs
+// too, until measured on one); "fp32" and "bf16" as themselves.
+Precision resolvePrecision(const std::string& text, const std::string& device);
 
 class DemosaicNet {
 public:

@@ -164,9 +164,10 @@ DaemonConfig configFor(const std::string& pipeline) {
     DaemonConfig config;
     const auto at = pipeline.find('@');
     config.restorer = pipeline.substr(0, at);
-    config.precision = at == std::string::npos ? "fp32" : pipeline.substr(at + 1);
+    // Without a suffix the daemon's default (auto); the network figures name what it chose.
+    config.precision = at == std::string::npos ? "auto" : pipeline.substr(at + 1);
     config.threads = 2;
-    if (config.precision != "fp32" && config.precision != "bf16")
+    if (config.precision != "auto" && config.precision != "fp32" && config.precision != "bf16")
         throw UsageError("pipeline '" + pipeline + "': precision must be fp32 or bf16");
     static const char* const known[] = {"fused-demosaicnet", "demosaicnet", "fused-bilinear", "bilinear", "classic"};
     if (std::find(std::begin(known), std::end(known), config.restorer) == std::end(known))
@@ -195,7 +196,7 @@ void runPipeline(const DaemonConfig& config, const BenchInput& input, ReplayOpti
 void measureNetwork(const DaemonConfig& config, int width, int height, RunResult& result) {
     if (config.restorer.find("demosaicnet") == std::string::npos) return;
     models::DemosaicNet net = models::DemosaicNet::load(defaultModel(config.restorer, false));
-    net.setPrecision(models::parsePrecision(config.precision));
+    net.setPrecision(models::resolvePrecision(config.precision, "cpu"));
     const int h = height / 2, w = width / 2;
     std::vector<float> in(static_cast<std::size_t>(net.architecture().inputPlanes()) * h * w, 0.3f), out(3u * 4 * h * w);
     std::vector<double> ms;
@@ -332,7 +333,10 @@ int runBench(const BenchOptions& options) {
             char network[48] = "";
             if (result.macsPerFrame > 0)
                 std::snprintf(network, sizeof network, "%.0f (%.0f%%)", result.networkGmacs,
-                              100 * result.networkGmacs / (config.precision == "bf16" ? peakBf16 : peakFp32));
+                              100 * result.networkGmacs /
+                                  (models::resolvePrecision(config.precision, "cpu") == models::Precision::BFloat16
+                                       ? peakBf16
+                                       : peakFp32));
             std::printf("  %-24s %6.1f %8.2f %9.1f %9.1f %8.1f %8.1f %8.1f %8.1f %10s\n", name.c_str(), result.fps,
                         result.psnr, result.latencyP50, result.latencyP99, stage("ingest"), stage("match"),
                         stage("restore"), stage("publish"), network);

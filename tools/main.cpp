@@ -345,7 +345,7 @@ int evalCommand(int argc, char** argv) {
                      {"stereo-only", "", "section 3 alone (stereo metrics, no network): e.g. on ETH3D"},
                      {"threads", "N", "threads (default 2)"},
                      {"device", "DEVICE", "cpu (default) or cuda"},
-                     {"precision", "P", "learned restorers: fp32 (default) or bf16"},
+                     {"precision", "P", "learned restorers: fp32 (default), bf16 or auto"},
                      {"calibration", "FILE[,FILE]", "un-rectify every scene through this rig (see `stereoisp rig`) and score "
                                                     "the whole path in the primary's native geometry"},
                      {"crop", "WxH", "centre-crop every scene first (the rectified comparison for --calibration)"}});
@@ -393,8 +393,8 @@ int benchCommand(int argc, char** argv) {
                     "they reach against the machine's measured convolution peak. The first frames (warm-up) are not\n"
                     "counted. A pipeline is a restorer name, with @bf16 for reduced precision.",
                     {{"scene", "DIR", "stereo scene (default ../shared/data/stereo/flyingthings3d/frames_cleanpass/TEST/A/0000)"},
-                     {"sizes", "LIST", "frame sizes (default 640x480,1242x375,1280x720; a smaller scene is scaled up)"},
-                     {"pipelines", "LIST", "default fused-demosaicnet,fused-demosaicnet@bf16,fused-bilinear,demosaicnet,classic"},
+                     {"sizes", "LIST", "frame sizes (default 640x480,1242x374,1280x720; a smaller scene is scaled up)"},
+                     {"pipelines", "LIST", "default fused-demosaicnet@fp32,fused-demosaicnet@bf16,fused-bilinear,demosaicnet,classic"},
                      {"frames", "N", "pairs per run (default 40)"},
                      {"paced-fps", "FPS", "input rate of the paced run, 0 = none (default 30)"},
                      {"json", "FILE", "write the figures as JSON"},
@@ -403,9 +403,9 @@ int benchCommand(int argc, char** argv) {
     if (!cli.positional().empty()) throw UsageError("unexpected argument '" + cli.positional().front() + "'");
     BenchOptions options;
     options.scene = cli.get("scene", "../shared/data/stereo/flyingthings3d/frames_cleanpass/TEST/A/0000");
-    options.sizes = splitList(cli.get("sizes", "640x480,1242x375,1280x720"));
+    options.sizes = splitList(cli.get("sizes", "640x480,1242x374,1280x720"));
     options.pipelines =
-        splitList(cli.get("pipelines", "fused-demosaicnet,fused-demosaicnet@bf16,fused-bilinear,demosaicnet,classic"));
+        splitList(cli.get("pipelines", "fused-demosaicnet@fp32,fused-demosaicnet@bf16,fused-bilinear,demosaicnet,classic"));
     options.frames = static_cast<int>(cli.getInteger("frames", 40, kBenchMinimumFrames, 100000));
     options.pacedFps = cli.getNumber("paced-fps", 30, 0, 1000);
     options.json = cli.get("json");
