@@ -1,7 +1,9 @@
 #include "isp/colour.h"
 
 #include <cmath>
+#include <vector>
 
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 
 namespace stereoisp {
@@ -21,20 +23,44 @@ cv::Mat whiteBalanceMosaic(const cv::Mat& mosaic, const BayerFormat& format, con
     return out;
 }
 
+namespace {
+
+// Gamma 1/2.2 then smoothstep, tabulated over s = sqrt(x): in s the curve is s^0.91, nearly a
+// line, so linear interpolation in a 16384-entry table stays within 1e-5 of the formula (the
+// formula itself, a pow per sample, made the colour stages 8 ms per 640x480 frame).
+struct DisplayTone {
+    static constexpr int kSize = 16384;
+    std::vector<float> table;
+    DisplayTone() : table(kSize + 1) {
+        for (int i = 0; i <= kSize; ++i) {
+            const double s = static_cast<double>(i) / kSize;
+            const double v = std::pow(std::max(s * s, 1e-8), 1.0 / 2.2);
+            table[static_cast<std::size_t>(i)] = static_cast<float>(3 * v * v - 2 * v * v * v);
+        }
+    }
+    float operator()(float x) const {
+        const float s = std::sqrt(std::min(std::max(x, 0.f), 1.f)) * kSize;
+        const int i = std::min(static_cast<int>(s), kSize - 1);
+        const float t = s - static_cast<float>(i);
+        return table[static_cast<std::size_t>(i)] + t * (table[static_cast<std::size_t>(i) + 1] - table[static_cast<std::size_t>(i)]);
+    }
+};
+
+}  // namespace
+
 cv::Mat cameraToDisplay(const cv::Mat& cameraRgb, const cv::Matx33d& cameraToSrgb) {
     CV_Assert(cameraRgb.type() == CV_32FC3);
+    static const DisplayTone tone;  // immutable after construction, shared by every thread
     cv::Mat linear;
     cv::transform(cameraRgb, linear, cv::Matx33f(cameraToSrgb));
     cv::Mat out(linear.size(), CV_32FC3);
-    for (int y = 0; y < linear.rows; ++y) {
-        const cv::Vec3f* in = linear.ptr<cv::Vec3f>(y);
-        cv::Vec3f* o = out.ptr<cv::Vec3f>(y);
-        for (int x = 0; x < linear.cols; ++x)
-            for (int c = 0; c < 3; ++c) {
-                const float v = std::pow(std::max(std::min(in[x][c], 1.f), 1e-8f), 1.f / 2.2f);
-                o[x][c] = 3.f * v * v - 2.f * v * v * v;
-            }
-    }
+    cv::parallel_for_(cv::Range(0, linear.rows), [&](const cv::Range& rows) {
+        for (int y = rows.start; y < rows.end; ++y) {
+            const float* in = linear.ptr<float>(y);
+            float* o = out.ptr<float>(y);
+            for (int x = 0; x < 3 * linear.cols; ++x) o[x] = tone(in[x]);
+        }
+    });
     return out;
 }
 

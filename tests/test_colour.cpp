@@ -39,6 +39,25 @@ TEST(Colour, UnprocessingIsUndoneByWhiteBalanceColourMatrixGammaAndTone) {
     }
 }
 
+TEST(Colour, TheTabulatedToneIsTheFormula) {
+    // cameraToDisplay tabulates gamma 1/2.2 + smoothstep: within 2e-5 of the formula (a tenth
+    // of a 16-bit level) everywhere, shadows included, and clipped outside [0, 1].
+    cv::Mat values(1, 20001, CV_32FC3);
+    for (int i = 0; i < values.cols; ++i) {
+        const float x = i < 2000 ? i * 1e-6f : (i - 2000) / 18000.f;  // dense in the shadows
+        values.at<cv::Vec3f>(0, i) = {x, x * 0.5f, i == 0 ? -0.2f : std::min(1.3f, x * 1.3f)};
+    }
+    const cv::Mat out = cameraToDisplay(values, cv::Matx33d::eye());
+    double worst = 0;
+    for (int i = 0; i < values.cols; ++i)
+        for (int c = 0; c < 3; ++c) {
+            const double x = std::clamp<double>(values.at<cv::Vec3f>(0, i)[c], 0.0, 1.0);
+            const double v = std::pow(std::max(x, 1e-8), 1 / 2.2), expected = 3 * v * v - 2 * v * v * v;
+            worst = std::max(worst, std::abs(out.at<cv::Vec3f>(0, i)[c] - expected));
+        }
+    EXPECT_LT(worst, 2e-5);
+}
+
 TEST(Colour, WhiteBalanceActsOnEachCfaColour) {
     const BayerFormat format(BayerFormat::Order::GRBG, 12);
     const cv::Mat mosaic(4, 4, CV_32FC1, cv::Scalar(0.25f));
