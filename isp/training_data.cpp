@@ -67,6 +67,17 @@ cv::Mat TrainingSampler::averagedViews(const cv::Mat& clean, cv::Mat& noisy, con
     return views;
 }
 
+NetworkInput TrainingSampler::noisyInput(const cv::Mat& clean, const NoiseParams& noise, double fusedShare,
+                                         std::mt19937_64& rng) const {
+    cv::Mat noisy = clean.clone();
+    addNoise(noisy, noise, rng);
+    if (uniform(rng, 0, 1) < fusedShare && !noise.isClean()) {
+        const cv::Mat views = averagedViews(clean, noisy, noise, rng);
+        return singleViewInput(noisy, noise, &views);
+    }
+    return singleViewInput(noisy, noise);
+}
+
 TrainingSample TrainingSampler::single(std::mt19937_64& rng, double fusedShare) const {
     TrainingSample sample;
     sample.target = randomCrop(rng, patch_, patch_);
@@ -74,14 +85,7 @@ TrainingSample TrainingSampler::single(std::mt19937_64& rng, double fusedShare) 
     // The photon level is relative to the whole image's mean, as in PROTOCOL; patches are
     // parts of images of mean brightness around 0.4.
     const NoiseParams noise = randomCondition(rng).paramsFor(uniform(rng, 0.25, 0.55));
-    cv::Mat noisy = clean.clone();
-    addNoise(noisy, noise, rng);
-    if (uniform(rng, 0, 1) < fusedShare && !noise.isClean()) {
-        const cv::Mat views = averagedViews(clean, noisy, noise, rng);
-        sample.input = singleViewInput(noisy, noise, &views);
-    } else {
-        sample.input = singleViewInput(noisy, noise);
-    }
+    sample.input = noisyInput(clean, noise, fusedShare, rng);
     return sample;
 }
 
@@ -115,14 +119,7 @@ TrainingSample TrainingSampler::linearRaw(std::mt19937_64& rng, double fusedShar
     sample.target = unprocessToLinear(randomCrop(rng, patch_, patch_), metadata);
     const cv::Mat clean = mosaicFromRgb(sample.target, kRggb);
     const NoiseParams noise = randomLinearNoise(rng, cv::mean(clean)[0]);
-    cv::Mat noisy = clean.clone();
-    addNoise(noisy, noise, rng);
-    if (uniform(rng, 0, 1) < fusedShare && !noise.isClean()) {
-        const cv::Mat views = averagedViews(clean, noisy, noise, rng);
-        sample.input = singleViewInput(noisy, noise, &views);
-    } else {
-        sample.input = singleViewInput(noisy, noise);
-    }
+    sample.input = noisyInput(clean, noise, fusedShare, rng);
     return sample;
 }
 

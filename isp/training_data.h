@@ -65,6 +65,10 @@ private:
         WarpedView warped;
     };
     WarpedScene warpedScene(std::mt19937_64& rng, const NoiseParams& noise) const;
+    // The network input of `clean` with `noise` drawn, with averaged views in part of it
+    // with probability `fusedShare` (single() and linearRaw() alike).
+    NetworkInput noisyInput(const cv::Mat& clean, const NoiseParams& noise, double fusedShare,
+                            std::mt19937_64& rng) const;
     // Replaces rectangles of `noisy` by the average of 2-2.67 views; returns the views map.
     cv::Mat averagedViews(const cv::Mat& clean, cv::Mat& noisy, const NoiseParams& noise, std::mt19937_64& rng) const;
     cv::Mat randomCrop(std::mt19937_64& rng, int width, int height) const;

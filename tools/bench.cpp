@@ -25,7 +25,7 @@
 #include "isp/noise.h"
 #include "models/demosaicnet.h"
 #include "models/trainer.h"
-#include "replay/recording.h"
+#include "replay/recorder.h"
 #include "replay/replay_source.h"
 
 namespace fs = std::filesystem;
@@ -71,40 +71,32 @@ std::unique_ptr<BenchInput> makeInput(const StereoScene& scene, int width, int h
 
     const BayerFormat format(BayerFormat::Order::RGGB, 12);
     const cv::Mat cleanLeft = mosaicFromRgb(left, format), cleanRight = mosaicFromRgb(right, format);
-    const NoiseParams noise = NoiseCondition::photons(10).paramsFor(cv::mean(cleanLeft)[0]);
-    v1::RecordingHeader header;
-    header.set_width(width);
-    header.set_height(height);
-    header.set_cfa("RGGB");
-    header.set_bit_depth(12);
-    header.set_packing("none");
-    header.set_black_level(kBlack);
-    header.set_white_level(kWhite);
-    header.mutable_noise()->set_a(noise.a);
-    header.mutable_noise()->set_b(noise.b);
-    header.mutable_calibration()->set_max_disparity(input->maxDisparity);
-    header.set_condition("P10");
-    header.set_provenance("stereoisp bench: " + scene.name);
-    input->file = fs::temp_directory_path() / ("stereoisp-bench-" + std::to_string(getpid()) + "-" +
-                                               std::to_string(width) + "x" + std::to_string(height) + ".sisp");
-    RecordingWriter writer(input->file, header);
-    auto bytes = [&](const cv::Mat& mosaic) {
-        const auto packed = packSamples(quantiseMosaic(mosaic, kBlack, kWhite, 12), static_cast<unsigned>(width),
-                                        static_cast<unsigned>(height), format);
-        return std::string(packed.begin(), packed.end());
-    };
+    SensorInfo sensor;
+    sensor.width = static_cast<unsigned>(width);
+    sensor.height = static_cast<unsigned>(height);
+    sensor.format = format;
+    sensor.blackLevel = kBlack;
+    sensor.whiteLevel = kWhite;
+    sensor.noise = NoiseCondition::photons(10).paramsFor(cv::mean(cleanLeft)[0]);
+    sensor.maxDisparity = input->maxDisparity;
+    RecorderOptions options;
+    options.path = fs::temp_directory_path() / ("stereoisp-bench-" + std::to_string(getpid()) + "-" +
+                                                std::to_string(width) + "x" + std::to_string(height) + ".sisp");
+    options.provenance = "stereoisp bench: " + scene.name;
+    options.baseHeader.emplace().set_condition("P10");
+    input->file = options.path;
+    PairRecorder recorder(sensor, options);
     for (int i = 0; i < frames; ++i) {
         std::mt19937_64 rng(1000 + static_cast<uint64_t>(i));
         cv::Mat a = cleanLeft.clone(), b = cleanRight.clone();
-        addNoise(a, noise, rng);
-        addNoise(b, noise, rng);
-        v1::RawPairRecord record;
-        record.set_index(static_cast<uint64_t>(i));
-        record.mutable_primary_time()->set_monotonic_ns(i * 33333333LL);
-        record.mutable_secondary_time()->set_monotonic_ns(i * 33333333LL);
-        record.set_primary(bytes(a));
-        record.set_secondary(bytes(b));
-        writer.append(record);
+        addNoise(a, sensor.noise, rng);
+        addNoise(b, sensor.noise, rng);
+        RawPair pair;
+        pair.sequence = static_cast<uint64_t>(i);
+        pair.primary.captured.monotonicNs = pair.secondary.captured.monotonicNs = i * 33333333LL;
+        pair.primary.samples = quantiseMosaic(a, kBlack, kWhite, 12);
+        pair.secondary.samples = quantiseMosaic(b, kBlack, kWhite, 12);
+        recorder.append(pair);
     }
     return input;
 }
