@@ -1,5 +1,6 @@
 cmake_minimum_required(VERSION 3.22)
-project(stereoisp VERSION 0.1.0 LANGUAGES CXX)
+project(stereoisp VERSION 0.2.0 LANGUAGES CXX)
+include(GNUInstallDirs)
 
 # Layering (each folder one job, dependencies point one way):
 #   proto/    schemas of published messages and of the recording file
@@ -9,6 +10,7 @@ project(stereoisp VERSION 0.1.0 LANGUAGES CXX)
 #   daemon/   pipeline, configuration, publishing, service
 #   clients/  subscribers
 #   tools/    the `stereoisp` command
+#   packaging/ the client library's CMake package and pkg-config file, the .deb (CPack)
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
@@ -74,3 +76,4 @@ endif()
 if(STEREOISP_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
+add_subdirectory(packaging)

@@ -17,8 +17,10 @@
 
 namespace stereoisp {
 
-FrameSubscriber::FrameSubscriber(const std::string& endpoint) : context_(1), socket_(context_, zmq::socket_type::sub) {
+FrameSubscriber::FrameSubscriber(const std::string& endpoint, const CurveClientKeys& curve)
+    : context_(1), socket_(context_, zmq::socket_type::sub) {
     socket_.set(zmq::sockopt::rcvhwm, 64);
+    if (!curve.serverPublicKey.empty()) applyCurveClient(socket_, curve.serverPublicKey, curve.client);
     for (const char* topic : {"rgb", "disparity", "stats"}) socket_.set(zmq::sockopt::subscribe, topic);
     try {
         socket_.connect(endpoint);
@@ -108,10 +110,12 @@ double percentile(std::vector<double> values, double q) {
 
 int runSubscriber(const SubscribeOptions& options, std::ostream& log) {
     std::error_code ec;
-    std::filesystem::create_directories(options.outDir, ec);
-    if (!std::filesystem::is_directory(options.outDir))
-        throw std::runtime_error("cannot create output folder " + options.outDir);
-    FrameSubscriber subscriber(options.endpoint);
+    if (!options.outDir.empty()) {
+        std::filesystem::create_directories(options.outDir, ec);
+        if (!std::filesystem::is_directory(options.outDir))
+            throw std::runtime_error("cannot create output folder " + options.outDir);
+    }
+    FrameSubscriber subscriber(options.endpoint, options.curve);
     const auto timeout = std::chrono::milliseconds(static_cast<long>(options.timeoutS * 1000));
 
     std::map<uint64_t, int> halves;  // sequence -> parts received (rgb, disparity)
@@ -148,10 +152,10 @@ int runSubscriber(const SubscribeOptions& options, std::ostream& log) {
             if (lastRgb && sequence <= *lastRgb) ++reordered;
             lastRgb = sequence;
             latenciesMs.push_back(static_cast<double>(rgb->info().latency_ns()) / 1e6);
-            writeRgb(options.outDir, *rgb);
+            if (!options.outDir.empty()) writeRgb(options.outDir, *rgb);
         } else if (auto* disparity = std::get_if<v1::DisparityFrame>(&*message)) {
             sequence = disparity->info().sequence();
-            writeDisparity(options.outDir, *disparity);
+            if (!options.outDir.empty()) writeDisparity(options.outDir, *disparity);
         } else {
             const auto& stats = std::get<v1::PipelineStats>(*message);
             // A live source reports its cameras: say when one is not streaming.

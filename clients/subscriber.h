@@ -10,9 +10,15 @@
 
 #include <zmq.hpp>
 
+#include "common/curve_keys.h"
 #include "stereoisp/v1/messages.pb.h"
 
 namespace stereoisp {
+
+struct CurveClientKeys {
+    std::string serverPublicKey;  // Z85; empty = no CURVE
+    CurveKeyPair client;
+};
 
 using StreamMessage = std::variant<v1::RgbFrame, v1::DisparityFrame, v1::PipelineStats>;
 
@@ -24,8 +30,9 @@ std::optional<StreamMessage> decodeStreamMessage(const std::string& topic, const
 class FrameSubscriber {
 public:
     // Connects and subscribes to rgb, disparity and stats; throws std::runtime_error naming
-    // the endpoint when it is malformed.
-    explicit FrameSubscriber(const std::string& endpoint);
+    // the endpoint when it is malformed. With `curve.serverPublicKey`, the connection is
+    // encrypted and authenticated (a daemon with --curve-secret lets in only listed clients).
+    explicit FrameSubscriber(const std::string& endpoint, const CurveClientKeys& curve = {});
     // Next message, or nullopt when none arrived within `timeout`; topics it does not know
     // are skipped. Throws std::runtime_error for a message that cannot be decoded.
     std::optional<StreamMessage> receive(std::chrono::milliseconds timeout);
@@ -37,7 +44,8 @@ private:
 
 struct SubscribeOptions {
     std::string endpoint;
-    std::string outDir;
+    std::string outDir;      // "" = write nothing (watch fps and latency only)
+    CurveClientKeys curve;
     long count = 0;          // stop after this many complete RGB + disparity pairs; 0 = until end
     double timeoutS = 10;    // give up after this long without a message
 };

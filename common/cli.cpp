@@ -22,6 +22,7 @@ const OptionSpec* CommandLine::find(const std::string& name) const {
 void CommandLine::parse(int argc, const char* const* argv, int first) {
     for (int i = first; i < argc; ++i) {
         std::string arg = argv[i];
+        if (arg == "-h") arg = "--help";
         if (arg.rfind("--", 0) != 0 || arg == "--") {
             positional_.push_back(arg);
             continue;
@@ -88,6 +89,7 @@ void CommandLine::mergeFile(const std::string& path) {
         if (!spec || key == "help" || key == "config")
             throw UsageError(path + " line " + std::to_string(number) + ": unknown key '" + key + "'");
         if (fromCommandLine_.count(key)) continue;
+        origin_[key] = path + " line " + std::to_string(number);
         if (spec->valueName.empty() && value != "true" && value != "false")
             throw UsageError(path + " line " + std::to_string(number) + ": '" + key + "' must be true or false");
         if (spec->valueName.empty() && value == "false") values_.erase(key);
@@ -107,7 +109,7 @@ double CommandLine::getNumber(const std::string& name, double fallback, double m
     errno = 0;
     const double value = std::strtod(text.c_str(), &end);
     if (!isPlainDecimal(text) || *end != '\0' || errno || !std::isfinite(value) || value < min || value > max)
-        throw UsageError("--" + name + " must be a number from " + std::to_string(min) + " to " +
+        throw error(name, "--" + name + " must be a number from " + std::to_string(min) + " to " +
                          std::to_string(max) + ", got '" + text + "'");
     return value;
 }
@@ -120,12 +122,28 @@ long CommandLine::getInteger(const std::string& name, long fallback, long min, l
     const long value = std::strtol(text.c_str(), &end, 10);
     if (text.empty() || text.find_first_not_of("+-0123456789") != std::string::npos || *end != '\0' || errno ||
         value < min || value > max)
-        throw UsageError("--" + name + " must be a whole number from " + std::to_string(min) + " to " +
+        throw error(name, "--" + name + " must be a whole number from " + std::to_string(min) + " to " +
                          std::to_string(max) + ", got '" + text + "'");
     return value;
 }
 
 bool CommandLine::getBool(const std::string& name) const { return get(name) == "true"; }
+
+void CommandLine::set(const std::string& name, const std::string& value) {
+    const OptionSpec* spec = find(name);
+    if (!spec || name == "help" || name == "config") throw UsageError("unknown option '" + name + "'");
+    if (spec->valueName.empty() && value != "true" && value != "false")
+        throw UsageError("'" + name + "' must be true or false");
+    if (spec->valueName.empty() && value == "false") values_.erase(name);
+    else values_[name] = value;
+    origin_.erase(name);
+}
+
+UsageError CommandLine::error(const std::string& name, const std::string& message) const {
+    const auto it = origin_.find(name);
+    if (it == origin_.end()) return UsageError(message);
+    return UsageError(it->second + ": key '" + name + "': " + message);
+}
 
 std::string CommandLine::helpText() const {
     std::string text = usage_ + "\n\nOptions:\n";

@@ -72,6 +72,14 @@ public:
     long getInteger(const std::string& name, long fallback, long min, long max) const;
     bool getBool(const std::string& name) const;
     const std::vector<std::string>& positional() const { return positional_; }
+    const std::map<std::string, std::string>& values() const { return values_; }
+    // Sets one option as the command line would (a flag takes "true" or "false"); throws
+    // UsageError for an unknown option.
+    void set(const std::string& name, const std::string& value);
+    void unset(const std::string& name) { values_.erase(name); origin_.erase(name); }
+    const std::vector<OptionSpec>& options() const { return options_; }
+    // An error about option `name`'s value, naming the config file and line it came from.
+    UsageError error(const std::string& name, const std::string& message) const;
     std::string helpText() const;
 
 private:
@@ -80,6 +88,7 @@ private:
     std::vector<OptionSpec> options_;
     std::map<std::string, std::string> values_;
     std::map<std::string, bool> fromCommandLine_;
+    std::map<std::string, std::string> origin_;  // "FILE line N" for values from a config file
     std::vector<std::string> positional_;
 };
 

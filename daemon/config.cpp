@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <filesystem>
+#include <cstdlib>
 #include <sstream>
 #include <stdexcept>
 
@@ -18,6 +20,11 @@ CommandLine daemonCommandLine() {
     const std::vector<OptionSpec> daemon{
         {"record", "FILE", "also record the raw input to FILE (.sisp) while processing it"},
         {"publish", "ENDPOINT", "ZeroMQ endpoint to bind (default tcp://127.0.0.1:5560; ipc://PATH works too)"},
+        {"control", "ENDPOINT", "control endpoint (ZeroMQ REP; `stereoisp ctl`): default ipc://$RUNTIME_DIRECTORY/control.ipc "
+                                "under systemd, else none; none = off"},
+        {"curve-secret", "FILE", "the daemon's CURVE secret key (`stereoisp keygen`): encrypts publish and control, "
+                                 "needed to bind beyond loopback"},
+        {"curve-clients", "FILE", "public keys of the clients allowed in (one per line) when CURVE is on"},
         {"matcher", "NAME", "stereo matcher: sgbm-raw (default), sgbm-raw-8path (2x time), sgbm-raw-nlm (most accurate, not real time)"},
         {"no-fill", "", "matcher: publish and warp measured disparity only (default: holes filled, marked 128)"},
         {"restorer", "NAME", "demosaic/denoise: fused-demosaicnet, demosaicnet (primary only), stereo-demosaicnet, "
@@ -58,18 +65,25 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
     config.source = parseSourceConfig(cli);
     config.record = cli.get("record");
     config.publish = cli.get("publish", config.publish);
+    const char* runtimeDirectory = std::getenv("RUNTIME_DIRECTORY");
+    config.control = cli.get("control", runtimeDirectory && *runtimeDirectory
+                                            ? "ipc://" + std::string(runtimeDirectory) + "/control.ipc"
+                                            : std::string("none"));
+    if (config.control == "none") config.control.clear();
+    config.curveSecret = cli.get("curve-secret");
+    config.curveClients = cli.get("curve-clients");
     config.matcher = cli.get("matcher", config.matcher);
     try {
         makeStereoMatcher(config.matcher, {});
     } catch (const std::invalid_argument& e) {
-        throw UsageError(e.what());
+        throw cli.error("matcher", e.what());
     }
     config.fillHoles = !cli.getBool("no-fill");
     config.restorer = cli.get("restorer", config.restorer);
     static const char* const kRestorers[] = {"fused-demosaicnet", "demosaicnet", "stereo-demosaicnet", "fused-bilinear",
                                              "bilinear", "classic"};
     if (std::find(std::begin(kRestorers), std::end(kRestorers), config.restorer) == std::end(kRestorers))
-        throw UsageError("unknown restorer '" + config.restorer +
+        throw cli.error("restorer", "unknown restorer '" + config.restorer +
                          "' (available: fused-demosaicnet, demosaicnet, stereo-demosaicnet, fused-bilinear, bilinear, classic)");
     config.model = cli.get("model");
     config.maxDisparity = static_cast<float>(cli.getNumber("max-disparity", 0, 0, 1024));
@@ -77,24 +91,28 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
     config.device = cli.get("device", config.device);
     config.precision = cli.get("precision", config.precision);
     if (config.precision != "auto" && config.precision != "fp32" && config.precision != "bf16")
-        throw UsageError("--precision must be auto, fp32 or bf16, got '" + config.precision + "'");
+        throw cli.error("precision", "--precision must be auto, fp32 or bf16, got '" + config.precision + "'");
     if (config.device != "cpu" && config.device != "cuda")
-        throw UsageError("--device must be cpu or cuda, got '" + config.device + "'");
+        throw cli.error("device", "--device must be cpu or cuda, got '" + config.device + "'");
     if (config.device == "cuda" && config.restorer.find("demosaicnet") == std::string::npos)
-        throw UsageError("--device cuda: restorer " + config.restorer + " runs on the CPU only; the learned restorers "
+        throw cli.error("device", "--device cuda: restorer " + config.restorer + " runs on the CPU only; the learned restorers "
                          "(fused-demosaicnet, demosaicnet, stereo-demosaicnet) run on CUDA");
     config.threads = static_cast<unsigned>(cli.getInteger("threads", config.threads, 1, 256));
     config.drop = cli.get("drop", config.drop);
     if (config.drop != "auto" && config.drop != "never" && config.drop != "oldest")
-        throw UsageError("--drop must be auto, never or oldest, got '" + config.drop + "'");
+        throw cli.error("drop", "--drop must be auto, never or oldest, got '" + config.drop + "'");
     config.waitSubscribers = static_cast<int>(cli.getInteger("wait-subscribers", 0, 0, 1000));
     config.waitTimeoutS = cli.getNumber("wait-timeout", config.waitTimeoutS, 0, 3600);
     const std::string encoding = cli.get("rgb-encoding", "rgb8");
-    if (encoding != "rgb8" && encoding != "rgb16") throw UsageError("--rgb-encoding must be rgb8 or rgb16");
+    if (encoding != "rgb8" && encoding != "rgb16") throw cli.error("rgb-encoding", "--rgb-encoding must be rgb8 or rgb16");
     config.rgb16 = encoding == "rgb16";
     config.sendHighWaterMark = static_cast<int>(cli.getInteger("hwm", config.sendHighWaterMark, 1, 100000));
     config.statsIntervalMs = static_cast<int>(cli.getInteger("stats-interval", config.statsIntervalMs, 10, 3600000));
     config.logLevel = cli.get("log-level", config.logLevel);
+    if (config.logLevel != "trace" && config.logLevel != "debug" && config.logLevel != "info" &&
+        config.logLevel != "warn" && config.logLevel != "error" && config.logLevel != "critical" && config.logLevel != "off")
+        throw cli.error("log-level", "--log-level must be trace, debug, info, warn, error, critical or off, got '" +
+                                         config.logLevel + "'");
     config.frameId = cli.get("frame-id", config.frameId);
     config.whiteBalance = cli.get("white-balance");
     if (!config.whiteBalance.empty() && config.whiteBalance != "auto") {
@@ -102,7 +120,7 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
         char extra = 0;
         if (std::sscanf(config.whiteBalance.c_str(), "%lf,%lf,%lf%c", &r, &g, &b, &extra) != 3 || !(r > 0) || !(g > 0) ||
             !(b > 0) || r > 100 || g > 100 || b > 100)
-            throw UsageError("--white-balance must be auto or three gains R,G,B in (0, 100], got '" + config.whiteBalance + "'");
+            throw cli.error("white-balance", "--white-balance must be auto or three gains R,G,B in (0, 100], got '" + config.whiteBalance + "'");
     }
     config.publishRectified = cli.getBool("publish-rectified");
     config.publishDepth = cli.getBool("publish-depth");
@@ -131,11 +149,22 @@ std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const Sen
 constexpr const char* kSrgbMosaicModel = "realtime_u3w16.sispnet";
 constexpr const char* kLinearRawModel = "realtime_u3w16_linear.sispnet";
 
+std::string modelDirectory() {
+    // Installed: PREFIX/bin/stereoispd and PREFIX/share/stereoisp/models, wherever PREFIX is.
+    std::error_code ec;
+    const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+    if (!ec) {
+        const std::filesystem::path installed = exe.parent_path().parent_path() / "share/stereoisp/models";
+        if (std::filesystem::exists(installed / kSrgbMosaicModel, ec)) return installed.string();
+    }
+    return STEREOISP_MODEL_DIR;
+}
+
 std::string defaultModel(const std::string& restorer, bool linearRaw) {
     const char* file = restorer == "stereo-demosaicnet" ? "stereo_d5w32.sispnet"
                        : linearRaw                      ? kLinearRawModel
                                                         : kSrgbMosaicModel;
-    return std::string(STEREOISP_MODEL_DIR) + "/" + file;
+    return modelDirectory() + "/" + file;
 }
 
 // A network restores the domain it was trained on; the other one would give a wrong image

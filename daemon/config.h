@@ -18,6 +18,8 @@ struct DaemonConfig {
     SourceConfig source;                 // replay:FILE, v4l2:A,B or libcamera:ID0,ID1 and their options
     std::string record;                  // also write the raw input to this recording; "" = no
     std::string publish = "tcp://127.0.0.1:5560";
+    std::string control;                 // "" = no control endpoint
+    std::string curveSecret, curveClients;  // CURVE key files; both or neither
     std::string matcher = "sgbm-raw";
     bool fillHoles = true;
     std::string restorer = "fused-demosaicnet";
@@ -52,8 +54,11 @@ std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const Sen
 // stages; a restorer without a linear-raw path is refused.
 std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorInfo& sensor);
 // The shipped weights for a learned restorer and the domain of the samples (linear raw or
-// the paper's sRGB mosaics), from STEREOISP_MODEL_DIR (set at build time).
+// the paper's sRGB mosaics), from modelDirectory().
 std::string defaultModel(const std::string& restorer, bool linearRaw);
+// PREFIX/share/stereoisp/models beside an installed stereoispd or stereoisp, else the source
+// tree's models/weights (STEREOISP_MODEL_DIR, set at build time).
+std::string modelDirectory();
 Overflow overflowPolicy(const DaemonConfig& config, const PairSource& source);
 
 }  // namespace stereoisp

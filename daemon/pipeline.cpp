@@ -45,12 +45,63 @@ constexpr auto kSourceLogInterval = std::chrono::seconds(60);
 
 Pipeline::Pipeline(PairSource& source, StereoMatcher& matcher, Restorer& restorer, FrameSink& sink,
                    PipelineOptions options)
-    : source_(source), matcher_(matcher), restorer_(restorer), sink_(sink), options_(options),
-      toMatch_(1, options.overflow), toRestore_(1, options.overflow), toPublish_(1, options.overflow) {}
+    : source_(source), matcher_(&matcher), restorer_(&restorer), sink_(sink), options_(std::move(options)),
+      statsIntervalMs_(options_.statsInterval.count()), toMatch_(1, options_.overflow),
+      toRestore_(1, options_.overflow), toPublish_(1, options_.overflow) {}
 
 void Pipeline::stop() {
     stopRequested_ = true;
     source_.stop();
+}
+
+Pipeline::BusyMark::BusyMark(Pipeline& pipeline, Stage stage) : since_(pipeline.busySinceNs_[stage]) {
+    since_ = monotonicNs();
+}
+
+std::string Pipeline::stalledStage(std::chrono::nanoseconds limit) const {
+    static const char* const kNames[kStages] = {"ingest", "match", "restore", "publish"};
+    const int64_t now = monotonicNs();
+    for (int stage = 0; stage < kStages; ++stage) {
+        const int64_t since = busySinceNs_[stage];
+        if (since != 0 && now - since > limit.count()) return kNames[stage];
+    }
+    return "";
+}
+
+void Pipeline::replaceMatcher(std::unique_ptr<StereoMatcher> matcher) {
+    std::lock_guard lock(replaceMutex_);
+    pendingMatcher_ = std::move(matcher);
+    replacementsPending_ = true;
+}
+
+void Pipeline::replaceRestorer(std::unique_ptr<Restorer> restorer) {
+    std::lock_guard lock(replaceMutex_);
+    pendingRestorer_ = std::move(restorer);
+    replacementsPending_ = true;
+}
+
+void Pipeline::requestSnapshot(SnapshotCallback done) {
+    std::lock_guard lock(replaceMutex_);
+    pendingSnapshot_ = std::move(done);
+    replacementsPending_ = true;
+}
+
+void Pipeline::takeReplacements(Stage stage) {
+    if (!replacementsPending_) return;
+    std::unique_ptr<StereoMatcher> oldMatcher;
+    std::unique_ptr<Restorer> oldRestorer;
+    std::lock_guard lock(replaceMutex_);
+    if (stage == kMatch && pendingMatcher_) {
+        oldMatcher = std::move(ownedMatcher_);  // destroyed on this thread, the one that used it
+        ownedMatcher_ = std::move(pendingMatcher_);
+        matcher_ = ownedMatcher_.get();
+    }
+    if (stage == kRestore && pendingRestorer_) {
+        oldRestorer = std::move(ownedRestorer_);
+        ownedRestorer_ = std::move(pendingRestorer_);
+        restorer_ = ownedRestorer_.get();
+    }
+    replacementsPending_ = pendingMatcher_ || pendingRestorer_ || pendingSnapshot_;
 }
 
 constexpr int kMaxConsecutiveFailures = 8;
@@ -77,8 +128,15 @@ void Pipeline::ingestLoop() {
     while (!stopRequested_) {
         std::optional<RawPair> pair = source_.next();
         if (!pair) break;
+        BusyMark busy(*this, kIngest);
         Stopwatch watch;
         FrameJob job;
+        if (replacementsPending_) {
+            std::lock_guard lock(replaceMutex_);
+            job.snapshot = std::move(pendingSnapshot_);
+            pendingSnapshot_ = nullptr;
+            replacementsPending_ = pendingMatcher_ || pendingRestorer_;
+        }
         if (!forEachPair("ingest", failures, [&] {
                 job.primary = normaliseSamples(pair->primary.samples, sensor.width, sensor.height, sensor.blackLevel,
                                                sensor.whiteLevel);
@@ -86,12 +144,16 @@ void Pipeline::ingestLoop() {
                                                  sensor.blackLevel, sensor.whiteLevel);
             }))
             continue;
-        // The samples are no longer needed; free them before the job waits in a queue.
-        pair->primary.samples = {};
-        pair->secondary.samples = {};
+        // The samples are no longer needed (unless for a snapshot); free them before the job
+        // waits in a queue.
+        if (!job.snapshot) {
+            pair->primary.samples = {};
+            pair->secondary.samples = {};
+        }
         job.pair = std::move(*pair);
         ingestTime_.record(watch.elapsedMs());
         ++acquired_;
+        busy.done();
         toMatch_.push(std::move(job));
     }
     toMatch_.close();
@@ -101,13 +163,18 @@ void Pipeline::matchLoop() {
     const SensorInfo& sensor = source_.sensor();
     int failures = 0;
     while (auto job = toMatch_.pop()) {
+        takeReplacements(kMatch);
+        BusyMark busy(*this, kMatch);
         Stopwatch watch;
         const NoiseParams noise = job->pair.noise.value_or(sensor.noise);
         if (!forEachPair("match", failures, [&] {
-                job->disparity = matcher_.match({job->primary, job->secondary, sensor.format, noise, options_.rectifier});
+                job->disparity = matcher_->match({job->primary, job->secondary, sensor.format, noise, options_.rectifier});
+                job->maxDisparity = matcher_->maxDisparity();
+                job->matcher = matcher_->name();
             }))
             continue;
         matchTime_.record(watch.elapsedMs());
+        busy.done();
         toRestore_.push(std::move(*job));
     }
     toRestore_.close();
@@ -117,9 +184,12 @@ void Pipeline::restoreLoop() {
     const SensorInfo& sensor = source_.sensor();
     int failures = 0;
     while (auto job = toRestore_.pop()) {
+        takeReplacements(kRestore);
+        BusyMark busy(*this, kRestore);
         Stopwatch watch;
         if (!forEachPair("restore", failures, [&] { restoreOne(*job, sensor); })) continue;
         restoreTime_.record(watch.elapsedMs());
+        busy.done();
         toPublish_.push(std::move(*job));
     }
     toPublish_.close();
@@ -127,7 +197,7 @@ void Pipeline::restoreLoop() {
 
 void Pipeline::restoreOne(FrameJob& job, const SensorInfo& sensor) {
     std::optional<WarpedView> warped;
-    if (restorer_.usesSecondary())
+    if (restorer_->usesSecondary())
         warped = options_.rectifier ? warpThroughRectification(job.secondary, job.disparity, *options_.rectifier, sensor.format)
                                     : warpToPrimary(job.secondary, job.disparity, sensor.format);
     // Subscribers get the disparity aligned with the RGB: the primary's native pixels.
@@ -136,8 +206,9 @@ void Pipeline::restoreOne(FrameJob& job, const SensorInfo& sensor) {
         job.disparity = options_.rectifier->toPrimaryNative(job.disparity);
     }
     const NoiseParams noise = job.pair.noise.value_or(sensor.noise);
-    job.rgb = restorer_.restore({job.primary, warped ? &*warped : nullptr, sensor.format, noise});
-    job.colour = restorer_.colourUsed();
+    job.rgb = restorer_->restore({job.primary, warped ? &*warped : nullptr, sensor.format, noise});
+    job.colour = restorer_->colourUsed();
+    job.restorer = restorer_->name();
     if (options_.rectifier && options_.rectifiedOutput) job.rgbRectified = options_.rectifier->rectifyPrimary(job.rgb);
 }
 
@@ -169,8 +240,10 @@ void Pipeline::publishLoop() {
     auto lastSourceLog = lastStats_;
     for (;;) {
         bool closed = false;
-        auto job = toPublish_.popFor(options_.statsInterval, closed);
+        const std::chrono::milliseconds statsInterval(statsIntervalMs_.load());
+        auto job = toPublish_.popFor(statsInterval, closed);
         if (job) {
+            const BusyMark busy(*this, kPublish);
             Stopwatch watch;
             ProcessedFrame frame;
             frame.sequence = job->pair.sequence;
@@ -186,17 +259,21 @@ void Pipeline::publishLoop() {
             frame.rgbRectified = std::move(job->rgbRectified);
             frame.colour = job->colour;
             frame.disparityRectified = std::move(job->disparityRectified);
-            frame.maxDisparity = matcher_.maxDisparity();
+            frame.maxDisparity = job->maxDisparity;
+            frame.matcher = std::move(job->matcher);
+            frame.restorer = std::move(job->restorer);
             frame.noise = job->pair.noise.value_or(sensor.noise);
             sink_.publish(frame);
             publishTime_.record(watch.elapsedMs());
             latency_.record(static_cast<double>(monotonicNowNs() - frame.acquiredNs) / 1e6);
             ++published_;
+            if (job->snapshot) job->snapshot(job->pair, frame);
         }
         if (closed) break;
-        if (std::chrono::steady_clock::now() - lastStats_ >= options_.statsInterval) {
+        if (std::chrono::steady_clock::now() - lastStats_ >= statsInterval) {
             const PipelineSnapshot stats = snapshot(false);
             sink_.publishStats(stats);
+            if (options_.onStats) options_.onStats(stats);
             if (!stats.source.cameras.empty() && std::chrono::steady_clock::now() - lastSourceLog >= kSourceLogInterval) {
                 lastSourceLog = std::chrono::steady_clock::now();
                 spdlog::info("{} pairs, {} dropped in the pipeline, {:.1f} fps", stats.published, stats.dropped, stats.fps);
@@ -248,6 +325,7 @@ std::string Pipeline::run() {
     logSourceStats(last.source);
     last.error = error;
     sink_.publishStats(last);
+    if (options_.onStats) options_.onStats(last);
     return error;
 }
 

@@ -10,12 +10,14 @@
 //
 // Ownership: a FrameJob is owned by exactly one stage at a time and moved between them;
 // no buffer is shared between threads. The matcher, the restorer and the sink are each used
-// by one stage thread only.
+// by one stage thread at a time: a replacement (replaceMatcher, replaceRestorer) is handed
+// over between two pairs and taken by that stage's thread.
 
 #include <atomic>
 #include <chrono>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <mutex>
 #include <string>
 #include <vector>
@@ -44,6 +46,7 @@ struct ProcessedFrame {
     std::optional<ColourMetadata> colour;  // linear raw: the white balance and matrix applied
     float maxDisparity = 0;
     NoiseParams noise;
+    std::string matcher, restorer;  // names of the ones that made this frame (they can change live)
 };
 
 struct StageStats {
@@ -81,7 +84,13 @@ struct PipelineOptions {
     bool rectifiedOutput = false;  // also the RGB and disparity in the rectified frame
     std::chrono::milliseconds statsInterval{1000};
     unsigned threads = 0;  // for OpenCV's parallel loops; 0 = leave as is
+    // Called on the publish thread after each stats message (the service status, control).
+    std::function<void(const PipelineSnapshot&)> onStats;
 };
+
+// What a snapshot request receives, on the publish thread: the raw pair as it arrived
+// (samples kept) and the frame made from it.
+using SnapshotCallback = std::function<void(const RawPair& raw, const ProcessedFrame& frame)>;
 
 class Pipeline {
 public:
@@ -95,6 +104,19 @@ public:
     // Safe from any thread, including a signal-handling thread.
     void stop();
 
+    // Live changes, safe from any thread: each takes effect from the next pair its stage
+    // starts, so the stream goes on. The pipeline owns what it is given.
+    void replaceMatcher(std::unique_ptr<StereoMatcher> matcher);
+    void replaceRestorer(std::unique_ptr<Restorer> restorer);
+    void setStatsInterval(std::chrono::milliseconds interval) { statsIntervalMs_ = interval.count(); }
+    // The next pair to enter the pipeline is handed to `done` once published (a pair that is
+    // dropped on the way is not; the caller bounds its wait).
+    void requestSnapshot(SnapshotCallback done);
+
+    // The watchdog's question: a stage busy with one pair for longer than `limit` (stuck in a
+    // matcher, a network, a socket) is named; "" when every stage works or waits for input.
+    std::string stalledStage(std::chrono::nanoseconds limit) const;
+
 private:
     struct FrameJob {
         RawPair pair;
@@ -104,7 +126,25 @@ private:
         cv::Mat rgbRectified;
         std::optional<ColourMetadata> colour;
         cv::Mat rgb;
+        float maxDisparity = 0;      // of the matcher that matched this pair
+        std::string matcher, restorer;
+        SnapshotCallback snapshot;   // set on the pair a snapshot was requested for
     };
+
+    enum Stage { kIngest, kMatch, kRestore, kPublish, kStages };
+    // Marks a stage busy with one pair for the watchdog, from construction to destruction.
+    class BusyMark {
+    public:
+        BusyMark(Pipeline& pipeline, Stage stage);
+        ~BusyMark() { done(); }
+        void done() { since_ = 0; }  // before waiting to hand the pair on: waiting is no stall
+        BusyMark(const BusyMark&) = delete;
+        BusyMark& operator=(const BusyMark&) = delete;
+
+    private:
+        std::atomic<int64_t>& since_;
+    };
+    void takeReplacements(Stage stage);
 
     void ingestLoop();
     void matchLoop();
@@ -118,10 +158,17 @@ private:
     PipelineSnapshot snapshot(bool endOfStream);
 
     PairSource& source_;
-    StereoMatcher& matcher_;
-    Restorer& restorer_;
+    StereoMatcher* matcher_;  // the match thread's; the given one or ownedMatcher_
+    Restorer* restorer_;      // the restore thread's; the given one or ownedRestorer_
+    std::unique_ptr<StereoMatcher> ownedMatcher_, pendingMatcher_;
+    std::unique_ptr<Restorer> ownedRestorer_, pendingRestorer_;
+    SnapshotCallback pendingSnapshot_;
+    std::mutex replaceMutex_;  // guards the pending* members
+    std::atomic<bool> replacementsPending_{false};
+    std::atomic<int64_t> busySinceNs_[kStages] = {};  // 0 = waiting for input
     FrameSink& sink_;
     PipelineOptions options_;
+    std::atomic<int64_t> statsIntervalMs_;
 
     Channel<FrameJob> toMatch_, toRestore_, toPublish_;
     StageTimer ingestTime_, matchTime_, restoreTime_, publishTime_, latency_;

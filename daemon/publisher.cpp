@@ -4,10 +4,6 @@
 #include <cstring>
 #include <string_view>
 
-#include <sys/socket.h>
-#include <sys/stat.h>
-#include <sys/un.h>
-#include <unistd.h>
 #include <limits>
 #include <stdexcept>
 
@@ -25,6 +21,7 @@ namespace {
 // (or empty: everything), so no client can make the socket keep arbitrary topics.
 constexpr const char* kTopics[] = {"rgb", "disparity", "stats", "depth", "rectified_rgb", "rectified_disparity"};
 constexpr int kMaxInboundBytes = 256;  // a subscription message: 1 byte + a topic
+constexpr int kMaxCurveInboundBytes = 1024;
 
 bool acceptedTopic(const std::string& topic) {
     for (const char* known : kTopics)
@@ -32,63 +29,25 @@ bool acceptedTopic(const std::string& topic) {
     return false;
 }
 
-// tcp ports must be 0..65535 (0 or * = any free one); libzmq would wrap 99999 round silently.
-void checkEndpoint(const std::string& endpoint) {
-    if (endpoint.rfind("tcp://", 0) != 0) return;
-    const auto colon = endpoint.rfind(':');
-    const std::string port = colon == std::string::npos ? "" : endpoint.substr(colon + 1);
-    if (port == "*") return;
-    if (port.empty() || port.size() > 5 || port.find_first_not_of("0123456789") != std::string::npos ||
-        std::stoul(port) > 65535)
-        throw std::runtime_error("cannot bind publish endpoint " + endpoint + ": port '" + port +
-                                 "' is not a number from 0 to 65535");
-}
-
-// An ipc socket file that exists: a live daemon owns it (refused), or it is stale (removed).
-void claimIpcPath(const std::string& endpoint) {
-    if (endpoint.rfind("ipc://", 0) != 0) return;
-    const std::string path = endpoint.substr(6);
-    struct stat info {};
-    if (::lstat(path.c_str(), &info) != 0) return;
-    if (!S_ISSOCK(info.st_mode))
-        throw std::runtime_error("cannot bind publish endpoint " + endpoint + ": " + path + " exists and is not a socket");
-    sockaddr_un address {};
-    address.sun_family = AF_UNIX;
-    if (path.size() >= sizeof address.sun_path) return;  // libzmq will say
-    std::strcpy(address.sun_path, path.c_str());
-    const int probe = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
-    const bool live = probe >= 0 && ::connect(probe, reinterpret_cast<sockaddr*>(&address), sizeof address) == 0;
-    if (probe >= 0) ::close(probe);
-    if (live) throw std::runtime_error("cannot bind publish endpoint " + endpoint + ": in use by another process");
-    ::unlink(path.c_str());  // stale: left by a process that is gone
-}
-
 }  // namespace
 
 ZmqPublisher::ZmqPublisher(const PublisherOptions& options)
-    : options_(options), context_(1), socket_(context_, zmq::socket_type::xpub) {
+    : options_(options), context_(1), socket_(context_, zmq::socket_type::xpub), rgb16_(options.rgb16) {
     socket_.set(zmq::sockopt::sndhwm, options.sendHighWaterMark);
     socket_.set(zmq::sockopt::linger, options.lingerMs);
-    socket_.set(zmq::sockopt::maxmsgsize, int64_t{kMaxInboundBytes});  // a peer sending more is disconnected
+    // A peer sending more is disconnected. The limit holds for handshake commands too, and a
+    // CURVE INITIATE is about 300 bytes.
+    socket_.set(zmq::sockopt::maxmsgsize, int64_t{options.curve ? kMaxCurveInboundBytes : kMaxInboundBytes});
     socket_.set(zmq::sockopt::xpub_manual, 1);                 // subscriptions pass acceptedTopic first
-    checkEndpoint(options.endpoint);
-    claimIpcPath(options.endpoint);
-    try {
-        socket_.bind(options.endpoint);
-    } catch (const zmq::error_t& e) {
-        throw std::runtime_error("cannot bind publish endpoint " + options.endpoint + ": " + e.what());
-    }
-    endpoint_ = socket_.get(zmq::sockopt::last_endpoint);
-    if (endpoint_.rfind("ipc://", 0) == 0) ipcPath_ = endpoint_.substr(6);
+    bound_ = std::make_unique<BoundEndpoint>(context_, socket_, options.endpoint, "publish", options.curve);
 }
 
 ZmqPublisher::~ZmqPublisher() {
     socket_.close();
-    if (!ipcPath_.empty()) ::unlink(ipcPath_.c_str());  // no stale socket left behind
+    bound_.reset();  // removes an ipc socket file: no stale socket left behind
 }
 
 int ZmqPublisher::drainSubscriptions() {
-    int joined = 0;
     zmq::message_t message;
     while (socket_.recv(message, zmq::recv_flags::dontwait)) {
         const auto* bytes = static_cast<const char*>(message.data());
@@ -98,9 +57,15 @@ int ZmqPublisher::drainSubscriptions() {
         // In manual mode the subscription applies to the peer whose message was just read.
         if (bytes[0] == 1) socket_.set(zmq::sockopt::subscribe, topic);
         else socket_.set(zmq::sockopt::unsubscribe, topic);
-        if (bytes[0] == 1 && (topic.empty() || topic == "rgb")) ++joined;
+        if (bytes[0] == 1) ++subscriptions_[topic];
+        else if (subscriptions_[topic] > 0) --subscriptions_[topic];
     }
-    return joined;
+    // A subscriber takes one or more topics: the most-subscribed topic (with those taking
+    // everything) counts the subscribers, so a stats-only watcher counts as well as a viewer.
+    int most = 0;
+    for (const auto& [topic, count] : subscriptions_)
+        if (!topic.empty()) most = std::max(most, count);
+    return most + (subscriptions_.count("") ? subscriptions_.at("") : 0);
 }
 
 int ZmqPublisher::waitForSubscribers(int count, int timeoutMs) {
@@ -111,7 +76,7 @@ int ZmqPublisher::waitForSubscribers(int count, int timeoutMs) {
         if (left.count() <= 0) break;
         zmq::pollitem_t item{socket_.handle(), 0, ZMQ_POLLIN, 0};
         zmq::poll(&item, 1, left);
-        joined += drainSubscriptions();
+        joined = drainSubscriptions();
     }
     return joined;
 }
@@ -135,8 +100,8 @@ void fillInfo(const ProcessedFrame& frame, const PublisherOptions& options, v1::
     info.set_latency_ns(monotonicNowNs() - frame.acquiredNs);
     info.mutable_noise()->set_a(frame.noise.a);
     info.mutable_noise()->set_b(frame.noise.b);
-    info.set_matcher(options.matcher);
-    info.set_restorer(options.restorer);
+    info.set_matcher(frame.matcher.empty() ? options.matcher : frame.matcher);
+    info.set_restorer(frame.restorer.empty() ? options.restorer : frame.restorer);
     info.set_source(options.source);
     auto meta = [](uint64_t sequence, const FrameControls& controls, v1::FrameMeta& out) {
         out.set_sensor_sequence(sequence);
@@ -190,7 +155,7 @@ void ZmqPublisher::sendPair(const char* rgbTopic, const char* disparityTopic, co
                             const cv::Mat& image, const Disparity& values, const std::optional<PublishedCamera>& camera) {
     v1::RgbFrame rgb;
     fillInfo(frame, options_, *rgb.mutable_info());
-    if (options_.rgb16) {
+    if (rgb16_) {
         cv::Mat rgb16;
         image.convertTo(rgb16, CV_16UC3, 65535.0);
         encodeImage(rgb16, *rgb.mutable_image());
@@ -223,7 +188,7 @@ void ZmqPublisher::publish(const ProcessedFrame& frame) {
                  options_.rectifiedCamera);
 }
 
-void ZmqPublisher::publishStats(const PipelineSnapshot& stats) {
+v1::PipelineStats statsMessage(const PipelineSnapshot& stats) {
     v1::PipelineStats message;
     message.set_schema_version(v1::SCHEMA_VERSION_1);
     message.set_pairs_acquired(stats.acquired);
@@ -268,7 +233,9 @@ void ZmqPublisher::publishStats(const PipelineSnapshot& stats) {
         out->set_drift_us_per_s(skew.driftUsPerS);
         out->set_tolerance_us(skew.toleranceUs);
     }
-    send("stats", message.SerializeAsString());
+    return message;
 }
+
+void ZmqPublisher::publishStats(const PipelineSnapshot& stats) { send("stats", statsMessage(stats).SerializeAsString()); }
 
 }  // namespace stereoisp

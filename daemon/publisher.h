@@ -10,7 +10,14 @@
 #include <optional>
 #include <string>
 
+#include <atomic>
+#include <map>
+#include <memory>
+
 #include <zmq.hpp>
+
+#include "daemon/endpoint.h"
+#include "stereoisp/v1/messages.pb.h"
 
 #include "daemon/pipeline.h"
 
@@ -33,7 +40,11 @@ struct PublisherOptions {
     std::optional<PublishedCamera> rectifiedCamera;  // the rectified frame's, for the rectified_* topics
     bool depth = false;                     // publish "depth" (needs `camera`)
     bool depthFilled = false;               // include filled disparities in it
+    std::optional<CurveServerConfig> curve;  // required for a tcp endpoint beyond loopback
 };
+
+// The "stats" message for a snapshot (also the control endpoint's status).
+v1::PipelineStats statsMessage(const PipelineSnapshot& stats);
 
 class ZmqPublisher final : public FrameSink {
 public:
@@ -44,13 +55,15 @@ public:
     ZmqPublisher(const ZmqPublisher&) = delete;
     ZmqPublisher& operator=(const ZmqPublisher&) = delete;
 
-    // Waits until `count` subscribers subscribed to "rgb" (or to everything), at most
-    // timeoutMs; returns how many did.
+    // Waits until `count` subscribers subscribed (to any one topic, or to everything), at
+    // most timeoutMs; returns how many did.
     int waitForSubscribers(int count, int timeoutMs);
 
     void publish(const ProcessedFrame& frame) override;
     void publishStats(const PipelineSnapshot& stats) override;
-    const std::string& endpoint() const { return endpoint_; }
+    const std::string& endpoint() const { return bound_->endpoint(); }
+    // Live change of the RGB encoding, from any thread; applies from the next frame.
+    void setRgb16(bool rgb16) { rgb16_ = rgb16; }
 
 private:
     void send(const char* topic, const std::string& payload);
@@ -61,8 +74,9 @@ private:
     PublisherOptions options_;
     zmq::context_t context_;
     zmq::socket_t socket_;
-    std::string endpoint_;  // as bound (a tcp port 0 resolves to the real one)
-    std::string ipcPath_;   // the socket file to remove at the end, for ipc endpoints
+    std::unique_ptr<BoundEndpoint> bound_;
+    std::atomic<bool> rgb16_;
+    std::map<std::string, int> subscriptions_;  // topic -> subscriptions seen (for waitForSubscribers)
 };
 
 }  // namespace stereoisp

@@ -57,21 +57,21 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
     if (config.spec.empty())
         throw UsageError("--source is required (replay:FILE, v4l2:PRIMARY,SECONDARY or libcamera:ID0,ID1)");
     if (!startsWith(config.spec, "replay:") && !startsWith(config.spec, "v4l2:") && !startsWith(config.spec, "libcamera:"))
-        throw UsageError("unknown source '" + config.spec + "' (expected replay:FILE, v4l2:PRIMARY,SECONDARY or libcamera:ID0,ID1)");
+        throw cli.error("source", "unknown source '" + config.spec + "' (expected replay:FILE, v4l2:PRIMARY,SECONDARY or libcamera:ID0,ID1)");
     const auto rate = parseReplayRate(cli.get("rate", replayRateDefault), config.replay.fps);
-    if (!rate) throw UsageError("--rate must be recorded, max or a frame rate, got '" + cli.get("rate") + "'");
+    if (!rate) throw cli.error("rate", "--rate must be recorded, max or a frame rate, got '" + cli.get("rate") + "'");
     config.replay.rate = *rate;
     config.replay.loop = cli.getBool("loop");
     config.width = static_cast<unsigned>(cli.getInteger("width", config.width, 2, 16384));
     config.height = static_cast<unsigned>(cli.getInteger("height", config.height, 2, 16384));
-    if (config.width % 2 || config.height % 2) throw UsageError("--width and --height must be even (whole 2x2 Bayer tiles)");
+    if (config.width % 2 || config.height % 2) throw cli.error(cli.has("width") ? "width" : "height", "--width and --height must be even (whole 2x2 Bayer tiles)");
     config.format = cli.get("format", config.format);
     const auto format = BayerFormat::fromString(config.format);
-    if (!format) throw UsageError("unknown Bayer format '" + config.format + "' (e.g. RGGB10, BGGR12, GRBG10P)");
+    if (!format) throw cli.error("format", "unknown Bayer format '" + config.format + "' (e.g. RGGB10, BGGR12, GRBG10P)");
     config.blackLevel = static_cast<unsigned>(cli.getInteger("black-level", config.blackLevel, 0, 65535));
     config.whiteLevel = static_cast<unsigned>(cli.getInteger("white-level", config.whiteLevel, 1, 65535));
     if (config.whiteLevel <= config.blackLevel || config.whiteLevel >= (1u << format->bitDepth()))
-        throw UsageError("--white-level " + std::to_string(config.whiteLevel) + " must exceed --black-level " +
+        throw cli.error("white-level", "--white-level " + std::to_string(config.whiteLevel) + " must exceed --black-level " +
                          std::to_string(config.blackLevel) + " and fit " + std::to_string(format->bitDepth()) + " bits");
     config.noise.a = cli.getNumber("noise-a", 0, 0, 1);
     config.noise.b = cli.getNumber("noise-b", 0, 0, 1);
@@ -83,7 +83,7 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
     config.camera.analogueGain = cli.getNumber("analogue-gain", 0, 0, 1e6);
     config.camera.buffers = static_cast<unsigned>(cli.getInteger("buffers", 4, 2, 32));
     const std::string sync = cli.get("sync", "timestamp");
-    if (sync != "timestamp" && sync != "sequence") throw UsageError("--sync must be timestamp or sequence, got '" + sync + "'");
+    if (sync != "timestamp" && sync != "sequence") throw cli.error("sync", "--sync must be timestamp or sequence, got '" + sync + "'");
     config.pairing.sync = sync == "timestamp" ? SyncMode::Timestamp : SyncMode::Sequence;
     config.pairing.toleranceNs = static_cast<int64_t>(cli.getNumber("max-skew-ms", 0, 0, 1000) * 1e6);
     config.pairing.fps = config.camera.fps;
@@ -98,7 +98,7 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
             else m.val[n++] = std::stod(item);
         }
         if (n != 9 || std::abs(cv::determinant(m)) < 1e-9)
-            throw UsageError("--colour-matrix must be 9 comma-separated numbers of an invertible matrix, got '" +
+            throw cli.error("colour-matrix", "--colour-matrix must be 9 comma-separated numbers of an invertible matrix, got '" +
                              cli.get("colour-matrix") + "'");
         config.colourMatrix = m;
     }

@@ -1,6 +1,7 @@
-# Protobuf schemas: what the daemon publishes (messages.proto) and the recording format (recording.proto).
+# Protobuf schemas: what the daemon publishes (messages.proto), its control endpoint (control.proto) and the recording format (recording.proto).
 set(STEREOISP_PROTOS
   ${CMAKE_CURRENT_SOURCE_DIR}/stereoisp/v1/common.proto
+  ${CMAKE_CURRENT_SOURCE_DIR}/stereoisp/v1/control.proto
   ${CMAKE_CURRENT_SOURCE_DIR}/stereoisp/v1/messages.proto
   ${CMAKE_CURRENT_SOURCE_DIR}/stereoisp/v1/recording.proto)
 
@@ -24,6 +25,7 @@ add_custom_command(
   COMMENT "Generating C++ and Python code from the stereoisp.v1 schemas")
 
 add_library(stereoisp_proto STATIC ${GEN_SRCS} image_message.cpp)
-target_include_directories(stereoisp_proto PUBLIC ${GEN_DIR} ${PROJECT_SOURCE_DIR})
+target_include_directories(stereoisp_proto PUBLIC $<BUILD_INTERFACE:${GEN_DIR}> $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/stereoisp>)
 target_link_libraries(stereoisp_proto PUBLIC protobuf::libprotobuf opencv_core)
 set_target_properties(stereoisp_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -109,21 +109,48 @@ void PairRecorder::append(const RawPair& pair) {
     ++records_;
 }
 
-RecordingTee::RecordingTee(std::unique_ptr<PairSource> source, RecorderOptions options) : source_(std::move(source)) {
+RecordingTee::RecordingTee(std::unique_ptr<PairSource> source, std::optional<RecorderOptions> options)
+    : source_(std::move(source)) {
+    if (options) startRecording(std::move(*options));
+}
+
+void RecordingTee::startRecording(RecorderOptions options) {
+    std::lock_guard lock(mutex_);
+    if (recorder_) throw RecordingError("already recording to " + state_.path + "; stop that recording first");
     recorder_ = std::make_unique<PairRecorder>(source_->sensor(), std::move(options));
-    spdlog::info("recording the raw input to {}", recorder_->files().front().string());
+    state_ = State{true, recorder_->files().front().string(), 0, ""};
+    spdlog::info("recording the raw input to {}", state_.path);
+}
+
+std::vector<std::filesystem::path> RecordingTee::stopRecording() {
+    std::unique_ptr<PairRecorder> recorder;
+    {
+        std::lock_guard lock(mutex_);
+        recorder = std::move(recorder_);
+        state_.recording = false;
+    }
+    if (!recorder) return {};
+    spdlog::info("recording stopped: {} pairs in {}", recorder->records(), state_.path);
+    return recorder->files();  // the writer closes (and flushes) as `recorder` goes
+}
+
+RecordingTee::State RecordingTee::state() const {
+    std::lock_guard lock(mutex_);
+    return state_;
 }
 
 std::optional<RawPair> RecordingTee::next() {
     std::optional<RawPair> pair = source_->next();
+    std::lock_guard lock(mutex_);
     if (pair && recorder_) {
         try {
             recorder_->append(*pair);
-            ++recorded_;
+            ++state_.recorded;
         } catch (const std::exception& e) {
-            recordingError_ = e.what();
+            state_.error = e.what();
+            state_.recording = false;
             spdlog::error("recording stopped after {} pairs: {}; processing and publishing go on", recorder_->records(),
-                          recordingError_);
+                          state_.error);
             recorder_.reset();
         }
     }

@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -57,11 +58,15 @@ private:
     uint64_t records_ = 0;
 };
 
-// A PairSource that passes another's pairs through and records each on the way. A failed
-// write ends the recording (logged once, see recordingError()), never the stream.
+// A PairSource that passes another's pairs through and records each on the way while a
+// recording runs (from the start, or started and stopped live). A failed write ends the
+// recording (logged once, see state().error), never the stream.
+//
+// Thread rules: next() runs on one thread (the pipeline's ingest); startRecording,
+// stopRecording and state may be called from any other.
 class RecordingTee final : public PairSource {
 public:
-    RecordingTee(std::unique_ptr<PairSource> source, RecorderOptions options);
+    explicit RecordingTee(std::unique_ptr<PairSource> source, std::optional<RecorderOptions> options = std::nullopt);
     const SensorInfo& sensor() const override { return source_->sensor(); }
     std::optional<RawPair> next() override;
     void stop() override { source_->stop(); }
@@ -69,14 +74,24 @@ public:
     std::string error() const override { return source_->error(); }
     std::string describe() const override { return source_->describe(); }
     SourceStats stats() const override { return source_->stats(); }
-    const std::string& recordingError() const { return recordingError_; }
-    uint64_t recorded() const { return recorded_; }
+
+    // Throws RecordingError when the file cannot be created or a recording already runs.
+    void startRecording(RecorderOptions options);
+    // The files the recording wrote; empty when none ran.
+    std::vector<std::filesystem::path> stopRecording();
+    struct State {
+        bool recording = false;
+        std::string path;       // the current (or last) recording's first file
+        uint64_t recorded = 0;  // pairs in the current (or last) recording
+        std::string error;      // why the last recording stopped on its own
+    };
+    State state() const;
 
 private:
     std::unique_ptr<PairSource> source_;
+    mutable std::mutex mutex_;  // guards everything below
     std::unique_ptr<PairRecorder> recorder_;
-    std::string recordingError_;
-    uint64_t recorded_ = 0;
+    State state_;
 };
 
 }  // namespace stereoisp

@@ -8,6 +8,7 @@ packages=(
   libspdlog-dev libv4l-dev libcamera-dev libsystemd-dev zlib1g-dev libtorch-dev
   libraw-dev libtiff-dev
   libgtest-dev libgmock-dev libbenchmark-dev clang libclang-rt-14-dev
+  systemd dpkg-dev
   python3 python3-zmq python3-protobuf
 )
 

@@ -20,7 +20,7 @@ target_link_libraries(test_isp PRIVATE stereoisp_isp)
 stereoisp_test(test_replay test_recording.cpp test_replay_source.cpp test_datasets.cpp)
 target_link_libraries(test_replay PRIVATE stereoisp_replay stereoisp_datasets ZLIB::ZLIB)
 
-stereoisp_test(test_daemon test_channel.cpp test_config.cpp test_publish.cpp test_v4l2.cpp test_pipeline.cpp)
+stereoisp_test(test_daemon test_channel.cpp test_config.cpp test_publish.cpp test_v4l2.cpp test_pipeline.cpp test_service.cpp)
 target_link_libraries(test_daemon PRIVATE stereoisp_daemon stereoisp_clients stereoisp_models)
 
 stereoisp_test(test_capture test_capture.cpp emulated_v4l2.cpp test_libcamera.cpp)
@@ -44,3 +44,11 @@ target_link_libraries(test_models PRIVATE stereoisp_models stereoisp_learned ste
 find_package(Torch REQUIRED)
 target_link_libraries(test_models PRIVATE ${TORCH_LIBRARIES})
 target_compile_options(test_models PRIVATE -Wno-unused-parameter -Wno-sign-compare)
+
+# What users install: the prefix install (unit verified and rated by systemd-analyze, the CMake
+# package and pkg-config file used by an example client, the daemon relocated) and the .deb.
+add_test(NAME Install.PrefixUnitPackageAndRelocatedDaemon
+  COMMAND ${PROJECT_SOURCE_DIR}/scripts/check-install.sh install ${CMAKE_BINARY_DIR})
+add_test(NAME Install.DebianPackage COMMAND ${PROJECT_SOURCE_DIR}/scripts/check-install.sh deb ${CMAKE_BINARY_DIR})
+set_tests_properties(Install.PrefixUnitPackageAndRelocatedDaemon Install.DebianPackage PROPERTIES TIMEOUT 600
+  RESOURCE_LOCK install)

@@ -11,10 +11,12 @@ class CollectingSink final : public FrameSink {
 public:
     void publish(const ProcessedFrame& frame) override {
         frames.push_back(frame.sequence);
+        matchers.push_back(frame.matcher);
         size = frame.rgb.size();
     }
     void publishStats(const PipelineSnapshot& stats) override { last = stats; }
     std::vector<uint64_t> frames;
+    std::vector<std::string> matchers;  // the matcher that made each frame
     cv::Size size;
     PipelineSnapshot last;
 };

@@ -131,7 +131,7 @@ TEST(DaemonConfig, CameraOptionsAndSourceSchemes) {
 }
 
 TEST(DaemonConfig, TheShippedConfigFileParses) {
-    const DaemonConfig config = parse({}, std::string(STEREOISP_SOURCE_DIR) + "/daemon/stereoispd.conf");
+    const DaemonConfig config = parse({}, std::string(STEREOISP_SOURCE_DIR) + "/daemon/stereoispd.conf.in");  // its @PATHS@ are in comments only
     EXPECT_EQ(config.source.spec, "v4l2:/dev/video0,/dev/video1");
     EXPECT_EQ(config.source.pairing.sync, SyncMode::Timestamp);
     EXPECT_GT(config.source.noise.a, 0);

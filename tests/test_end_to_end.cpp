@@ -13,6 +13,7 @@
 #include "isp/metrics.h"
 #include "isp/calibration_file.h"
 #include "isp/mosaic.h"
+#include "notify_listener.h"
 #include "process.h"
 #include "recording_fixture.h"
 
@@ -300,6 +301,11 @@ TEST(CommandLine, BadInputGivesOneClearLineAndNonZeroExit) {
         {{kTool, "sub", "ipc://" + (dir / "nobody.ipc").string(), "--out", (dir / "o").string(), "--timeout", "0.3"}, 1,
          "no message from"},
         {{kTool, "frobnicate"}, 2, "unknown command 'frobnicate'"},
+        {{kDaemon, "--source", small, "--log-level", "loud"}, 2, "--log-level must be"},
+        {{kDaemon, "--source", small, "--publish", "tcp://0.0.0.0:0"}, 2, "beyond this machine without encryption"},
+        {{kDaemon, "--source", small, "--curve-secret", (dir / "none.key").string()}, 2, "CURVE needs both"},
+        {{kTool, "ctl", "ipc://" + (dir / "nobody.ipc").string(), "status", "--timeout", "0.3"}, 2, "no reply from"},
+        {{kTool, "ctl", "ipc://" + (dir / "nobody.ipc").string(), "frobnicate"}, 2, "unknown ctl command"},
     };
     int n = 0;
     for (const Case& c : cases) {
@@ -315,11 +321,61 @@ TEST(CommandLine, EveryCommandHasHelp) {
     TempDir dir;
     for (const auto& args : std::vector<std::vector<std::string>>{
              {kDaemon, "--help"}, {kTool, "--help"}, {kTool, "synth", "--help"}, {kTool, "sub", "--help"},
-             {kTool, "info", "--help"}}) {
+             {kTool, "info", "--help"}, {kTool, "ctl", "--help"}, {kTool, "keygen", "--help"}, {kDaemon, "-h"},
+             {kTool, "sub", "-h"}}) {
         const ProcessResult result = runProcess(args, dir / "help", 30s);
         EXPECT_EQ(result.status, 0) << args.back();
         EXPECT_NE(result.out.find("usage:"), std::string::npos) << result.out;
     }
+    for (const std::string& program : {kDaemon, kTool}) {
+        const ProcessResult version = runProcess({program, "--version"}, dir / "version", 30s);
+        EXPECT_EQ(version.status, 0);
+        EXPECT_NE(version.out.find("0.2.0"), std::string::npos) << version.out;
+    }
+}
+
+// systemd's view of the real daemon process: READY once streaming, WATCHDOG pings, STATUS with
+// the stream's figures, RELOADING then READY around a SIGHUP (which re-reads the config file:
+// `ctl status` shows the new matcher while frames keep flowing), STOPPING on SIGTERM.
+TEST_F(EndToEnd, RunsAsANotifyServiceWithWatchdogReloadAndControl) {
+    const std::filesystem::path out = *dir_ / "service";
+    std::filesystem::create_directories(out);
+    const std::string config = (out / "stereoispd.conf").string();
+    writeFile(config, "matcher = sgbm-raw\nstats-interval = 200\n");
+    const std::string control = "ipc://" + (out / "control.ipc").string();
+    NotifyListener listener((out / "notify").string(), 2000000);
+    ChildProcess daemon({kDaemon, "--source", "replay:" + recording().string(), "--rate", "10", "--loop", "--publish",
+                         "ipc://" + (out / "frames.ipc").string(), "--control", control, "--config", config,
+                         "--restorer", "fused-bilinear"},
+                        (out / "daemon").string());
+    ASSERT_TRUE(listener.waitFor("READY=1", 60s));
+    EXPECT_TRUE(listener.waitFor("WATCHDOG=1", 5s));
+    EXPECT_TRUE(listener.waitFor("STATUS=", 5s));
+    EXPECT_NE(listener.seen.back().find("fps, latency p50"), std::string::npos) << listener.seen.back();
+
+    writeFile(config, "matcher = sgbm-raw-8path\nstats-interval = 200\nhwm = 4\n");
+    daemon.signal(SIGHUP);
+    EXPECT_TRUE(listener.waitFor("RELOADING=1", 10s));
+    EXPECT_TRUE(listener.waitFor("READY=1", 10s));
+    const ProcessResult first = runProcess({kTool, "ctl", control, "status"}, out / "ctl1", 30s);
+    ASSERT_EQ(first.status, 0) << first.err;
+    EXPECT_NE(first.out.find("matcher:    sgbm-raw-8path"), std::string::npos) << first.out;
+    EXPECT_NE(first.out.find("1 reloads"), std::string::npos) << first.out;
+    std::smatch published;
+    ASSERT_TRUE(std::regex_search(first.out, published, std::regex("(\\d+) published")));
+    std::this_thread::sleep_for(1s);
+    const ProcessResult second = runProcess({kTool, "ctl", control, "status"}, out / "ctl2", 30s);
+    std::smatch later;
+    ASSERT_TRUE(std::regex_search(second.out, later, std::regex("(\\d+) published")));
+    EXPECT_GT(std::stoul(later[1]), std::stoul(published[1])) << "frames stopped after the reload";
+
+    daemon.signal(SIGTERM);
+    EXPECT_TRUE(listener.waitFor("STOPPING=1", 30s));
+    const ProcessResult result = daemon.wait(60s);
+    EXPECT_EQ(result.status, 0) << result.err;
+    EXPECT_NE(result.err.find("hwm changed in the configuration but cannot change while running"), std::string::npos)
+        << result.err;
+    EXPECT_FALSE(std::filesystem::exists(out / "control.ipc")) << "the control socket was left behind";
 }
 
 namespace {

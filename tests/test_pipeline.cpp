@@ -1,9 +1,17 @@
-// The pipeline itself, fed by an in-memory source: order, draining, and a stage that throws.
+// The pipeline itself, fed by an in-memory source: order, draining, a stage that throws, a stage
+// that is stuck (the watchdog), live replacement and snapshots.
 #include <gtest/gtest.h>
+
+#include <condition_variable>
+#include <future>
+#include <thread>
 
 #include "collecting_sink.h"
 #include "daemon/pipeline.h"
+#include "daemon/service.h"
 #include "isp/restorer.h"
+#include "notify_listener.h"
+#include "temp_dir.h"
 
 using namespace stereoisp;
 using namespace stereoisp::fixtures;
@@ -108,4 +116,114 @@ TEST(Pipeline, AStageThatFailsEveryPairEndsTheStreamWithTheReason) {
         << result.error;
     EXPECT_TRUE(result.sink.frames.empty());
     EXPECT_TRUE(result.sink.last.endOfStream);
+}
+
+namespace {
+
+// Blocks in restore() on pair `blockOn` until released: a stage stuck on one pair.
+class StuckRestorer final : public Restorer {
+public:
+    explicit StuckRestorer(int blockOn) : blockOn_(blockOn), inner_(makeFusedBilinearRestorer()) {}
+    std::string name() const override { return "stuck"; }
+    bool usesSecondary() const override { return false; }
+    cv::Mat restore(const RestoreInput& input) override {
+        if (calls_++ == blockOn_) {
+            std::unique_lock lock(mutex_);
+            blocked_ = true;
+            released_.wait(lock, [&] { return release_; });
+        }
+        return inner_->restore(input);
+    }
+    void release() {
+        std::lock_guard lock(mutex_);
+        release_ = true;
+        released_.notify_all();
+    }
+
+private:
+    int blockOn_, calls_ = 0;
+    std::unique_ptr<Restorer> inner_;
+    std::mutex mutex_;
+    std::condition_variable released_;
+    bool blocked_ = false, release_ = false;
+};
+
+}  // namespace
+
+TEST(Pipeline, AStageStuckOnOnePairStopsTheWatchdogAndOnlyThen) {
+    TempDir dir;
+    NotifyListener listener((dir / "notify").string(), 100000);  // WatchdogSec=100ms
+    MemorySource source(1000);
+    FlakyMatcher matcher({});
+    StuckRestorer restorer(30);
+    CollectingSink sink;
+    PipelineOptions options;
+    Pipeline pipeline(source, matcher, restorer, sink, options);
+    ServiceNotifier notifier;
+    ASSERT_EQ(notifier.watchdogPeriod(), std::chrono::microseconds(100000));
+    notifier.startWatchdog([&] { return pipeline.stalledStage(notifier.watchdogPeriod()); });
+    std::thread running([&] { pipeline.run(); });
+
+    // Healthy (working or waiting for pairs): pinged about every 50 ms.
+    EXPECT_TRUE(listener.waitFor("WATCHDOG=1", std::chrono::seconds(2)));
+    // Stuck for longer than the period: named, and no more pings.
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    while (pipeline.stalledStage(std::chrono::milliseconds(100)).empty() && std::chrono::steady_clock::now() < deadline)
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    EXPECT_EQ(pipeline.stalledStage(std::chrono::milliseconds(100)), "restore");
+    listener.receiveFor(std::chrono::milliseconds(120));  // what was sent before the stall showed
+    const std::vector<std::string> whileStuck = listener.receiveFor(std::chrono::milliseconds(400));
+    EXPECT_EQ(std::count(whileStuck.begin(), whileStuck.end(), "WATCHDOG=1"), 0);
+    // Unstuck: the pings come back.
+    restorer.release();
+    EXPECT_TRUE(listener.waitFor("WATCHDOG=1", std::chrono::seconds(2)));
+    pipeline.stop();
+    running.join();
+}
+
+TEST(Pipeline, AReplacedMatcherTakesOverBetweenTwoPairsWithoutLosingOne) {
+    MemorySource source(20000);
+    FlakyMatcher first({});
+    auto restorer = makeFusedBilinearRestorer();
+    CollectingSink sink;
+    PipelineOptions options;
+    Pipeline pipeline(source, first, *restorer, sink, options);
+    std::thread running([&] { pipeline.run(); });
+    std::this_thread::sleep_for(std::chrono::milliseconds(30));
+    class Named final : public StereoMatcher {
+    public:
+        std::string name() const override { return "second"; }
+        Disparity match(const MatchInput& input) override { return inner_.match(input); }
+        Disparity matchRgb(const cv::Mat&, const cv::Mat&) override { return {}; }
+        float maxDisparity() const override { return 16; }
+        FlakyMatcher inner_{{}};
+    };
+    pipeline.replaceMatcher(std::make_unique<Named>());
+    running.join();
+    ASSERT_EQ(sink.frames.size(), 20000u) << "a replay loses nothing, replaced stage or not";
+    const auto firstSecond = std::find(sink.matchers.begin(), sink.matchers.end(), "second");
+    ASSERT_NE(firstSecond, sink.matchers.end()) << "the replacement never ran";
+    EXPECT_NE(firstSecond, sink.matchers.begin()) << "the first matcher ran first";
+    EXPECT_TRUE(std::all_of(firstSecond, sink.matchers.end(), [](const std::string& m) { return m == "second"; }));
+    EXPECT_TRUE(std::all_of(sink.matchers.begin(), firstSecond, [](const std::string& m) { return m == "flaky"; }));
+}
+
+TEST(Pipeline, ASnapshotGetsTheRawSamplesAndTheFrameOfOnePair) {
+    MemorySource source(100000);
+    FlakyMatcher matcher({});
+    auto restorer = makeFusedBilinearRestorer();
+    CollectingSink sink;
+    Pipeline pipeline(source, matcher, *restorer, sink, PipelineOptions{});
+    std::promise<std::pair<uint64_t, std::size_t>> taken;
+    std::thread running([&] { pipeline.run(); });
+    pipeline.requestSnapshot([&](const RawPair& raw, const ProcessedFrame& frame) {
+        EXPECT_EQ(raw.sequence, frame.sequence);
+        EXPECT_EQ(frame.rgb.size(), cv::Size(32, 16));
+        taken.set_value({frame.sequence, raw.primary.samples.size()});
+    });
+    auto result = taken.get_future();
+    ASSERT_EQ(result.wait_for(std::chrono::seconds(10)), std::future_status::ready);
+    EXPECT_EQ(result.get().second, 32u * 16u) << "the samples were kept for the snapshot";
+    pipeline.stop();
+    running.join();
 }

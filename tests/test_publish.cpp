@@ -200,7 +200,7 @@ TEST(Publisher, DepthAndRectifiedTopicsForACalibratedRig) {
     for (const char* topic : {"depth", "rectified_rgb", "rectified_disparity"}) sub.set(zmq::sockopt::subscribe, topic);
     sub.set(zmq::sockopt::rcvtimeo, 5000);
     sub.connect(options.endpoint);
-    EXPECT_EQ(publisher.waitForSubscribers(1, 300), 0) << "counts rgb subscribers only";
+    EXPECT_EQ(publisher.waitForSubscribers(1, 5000), 1) << "a subscriber of any topic counts, once";
     ProcessedFrame f = frame(3);
     f.rgbRectified = f.rgb.clone();
     f.disparityRectified = f.disparity;

@@ -1,5 +1,6 @@
 #include "tools/eval.h"
 
+#include <unistd.h>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -197,7 +198,7 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
     std::vector<std::string> names;
     for (std::size_t i = 0; i < scenes.size(); ++i) {
         const Scene& scene = scenes[i];
-        std::fprintf(stderr, "\r[%zu/%zu] %-40s", i + 1, scenes.size(), scene.name.c_str());
+        if (isatty(STDERR_FILENO)) std::fprintf(stderr, "\r[%zu/%zu] %-40s", i + 1, scenes.size(), scene.name.c_str());
         names.push_back(scene.name);
         const cv::Mat truth = toRgb8(scene.left);
         const LinearDraw draw = drawLinear(scene.left, scene.right, format, condition, 1000 + i, false);
@@ -254,7 +255,7 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
             }
         }
     }
-    std::fprintf(stderr, "\n");
+    if (isatty(STDERR_FILENO)) std::fprintf(stderr, "\n");
     auto mean = [](const std::vector<double>& v) { return v.empty() ? NAN : std::accumulate(v.begin(), v.end(), 0.0) / v.size(); };
     const double single_ = psnr.count("single") ? mean(psnr["single"]) : NAN;
     const double limit = psnr.count("oracle") ? mean(psnr["oracle"]) - single_ : NAN;
@@ -335,7 +336,7 @@ int runEvaluation(const EvalOptions& options) {
     std::vector<ImageResult> results;
     for (std::size_t i = 0; i < scenes.size(); ++i) {
         const Scene& scene = scenes[i];
-        std::fprintf(stderr, "\r[%zu/%zu] %-40s", i + 1, scenes.size(), scene.name.c_str());
+        if (isatty(STDERR_FILENO)) std::fprintf(stderr, "\r[%zu/%zu] %-40s", i + 1, scenes.size(), scene.name.c_str());
         std::fflush(stderr);
         ImageResult result;
         result.name = scene.name;
@@ -423,7 +424,7 @@ int runEvaluation(const EvalOptions& options) {
         }
         results.push_back(std::move(result));
     }
-    std::fprintf(stderr, "\n");
+    if (isatty(STDERR_FILENO)) std::fprintf(stderr, "\n");
 
     // Means over images of per-image scores.
     std::map<std::string, Score> mean;

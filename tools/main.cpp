@@ -16,12 +16,14 @@
 #include "clients/subscriber.h"
 #include "common/allocator.h"
 #include "common/cli.h"
+#include "common/curve_keys.h"
 #include "isp/mosaic.h"
 #include "isp/noise.h"
 #include "isp/stereo_matcher.h"
 #include "replay/recording.h"
 #include "tools/calibrate.h"
 #include "tools/capture_tools.h"
+#include "tools/control_tools.h"
 #include "tools/bench.h"
 #include "tools/import.h"
 #include "tools/eval.h"
@@ -37,7 +39,9 @@ constexpr const char* kUsage =
     "usage: stereoisp COMMAND [options]   (stereoisp COMMAND --help for details)\n\n"
     "commands:\n"
     "  synth INPUT_DIR --out FILE   synthesise a raw pair recording from RGB stereo data\n"
-    "  sub ENDPOINT --out DIR       write RGB + disparity published by stereoispd\n"
+    "  sub ENDPOINT [--out DIR]     watch stereoispd's stream; write RGB + disparity with --out\n"
+    "  ctl ENDPOINT status|get|set K V|record start F|record stop|snapshot DIR   control a running daemon\n"
+    "  keygen FILE                  a CURVE key pair for the daemon or a client\n"
     "  info FILE                    print and validate a recording\n"
     "  record --source S --out FILE record raw pairs from cameras or a replay\n"
     "  import P.dng S.dng ... --out FILE  raw stills (DNG, camera raw) into a recording\n"
@@ -101,19 +105,26 @@ int synthCommand(int argc, char** argv) {
 }
 
 int subCommand(int argc, char** argv) {
-    CommandLine cli("usage: stereoisp sub ENDPOINT --out DIR [--count N] [--timeout S]\n\n"
-                    "Subscribes to stereoispd at ENDPOINT and writes rgb_NNNNNN.png, disparity_NNNNNN.png (16-bit,\n"
+    CommandLine cli("usage: stereoisp sub ENDPOINT [--out DIR] [--count N] [--timeout S]\n\n"
+                    "Subscribes to stereoispd at ENDPOINT, prints fps and latency, and with --out writes rgb_NNNNNN.png, disparity_NNNNNN.png (16-bit,\n"
                     "value = disparity * 256, 0 = invalid) and disparity_NNNNNN_color.png. Ends at the stream's end,\n"
                     "after N frames, or after S seconds without a message.",
                     {{"out", "DIR", "folder for the images (created)"},
                      {"count", "N", "stop after N frames (default: until the stream ends)"},
-                     {"timeout", "S", "give up after S seconds without a message (default 10)"}});
+                     {"timeout", "S", "give up after S seconds without a message (default 10)"},
+                     {"curve-server-key", "FILE", "the daemon's public key (.pub) when it runs with CURVE"},
+                     {"curve-key", "FILE", "this client's secret key file (`stereoisp keygen`)"}});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     if (cli.positional().size() != 1) throw UsageError("sub needs exactly one ENDPOINT");
+    if (cli.has("curve-server-key") != cli.has("curve-key"))
+        throw UsageError("--curve-server-key and --curve-key go together");
     SubscribeOptions options;
     options.endpoint = cli.positional()[0];
     options.outDir = cli.get("out");
-    if (options.outDir.empty()) throw UsageError("sub needs --out DIR");
+    if (cli.has("curve-server-key")) {
+        options.curve.serverPublicKey = readCurveKeyFile(cli.get("curve-server-key"), false).publicKey;
+        options.curve.client = readCurveKeyFile(cli.get("curve-key"), true);
+    }
     options.count = cli.getInteger("count", 0, 0, INT32_MAX);
     options.timeoutS = cli.getNumber("timeout", 10, 0.01, 86400);
     return runSubscriber(options, std::cout);
@@ -418,18 +429,22 @@ int benchCommand(int argc, char** argv) {
 
 int main(int argc, char** argv) {
     keepFreedFrameBuffers();
-    if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "help") {
+    if (argc >= 2 && std::string(argv[1]) == "--version") {
+        std::cout << "stereoisp 0.2.0 (protocol v1, schema stereoisp.v1)\n";
+        return 0;
+    }
+    if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h" || std::string(argv[1]) == "help") {
         std::cout << kUsage;
         return argc < 2 ? 2 : 0;
     }
     const std::map<std::string, int (*)(int, char**)> commands{
         {"synth", synthCommand}, {"sub", subCommand}, {"info", infoCommand}, {"noise", noiseCommand},
         {"train", trainCommand}, {"eval", evalCommand}, {"record", recordCommand}, {"import", importCommand}, {"bench", benchCommand},
-        {"devices", devicesCommand},
+        {"devices", devicesCommand}, {"ctl", ctlCommand}, {"keygen", keygenCommand},
         {"rig", rigCommand}, {"calibrate", calibrateCommand}};
     const auto command = commands.find(argv[1]);
     if (command == commands.end()) {
-        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, info, noise, record, import, devices, rig, calibrate, train, eval, bench; see --help)\n";
+        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, ctl, keygen, info, noise, record, import, devices, rig, calibrate, train, eval, bench; see --help)\n";
         return 2;
     }
     try {

@@ -1,5 +1,6 @@
 #include "tools/train.h"
 
+#include <unistd.h>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -237,19 +238,21 @@ int runTraining(const TrainOptions& options) {
             validations.emplace_back(step, lastValidation);
             saveState();
         }
-        if (step % 20 == 0) {
+        // A terminal gets a progress bar every 20 steps; a log file one line per validation.
+        const bool terminal = isatty(STDERR_FILENO);
+        if (terminal ? step % 20 == 0 : step % options.validateEvery == 0 || step == options.steps) {
             const int width = 30;
             const int filled = static_cast<int>(width * static_cast<double>(step) / options.steps);
             const double perStep = elapsed() / static_cast<double>(step - firstStep);
-            std::fprintf(stderr, "\rstep %ld/%ld [%s%s] loss %.5f val P10 %.2f dB elapsed %s ETA %s",
+            std::fprintf(stderr, "%sstep %ld/%ld [%s%s] loss %.5f val P10 %.2f dB elapsed %s ETA %s%s", terminal ? "\r" : "",
                          static_cast<long>(step), options.steps, std::string(filled, '=').c_str(),
                          std::string(width - filled, ' ').c_str(), lossAverage, lastValidation,
                          formatDuration(previousSeconds + elapsed()).c_str(),
-                         formatDuration(perStep * static_cast<double>(options.steps - step)).c_str());
+                         formatDuration(perStep * static_cast<double>(options.steps - step)).c_str(), terminal ? "" : "\n");
             std::fflush(stderr);
         }
     }
-    std::fprintf(stderr, "\n");
+    if (isatty(STDERR_FILENO)) std::fprintf(stderr, "\n");
     saveState();
     if (step < options.steps) {
         std::cerr << "stopped at step " << step << " of " << options.steps << " (time limit); run again to resume\n";
