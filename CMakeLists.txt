@@ -42,6 +42,8 @@ find_package(spdlog REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
+# cpp-httplib (Debian's libcpp-httplib-dev): the HTTP server of `stereoisp view`.
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 # libcamera (Debian 12: 0.0.3) for the libcamera source; scripts/setup.sh installs it.
 option(STEREOISP_WITH_LIBCAMERA "Build the libcamera source" ON)
 if(STEREOISP_WITH_LIBCAMERA)

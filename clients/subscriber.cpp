@@ -62,6 +62,16 @@ std::optional<StreamMessage> FrameSubscriber::receive(std::chrono::milliseconds 
     }
 }
 
+cv::Mat colourDisparity(const cv::Mat& disparity, const cv::Mat& validity, double range) {
+    cv::Mat scaled, colour;
+    disparity.convertTo(scaled, CV_8U, 255.0 / (range > 0 ? range : 128.0));
+    cv::applyColorMap(scaled, colour, cv::COLORMAP_TURBO);
+    colour.setTo(cv::Scalar::all(0), validity == 0);
+    cv::Mat dimmed = colour * 0.5;
+    dimmed.copyTo(colour, validity == v1::DISPARITY_FILLED);
+    return colour;
+}
+
 namespace {
 
 std::string numbered(const std::string& dir, const char* stem, uint64_t sequence, const char* suffix = "") {
@@ -90,14 +100,8 @@ void writeDisparity(const std::string& dir, const v1::DisparityFrame& frame) {
     kitti.setTo(0, valid != v1::DISPARITY_MEASURED);  // a KITTI map holds measurements only
     writeImage(numbered(dir, "disparity", frame.info().sequence()), kitti);
 
-    const double range = frame.max_disparity() > 0 ? frame.max_disparity() : 128.0;
-    cv::Mat scaled, colour;
-    disparity.convertTo(scaled, CV_8U, 255.0 / range);
-    cv::applyColorMap(scaled, colour, cv::COLORMAP_TURBO);
-    colour.setTo(cv::Scalar::all(0), valid == 0);
-    cv::Mat dimmed = colour * 0.5;
-    dimmed.copyTo(colour, valid == v1::DISPARITY_FILLED);  // filled holes shown at half brightness
-    writeImage(numbered(dir, "disparity", frame.info().sequence(), "_color"), colour);
+    writeImage(numbered(dir, "disparity", frame.info().sequence(), "_color"),
+               colourDisparity(disparity, valid, frame.max_disparity()));
 }
 
 double percentile(std::vector<double> values, double q) {

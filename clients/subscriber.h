@@ -8,6 +8,7 @@
 #include <string>
 #include <variant>
 
+#include <opencv2/core.hpp>
 #include <zmq.hpp>
 
 #include "common/curve_keys.h"
@@ -41,6 +42,10 @@ private:
     zmq::context_t context_;
     zmq::socket_t socket_;
 };
+
+// The BGR preview of a disparity map: TURBO over 0..range, filled pixels at half brightness,
+// none black (`sub`'s disparity_N_color.png, the viewer's disparity view).
+cv::Mat colourDisparity(const cv::Mat& disparity, const cv::Mat& validity, double range);
 
 struct SubscribeOptions {
     std::string endpoint;

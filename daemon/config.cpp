@@ -44,6 +44,8 @@ CommandLine daemonCommandLine() {
         {"stats-interval", "MS", "stats message period (default 1000)"},
         {"log-level", "LEVEL", "trace, debug, info (default), warn, error"},
         {"publish-rectified", "", "calibrated rigs: also publish rectified_rgb and rectified_disparity (rectified frame)"},
+        {"publish-single", "", "debug: also publish single_rgb, the primary restored alone by the same restorer (the "
+                               "stereo gain live, e.g. in `stereoisp view`; costs a second restore)"},
         {"publish-depth", "", "calibrated rigs: also publish depth (metres, 32FC1, NaN where unmeasured: REP 117)"},
         {"depth-filled", "", "depth: include the filled disparities too"},
         {"white-balance", "WB", "linear raw: auto (estimated per frame, smoothed over time) or R,G,B gains (default: "
@@ -123,6 +125,7 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
             throw cli.error("white-balance", "--white-balance must be auto or three gains R,G,B in (0, 100], got '" + config.whiteBalance + "'");
     }
     config.publishRectified = cli.getBool("publish-rectified");
+    config.publishSingle = cli.getBool("publish-single");
     config.publishDepth = cli.getBool("publish-depth");
     config.depthFilled = cli.getBool("depth-filled");
     return config;

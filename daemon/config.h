@@ -38,6 +38,7 @@ struct DaemonConfig {
     std::string frameId = "stereoisp_primary";
     std::string whiteBalance;            // linear raw: "" = the metadata's, "auto", or "R,G,B" gains
     bool publishRectified = false;
+    bool publishSingle = false;
     bool publishDepth = false;
     bool depthFilled = false;
 };

@@ -144,6 +144,7 @@ Daemon::Daemon(std::vector<std::string> args) : args_(std::move(args)), cli_(rea
     options.threads = config_.threads;
     options.rectifier = rectifier_.get();
     options.rectifiedOutput = config_.publishRectified;
+    options.singleViewOutput = config_.publishSingle;
     options.onStats = [this](const PipelineSnapshot& stats) {
         {
             std::lock_guard lock(statsMutex_);

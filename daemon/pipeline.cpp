@@ -209,6 +209,7 @@ void Pipeline::restoreOne(FrameJob& job, const SensorInfo& sensor) {
     job.rgb = restorer_->restore({job.primary, warped ? &*warped : nullptr, sensor.format, noise});
     job.colour = restorer_->colourUsed();
     job.restorer = restorer_->name();
+    if (options_.singleViewOutput && warped) job.rgbSingle = restorer_->restore({job.primary, nullptr, sensor.format, noise});
     if (options_.rectifier && options_.rectifiedOutput) job.rgbRectified = options_.rectifier->rectifyPrimary(job.rgb);
 }
 
@@ -257,6 +258,7 @@ void Pipeline::publishLoop() {
             frame.rgb = std::move(job->rgb);
             frame.disparity = std::move(job->disparity);
             frame.rgbRectified = std::move(job->rgbRectified);
+            frame.rgbSingle = std::move(job->rgbSingle);
             frame.colour = job->colour;
             frame.disparityRectified = std::move(job->disparityRectified);
             frame.maxDisparity = job->maxDisparity;

@@ -43,6 +43,7 @@ struct ProcessedFrame {
     // With a calibrated rig and --publish-rectified: both in the rectified frame.
     cv::Mat rgbRectified;
     Disparity disparityRectified;
+    cv::Mat rgbSingle;  // --publish-single: the same restorer on the primary alone (debug, viewer)
     std::optional<ColourMetadata> colour;  // linear raw: the white balance and matrix applied
     float maxDisparity = 0;
     NoiseParams noise;
@@ -82,6 +83,7 @@ struct PipelineOptions {
     // secondary mapped through the rig, disparity published in the primary's native geometry.
     const StereoRectifier* rectifier = nullptr;
     bool rectifiedOutput = false;  // also the RGB and disparity in the rectified frame
+    bool singleViewOutput = false;  // also the primary restored alone (costs a second restore)
     std::chrono::milliseconds statsInterval{1000};
     unsigned threads = 0;  // for OpenCV's parallel loops; 0 = leave as is
     // Called on the publish thread after each stats message (the service status, control).
@@ -124,6 +126,7 @@ private:
         Disparity disparity;         // the matcher's (rectified frame with a rectifier), then as published
         Disparity disparityRectified;
         cv::Mat rgbRectified;
+        cv::Mat rgbSingle;
         std::optional<ColourMetadata> colour;
         cv::Mat rgb;
         float maxDisparity = 0;      // of the matcher that matched this pair

@@ -19,7 +19,7 @@ namespace {
 
 // The topics this publisher sends; a subscription is accepted only when it is a prefix of one
 // (or empty: everything), so no client can make the socket keep arbitrary topics.
-constexpr const char* kTopics[] = {"rgb", "disparity", "stats", "depth", "rectified_rgb", "rectified_disparity"};
+constexpr const char* kTopics[] = {"rgb", "disparity", "stats", "depth", "rectified_rgb", "rectified_disparity", "single_rgb"};
 constexpr int kMaxInboundBytes = 256;  // a subscription message: 1 byte + a topic
 constexpr int kMaxCurveInboundBytes = 1024;
 
@@ -151,8 +151,7 @@ cv::Mat depthOf(const Disparity& disparity, const PublishedCamera& camera, bool 
 
 }  // namespace
 
-void ZmqPublisher::sendPair(const char* rgbTopic, const char* disparityTopic, const ProcessedFrame& frame,
-                            const cv::Mat& image, const Disparity& values, const std::optional<PublishedCamera>& camera) {
+void ZmqPublisher::sendRgb(const char* topic, const ProcessedFrame& frame, const cv::Mat& image) {
     v1::RgbFrame rgb;
     fillInfo(frame, options_, *rgb.mutable_info());
     if (rgb16_) {
@@ -162,7 +161,12 @@ void ZmqPublisher::sendPair(const char* rgbTopic, const char* disparityTopic, co
     } else {
         encodeImage(toRgb8(image), *rgb.mutable_image());
     }
-    send(rgbTopic, rgb.SerializeAsString());
+    send(topic, rgb.SerializeAsString());
+}
+
+void ZmqPublisher::sendPair(const char* rgbTopic, const char* disparityTopic, const ProcessedFrame& frame,
+                            const cv::Mat& image, const Disparity& values, const std::optional<PublishedCamera>& camera) {
+    sendRgb(rgbTopic, frame, image);
 
     v1::DisparityFrame disparity;
     fillInfo(frame, options_, *disparity.mutable_info());
@@ -183,6 +187,7 @@ void ZmqPublisher::publish(const ProcessedFrame& frame) {
         setCamera(*options_.camera, *depth.mutable_camera());
         send("depth", depth.SerializeAsString());
     }
+    if (!frame.rgbSingle.empty()) sendRgb("single_rgb", frame, frame.rgbSingle);
     if (!frame.rgbRectified.empty())
         sendPair("rectified_rgb", "rectified_disparity", frame, frame.rgbRectified, frame.disparityRectified,
                  options_.rectifiedCamera);

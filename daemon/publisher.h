@@ -67,6 +67,7 @@ public:
 
 private:
     void send(const char* topic, const std::string& payload);
+    void sendRgb(const char* topic, const ProcessedFrame& frame, const cv::Mat& image);
     void sendPair(const char* rgbTopic, const char* disparityTopic, const ProcessedFrame& frame, const cv::Mat& rgb,
                   const Disparity& disparity, const std::optional<PublishedCamera>& camera);
     int drainSubscriptions();

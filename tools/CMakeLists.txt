@@ -4,5 +4,5 @@ target_include_directories(stereoisp_tools PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(stereoisp_tools PUBLIC stereoisp_isp stereoisp_datasets stereoisp_replay stereoisp_models stereoisp_learned stereoisp_sources stereoisp_daemon stereoisp_common opencv_imgcodecs opencv_calib3d opencv_aruco)
 
 add_executable(stereoisp main.cpp)
-target_link_libraries(stereoisp PRIVATE stereoisp_tools stereoisp_clients stereoisp_common)
+target_link_libraries(stereoisp PRIVATE stereoisp_tools stereoisp_clients stereoisp_viewer stereoisp_common)
 install(TARGETS stereoisp RUNTIME DESTINATION bin)

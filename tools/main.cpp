@@ -14,6 +14,7 @@
 #include <stdexcept>
 
 #include "clients/subscriber.h"
+#include "clients/viewer.h"
 #include "common/allocator.h"
 #include "common/cli.h"
 #include "common/curve_keys.h"
@@ -40,6 +41,7 @@ constexpr const char* kUsage =
     "commands:\n"
     "  synth INPUT_DIR --out FILE   synthesise a raw pair recording from RGB stereo data\n"
     "  sub ENDPOINT [--out DIR]     watch stereoispd's stream; write RGB + disparity with --out\n"
+    "  view ENDPOINT [--http H:P]   a live web page of the stream (RGB, disparity, plots)\n"
     "  ctl ENDPOINT status|get|set K V|record start F|record stop|snapshot DIR   control a running daemon\n"
     "  keygen FILE                  a CURVE key pair for the daemon or a client\n"
     "  info FILE                    print and validate a recording\n"
@@ -128,6 +130,34 @@ int subCommand(int argc, char** argv) {
     options.count = cli.getInteger("count", 0, 0, INT32_MAX);
     options.timeoutS = cli.getNumber("timeout", 10, 0.01, 86400);
     return runSubscriber(options, std::cout);
+}
+
+int viewCommand(int argc, char** argv) {
+    CommandLine cli("usage: stereoisp view ENDPOINT [--http 127.0.0.1:8080]\n\n"
+                    "Subscribes to stereoispd at ENDPOINT and serves a live page: the RGB, the colour-mapped\n"
+                    "disparity (measured / filled / none apart), disparity and depth under the cursor (depth with a\n"
+                    "calibrated rig), single camera vs stereo when the daemon runs with --publish-single, and plots of\n"
+                    "fps, latency p50/p99, pair skew and drops. Survives daemon restarts; says \"no stream\" when\n"
+                    "nothing arrives. Open the printed address in a browser; SIGINT stops it.",
+                    {{"http", "HOST:PORT", "where to serve the page (default 127.0.0.1:8080; port 0 = any free one)"},
+                     {"curve-server-key", "FILE", "the daemon's public key (.pub) when it runs with CURVE"},
+                     {"curve-key", "FILE", "this client's secret key file (`stereoisp keygen`)"}});
+    if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
+    if (cli.positional().size() != 1) throw UsageError("view needs exactly one ENDPOINT");
+    if (cli.has("curve-server-key") != cli.has("curve-key"))
+        throw UsageError("--curve-server-key and --curve-key go together");
+    ViewerOptions options;
+    options.endpoint = cli.positional()[0];
+    options.http = cli.get("http", options.http);
+    if (cli.has("curve-server-key")) {
+        options.curve.serverPublicKey = readCurveKeyFile(cli.get("curve-server-key"), false).publicKey;
+        options.curve.client = readCurveKeyFile(cli.get("curve-key"), true);
+    }
+    try {
+        return runViewer(options, std::cout);
+    } catch (const std::invalid_argument& e) {
+        throw UsageError(e.what());
+    }
 }
 
 int infoCommand(int argc, char** argv) {
@@ -440,11 +470,11 @@ int main(int argc, char** argv) {
     const std::map<std::string, int (*)(int, char**)> commands{
         {"synth", synthCommand}, {"sub", subCommand}, {"info", infoCommand}, {"noise", noiseCommand},
         {"train", trainCommand}, {"eval", evalCommand}, {"record", recordCommand}, {"import", importCommand}, {"bench", benchCommand},
-        {"devices", devicesCommand}, {"ctl", ctlCommand}, {"keygen", keygenCommand},
+        {"devices", devicesCommand}, {"ctl", ctlCommand}, {"view", viewCommand}, {"keygen", keygenCommand},
         {"rig", rigCommand}, {"calibrate", calibrateCommand}};
     const auto command = commands.find(argv[1]);
     if (command == commands.end()) {
-        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, ctl, keygen, info, noise, record, import, devices, rig, calibrate, train, eval, bench; see --help)\n";
+        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, view, ctl, keygen, info, noise, record, import, devices, rig, calibrate, train, eval, bench; see --help)\n";
         return 2;
     }
     try {

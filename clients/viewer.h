@@ -1,0 +1,32 @@
+#pragma once
+// `stereoisp view`: a live web page of what stereoispd publishes. One more subscriber of the
+// stream (it never slows the daemon: a slow viewer loses frames at its high-water mark) and a
+// small HTTP server on loopback serving the page (clients/viewer/index.html, embedded), the
+// latest RGB and single-view images (PNG) and colour-mapped disparity (JPEG), and the state as JSON.
+//
+// ZeroMQ reconnects by itself, so a daemon that restarts is picked up again; without a
+// message for `staleS` the page says "no stream".
+//
+// Thread rules: one thread receives, the HTTP server's threads read; the state between them
+// is guarded by one mutex.
+
+#include <iosfwd>
+#include <string>
+
+#include "clients/subscriber.h"
+
+namespace stereoisp {
+
+struct ViewerOptions {
+    std::string endpoint;                // the daemon's publish endpoint
+    std::string http = "127.0.0.1:8080";  // where the page is served; port 0 = any free one
+    CurveClientKeys curve;
+    double staleS = 2.0;                 // "no stream" after this long without a message
+    int jpegQuality = 90;  // of the disparity colour map
+};
+
+// Serves until SIGINT / SIGTERM; prints the page's address to `log` first. Returns the exit
+// status (0 stopped, 2 the address could not be bound).
+int runViewer(const ViewerOptions& options, std::ostream& log);
+
+}  // namespace stereoisp
