@@ -318,8 +318,8 @@ std::string Pipeline::run() {
     std::string error = stageError_.empty() ? source_.error() : stageError_;
     PipelineSnapshot last = snapshot(true);
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-    spdlog::info("{} pairs in {:.2f} s ({:.1f} fps), {} dropped, {} failed, latency p50 {:.1f} ms p99 {:.1f} ms",
-                 last.published, seconds, static_cast<double>(last.published) / seconds, last.dropped, last.failed,
+    spdlog::info("{} pairs in {:.2f} s ({:.1f} fps), {} acquired, {} dropped, {} failed, latency p50 {:.1f} ms p99 {:.1f} ms",
+                 last.published, seconds, static_cast<double>(last.published) / seconds, last.acquired, last.dropped, last.failed,
                  last.latency.p50Ms, last.latency.p99Ms);
     for (const auto& stage : last.stages)
         spdlog::info("  {:<8} mean {:6.2f} ms  p50 {:6.2f} ms  p99 {:6.2f} ms", stage.stage, stage.timing.meanMs,

@@ -204,3 +204,17 @@ TEST(DaemonConfig, CamerasDeliveringLinearRawTakeAColourMatrix) {
     EXPECT_NE(errorOf({"--source", "v4l2:/dev/a,/dev/b", "--colour-matrix", "1,1,1,1,1,1,1,1,1"}).find("invertible"),
               std::string::npos);
 }
+
+// One table (daemonCommandLine) gives the help, the config keys and the validation; the README's
+// option table must not fall behind it.
+TEST(DaemonConfig, EveryOptionIsInTheReadmeTable) {
+    std::ifstream in(std::string(STEREOISP_SOURCE_DIR) + "/README.md");
+    const std::string readme((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    ASSERT_FALSE(readme.empty());
+    const CommandLine cli = daemonCommandLine();
+    for (const OptionSpec& option : cli.options()) {
+        if (option.name == "help" || option.name == "version") continue;
+        EXPECT_NE(readme.find("`--" + option.name + "`"), std::string::npos)
+            << "--" << option.name << " is not in README.md's option table";
+    }
+}

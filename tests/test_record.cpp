@@ -144,6 +144,29 @@ TEST(Record, SigkillAtRandomInstantsLeavesEveryCompleteRecordReadable) {
     }
 }
 
+// The daemon too, killed while recording (--record) at random instants: the pipeline's
+// threads and the publisher are busy beside the writer, and nothing flushes on the way out.
+TEST(Record, DaemonSigkilledWhileRecordingLeavesEveryCompleteRecordReadable) {
+    TempDir dir;
+    std::mt19937 rng(11);
+    std::uniform_int_distribution<int> delayMs(0, 600);
+    for (int round = 0; round < 5; ++round) {
+        const auto out = dir / ("daemon-killed" + std::to_string(round) + ".sisp");
+        ChildProcess daemon({kDaemon, "--source", "replay:" + kSample.string(), "--loop", "--rate", "max", "--restorer",
+                             "bilinear", "--publish", "ipc://" + (dir / "d.ipc").string(), "--record", out.string()},
+                            dir / "daemon");
+        waitForSize(out, 1'100'000);  // recording has begun
+        std::this_thread::sleep_for(std::chrono::milliseconds(delayMs(rng)));
+        daemon.signal(SIGKILL);
+        EXPECT_EQ(daemon.wait(30s).status, 128 + SIGKILL);
+        RecordingReader reader(out);
+        EXPECT_GE(reader.size(), 1u) << "round " << round;
+        expectOnlyATornTail(reader);
+        RecordingReader in(kSample);
+        expectSamePairs(in, 0, reader, reader.size());
+    }
+}
+
 TEST(Record, FullDiskNamesTheErrorAndKeepsWhatWasWritten) {
     TempDir dir;
     const auto out = dir / "limited.sisp";

@@ -39,6 +39,17 @@ void printStatus(const v1::DaemonStatus& status) {
 
 }  // namespace
 
+CurveClientKeys curveClientKeys(const CommandLine& cli) {
+    if (cli.has("curve-server-key") != cli.has("curve-key"))
+        throw UsageError("--curve-server-key and --curve-key go together");
+    CurveClientKeys keys;
+    if (cli.has("curve-server-key")) {
+        keys.serverPublicKey = readCurveKeyFile(cli.get("curve-server-key"), false).publicKey;
+        keys.client = readCurveKeyFile(cli.get("curve-key"), true);
+    }
+    return keys;
+}
+
 int ctlCommand(int argc, char** argv) {
     CommandLine cli("usage: stereoisp ctl ENDPOINT status | get | set KEY VALUE | record start FILE | record stop |\n"
                     "                      snapshot DIR\n\n"
@@ -76,17 +87,10 @@ int ctlCommand(int argc, char** argv) {
     } else {
         throw UsageError("unknown ctl command '" + command + "' (status, get, set, record start|stop, snapshot)");
     }
-    std::string serverKey;
-    CurveKeyPair clientKeys;
-    if (cli.has("curve-server-key") != cli.has("curve-key"))
-        throw UsageError("--curve-server-key and --curve-key go together");
-    if (cli.has("curve-server-key")) {
-        serverKey = readCurveKeyFile(cli.get("curve-server-key"), false).publicKey;
-        clientKeys = readCurveKeyFile(cli.get("curve-key"), true);
-    }
+    const CurveClientKeys curve = curveClientKeys(cli);
     const int timeoutMs = static_cast<int>(cli.getNumber("timeout", 15, 0.1, 3600) * 1000);
-    const v1::ControlReply reply =
-        sendControlRequest(words[0], request, timeoutMs, serverKey, serverKey.empty() ? nullptr : &clientKeys);
+    const v1::ControlReply reply = sendControlRequest(words[0], request, timeoutMs, curve.serverPublicKey,
+                                                      curve.serverPublicKey.empty() ? nullptr : &curve.client);
     if (!reply.ok()) {
         std::cerr << "stereoisp ctl: " << reply.error() << "\n";
         return 1;

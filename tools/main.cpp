@@ -17,7 +17,6 @@
 #include "clients/viewer.h"
 #include "common/allocator.h"
 #include "common/cli.h"
-#include "common/curve_keys.h"
 #include "isp/mosaic.h"
 #include "isp/noise.h"
 #include "isp/stereo_matcher.h"
@@ -118,15 +117,10 @@ int subCommand(int argc, char** argv) {
                      {"curve-key", "FILE", "this client's secret key file (`stereoisp keygen`)"}});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     if (cli.positional().size() != 1) throw UsageError("sub needs exactly one ENDPOINT");
-    if (cli.has("curve-server-key") != cli.has("curve-key"))
-        throw UsageError("--curve-server-key and --curve-key go together");
     SubscribeOptions options;
     options.endpoint = cli.positional()[0];
     options.outDir = cli.get("out");
-    if (cli.has("curve-server-key")) {
-        options.curve.serverPublicKey = readCurveKeyFile(cli.get("curve-server-key"), false).publicKey;
-        options.curve.client = readCurveKeyFile(cli.get("curve-key"), true);
-    }
+    options.curve = curveClientKeys(cli);
     options.count = cli.getInteger("count", 0, 0, INT32_MAX);
     options.timeoutS = cli.getNumber("timeout", 10, 0.01, 86400);
     return runSubscriber(options, std::cout);
@@ -144,15 +138,10 @@ int viewCommand(int argc, char** argv) {
                      {"curve-key", "FILE", "this client's secret key file (`stereoisp keygen`)"}});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     if (cli.positional().size() != 1) throw UsageError("view needs exactly one ENDPOINT");
-    if (cli.has("curve-server-key") != cli.has("curve-key"))
-        throw UsageError("--curve-server-key and --curve-key go together");
     ViewerOptions options;
     options.endpoint = cli.positional()[0];
     options.http = cli.get("http", options.http);
-    if (cli.has("curve-server-key")) {
-        options.curve.serverPublicKey = readCurveKeyFile(cli.get("curve-server-key"), false).publicKey;
-        options.curve.client = readCurveKeyFile(cli.get("curve-key"), true);
-    }
+    options.curve = curveClientKeys(cli);
     try {
         return runViewer(options, std::cout);
     } catch (const std::invalid_argument& e) {
