@@ -30,7 +30,8 @@ CommandLine daemonCommandLine() {
         {"restorer", "NAME", "demosaic/denoise: fused-demosaicnet, demosaicnet (primary only), stereo-demosaicnet, "
                              "fused-bilinear, bilinear (primary only), classic (primary only: OpenCV demosaic + "
                              "non-local means); default fused-demosaicnet"},
-        {"model", "FILE", "weights for the learned restorers (default: the shipped models/weights/*.sispnet)"},
+        {"model", "FILE", "weights for the learned restorers: realtime (default: the shipped network for the domain), "
+                          "quality (the shipped quality network, ~10x the compute: replay and offline) or a .sispnet file"},
         {"max-disparity", "PX", "disparity search range in pixels (default: the recording's hint, else 128)"},
         {"device", "DEVICE", "where models run: cpu (default) or cuda"},
         {"precision", "P", "learned restorers' arithmetic: auto (default: bf16 where the CPU has AVX512-BF16 or AMX, "
@@ -151,6 +152,7 @@ std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const Sen
 // The shipped default networks (models/weights/, each with its model card).
 constexpr const char* kSrgbMosaicModel = "realtime_u3w16.sispnet";
 constexpr const char* kLinearRawModel = "realtime_u3w16_linear.sispnet";
+constexpr const char* kQualityModel = "quality_u4w32.sispnet";  // --model quality: replay and offline
 
 std::string modelDirectory() {
     // Installed: PREFIX/bin/stereoispd and PREFIX/share/stereoisp/models, wherever PREFIX is.
@@ -170,6 +172,17 @@ std::string defaultModel(const std::string& restorer, bool linearRaw) {
     return modelDirectory() + "/" + file;
 }
 
+std::string modelPath(const DaemonConfig& config, bool linearRaw) {
+    if (config.model.empty() || config.model == "realtime") return defaultModel(config.restorer, linearRaw);
+    if (config.model == "quality") {
+        if (linearRaw || config.restorer == "stereo-demosaicnet")
+            throw UsageError("--model quality: the quality network is trained on the paper's sRGB mosaics for "
+                             "demosaicnet and fused-demosaicnet only; use realtime (the default) here");
+        return modelDirectory() + "/" + kQualityModel;
+    }
+    return config.model;
+}
+
 // A network restores the domain it was trained on; the other one would give a wrong image
 // without any error, so it is refused here with the model that fits.
 std::unique_ptr<Restorer> checkedDomain(std::unique_ptr<Restorer> restorer, const std::string& model, bool linearRaw) {
@@ -186,7 +199,7 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
             throw UsageError("stereo-demosaicnet has no linear-raw path; use fused-demosaicnet, demosaicnet, fused-bilinear "
                              "or bilinear for linear raw");
         const bool learned = config.restorer.find("demosaicnet") != std::string::npos;
-        const std::string model = config.model.empty() ? defaultModel("demosaicnet", true) : config.model;
+        const std::string model = modelPath(config, true);
         std::unique_ptr<Restorer> inner =
             learned ? checkedDomain(makeLearnedRestorer(LearnedKind::Single, model, config.device,
                                                         static_cast<int>(config.threads), {}, config.precision),
@@ -205,7 +218,7 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
     const LearnedKind kind = config.restorer == "demosaicnet"  ? LearnedKind::Single
                              : config.restorer == "stereo-demosaicnet" ? LearnedKind::Stereo
                                                                        : LearnedKind::Fused;
-    const std::string model = config.model.empty() ? defaultModel(config.restorer, false) : config.model;
+    const std::string model = modelPath(config, false);
     return checkedDomain(
         makeLearnedRestorer(kind, model, config.device, static_cast<int>(config.threads), {}, config.precision), model,
         false);

@@ -57,6 +57,10 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
 // The shipped weights for a learned restorer and the domain of the samples (linear raw or
 // the paper's sRGB mosaics), from modelDirectory().
 std::string defaultModel(const std::string& restorer, bool linearRaw);
+// The weights --model names: "" or "realtime" = the shipped default for the domain, "quality" =
+// the shipped quality network (sRGB mosaics), else a file. Throws UsageError for a name
+// without such a network.
+std::string modelPath(const DaemonConfig& config, bool linearRaw);
 // PREFIX/share/stereoisp/models beside an installed stereoispd or stereoisp, else the source
 // tree's models/weights (STEREOISP_MODEL_DIR, set at build time).
 std::string modelDirectory();

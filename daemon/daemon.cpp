@@ -98,7 +98,7 @@ Daemon::Daemon(std::vector<std::string> args) : args_(std::move(args)), cli_(rea
     }
     restorer_ = makeRestorer(config_, sensor);
     if (config_.restorer.find("demosaicnet") != std::string::npos)
-        spdlog::info("model {}", config_.model.empty() ? defaultModel(config_.restorer, sensor.colour.has_value()) : config_.model);
+        spdlog::info("model {}", modelPath(config_, sensor.colour.has_value()));
 
     const std::optional<CurveServerConfig> curve = readCurveServerConfig(config_.curveSecret, config_.curveClients);
     PublisherOptions publishOptions;
@@ -275,8 +275,8 @@ std::vector<v1::Setting> Daemon::settings() const {
     add("no-fill", config_.fillHoles ? "false" : "true");
     add("max-disparity", std::to_string(static_cast<int>(config_.maxDisparity)));
     add("restorer", config_.restorer);
-    add("model", config_.model.empty() && config_.restorer.find("demosaicnet") != std::string::npos
-                     ? defaultModel(config_.restorer, source_->sensor().colour.has_value())
+    add("model", config_.restorer.find("demosaicnet") != std::string::npos
+                     ? modelPath(config_, source_->sensor().colour.has_value())
                      : config_.model);
     add("device", config_.device);
     add("precision", config_.precision);
@@ -303,8 +303,7 @@ v1::DaemonStatus Daemon::status() const {
         status.set_matcher(config_.matcher);
         status.set_restorer(config_.restorer);
         if (config_.restorer.find("demosaicnet") != std::string::npos)
-            status.set_model(config_.model.empty() ? defaultModel(config_.restorer, source_->sensor().colour.has_value())
-                                                   : config_.model);
+            status.set_model(modelPath(config_, source_->sensor().colour.has_value()));
         status.set_reloads(reloads_);
     }
     status.set_publish_endpoint(publisher_->endpoint());

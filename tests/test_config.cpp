@@ -218,3 +218,13 @@ TEST(DaemonConfig, EveryOptionIsInTheReadmeTable) {
             << "--" << option.name << " is not in README.md's option table";
     }
 }
+
+TEST(DaemonConfig, ModelNamesPickTheShippedNetworks) {
+    const DaemonConfig realtime = parse({"--source", "replay:x"});
+    EXPECT_NE(modelPath(realtime, false).find("realtime_u3w16.sispnet"), std::string::npos);
+    EXPECT_NE(modelPath(realtime, true).find("realtime_u3w16_linear.sispnet"), std::string::npos);
+    const DaemonConfig quality = parse({"--source", "replay:x", "--model", "quality"});
+    EXPECT_NE(modelPath(quality, false).find("quality_u4w32.sispnet"), std::string::npos);
+    EXPECT_THROW(modelPath(quality, true), UsageError) << "no quality network for linear raw yet";
+    EXPECT_EQ(modelPath(parse({"--source", "replay:x", "--model", "/tmp/mine.sispnet"}), false), "/tmp/mine.sispnet");
+}
