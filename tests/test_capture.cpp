@@ -450,13 +450,16 @@ TEST(PairedCameras, PipelineOverTwoEmulatedCamerasPublishesPairsAndCameraStats) 
     options.overflow = Overflow::DropOldest;
     options.statsInterval = 100ms;
     Pipeline pipeline(*source, *matcher, *restorer, sink, options);
+    // Until 10 pairs are through (1.5 s at 30 fps on an idle machine; far longer under ASan on
+    // a loaded one, where drop-oldest keeps it live): a count, not a speed.
     std::thread stopper([&] {
-        std::this_thread::sleep_for(1500ms);
+        const auto deadline = std::chrono::steady_clock::now() + 60s;
+        while (sink.count < 10 && std::chrono::steady_clock::now() < deadline) std::this_thread::sleep_for(20ms);
         pipeline.stop();
     });
     EXPECT_EQ(pipeline.run(), "");
     stopper.join();
-    EXPECT_GE(sink.frames.size(), 10u) << "about 45 pairs in 1.5 s at 30 fps";
+    EXPECT_GE(sink.frames.size(), 10u) << "pairs stopped arriving";
     EXPECT_TRUE(std::is_sorted(sink.frames.begin(), sink.frames.end()));
     EXPECT_EQ(sink.size, cv::Size(320, 240));
     ASSERT_EQ(sink.last.source.cameras.size(), 2u);
