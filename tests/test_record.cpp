@@ -162,8 +162,9 @@ TEST(Record, DaemonSigkilledWhileRecordingLeavesEveryCompleteRecordReadable) {
         RecordingReader reader(out);
         EXPECT_GE(reader.size(), 1u) << "round " << round;
         expectOnlyATornTail(reader);
+        // The samples are the sample's, looped; a loop's timestamps continue, so they are not compared.
         RecordingReader in(kSample);
-        expectSamePairs(in, 0, reader, reader.size());
+        expectSamePairs(in, in.size(), reader, reader.size());
     }
 }
 
