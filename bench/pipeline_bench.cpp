@@ -14,6 +14,7 @@
 #include "daemon/publisher.h"
 #include "datasets/stereo_dataset.h"
 #include "isp/colour.h"
+#include "isp/white_balance.h"
 #include "isp/fusion.h"
 #include "isp/mosaic.h"
 #include "isp/rectification.h"
@@ -145,14 +146,18 @@ void BM_RestoreFusedBilinear(benchmark::State& state) {
     setSize(state);
 }
 
-// Linear raw's colour stages around the restorer (isp/colour.h): white balance on the
+// Linear raw's colour stages around the restorer (isp/colour.h, isp/white_balance.h): the
+// automatic white balance's estimate (with the second argument 1), white balance on the
 // mosaic, then colour matrix, gamma and tone on the restored RGB.
 void BM_ColourStages(benchmark::State& state) {
     const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
     const cv::Mat rgb = makeBilinearRestorer()->restore({in.raw.primary, nullptr, kFormat, in.raw.noise});
-    const std::array<double, 3> gains{2.1, 1.0, 1.7};
+    std::array<double, 3> gains{2.1, 1.0, 1.7};
     const cv::Matx33d matrix(1.8, -0.6, -0.2, -0.3, 1.5, -0.2, 0.0, -0.5, 1.5);
+    const bool automatic = state.range(2) == 1;
+    const WhiteBalanceModel awb = WhiteBalanceModel::load(STEREOISP_AWB_MODEL);
     for (auto _ : state) {
+        if (automatic) gains = awb.estimate(in.raw.primary, kFormat);
         benchmark::DoNotOptimize(whiteBalanceMosaic(in.raw.primary, kFormat, gains));
         benchmark::DoNotOptimize(cameraToDisplay(rgb, matrix));
     }
@@ -255,7 +260,7 @@ BENCHMARK(BM_RestoreFusedBilinear) SIZES;
 BENCHMARK(BM_RestoreDemosaicNet) LEARNED_SIZES;
 BENCHMARK(BM_RestoreFusedDemosaicNet) LEARNED_SIZES;
 BENCHMARK(BM_Publish) SIZES;
-BENCHMARK(BM_ColourStages) SIZES;
+BENCHMARK(BM_ColourStages)->Args({640, 480, 0})->Args({640, 480, 1})->Args({1280, 720, 0})->Args({1280, 720, 1})->Unit(benchmark::kMillisecond);
 // Third argument: 0 = fused-bilinear restorer, 1 = fused-demosaicnet (the daemon's default),
 // 2 = the same in bf16, 3 = fused-demosaicnet with the previous default network (D5xW32).
 BENCHMARK(BM_PipelineEndToEnd)

@@ -15,7 +15,7 @@ target_link_libraries(stereoisp_daemon PUBLIC stereoisp_isp stereoisp_sources st
   opencv_imgcodecs opencv_imgproc)
 # Where the shipped weights are found: beside the executable's prefix (share/stereoisp/models,
 # so an installed or packaged tree is relocatable), else the source tree's.
-set(STEREOISP_MODEL_DIR "${PROJECT_SOURCE_DIR}/models/weights" CACHE PATH "Folder of the shipped .sispnet weights")
+set(STEREOISP_MODEL_DIR "${PROJECT_SOURCE_DIR}/models/weights" CACHE PATH "Folder of the shipped weights (.sispnet networks, .awb white balance)")
 target_compile_definitions(stereoisp_daemon PRIVATE STEREOISP_MODEL_DIR="${STEREOISP_MODEL_DIR}")
 
 add_executable(stereoispd main.cpp)
@@ -43,5 +43,5 @@ install(CODE "
        FILES ${CMAKE_CURRENT_BINARY_DIR}/for-install/stereoispd.conf)
 " COMPONENT daemon)
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/models/weights/ DESTINATION ${CMAKE_INSTALL_DATADIR}/stereoisp/models
-  COMPONENT daemon FILES_MATCHING PATTERN "*.sispnet" PATTERN "*.md" PATTERN "*.png" PATTERN "*.ckpt" EXCLUDE)
+  COMPONENT daemon FILES_MATCHING PATTERN "*.sispnet" PATTERN "*.awb" PATTERN "*.md" PATTERN "*.png" PATTERN "*.ckpt" EXCLUDE)
 install(FILES ${PROJECT_SOURCE_DIR}/README.md DESTINATION ${CMAKE_INSTALL_DATADIR}/doc/stereoisp COMPONENT daemon)

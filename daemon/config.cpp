@@ -49,7 +49,7 @@ CommandLine daemonCommandLine() {
                                "stereo gain live, e.g. in `stereoisp view`; costs a second restore)"},
         {"publish-depth", "", "calibrated rigs: also publish depth (metres, 32FC1, NaN where unmeasured: REP 117)"},
         {"depth-filled", "", "depth: include the filled disparities too"},
-        {"white-balance", "WB", "linear raw: auto (estimated per frame, smoothed over time) or R,G,B gains (default: "
+        {"white-balance", "WB", "linear raw: auto (estimated per frame by the shipped awb_linear model, smoothed over time) or R,G,B gains (default: "
                                 "the recording's or --colour-matrix camera's metadata)"},
         {"frame-id", "ID", "frame id of the primary camera in published camera models (default stereoisp_primary)"},
         {"version", "", "print the version and exit"},
@@ -165,6 +165,8 @@ std::string modelDirectory() {
     return STEREOISP_MODEL_DIR;
 }
 
+std::string whiteBalanceModelPath() { return modelDirectory() + "/awb_linear.awb"; }
+
 std::string defaultModel(const std::string& restorer, bool linearRaw) {
     const char* file = restorer == "stereo-demosaicnet" ? "stereo_d5w32.sispnet"
                        : linearRaw                      ? kLinearRawModel
@@ -209,8 +211,10 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
         if (!config.whiteBalance.empty() && config.whiteBalance != "auto")
             std::sscanf(config.whiteBalance.c_str(), "%lf,%lf,%lf", &colour.whiteBalance[0], &colour.whiteBalance[1],
                         &colour.whiteBalance[2]);
+        std::optional<WhiteBalanceModel> automatic;
+        if (config.whiteBalance == "auto") automatic = WhiteBalanceModel::load(whiteBalanceModelPath());
         return makeLinearColourRestorer(std::move(inner), config.restorer.rfind("fused-", 0) == 0, colour,
-                                        config.whiteBalance == "auto");
+                                        std::move(automatic));
     }
     if (config.restorer == "bilinear") return makeBilinearRestorer();
     if (config.restorer == "fused-bilinear") return makeFusedBilinearRestorer();

@@ -64,6 +64,8 @@ std::string modelPath(const DaemonConfig& config, bool linearRaw);
 // PREFIX/share/stereoisp/models beside an installed stereoispd or stereoisp, else the source
 // tree's models/weights (STEREOISP_MODEL_DIR, set at build time).
 std::string modelDirectory();
+// The shipped automatic white balance (--white-balance auto; fitted by `stereoisp fit-awb`).
+std::string whiteBalanceModelPath();
 Overflow overflowPolicy(const DaemonConfig& config, const PairSource& source);
 
 }  // namespace stereoisp

@@ -17,6 +17,7 @@ add_library(stereoisp_isp STATIC
   stereo_rig.cpp
   calibration_file.cpp
   rectification.cpp
-  colour.cpp)
+  colour.cpp
+  white_balance.cpp)
 target_include_directories(stereoisp_isp PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(stereoisp_isp PUBLIC opencv_core opencv_imgproc PRIVATE opencv_calib3d opencv_photo)

@@ -88,32 +88,6 @@ NoiseParams noiseAfterGamma(const NoiseParams& linear, double meanSignal, double
     return out;
 }
 
-std::array<double, 3> estimateWhiteBalance(const cv::Mat& cameraRgb) {
-    CV_Assert(cameraRgb.type() == CV_32FC3);
-    // Grey world, re-weighted: pixels far from grey under the current gains are coloured
-    // objects, not the light. (Grey edge, Minkowski 6, was worse on the val scenes: LP100
-    // single-awb 23.94 against 25.08 dB.)
-    cv::Vec3d gains(1, 1, 1);
-    for (int iteration = 0; iteration < 4; ++iteration) {
-        cv::Vec3d sum(0, 0, 0);
-        double weight = 0;
-        for (int y = 0; y < cameraRgb.rows; y += 2)
-            for (int x = 0; x < cameraRgb.cols; x += 2) {
-                const cv::Vec3f p = cameraRgb.at<cv::Vec3f>(y, x);
-                const double r = p[0] * gains[0], g = p[1], b = p[2] * gains[2];
-                const double luma = (r + g + b) / 3;
-                if (luma < 0.02 || std::max({p[0], p[1], p[2]}) > 0.95f) continue;  // noise floor, clipping
-                const double chroma = (std::abs(r - g) + std::abs(b - g)) / luma;
-                const double w = iteration == 0 ? 1.0 : 1.0 / (1.0 + 4.0 * chroma * chroma);
-                sum += cv::Vec3d(p[0], p[1], p[2]) * w;
-                weight += w;
-            }
-        if (weight <= 0 || sum[0] <= 0 || sum[2] <= 0) break;
-        gains = {sum[1] / sum[0], 1.0, sum[1] / sum[2]};
-    }
-    return {gains[0], 1.0, gains[2]};
-}
-
 namespace {
 
 cv::Vec3d srgbToLab(const cv::Vec3f& srgb) {

@@ -34,10 +34,6 @@ cv::Mat gammaEncode(const cv::Mat& linear);
 cv::Mat gammaDecode(const cv::Mat& encoded);
 NoiseParams noiseAfterGamma(const NoiseParams& linear, double meanSignal, double gain);
 
-// Automatic white balance: grey world over the pixels that are neither near black nor
-// clipped and whose chroma is not an outlier (iteratively re-weighted), as gains with green 1.
-std::array<double, 3> estimateWhiteBalance(const cv::Mat& cameraRgb);
-
 // Mean CIEDE2000 colour difference between two sRGB images in [0, 1] (D65).
 double meanCiede2000(const cv::Mat& srgbA, const cv::Mat& srgbB);
 // CIEDE2000 of two CIELAB colours (Sharma, Wu and Dalal 2005).

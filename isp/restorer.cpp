@@ -51,8 +51,9 @@ namespace {
 
 class LinearColourRestorer final : public Restorer {
 public:
-    LinearColourRestorer(std::unique_ptr<Restorer> inner, bool fuse, const ColourMetadata& colour, bool automatic)
-        : inner_(std::move(inner)), fuse_(fuse), colour_(colour), automatic_(automatic) {}
+    LinearColourRestorer(std::unique_ptr<Restorer> inner, bool fuse, const ColourMetadata& colour,
+                         std::optional<WhiteBalanceModel> automatic)
+        : inner_(std::move(inner)), fuse_(fuse), colour_(colour), automatic_(std::move(automatic)) {}
     std::string name() const override { return (fuse_ ? "linear-fused(" : "linear(") + inner_->name() + ")"; }
     bool usesSecondary() const override { return fuse_; }
     std::optional<ColourMetadata> colourUsed() const override { return used_; }
@@ -70,9 +71,7 @@ private:
     // Per frame an estimate, over time an exponential average of the log gains: a static scene
     // gets steady gains (no flicker); a new light is followed within about 20 frames.
     std::array<double, 3> smoothedWhiteBalance(const cv::Mat& mosaic, const BayerFormat& format) {
-        cv::Mat rgb = demosaicBilinear(mosaic, format), smooth;
-        cv::blur(rgb, smooth, {5, 5});
-        const auto estimate = estimateWhiteBalance(smooth);
+        const auto estimate = automatic_->estimate(mosaic, format);
         const double exposure = colour_.whiteBalance[1];  // the camera's brightness gain stays
         for (int c = 0; c < 3; ++c) {
             const double target = std::log(estimate[c] * exposure);
@@ -85,7 +84,7 @@ private:
     std::unique_ptr<Restorer> inner_;
     bool fuse_;
     ColourMetadata colour_;
-    bool automatic_;
+    std::optional<WhiteBalanceModel> automatic_;
     std::array<double, 3> logGains_{0, 0, 0};
     uint64_t frames_ = 0;
     std::optional<ColourMetadata> used_;
@@ -114,8 +113,9 @@ cv::Mat restoreLinearRaw(Restorer& singleView, const cv::Mat& primary, const War
 }
 
 std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, bool fuse,
-                                                   const ColourMetadata& colour, bool automaticWhiteBalance) {
-    return std::make_unique<LinearColourRestorer>(std::move(singleView), fuse, colour, automaticWhiteBalance);
+                                                   const ColourMetadata& colour,
+                                                   std::optional<WhiteBalanceModel> automaticWhiteBalance) {
+    return std::make_unique<LinearColourRestorer>(std::move(singleView), fuse, colour, std::move(automaticWhiteBalance));
 }
 
 }  // namespace stereoisp

@@ -13,6 +13,7 @@
 #include "isp/noise.h"
 #include "isp/fusion.h"
 #include "isp/warp.h"
+#include "isp/white_balance.h"
 
 namespace stereoisp {
 
@@ -53,11 +54,12 @@ cv::Mat restoreLinearRaw(Restorer& singleView, const cv::Mat& primary, const War
 
 // Linear raw to display sRGB around a single-view restorer: the views fused in the raw
 // linear domain (when `fuse`), white balance (fixed, or estimated per frame and smoothed over
-// time when `automaticWhiteBalance`), the network domain (gamma-encoded, isp/colour.h), the
+// time by `automaticWhiteBalance` when given), the network domain (gamma-encoded, isp/colour.h), the
 // inner restorer told how many views each pixel averages, then linearise, colour matrix,
 // gamma and tone.
 std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, bool fuse,
-                                                   const ColourMetadata& colour, bool automaticWhiteBalance);
+                                                   const ColourMetadata& colour,
+                                                   std::optional<WhiteBalanceModel> automaticWhiteBalance);
 
 // Single view: bilinear demosaic of the primary, no denoising.
 std::unique_ptr<Restorer> makeBilinearRestorer();

@@ -9,11 +9,19 @@
 #include "isp/noise.h"
 #include "isp/restorer.h"
 #include "isp/synthesis.h"
+#include "isp/white_balance.h"
 #include "test_images.h"
 
 using namespace stereoisp;
 
 namespace {
+
+// A model that takes grey world's word for the light, over a wide range.
+WhiteBalanceModel greyWorldModel() {
+    WhiteBalanceModel::Weights weights = WhiteBalanceModel::Weights::zeros();
+    weights(0, 0) = weights(1, 1) = 1;
+    return WhiteBalanceModel(weights, {-2, -2}, {2, 2});
+}
 
 cv::Mat smoothColours(int width, int height) {
     cv::Mat rgb(height, width, CV_32FC3);
@@ -68,22 +76,6 @@ TEST(Colour, WhiteBalanceActsOnEachCfaColour) {
     EXPECT_FLOAT_EQ(out.at<float>(1, 1), 0.25f);   // G
 }
 
-TEST(Colour, AutomaticWhiteBalanceFindsTheLightDespiteAColouredObject) {
-    // A grey world lit by a warm light, with a saturated green object over a fifth of it.
-    cv::Mat camera(60, 80, CV_32FC3);
-    cv::RNG rng(4);
-    for (int y = 0; y < camera.rows; ++y)
-        for (int x = 0; x < camera.cols; ++x) {
-            const float grey = 0.1f + 0.6f * static_cast<float>(rng.uniform(0.0, 1.0));
-            camera.at<cv::Vec3f>(y, x) = {grey / 2.1f, grey, grey / 1.7f};
-        }
-    camera(cv::Rect(0, 0, 40, 24)).setTo(cv::Scalar(0.05, 0.5, 0.05));
-    const auto gains = estimateWhiteBalance(camera);
-    EXPECT_NEAR(gains[0], 2.1, 0.1);
-    EXPECT_DOUBLE_EQ(gains[1], 1.0);
-    EXPECT_NEAR(gains[2], 1.7, 0.08);
-}
-
 TEST(Colour, Ciede2000MatchesSharmasTestData) {
     // Sharma, Wu and Dalal (2005), table 1: pairs 1, 7 and 17.
     EXPECT_NEAR(ciede2000({50.0, 2.6772, -79.7751}, {50.0, 0.0, -82.7485}), 2.0425, 1e-4);
@@ -101,7 +93,7 @@ TEST(Colour, AutomaticWhiteBalanceDoesNotFlickerOnAStillScene) {
     cv::multiply(camera, cv::Scalar(1 / 2.0, 1.0, 1 / 1.6), camera);  // a warm light
     const cv::Mat clean = mosaicFromRgb(camera, format);
     ColourMetadata colour;
-    auto restorer = makeLinearColourRestorer(makeBilinearRestorer(), false, colour, true);
+    auto restorer = makeLinearColourRestorer(makeBilinearRestorer(), false, colour, greyWorldModel());
     std::mt19937_64 rng(9);
     const NoiseParams noise{0.002, 1e-5};
     std::vector<std::array<double, 3>> gains;

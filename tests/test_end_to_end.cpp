@@ -527,5 +527,6 @@ TEST(EndToEnd_Linear, LinearRawIsDevelopedToSrgbWithTheRecordingsColour) {
                 learned, awb, bilinear, undeveloped);
     EXPECT_GT(bilinear, undeveloped + 5);
     EXPECT_GT(learned, bilinear + 2);
-    EXPECT_GT(awb, undeveloped + 3);
+    // The learned automatic white balance costs about 0.9 dB here (re-weighted grey world: 6.3).
+    EXPECT_GT(awb, learned - 1.5);
 }

@@ -24,6 +24,8 @@
 #include "isp/metrics.h"
 #include "isp/rectification.h"
 #include "isp/synthesis.h"
+#include "isp/white_balance.h"
+#include "daemon/config.h"
 #include "learned/learned_restorer.h"
 
 namespace fs = std::filesystem;
@@ -193,8 +195,10 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
     if (needsNetwork) single = makeLearnedRestorer(LearnedKind::Single, options.singleWeights, options.device, options.threads, {}, options.precision);
     std::printf("protocol v1.1, condition %s, CFA %s, %zu image(s)%s%s\n", condition.name.c_str(), options.cfa.c_str(),
                 scenes.size(), options.split.empty() ? "" : ", split: ", options.split.c_str());
+    const WhiteBalanceModel awb = WhiteBalanceModel::load(
+        options.whiteBalanceModel.empty() ? whiteBalanceModelPath() : options.whiteBalanceModel);
     std::map<std::string, std::vector<double>> psnr;
-    std::vector<double> deltaE;
+    std::vector<double> deltaE, deltaETrue;  // stereo-est-awb, and stereo-est for reference
     std::vector<std::string> names;
     for (std::size_t i = 0; i < scenes.size(); ++i) {
         const Scene& scene = scenes[i];
@@ -230,12 +234,10 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
             const WarpedView gt = warpToPrimary(draw.raw.secondary, disparityFromTruth(scene.disparity), format);
             score("stereo-gt", develop(*single, draw.raw.primary, &gt, draw.raw.noise, gains));
         }
-        // Automatic white balance from the image: red and blue against green from a bilinear
-        // demosaic of the raw; the exposure gain (rgb_gain) stays the camera's.
+        // Automatic white balance from the raw picture; the exposure gain (rgb_gain) stays the
+        // camera's, which set it.
         const std::array<double, 3> estimated = [&] {
-            cv::Mat rgb = demosaicBilinear(draw.raw.primary, format), smooth;
-            cv::blur(rgb, smooth, {5, 5});
-            const auto wb = estimateWhiteBalance(smooth);
+            const auto wb = awb.estimate(draw.raw.primary, format);
             return std::array<double, 3>{wb[0] * gains[1], gains[1], wb[2] * gains[1]};
         }();
         if (wants("single-awb")) score("single-awb", develop(*single, draw.raw.primary, nullptr, draw.raw.noise, estimated));
@@ -245,12 +247,16 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
             auto matcher = makeStereoMatcher(options.matcher, sgbm);
             const Disparity estimate = matcher->match({draw.raw.primary, draw.raw.secondary, format, draw.raw.noise});
             const WarpedView est = warpToPrimary(draw.raw.secondary, estimate, format);
-            if (wants("stereo-est")) score("stereo-est", develop(*single, draw.raw.primary, &est, draw.raw.noise, gains));
+            cv::Mat truthRgb;
+            scene.left.convertTo(truthRgb, CV_32FC3);
+            if (wants("stereo-est")) {
+                const cv::Mat rgb = develop(*single, draw.raw.primary, &est, draw.raw.noise, gains);
+                score("stereo-est", rgb);
+                deltaETrue.push_back(meanCiede2000(rgb, truthRgb));
+            }
             if (wants("stereo-est-awb")) {
                 const cv::Mat rgb = develop(*single, draw.raw.primary, &est, draw.raw.noise, estimated);
                 score("stereo-est-awb", rgb);
-                cv::Mat truthRgb;
-                scene.left.convertTo(truthRgb, CV_32FC3);
                 deltaE.push_back(meanCiede2000(rgb, truthRgb));
             }
         }
@@ -270,6 +276,9 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
         else std::printf(" |\n");
     }
     if (!deltaE.empty()) std::printf("\nmean CIEDE2000 of stereo-est-awb: %.2f\n", mean(deltaE));
+    if (!deltaETrue.empty())
+        std::printf("%smean CIEDE2000 of stereo-est (true white balance, for reference): %.2f\n", deltaE.empty() ? "\n" : "",
+                    mean(deltaETrue));
     std::printf("\nper image PSNR dB:\n| image |");
     for (const auto& row : rows) std::printf(" %s |", row.c_str());
     std::printf("%s\n|---|", deltaE.empty() ? "" : " deltaE |");

@@ -27,6 +27,7 @@
 #include "tools/bench.h"
 #include "tools/import.h"
 #include "tools/eval.h"
+#include "tools/fit_awb.h"
 #include "tools/synth.h"
 #include "tools/train.h"
 
@@ -51,6 +52,7 @@ constexpr const char* kUsage =
     "  calibrate FILE --board CxR --square M --out FILE   stereo calibration from a chessboard recording\n"
     "  noise FILE                   fit the cameras' noise model from a recording of a still scene\n"
     "  train --arch ARCH --out FILE  train a learned restorer (checkpointed, resumable)\n"
+    "  fit-awb --out FILE           fit the automatic white balance on the train split\n"
     "  eval INPUT_DIR... --single W  PROTOCOL.md v1 quality table and stereo metrics\n"
     "  bench                        the pipelines side by side: fps, latency, stages, PSNR, GMAC/s\n";
 
@@ -277,6 +279,28 @@ int trainCommand(int argc, char** argv) {
     return runTraining(options);
 }
 
+int fitAwbCommand(int argc, char** argv) {
+    CommandLine cli("usage: stereoisp fit-awb --out FILE [--data DIR] [--draws N] [--seed N] [--ridge L]\n\n"
+                    "Fits the automatic white balance (--white-balance auto) on PROTOCOL.md's train split: every photo is\n"
+                    "unprocessed into linear raw with random cameras, lights, brightness and noise (section 6's draws),\n"
+                    "and a linear model learns the light's gains from the cues of isp/white_balance.h. Prints the\n"
+                    "angular error of the light on held-out photos for the model, its prior alone and each cue.",
+                    {{"out", "FILE", "the model file to write"},
+                     {"data", "DIR", "the shared data folder (default ../shared/data)"},
+                     {"draws", "N", "draws per photo (default 6)"},
+                     {"seed", "N", "seed of the draws (default 1)"},
+                     {"ridge", "L", "ridge penalty on the cue weights (default 1e-3)"}});
+    if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
+    FitAwbOptions options;
+    options.output = cli.get("out");
+    if (options.output.empty()) throw UsageError("fit-awb needs --out FILE");
+    options.dataDir = cli.get("data", "../shared/data");
+    options.draws = static_cast<int>(cli.getInteger("draws", 6, 1, 1000));
+    options.seed = static_cast<uint64_t>(cli.getInteger("seed", 1, 0, INT32_MAX));
+    options.ridge = cli.getNumber("ridge", 1e-3, 0, 1e6);
+    return runFitAwb(options);
+}
+
 int calibrateCommand(int argc, char** argv) {
     CommandLine cli("usage: stereoisp calibrate RECORDING (--board COLSxROWS | --charuco COLSxROWS --marker M) --square M\n"
                     "                           --out FILE [--ros LEFT,RIGHT]\n\n"
@@ -362,6 +386,7 @@ int evalCommand(int argc, char** argv) {
                     "stereo-est, same, oracle) on stereo folders in the public layouts, with gains over `single`,\n"
                     "efficiencies and the section 3 stereo metrics; --images runs section 4 on photo folders.",
                     {{"single", "WEIGHTS", "single-view DemosaicNet weights (for single, oracle and the fused stereo rows)"},
+                     {"awb", "FILE", "linear conditions: the automatic white balance of the -awb rows (default: the shipped one)"},
                      {"stereo", "WEIGHTS", "Stereo DemosaicNet weights: adds the paper-* rows"},
                      {"condition", "COND", "P10 (default), P100, G10, clean"},
                      {"cfa", "ORDER", "RGGB (default), BGGR, GRBG, GBRG"},
@@ -400,6 +425,7 @@ int evalCommand(int argc, char** argv) {
     if (options.inputs.empty()) throw UsageError("eval needs at least one INPUT_DIR");
     options.imagesOnly = cli.has("images");
     options.singleWeights = cli.get("single");
+    options.whiteBalanceModel = cli.get("awb");
     options.stereoWeights = cli.get("stereo");
     options.condition = cli.get("condition", "P10");
     options.cfa = cli.get("cfa", "RGGB");
@@ -458,12 +484,12 @@ int main(int argc, char** argv) {
     }
     const std::map<std::string, int (*)(int, char**)> commands{
         {"synth", synthCommand}, {"sub", subCommand}, {"info", infoCommand}, {"noise", noiseCommand},
-        {"train", trainCommand}, {"eval", evalCommand}, {"record", recordCommand}, {"import", importCommand}, {"bench", benchCommand},
+        {"train", trainCommand}, {"fit-awb", fitAwbCommand}, {"eval", evalCommand}, {"record", recordCommand}, {"import", importCommand}, {"bench", benchCommand},
         {"devices", devicesCommand}, {"ctl", ctlCommand}, {"view", viewCommand}, {"keygen", keygenCommand},
         {"rig", rigCommand}, {"calibrate", calibrateCommand}};
     const auto command = commands.find(argv[1]);
     if (command == commands.end()) {
-        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, view, ctl, keygen, info, noise, record, import, devices, rig, calibrate, train, eval, bench; see --help)\n";
+        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, view, ctl, keygen, info, noise, record, import, devices, rig, calibrate, train, fit-awb, eval, bench; see --help)\n";
         return 2;
     }
     try {

@@ -1,4 +1,5 @@
 #include "tools/train.h"
+#include "tools/training_set.h"
 
 #include <unistd.h>
 #include <chrono>
@@ -25,51 +26,8 @@
 namespace fs = std::filesystem;
 
 namespace stereoisp {
+
 namespace {
-
-// PROTOCOL.md train split for colour reconstruction: the CQ100, CBSD68, WED-CDM100 and
-// Urban100-train photos and the left views of the train stereo scenes. The last 8 CBSD68 photos are held out to report
-// validation PSNR while training (not val-split data, which is never trained or tuned on).
-struct TrainingSet {
-    std::vector<cv::Mat> train, holdout;
-    std::vector<std::string> sources;
-};
-
-TrainingSet loadTrainingSet(const fs::path& data) {
-    TrainingSet set;
-    auto images = [](const fs::path& dir) {
-        std::vector<fs::path> files;
-        if (!fs::is_directory(dir)) throw std::runtime_error("training images not found: " + dir.string());
-        for (const auto& entry : fs::directory_iterator(dir)) {
-            const auto ext = entry.path().extension().string();
-            if (ext == ".png" || ext == ".jpg" || ext == ".tif" || ext == ".bmp") files.push_back(entry.path());
-        }
-        std::sort(files.begin(), files.end());
-        return files;
-    };
-    for (const char* folder : {"images/cq100", "images/wed-cdm100", "images/urban100-train"}) {
-        const auto files = images(data / folder);
-        for (const auto& file : files) set.train.push_back(readRgbImage(file));
-        set.sources.push_back(std::string(folder) + " (" + std::to_string(files.size()) + ")");
-    }
-    const auto cbsd = images(data / "images/cbsd68");
-    for (std::size_t i = 0; i < cbsd.size(); ++i)
-        (i + 8 < cbsd.size() ? set.train : set.holdout).push_back(readRgbImage(cbsd[i]));
-    set.sources.push_back("images/cbsd68 (" + std::to_string(cbsd.size() - 8) + ", last 8 held out for validation)");
-    int stereo = 0;
-    for (const char* scene : {"Jadeplant", "Pipes", "Shelves", "Vintage"}) {
-        const auto files = findStereoScenes(data / "stereo/middlebury2014q" / scene);
-        set.train.push_back(loadStereoScene(files[0]).left);
-        ++stereo;
-    }
-    for (const auto& files : findStereoScenes(data / "stereo/flyingthings3d/frames_cleanpass/TRAIN")) {
-        set.train.push_back(loadStereoScene(files).left);
-        ++stereo;
-    }
-    set.sources.push_back("left views of stereo/middlebury2014q {Jadeplant, Pipes, Shelves, Vintage} and "
-                          "flyingthings3d/frames_cleanpass/TRAIN (" + std::to_string(stereo) + ")");
-    return set;
-}
 
 models::TrainingBatch makeBatch(const TrainingSampler& sampler, const models::Architecture& arch, int n, int stage,
                                 double fusedShare, std::mt19937_64& rng) {

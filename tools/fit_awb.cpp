@@ -1,0 +1,149 @@
+#include "tools/fit_awb.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <functional>
+#include <numeric>
+#include <random>
+#include <sstream>
+#include <vector>
+
+#include "isp/mosaic.h"
+#include "isp/noise.h"
+#include "isp/synthesis.h"
+#include "isp/white_balance.h"
+#include "tools/training_set.h"
+
+namespace stereoisp {
+namespace {
+
+struct Example {
+    WhiteBalanceCues cues;
+    cv::Vec2d target;  // true log gains of red and blue against green
+    bool heldOut = false;
+};
+
+// The angle between the light the gains imply and the true one, in camera RGB (the usual
+// illuminant-estimation error).
+double angularErrorDegrees(const std::array<double, 3>& gains, const cv::Vec2d& trueLogGains) {
+    const cv::Vec3d estimated(1 / gains[0], 1, 1 / gains[2]);
+    const cv::Vec3d truth(std::exp(-trueLogGains[0]), 1, std::exp(-trueLogGains[1]));
+    const double c = estimated.dot(truth) / (cv::norm(estimated) * cv::norm(truth));
+    return std::acos(std::clamp(c, -1.0, 1.0)) * 180 / CV_PI;
+}
+
+struct ErrorSummary {
+    double mean = 0, median = 0, worstQuarter = 0;
+};
+
+ErrorSummary summarise(std::vector<double> errors) {
+    ErrorSummary s;
+    if (errors.empty()) return s;
+    std::sort(errors.begin(), errors.end());
+    s.mean = std::accumulate(errors.begin(), errors.end(), 0.0) / errors.size();
+    s.median = errors[errors.size() / 2];
+    const std::size_t from = errors.size() * 3 / 4;
+    s.worstQuarter = std::accumulate(errors.begin() + static_cast<std::ptrdiff_t>(from), errors.end(), 0.0) /
+                     static_cast<double>(errors.size() - from);
+    return s;
+}
+
+// Ridge regression of each log gain on the cues, intercept unpenalised.
+WhiteBalanceModel fit(const std::vector<Example>& examples, double ridge, bool interceptOnly, double margin) {
+    constexpr int n = WhiteBalanceCues::kValues + 1;
+    cv::Matx<double, n, n> normal = cv::Matx<double, n, n>::zeros();
+    cv::Matx<double, n, 2> right = cv::Matx<double, n, 2>::zeros();
+    cv::Vec2d low(1e9, 1e9), high(-1e9, -1e9);
+    std::size_t used = 0;
+    for (const Example& e : examples) {
+        if (e.heldOut) continue;
+        cv::Vec<double, n> x;
+        for (int i = 0; i < WhiteBalanceCues::kValues; ++i) x[i] = interceptOnly ? 0 : e.cues.values[static_cast<std::size_t>(i)];
+        x[n - 1] = 1;
+        normal += x * x.t();
+        for (int c = 0; c < 2; ++c) {
+            for (int i = 0; i < n; ++i) right(i, c) += x[i] * e.target[c];
+            low[c] = std::min(low[c], e.target[c]);
+            high[c] = std::max(high[c], e.target[c]);
+        }
+        ++used;
+    }
+    if (used < 2 * n) throw std::runtime_error("fit-awb: too few examples (" + std::to_string(used) + ")");
+    for (int i = 0; i + 1 < n; ++i) normal(i, i) += ridge * static_cast<double>(used);
+    if (interceptOnly)
+        for (int i = 0; i + 1 < n; ++i) normal(i, i) = 1;
+    cv::Matx<double, n, 2> solution;
+    if (!cv::solve(normal, right, solution, cv::DECOMP_CHOLESKY)) throw std::runtime_error("fit-awb: singular system");
+    return WhiteBalanceModel(solution.t(), low - cv::Vec2d(margin, margin), high + cv::Vec2d(margin, margin));
+}
+
+}  // namespace
+
+int runFitAwb(const FitAwbOptions& options) {
+    const TrainingSet set = loadTrainingSet(options.dataDir);
+    const BayerFormat format(BayerFormat::Order::RGGB, 16);
+    const std::vector<std::string> conditions{"LP10", "LP100", "LREAD", "Lclean"};
+    std::vector<Example> examples;
+    std::vector<const cv::Mat*> images;
+    for (const auto& image : set.train) images.push_back(&image);
+    for (const auto& image : set.holdout) images.push_back(&image);
+    std::printf("fit-awb: %zu photos x %d draws (camera, light, brightness, noise: one of LP10 LP100 LREAD Lclean)\n",
+                images.size(), options.draws);
+    for (std::size_t i = 0; i < images.size(); ++i) {
+        // Every tenth training photo and the held-out CBSD68 photos only score the fit.
+        const bool heldOut = i >= set.train.size() || i % 10 == 9;
+        const cv::Mat rgb = cropToEven(*images[i]);
+        for (int d = 0; d < options.draws; ++d) {
+            std::mt19937_64 rng(options.seed * 1000003 + i * 101 + static_cast<uint64_t>(d));
+            const LinearRawMetadata metadata = drawLinearRawMetadata(rng);
+            cv::Mat mosaic = mosaicFromRgb(unprocessToLinear(rgb, metadata), format);
+            const auto condition = parseLinearCondition(conditions[static_cast<std::size_t>(d) % conditions.size()]);
+            addNoise(mosaic, linearNoiseFor(*condition, mosaic, rng), rng);
+            Example e;
+            e.cues = measureWhiteBalanceCues(mosaic, format);
+            e.target = {std::log(metadata.whiteBalance[0] / metadata.whiteBalance[1]),
+                        std::log(metadata.whiteBalance[2] / metadata.whiteBalance[1])};
+            e.heldOut = heldOut;
+            examples.push_back(e);
+        }
+        std::fprintf(stderr, "\r%zu/%zu", i + 1, images.size());
+    }
+    std::fprintf(stderr, "\n");
+    constexpr double kMargin = 0.05;
+    const WhiteBalanceModel model = fit(examples, options.ridge, false, kMargin);
+    const WhiteBalanceModel prior = fit(examples, options.ridge, true, kMargin);
+    auto score = [&](const std::function<std::array<double, 3>(const Example&)>& estimator, bool heldOut) {
+        std::vector<double> errors;
+        for (const Example& e : examples)
+            if (e.heldOut == heldOut) errors.push_back(angularErrorDegrees(estimator(e), e.target));
+        return summarise(errors);
+    };
+    auto cue = [](int c) {
+        return [c](const Example& e) {
+            return std::array<double, 3>{std::exp(e.cues.values[2 * c]), 1, std::exp(e.cues.values[2 * c + 1])};
+        };
+    };
+    std::ostringstream report;
+    report << "fitted by: stereoisp fit-awb --draws " << options.draws << " --seed " << options.seed << " --ridge "
+           << options.ridge << "\n";
+    report << "data: PROTOCOL.md train split, unprocessed (section 6's camera, gain and brightness draws), noise LP10 / "
+              "LP100 / LREAD / Lclean in turn; every tenth photo and the 8 held-out CBSD68 photos score only\n";
+    report << "angular error of the light, degrees (mean / median / worst quarter), held-out examples:\n";
+    auto line = [&](const std::string& name, const std::function<std::array<double, 3>(const Example&)>& estimator) {
+        const ErrorSummary held = score(estimator, true), fitted = score(estimator, false);
+        char text[256];
+        std::snprintf(text, sizeof text, "  %-18s %5.2f / %5.2f / %5.2f   (fitted examples: %5.2f mean)\n", name.c_str(),
+                      held.mean, held.median, held.worstQuarter, fitted.mean);
+        report << text;
+    };
+    line("model", [&](const Example& e) { return model.estimate(e.cues); });
+    line("prior only", [&](const Example& e) { return prior.estimate(e.cues); });
+    for (int c = 0; c < WhiteBalanceCues::kCues; ++c) line(WhiteBalanceCues::names()[static_cast<std::size_t>(c)], cue(c));
+    std::fputs(report.str().c_str(), stdout);
+    model.save(options.output, report.str());
+    std::printf("wrote %s\n", options.output.c_str());
+    return 0;
+}
+
+}  // namespace stereoisp

@@ -1,0 +1,20 @@
+#pragma once
+// `stereoisp fit-awb`: fits the automatic white balance (isp/white_balance.h) on the train
+// split, unprocessed into random cameras' linear raw as PROTOCOL.md section 6 does.
+
+#include <cstdint>
+#include <string>
+
+namespace stereoisp {
+
+struct FitAwbOptions {
+    std::string dataDir;   // the shared data folder
+    std::string output;    // the model file
+    int draws = 6;         // cameras, lights and noise drawn per photo
+    uint64_t seed = 1;
+    double ridge = 1e-3;   // on the cue weights, not the intercept
+};
+
+int runFitAwb(const FitAwbOptions& options);
+
+}  // namespace stereoisp
