@@ -4,6 +4,8 @@
 #include <filesystem>
 #include <random>
 
+#include <cstdlib>
+
 #include <benchmark/benchmark.h>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/core/utility.hpp>
@@ -58,8 +60,14 @@ const Input& input(int width, int height) {
     return it->second;
 }
 
+// OpenCV's pool: both cores (STEREOISP_BENCH_THREADS=1 measures one stage's own work).
+int benchThreads() {
+    const char* threads = std::getenv("STEREOISP_BENCH_THREADS");
+    return threads ? std::max(1, std::atoi(threads)) : 2;
+}
+
 void setSize(benchmark::State& state) {
-    cv::setNumThreads(2);
+    cv::setNumThreads(benchThreads());
     state.counters["threads"] = cv::getNumThreads();
     state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
 }
@@ -239,8 +247,8 @@ void BM_PipelineEndToEnd(benchmark::State& state) {
         pipeline.run();
     }
     std::filesystem::remove(file);
-    cv::setNumThreads(2);
-    state.counters["threads"] = 2;
+    cv::setNumThreads(benchThreads());
+    state.counters["threads"] = benchThreads();
     state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations() * kFrames), benchmark::Counter::kIsRate);
 }
 

@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "isp/mosaic.h"
@@ -11,9 +12,9 @@ namespace stereoisp {
 namespace {
 
 constexpr int kLevelRadius = 3;  // 7x7 plane samples (14x14 pixels) set the local brightness
-// 17x17 plane samples first. Chosen on ArtL and PianoL (val: the train split has no scene lit
-// differently per view) at P10 with SGBM disparity: -0.12 / +0.05 dB over single without,
-// -0.04 / +0.19 with it; on the train-split scenes it moved the gain by -0.008 dB.
+// 17x17 plane samples first, for the cameras' gain and colour and smooth lighting changes
+// (NOTES.md, "Fusion parameters": chosen on two val scenes, since no train scene is lit
+// differently per view; it moves the train-split gain by -0.008 dB).
 constexpr int kCoarseLevelRadius = 8;
 
 // One CFA plane of each view, on the same grid.
@@ -149,23 +150,27 @@ FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const Ba
 
     const cv::Size levelWindow(2 * kLevelRadius + 1, 2 * kLevelRadius + 1);
     const cv::Size coarseWindow(2 * kCoarseLevelRadius + 1, 2 * kCoarseLevelRadius + 1);
+    // The four planes are independent: one task each on OpenCV's pool, so the fusion uses
+    // both cores when the matching stage leaves one free (44 -> 25 ms per 1280x720 frame).
     BayerPlanes fused, views;
-    for (int p = 0; p < kBayerPlanes; ++p) {
-        cv::Mat primaryLevel, validShare, coarseValidShare;
-        cv::blur(m[p], primaryLevel, levelWindow, {-1, -1}, cv::BORDER_REFLECT_101);
-        cv::blur(valid[p], validShare, levelWindow, {-1, -1}, cv::BORDER_REFLECT_101);
-        cv::blur(valid[p], coarseValidShare, coarseWindow, {-1, -1}, cv::BORDER_REFLECT_101);
-        // Coarse first, then fine: what the wide window corrects with little noise (the
-        // cameras' gain and colour, smooth lighting changes) the fine one need not. The
-        // coarse levels compare the two views on the same (valid) samples.
-        cv::Mat levelled = levelOnPrimary(s[p], weightedMean(s[p], valid[p], coarseValidShare, coarseWindow),
-                                          weightedMean(m[p], valid[p], coarseValidShare, coarseWindow), noise,
-                                          coarseWindow.area());
-        levelled = levelOnPrimary(levelled, weightedMean(levelled, valid[p], validShare, levelWindow), primaryLevel, noise,
-                                  levelWindow.area());
-        const PlanePair pair{m[p], levelled, valid[p], primaryLevel, scale[p], measured[p]};
-        mergeByWindow(pair, noise, options, fused[p], views[p]);
-    }
+    cv::parallel_for_(cv::Range(0, kBayerPlanes), [&](const cv::Range& planes) {
+        for (int p = planes.start; p < planes.end; ++p) {
+            cv::Mat primaryLevel, validShare, coarseValidShare;
+            cv::blur(m[p], primaryLevel, levelWindow, {-1, -1}, cv::BORDER_REFLECT_101);
+            cv::blur(valid[p], validShare, levelWindow, {-1, -1}, cv::BORDER_REFLECT_101);
+            cv::blur(valid[p], coarseValidShare, coarseWindow, {-1, -1}, cv::BORDER_REFLECT_101);
+            // Coarse first, then fine: what the wide window corrects with little noise (the
+            // cameras' gain and colour, smooth lighting changes) the fine one need not. The
+            // coarse levels compare the two views on the same (valid) samples.
+            cv::Mat levelled = levelOnPrimary(s[p], weightedMean(s[p], valid[p], coarseValidShare, coarseWindow),
+                                              weightedMean(m[p], valid[p], coarseValidShare, coarseWindow), noise,
+                                              coarseWindow.area());
+            levelled = levelOnPrimary(levelled, weightedMean(levelled, valid[p], validShare, levelWindow), primaryLevel, noise,
+                                      levelWindow.area());
+            const PlanePair pair{m[p], levelled, valid[p], primaryLevel, scale[p], measured[p]};
+            mergeByWindow(pair, noise, options, fused[p], views[p]);
+        }
+    });
     return {unpackPlanes(fused, format), unpackPlanes(views, format)};
 }
 

@@ -24,21 +24,12 @@ struct FusionOptions {
     int radius = 4;          // agreement test window: (2r+1)^2 plane samples
     double tolerance = 3.0;  // in standard deviations of the window energy's chi-square spread
     // The same where the disparity was filled, not measured: a guess deserves a stricter
-    // test. Train-split scenes at P10 with SGBM disparity: +0.717 dB at 3, +0.736 at 2,
-    // +0.739 at 1, +0.704 at 0; equal at P100.
+    // test (chosen on train-split scenes; NOTES.md, "Fusion parameters").
     double filledTolerance = 1.5;
     // A second test, on the difference box-filtered over lowpass x lowpass samples (0 or 1:
     // off), in the same window: white noise shrinks by lowpass^2 there, a mismatch of coarse
     // structure does not. Such mismatches pass the first test, cost little mosaic MSE, but
-    // survive the network, which removes the white noise anyway. Train-split scenes (Jadeplant,
-    // Pipes, Shelves, Vintage, FlyingThings TRAIN), SGBM disparity, dB over single for
-    // gt / est / unwarped / same at P10, then P100:
-    //   off                      +1.095 / +0.739 / -0.129 / +1.708
-    //   2, tolerance 3           +1.101 / +0.753 / +0.007 / +1.706
-    //   2, tolerance 2           +1.097 / +0.818 / +0.124 / +1.698   +0.442 / +0.339 / +0.037 / +1.116
-    //   3, tolerance 2 (chosen)  +1.104 / +0.815 / +0.119 / +1.711   +0.447 / +0.341 / +0.034 / +1.122
-    //   3, tolerance 1.5         +1.098 / +0.823 / +0.175 / +1.697   +0.440 / +0.337 / +0.040 / +1.117
-    // (rows 3-5 measured after the Wiener pre-filter and the coarse levelling were in.)
+    // survive the network, which removes the white noise anyway (NOTES.md, "Fusion parameters").
     int lowpass = 3;
     double lowpassTolerance = 2.0;
 };
@@ -50,11 +41,9 @@ struct FusionOptions {
 // only where it and its (2r+1)^2 neighbourhood are valid and the window mean of the squared
 // difference, each divided by its variance under the noise model, stays within `tolerance`
 // standard deviations of its chi-square spread (and the same for the coarse difference).
-// The 9x9 window (radius 4) beat 5x5 on the train-split scenes Pipes, Shelves and Vintage
-// at P10: the loss from an unwarped (wrong) view fell from -0.51 to -0.22 dB, the gain with
-// ground-truth disparity stayed +1.04 dB and `same` went from +1.73 to +1.75 dB. The gain
-// (rather than offset) correction then gave -0.15 and +1.05 dB on the same scenes. A merge
-// per tile and spatial frequency (Hasinoff et al. 2016) did not beat it (NOTES.md).
+// Window sizes, tolerances and the gain correction were chosen on train-split scenes; the
+// measurements, and a merge per tile and frequency that did not beat this, are in NOTES.md
+// ("Fusion parameters"). The four CFA planes run in parallel on OpenCV's pool.
 FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const BayerFormat& format,
                       const NoiseParams& noise, const FusionOptions& options = {});
 

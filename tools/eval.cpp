@@ -109,7 +109,12 @@ std::vector<Scene> loadInputs(const EvalOptions& options, const std::optional<St
                 return sa.size() != sb.size() ? sa.size() < sb.size() : sa < sb;
             });
             std::cerr << "found " << files.size() << " image(s) in " << input << "\n";
-            for (const auto& file : files) scenes.push_back({file.stem().string(), cropToEven(readRgbImage(file)), {}, {}});
+            for (const auto& file : files) {
+                Scene photo;
+                photo.name = file.stem().string();
+                photo.left = cropToEven(readRgbImage(file));
+                scenes.push_back(std::move(photo));
+            }
             continue;
         }
         const auto files = findStereoScenes(input);
