@@ -27,6 +27,15 @@ if(STEREOISP_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()
+# ThreadSanitizer for the threaded parts, the pipeline and the publisher (scripts/tsan.sh).
+option(STEREOISP_TSAN "Build with ThreadSanitizer" OFF)
+if(STEREOISP_TSAN)
+  if(STEREOISP_SANITIZE)
+    message(FATAL_ERROR "STEREOISP_TSAN and STEREOISP_SANITIZE exclude each other: use two build folders")
+  endif()
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=thread)
+endif()
 # The parsers alone, with ASan + UBSan, and their libFuzzer targets (clang): scripts/fuzz.sh.
 option(STEREOISP_FUZZ "Build only the input parsers and the fuzz targets of fuzz/" OFF)
 

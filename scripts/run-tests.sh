@@ -10,4 +10,6 @@ build_dir="${STEREOISP_BUILD_DIR:-build}"
 scripts/fuzz.sh "${STEREOISP_FUZZ_RUNS:-20000}"
 # The core, recording, capture and daemon tests again under ASan + UBSan.
 scripts/sanitize.sh
+# The threaded parts (pipeline, publisher, service) under ThreadSanitizer.
+scripts/tsan.sh
 ctest --test-dir "$build_dir" --output-on-failure --parallel "$(nproc)"

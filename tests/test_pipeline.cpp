@@ -182,14 +182,16 @@ TEST(Pipeline, AStageStuckOnOnePairStopsTheWatchdogAndOnlyThen) {
 }
 
 TEST(Pipeline, AReplacedMatcherTakesOverBetweenTwoPairsWithoutLosingOne) {
-    MemorySource source(20000);
+    MemorySource source(2000);
     FlakyMatcher first({});
     auto restorer = makeFusedBilinearRestorer();
     CollectingSink sink;
     PipelineOptions options;
     Pipeline pipeline(source, first, *restorer, sink, options);
     std::thread running([&] { pipeline.run(); });
-    std::this_thread::sleep_for(std::chrono::milliseconds(30));
+    // Replaced mid-stream: after the first frames are out (however fast this build runs).
+    const auto giveUp = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    while (sink.count < 10 && std::chrono::steady_clock::now() < giveUp) std::this_thread::sleep_for(std::chrono::milliseconds(1));
     class Named final : public StereoMatcher {
     public:
         std::string name() const override { return "second"; }
@@ -200,7 +202,7 @@ TEST(Pipeline, AReplacedMatcherTakesOverBetweenTwoPairsWithoutLosingOne) {
     };
     pipeline.replaceMatcher(std::make_unique<Named>());
     running.join();
-    ASSERT_EQ(sink.frames.size(), 20000u) << "a replay loses nothing, replaced stage or not";
+    ASSERT_EQ(sink.frames.size(), 2000u) << "a replay loses nothing, replaced stage or not";
     const auto firstSecond = std::find(sink.matchers.begin(), sink.matchers.end(), "second");
     ASSERT_NE(firstSecond, sink.matchers.end()) << "the replacement never ran";
     EXPECT_NE(firstSecond, sink.matchers.begin()) << "the first matcher ran first";
