@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
 #include <memory>
 
 #include <libraw/libraw.h>
@@ -19,13 +20,35 @@ std::string trimmed(const char* text) {
 
 RawStill readRawStill(const std::filesystem::path& file) {
     const std::string name = file.string();
-    auto fail = [&](const std::string& why) { return RawStillError(name + ": " + why); };
     std::error_code ec;
-    if (!std::filesystem::is_regular_file(file, ec)) throw fail("not found or not a regular file");
+    if (!std::filesystem::is_regular_file(file, ec)) throw RawStillError(name + ": not found or not a regular file");
+    const auto size = std::filesystem::file_size(file, ec);
+    if (ec) throw RawStillError(name + ": cannot be read (" + ec.message() + ")");
+    if (size > kMaxRawFileBytes)
+        throw RawStillError(name + ": " + std::to_string(size >> 20) + " MiB is larger than any raw still (limit " +
+                            std::to_string(kMaxRawFileBytes >> 20) + " MiB)");
+    std::vector<char> bytes(static_cast<std::size_t>(size));
+    std::ifstream in(file, std::ios::binary);
+    if (!in.read(bytes.data(), static_cast<std::streamsize>(bytes.size())))
+        throw RawStillError(name + ": cannot be read");
+    return readRawStill(bytes.data(), bytes.size(), name);
+}
+
+RawStill readRawStill(const void* bytes, std::size_t size, const std::string& name) {
+    auto fail = [&](const std::string& why) { return RawStillError(name + ": " + why); };
     // LibRaw's object is large (hundreds of KiB): on the heap, owned here.
     auto raw = std::make_unique<LibRaw>();
-    if (const int rc = raw->open_file(name.c_str()); rc != LIBRAW_SUCCESS)
+    raw->imgdata.params.max_raw_memory_mb = kMaxRawMemoryMb;
+    // LibRaw reads from the buffer without writing to it.
+    if (const int rc = raw->open_buffer(const_cast<void*>(bytes), size); rc != LIBRAW_SUCCESS)
         throw fail(std::string("cannot be read as a raw image (") + libraw_strerror(rc) + ")");
+    // The header's size is believed only as far as the file could hold it: LibRaw allocates
+    // the raw image by it before decoding a byte (a damaged header: gigabytes for a few bytes).
+    const uint64_t rawSamples = uint64_t{raw->imgdata.sizes.raw_width} * raw->imgdata.sizes.raw_height;
+    if (rawSamples > kMaxSamplesPerFileByte * size)
+        throw fail("its header claims " + std::to_string(raw->imgdata.sizes.raw_width) + "x" +
+                   std::to_string(raw->imgdata.sizes.raw_height) + " samples, more than " + std::to_string(size) +
+                   " bytes can hold (truncated or damaged)");
     if (const int rc = raw->unpack(); rc != LIBRAW_SUCCESS)
         throw fail(std::string("raw data cannot be decoded (") + libraw_strerror(rc) + ")");
     const auto& d = raw->imgdata;

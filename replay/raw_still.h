@@ -40,5 +40,15 @@ struct RawStill {
 // Reads one raw still. Per-CFA-colour black levels are brought to the lowest of them (the
 // samples of the others are lowered by the difference), so one black level holds.
 RawStill readRawStill(const std::filesystem::path& file);
+// The same from bytes in memory (`name` for the messages); the file variant reads the file
+// and calls this one.
+RawStill readRawStill(const void* bytes, std::size_t size, const std::string& name);
+
+// Limits on what a raw still may claim: the file size, LibRaw's working memory, and the
+// samples a header may announce per byte of file (lossless raw compression reaches ~3:1 on
+// 16-bit samples; 16 leaves room for any real file and refuses a header that lies).
+constexpr uint64_t kMaxRawFileBytes = uint64_t{1} << 30;
+constexpr unsigned kMaxRawMemoryMb = 2048;
+constexpr uint64_t kMaxSamplesPerFileByte = 16;
 
 }  // namespace stereoisp

@@ -102,6 +102,41 @@ TEST(RawStill, FilesThatAreNotBayerRawAreNamed) {
     EXPECT_NE(errorOf(dir / "cut.dng").find("cut.dng"), std::string::npos);
 }
 
+// A header that claims far more samples than its file holds is refused before LibRaw
+// allocates by it (a damaged header would otherwise cost gigabytes for a few bytes).
+TEST(RawStill, AHeaderClaimingMoreThanTheFileHoldsIsRefused) {
+    TempDir dir;
+    DngContent content;
+    content.width = content.height = 32;
+    content.samples.assign(32 * 32, 1000);
+    writeDng(dir / "good.dng", content);
+    EXPECT_NO_THROW(readRawStill(dir / "good.dng"));
+    // Rewrite ImageWidth and ImageLength (tags 256, 257) in the first IFD to 60000.
+    std::string bytes = readFile(dir / "good.dng");
+    ASSERT_EQ(bytes.substr(0, 2), "II");
+    auto u16 = [&](std::size_t at) { return static_cast<unsigned>(static_cast<uint8_t>(bytes[at]) | static_cast<uint8_t>(bytes[at + 1]) << 8); };
+    auto u32 = [&](std::size_t at) { return u16(at) | u16(at + 2) << 16; };
+    const std::size_t ifd = u32(4);
+    int patched = 0;
+    for (unsigned i = 0; i < u16(ifd); ++i) {
+        const std::size_t entry = ifd + 2 + 12 * i;
+        const unsigned tag = u16(entry), type = u16(entry + 2);
+        if (tag != 256 && tag != 257) continue;
+        const uint32_t huge = 60000;
+        if (type == 3) bytes[entry + 8] = static_cast<char>(huge & 0xff), bytes[entry + 9] = static_cast<char>(huge >> 8);
+        else for (int b = 0; b < 4; ++b) bytes[entry + 8 + b] = static_cast<char>(huge >> (8 * b));
+        ++patched;
+    }
+    ASSERT_EQ(patched, 2);
+    writeFile(dir / "huge.dng", bytes);
+    try {
+        readRawStill(dir / "huge.dng");
+        FAIL() << "a 60000x60000 header in a few kilobytes was accepted";
+    } catch (const RawStillError& e) {
+        EXPECT_NE(std::string(e.what()).find("huge.dng: its header claims 60000x60000 samples"), std::string::npos) << e.what();
+    }
+}
+
 TEST(Import, RawStillPairsReplayAsLinearRawThroughTheDaemon) {
     TempDir dir;
     const StereoScene scene = loadStereoScene(findStereoScenes(kScenes / "ArtL")[0]);
