@@ -1,6 +1,7 @@
 #include "daemon/config.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <cstdlib>
@@ -32,7 +33,9 @@ CommandLine daemonCommandLine() {
                              "non-local means); default fused-demosaicnet"},
         {"model", "FILE", "weights for the learned restorers: realtime (default: the shipped network for the domain), "
                           "quality (the shipped quality network, ~10x the compute: replay and offline) or a .sispnet file"},
-        {"max-disparity", "PX", "disparity search range in pixels (default: the recording's hint, else 128)"},
+        {"max-disparity", "PX", "disparity search range in pixels (default: from --min-depth, else the recording's hint, else 128)"},
+        {"min-depth", "M", "calibrated rig: the nearest distance to match, in metres; sets the search range to "
+                           "focal x baseline / M, rounded up to the matcher's step (the recording's worst case may be far wider)"},
         {"device", "DEVICE", "where models run: cpu (default) or cuda"},
         {"precision", "P", "learned restorers' arithmetic: auto (default: bf16 where the CPU has AVX512-BF16 or AMX, "
                            "else fp32), fp32 or bf16"},
@@ -91,6 +94,7 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
     config.model = cli.get("model");
     config.maxDisparity = static_cast<float>(cli.getNumber("max-disparity", 0, 0, 1024));
     config.source.maxDisparity = config.maxDisparity;
+    config.minDepth = cli.getNumber("min-depth", 0, 0, 1e6);
     config.device = cli.get("device", config.device);
     config.precision = cli.get("precision", config.precision);
     if (config.precision != "auto" && config.precision != "fp32" && config.precision != "bf16")
@@ -141,10 +145,25 @@ std::unique_ptr<PairSource> makeSource(const DaemonConfig& config) {
     return std::make_unique<RecordingTee>(std::move(source), options);
 }
 
-std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const SensorInfo& sensor) {
+float searchRangeForMinDepth(const StereoRig& rig, double minDepth) {
+    // depth = focal * baseline / (disparity + doffs)
+    const double disparity = rig.focal() * rig.baseline() / minDepth - rig.doffs();
+    return static_cast<float>(std::clamp(std::ceil(disparity), 16.0, 1024.0));
+}
+
+std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const SensorInfo& sensor,
+                                           const std::optional<StereoRig>& rig) {
     SgbmOptions options;
-    if (config.maxDisparity > 0) options.maxDisparity = config.maxDisparity;
-    else if (sensor.maxDisparity > 0) options.maxDisparity = sensor.maxDisparity;
+    if (config.maxDisparity > 0) {
+        options.maxDisparity = config.maxDisparity;
+    } else if (config.minDepth > 0) {
+        if (!rig)
+            throw UsageError("--min-depth needs a calibrated rig (--calibration FILE, or a recording that carries one); "
+                             "use --max-disparity PX without one");
+        options.maxDisparity = searchRangeForMinDepth(*rig, config.minDepth);
+    } else if (sensor.maxDisparity > 0) {
+        options.maxDisparity = sensor.maxDisparity;
+    }
     options.fillHoles = config.fillHoles;
     return makeStereoMatcher(config.matcher, options);
 }

@@ -24,7 +24,8 @@ struct DaemonConfig {
     bool fillHoles = true;
     std::string restorer = "fused-demosaicnet";
     std::string model;                   // weights of the learned restorers; "" = the shipped default
-    float maxDisparity = 0;              // 0 = the source's hint, else 128
+    float maxDisparity = 0;              // 0 = from --min-depth, else the source's hint, else 128
+    double minDepth = 0;                 // metres; with a calibrated rig sets the search range
     std::string device = "cpu";
     std::string precision = "auto";  // of the learned restorers: auto, fp32 or bf16
     unsigned threads = 2;
@@ -50,7 +51,13 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli);
 
 // Builders; each throws an error naming what could not be set up.
 std::unique_ptr<PairSource> makeSource(const DaemonConfig& config);  // with --record, a recording tee
-std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const SensorInfo& sensor);
+// The search range: --max-disparity, else what --min-depth needs on the calibrated `rig`, else
+// the source's hint, else 128.
+std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const SensorInfo& sensor,
+                                           const std::optional<StereoRig>& rig);
+// The disparity of the nearest point, in whole pixels (16-1024); the matcher rounds it up to
+// its own step (32 full-resolution pixels for the raw SGBM, which matches at half size).
+float searchRangeForMinDepth(const StereoRig& rig, double minDepth);
 // For linear raw (the sensor carries colour metadata) the restorer is wrapped in the colour
 // stages; a restorer without a linear-raw path is refused.
 std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorInfo& sensor);

@@ -20,7 +20,7 @@ namespace stereoisp {
 namespace {
 
 // Keys swapped together: one rebuild of the stage they configure.
-const std::set<std::string> kMatcherKeys{"matcher", "no-fill", "max-disparity"};
+const std::set<std::string> kMatcherKeys{"matcher", "no-fill", "max-disparity", "min-depth"};
 const std::set<std::string> kRestorerKeys{"restorer", "model", "device", "precision", "white-balance"};
 
 std::set<std::string> changedKeys(const CommandLine& a, const CommandLine& b) {
@@ -55,7 +55,7 @@ void writePng(const std::filesystem::path& path, const cv::Mat& image) {
 }  // namespace
 
 const std::vector<std::string>& Daemon::liveKeys() {
-    static const std::vector<std::string> keys{"matcher",       "no-fill",      "max-disparity", "restorer",
+    static const std::vector<std::string> keys{"matcher",       "no-fill",      "max-disparity", "min-depth", "restorer",
                                                "model",         "device",       "precision",     "white-balance",
                                                "rgb-encoding",  "stats-interval", "log-level"};
     return keys;
@@ -85,11 +85,11 @@ Daemon::Daemon(std::vector<std::string> args) : args_(std::move(args)), cli_(rea
     }
     source_ = std::move(tee);
     const SensorInfo& sensor = source_->sensor();
-    matcher_ = makeMatcher(config_, sensor);
     // A recording carries its rig; --calibration overrides it (and is the only way for cameras).
     rig_ = sensor.rig;
     if (!config_.source.calibration.empty())
         rig_ = readCalibration(config_.source.calibration, {static_cast<int>(sensor.width), static_cast<int>(sensor.height)});
+    matcher_ = makeMatcher(config_, sensor, rig_);
     if (rig_) {
         rectifier_ = std::make_unique<StereoRectifier>(*rig_);
         spdlog::info("calibrated rig: rectified focal {:.1f} px, baseline {:.4g} m, doffs {:.2f} px; matching on "
@@ -233,7 +233,7 @@ std::string Daemon::apply(CommandLine next, bool strict) {
         return std::any_of(changed.begin(), changed.end(), [&](const std::string& key) { return group.count(key) > 0; });
     };
     // Build everything first: a model that fails to load leaves the running stages as they are.
-    std::unique_ptr<StereoMatcher> matcher = touches(kMatcherKeys) ? makeMatcher(config, sensor) : nullptr;
+    std::unique_ptr<StereoMatcher> matcher = touches(kMatcherKeys) ? makeMatcher(config, sensor, rig_) : nullptr;
     std::unique_ptr<Restorer> restorer = touches(kRestorerKeys) ? makeRestorer(config, sensor) : nullptr;
     std::set<std::string> applied;
     for (const auto& key : changed)
@@ -274,6 +274,7 @@ std::vector<v1::Setting> Daemon::settings() const {
     add("matcher", config_.matcher);
     add("no-fill", config_.fillHoles ? "false" : "true");
     add("max-disparity", std::to_string(static_cast<int>(config_.maxDisparity)));
+    add("min-depth", config_.minDepth > 0 ? std::to_string(config_.minDepth) : "");
     add("restorer", config_.restorer);
     add("model", config_.restorer.find("demosaicnet") != std::string::npos
                      ? modelPath(config_, source_->sensor().colour.has_value())

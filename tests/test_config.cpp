@@ -41,7 +41,30 @@ TEST(DaemonConfig, ParsesTheDocumentedForms) {
     const DaemonConfig eightPaths = parse({"--source", "replay:x", "--matcher", "sgbm-raw-8path", "--no-fill"});
     EXPECT_EQ(eightPaths.matcher, "sgbm-raw-8path");
     EXPECT_FALSE(eightPaths.fillHoles);
-    EXPECT_EQ(makeMatcher(eightPaths, SensorInfo{})->name(), "sgbm-raw-8path");
+    EXPECT_EQ(makeMatcher(eightPaths, SensorInfo{}, std::nullopt)->name(), "sgbm-raw-8path");
+}
+
+// A rig's engineer knows the nearest distance, not the disparity: --min-depth turns one into
+// the other through the calibration, and refuses to guess without one.
+TEST(DaemonConfig, MinDepthSetsTheSearchRangeThroughTheCalibration) {
+    const StereoRig rig = rectifiedRig({640, 480}, 700, 0.12, 320, 240);  // f B = 84 px m
+    SensorInfo sensor;
+    sensor.maxDisparity = 256;  // the recording's worst case
+    const DaemonConfig near = parse({"--source", "replay:x", "--min-depth", "0.5"});
+    EXPECT_EQ(searchRangeForMinDepth(rig, 0.5), 168.f) << "84 / 0.5";
+    EXPECT_EQ(makeMatcher(near, sensor, rig)->maxDisparity(), 192.f) << "168 up to the raw SGBM's 32-pixel step";
+    EXPECT_EQ(makeMatcher(parse({"--source", "replay:x", "--min-depth", "2"}), sensor, rig)->maxDisparity(), 64.f);
+    EXPECT_EQ(searchRangeForMinDepth(rig, 100), 16.f) << "never below 16";
+    EXPECT_EQ(makeMatcher(parse({"--source", "replay:x", "--min-depth", "0.5", "--max-disparity", "64"}), sensor, rig)
+                  ->maxDisparity(), 64.f) << "an explicit range wins";
+    EXPECT_EQ(makeMatcher(parse({"--source", "replay:x"}), sensor, rig)->maxDisparity(), 256.f) << "else the hint";
+    try {
+        makeMatcher(near, sensor, std::nullopt);
+        FAIL() << "--min-depth without a rig was accepted";
+    } catch (const UsageError& e) {
+        EXPECT_NE(std::string(e.what()).find("--min-depth needs a calibrated rig"), std::string::npos);
+    }
+    EXPECT_NE(errorOf({"--source", "replay:x", "--min-depth", "-1"}).find("min-depth"), std::string::npos);
 }
 
 TEST(DaemonConfig, BadValuesAreNamed) {

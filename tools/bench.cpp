@@ -172,7 +172,7 @@ DaemonConfig configFor(const std::string& pipeline) {
 void runPipeline(const DaemonConfig& config, const BenchInput& input, ReplayOptions replay, Overflow overflow,
                  BenchSink& sink, std::string* restorerName) {
     ReplaySource source(input.file, replay);
-    auto matcher = makeMatcher(config, source.sensor());
+    auto matcher = makeMatcher(config, source.sensor(), source.sensor().rig);
     auto restorer = makeRestorer(config, source.sensor());
     if (restorerName) *restorerName = restorer->name();
     PipelineOptions options;
