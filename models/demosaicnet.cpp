@@ -159,6 +159,61 @@ DemosaicNet::DemosaicNet(DemosaicNet&&) noexcept = default;
 DemosaicNet& DemosaicNet::operator=(DemosaicNet&&) noexcept = default;
 DemosaicNet::Impl& DemosaicNet::impl() { return *impl_; }
 
+DemosaicNet DemosaicNet::stereoFromSingle(DemosaicNet& single, bool validity) {
+    const Architecture& from = single.architecture();
+    if (from.kind != Architecture::Kind::Single || from.topology != Architecture::Topology::Flat)
+        throw ModelError("a stereo network starts from a flat single-view one, not " + from.describe());
+    Architecture to = from;
+    to.kind = Architecture::Kind::Stereo;
+    to.validity = validity;
+    DemosaicNet stereo(to, 0);
+    auto* source = dynamic_cast<DemosaicNetModule*>(single.impl_->module.get());
+    auto* target = dynamic_cast<DemosaicNetModule*>(stereo.impl_->module.get());
+    torch::NoGradGuard noGrad;
+    // A batch norm that passes its input through, plus the bias the single conv had
+    // (eps is what the running variance makes up to 1).
+    auto identity = [](torch::nn::BatchNorm2dImpl& norm, const torch::Tensor& bias) {
+        norm.weight.fill_(1);
+        norm.bias.copy_(bias);
+        norm.running_mean.zero_();
+        norm.running_var.fill_(1.0 - norm.options.eps());
+    };
+    // Trunk: single [conv, ReLU] x depth, conv; stereo [conv, BN, ReLU] x depth, conv.
+    std::size_t s = 0, t = 0;
+    for (int layer = 0; layer < from.depth; ++layer, s += 2, t += 3) {
+        auto& in = *source->trunk[s]->as<torch::nn::Conv2d>();
+        auto& out = *target->trunk[t]->as<torch::nn::Conv2d>();
+        out.weight.zero_();
+        if (layer == 0) {
+            out.weight.narrow(1, 0, 4).copy_(in.weight.narrow(1, 0, 4));  // the primary's planes
+            out.weight.narrow(1, 8, 1).copy_(in.weight.narrow(1, 4, 1));  // the noise plane
+        } else {
+            out.weight.copy_(in.weight);
+        }
+        identity(*target->trunk[t + 1]->as<torch::nn::BatchNorm2d>(), in.bias);
+    }
+    // The last trunk conv: the single's 12 outputs are the first 12 of 24 (the primary's
+    // full-resolution features after the pixel shuffle), the second view's start at zero.
+    auto& lastIn = *source->trunk[s]->as<torch::nn::Conv2d>();
+    auto& lastOut = *target->trunk[t]->as<torch::nn::Conv2d>();
+    lastOut.weight.zero_();
+    lastOut.bias.zero_();
+    lastOut.weight.narrow(0, 0, 12).copy_(lastIn.weight);
+    lastOut.bias.narrow(0, 0, 12).copy_(lastIn.bias);
+    // Full resolution: inputs [features 0-2, primary, features 3-5, secondary] against the
+    // single's [features, primary]; then BN, ReLU and the 1x1 conv to RGB.
+    auto& fullIn = *source->full[0]->as<torch::nn::Conv2d>();
+    auto& fullOut = *target->full[0]->as<torch::nn::Conv2d>();
+    fullOut.weight.zero_();
+    fullOut.weight.narrow(1, 0, 6).copy_(fullIn.weight);
+    identity(*target->full[1]->as<torch::nn::BatchNorm2d>(), fullIn.bias);
+    auto& rgbIn = *source->full[2]->as<torch::nn::Conv2d>();
+    auto& rgbOut = *target->full[3]->as<torch::nn::Conv2d>();
+    rgbOut.weight.copy_(rgbIn.weight);
+    rgbOut.bias.copy_(rgbIn.bias);
+    return stereo;
+}
+
 const Architecture& DemosaicNet::architecture() const { return impl_->module->architecture; }
 
 int64_t DemosaicNet::parameterCount() const {

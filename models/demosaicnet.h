@@ -75,6 +75,12 @@ public:
     static DemosaicNet load(const std::string& path);
     void save(const std::string& path) const;
 
+    // The paper's stage 1 from a trained single-view network: the same flat stack as a Stereo
+    // DemosaicNet whose weights for the second view (and validity) are zero and whose batch
+    // norms are the identity, so in eval mode it restores exactly as `single` does, whatever
+    // the second view; training then teaches it to use that view. ModelError for a U-Net.
+    static DemosaicNet stereoFromSingle(DemosaicNet& single, bool validity);
+
     const Architecture& architecture() const;
     int64_t parameterCount() const;
     // Multiply-accumulates per full-resolution output pixel, for FLOP figures.

@@ -125,6 +125,27 @@ TEST(DemosaicNet, FoldedBatchNormInferenceMatchesTheTrainedNetwork) {
     EXPECT_NE(infer(fresh, input, 4, 4), folded);
 }
 
+// The paper's stage 1 counted honestly: a stereo network made from a trained single-view one
+// restores exactly as that one does, whatever its second view holds, until it is trained.
+TEST(DemosaicNet, AStereoNetworkStartedFromASingleOneRestoresAsItDoes) {
+    DemosaicNet single(models::parseArchitecture("single:D2xW8:F6"), 3);
+    models::Trainer trainer(single, 1e-3);
+    models::TrainingBatch batch{2, 4, 4, randomInput(single.architecture(), 4, 4, 1), std::vector<float>(2 * 3 * 8 * 8, 0.5f)};
+    batch.input.resize(2 * 5 * 16);
+    for (int i = 0; i < 5; ++i) trainer.step(batch);  // biases and weights away from their start
+    DemosaicNet stereo = DemosaicNet::stereoFromSingle(single, true);
+    EXPECT_EQ(stereo.architecture().describe(), "stereo:D2xW8:F6:validity");
+    const auto singleInput = randomInput(single.architecture(), 4, 4, 2);
+    auto stereoInput = randomInput(stereo.architecture(), 4, 4, 3);  // a random second view and validity
+    const std::size_t plane = 16;
+    std::copy_n(singleInput.begin(), 4 * plane, stereoInput.begin());                   // the primary
+    std::copy_n(singleInput.begin() + 4 * plane, plane, stereoInput.begin() + 8 * plane);  // the noise plane
+    const auto expected = infer(single, singleInput, 4, 4), got = infer(stereo, stereoInput, 4, 4);
+    ASSERT_EQ(expected.size(), got.size());
+    for (std::size_t i = 0; i < got.size(); ++i) ASSERT_NEAR(got[i], expected[i], 1e-5) << i;
+    EXPECT_THROW(DemosaicNet::stereoFromSingle(stereo, false), models::ModelError);
+}
+
 TEST(Trainer, LossFallsOnSynthesisedPatchesAndCheckpointsResume) {
     std::vector<cv::Mat> images;
     for (uint64_t s = 0; s < 4; ++s) images.push_back(randomTexture(160, 96, s, 2.0));

@@ -154,6 +154,10 @@ int runTraining(const TrainOptions& options) {
 
     models::DemosaicNet net = options.init.empty() ? models::DemosaicNet(arch, options.seed)
                                                    : models::DemosaicNet::load(options.init);
+    // A stereo network may start from a single-view one (the paper's stage 1; its steps count).
+    if (!options.init.empty() && arch.kind == models::Architecture::Kind::Stereo &&
+        net.architecture().kind == models::Architecture::Kind::Single)
+        net = models::DemosaicNet::stereoFromSingle(net, arch.validity);
     if (!(net.architecture() == arch))
         throw models::ModelError(options.init + " is " + net.architecture().describe() + ", not " + arch.describe());
     net.to(options.device);
