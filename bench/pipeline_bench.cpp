@@ -1,10 +1,9 @@
 // Speed of each pipeline stage and of the whole pipeline (PROTOCOL.md section 5).
 // Input: FlyingThings3D TEST/A/0000/0006 centre-cropped to the benchmark size, synthesised
 // to raw at P10 (seed 1000). Run: build/bench/pipeline_bench [--benchmark_filter=...]
+#include <cstdlib>
 #include <filesystem>
 #include <random>
-
-#include <cstdlib>
 
 #include <benchmark/benchmark.h>
 #include <opencv2/imgproc.hpp>

@@ -144,8 +144,9 @@ WhiteBalanceCues measureWhiteBalanceCues(const cv::Mat& mosaic, const BayerForma
         gains = {sum[1] / sum[0], 1, sum[1] / sum[2]};
     }
     putCue(cues, 4, achromatic);
-    cues.values[10] = median(logRed);
-    cues.values[11] = median(logBlue);
+    // The median chroma is already in log chroma.
+    cues.values[2 * 5] = median(logRed);
+    cues.values[2 * 5 + 1] = median(logBlue);
     return cues;
 }
 

@@ -10,6 +10,7 @@
 #include <iostream>
 #include <map>
 #include <numeric>
+#include <optional>
 #include <random>
 #include <sstream>
 
@@ -200,8 +201,11 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
     if (needsNetwork) single = makeLearnedRestorer(LearnedKind::Single, options.singleWeights, options.device, options.threads, {}, options.precision);
     std::printf("protocol v1.1, condition %s, CFA %s, %zu image(s)%s%s\n", condition.name.c_str(), options.cfa.c_str(),
                 scenes.size(), options.split.empty() ? "" : ", split: ", options.split.c_str());
-    const WhiteBalanceModel awb = WhiteBalanceModel::load(
-        options.whiteBalanceModel.empty() ? whiteBalanceModelPath() : options.whiteBalanceModel);
+    // The automatic white balance only for the rows that use it.
+    const bool automaticRows = wants("single-awb") || wants("stereo-est-awb");
+    std::optional<WhiteBalanceModel> awb;
+    if (automaticRows)
+        awb = WhiteBalanceModel::load(options.whiteBalanceModel.empty() ? whiteBalanceModelPath() : options.whiteBalanceModel);
     std::map<std::string, std::vector<double>> psnr;
     std::vector<double> deltaE, deltaETrue;  // stereo-est-awb, and stereo-est for reference
     std::vector<std::string> names;
@@ -241,10 +245,11 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
         }
         // Automatic white balance from the raw picture; the exposure gain (rgb_gain) stays the
         // camera's, which set it.
-        const std::array<double, 3> estimated = [&] {
-            const auto wb = awb.estimate(draw.raw.primary, format);
-            return std::array<double, 3>{wb[0] * gains[1], gains[1], wb[2] * gains[1]};
-        }();
+        std::array<double, 3> estimated = gains;
+        if (awb) {
+            const auto wb = awb->estimate(draw.raw.primary, format);
+            estimated = {wb[0] * gains[1], gains[1], wb[2] * gains[1]};
+        }
         if (wants("single-awb")) score("single-awb", develop(*single, draw.raw.primary, nullptr, draw.raw.noise, estimated));
         if (wants("stereo-est") || wants("stereo-est-awb")) {
             SgbmOptions sgbm;
