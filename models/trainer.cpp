@@ -18,7 +18,8 @@ void setTorchThreads(int threads) {
     if (threads > 0) torch::set_num_threads(threads);
 }
 
-Trainer::Trainer(DemosaicNet& net, double learningRate) : net_(net), state_(std::make_unique<State>()) {
+Trainer::Trainer(DemosaicNet& net, double learningRate, bool frozenBatchNorm)
+    : net_(net), frozenBatchNorm_(frozenBatchNorm), state_(std::make_unique<State>()) {
     state_->optimizer = std::make_unique<torch::optim::Adam>(net.impl().module->parameters(),
                                                              torch::optim::AdamOptions(learningRate));
 }
@@ -33,6 +34,9 @@ void Trainer::setLearningRate(double learningRate) {
 double Trainer::step(const TrainingBatch& batch) {
     auto& module = net_.impl().module;
     module->train();
+    if (frozenBatchNorm_)
+        for (const auto& child : module->modules(false))
+            if (auto* norm = child->as<torch::nn::BatchNorm2d>()) norm->eval();
     net_.impl().inference.reset();
     const Architecture& a = net_.architecture();
     const torch::Device device(net_.device());

@@ -19,7 +19,10 @@ struct TrainingBatch {
 
 class Trainer {
 public:
-    Trainer(DemosaicNet& net, double learningRate);
+    // frozenBatchNorm: batch norms normalise with their running statistics while training
+    // (and keep them), as at inference. A network made from another (stereoFromSingle) then
+    // starts training from exactly the function it was given; batch statistics would not.
+    Trainer(DemosaicNet& net, double learningRate, bool frozenBatchNorm = false);
     ~Trainer();
 
     double step(const TrainingBatch& batch);  // one Adam step; returns the batch's mean squared error
@@ -34,6 +37,7 @@ public:
 private:
     struct State;
     DemosaicNet& net_;
+    bool frozenBatchNorm_;
     std::unique_ptr<State> state_;
 };
 

@@ -144,6 +144,26 @@ TEST(DemosaicNet, AStereoNetworkStartedFromASingleOneRestoresAsItDoes) {
     ASSERT_EQ(expected.size(), got.size());
     for (std::size_t i = 0; i < got.size(); ++i) ASSERT_NEAR(got[i], expected[i], 1e-5) << i;
     EXPECT_THROW(DemosaicNet::stereoFromSingle(stereo, false), models::ModelError);
+
+    // Training starts from that function only with frozen batch norms: batch statistics
+    // would normalise the inherited features into others (its first loss is not the single's).
+    const std::vector<float> target(2 * 3 * 8 * 8, 0.25f);
+    auto stereoBatchInput = randomInput(stereo.architecture(), 4, 4, 4);
+    stereoBatchInput.resize(2 * 10 * plane);
+    const auto secondInput = randomInput(stereo.architecture(), 4, 4, 5);
+    std::copy_n(secondInput.begin(), 10 * plane, stereoBatchInput.begin() + 10 * plane);
+    std::vector<float> singleBatchInput;
+    for (int n = 0; n < 2; ++n) {
+        const auto* image = stereoBatchInput.data() + n * 10 * plane;
+        singleBatchInput.insert(singleBatchInput.end(), image, image + 4 * plane);
+        singleBatchInput.insert(singleBatchInput.end(), image + 8 * plane, image + 9 * plane);
+    }
+    models::Trainer still(single, 0.0);
+    const double singleLoss = still.step({2, 4, 4, singleBatchInput, target});
+    DemosaicNet frozen = DemosaicNet::stereoFromSingle(single, true), free = DemosaicNet::stereoFromSingle(single, true);
+    models::Trainer frozenTrainer(frozen, 0.0, true), freeTrainer(free, 0.0, false);
+    EXPECT_NEAR(frozenTrainer.step({2, 4, 4, stereoBatchInput, target}), singleLoss, 1e-6 * singleLoss);
+    EXPECT_GT(std::abs(freeTrainer.step({2, 4, 4, stereoBatchInput, target}) - singleLoss), 1e-3 * singleLoss);
 }
 
 TEST(Trainer, LossFallsOnSynthesisedPatchesAndCheckpointsResume) {

@@ -155,13 +155,14 @@ int runTraining(const TrainOptions& options) {
     models::DemosaicNet net = options.init.empty() ? models::DemosaicNet(arch, options.seed)
                                                    : models::DemosaicNet::load(options.init);
     // A stereo network may start from a single-view one (the paper's stage 1; its steps count).
-    if (!options.init.empty() && arch.kind == models::Architecture::Kind::Stereo &&
-        net.architecture().kind == models::Architecture::Kind::Single)
-        net = models::DemosaicNet::stereoFromSingle(net, arch.validity);
+    const bool fromSingle = !options.init.empty() && arch.kind == models::Architecture::Kind::Stereo &&
+                            net.architecture().kind == models::Architecture::Kind::Single;
+    if (fromSingle) net = models::DemosaicNet::stereoFromSingle(net, arch.validity);
     if (!(net.architecture() == arch))
         throw models::ModelError(options.init + " is " + net.architecture().describe() + ", not " + arch.describe());
     net.to(options.device);
-    models::Trainer trainer(net, options.learningRate);
+    // Its batch norms stay frozen: batch statistics would start it from another function.
+    models::Trainer trainer(net, options.learningRate, fromSingle);
     const std::string checkpoint = options.checkpoint.empty() ? options.output + ".ckpt" : options.checkpoint;
     int64_t step = trainer.loadCheckpoint(checkpoint);
     double previousSeconds = 0;
@@ -260,7 +261,7 @@ int runTraining(const TrainOptions& options) {
          << options.threads << " threads, device " << options.device << ")\n";
     if (!options.init.empty())
         card << "- Started from " << options.init << " (" << options.initSteps << " steps): " << options.initSteps + step
-             << " steps in all\n";
+             << " steps in all" << (fromSingle ? "; batch norms frozen (running statistics) while training" : "") << "\n";
     card << "- Validation while training (8 held-out CBSD68 photos, 128x128 centre crops, "
          << (arch.domain == models::Architecture::Domain::LinearRaw ? "unprocessed, LP10, true metadata" : "P10")
          << ", seeds 1000+i):\n";
