@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
@@ -53,6 +55,21 @@ void putCue(WhiteBalanceCues& cues, int cue, const cv::Vec3d& statistic) {
     cues.values[2 * cue + 1] = usable ? std::log(statistic[1] / statistic[2]) : 0.0;
 }
 
+// Natural log to 1.3e-4 (a histogram bin is 0.04 wide; least-squares quartic for log2(1 + m)): exponent bits plus a cubic in
+// the mantissa, several times cheaper than std::log for the contrast histogram's 40000 logs.
+// x must be positive and finite.
+inline float approximateLog(float x) {
+    uint32_t bits = 0;
+    std::memcpy(&bits, &x, sizeof bits);
+    const int exponent = static_cast<int>(bits >> 23) - 127;
+    bits = (bits & 0x007fffffu) | 0x3f800000u;  // the mantissa as a float in [1, 2)
+    float mantissa = 0;
+    std::memcpy(&mantissa, &bits, sizeof mantissa);
+    const float m = mantissa - 1;
+    const float log2OfMantissa = m * (1.4385454f + m * (-0.6780715f + m * (0.3236105f + m * -0.0842732f)));
+    return (static_cast<float>(exponent) + log2OfMantissa) * 0.69314718f;
+}
+
 double median(std::vector<double>& values) {
     if (values.empty()) return 0;
     auto middle = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
@@ -62,7 +79,7 @@ double median(std::vector<double>& values) {
 
 }  // namespace
 
-WhiteBalanceCues measureWhiteBalanceCues(const cv::Mat& mosaic, const BayerFormat& format) {
+WhiteBalanceCues measureWhiteBalanceCues(const cv::Mat& mosaic, const BayerFormat& format, const ChromaGrid& grid) {
     WhiteBalanceCues cues;
     const cv::Mat binned = binnedCameraRgb(mosaic, format);
     cv::Mat rgb, brightest, nearClipped;
@@ -144,14 +161,86 @@ WhiteBalanceCues measureWhiteBalanceCues(const cv::Mat& mosaic, const BayerForma
         gains = {sum[1] / sum[0], 1, sum[1] / sum[2]};
     }
     putCue(cues, 4, achromatic);
+    // Before the median below reorders logRed and logBlue apart.
+    if (grid.bins > 0) {
+        const float last = static_cast<float>(grid.bins - 1), perBin = static_cast<float>(1 / grid.step);
+        const float origin[2] = {static_cast<float>(grid.origin[0]), static_cast<float>(grid.origin[1])};
+        auto bin = [&](float logChroma, int axis) {  // the nearest bin, without libm's round
+            return static_cast<int>(std::clamp((logChroma - origin[axis]) * perBin, 0.0f, last) + 0.5f);
+        };
+        cv::Mat pixels = cv::Mat::zeros(grid.bins, grid.bins, CV_32FC1), contrast = pixels.clone();
+        // Every sixth sample is plenty for the histograms (held-out error as with every third)
+        // and keeps the estimate within the colour stages' 3 ms per 640x480 frame.
+        constexpr std::size_t kStride = 6;
+        for (std::size_t i = 0; i < logRed.size(); i += kStride)
+            pixels.at<float>(bin(static_cast<float>(logRed[i]), 0), bin(static_cast<float>(logBlue[i]), 1)) += 1;
+        for (std::size_t i = 0; i < samples.size(); i += kStride) {
+            const cv::Vec3f& e = samples[i].edge;
+            if (e[0] > 0 && e[1] > 0 && e[2] > 0)
+                contrast.at<float>(bin(approximateLog(e[1] / e[0]), 0), bin(approximateLog(e[1] / e[2]), 1)) += 1;
+        }
+        for (cv::Mat* counts : {&pixels, &contrast}) {
+            const double total = cv::sum(*counts)[0];
+            if (total > 0) *counts /= total;
+        }
+        cues.histograms = {pixels, contrast};
+    }
     // The median chroma is already in log chroma.
     cues.values[2 * 5] = median(logRed);
     cues.values[2 * 5 + 1] = median(logBlue);
     return cues;
 }
 
-WhiteBalanceModel::WhiteBalanceModel(const Weights& weights, const cv::Vec2d& lowLogGain, const cv::Vec2d& highLogGain)
-    : weights_(weights), low_(lowLogGain), high_(highLogGain) {
+cv::Vec2d ChromaFilter::estimate(const std::array<cv::Mat, 2>& histograms, const cv::Vec2d& cueEstimate) const {
+    if (histograms[0].empty()) return cueEstimate;
+    cv::Mat score = bias.clone();
+    for (std::size_t h = 0; h < 2; ++h) {
+        cv::Mat part;
+        cv::matchTemplate(histograms[h], filters[h], part, cv::TM_CCORR);
+        score += part;
+    }
+    const int n = lights();
+    const double spread = 2 * cueSigma * cueSigma;
+    for (int a = 0; a < n; ++a)
+        for (int b = 0; b < n; ++b) {
+            const cv::Vec2d d = lightAt(a, b) - cueEstimate;
+            score.at<float>(a, b) -= static_cast<float>(d.dot(d) / spread);
+        }
+    double highest = 0;
+    cv::minMaxLoc(score, nullptr, &highest);
+    double total = 0;
+    cv::Vec2d mean(0, 0);
+    for (int a = 0; a < n; ++a)
+        for (int b = 0; b < n; ++b) {
+            const double p = std::exp(score.at<float>(a, b) - highest);
+            total += p;
+            mean += p * lightAt(a, b);
+        }
+    return mean / total;
+}
+
+namespace {
+// Throws std::invalid_argument naming what does not fit.
+void checkFilter(const ChromaFilter& f) {
+    const ChromaGrid& g = f.grid;
+    if (!(g.bins > 0 && g.bins <= 512 && f.size > 0 && f.size <= g.bins))
+        throw std::invalid_argument("white-balance model: the histogram needs 1 to 512 bins and a filter no larger");
+    if (!(std::isfinite(g.step) && g.step > 0 && std::isfinite(g.origin[0]) && std::isfinite(g.origin[1])))
+        throw std::invalid_argument("white-balance model: the histogram grid is not finite");
+    if (!(std::isfinite(f.cueSigma) && f.cueSigma > 0))
+        throw std::invalid_argument("white-balance model: the cue sigma must be positive");
+    const auto finite = [](const cv::Mat& m, int side) {
+        return m.type() == CV_32FC1 && m.rows == side && m.cols == side && cv::checkRange(m);
+    };
+    if (!finite(f.filters[0], f.size) || !finite(f.filters[1], f.size) || !finite(f.bias, f.lights()))
+        throw std::invalid_argument("white-balance model: a filter or the bias has the wrong size or is not finite");
+}
+}  // namespace
+
+WhiteBalanceModel::WhiteBalanceModel(const Weights& weights, const cv::Vec2d& lowLogGain, const cv::Vec2d& highLogGain,
+                                     std::optional<ChromaFilter> filter)
+    : weights_(weights), low_(lowLogGain), high_(highLogGain), filter_(std::move(filter)) {
+    if (filter_) checkFilter(*filter_);
     for (int i = 0; i < Weights::rows * Weights::cols; ++i)
         if (!std::isfinite(weights_.val[i])) throw std::invalid_argument("white-balance model: a weight is not finite");
     for (int c = 0; c < 2; ++c)
@@ -159,25 +248,37 @@ WhiteBalanceModel::WhiteBalanceModel(const Weights& weights, const cv::Vec2d& lo
             throw std::invalid_argument("white-balance model: the gain range is empty or not finite");
 }
 
-std::array<double, 3> WhiteBalanceModel::estimate(const WhiteBalanceCues& cues) const {
-    std::array<double, 3> gains{1, 1, 1};
+cv::Vec2d WhiteBalanceModel::cueEstimate(const WhiteBalanceCues& cues) const {
+    cv::Vec2d logGains;
     for (int c = 0; c < 2; ++c) {
         double log = weights_(c, WhiteBalanceCues::kValues);
         for (int i = 0; i < WhiteBalanceCues::kValues; ++i) log += weights_(c, i) * cues.values[static_cast<std::size_t>(i)];
-        gains[c == 0 ? 0 : 2] = std::exp(std::clamp(log, low_[c], high_[c]));
+        logGains[c] = std::clamp(log, low_[c], high_[c]);
     }
-    return gains;
+    return logGains;
+}
+
+std::array<double, 3> WhiteBalanceModel::estimate(const WhiteBalanceCues& cues) const {
+    cv::Vec2d logGains = cueEstimate(cues);
+    if (filter_ && !cues.histograms[0].empty()) {
+        if (cues.histograms[0].rows != filter_->grid.bins)
+            throw std::invalid_argument("white-balance model: cues measured on another histogram grid");
+        logGains = filter_->estimate(cues.histograms, logGains);
+        for (int c = 0; c < 2; ++c) logGains[c] = std::clamp(logGains[c], low_[c], high_[c]);
+    }
+    return {std::exp(logGains[0]), 1, std::exp(logGains[1])};
 }
 
 namespace {
-constexpr const char* kMagic = "stereoisp-awb 1";
+constexpr const char* kMagic = "stereoisp-awb 1";            // the cue fit alone
+constexpr const char* kMagicWithFilter = "stereoisp-awb 2";  // and a histogram filter
 }
 
 void WhiteBalanceModel::save(const std::string& path, const std::string& comment) const {
     std::ofstream out(path);
     if (!out) throw std::runtime_error(path + ": cannot write");
     out.precision(17);
-    out << kMagic << "\n";
+    out << (filter_ ? kMagicWithFilter : kMagic) << "\n";
     std::istringstream lines(comment);
     for (std::string line; std::getline(lines, line);) out << "# " << line << "\n";
     out << "cues";
@@ -189,6 +290,22 @@ void WhiteBalanceModel::save(const std::string& path, const std::string& comment
         out << "\n";
     }
     out << "range " << low_[0] << " " << high_[0] << " " << low_[1] << " " << high_[1] << "\n";
+    if (filter_) {
+        const ChromaFilter& f = *filter_;
+        out << "histogram " << f.grid.origin[0] << " " << f.grid.origin[1] << " " << f.grid.step << " " << f.grid.bins
+            << " " << f.size << " " << f.cueSigma << "\n";
+        out.precision(9);
+        auto rows = [&](const std::string& key, const cv::Mat& m) {
+            for (int r = 0; r < m.rows; ++r) {
+                out << key << " " << r;
+                for (int c = 0; c < m.cols; ++c) out << " " << m.at<float>(r, c);
+                out << "\n";
+            }
+        };
+        rows("filter-pixels", f.filters[0]);
+        rows("filter-edges", f.filters[1]);
+        rows("bias", f.bias);
+    }
     if (!out) throw std::runtime_error(path + ": write failed");
 }
 
@@ -200,13 +317,17 @@ WhiteBalanceModel WhiteBalanceModel::load(const std::string& path) {
     };
     std::string text;
     int number = 1;
-    if (!std::getline(in, text) || text != kMagic) throw fail(number, std::string("not a white-balance model (expected '") + kMagic + "')");
+    if (!std::getline(in, text) || (text != kMagic && text != kMagicWithFilter))
+        throw fail(number, std::string("not a white-balance model (expected '") + kMagic + "' or '" + kMagicWithFilter + "')");
+    const bool withFilter = text == kMagicWithFilter;
     Weights weights;
     cv::Vec2d low, high;
     bool seen[4] = {false, false, false, false};
+    std::optional<ChromaFilter> filter;
+    int rowsSeen = 0, rowsNeeded = 0;
     while (std::getline(in, text)) {
         ++number;
-        if (text.size() > 4096) throw fail(number, "line too long");
+        if (text.size() > 65536) throw fail(number, "line too long");
         if (text.empty() || text[0] == '#') continue;
         std::istringstream line(text);
         std::string key;
@@ -225,6 +346,25 @@ WhiteBalanceModel WhiteBalanceModel::load(const std::string& path) {
         } else if (key == "range") {
             if (!(line >> low[0] >> high[0] >> low[1] >> high[1])) throw fail(number, "expected four numbers");
             seen[3] = true;
+        } else if (key == "histogram" && withFilter && !filter) {
+            ChromaFilter f;
+            if (!(line >> f.grid.origin[0] >> f.grid.origin[1] >> f.grid.step >> f.grid.bins >> f.size >> f.cueSigma))
+                throw fail(number, "expected origin (2), step, bins, filter size and cue sigma");
+            if (!(f.grid.bins > 0 && f.grid.bins <= 512 && f.size > 0 && f.size <= f.grid.bins))
+                throw fail(number, "the histogram needs 1 to 512 bins and a filter no larger");
+            for (auto& m : f.filters) m = cv::Mat(f.size, f.size, CV_32FC1, cv::Scalar(std::nanf("")));
+            f.bias = cv::Mat(f.lights(), f.lights(), CV_32FC1, cv::Scalar(std::nanf("")));
+            rowsNeeded = 2 * f.size + f.lights();
+            filter = std::move(f);
+        } else if ((key == "filter-pixels" || key == "filter-edges" || key == "bias") && filter) {
+            cv::Mat& m = key == "bias" ? filter->bias : filter->filters[key == "filter-pixels" ? 0 : 1];
+            int row = -1;
+            if (!(line >> row) || row < 0 || row >= m.rows) throw fail(number, "expected a row number below " + std::to_string(m.rows));
+            if (!std::isnan(m.at<float>(row, 0))) throw fail(number, key + " row " + std::to_string(row) + " given twice");
+            for (int c = 0; c < m.cols; ++c)
+                if (!(line >> m.at<float>(row, c)) || !std::isfinite(m.at<float>(row, c)))
+                    throw fail(number, "expected " + std::to_string(m.cols) + " finite numbers");
+            ++rowsSeen;
         } else {
             throw fail(number, "unknown key '" + key + "'");
         }
@@ -233,8 +373,10 @@ WhiteBalanceModel WhiteBalanceModel::load(const std::string& path) {
     }
     for (bool s : seen)
         if (!s) throw std::runtime_error(path + ": incomplete white-balance model (needs cues, red, blue, range)");
+    if (withFilter && (!filter || rowsSeen != rowsNeeded))
+        throw std::runtime_error(path + ": incomplete histogram filter (needs histogram, then every filter and bias row)");
     try {
-        return WhiteBalanceModel(weights, low, high);
+        return WhiteBalanceModel(weights, low, high, std::move(filter));
     } catch (const std::invalid_argument& e) {
         throw std::runtime_error(path + ": " + e.what());
     }

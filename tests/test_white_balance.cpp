@@ -106,6 +106,77 @@ TEST(WhiteBalance, ModelFileRoundTripsAndBadFilesNameTheirLine) {
     EXPECT_NE(std::string(errorOf("none/x.awb", "")).find("cannot open"), std::string::npos);
 }
 
+namespace {
+// A histogram filter that only counts the pixels a light makes grey: the estimate is then the
+// light under which most pixels are grey, whatever the cue fit says (its sigma is huge).
+ChromaFilter greyPixelCounter() {
+    ChromaFilter f;
+    f.grid = {{0.2, 0.0}, 0.02, 60};
+    f.size = 21;
+    for (auto& m : f.filters) m = cv::Mat::zeros(f.size, f.size, CV_32FC1);
+    f.filters[0].at<float>(f.size / 2, f.size / 2) = 400;
+    f.bias = cv::Mat::zeros(f.lights(), f.lights(), CV_32FC1);
+    f.cueSigma = 1e3;
+    return f;
+}
+}  // namespace
+
+TEST(WhiteBalance, HistogramFilterFindsTheLightMostPixelsAreGreyUnder) {
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    const WhiteBalanceModel model(cueWeights(0), {-2, -2}, {2, 2}, greyPixelCounter());
+    const WhiteBalanceModel greyWorld(cueWeights(0), {-2, -2}, {2, 2});
+    for (auto [red, blue] : {std::pair{1.95, 1.55}, std::pair{2.35, 1.85}}) {
+        cv::Mat mosaic = greyScene(red, blue, format, 7);
+        // A saturated green object over a sixth of the picture pulls grey world off.
+        mosaicFromRgb(cv::Mat(32, 32, CV_32FC3, cv::Scalar(0.05, 0.5, 0.05)), format).copyTo(mosaic(cv::Rect(0, 0, 32, 32)));
+        const auto gains = model.estimate(mosaic, format), grey = greyWorld.estimate(mosaic, format);
+        EXPECT_NEAR(std::log(gains[0] / red), 0, 0.02) << red;
+        EXPECT_NEAR(std::log(gains[2] / blue), 0, 0.02) << blue;
+        EXPECT_GT(std::abs(std::log(grey[0] / red)), 0.1) << "grey world is pulled off: the test means something";
+    }
+    // Without usable pixels the histograms are empty and the cue fit (grey) answers.
+    const auto dark = model.estimate(cv::Mat(64, 96, CV_32FC1, cv::Scalar(0.001f)), format);
+    EXPECT_EQ(dark[0], 1.0);
+}
+
+TEST(WhiteBalance, ModelFileWithAFilterRoundTripsAndRefusesMissingRows) {
+    const TempDir dir;
+    ChromaFilter filter = greyPixelCounter();
+    cv::randu(filter.filters[1], -1, 1);
+    cv::randu(filter.bias, -2, 2);
+    const WhiteBalanceModel model(cueWeights(1), {0.1, 0.2}, {0.9, 0.8}, filter);
+    model.save((dir / "f.awb").string(), "with a filter");
+    const WhiteBalanceModel loaded = WhiteBalanceModel::load((dir / "f.awb").string());
+    ASSERT_TRUE(loaded.filter().has_value());
+    EXPECT_TRUE(loaded.histogramGrid() == filter.grid);
+    EXPECT_EQ(cv::norm(loaded.filter()->filters[1], filter.filters[1], cv::NORM_INF), 0.0);
+    EXPECT_EQ(cv::norm(loaded.filter()->bias, filter.bias, cv::NORM_INF), 0.0);
+    EXPECT_EQ(loaded.filter()->cueSigma, filter.cueSigma);
+
+    const std::string good = fixtures::readFile(dir / "f.awb");
+    auto errorOf = [&](const std::string& text) {
+        fixtures::writeFile(dir / "bad.awb", text);
+        try {
+            WhiteBalanceModel::load((dir / "bad.awb").string());
+        } catch (const std::runtime_error& e) {
+            return std::string(e.what());
+        }
+        return std::string("loaded");
+    };
+    const std::size_t lastBias = good.rfind("\nbias ");
+    EXPECT_NE(errorOf(good.substr(0, lastBias + 1)).find("incomplete histogram filter"), std::string::npos);
+    const std::size_t firstRow = good.find("\nfilter-edges 0 ");
+    std::string repeated = good;
+    repeated.replace(firstRow + 14, 1, "1");  // row 0 becomes a second row 1
+    EXPECT_NE(errorOf(repeated).find("given twice"), std::string::npos) << errorOf(repeated);
+    std::string huge = good;
+    huge.replace(huge.find(" 60 21 "), 7, " 60 99 ");
+    EXPECT_NE(errorOf(huge).find("a filter no larger"), std::string::npos) << errorOf(huge);
+    std::string nan = good;
+    nan.replace(nan.find(' ', firstRow + 16) + 1, 1, "nan ");
+    EXPECT_NE(errorOf(nan).find("finite numbers"), std::string::npos) << errorOf(nan);
+}
+
 // The shipped fit (stereoisp fit-awb) on scenes it never saw: a grey world with a saturated
 // green object over a fifth of it, under two lights at the ends of section 6's range. Grey
 // world is pulled far off by the object; the fit knows where lights lie and still follows them.

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <functional>
 #include <numeric>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <vector>
@@ -13,6 +14,7 @@
 #include "isp/noise.h"
 #include "isp/synthesis.h"
 #include "isp/white_balance.h"
+#include "models/chroma_filter_fit.h"
 #include "tools/training_set.h"
 
 namespace stereoisp {
@@ -78,6 +80,38 @@ WhiteBalanceModel fit(const std::vector<Example>& examples, double ridge, bool i
     return WhiteBalanceModel(solution.t(), low - cv::Vec2d(margin, margin), high + cv::Vec2d(margin, margin));
 }
 
+// The cue fit plus a histogram filter fitted on the same (not held-out) examples.
+WhiteBalanceModel withHistogramFilter(const WhiteBalanceModel& cueFit, const std::vector<Example>& examples,
+                                      const ChromaGrid& grid, const FitAwbOptions& options) {
+    models::ChromaFilterProblem problem;
+    problem.bins = grid.bins;
+    problem.size = options.filterSize;
+    problem.origin = {grid.origin[0], grid.origin[1]};
+    problem.step = grid.step;
+    for (const Example& e : examples) {
+        if (e.heldOut || e.cues.histograms[0].empty()) continue;
+        for (const cv::Mat& h : e.cues.histograms) problem.histograms.insert(problem.histograms.end(), h.begin<float>(), h.end<float>());
+        const cv::Vec2d cue = cueFit.cueEstimate(e.cues);
+        problem.cueEstimates.insert(problem.cueEstimates.end(), {static_cast<float>(cue[0]), static_cast<float>(cue[1])});
+        problem.targets.insert(problem.targets.end(), {static_cast<float>(e.target[0]), static_cast<float>(e.target[1])});
+        ++problem.examples;
+    }
+    models::ChromaFilterFitOptions how;
+    how.smoothness = options.smoothness;
+    how.iterations = options.iterations;
+    const models::ChromaFilterSolution solution = models::fitChromaFilter(problem, how);
+    ChromaFilter filter;
+    filter.grid = grid;
+    filter.size = options.filterSize;
+    const int taps = filter.size * filter.size;
+    for (int h = 0; h < 2; ++h)
+        filter.filters[static_cast<std::size_t>(h)] =
+            cv::Mat(filter.size, filter.size, CV_32FC1, const_cast<float*>(solution.filters.data()) + h * taps).clone();
+    filter.bias = cv::Mat(filter.lights(), filter.lights(), CV_32FC1, const_cast<float*>(solution.bias.data())).clone();
+    filter.cueSigma = solution.cueSigma;
+    return WhiteBalanceModel(cueFit.weights(), cueFit.rangeLow(), cueFit.rangeHigh(), filter);
+}
+
 }  // namespace
 
 int runFitAwb(const FitAwbOptions& options) {
@@ -90,18 +124,38 @@ int runFitAwb(const FitAwbOptions& options) {
     for (const auto& image : set.holdout) images.push_back(&image);
     std::printf("fit-awb: %zu photos x %d draws (camera, light, brightness, noise: one of LP10 LP100 LREAD Lclean)\n",
                 images.size(), options.draws);
+    auto drawSeed = [&](std::size_t i, int d) { return options.seed * 1000003 + i * 101 + static_cast<uint64_t>(d); };
+    // The histogram grid: lights over the drawn range and a margin, pixels the filter's reach beyond.
+    cv::Vec2d lowest(1e9, 1e9), highest(-1e9, -1e9);
+    for (std::size_t i = 0; i < images.size(); ++i)
+        for (int d = 0; d < options.draws; ++d) {
+            std::mt19937_64 rng(drawSeed(i, d));
+            const auto wb = drawLinearRawMetadata(rng).whiteBalance;
+            const cv::Vec2d light(std::log(wb[0] / wb[1]), std::log(wb[2] / wb[1]));
+            for (int c = 0; c < 2; ++c) lowest[c] = std::min(lowest[c], light[c]), highest[c] = std::max(highest[c], light[c]);
+        }
+    constexpr double kMargin = 0.05;
+    ChromaGrid grid;
+    if (options.filterSize > 0) {
+        grid.step = options.histogramStep;
+        const double span = std::max(highest[0] - lowest[0], highest[1] - lowest[1]) + 2 * kMargin;
+        const int lights = static_cast<int>(std::ceil(span / grid.step)) + 1;
+        grid.bins = lights + options.filterSize - 1;
+        for (int c = 0; c < 2; ++c)
+            grid.origin[c] = 0.5 * (lowest[c] + highest[c]) - ((lights - 1) / 2.0 + options.filterSize / 2) * grid.step;
+    }
     for (std::size_t i = 0; i < images.size(); ++i) {
         // Every tenth training photo and the held-out CBSD68 photos only score the fit.
         const bool heldOut = i >= set.train.size() || i % 10 == 9;
         const cv::Mat rgb = cropToEven(*images[i]);
         for (int d = 0; d < options.draws; ++d) {
-            std::mt19937_64 rng(options.seed * 1000003 + i * 101 + static_cast<uint64_t>(d));
+            std::mt19937_64 rng(drawSeed(i, d));
             const LinearRawMetadata metadata = drawLinearRawMetadata(rng);
             cv::Mat mosaic = mosaicFromRgb(unprocessToLinear(rgb, metadata), format);
             const auto condition = parseLinearCondition(conditions[static_cast<std::size_t>(d) % conditions.size()]);
             addNoise(mosaic, linearNoiseFor(*condition, mosaic, rng), rng);
             Example e;
-            e.cues = measureWhiteBalanceCues(mosaic, format);
+            e.cues = measureWhiteBalanceCues(mosaic, format, grid);
             e.target = {std::log(metadata.whiteBalance[0] / metadata.whiteBalance[1]),
                         std::log(metadata.whiteBalance[2] / metadata.whiteBalance[1])};
             e.heldOut = heldOut;
@@ -110,9 +164,11 @@ int runFitAwb(const FitAwbOptions& options) {
         std::fprintf(stderr, "\r%zu/%zu", i + 1, images.size());
     }
     std::fprintf(stderr, "\n");
-    constexpr double kMargin = 0.05;
-    const WhiteBalanceModel model = fit(examples, options.ridge, false, kMargin);
+    const WhiteBalanceModel cueFit = fit(examples, options.ridge, false, kMargin);
     const WhiteBalanceModel prior = fit(examples, options.ridge, true, kMargin);
+    std::optional<WhiteBalanceModel> withFilter;
+    if (options.filterSize > 0) withFilter.emplace(withHistogramFilter(cueFit, examples, grid, options));
+    const WhiteBalanceModel& model = withFilter ? *withFilter : cueFit;
     auto score = [&](const std::function<std::array<double, 3>(const Example&)>& estimator, bool heldOut) {
         std::vector<double> errors;
         for (const Example& e : examples)
@@ -126,7 +182,8 @@ int runFitAwb(const FitAwbOptions& options) {
     };
     std::ostringstream report;
     report << "fitted by: stereoisp fit-awb --draws " << options.draws << " --seed " << options.seed << " --ridge "
-           << options.ridge << "\n";
+           << options.ridge << " --filter-size " << options.filterSize << " --histogram-step " << options.histogramStep
+           << " --smoothness " << options.smoothness << " --iterations " << options.iterations << "\n";
     report << "data: PROTOCOL.md train split, unprocessed (section 6's camera, gain and brightness draws), noise LP10 / "
               "LP100 / LREAD / Lclean in turn; every tenth photo and the 8 held-out CBSD68 photos score only\n";
     report << "angular error of the light, degrees (mean / median / worst quarter), held-out examples:\n";
@@ -138,6 +195,7 @@ int runFitAwb(const FitAwbOptions& options) {
         report << text;
     };
     line("model", [&](const Example& e) { return model.estimate(e.cues); });
+    if (withFilter) line("cue fit alone", [&](const Example& e) { return cueFit.estimate(e.cues); });
     line("prior only", [&](const Example& e) { return prior.estimate(e.cues); });
     for (int c = 0; c < WhiteBalanceCues::kCues; ++c) line(WhiteBalanceCues::names()[static_cast<std::size_t>(c)], cue(c));
     std::fputs(report.str().c_str(), stdout);

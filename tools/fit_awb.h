@@ -13,6 +13,10 @@ struct FitAwbOptions {
     int draws = 6;         // cameras, lights and noise drawn per photo
     uint64_t seed = 1;
     double ridge = 1e-3;   // on the cue weights, not the intercept
+    int filterSize = 40;   // taps of the histogram filter per axis; 0: the cue fit alone
+    double histogramStep = 0.04;  // log chroma per histogram bin
+    double smoothness = 1e-3;
+    int iterations = 400;
 };
 
 int runFitAwb(const FitAwbOptions& options);

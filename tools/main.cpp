@@ -289,7 +289,11 @@ int fitAwbCommand(int argc, char** argv) {
                      {"data", "DIR", "the shared data folder (default ../shared/data)"},
                      {"draws", "N", "draws per photo (default 6)"},
                      {"seed", "N", "seed of the draws (default 1)"},
-                     {"ridge", "L", "ridge penalty on the cue weights (default 1e-3)"}});
+                     {"ridge", "L", "ridge penalty on the cue weights (default 1e-3)"},
+                     {"filter-size", "N", "taps per axis of the log-chroma histogram filter (default 40; 0: cues only)"},
+                     {"histogram-step", "S", "log chroma per histogram bin (default 0.04)"},
+                     {"smoothness", "W", "penalty on the filter's roughness (default 1e-3)"},
+                     {"iterations", "N", "gradient steps of the filter fit (default 400)"}});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     FitAwbOptions options;
     options.output = cli.get("out");
@@ -298,6 +302,10 @@ int fitAwbCommand(int argc, char** argv) {
     options.draws = static_cast<int>(cli.getInteger("draws", 6, 1, 1000));
     options.seed = static_cast<uint64_t>(cli.getInteger("seed", 1, 0, INT32_MAX));
     options.ridge = cli.getNumber("ridge", 1e-3, 0, 1e6);
+    options.filterSize = static_cast<int>(cli.getInteger("filter-size", options.filterSize, 0, 256));
+    options.histogramStep = cli.getNumber("histogram-step", options.histogramStep, 1e-3, 1);
+    options.smoothness = cli.getNumber("smoothness", options.smoothness, 0, 1e6);
+    options.iterations = static_cast<int>(cli.getInteger("iterations", options.iterations, 0, 100000));
     return runFitAwb(options);
 }
 
