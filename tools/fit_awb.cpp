@@ -10,6 +10,8 @@
 #include <sstream>
 #include <vector>
 
+#include <unistd.h>
+
 #include "isp/mosaic.h"
 #include "isp/noise.h"
 #include "isp/synthesis.h"
@@ -124,6 +126,7 @@ int runFitAwb(const FitAwbOptions& options) {
     for (const auto& image : set.holdout) images.push_back(&image);
     std::printf("fit-awb: %zu photos x %d draws (camera, light, brightness, noise: one of LP10 LP100 LREAD Lclean)\n",
                 images.size(), options.draws);
+    const bool terminal = isatty(STDERR_FILENO) == 1;
     auto drawSeed = [&](std::size_t i, int d) { return options.seed * 1000003 + i * 101 + static_cast<uint64_t>(d); };
     // The histogram grid: lights over the drawn range and a margin, pixels the filter's reach beyond.
     cv::Vec2d lowest(1e9, 1e9), highest(-1e9, -1e9);
@@ -161,9 +164,11 @@ int runFitAwb(const FitAwbOptions& options) {
             e.heldOut = heldOut;
             examples.push_back(e);
         }
-        std::fprintf(stderr, "\r%zu/%zu", i + 1, images.size());
+        // A terminal gets a counter in place; a log file a line every 50 photos.
+        if (terminal) std::fprintf(stderr, "\r%zu/%zu", i + 1, images.size());
+        else if ((i + 1) % 50 == 0 || i + 1 == images.size()) std::fprintf(stderr, "%zu/%zu photos\n", i + 1, images.size());
     }
-    std::fprintf(stderr, "\n");
+    if (terminal) std::fprintf(stderr, "\n");
     const WhiteBalanceModel cueFit = fit(examples, options.ridge, false, kMargin);
     const WhiteBalanceModel prior = fit(examples, options.ridge, true, kMargin);
     std::optional<WhiteBalanceModel> withFilter;
