@@ -225,15 +225,17 @@ void checkFilter(const ChromaFilter& f) {
     const ChromaGrid& g = f.grid;
     if (!(g.bins > 0 && g.bins <= 512 && f.size > 0 && f.size <= g.bins))
         throw std::invalid_argument("white-balance model: the histogram needs 1 to 512 bins and a filter no larger");
-    if (!(std::isfinite(g.step) && g.step > 0 && std::isfinite(g.origin[0]) && std::isfinite(g.origin[1])))
-        throw std::invalid_argument("white-balance model: the histogram grid is not finite");
-    if (!(std::isfinite(f.cueSigma) && f.cueSigma > 0))
-        throw std::invalid_argument("white-balance model: the cue sigma must be positive");
-    const auto finite = [](const cv::Mat& m, int side) {
-        return m.type() == CV_32FC1 && m.rows == side && m.cols == side && cv::checkRange(m);
+    // Bounds a fitted model is far inside; beyond them scores would overflow to inf and NaN.
+    if (!(g.step >= 1e-4 && g.step <= 10 && std::abs(g.origin[0]) <= 100 && std::abs(g.origin[1]) <= 100))
+        throw std::invalid_argument("white-balance model: the histogram grid needs a step of 1e-4 to 10 and an origin within +-100");
+    if (!(f.cueSigma >= 1e-3 && f.cueSigma <= 1e4))
+        throw std::invalid_argument("white-balance model: the cue sigma must be 1e-3 to 1e4");
+    constexpr double kLargest = 1e6;
+    const auto bounded = [&](const cv::Mat& m, int side) {
+        return m.type() == CV_32FC1 && m.rows == side && m.cols == side && cv::checkRange(m, true, nullptr, -kLargest, kLargest);
     };
-    if (!finite(f.filters[0], f.size) || !finite(f.filters[1], f.size) || !finite(f.bias, f.lights()))
-        throw std::invalid_argument("white-balance model: a filter or the bias has the wrong size or is not finite");
+    if (!bounded(f.filters[0], f.size) || !bounded(f.filters[1], f.size) || !bounded(f.bias, f.lights()))
+        throw std::invalid_argument("white-balance model: a filter or the bias has the wrong size or a value beyond +-1e6");
 }
 }  // namespace
 
@@ -242,10 +244,11 @@ WhiteBalanceModel::WhiteBalanceModel(const Weights& weights, const cv::Vec2d& lo
     : weights_(weights), low_(lowLogGain), high_(highLogGain), filter_(std::move(filter)) {
     if (filter_) checkFilter(*filter_);
     for (int i = 0; i < Weights::rows * Weights::cols; ++i)
-        if (!std::isfinite(weights_.val[i])) throw std::invalid_argument("white-balance model: a weight is not finite");
+        // Finite and bounded, so that no sum of weighted cues overflows into inf - inf.
+        if (!(std::abs(weights_.val[i]) <= 1e6)) throw std::invalid_argument("white-balance model: a weight is not finite or beyond +-1e6");
     for (int c = 0; c < 2; ++c)
-        if (!std::isfinite(low_[c]) || !std::isfinite(high_[c]) || low_[c] > high_[c])
-            throw std::invalid_argument("white-balance model: the gain range is empty or not finite");
+        if (!(std::abs(low_[c]) <= 10 && std::abs(high_[c]) <= 10 && low_[c] <= high_[c]))
+            throw std::invalid_argument("white-balance model: the log gain range is empty, not finite or beyond +-10");
 }
 
 cv::Vec2d WhiteBalanceModel::cueEstimate(const WhiteBalanceCues& cues) const {

@@ -172,6 +172,16 @@ TEST(WhiteBalance, ModelFileWithAFilterRoundTripsAndRefusesMissingRows) {
     std::string huge = good;
     huge.replace(huge.find(" 60 21 "), 7, " 60 99 ");
     EXPECT_NE(errorOf(huge).find("a filter no larger"), std::string::npos) << errorOf(huge);
+    std::string narrow = good;  // a cue sigma that would make every score inf or NaN
+    const std::size_t sigmaAt = narrow.rfind(' ', narrow.find('\n', narrow.find("histogram "))) + 1;
+    narrow.replace(sigmaAt, narrow.find('\n', sigmaAt) - sigmaAt, "1e-300");
+    EXPECT_NE(errorOf(narrow).find("cue sigma must be"), std::string::npos) << errorOf(narrow);
+    ChromaFilter loud = filter;
+    loud.bias.at<float>(0, 0) = 1e30f;
+    EXPECT_THROW(WhiteBalanceModel(cueWeights(1), {0.1, 0.2}, {0.9, 0.8}, loud), std::invalid_argument);
+    WhiteBalanceModel::Weights overflowing = cueWeights(1);
+    overflowing(0, 0) = 1e300, overflowing(0, 1) = -1e300;  // inf - inf on a real picture
+    EXPECT_THROW(WhiteBalanceModel(overflowing, {0.1, 0.2}, {0.9, 0.8}), std::invalid_argument);
     std::string nan = good;
     nan.replace(nan.find(' ', firstRow + 16) + 1, 1, "nan ");
     EXPECT_NE(errorOf(nan).find("finite numbers"), std::string::npos) << errorOf(nan);
