@@ -55,8 +55,8 @@ void putCue(WhiteBalanceCues& cues, int cue, const cv::Vec3d& statistic) {
     cues.values[2 * cue + 1] = usable ? std::log(statistic[1] / statistic[2]) : 0.0;
 }
 
-// Natural log to 1.3e-4 (a histogram bin is 0.04 wide; least-squares quartic for log2(1 + m)): exponent bits plus a cubic in
-// the mantissa, several times cheaper than std::log for the contrast histogram's 40000 logs.
+// Natural log to 1.3e-4 (a histogram bin is 0.04 wide): the exponent bits plus a least-squares
+// quartic for log2 of the mantissa, avoiding a libm call per contrast-histogram sample.
 // x must be positive and finite.
 inline float approximateLog(float x) {
     uint32_t bits = 0;
