@@ -2,13 +2,111 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <type_traits>
 #include <fstream>
 #include <memory>
 
 #include <libraw/libraw.h>
 
+#include "common/isolated_call.h"
+
 namespace stereoisp {
 namespace {
+
+// A RawStill as bytes, from the decoding child to the caller: fixed fields, then the camera
+// name and the samples, each after its length. Both ends are this program.
+class Encoder {
+public:
+    template <typename T>
+    void put(const T& value) {
+        static_assert(std::is_trivially_copyable_v<T>);
+        bytes_.append(reinterpret_cast<const char*>(&value), sizeof value);
+    }
+    void putBytes(const void* data, std::size_t size) {
+        put(static_cast<uint64_t>(size));
+        bytes_.append(static_cast<const char*>(data), size);
+    }
+    std::string take() { return std::move(bytes_); }
+
+private:
+    std::string bytes_;
+};
+
+class Decoder {
+public:
+    Decoder(const std::string& bytes, const std::string& name) : bytes_(bytes), name_(name) {}
+    template <typename T>
+    T get() {
+        T value;
+        std::memcpy(&value, take(sizeof value), sizeof value);
+        return value;
+    }
+    const char* getBytes(std::size_t& size) {
+        size = static_cast<std::size_t>(get<uint64_t>());
+        return take(size);
+    }
+    void expectEnd() const {
+        if (at_ != bytes_.size()) fail();
+    }
+
+private:
+    const char* take(std::size_t size) {
+        if (size > bytes_.size() - at_) fail();
+        const char* p = bytes_.data() + at_;
+        at_ += size;
+        return p;
+    }
+    [[noreturn]] void fail() const { throw RawStillError(name_ + ": the decoding process returned a damaged result"); }
+    const std::string& bytes_;
+    const std::string& name_;
+    std::size_t at_ = 0;
+};
+
+std::string encode(const RawStill& still) {
+    Encoder out;
+    out.put(still.width);
+    out.put(still.height);
+    out.put(still.format.order());
+    out.put(still.format.bitDepth());
+    out.put(still.blackLevel);
+    out.put(still.whiteLevel);
+    out.put(still.colour.whiteBalance);
+    out.put(still.colour.cameraToSrgb);
+    out.put(still.hasColourMatrix);
+    out.put(still.exposureUs);
+    out.put(still.iso);
+    out.putBytes(still.camera.data(), still.camera.size());
+    out.putBytes(still.samples.data(), still.samples.size() * sizeof(uint16_t));
+    return out.take();
+}
+
+RawStill decode(const std::string& bytes, const std::string& name) {
+    Decoder in(bytes, name);
+    RawStill still;
+    still.width = in.get<unsigned>();
+    still.height = in.get<unsigned>();
+    const auto order = in.get<BayerFormat::Order>();
+    const auto bits = in.get<unsigned>();
+    still.format = BayerFormat(order, bits);
+    still.blackLevel = in.get<unsigned>();
+    still.whiteLevel = in.get<unsigned>();
+    still.colour.whiteBalance = in.get<std::array<double, 3>>();
+    still.colour.cameraToSrgb = in.get<cv::Matx33d>();
+    still.hasColourMatrix = in.get<bool>();
+    still.exposureUs = in.get<double>();
+    still.iso = in.get<double>();
+    std::size_t size = 0;
+    const char* camera = in.getBytes(size);
+    still.camera.assign(camera, size);
+    const char* samples = in.getBytes(size);
+    if (size != static_cast<std::size_t>(still.width) * still.height * sizeof(uint16_t))
+        throw RawStillError(name + ": the decoding process returned a damaged result");
+    still.samples.resize(size / sizeof(uint16_t));
+    std::memcpy(still.samples.data(), samples, size);
+    in.expectEnd();
+    return still;
+}
 
 std::string trimmed(const char* text) {
     std::string s(text);
@@ -35,22 +133,45 @@ RawStill readRawStill(const std::filesystem::path& file) {
 }
 
 RawStill readRawStill(const void* bytes, std::size_t size, const std::string& name) {
+    // The child tags its answer: 'S' and a still, or 'D' and why the bytes are damaged (a
+    // DamagedRawStill; any other refusal comes back as IsolatedCallError::Kind::Refused).
+    auto decodeTagged = [&]() -> std::string {
+        try {
+            return "S" + encode(decodeRawStillInProcess(bytes, size, name));
+        } catch (const DamagedRawStill& e) {
+            return std::string("D") + e.what();
+        }
+    };
+    try {
+        const std::string answer = runIsolated(decodeTagged, kRawDecodeLimit);
+        if (!answer.empty() && answer[0] == 'D') throw DamagedRawStill(answer.substr(1));
+        if (answer.empty() || answer[0] != 'S') throw RawStillError(name + ": the decoding process returned a damaged result");
+        return decode(answer.substr(1), name);
+    } catch (const IsolatedCallError& e) {
+        if (e.kind() == IsolatedCallError::Kind::Refused) throw RawStillError(e.what());
+        if (e.kind() == IsolatedCallError::Kind::Failed) throw RawStillError(name + ": cannot be decoded here: " + e.what());
+        throw DamagedRawStill(name + ": LibRaw " + e.what() + " while decoding it (a damaged file, or one that trips a "
+                            "defect of this LibRaw)");
+    }
+}
+
+RawStill decodeRawStillInProcess(const void* bytes, std::size_t size, const std::string& name) {
     auto fail = [&](const std::string& why) { return RawStillError(name + ": " + why); };
     // LibRaw's object is large (hundreds of KiB): on the heap, owned here.
     auto raw = std::make_unique<LibRaw>();
     raw->imgdata.params.max_raw_memory_mb = kMaxRawMemoryMb;
     // LibRaw reads from the buffer without writing to it.
     if (const int rc = raw->open_buffer(const_cast<void*>(bytes), size); rc != LIBRAW_SUCCESS)
-        throw fail(std::string("cannot be read as a raw image (") + libraw_strerror(rc) + ")");
+        throw DamagedRawStill(name + ": cannot be read as a raw image (" + libraw_strerror(rc) + ")");
     // The header's size is believed only as far as the file could hold it: LibRaw allocates
     // the raw image by it before decoding a byte (a damaged header: gigabytes for a few bytes).
     const uint64_t rawSamples = uint64_t{raw->imgdata.sizes.raw_width} * raw->imgdata.sizes.raw_height;
     if (rawSamples > kMaxSamplesPerFileByte * size)
-        throw fail("its header claims " + std::to_string(raw->imgdata.sizes.raw_width) + "x" +
+        throw DamagedRawStill(name + ": its header claims " + std::to_string(raw->imgdata.sizes.raw_width) + "x" +
                    std::to_string(raw->imgdata.sizes.raw_height) + " samples, more than " + std::to_string(size) +
                    " bytes can hold (truncated or damaged)");
     if (const int rc = raw->unpack(); rc != LIBRAW_SUCCESS)
-        throw fail(std::string("raw data cannot be decoded (") + libraw_strerror(rc) + ")");
+        throw DamagedRawStill(name + ": raw data cannot be decoded (" + libraw_strerror(rc) + ")");
     const auto& d = raw->imgdata;
     if (!d.rawdata.raw_image || d.idata.filters == 0)
         throw fail("holds no Bayer mosaic (a demosaicked, linear or multi-channel image)");

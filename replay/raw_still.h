@@ -3,6 +3,7 @@
 // the samples and metadata a recording holds: the visible Bayer area, its CFA order, black
 // and white levels, as-shot white balance and the colour matrix to sRGB.
 
+#include <chrono>
 #include <cstdint>
 #include <filesystem>
 #include <optional>
@@ -20,6 +21,12 @@ namespace stereoisp {
 class RawStillError : public std::runtime_error {
 public:
     using std::runtime_error::runtime_error;
+};
+// The file's bytes cannot be decoded: damaged, truncated, or tripping a LibRaw defect (exit
+// status 1, as a damaged recording; the other RawStillErrors are usage, 2).
+class DamagedRawStill : public RawStillError {
+public:
+    using RawStillError::RawStillError;
 };
 
 struct RawStill {
@@ -39,10 +46,16 @@ struct RawStill {
 
 // Reads one raw still. Per-CFA-colour black levels are brought to the lowest of them (the
 // samples of the others are lowered by the difference), so one black level holds.
+// LibRaw decodes in a child process (common/isolated_call.h): Debian's LibRaw 0.20.2 aborts on
+// some damaged files (fuzz/known-crashes/dng/), and such a file must cost an error naming it,
+// not the caller. A decode taking longer than kRawDecodeLimit is killed and named too.
 RawStill readRawStill(const std::filesystem::path& file);
 // The same from bytes in memory (`name` for the messages); the file variant reads the file
 // and calls this one.
 RawStill readRawStill(const void* bytes, std::size_t size, const std::string& name);
+// LibRaw in this process, unprotected: for the fuzz target (coverage is counted in this
+// process) and for callers already isolated. A LibRaw defect can end the process.
+RawStill decodeRawStillInProcess(const void* bytes, std::size_t size, const std::string& name);
 
 // Limits on what a raw still may claim: the file size, LibRaw's working memory, and the
 // samples a header may announce per byte of file (lossless raw compression reaches ~3:1 on
@@ -50,5 +63,7 @@ RawStill readRawStill(const void* bytes, std::size_t size, const std::string& na
 constexpr uint64_t kMaxRawFileBytes = uint64_t{1} << 30;
 constexpr unsigned kMaxRawMemoryMb = 2048;
 constexpr uint64_t kMaxSamplesPerFileByte = 16;
+// A 100-megapixel still decodes in a few seconds on a small CPU.
+constexpr std::chrono::seconds kRawDecodeLimit{120};
 
 }  // namespace stereoisp

@@ -18,8 +18,8 @@ stereoisp_test(test_isp test_bayer_format.cpp test_mosaic.cpp test_noise.cpp tes
   test_white_balance.cpp)
 target_link_libraries(test_isp PRIVATE stereoisp_isp)
 
-stereoisp_test(test_replay test_recording.cpp test_replay_source.cpp test_datasets.cpp)
-target_link_libraries(test_replay PRIVATE stereoisp_replay stereoisp_datasets ZLIB::ZLIB)
+stereoisp_test(test_replay test_recording.cpp test_replay_source.cpp test_datasets.cpp test_isolated_call.cpp)
+target_link_libraries(test_replay PRIVATE stereoisp_replay stereoisp_datasets stereoisp_common ZLIB::ZLIB)
 
 stereoisp_test(test_daemon test_channel.cpp test_config.cpp test_publish.cpp test_v4l2.cpp test_pipeline.cpp test_service.cpp)
 target_link_libraries(test_daemon PRIVATE stereoisp_daemon stereoisp_clients stereoisp_models)

@@ -20,6 +20,7 @@
 #include "isp/mosaic.h"
 #include "isp/noise.h"
 #include "isp/stereo_matcher.h"
+#include "replay/raw_still.h"
 #include "replay/recording.h"
 #include "tools/calibrate.h"
 #include "tools/capture_tools.h"
@@ -506,6 +507,9 @@ int main(int argc, char** argv) {
         std::cerr << "stereoisp " << argv[1] << ": " << e.what() << " (see stereoisp " << argv[1] << " --help)\n";
         return 2;
     } catch (const DamagedRecording& e) {
+        std::cerr << "stereoisp " << argv[1] << ": " << e.what() << "\n";
+        return 1;
+    } catch (const DamagedRawStill& e) {
         std::cerr << "stereoisp " << argv[1] << ": " << e.what() << "\n";
         return 1;
     } catch (const std::exception& e) {
