@@ -1,5 +1,7 @@
 #include "daemon/pipeline.h"
 
+#include <pthread.h>
+
 #include <thread>
 #include <time.h>
 
@@ -47,7 +49,9 @@ Pipeline::Pipeline(PairSource& source, StereoMatcher& matcher, Restorer& restore
                    PipelineOptions options)
     : source_(source), matcher_(&matcher), restorer_(&restorer), sink_(sink), options_(std::move(options)),
       statsIntervalMs_(options_.statsInterval.count()), toMatch_(1, options_.overflow),
-      toRestore_(1, options_.overflow), toPublish_(1, options_.overflow) {}
+      toRestore_(1, options_.overflow), toPublish_(1, options_.overflow) {
+    warpAhead_ = restorer.usesSecondary();
+}
 
 void Pipeline::stop() {
     stopRequested_ = true;
@@ -100,6 +104,7 @@ void Pipeline::takeReplacements(Stage stage) {
         oldRestorer = std::move(ownedRestorer_);
         ownedRestorer_ = std::move(pendingRestorer_);
         restorer_ = ownedRestorer_.get();
+        warpAhead_ = restorer_->usesSecondary();
     }
     replacementsPending_ = pendingMatcher_ || pendingRestorer_ || pendingSnapshot_;
 }
@@ -171,6 +176,7 @@ void Pipeline::matchLoop() {
                 job->disparity = matcher_->match({job->primary, job->secondary, sensor.format, noise, options_.rectifier});
                 job->maxDisparity = matcher_->maxDisparity();
                 job->matcher = matcher_->name();
+                if (warpAhead_) job->warped = warpSecondary(*job, sensor);
             }))
             continue;
         matchTime_.record(watch.elapsedMs());
@@ -195,11 +201,18 @@ void Pipeline::restoreLoop() {
     toPublish_.close();
 }
 
+WarpedView Pipeline::warpSecondary(const FrameJob& job, const SensorInfo& sensor) const {
+    return options_.rectifier ? warpThroughRectification(job.secondary, job.disparity, *options_.rectifier, sensor.format)
+                              : warpToPrimary(job.secondary, job.disparity, sensor.format);
+}
+
 void Pipeline::restoreOne(FrameJob& job, const SensorInfo& sensor) {
     std::optional<WarpedView> warped;
-    if (restorer_->usesSecondary())
-        warped = options_.rectifier ? warpThroughRectification(job.secondary, job.disparity, *options_.rectifier, sensor.format)
-                                    : warpToPrimary(job.secondary, job.disparity, sensor.format);
+    if (restorer_->usesSecondary()) {
+        if (job.warped) warped = std::move(job.warped);
+        else warped = warpSecondary(job, sensor);
+    }
+    job.warped.reset();
     // Subscribers get the disparity aligned with the RGB: the primary's native pixels.
     if (options_.rectifier) {
         if (options_.rectifiedOutput) job.disparityRectified = job.disparity;
@@ -289,6 +302,8 @@ std::string Pipeline::run() {
     if (options_.threads > 0) cv::setNumThreads(static_cast<int>(options_.threads));
     auto guarded = [this](const char* stage, void (Pipeline::*loop)()) {
         return [this, stage, loop] {
+            // Named for top -H, perf and debuggers: "sisp-match" etc. (15 characters at most).
+            pthread_setname_np(pthread_self(), (std::string("sisp-") + stage).c_str());
             try {
                 (this->*loop)();
             } catch (const std::exception& e) {

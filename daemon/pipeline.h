@@ -125,6 +125,9 @@ private:
         cv::Mat primary, secondary;  // normalised mosaics
         Disparity disparity;         // the matcher's (rectified frame with a rectifier), then as published
         Disparity disparityRectified;
+        // The secondary on the primary's grid, made by the match stage when the restorer uses
+        // it (the restore stage is the busier one); the restore stage warps when it is missing.
+        std::optional<WarpedView> warped;
         cv::Mat rgbRectified;
         cv::Mat rgbSingle;
         std::optional<ColourMetadata> colour;
@@ -158,11 +161,15 @@ private:
     // the pair was dropped.
     bool forEachPair(const char* stage, int& consecutiveFailures, const std::function<void()>& work);
     void restoreOne(FrameJob& job, const SensorInfo& sensor);
+    WarpedView warpSecondary(const FrameJob& job, const SensorInfo& sensor) const;
     PipelineSnapshot snapshot(bool endOfStream);
 
     PairSource& source_;
     StereoMatcher* matcher_;  // the match thread's; the given one or ownedMatcher_
     Restorer* restorer_;      // the restore thread's; the given one or ownedRestorer_
+    // Whether restorer_ uses the secondary, for the match thread to warp ahead (a hint: a
+    // restorer swapped in meanwhile warps for itself).
+    std::atomic<bool> warpAhead_{false};
     std::unique_ptr<StereoMatcher> ownedMatcher_, pendingMatcher_;
     std::unique_ptr<Restorer> ownedRestorer_, pendingRestorer_;
     SnapshotCallback pendingSnapshot_;

@@ -81,10 +81,15 @@ int ZmqPublisher::waitForSubscribers(int count, int timeoutMs) {
     return joined;
 }
 
-void ZmqPublisher::send(const char* topic, const std::string& payload) {
+void ZmqPublisher::send(const char* topic, const google::protobuf::MessageLite& message) {
     drainSubscriptions();  // subscription notices would otherwise pile up unread
+    // Serialised straight into the ZeroMQ message: one copy of the image bytes, not three
+    // (a string, then the message) - a few milliseconds per 1280x720 frame.
+    zmq::message_t payload(message.ByteSizeLong());
+    if (!message.SerializeToArray(payload.data(), static_cast<int>(payload.size())))
+        throw std::runtime_error(std::string("cannot serialise the ") + topic + " message");
     socket_.send(zmq::buffer(std::string(topic)), zmq::send_flags::sndmore | zmq::send_flags::dontwait);
-    socket_.send(zmq::buffer(payload), zmq::send_flags::dontwait);
+    socket_.send(payload, zmq::send_flags::dontwait);
 }
 
 namespace {
@@ -161,7 +166,7 @@ void ZmqPublisher::sendRgb(const char* topic, const ProcessedFrame& frame, const
     } else {
         encodeImage(toRgb8(image), *rgb.mutable_image());
     }
-    send(topic, rgb.SerializeAsString());
+    send(topic, rgb);
 }
 
 void ZmqPublisher::sendPair(const char* rgbTopic, const char* disparityTopic, const ProcessedFrame& frame,
@@ -175,7 +180,7 @@ void ZmqPublisher::sendPair(const char* rgbTopic, const char* disparityTopic, co
     encodeImage(values.validityCode(), *disparity.mutable_validity());
     disparity.set_max_disparity(frame.maxDisparity);
     if (camera) setCamera(*camera, *disparity.mutable_camera());
-    send(disparityTopic, disparity.SerializeAsString());
+    send(disparityTopic, disparity);
 }
 
 void ZmqPublisher::publish(const ProcessedFrame& frame) {
@@ -185,7 +190,7 @@ void ZmqPublisher::publish(const ProcessedFrame& frame) {
         fillInfo(frame, options_, *depth.mutable_info());
         encodeImage(depthOf(frame.disparity, *options_.camera, options_.depthFilled), *depth.mutable_depth());
         setCamera(*options_.camera, *depth.mutable_camera());
-        send("depth", depth.SerializeAsString());
+        send("depth", depth);
     }
     if (!frame.rgbSingle.empty()) sendRgb("single_rgb", frame, frame.rgbSingle);
     if (!frame.rgbRectified.empty())
@@ -241,6 +246,6 @@ v1::PipelineStats statsMessage(const PipelineSnapshot& stats) {
     return message;
 }
 
-void ZmqPublisher::publishStats(const PipelineSnapshot& stats) { send("stats", statsMessage(stats).SerializeAsString()); }
+void ZmqPublisher::publishStats(const PipelineSnapshot& stats) { send("stats", statsMessage(stats)); }
 
 }  // namespace stereoisp

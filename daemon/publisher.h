@@ -66,7 +66,7 @@ public:
     void setRgb16(bool rgb16) { rgb16_ = rgb16; }
 
 private:
-    void send(const char* topic, const std::string& payload);
+    void send(const char* topic, const google::protobuf::MessageLite& message);
     void sendRgb(const char* topic, const ProcessedFrame& frame, const cv::Mat& image);
     void sendPair(const char* rgbTopic, const char* disparityTopic, const ProcessedFrame& frame, const cv::Mat& rgb,
                   const Disparity& disparity, const std::optional<PublishedCamera>& camera);

@@ -1,5 +1,6 @@
 #include "isp/fusion.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include <opencv2/core/utility.hpp>
@@ -36,6 +37,24 @@ cv::Mat weightedMean(const cv::Mat& plane, const cv::Mat& weight, const cv::Mat&
     return mean;
 }
 
+// One row of levelOnPrimary: the level difference `o`, shrunk by `shrink`, as a gain where
+// both levels are lit, as an offset in the dark. Branch-free on restrict pointers, so that it
+// vectorises (with branches it was a fifth of the fusion's time).
+void levelRow(int width, const float* __restrict level, const float* __restrict theirs, const float* __restrict in,
+              const float* __restrict shrink, float* __restrict out) {
+    constexpr float kDark = 0.02f;
+    for (int u = 0; u < width; ++u) {
+        const float difference = level[u] - theirs[u];
+        const float excess = std::abs(difference) - shrink[u];
+        const float o = std::copysign(excess > 0.f ? excess : 0.f, difference);
+        const float dimmer = theirs[u] < level[u] ? theirs[u] : level[u];
+        const float lit = dimmer > kDark ? 1.f : 0.f;
+        const float denominator = theirs[u] * lit + (1.f - lit);  // 1 in the dark: never 0
+        const float scaled = in[u] * (theirs[u] + o) / denominator;
+        out[u] = lit * scaled + (1.f - lit) * (in[u] + o);
+    }
+}
+
 // Two cameras never see the same brightness (gain, vignetting, lighting): the warped view
 // keeps only its detail, re-levelled on the primary's local mean. Low frequencies then come
 // from the primary alone, so a view that is brighter, or wrongly matched in a flat area,
@@ -52,20 +71,36 @@ cv::Mat levelOnPrimary(const cv::Mat& warped, const cv::Mat& warpedLevel, const 
     spread = spread * (2.0 * noise.a / windowArea) + 2.0 * noise.b / windowArea;
     cv::sqrt(spread, spread);
     cv::Mat levelled(warped.size(), CV_32FC1);
-    for (int v = 0; v < levelled.rows; ++v) {
-        const float* level = primaryLevel.ptr<float>(v);
-        const float* theirs = warpedLevel.ptr<float>(v);
-        const float* in = warped.ptr<float>(v);
-        const float* shrink = spread.ptr<float>(v);
-        float* out = levelled.ptr<float>(v);
-        for (int u = 0; u < levelled.cols; ++u) {
-            float o = level[u] - theirs[u];
-            o = o > shrink[u] ? o - shrink[u] : (o < -shrink[u] ? o + shrink[u] : 0.f);
-            constexpr float kDark = 0.02f;
-            out[u] = theirs[u] > kDark && level[u] > kDark ? in[u] * (theirs[u] + o) / theirs[u] : in[u] + o;
-        }
-    }
+    for (int v = 0; v < levelled.rows; ++v)
+        levelRow(levelled.cols, primaryLevel.ptr<float>(v), warpedLevel.ptr<float>(v), warped.ptr<float>(v),
+                 spread.ptr<float>(v), levelled.ptr<float>(v));
     return levelled;
+}
+
+// The agreement bounds of mergeByWindow, as multiples of the valid share of the window.
+struct MergeBounds {
+    float filled, measuredExtra, coarse;
+};
+
+// One row of the merge. Branch-free on restrict pointers, so that it vectorises (the loop with
+// branches was an eighth of the fusion's time).
+void mergeRow(int width, const float* __restrict pm, const float* __restrict ps, const float* __restrict ok,
+              const float* __restrict e, const float* __restrict ec, const float* __restrict share,
+              const float* __restrict warpScale, const float* __restrict measured, MergeBounds bounds,
+              float* __restrict out, float* __restrict count) {
+    for (int u = 0; u < width; ++u) {
+        const float bound = bounds.filled + measured[u] * bounds.measuredExtra;  // measured is 0 or 1
+        // Every test as a margin that must not be negative (valid is 0 or 1, and a share of
+        // (2r+1)^2 samples is never exactly 1/2).
+        const float a = ok[u] - 0.5f, b = share[u] - 0.5f;
+        const float c = bound * share[u] - e[u], d = bounds.coarse * share[u] - ec[u];
+        const float ab = a < b ? a : b, cd = c < d ? c : d;
+        const float agree = (ab < cd ? ab : cd) >= 0.f ? 1.f : 0.f;
+        // Equal weights; the average's variance is (1 + scale) / 4 of one sample's, which
+        // `views` records as an equivalent number of averaged samples.
+        out[u] = pm[u] + agree * 0.5f * (ps[u] - pm[u]);
+        count[u] = 1.f + agree * (4.f / (1.f + warpScale[u]) - 1.f);
+    }
 }
 
 void mergeByWindow(const PlanePair& in, const NoiseParams& noise, const FusionOptions& options, cv::Mat& fused,
@@ -103,6 +138,15 @@ void mergeByWindow(const PlanePair& in, const NoiseParams& noise, const FusionOp
         coarseEnergy = windowMean(zc, testWindow);
     }
     const double coarseDof = samples / std::max(1, k * k);
+    if (k <= 1) coarseEnergy = cv::Mat::zeros(in.primary.size(), CV_32FC1);  // 0 <= bound * share: passes
+    // Chi-square bounds (the window statistics are means of unit-variance terms) refuse views
+    // whose texture differs: occlusions, wrong disparity, specularities.
+    const float boundMeasured = static_cast<float>(1.0 + options.tolerance * std::sqrt(2.0 / samples));
+    const float boundFilled = static_cast<float>(1.0 + options.filledTolerance * std::sqrt(2.0 / samples));
+    const float boundCoarse =
+        k > 1 ? static_cast<float>(1.0 + options.lowpassTolerance * std::sqrt(2.0 / coarseDof)) : 1.f;
+    const float boundSpan = boundMeasured - boundFilled;
+    const int width = in.primary.cols;
     fused.create(in.primary.size(), CV_32FC1);
     views.create(in.primary.size(), CV_32FC1);
     for (int v = 0; v < in.primary.rows; ++v) {
@@ -110,25 +154,13 @@ void mergeByWindow(const PlanePair& in, const NoiseParams& noise, const FusionOp
         const float* ps = in.warped.ptr<float>(v);
         const float* ok = in.valid.ptr<float>(v);
         const float* e = energy.ptr<float>(v);
+        const float* ec = coarseEnergy.ptr<float>(v);
         const float* share = validShare.ptr<float>(v);
         const float* warpScale = in.warpScale.ptr<float>(v);
         const float* measured = in.measured.ptr<float>(v);
         float* out = fused.ptr<float>(v);
         float* count = views.ptr<float>(v);
-        for (int u = 0; u < in.primary.cols; ++u) {
-            // Chi-square bounds (the window statistics are means of unit-variance terms)
-            // refuse views whose texture differs: occlusions, wrong disparity, specularities.
-            const double tolerance = measured[u] > 0.5f ? options.tolerance : options.filledTolerance;
-            bool agree = ok[u] > 0.5f && share[u] > 0.5f &&
-                         e[u] <= (1.0 + tolerance * std::sqrt(2.0 / samples)) * share[u];
-            if (agree && k > 1)
-                agree = coarseEnergy.at<float>(v, u) <=
-                        (1.0 + options.lowpassTolerance * std::sqrt(2.0 / coarseDof)) * share[u];
-            // Equal weights; the average's variance is (1 + scale) / 4 of one sample's,
-            // which `views` records as an equivalent number of averaged samples.
-            out[u] = agree ? 0.5f * (pm[u] + ps[u]) : pm[u];
-            count[u] = agree ? 4.f / (1.f + warpScale[u]) : 1.f;
-        }
+        mergeRow(width, pm, ps, ok, e, ec, share, warpScale, measured, {boundFilled, boundSpan, boundCoarse}, out, count);
     }
 }
 
@@ -136,6 +168,12 @@ void mergeByWindow(const PlanePair& in, const NoiseParams& noise, const FusionOp
 
 FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const BayerFormat& format,
                       const NoiseParams& noise, const FusionOptions& options) {
+    const FusedPlanes planes = fuseViewPlanes(primary, warped, format, noise, options);
+    return {unpackPlanes(planes.mosaic, format), unpackPlanes(planes.views, format)};
+}
+
+FusedPlanes fuseViewPlanes(const cv::Mat& primary, const WarpedView& warped, const BayerFormat& format,
+                           const NoiseParams& noise, const FusionOptions& options) {
     CV_Assert(primary.size() == warped.mosaic.size() && warped.valid.size() == primary.size());
     const BayerPlanes m = packPlanes(primary, format);
     const BayerPlanes s = packPlanes(warped.mosaic, format);
@@ -152,7 +190,9 @@ FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const Ba
     const cv::Size coarseWindow(2 * kCoarseLevelRadius + 1, 2 * kCoarseLevelRadius + 1);
     // The four planes are independent: one task each on OpenCV's pool, so the fusion uses
     // both cores when the matching stage leaves one free (44 -> 25 ms per 1280x720 frame).
-    BayerPlanes fused, views;
+    FusedPlanes out;
+    BayerPlanes& fused = out.mosaic;
+    BayerPlanes& views = out.views;
     cv::parallel_for_(cv::Range(0, kBayerPlanes), [&](const cv::Range& planes) {
         for (int p = planes.start; p < planes.end; ++p) {
             cv::Mat primaryLevel, validShare, coarseValidShare;
@@ -171,7 +211,7 @@ FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const Ba
             mergeByWindow(pair, noise, options, fused[p], views[p]);
         }
     });
-    return {unpackPlanes(fused, format), unpackPlanes(views, format)};
+    return out;
 }
 
 }  // namespace stereoisp

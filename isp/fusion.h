@@ -6,6 +6,7 @@
 #include <opencv2/core.hpp>
 
 #include "isp/bayer_format.h"
+#include "isp/mosaic.h"
 #include "isp/noise.h"
 #include "isp/warp.h"
 
@@ -46,5 +47,14 @@ struct FusionOptions {
 // ("Fusion parameters"). The four CFA planes run in parallel on OpenCV's pool.
 FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const BayerFormat& format,
                       const NoiseParams& noise, const FusionOptions& options = {});
+
+// The same per CFA plane (indexed by BayerPlane, as packPlanes gives them), for consumers that
+// work on planes (the networks' input): saves unpacking and packing again.
+struct FusedPlanes {
+    BayerPlanes mosaic;
+    BayerPlanes views;
+};
+FusedPlanes fuseViewPlanes(const cv::Mat& primary, const WarpedView& warped, const BayerFormat& format,
+                           const NoiseParams& noise, const FusionOptions& options = {});
 
 }  // namespace stereoisp

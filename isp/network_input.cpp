@@ -22,22 +22,44 @@ cv::Mat RggbAlignment::crop(const cv::Mat& image, cv::Size original) const {
     return image(cv::Rect(padLeft, padTop, original.width, original.height));
 }
 
-cv::Mat noiseLevelPlane(const BayerPlanes& planes, const NoiseParams& noise, const cv::Mat* views) {
+namespace {
+
+// sqrt(a * mu + b) per packed pixel, mu the 3x3 mean of the tile means; times `reduction`
+// (the tile's mean of 1 / views) when given.
+cv::Mat noiseSigma(const BayerPlanes& planes, const NoiseParams& noise, const cv::Mat* reduction) {
     cv::Mat mean = (planes[0] + planes[1] + planes[2] + planes[3]) * 0.25;
     cv::blur(mean, mean, {3, 3}, {-1, -1}, cv::BORDER_REFLECT_101);
     cv::max(mean, 0.0, mean);
     cv::Mat variance = mean * noise.a + noise.b;
-    if (views) {
-        // Mean over the tile of 1 / views: the average variance reduction of its samples.
-        cv::Mat inverse;
-        cv::divide(1.0, *views, inverse, CV_32F);
-        cv::Mat tile;
-        cv::resize(inverse, tile, planes[0].size(), 0, 0, cv::INTER_AREA);
-        variance = variance.mul(tile);
-    }
+    if (reduction) variance = variance.mul(*reduction);
     cv::Mat sigma;
     cv::sqrt(variance, sigma);
     return sigma;
+}
+
+}  // namespace
+
+cv::Mat noiseLevelPlane(const BayerPlanes& planes, const NoiseParams& noise, const cv::Mat* views) {
+    if (!views) return noiseSigma(planes, noise, nullptr);
+    // Mean over the tile of 1 / views: the average variance reduction of its samples.
+    cv::Mat inverse;
+    cv::divide(1.0, *views, inverse, CV_32F);
+    cv::Mat tile;
+    cv::resize(inverse, tile, planes[0].size(), 0, 0, cv::INTER_AREA);
+    return noiseSigma(planes, noise, &tile);
+}
+
+cv::Mat noiseLevelPlane(const BayerPlanes& planes, const NoiseParams& noise, const BayerPlanes& views) {
+    cv::Mat tile(planes[0].size(), CV_32FC1);
+    for (int y = 0; y < tile.rows; ++y) {
+        const float* v0 = views[0].ptr<float>(y);
+        const float* v1 = views[1].ptr<float>(y);
+        const float* v2 = views[2].ptr<float>(y);
+        const float* v3 = views[3].ptr<float>(y);
+        float* out = tile.ptr<float>(y);
+        for (int x = 0; x < tile.cols; ++x) out[x] = 0.25f * (1.f / v0[x] + 1.f / v1[x] + 1.f / v2[x] + 1.f / v3[x]);
+    }
+    return noiseSigma(planes, noise, &tile);
 }
 
 void NetworkInput::append(const cv::Mat& plane) {
@@ -53,6 +75,14 @@ static const BayerFormat kRggb(BayerFormat::Order::RGGB, 16);
 
 NetworkInput singleViewInput(const cv::Mat& rggbMosaic, const NoiseParams& noise, const cv::Mat* views) {
     const BayerPlanes planes = packPlanes(rggbMosaic, kRggb);
+    NetworkInput input{planes[0].rows, planes[0].cols, {}};
+    input.data.reserve(5 * planes[0].total());
+    for (const auto& plane : planes) input.append(plane);
+    input.append(noiseLevelPlane(planes, noise, views));
+    return input;
+}
+
+NetworkInput singleViewInput(const BayerPlanes& planes, const NoiseParams& noise, const BayerPlanes& views) {
     NetworkInput input{planes[0].rows, planes[0].cols, {}};
     input.data.reserve(5 * planes[0].total());
     for (const auto& plane : planes) input.append(plane);

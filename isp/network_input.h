@@ -25,6 +25,8 @@ RggbAlignment rggbAlignment(const BayerFormat& format);
 // local mean signal (3x3 box over the binned tile means, clipped at 0), divided by
 // sqrt(views) where views (full resolution, 1 or 2) says how many samples were averaged.
 cv::Mat noiseLevelPlane(const BayerPlanes& planes, const NoiseParams& noise, const cv::Mat* views = nullptr);
+// The same with `views` per CFA plane: the tile's mean of 1 / views from its four planes.
+cv::Mat noiseLevelPlane(const BayerPlanes& planes, const NoiseParams& noise, const BayerPlanes& views);
 
 struct NetworkInput {
     int halfHeight = 0, halfWidth = 0;
@@ -34,6 +36,8 @@ struct NetworkInput {
 
 // Single view: 4 RGGB planes + noise plane. `views` marks a fused mosaic's averaged pixels.
 NetworkInput singleViewInput(const cv::Mat& rggbMosaic, const NoiseParams& noise, const cv::Mat* views = nullptr);
+// The same from the CFA planes of an RGGB mosaic and their views (fuseViewPlanes' output).
+NetworkInput singleViewInput(const BayerPlanes& rggbPlanes, const NoiseParams& noise, const BayerPlanes& views);
 // Stereo: primary planes, warped planes, noise plane (of one view), optional validity plane.
 NetworkInput stereoViewInput(const cv::Mat& rggbPrimary, const cv::Mat& rggbWarped, const cv::Mat& warpedValid,
                              const NoiseParams& noise, bool validityPlane);

@@ -3,70 +3,89 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <vector>
 
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "isp/mosaic.h"
 
 namespace stereoisp {
 
+namespace {
+
+// maskOccluded for one row: `visible[x]` is 1 where the pixel is valid and not hidden.
+void occlusionMaskOfRow(const float* d, const uint8_t* ok, int width, float tolerance, uint8_t* visible) {
+    // Scanning from the right: a pixel whose secondary position lies right of where a
+    // pixel further right already landed is behind that (nearer) surface.
+    float leftmostLanding = std::numeric_limits<float>::infinity();
+    for (int x = width - 1; x >= 0; --x) {
+        visible[x] = 0;
+        if (!ok[x]) continue;
+        const float landing = static_cast<float>(x) - d[x];
+        visible[x] = landing > leftmostLanding + tolerance ? 0 : 1;
+        leftmostLanding = std::min(leftmostLanding, landing);
+    }
+}
+
+}  // namespace
+
 Disparity maskOccluded(const Disparity& disparity, float tolerance) {
     CV_Assert(disparity.values.type() == CV_32FC1 && disparity.valid.type() == CV_8UC1 &&
               disparity.valid.size() == disparity.values.size());
-    Disparity out{disparity.values, disparity.valid.clone(), disparity.measured};
+    Disparity out{disparity.values, cv::Mat(disparity.valid.size(), CV_8UC1), disparity.measured};
     for (int y = 0; y < out.values.rows; ++y) {
-        const float* d = out.values.ptr<float>(y);
         uint8_t* ok = out.valid.ptr<uint8_t>(y);
-        // Scanning from the right: a pixel whose secondary position lies right of where a
-        // pixel further right already landed is behind that (nearer) surface.
-        float leftmostLanding = std::numeric_limits<float>::infinity();
-        for (int x = out.values.cols - 1; x >= 0; --x) {
-            if (!ok[x]) continue;
-            const float landing = static_cast<float>(x) - d[x];
-            if (landing > leftmostLanding + tolerance) ok[x] = 0;
-            leftmostLanding = std::min(leftmostLanding, landing);
-        }
+        occlusionMaskOfRow(disparity.values.ptr<float>(y), disparity.valid.ptr<uint8_t>(y), out.values.cols, tolerance, ok);
+        for (int x = 0; x < out.values.cols; ++x) ok[x] = ok[x] ? 255 : 0;
     }
     return out;
 }
 
-WarpedView warpToPrimary(const cv::Mat& secondaryMosaic, const Disparity& unmasked,
+WarpedView warpToPrimary(const cv::Mat& secondaryMosaic, const Disparity& disparity,
                          const BayerFormat& format) {
-    CV_Assert(secondaryMosaic.type() == CV_32FC1 && unmasked.values.type() == CV_32FC1 &&
-              unmasked.values.size() == secondaryMosaic.size() && unmasked.valid.type() == CV_8UC1);
-    const Disparity disparity = maskOccluded(unmasked);
-    const BayerPlanes source = packPlanes(secondaryMosaic, format);
-    const int w = source[0].cols, h = source[0].rows;
-    BayerPlanes warped, validPlanes, scalePlanes;
-    cv::Mat mapX(h, w, CV_32FC1), mapY(h, w, CV_32FC1);
-    for (int p = 0; p < kBayerPlanes; ++p) {
-        const PlaneOffset offset = format.planeOffset(static_cast<BayerPlane>(p));
-        validPlanes[p].create(h, w, CV_32FC1);
-        scalePlanes[p].create(h, w, CV_32FC1);
-        for (int v = 0; v < h; ++v) {
-            const float* d = disparity.values.ptr<float>(2 * v + offset.y) + offset.x;
-            const uint8_t* ok = disparity.valid.ptr<uint8_t>(2 * v + offset.y) + offset.x;
-            float* mx = mapX.ptr<float>(v);
-            float* my = mapY.ptr<float>(v);
-            float* valid = validPlanes[p].ptr<float>(v);
-            float* scale = scalePlanes[p].ptr<float>(v);
-            for (int u = 0; u < w; ++u) {
-                // Full-resolution x - d, expressed in plane columns: (2u + ox - d - ox) / 2.
-                const float sourceU = static_cast<float>(u) - 0.5f * d[2 * u];
-                const bool inside = ok[2 * u] && sourceU >= 0.f && sourceU <= static_cast<float>(w - 1);
-                mx[u] = inside ? sourceU : -1.f;
-                my[u] = static_cast<float>(v);
-                valid[u] = inside ? 1.f : 0.f;
-                const float t = sourceU - std::floor(sourceU);
-                scale[u] = t * t + (1.f - t) * (1.f - t);
+    CV_Assert(secondaryMosaic.type() == CV_32FC1 && disparity.values.type() == CV_32FC1 &&
+              disparity.values.size() == secondaryMosaic.size() && disparity.valid.type() == CV_8UC1 &&
+              disparity.valid.size() == secondaryMosaic.size() && secondaryMosaic.cols % 2 == 0 &&
+              secondaryMosaic.rows % 2 == 0);
+    // One pass per row, straight from and to the full-resolution mosaics: every pixel reads
+    // only its own row and CFA phase (rectified pair, colours kept apart), so no plane packing,
+    // maps or remap are needed (17 -> 6 ms CPU per 1280x720 frame, NOTES.md session 8).
+    const int width = secondaryMosaic.cols;
+    const int planeWidth = width / 2;
+    WarpedView out;
+    out.mosaic.create(secondaryMosaic.size(), CV_32FC1);
+    out.valid.create(secondaryMosaic.size(), CV_8UC1);
+    out.noiseScale.create(secondaryMosaic.size(), CV_32FC1);
+    cv::parallel_for_(cv::Range(0, secondaryMosaic.rows), [&](const cv::Range& rows) {
+        std::vector<uint8_t> visible(static_cast<std::size_t>(width));
+        for (int y = rows.start; y < rows.end; ++y) {
+            const float* d = disparity.values.ptr<float>(y);
+            const uint8_t* ok = disparity.valid.ptr<uint8_t>(y);
+            occlusionMaskOfRow(d, ok, width, kOcclusionTolerance, visible.data());
+            const float* source = secondaryMosaic.ptr<float>(y);
+            float* mosaic = out.mosaic.ptr<float>(y);
+            uint8_t* valid = out.valid.ptr<uint8_t>(y);
+            float* scale = out.noiseScale.ptr<float>(y);
+            for (int x = 0; x < width; ++x) {
+                // Plane column u = (x - phase) / 2 samples its match at u - d / 2, between the
+                // same-colour samples `phase + 2 * floor` and the next.
+                const int phase = x & 1;
+                const float sourceU = static_cast<float>(x >> 1) - 0.5f * d[x];
+                const bool inside = visible[x] && sourceU >= 0.f && sourceU <= static_cast<float>(planeWidth - 1);
+                const float whole = std::floor(sourceU);
+                const float t = sourceU - whole;
+                scale[x] = t * t + (1.f - t) * (1.f - t);
+                valid[x] = inside ? 255 : 0;
+                if (!inside) {
+                    mosaic[x] = 0.f;
+                    continue;
+                }
+                const int u0 = static_cast<int>(whole), u1 = std::min(u0 + 1, planeWidth - 1);
+                mosaic[x] = (1.f - t) * source[2 * u0 + phase] + t * source[2 * u1 + phase];
             }
         }
-        cv::remap(source[p], warped[p], mapX, mapY, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
-    }
-    WarpedView out;
-    out.mosaic = unpackPlanes(warped, format);
-    unpackPlanes(validPlanes, format).convertTo(out.valid, CV_8U, 255.0);
-    out.noiseScale = unpackPlanes(scalePlanes, format);
+    });
     if (!disparity.measured.empty()) out.measured = disparity.measured & out.valid;
     return out;
 }

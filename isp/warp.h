@@ -31,10 +31,11 @@ struct WarpedView {
 // Measured with ground-truth disparity at P10 (fused restorer): the gain over one view rose
 // from +0.71 to +1.01 dB on Playtable and +1.16 to +1.32 dB on FlyingThings TEST/A, since
 // Middlebury and FlyingThings give a disparity to occluded pixels too.
-Disparity maskOccluded(const Disparity& disparity, float tolerance = 1.0f);
+constexpr float kOcclusionTolerance = 1.0f;
+Disparity maskOccluded(const Disparity& disparity, float tolerance = kOcclusionTolerance);
 
 // Backward warp of the secondary mosaic onto the primary by the primary's disparity
-// (occluded pixels masked first, see maskOccluded).
+// (occluded pixels masked first, see maskOccluded). Even width and height.
 // Works per CFA plane: a red sample is interpolated only from red samples of the secondary,
 // so colours never mix. Interpolation is linear along the row (the pair is rectified).
 WarpedView warpToPrimary(const cv::Mat& secondaryMosaic, const Disparity& disparity,

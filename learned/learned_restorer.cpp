@@ -33,6 +33,10 @@ public:
         if (kind_ == LearnedKind::Stereo && in.warped) {
             input = stereoViewInput(primary, align.pad(in.warped->mosaic), align.pad(in.warped->valid), in.noise,
                                     net_.architecture().validity);
+        } else if (kind_ == LearnedKind::Fused && in.warped && !align.padLeft && !align.padTop) {
+            // RGGB: the fused planes are the network's planes (no unpacking and packing again).
+            const FusedPlanes fused = fuseViewPlanes(in.primary, *in.warped, in.format, in.noise, fusion_);
+            input = singleViewInput(fused.mosaic, in.noise, fused.views);
         } else if (kind_ == LearnedKind::Fused && in.warped) {
             const FusedMosaic fused = fuseViews(in.primary, *in.warped, in.format, in.noise, fusion_);
             const cv::Mat views = align.pad(fused.views);
@@ -49,7 +53,9 @@ public:
         }
         output_.resize(3u * primary.total());
         net_.infer(input.data.data(), input.halfHeight, input.halfWidth, output_.data());
-        return align.crop(rgbFromPlanar(output_, primary.rows, primary.cols), in.primary.size()).clone();
+        const cv::Mat rgb = rgbFromPlanar(output_, primary.rows, primary.cols);
+        if (!align.padLeft && !align.padTop) return rgb;  // already its own, uncropped
+        return align.crop(rgb, in.primary.size()).clone();
     }
 
 private:

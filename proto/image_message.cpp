@@ -27,6 +27,10 @@ void encodeImage(const cv::Mat& image, v1::Image& message) {
     message.set_step(static_cast<uint32_t>(step));
     message.set_encoding(encoding);
     std::string* data = message.mutable_data();
+    if (image.isContinuous()) {
+        data->assign(reinterpret_cast<const char*>(image.data), step * image.rows);  // no zero fill first
+        return;
+    }
     data->resize(step * image.rows);
     for (int y = 0; y < image.rows; ++y)
         std::memcpy(data->data() + y * step, image.ptr(y), step);

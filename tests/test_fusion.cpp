@@ -5,6 +5,7 @@
 #include "aligned_pair.h"
 #include "isp/fusion.h"
 #include "isp/mosaic.h"
+#include "isp/network_input.h"
 #include "isp/synthesis.h"
 #include "test_images.h"
 
@@ -79,4 +80,22 @@ TEST(FuseViews, FilledDisparityIsTestedMoreStrictly) {
     const double measuredShare = cv::mean(accepted.colRange(72, 120))[0] / 255.0;
     std::printf("  accepted: measured %.0f %%, filled %.0f %%\n", 100 * measuredShare, 100 * filledShare);
     EXPECT_LT(filledShare, measuredShare);
+}
+
+// The networks take the fusion's planes directly (no unpack and pack again): the same input,
+// noise plane included, as from the unpacked mosaic and views.
+TEST(FuseViews, ThePlanesGiveTheNetworkTheSameInputAsTheMosaic) {
+    const AlignedPair pair = alignedPair("P10");
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    const FusedMosaic fused = fuseViews(pair.raw.primary, pair.warped, format, pair.raw.noise);
+    const FusedPlanes planes = fuseViewPlanes(pair.raw.primary, pair.warped, format, pair.raw.noise);
+    ASSERT_GT(cv::mean(fused.views)[0], 1.5);  // the views map matters in the noise plane
+    const NetworkInput fromMosaic = singleViewInput(fused.mosaic, pair.raw.noise, &fused.views);
+    const NetworkInput fromPlanes = singleViewInput(planes.mosaic, pair.raw.noise, planes.views);
+    ASSERT_EQ(fromMosaic.data.size(), fromPlanes.data.size());
+    EXPECT_EQ(fromMosaic.halfWidth, fromPlanes.halfWidth);
+    double worst = 0;
+    for (std::size_t i = 0; i < fromMosaic.data.size(); ++i)
+        worst = std::max(worst, static_cast<double>(std::abs(fromMosaic.data[i] - fromPlanes.data[i])));
+    EXPECT_LT(worst, 1e-6);
 }

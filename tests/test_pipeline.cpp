@@ -229,3 +229,35 @@ TEST(Pipeline, ASnapshotGetsTheRawSamplesAndTheFrameOfOnePair) {
     pipeline.stop();
     running.join();
 }
+
+// The match stage warps the secondary ahead for a restorer that uses it (the restore stage is
+// the busier one). A restorer swapped in that needs the warp while the match stage still
+// thought it was not needed gets it all the same: every pair it restores has its warped view.
+TEST(Pipeline, ARestorerSwappedInThatUsesBothViewsGetsTheWarpedViewForEveryPair) {
+    class NeedsWarp final : public Restorer {
+    public:
+        std::string name() const override { return "needs-warp"; }
+        bool usesSecondary() const override { return true; }
+        cv::Mat restore(const RestoreInput& input) override {
+            ++restored;
+            if (!input.warped || input.warped->mosaic.size() != input.primary.size()) ++withoutWarp;
+            return cv::Mat::zeros(input.primary.size(), CV_32FC3);
+        }
+        std::atomic<int> restored{0}, withoutWarp{0};
+    };
+    MemorySource source(2000);
+    FlakyMatcher matcher({});
+    auto single = makeBilinearRestorer();
+    CollectingSink sink;
+    Pipeline pipeline(source, matcher, *single, sink, PipelineOptions{});
+    std::thread running([&] { pipeline.run(); });
+    const auto giveUp = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    while (sink.count < 10 && std::chrono::steady_clock::now() < giveUp) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    auto replacement = std::make_unique<NeedsWarp>();
+    NeedsWarp& needsWarp = *replacement;
+    pipeline.replaceRestorer(std::move(replacement));
+    running.join();
+    ASSERT_EQ(sink.frames.size(), 2000u);
+    EXPECT_GT(needsWarp.restored.load(), 0) << "the replacement never ran";
+    EXPECT_EQ(needsWarp.withoutWarp.load(), 0);
+}
