@@ -13,7 +13,9 @@ build="${STEREOISP_BUILD_DIR:-build}"
 work="$(mktemp -d)"
 trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$work"' EXIT
 mkdir -p results
-csv=results/soak.csv
+# Written outside the worktree while it runs (a checkout or stash meanwhile would replace the
+# file under the running soak), copied to results/soak.csv at the end.
+csv="$work/soak.csv"
 "$build/daemon/stereoispd" --source replay:data/sample/artl_p100.sisp --loop --rate max \
   --publish "ipc://$work/frames.ipc" --control "ipc://$work/control.ipc" "$@" 2>"$work/daemon.log" &
 daemon=$!
@@ -46,4 +48,6 @@ awk -F, -v a="$acquired" -v p="$published" -v d="$dropped" -v f="$failed" '
     printf "soak: acquired %d = published %d + dropped %d + failed %d: %s\n", a, p, d, f, (a == p + d + f) ? "exact" : "MISMATCH"
     ok = n >= 2 && growth <= 1.0 && growth >= -1.0 && fds == lastfds && threads == lastthreads && a == p + d + f
     exit ok ? 0 : 1
-  }' "$csv"
+  }' "$csv" && status=0 || status=$?
+cp "$csv" results/soak.csv
+exit "$status"
