@@ -42,8 +42,9 @@ Disparity maskOccluded(const Disparity& disparity, float tolerance) {
     return out;
 }
 
-WarpedView warpToPrimary(const cv::Mat& secondaryMosaic, const Disparity& disparity,
-                         const BayerFormat& format) {
+// In every 2x2 CFA a colour keeps to one column parity within a row, so the order itself is
+// not needed here.
+WarpedView warpToPrimary(const cv::Mat& secondaryMosaic, const Disparity& disparity, const BayerFormat& /*format*/) {
     CV_Assert(secondaryMosaic.type() == CV_32FC1 && disparity.values.type() == CV_32FC1 &&
               disparity.values.size() == secondaryMosaic.size() && disparity.valid.type() == CV_8UC1 &&
               disparity.valid.size() == secondaryMosaic.size() && secondaryMosaic.cols % 2 == 0 &&
