@@ -5,8 +5,11 @@
 //
 // Thread rules: fork copies only the calling thread, so the work must not wait on other
 // threads of the parent or on locks they may hold (decoding a buffer it owns is fine; glibc's
-// malloc is reset for the child). The child leaves by _exit: no destructor, atexit handler or
-// stdio buffer of the parent runs or flushes twice.
+// malloc is reset for the child). The same holds for thread pools: a child of a process that
+// already ran OpenMP regions (LibRaw is built with OpenMP) may wait forever in its own, which
+// the time limit then names. `stereoisp import` decodes before anything else runs. The child
+// leaves by _exit: no destructor, atexit handler or stdio buffer of the parent runs or flushes
+// twice.
 
 #include <chrono>
 #include <functional>
