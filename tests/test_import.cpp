@@ -102,33 +102,38 @@ TEST(RawStill, FilesThatAreNotBayerRawAreNamed) {
     EXPECT_NE(errorOf(dir / "cut.dng").find("cut.dng"), std::string::npos);
 }
 
-// Debian's LibRaw 0.20.2 aborts on this file (a Make of "Hasselblad" overflows a buffer in
-// parseHassyModel; found by fuzz_dng). Decoded in a child process, it costs an error naming
-// the file, and the import exits 1 (damaged input) without leaving a recording.
+// Debian's LibRaw 0.20.2 crashes on the files fuzz_dng found (fuzz/known-crashes/dng/: a
+// strcat overflow in parseHassyModel that glibc aborts on, a wild read in parse_tiff_ifd).
+// Decoded in a child process, each costs an error naming the file, and the import exits 1
+// (damaged input) without leaving a recording.
 TEST(RawStill, ALibRawCrashIsAnErrorNamingTheFile) {
-    const std::filesystem::path crash = std::filesystem::path(STEREOISP_SOURCE_DIR) /
-                                        "fuzz/known-crashes/dng/libraw-0.20.2-parseHassyModel-strcat.dng";
-    ASSERT_TRUE(std::filesystem::exists(crash));
-    try {
-        readRawStill(crash);
-        FAIL() << "the file was accepted";
-    } catch (const RawStillError& e) {
-        // Under AddressSanitizer the overflow is reported and the child exits 1 instead of
-        // aborting; either way a named error.
-        EXPECT_NE(std::string(e.what()).find(crash.string() + ": "), std::string::npos) << e.what();
-        std::printf("  %s\n", e.what());
-    }
+    const std::filesystem::path folder = std::filesystem::path(STEREOISP_SOURCE_DIR) / "fuzz/known-crashes/dng";
+    std::vector<std::filesystem::path> crashes;
+    for (const auto& entry : std::filesystem::directory_iterator(folder))
+        if (entry.path().extension() == ".dng") crashes.push_back(entry.path());
+    ASSERT_GE(crashes.size(), 2u);
     TempDir dir;
     DngContent good;
     good.width = good.height = 32;
     good.samples.assign(32 * 32, 1000);
     writeDng(dir / "good.dng", good);
-    const auto out = dir / "x.sisp";
-    const ProcessResult r =
-        runProcess({kTool, "import", (dir / "good.dng").string(), crash.string(), "--out", out.string()}, dir / "r");
-    EXPECT_EQ(r.status, 1) << r.err;
-    EXPECT_NE(r.err.find(crash.filename().string()), std::string::npos) << r.err;
-    EXPECT_FALSE(std::filesystem::exists(out));
+    for (const auto& crash : crashes) {
+        try {
+            readRawStill(crash);
+            ADD_FAILURE() << crash << " was accepted";
+        } catch (const RawStillError& e) {
+            // Under AddressSanitizer the overflow is reported and the child exits 1 instead of
+            // aborting; either way a named error.
+            EXPECT_NE(std::string(e.what()).find(crash.string() + ": "), std::string::npos) << e.what();
+            std::printf("  %s\n", e.what());
+        }
+        const auto out = dir / "x.sisp";
+        const ProcessResult r =
+            runProcess({kTool, "import", (dir / "good.dng").string(), crash.string(), "--out", out.string()}, dir / "r");
+        EXPECT_EQ(r.status, 1) << r.err;
+        EXPECT_NE(r.err.find(crash.filename().string()), std::string::npos) << r.err;
+        EXPECT_FALSE(std::filesystem::exists(out));
+    }
 }
 
 // A header that claims far more samples than its file holds is refused before LibRaw
