@@ -363,11 +363,17 @@ TEST_F(EndToEnd, RunsAsANotifyServiceWithWatchdogReloadAndControl) {
     EXPECT_NE(first.out.find("1 reloads"), std::string::npos) << first.out;
     std::smatch published;
     ASSERT_TRUE(std::regex_search(first.out, published, std::regex("(\\d+) published")));
-    std::this_thread::sleep_for(1s);
-    const ProcessResult second = runProcess({kTool, "ctl", control, "status"}, out / "ctl2", 30s);
-    std::smatch later;
-    ASSERT_TRUE(std::regex_search(second.out, later, std::regex("(\\d+) published")));
-    EXPECT_GT(std::stoul(later[1]), std::stoul(published[1])) << "frames stopped after the reload";
+    // At 10 fps a frame follows within 0.1 s; a loaded machine (ctest --parallel) may need a
+    // few seconds for the slower matcher, so ask again for up to 15 s.
+    unsigned long laterCount = 0;
+    for (int attempt = 0; attempt < 15 && laterCount <= std::stoul(published[1]); ++attempt) {
+        std::this_thread::sleep_for(1s);
+        const ProcessResult second = runProcess({kTool, "ctl", control, "status"}, out / "ctl2", 30s);
+        std::smatch later;
+        ASSERT_TRUE(std::regex_search(second.out, later, std::regex("(\\d+) published")));
+        laterCount = std::stoul(later[1]);
+    }
+    EXPECT_GT(laterCount, std::stoul(published[1])) << "frames stopped after the reload";
 
     daemon.signal(SIGTERM);
     EXPECT_TRUE(listener.waitFor("STOPPING=1", 30s));
