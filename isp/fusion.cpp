@@ -136,9 +136,10 @@ void mergeByWindow(const PlanePair& in, const NoiseParams& noise, const FusionOp
         cv::blur(diff.mul(in.valid), coarse, {k, k}, {-1, -1}, cv::BORDER_REFLECT_101);
         cv::divide(coarse.mul(coarse) * (k * k), diffVariance, zc);
         coarseEnergy = windowMean(zc, testWindow);
+    } else {
+        coarseEnergy = cv::Mat::zeros(in.primary.size(), CV_32FC1);  // 0 <= bound * share: passes
     }
     const double coarseDof = samples / std::max(1, k * k);
-    if (k <= 1) coarseEnergy = cv::Mat::zeros(in.primary.size(), CV_32FC1);  // 0 <= bound * share: passes
     // Chi-square bounds (the window statistics are means of unit-variance terms) refuse views
     // whose texture differs: occlusions, wrong disparity, specularities.
     const float boundMeasured = static_cast<float>(1.0 + options.tolerance * std::sqrt(2.0 / samples));

@@ -73,21 +73,26 @@ void NetworkInput::append(const cv::Mat& plane) {
 
 static const BayerFormat kRggb(BayerFormat::Order::RGGB, 16);
 
-NetworkInput singleViewInput(const cv::Mat& rggbMosaic, const NoiseParams& noise, const cv::Mat* views) {
-    const BayerPlanes planes = packPlanes(rggbMosaic, kRggb);
+namespace {
+
+// The four RGGB planes, then the noise plane.
+NetworkInput singleViewInputOf(const BayerPlanes& planes, const cv::Mat& noiseLevel) {
     NetworkInput input{planes[0].rows, planes[0].cols, {}};
     input.data.reserve(5 * planes[0].total());
     for (const auto& plane : planes) input.append(plane);
-    input.append(noiseLevelPlane(planes, noise, views));
+    input.append(noiseLevel);
     return input;
 }
 
+}  // namespace
+
+NetworkInput singleViewInput(const cv::Mat& rggbMosaic, const NoiseParams& noise, const cv::Mat* views) {
+    const BayerPlanes planes = packPlanes(rggbMosaic, kRggb);
+    return singleViewInputOf(planes, noiseLevelPlane(planes, noise, views));
+}
+
 NetworkInput singleViewInput(const BayerPlanes& planes, const NoiseParams& noise, const BayerPlanes& views) {
-    NetworkInput input{planes[0].rows, planes[0].cols, {}};
-    input.data.reserve(5 * planes[0].total());
-    for (const auto& plane : planes) input.append(plane);
-    input.append(noiseLevelPlane(planes, noise, views));
-    return input;
+    return singleViewInputOf(planes, noiseLevelPlane(planes, noise, views));
 }
 
 NetworkInput stereoViewInput(const cv::Mat& rggbPrimary, const cv::Mat& rggbWarped, const cv::Mat& warpedValid,

@@ -14,10 +14,14 @@
 namespace stereoisp {
 namespace {
 
-// A RawStill as bytes, from the decoding child to the caller: fixed fields, then the camera
-// name and the samples, each after its length. Both ends are this program.
+// A RawStill as bytes, from the decoding child to the caller: the tag 'S', fixed fields, then
+// the camera name and the samples, each after its length. Both ends are this program. (The
+// child's other answer is 'D' and why the bytes are damaged.)
+constexpr char kStillTag = 'S', kDamagedTag = 'D';
+
 class Encoder {
 public:
+    explicit Encoder(char tag) : bytes_(1, tag) {}
     template <typename T>
     void put(const T& value) {
         static_assert(std::is_trivially_copyable_v<T>);
@@ -49,6 +53,7 @@ public:
     void expectEnd() const {
         if (at_ != bytes_.size()) fail();
     }
+    [[noreturn]] void fail() const { throw RawStillError(name_ + ": the decoding process returned a damaged result"); }
 
 private:
     const char* take(std::size_t size) {
@@ -57,14 +62,13 @@ private:
         at_ += size;
         return p;
     }
-    [[noreturn]] void fail() const { throw RawStillError(name_ + ": the decoding process returned a damaged result"); }
     const std::string& bytes_;
     const std::string& name_;
     std::size_t at_ = 0;
 };
 
 std::string encode(const RawStill& still) {
-    Encoder out;
+    Encoder out(kStillTag);
     out.put(still.width);
     out.put(still.height);
     out.put(still.format.order());
@@ -83,6 +87,7 @@ std::string encode(const RawStill& still) {
 
 RawStill decode(const std::string& bytes, const std::string& name) {
     Decoder in(bytes, name);
+    if (in.get<char>() != kStillTag) in.fail();
     RawStill still;
     still.width = in.get<unsigned>();
     still.height = in.get<unsigned>();
@@ -100,8 +105,7 @@ RawStill decode(const std::string& bytes, const std::string& name) {
     const char* camera = in.getBytes(size);
     still.camera.assign(camera, size);
     const char* samples = in.getBytes(size);
-    if (size != static_cast<std::size_t>(still.width) * still.height * sizeof(uint16_t))
-        throw RawStillError(name + ": the decoding process returned a damaged result");
+    if (size != static_cast<std::size_t>(still.width) * still.height * sizeof(uint16_t)) in.fail();
     still.samples.resize(size / sizeof(uint16_t));
     std::memcpy(still.samples.data(), samples, size);
     in.expectEnd();
@@ -133,20 +137,19 @@ RawStill readRawStill(const std::filesystem::path& file) {
 }
 
 RawStill readRawStill(const void* bytes, std::size_t size, const std::string& name) {
-    // The child tags its answer: 'S' and a still, or 'D' and why the bytes are damaged (a
-    // DamagedRawStill; any other refusal comes back as IsolatedCallError::Kind::Refused).
+    // A DamagedRawStill in the child comes back tagged, so that it stays one; any other refusal
+    // comes back as IsolatedCallError::Kind::Refused.
     auto decodeTagged = [&]() -> std::string {
         try {
-            return "S" + encode(decodeRawStillInProcess(bytes, size, name));
+            return encode(decodeRawStillInProcess(bytes, size, name));
         } catch (const DamagedRawStill& e) {
-            return std::string("D") + e.what();
+            return kDamagedTag + std::string(e.what());
         }
     };
     try {
         const std::string answer = runIsolated(decodeTagged, kRawDecodeLimit);
-        if (!answer.empty() && answer[0] == 'D') throw DamagedRawStill(answer.substr(1));
-        if (answer.empty() || answer[0] != 'S') throw RawStillError(name + ": the decoding process returned a damaged result");
-        return decode(answer.substr(1), name);
+        if (!answer.empty() && answer[0] == kDamagedTag) throw DamagedRawStill(answer.substr(1));
+        return decode(answer, name);
     } catch (const IsolatedCallError& e) {
         if (e.kind() == IsolatedCallError::Kind::Refused) throw RawStillError(e.what());
         if (e.kind() == IsolatedCallError::Kind::Failed) throw RawStillError(name + ": cannot be decoded here: " + e.what());
