@@ -4,6 +4,11 @@
 # SIGTERM. Checks that memory, files and threads stay flat (within 1 % of the level after the
 # first minute's warm-up, and +/- 0 files and threads) and that every pair is accounted for:
 # acquired = published + dropped + failed, exactly.
+# The warm-up stops the subscriber for 15 s (SIGSTOP), so that the publisher's queue reaches
+# its high-water mark (--hwm messages) before the baseline: the heap keeps what it has once
+# held (common/allocator.h), so a subscriber that lags for the first time an hour in would
+# otherwise read as growth (NOTES.md, session 9: +4.2 MB at the first stall, +0.1 MB at the
+# second, nothing at the third).
 # usage: scripts/soak.sh MINUTES [extra stereoispd options]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -21,9 +26,14 @@ csv="$work/soak.csv"
 daemon=$!
 # A subscriber the whole time, as in service.
 "$build/tools/stereoisp" sub "ipc://$work/frames.ipc" --timeout 30 >"$work/sub.log" 2>&1 &
+subscriber=$!
 echo "seconds,rss_kb,fds,threads,published" >"$csv"
 end=$((SECONDS + minutes * 60))
 start=$SECONDS
+sleep 20
+kill -STOP "$subscriber"
+sleep 15
+kill -CONT "$subscriber"
 while [ $SECONDS -lt $end ]; do
   sleep 10
   rss=$(awk '/VmRSS/ {print $2}' "/proc/$daemon/status")
