@@ -13,6 +13,35 @@
 
 namespace stereoisp {
 
+namespace {
+
+// The restorers by name: one table gives the help, the validation and the error message.
+struct RestorerEntry {
+    const char* name;
+    const char* note;  // shown in brackets, may be empty
+};
+constexpr RestorerEntry kRestorers[] = {
+    {"fused-demosaicnet", "views averaged where they agree, then the network"},
+    {"fused-stereonet", "the fusion, the warped view and its validity into one learned stereo network"},
+    {"demosaicnet", "primary only"},
+    {"stereo-demosaicnet", "the paper's network"},
+    {"fused-bilinear", ""},
+    {"bilinear", "primary only"},
+    {"classic", "primary only: OpenCV demosaic + non-local means"},
+};
+
+std::string restorerHelp(bool notes = true) {
+    std::string text;
+    for (const auto& entry : kRestorers) {
+        if (!text.empty()) text += ", ";
+        text += entry.name;
+        if (notes && *entry.note) text += std::string(" (") + entry.note + ")";
+    }
+    return text;
+}
+
+}  // namespace
+
 CommandLine daemonCommandLine() {
     std::vector<OptionSpec> options{
         {"config", "FILE", "read options from FILE (key = value); command-line options win"},
@@ -28,9 +57,7 @@ CommandLine daemonCommandLine() {
         {"curve-clients", "FILE", "public keys of the clients allowed in (one per line) when CURVE is on"},
         {"matcher", "NAME", "stereo matcher: sgbm-raw (default), sgbm-raw-8path (2x time), sgbm-raw-nlm (most accurate, not real time)"},
         {"no-fill", "", "matcher: publish and warp measured disparity only (default: holes filled, marked 128)"},
-        {"restorer", "NAME", "demosaic/denoise: fused-demosaicnet, demosaicnet (primary only), stereo-demosaicnet, "
-                             "fused-bilinear, bilinear (primary only), classic (primary only: OpenCV demosaic + "
-                             "non-local means); default fused-demosaicnet"},
+        {"restorer", "NAME", "demosaic/denoise: " + restorerHelp() + "; default fused-demosaicnet"},
         {"model", "FILE", "weights for the learned restorers: realtime (default: the shipped network for the domain), "
                           "quality (the shipped quality network, ~10x the compute: replay and offline) or a .sispnet file"},
         {"max-disparity", "PX", "disparity search range in pixels (default: from --min-depth, else the recording's hint, else 128)"},
@@ -86,11 +113,9 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
     }
     config.fillHoles = !cli.getBool("no-fill");
     config.restorer = cli.get("restorer", config.restorer);
-    static const char* const kRestorers[] = {"fused-demosaicnet", "demosaicnet", "stereo-demosaicnet", "fused-bilinear",
-                                             "bilinear", "classic"};
-    if (std::find(std::begin(kRestorers), std::end(kRestorers), config.restorer) == std::end(kRestorers))
-        throw cli.error("restorer", "unknown restorer '" + config.restorer +
-                         "' (available: fused-demosaicnet, demosaicnet, stereo-demosaicnet, fused-bilinear, bilinear, classic)");
+    if (std::none_of(std::begin(kRestorers), std::end(kRestorers),
+                     [&](const RestorerEntry& entry) { return config.restorer == entry.name; }))
+        throw cli.error("restorer", "unknown restorer '" + config.restorer + "' (available: " + restorerHelp(false) + ")");
     config.model = cli.get("model");
     config.maxDisparity = static_cast<float>(cli.getNumber("max-disparity", 0, 0, 1024));
     config.source.maxDisparity = config.maxDisparity;
@@ -101,9 +126,9 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
         throw cli.error("precision", "--precision must be auto, fp32 or bf16, got '" + config.precision + "'");
     if (config.device != "cpu" && config.device != "cuda")
         throw cli.error("device", "--device must be cpu or cuda, got '" + config.device + "'");
-    if (config.device == "cuda" && config.restorer.find("demosaicnet") == std::string::npos)
+    if (config.device == "cuda" && !isLearnedRestorer(config.restorer))
         throw cli.error("device", "--device cuda: restorer " + config.restorer + " runs on the CPU only; the learned restorers "
-                         "(fused-demosaicnet, demosaicnet, stereo-demosaicnet) run on CUDA");
+                         "(fused-demosaicnet, fused-stereonet, demosaicnet, stereo-demosaicnet) run on CUDA");
     config.threads = static_cast<unsigned>(cli.getInteger("threads", config.threads, 1, 256));
     config.drop = cli.get("drop", config.drop);
     if (config.drop != "auto" && config.drop != "never" && config.drop != "oldest")
@@ -168,10 +193,15 @@ std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const Sen
     return makeStereoMatcher(config.matcher, options);
 }
 
+bool isLearnedRestorer(const std::string& restorer) {
+    return restorer.find("demosaicnet") != std::string::npos || restorer == "fused-stereonet";
+}
+
 // The shipped default networks (models/weights/, each with its model card).
 constexpr const char* kSrgbMosaicModel = "realtime_u3w16.sispnet";
 constexpr const char* kLinearRawModel = "realtime_u3w16_linear.sispnet";
 constexpr const char* kQualityModel = "quality_u4w32.sispnet";  // --model quality: replay and offline
+constexpr const char* kFusedStereoModel = "fused_stereo_u3w16.sispnet";  // fused-stereonet
 
 std::string modelDirectory() {
     // Installed: PREFIX/bin/stereoispd and PREFIX/share/stereoisp/models, wherever PREFIX is.
@@ -188,6 +218,7 @@ std::string whiteBalanceModelPath() { return modelDirectory() + "/awb_linear.awb
 
 std::string defaultModel(const std::string& restorer, bool linearRaw) {
     const char* file = restorer == "stereo-demosaicnet" ? "stereo_d5w32.sispnet"
+                       : restorer == "fused-stereonet"  ? kFusedStereoModel
                        : linearRaw                      ? kLinearRawModel
                                                         : kSrgbMosaicModel;
     return modelDirectory() + "/" + file;
@@ -196,7 +227,7 @@ std::string defaultModel(const std::string& restorer, bool linearRaw) {
 std::string modelPath(const DaemonConfig& config, bool linearRaw) {
     if (config.model.empty() || config.model == "realtime") return defaultModel(config.restorer, linearRaw);
     if (config.model == "quality") {
-        if (linearRaw || config.restorer == "stereo-demosaicnet")
+        if (linearRaw || config.restorer == "stereo-demosaicnet" || config.restorer == "fused-stereonet")
             throw UsageError("--model quality: the quality network is trained on the paper's sRGB mosaics for "
                              "demosaicnet and fused-demosaicnet only; use realtime (the default) here");
         return modelDirectory() + "/" + kQualityModel;
@@ -216,10 +247,10 @@ std::unique_ptr<Restorer> checkedDomain(std::unique_ptr<Restorer> restorer, cons
 
 std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorInfo& sensor) {
     if (sensor.colour) {
-        if (config.restorer == "stereo-demosaicnet")
-            throw UsageError("stereo-demosaicnet has no linear-raw path; use fused-demosaicnet, demosaicnet, fused-bilinear "
-                             "or bilinear for linear raw");
-        const bool learned = config.restorer.find("demosaicnet") != std::string::npos;
+        if (config.restorer == "stereo-demosaicnet" || config.restorer == "fused-stereonet")
+            throw UsageError(config.restorer + " has no linear-raw path; use fused-demosaicnet, demosaicnet, "
+                             "fused-bilinear or bilinear for linear raw");
+        const bool learned = isLearnedRestorer(config.restorer);
         const std::string model = modelPath(config, true);
         std::unique_ptr<Restorer> inner =
             learned ? checkedDomain(makeLearnedRestorer(LearnedKind::Single, model, config.device,
@@ -238,8 +269,9 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
     if (config.restorer == "bilinear") return makeBilinearRestorer();
     if (config.restorer == "fused-bilinear") return makeFusedBilinearRestorer();
     if (config.restorer == "classic") return makeClassicRestorer();
-    const LearnedKind kind = config.restorer == "demosaicnet"  ? LearnedKind::Single
+    const LearnedKind kind = config.restorer == "demosaicnet"          ? LearnedKind::Single
                              : config.restorer == "stereo-demosaicnet" ? LearnedKind::Stereo
+                             : config.restorer == "fused-stereonet"    ? LearnedKind::FusedStereo
                                                                        : LearnedKind::Fused;
     const std::string model = modelPath(config, false);
     return checkedDomain(

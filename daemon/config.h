@@ -61,6 +61,8 @@ float searchRangeForMinDepth(const StereoRig& rig, double minDepth);
 // For linear raw (the sensor carries colour metadata) the restorer is wrapped in the colour
 // stages; a restorer without a linear-raw path is refused.
 std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorInfo& sensor);
+// Whether the named restorer runs a network (and so has a --model, and runs on CUDA).
+bool isLearnedRestorer(const std::string& restorer);
 // The shipped weights for a learned restorer and the domain of the samples (linear raw or
 // the paper's sRGB mosaics), from modelDirectory().
 std::string defaultModel(const std::string& restorer, bool linearRaw);

@@ -97,7 +97,7 @@ Daemon::Daemon(std::vector<std::string> args) : args_(std::move(args)), cli_(rea
                      rig_->focal(), rig_->baseline(), rig_->doffs());
     }
     restorer_ = makeRestorer(config_, sensor);
-    if (config_.restorer.find("demosaicnet") != std::string::npos)
+    if (isLearnedRestorer(config_.restorer))
         spdlog::info("model {}", modelPath(config_, sensor.colour.has_value()));
 
     const std::optional<CurveServerConfig> curve = readCurveServerConfig(config_.curveSecret, config_.curveClients);
@@ -276,7 +276,7 @@ std::vector<v1::Setting> Daemon::settings() const {
     add("max-disparity", std::to_string(static_cast<int>(config_.maxDisparity)));
     add("min-depth", config_.minDepth > 0 ? std::to_string(config_.minDepth) : "");
     add("restorer", config_.restorer);
-    add("model", config_.restorer.find("demosaicnet") != std::string::npos
+    add("model", isLearnedRestorer(config_.restorer)
                      ? modelPath(config_, source_->sensor().colour.has_value())
                      : config_.model);
     add("device", config_.device);
@@ -303,7 +303,7 @@ v1::DaemonStatus Daemon::status() const {
         std::lock_guard lock(settingsMutex_);
         status.set_matcher(config_.matcher);
         status.set_restorer(config_.restorer);
-        if (config_.restorer.find("demosaicnet") != std::string::npos)
+        if (isLearnedRestorer(config_.restorer))
             status.set_model(modelPath(config_, source_->sensor().colour.has_value()));
         status.set_reloads(reloads_);
     }

@@ -95,22 +95,38 @@ NetworkInput singleViewInput(const BayerPlanes& planes, const NoiseParams& noise
     return singleViewInputOf(planes, noiseLevelPlane(planes, noise, views));
 }
 
-NetworkInput stereoViewInput(const cv::Mat& rggbPrimary, const cv::Mat& rggbWarped, const cv::Mat& warpedValid,
-                             const NoiseParams& noise, bool validityPlane) {
-    const BayerPlanes primary = packPlanes(rggbPrimary, kRggb);
+namespace {
+
+// Primary (or fused) planes, warped planes, noise plane, and the validity plane (the share of
+// the tile's samples that are valid) when `warpedValid` is given.
+NetworkInput stereoInputOf(const BayerPlanes& primary, const cv::Mat& rggbWarped, const cv::Mat& noiseLevel,
+                           const cv::Mat* warpedValid) {
     const BayerPlanes warped = packPlanes(rggbWarped, kRggb);
     NetworkInput input{primary[0].rows, primary[0].cols, {}};
     input.data.reserve(10 * primary[0].total());
     for (const auto& plane : primary) input.append(plane);
     for (const auto& plane : warped) input.append(plane);
-    input.append(noiseLevelPlane(primary, noise));
-    if (validityPlane) {
+    input.append(noiseLevel);
+    if (warpedValid) {
         cv::Mat valid, tile;
-        warpedValid.convertTo(valid, CV_32F, 1.0 / 255.0);
+        warpedValid->convertTo(valid, CV_32F, 1.0 / 255.0);
         cv::resize(valid, tile, primary[0].size(), 0, 0, cv::INTER_AREA);
         input.append(tile);
     }
     return input;
+}
+
+}  // namespace
+
+NetworkInput stereoViewInput(const cv::Mat& rggbPrimary, const cv::Mat& rggbWarped, const cv::Mat& warpedValid,
+                             const NoiseParams& noise, bool validityPlane) {
+    const BayerPlanes primary = packPlanes(rggbPrimary, kRggb);
+    return stereoInputOf(primary, rggbWarped, noiseLevelPlane(primary, noise), validityPlane ? &warpedValid : nullptr);
+}
+
+NetworkInput fusedStereoInput(const BayerPlanes& fusedPlanes, const BayerPlanes& views, const cv::Mat& rggbWarped,
+                              const cv::Mat& warpedValid, const NoiseParams& noise) {
+    return stereoInputOf(fusedPlanes, rggbWarped, noiseLevelPlane(fusedPlanes, noise, views), &warpedValid);
 }
 
 cv::Mat rgbFromPlanar(const std::vector<float>& planar, int height, int width) {

@@ -42,6 +42,11 @@ NetworkInput singleViewInput(const BayerPlanes& rggbPlanes, const NoiseParams& n
 NetworkInput stereoViewInput(const cv::Mat& rggbPrimary, const cv::Mat& rggbWarped, const cv::Mat& warpedValid,
                              const NoiseParams& noise, bool validityPlane);
 
+// The learned stereo restorer: the fusion's RGGB planes and their views (fuseViewPlanes), the
+// warped secondary's planes, the noise plane of the fusion, the warped view's validity plane.
+NetworkInput fusedStereoInput(const BayerPlanes& fusedPlanes, const BayerPlanes& views, const cv::Mat& rggbWarped,
+                              const cv::Mat& warpedValid, const NoiseParams& noise);
+
 // Network output (3 x 2h x 2w planar) as CV_32FC3 RGB.
 cv::Mat rgbFromPlanar(const std::vector<float>& planar, int height, int width);
 

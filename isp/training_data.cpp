@@ -5,7 +5,9 @@
 #include <opencv2/imgproc.hpp>
 
 #include "isp/mosaic.h"
+#include "isp/fusion.h"
 #include "isp/restorer.h"
+#include "isp/stereo_matcher.h"
 #include "isp/synthesis.h"
 #include "isp/warp.h"
 
@@ -21,6 +23,20 @@ int uniformInt(std::mt19937_64& rng, int lo, int hi) { return std::uniform_int_d
 
 TrainingSampler::TrainingSampler(std::vector<cv::Mat> images, int patch) : images_(std::move(images)), patch_(patch) {
     CV_Assert(!images_.empty() && patch % 2 == 0);
+}
+
+void TrainingSampler::setStereoPairs(std::vector<TrainingStereoPair> pairs) {
+    pairs_.clear();
+    pairRanges_.clear();
+    for (auto& pair : pairs) {
+        double largest = 0;
+        cv::Mat known = pair.disparity == pair.disparity;  // not NaN
+        cv::minMaxLoc(pair.disparity, nullptr, &largest, nullptr, nullptr, known);
+        const int range = 2 * static_cast<int>(std::ceil(std::min(largest, 192.0) / 2.0)) + 2;
+        if (pair.left.cols < patch_ + range + 2 || pair.left.rows < patch_ + 2) continue;
+        pairRanges_.push_back(range);
+        pairs_.push_back(std::move(pair));
+    }
 }
 
 NoiseCondition TrainingSampler::randomCondition(std::mt19937_64& rng) const {
@@ -123,7 +139,7 @@ TrainingSample TrainingSampler::linearRaw(std::mt19937_64& rng, double fusedShar
     return sample;
 }
 
-StereoPatch TrainingSampler::layeredScene(std::mt19937_64& rng) const {
+StereoPatch TrainingSampler::layeredScene(std::mt19937_64& rng, int maxObjects) const {
     const int p = patch_;
     const int maxDisparity = 32;
     // Scene coordinates X: the left view is columns [margin, margin + p) of every layer; the
@@ -145,7 +161,7 @@ StereoPatch TrainingSampler::layeredScene(std::mt19937_64& rng) const {
     background.d0 = uniform(rng, 0, 12) + std::max(0.0, -background.gx * canvasWidth) + std::max(0.0, -background.gy * p);
     layers.push_back(background);
     double front = background.d0 + std::max(0.0, background.gx) * canvasWidth + std::max(0.0, background.gy) * p;
-    for (int objects = uniformInt(rng, 0, 3); objects > 0 && front < maxDisparity - 3; --objects) {
+    for (int objects = uniformInt(rng, 0, maxObjects); objects > 0 && front < maxDisparity - 3; --objects) {
         Layer layer{randomCrop(rng, canvasWidth, p), cv::Mat::zeros(p, canvasWidth, CV_8UC1)};
         layer.d0 = front = std::min(maxDisparity - 1.0, front + uniform(rng, 2, 8));
         const cv::Point centre(margin + uniformInt(rng, 0, p), uniformInt(rng, 0, p));
@@ -212,6 +228,99 @@ TrainingSample TrainingSampler::fusedStereo(std::mt19937_64& rng) const {
     const WarpedScene scene = warpedScene(rng, noise);
     const FusedMosaic fused = fuseViews(scene.primary, scene.warped, kRggb, noise);
     return {singleViewInput(fused.mosaic, noise, &fused.views), scene.target};
+}
+
+namespace {
+
+// A smooth random field in [-1, 1]: a 4x4 grid of uniform values, bicubically enlarged.
+cv::Mat smoothField(std::mt19937_64& rng, cv::Size size) {
+    cv::Mat grid(4, 4, CV_32FC1), field;
+    for (int i = 0; i < 16; ++i) grid.at<float>(i) = static_cast<float>(uniform(rng, -1, 1));
+    cv::resize(grid, field, size, 0, 0, cv::INTER_CUBIC);
+    return cv::max(cv::min(field, 1.0), -1.0);
+}
+
+// A specular highlight: a white Gaussian blob added to `view`.
+void addHighlight(std::mt19937_64& rng, cv::Mat& view) {
+    const double sigma = uniform(rng, 3, 16), amplitude = uniform(rng, 0.1, 0.6);
+    const double cx = uniform(rng, 0, view.cols), cy = uniform(rng, 0, view.rows);
+    for (int y = 0; y < view.rows; ++y)
+        for (int x = 0; x < view.cols; ++x) {
+            const double r2 = ((x - cx) * (x - cx) + (y - cy) * (y - cy)) / (2 * sigma * sigma);
+            const float add = static_cast<float>(amplitude * std::exp(-r2));
+            view.at<cv::Vec3f>(y, x) += cv::Vec3f(add, add, add);
+        }
+}
+
+}  // namespace
+
+std::string TrainingSampler::describeLearnedFusion() {
+    return "with real pairs set, half of the samples crops of them (wide enough on the left for every match), "
+           "matched by sgbm-raw on the noisy raw views; the rest half layered synthetic stereo scenes (up to three objects) with the disparity estimated by sgbm-raw on "
+           "the noisy raw views, half a photo crop on a planar disparity field warped by its true disparity; in half "
+           "of all the right view lit differently (per-channel gain exp(N(0, 0.08)) times 1 + up to 0.2 of a smooth "
+           "random field), in a fifth a highlight in one view only; warped and fused as the daemon does";
+}
+
+// A crop of a real pair: both views `range` columns wider on the left than the patch, so that
+// every patch pixel can find its match; matched, warped and fused on the wide crop as the
+// daemon does on a frame, then the patch cut out (even offsets keep the CFA phase).
+TrainingSample TrainingSampler::realPairSample(std::mt19937_64& rng) const {
+    const std::size_t index = static_cast<std::size_t>(uniformInt(rng, 0, static_cast<int>(pairs_.size()) - 1));
+    const TrainingStereoPair& pair = pairs_[index];
+    const int range = pairRanges_[index], p = patch_, width = p + range;
+    const int x0 = 2 * uniformInt(rng, 0, (pair.left.cols - width) / 2), y0 = 2 * uniformInt(rng, 0, (pair.left.rows - p) / 2);
+    const cv::Rect wide(x0, y0, width, p);
+    const NoiseParams noise = randomCondition(rng).paramsFor(uniform(rng, 0.25, 0.55));
+    cv::Mat primary = mosaicFromRgb(pair.left(wide).clone(), kRggb), secondary = mosaicFromRgb(pair.right(wide).clone(), kRggb);
+    addNoise(primary, noise, rng);
+    addNoise(secondary, noise, rng);
+    SgbmOptions sgbm;
+    sgbm.maxDisparity = static_cast<float>(range);
+    const Disparity disparity = makeStereoMatcher("sgbm-raw", sgbm)->match({primary, secondary, kRggb, noise});
+    const WarpedView warped = warpToPrimary(secondary, disparity, kRggb);
+    const FusedPlanes fused = fuseViewPlanes(primary, warped, kRggb, noise);
+    const cv::Rect cut(range, 0, p, p), planeCut(range / 2, 0, p / 2, p / 2);
+    BayerPlanes mosaic, views;
+    for (std::size_t i = 0; i < mosaic.size(); ++i) {
+        mosaic[i] = fused.mosaic[i](planeCut).clone();
+        views[i] = fused.views[i](planeCut).clone();
+    }
+    return {fusedStereoInput(mosaic, views, warped.mosaic(cut).clone(), warped.valid(cut).clone(), noise),
+            pair.left(cv::Rect(x0 + range, y0, p, p)).clone()};
+}
+
+TrainingSample TrainingSampler::learnedFusion(std::mt19937_64& rng) const {
+    if (!pairs_.empty() && uniform(rng, 0, 1) < 0.5) return realPairSample(rng);
+    const NoiseParams noise = randomCondition(rng).paramsFor(uniform(rng, 0.25, 0.55));
+    const bool estimated = uniform(rng, 0, 1) < 0.5;
+    StereoPatch scene = layeredScene(rng, estimated ? 3 : 0);
+    if (uniform(rng, 0, 1) < 0.5) {
+        std::normal_distribution<double> logGain(0, 0.08);
+        const cv::Scalar gain(std::exp(logGain(rng)), std::exp(logGain(rng)), std::exp(logGain(rng)));
+        cv::Mat field = 1.0 + uniform(rng, 0, 0.2) * smoothField(rng, scene.right.size());
+        cv::Mat field3;
+        cv::merge(std::vector<cv::Mat>{field, field, field}, field3);
+        scene.right = scene.right.mul(field3);
+        cv::multiply(scene.right, gain, scene.right);
+    }
+    if (uniform(rng, 0, 1) < 0.2) addHighlight(rng, uniform(rng, 0, 1) < 0.5 ? scene.left : scene.right);
+    for (cv::Mat* view : {&scene.left, &scene.right}) *view = cv::min(cv::max(*view, 0.0), 1.0);
+    cv::Mat primary = mosaicFromRgb(scene.left, kRggb), secondary = mosaicFromRgb(scene.right, kRggb);
+    addNoise(primary, noise, rng);
+    addNoise(secondary, noise, rng);
+    Disparity disparity;
+    if (estimated) {
+        SgbmOptions sgbm;
+        sgbm.maxDisparity = 32;  // layeredScene's range
+        disparity = makeStereoMatcher("sgbm-raw", sgbm)->match({primary, secondary, kRggb, noise});
+    } else {
+        disparity = disparityFromTruth(scene.disparity);
+        disparity.valid &= scene.visible;
+    }
+    const WarpedView warped = warpToPrimary(secondary, disparity, kRggb);
+    const FusedPlanes fused = fuseViewPlanes(primary, warped, kRggb, noise);
+    return {fusedStereoInput(fused.mosaic, fused.views, warped.mosaic, warped.valid, noise), scene.left};
 }
 
 TrainingSample TrainingSampler::stereo(std::mt19937_64& rng, int stage, bool validityPlane) const {

@@ -27,10 +27,19 @@ struct StereoPatch {
     cv::Mat visible;       // CV_8UC1, 255 where the left pixel is visible in the right view
 };
 
+// A real rectified pair of the train split: its right view differs from the left as a second
+// camera's does (lighting, reflections, sensor), which synthesis does not reproduce.
+struct TrainingStereoPair {
+    cv::Mat left, right;  // CV_32FC3 RGB in [0, 1]
+    cv::Mat disparity;    // CV_32FC1, left view, NaN where unknown
+};
+
 class TrainingSampler {
 public:
     // `images`: CV_32FC3 RGB in [0, 1], each at least patch + 64 pixels wide and patch tall.
     TrainingSampler(std::vector<cv::Mat> images, int patch);
+    // Real pairs for learnedFusion (each wider than patch + its largest disparity).
+    void setStereoPairs(std::vector<TrainingStereoPair> pairs);
 
     // Noise drawn as describeNoise() says; with probability `fusedShare` parts of the patch
     // carry the noise of 2 to 2.67 views averaged, with a noise plane that says so, as a
@@ -53,7 +62,20 @@ public:
     // fusion reports; target the clean left view.
     TrainingSample fusedStereo(std::mt19937_64& rng) const;
 
-    StereoPatch layeredScene(std::mt19937_64& rng) const;
+    // The learned stereo restorer's input (network_input.h fusedStereoInput) as the daemon
+    // builds it, on a layered scene whose views may be lit differently (a gain field on the
+    // right view, a highlight in one view only): half of the samples with objects in front and
+    // the disparity estimated by the daemon's default matcher on the noisy raw views (so the
+    // warped view is wrong in places), half a plain photo crop on a planar disparity field,
+    // warped by its true disparity (so natural images stay the bulk of what it restores).
+    // With real pairs set, half of the samples are crops of them instead, matched by the same
+    // matcher. Target the clean left view.
+    TrainingSample learnedFusion(std::mt19937_64& rng) const;
+    static std::string describeLearnedFusion();  // for model cards
+
+    // A background with a planar disparity field and up to `maxObjects` textured ellipses in
+    // front of it (their number drawn from 0 to maxObjects).
+    StereoPatch layeredScene(std::mt19937_64& rng, int maxObjects = 3) const;
     NoiseCondition randomCondition(std::mt19937_64& rng) const;
     static std::string describeNoise();  // the mix randomCondition draws from, for model cards
     int patch() const { return patch_; }
@@ -72,8 +94,11 @@ private:
     // Replaces rectangles of `noisy` by the average of 2-2.67 views; returns the views map.
     cv::Mat averagedViews(const cv::Mat& clean, cv::Mat& noisy, const NoiseParams& noise, std::mt19937_64& rng) const;
     cv::Mat randomCrop(std::mt19937_64& rng, int width, int height) const;
+    TrainingSample realPairSample(std::mt19937_64& rng) const;
     std::vector<cv::Mat> images_;
     int patch_;
+    std::vector<TrainingStereoPair> pairs_;
+    std::vector<int> pairRanges_;  // search range per pair: its largest disparity, even
 };
 
 }  // namespace stereoisp

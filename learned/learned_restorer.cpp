@@ -17,6 +17,7 @@ public:
         case LearnedKind::Single: return "demosaicnet(" + describeNet() + ")";
         case LearnedKind::Fused: return "fused-demosaicnet(" + describeNet() + ")";
         case LearnedKind::Stereo: return "stereo-demosaicnet(" + describeNet() + ")";
+        case LearnedKind::FusedStereo: return "fused-stereonet(" + describeNet() + ")";
         }
         return "learned";
     }
@@ -41,6 +42,8 @@ public:
             const FusedMosaic fused = fuseViews(in.primary, *in.warped, in.format, in.noise, fusion_);
             const cv::Mat views = align.pad(fused.views);
             input = singleViewInput(align.pad(fused.mosaic), in.noise, &views);
+        } else if (kind_ == LearnedKind::FusedStereo) {
+            input = fusedStereoInputFor(in, align, primary);
         } else if (kind_ == LearnedKind::Stereo) {
             // No second view: the primary stands in for it, marked invalid.
             input = stereoViewInput(primary, primary, cv::Mat::zeros(primary.size(), CV_8UC1), in.noise,
@@ -59,6 +62,24 @@ public:
     }
 
 private:
+    // The fusion's planes, the warped view and its validity; with no second view the primary
+    // stands in as a fusion of one view, its warped copy marked invalid.
+    NetworkInput fusedStereoInputFor(const RestoreInput& in, const RggbAlignment& align, const cv::Mat& primary) const {
+        if (in.warped && !align.padLeft && !align.padTop) {
+            const FusedPlanes fused = fuseViewPlanes(in.primary, *in.warped, in.format, in.noise, fusion_);
+            return fusedStereoInput(fused.mosaic, fused.views, in.warped->mosaic, in.warped->valid, in.noise);
+        }
+        const BayerFormat rggb(BayerFormat::Order::RGGB, in.format.bitDepth());
+        if (in.warped) {
+            const FusedMosaic fused = fuseViews(in.primary, *in.warped, in.format, in.noise, fusion_);
+            return fusedStereoInput(packPlanes(align.pad(fused.mosaic), rggb), packPlanes(align.pad(fused.views), rggb),
+                                    align.pad(in.warped->mosaic), align.pad(in.warped->valid), in.noise);
+        }
+        const cv::Mat one(primary.size(), CV_32FC1, cv::Scalar(1));
+        return fusedStereoInput(packPlanes(primary, rggb), packPlanes(one, rggb), primary,
+                                cv::Mat::zeros(primary.size(), CV_8UC1), in.noise);
+    }
+
     std::string describeNet() const {
         return net_.architecture().describe() + (net_.precision() == models::Precision::BFloat16 ? ", bf16" : "");
     }
@@ -74,10 +95,17 @@ std::unique_ptr<Restorer> makeLearnedRestorer(LearnedKind kind, const std::strin
                                               int threads, const FusionOptions& fusion, const std::string& precision) {
     models::setTorchThreads(threads);
     models::DemosaicNet net = models::DemosaicNet::load(weights);
-    const bool stereoNet = net.architecture().kind == models::Architecture::Kind::Stereo;
-    if (stereoNet != (kind == LearnedKind::Stereo))
-        throw models::ModelError(weights + " holds a " + net.architecture().describe() + " network; this restorer needs a " +
-                                 (kind == LearnedKind::Stereo ? "stereo" : "single") + " one");
+    const models::Architecture& arch = net.architecture();
+    const bool stereoNet = arch.kind == models::Architecture::Kind::Stereo;
+    const bool fits = kind == LearnedKind::Stereo        ? stereoNet && !arch.fused
+                      : kind == LearnedKind::FusedStereo ? stereoNet && arch.fused
+                                                         : !stereoNet;
+    if (!fits)
+        throw models::ModelError(weights + " holds a " + arch.describe() + " network; this restorer needs a " +
+                                 (kind == LearnedKind::Stereo        ? "stereo"
+                                  : kind == LearnedKind::FusedStereo ? "fused stereo (stereo:...:fused)"
+                                                                     : "single") +
+                                 " one");
     net.to(device);
     net.setPrecision(models::resolvePrecision(precision, device));
     return std::make_unique<LearnedRestorer>(kind, std::move(net), fusion);

@@ -1,7 +1,8 @@
 #pragma once
 // Restorers backed by the LibTorch networks of models/: the single-view DemosaicNet, the
 // fused restorer (views averaged where they agree, then DemosaicNet with the per-pixel noise
-// level that averaging leaves), and the paper's Stereo DemosaicNet.
+// level that averaging leaves), the paper's Stereo DemosaicNet, and the learned stereo
+// restorer (the fusion, the warped view and its validity into one network).
 
 #include <memory>
 #include <string>
@@ -14,6 +15,9 @@ enum class LearnedKind {
     Single,  // "demosaicnet": primary only
     Fused,   // "fused-demosaicnet": fuseViews, then the single-view network
     Stereo,  // "stereo-demosaicnet": both views into Stereo DemosaicNet
+    // "fused-stereonet": fuseViews, then a stereo U-Net that also sees the warped view and
+    // its validity, to use what the fusion's agreement tests refused (architecture `fused`)
+    FusedStereo,
 };
 
 // Loads the weights (ModelError naming the file on failure, or when the file's architecture

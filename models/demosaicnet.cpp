@@ -24,12 +24,14 @@ std::string Architecture::describe() const {
     else
         text += ":D" + std::to_string(depth) + "xW" + std::to_string(width) + ":F" + std::to_string(fullWidth);
     if (validity) text += ":validity";
+    if (fused) text += ":fused";
     if (domain == Domain::LinearRaw) text += ":linear";
     return text;
 }
 
 bool Architecture::operator==(const Architecture& o) const {
-    if (kind != o.kind || topology != o.topology || width != o.width || validity != o.validity || domain != o.domain)
+    if (kind != o.kind || topology != o.topology || width != o.width || validity != o.validity || fused != o.fused ||
+        domain != o.domain)
         return false;
     return topology == Topology::UNet ? scales == o.scales : depth == o.depth && fullWidth == o.fullWidth;
 }
@@ -61,11 +63,13 @@ Architecture parseArchitecture(const std::string& text) {
             flatOnly = true;
         } else if (p == "validity") {
             a.validity = true;
+        } else if (p == "fused") {
+            a.fused = true;
         } else if (p == "linear") {
             a.domain = Architecture::Domain::LinearRaw;
         } else {
             throw ModelError("architecture '" + text + "': cannot read '" + p +
-                             "' (expected DnxWm, UnxWm, Fk, validity or linear)");
+                             "' (expected DnxWm, UnxWm, Fk, validity, fused or linear)");
         }
     }
     if (a.depth < 1 || a.depth > 64 || a.width < 4 || a.width > 512 || a.fullWidth < 3 || a.fullWidth > 512)
@@ -76,6 +80,8 @@ Architecture parseArchitecture(const std::string& text) {
         throw ModelError("architecture '" + text + "': Fk is for the flat topology only");
     if (a.validity && a.kind == Architecture::Kind::Single)
         throw ModelError("architecture '" + text + "': validity needs a stereo network");
+    if (a.fused && a.kind == Architecture::Kind::Single)
+        throw ModelError("architecture '" + text + "': fused needs a stereo network");
     return a;
 }
 
@@ -159,14 +165,35 @@ DemosaicNet::DemosaicNet(DemosaicNet&&) noexcept = default;
 DemosaicNet& DemosaicNet::operator=(DemosaicNet&&) noexcept = default;
 DemosaicNet::Impl& DemosaicNet::impl() { return *impl_; }
 
-DemosaicNet DemosaicNet::stereoFromSingle(DemosaicNet& single, bool validity) {
+DemosaicNet DemosaicNet::stereoFromSingle(DemosaicNet& single, bool validity, bool fused) {
     const Architecture& from = single.architecture();
-    if (from.kind != Architecture::Kind::Single || from.topology != Architecture::Topology::Flat)
-        throw ModelError("a stereo network starts from a flat single-view one, not " + from.describe());
+    if (from.kind != Architecture::Kind::Single)
+        throw ModelError("a stereo network starts from a single-view one, not " + from.describe());
     Architecture to = from;
     to.kind = Architecture::Kind::Stereo;
     to.validity = validity;
+    to.fused = fused;
     DemosaicNet stereo(to, 0);
+    if (from.topology == Architecture::Topology::UNet) {
+        // Same modules in the same order; only the first convolution has more input planes
+        // (primary 0-3 and noise 4 of the single become 0-3 and 8, the rest start at zero).
+        torch::NoGradGuard noGrad;
+        auto source = single.impl_->module->named_parameters();
+        auto target = stereo.impl_->module->named_parameters();
+        for (const auto& item : source) {
+            torch::Tensor out = target[item.key()];
+            const torch::Tensor& in = item.value();
+            if (out.sizes() == in.sizes()) {
+                out.copy_(in);
+            } else {
+                out.zero_();
+                out.narrow(1, 0, 4).copy_(in.narrow(1, 0, 4));
+                out.narrow(1, 8, 1).copy_(in.narrow(1, 4, 1));
+            }
+        }
+        return stereo;
+    }
+    if (fused) throw ModelError("a fused-input stereo network is a U-Net, not " + to.describe());
     auto* source = dynamic_cast<DemosaicNetModule*>(single.impl_->module.get());
     auto* target = dynamic_cast<DemosaicNetModule*>(stereo.impl_->module.get());
     torch::NoGradGuard noGrad;

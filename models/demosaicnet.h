@@ -8,6 +8,8 @@
 //   single:  R, Gr, Gb, B planes of the primary in RGGB order, then the noise-level plane
 //   stereo:  the primary's 4 planes, the warped secondary's 4 planes, the noise-level plane,
 //            and with `validity` a plane that is 1 where the warped view is valid
+//   stereo with `fused` (the learned stereo restorer): the same, but the first 4 planes are
+//            the hand-made fusion's mosaic and the noise plane says how many views it averages
 // Output: RGB of the primary, 3 x 2h x 2w.
 //
 // Topologies: `flat` is DemosaicNet's stack of 3x3 convolutions at half resolution and one
@@ -45,6 +47,7 @@ struct Architecture {
     int fullWidth = 16;   // flat: channels of the full-resolution layer
     int scales = 3;       // unet: resolutions (2..4)
     bool validity = false;  // stereo: extra input plane marking valid warped pixels
+    bool fused = false;     // stereo: the primary planes are a fusion of both views (isp/fusion.h)
 
     int inputPlanes() const;
     std::string describe() const;
@@ -52,7 +55,8 @@ struct Architecture {
 };
 
 // "single:D5xW32:F16", "stereo:D15xW128:F16:validity" (flat), "single:U3xW16" (unet),
-// "single:U3xW16:linear" (trained on linear raw) — the form used on command lines.
+// "single:U3xW16:linear" (trained on linear raw), "stereo:U3xW16:validity:fused" — the form
+// used on command lines.
 Architecture parseArchitecture(const std::string& text);
 
 // Inference precision. bfloat16 runs the convolutions at twice the rate on CPUs with
@@ -78,8 +82,10 @@ public:
     // The paper's stage 1 from a trained single-view network: the same flat stack as a Stereo
     // DemosaicNet whose weights for the second view (and validity) are zero and whose batch
     // norms are the identity, so in eval mode it restores exactly as `single` does, whatever
-    // the second view; training then teaches it to use that view. ModelError for a U-Net.
-    static DemosaicNet stereoFromSingle(DemosaicNet& single, bool validity);
+    // the second view; training then teaches it to use that view. A U-Net (no batch norms)
+    // becomes a stereo U-Net whose first convolution ignores the second view and validity;
+    // with `fused`, one that restores a fused mosaic exactly as the single network does.
+    static DemosaicNet stereoFromSingle(DemosaicNet& single, bool validity, bool fused = false);
 
     const Architecture& architecture() const;
     int64_t parameterCount() const;

@@ -191,6 +191,32 @@ TEST(DaemonConfig, LinearRawRestorersAndWhiteBalance) {
     EXPECT_TRUE(restorer->usesSecondary());
     config.restorer = "stereo-demosaicnet";
     EXPECT_THROW(makeRestorer(config, linear), UsageError);
+    config.restorer = "fused-stereonet";
+    EXPECT_THROW(makeRestorer(config, linear), UsageError);
+}
+
+// The learned stereo restorer is a restorer like the others: named in the help and in the
+// error for an unknown name, a learned one (--model, CUDA), its own shipped weights.
+TEST(DaemonConfig, TheLearnedStereoRestorerIsOneOfTheTable) {
+    EXPECT_EQ(parse({"--source", "replay:x", "--restorer", "fused-stereonet"}).restorer, "fused-stereonet");
+    EXPECT_NE(errorOf({"--source", "replay:x", "--restorer", "magic"}).find("fused-stereonet"), std::string::npos);
+    EXPECT_TRUE(isLearnedRestorer("fused-stereonet"));
+    EXPECT_TRUE(isLearnedRestorer("fused-demosaicnet"));
+    EXPECT_FALSE(isLearnedRestorer("fused-bilinear"));
+    EXPECT_NE(defaultModel("fused-stereonet", false).find("fused_stereo_u3w16.sispnet"), std::string::npos);
+    EXPECT_NE(defaultModel("fused-demosaicnet", false).find("realtime_u3w16.sispnet"), std::string::npos);
+    EXPECT_THROW(modelPath(parse({"--source", "replay:x", "--restorer", "fused-stereonet", "--model", "quality"}), false),
+                 UsageError);
+    // A single-view network named for it is refused with the architecture it needs.
+    TempDir dir;
+    const std::string single = (dir / "single.sispnet").string();
+    models::DemosaicNet(models::parseArchitecture("single:U2xW4"), 1).save(single);
+    try {
+        makeRestorer(parse({"--source", "replay:x", "--restorer", "fused-stereonet", "--model", single.c_str()}), SensorInfo{});
+        ADD_FAILURE() << "a single-view network was accepted";
+    } catch (const models::ModelError& e) {
+        EXPECT_NE(std::string(e.what()).find("needs a fused stereo"), std::string::npos) << e.what();
+    }
 }
 
 TEST(DaemonConfig, ANetworkIsRefusedOnTheDomainItWasNotTrainedOn) {

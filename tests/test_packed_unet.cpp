@@ -1,6 +1,8 @@
 // The U-Net topology and the linear-raw domain: layout, cost accounting, the bilinear base,
 // training in linear light, and the restorer's domain.
+#include <algorithm>
 #include <cmath>
+#include <numeric>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -8,7 +10,9 @@
 #include "isp/demosaic.h"
 #include "isp/mosaic.h"
 #include "isp/network_input.h"
+#include "isp/noise.h"
 #include "isp/training_data.h"
+#include "isp/warp.h"
 #include "learned/learned_restorer.h"
 #include "models/demosaicnet.h"
 #include "models/demosaicnet_impl.h"
@@ -170,4 +174,97 @@ TEST(LearnedRestorer, ReportsTheDomainItsNetworkWasTrainedOn) {
     EXPECT_EQ(makeLearnedRestorer(LearnedKind::Fused, (dir / "s.sispnet").string(), "cpu", 1)->domain(),
               Restorer::Domain::SrgbMosaic);
     EXPECT_EQ(DemosaicNet::load((dir / "l.sispnet").string()).architecture().describe(), "single:U2xW4:linear");
+}
+
+// The learned stereo restorer starts from a trained single-view U-Net as exactly the fused
+// restorer it replaces (the warped view's and validity's weights zero), and is refused by the
+// restorers that need another network.
+TEST(LearnedStereoRestorer, StartsAsTheFusedRestorerFromASingleViewUNet) {
+    TempDir dir;
+    DemosaicNet single(models::parseArchitecture("single:U2xW8"), 11);
+    DemosaicNet stereo = DemosaicNet::stereoFromSingle(single, true, true);
+    EXPECT_EQ(stereo.architecture().describe(), "stereo:U2xW8:validity:fused");
+    EXPECT_EQ(models::parseArchitecture("stereo:U2xW8:validity:fused"), stereo.architecture());
+    EXPECT_THROW(models::parseArchitecture("single:U2xW8:fused"), models::ModelError);
+    single.save((dir / "single.sispnet").string());
+    stereo.save((dir / "stereo.sispnet").string());
+
+    const BayerFormat rggb(BayerFormat::Order::RGGB, 16);
+    const cv::Mat left = randomTexture(64, 48, 3, 2.0);
+    const cv::Mat right = randomTexture(64, 48, 4, 2.0);  // another picture: the fusion refuses most of it
+    cv::Mat primary = mosaicFromRgb(left, rggb), secondary = mosaicFromRgb(right, rggb);
+    std::mt19937_64 rng(5);
+    const NoiseParams noise = NoiseCondition::photons(30).paramsFor(0.4);
+    addNoise(primary, noise, rng);
+    addNoise(secondary, noise, rng);
+    // Valid on the left half only, so that the validity plane differs across the frame.
+    cv::Mat valid = cv::Mat::zeros(primary.size(), CV_8UC1);
+    valid(cv::Rect(0, 0, primary.cols / 2, primary.rows)).setTo(255);
+    const WarpedView warped{secondary, valid, {}, {}};
+
+    auto fused = makeLearnedRestorer(LearnedKind::Fused, (dir / "single.sispnet").string(), "cpu", 1);
+    auto learned = makeLearnedRestorer(LearnedKind::FusedStereo, (dir / "stereo.sispnet").string(), "cpu", 1);
+    EXPECT_TRUE(learned->usesSecondary());
+    EXPECT_NE(learned->name().find("fused-stereonet"), std::string::npos);
+    const cv::Mat expected = fused->restore({primary, &warped, rggb, noise});
+    const cv::Mat got = learned->restore({primary, &warped, rggb, noise});
+    EXPECT_LT(cv::norm(got, expected, cv::NORM_INF), 1e-5);
+    // Without a second view: the single network on the primary.
+    auto alone = makeLearnedRestorer(LearnedKind::Single, (dir / "single.sispnet").string(), "cpu", 1);
+    EXPECT_LT(cv::norm(learned->restore({primary, nullptr, rggb, noise}), alone->restore({primary, nullptr, rggb, noise}),
+                       cv::NORM_INF),
+              1e-5);
+    // Another CFA goes through the padded path and still matches the fused restorer.
+    const BayerFormat grbg(BayerFormat::Order::GRBG, 16);
+    EXPECT_LT(cv::norm(learned->restore({primary, &warped, grbg, noise}), fused->restore({primary, &warped, grbg, noise}),
+                       cv::NORM_INF),
+              1e-5);
+
+    EXPECT_THROW(makeLearnedRestorer(LearnedKind::Stereo, (dir / "stereo.sispnet").string(), "cpu", 1), models::ModelError);
+    EXPECT_THROW(makeLearnedRestorer(LearnedKind::FusedStereo, (dir / "single.sispnet").string(), "cpu", 1),
+                 models::ModelError);
+    EXPECT_THROW(makeLearnedRestorer(LearnedKind::Fused, (dir / "stereo.sispnet").string(), "cpu", 1), models::ModelError);
+}
+
+// Its training samples: the 10 input planes of a patch, the disparity estimated on the noisy
+// views (so the warped view is wrong somewhere), target the clean left view.
+TEST(LearnedStereoRestorer, TrainingSamplesCarryTheFusionTheWarpedViewAndItsValidity) {
+    std::vector<cv::Mat> images;
+    for (uint64_t s = 0; s < 3; ++s) images.push_back(randomTexture(160, 96, s, 2.0));
+    const TrainingSampler sampler(images, 48);
+    std::mt19937_64 rng(9);
+    const TrainingSample sample = sampler.learnedFusion(rng);
+    EXPECT_EQ(sample.input.halfHeight, 24);
+    EXPECT_EQ(sample.input.halfWidth, 24);
+    ASSERT_EQ(sample.input.data.size(), 10u * 24 * 24);
+    EXPECT_EQ(sample.target.size(), cv::Size(48, 48));
+    const float* validity = sample.input.data.data() + 9 * 24 * 24;
+    const auto [lo, hi] = std::minmax_element(validity, validity + 24 * 24);
+    EXPECT_GE(*lo, 0.f);
+    EXPECT_LE(*hi, 1.f);
+    EXPECT_GT(*hi, 0.5f);  // the warp found the right view somewhere
+    for (float v : sample.input.data) ASSERT_TRUE(std::isfinite(v));
+
+    // A real pair (here a texture and its copy 6 pixels over): half of the samples are crops of
+    // it, their target a crop of its left view, the warped view valid almost everywhere.
+    TrainingSampler withPairs(images, 48);
+    const cv::Mat wide = randomTexture(200, 80, 7, 2.0);
+    const cv::Mat left = wide(cv::Rect(6, 0, 190, 80)).clone(), right = wide(cv::Rect(0, 0, 190, 80)).clone();
+    withPairs.setStereoPairs({{left, right, cv::Mat(left.size(), CV_32FC1, cv::Scalar(6.f))}});
+    int fromPair = 0;
+    for (uint64_t seed = 0; seed < 12; ++seed) {
+        std::mt19937_64 draw(seed);
+        const TrainingSample s = withPairs.learnedFusion(draw);
+        ASSERT_EQ(s.input.data.size(), 10u * 24 * 24);
+        cv::Mat found;
+        cv::matchTemplate(left, s.target, found, cv::TM_SQDIFF);
+        double best = 0;
+        cv::minMaxLoc(found, &best);
+        if (best > 1e-3) continue;  // a synthetic scene (another crop differs by far more)
+        ++fromPair;
+        const float* valid = s.input.data.data() + 9 * 24 * 24;
+        EXPECT_GT(std::accumulate(valid, valid + 24 * 24, 0.0) / (24 * 24), 0.5);
+    }
+    EXPECT_GT(fromPair, 2);
+    EXPECT_LT(fromPair, 11);
 }

@@ -161,10 +161,11 @@ DaemonConfig configFor(const std::string& pipeline) {
     config.threads = 2;
     if (config.precision != "auto" && config.precision != "fp32" && config.precision != "bf16")
         throw UsageError("pipeline '" + pipeline + "': precision must be fp32 or bf16");
-    static const char* const known[] = {"fused-demosaicnet", "demosaicnet", "fused-bilinear", "bilinear", "classic"};
+    static const char* const known[] = {"fused-demosaicnet", "fused-stereonet", "demosaicnet", "fused-bilinear",
+                                        "bilinear", "classic"};
     if (std::find(std::begin(known), std::end(known), config.restorer) == std::end(known))
-        throw UsageError("pipeline '" + pipeline + "': unknown restorer (fused-demosaicnet, demosaicnet, fused-bilinear, "
-                         "bilinear, classic)");
+        throw UsageError("pipeline '" + pipeline + "': unknown restorer (fused-demosaicnet, fused-stereonet, demosaicnet, "
+                         "fused-bilinear, bilinear, classic)");
     return config;
 }
 
@@ -186,7 +187,7 @@ void runPipeline(const DaemonConfig& config, const BenchInput& input, ReplayOpti
 
 // The network alone on a frame of this size: its multiply-adds and the rate it reaches.
 void measureNetwork(const DaemonConfig& config, int width, int height, RunResult& result) {
-    if (config.restorer.find("demosaicnet") == std::string::npos) return;
+    if (!isLearnedRestorer(config.restorer)) return;
     models::DemosaicNet net = models::DemosaicNet::load(defaultModel(config.restorer, false));
     net.setPrecision(models::resolvePrecision(config.precision, "cpu"));
     const int h = height / 2, w = width / 2;

@@ -35,12 +35,14 @@ namespace stereoisp {
 namespace {
 
 // The rows of PROTOCOL section 2 in its order; "paper-*" rows run the paper's Stereo
-// DemosaicNet when --stereo weights are given.
+// DemosaicNet when --stereo weights are given, "learned-*" rows the learned stereo restorer
+// (fused-stereonet) when --learned-stereo weights are.
 const std::vector<std::string> kRowOrder{"bilinear",  "classic", "single",       "unwarped",    "stereo-gt",
                                          "stereo-est", "same",    "same-visible", "oracle",      "paper-unwarped", "paper-stereo-gt",
-                                         "paper-stereo-est", "paper-same"};
+                                         "paper-stereo-est", "paper-same", "learned-stereo-gt", "learned-stereo-est"};
 const std::vector<std::string> kStereoRows{"unwarped", "stereo-gt", "stereo-est", "same", "same-visible", "paper-unwarped",
-                                           "paper-stereo-gt", "paper-stereo-est", "paper-same", "stereo-est-awb"};
+                                           "paper-stereo-gt", "paper-stereo-est", "paper-same", "stereo-est-awb",
+                                           "learned-stereo-gt", "learned-stereo-est"};
 // PROTOCOL section 6 (linear raw): its rows in order.
 const std::vector<std::string> kLinearRows{"bilinear", "single", "stereo-gt", "stereo-est", "same", "oracle",
                                            "single-awb", "stereo-est-awb"};
@@ -326,6 +328,7 @@ int runEvaluation(const EvalOptions& options) {
     if (rows.empty() && !options.stereoOnly) {
         for (const auto& row : kRowOrder) {
             const bool paper = row.rfind("paper-", 0) == 0;
+            if (row.rfind("learned-", 0) == 0 && options.learnedStereoWeights.empty()) continue;
             const bool stereo = std::find(kStereoRows.begin(), kStereoRows.end(), row) != kStereoRows.end();
             if (paper && options.stereoWeights.empty()) continue;
             if (stereo && options.imagesOnly && row != "same" && row != "paper-same") continue;
@@ -340,13 +343,19 @@ int runEvaluation(const EvalOptions& options) {
         return r != "bilinear" && r != "classic";
     });
     if (needsNetwork && options.singleWeights.empty()) throw std::runtime_error("rows need --single WEIGHTS");
-    std::unique_ptr<Restorer> single, fused, paper;
+    std::unique_ptr<Restorer> single, fused, paper, learned;
     if (needsNetwork) {
         single = makeLearnedRestorer(LearnedKind::Single, options.singleWeights, options.device, options.threads, {}, options.precision);
         fused = makeLearnedRestorer(LearnedKind::Fused, options.singleWeights, options.device, options.threads, {}, options.precision);
     }
     if (!options.stereoWeights.empty())
         paper = makeLearnedRestorer(LearnedKind::Stereo, options.stereoWeights, options.device, options.threads, {}, options.precision);
+    if (!options.learnedStereoWeights.empty())
+        learned = makeLearnedRestorer(LearnedKind::FusedStereo, options.learnedStereoWeights, options.device,
+                                      options.threads, {}, options.precision);
+    for (const auto& row : rows)
+        if ((row.rfind("paper-", 0) == 0 && !paper) || (row.rfind("learned-", 0) == 0 && !learned))
+            throw std::runtime_error("row '" + row + "' needs " + (paper ? "--learned-stereo" : "--stereo") + " WEIGHTS");
     if (!options.dump.empty()) fs::create_directories(options.dump);
 
     std::printf("protocol v1, condition %s, CFA %s, %zu image(s)%s%s\n", condition->name().c_str(),
@@ -403,22 +412,24 @@ int runEvaluation(const EvalOptions& options) {
                           : warpToPrimary(raw.secondary, disparityFromTruth(scene.disparity), format);
             if (wants("stereo-gt")) score("stereo-gt", restoreWith(*fused, &gt, raw));
             if (wants("paper-stereo-gt")) score("paper-stereo-gt", restoreWith(*paper, &gt, raw));
+            if (wants("learned-stereo-gt")) score("learned-stereo-gt", restoreWith(*learned, &gt, raw));
             // The left view twice, the second only where the secondary camera sees the scene
             // (inside its frame, not occluded): the ceiling the rig's geometry leaves a fusion.
             if (wants("same-visible")) {
                 const WarpedView visible{same->secondary, gt.valid, {}, {}};
                 score("same-visible", restoreWith(*fused, &visible, *same));
             }
-            if (options.stereoOnly || wants("stereo-est") || wants("paper-stereo-est")) {
+            if (options.stereoOnly || wants("stereo-est") || wants("paper-stereo-est") || wants("learned-stereo-est")) {
                 SgbmOptions sgbm;
                 sgbm.maxDisparity = searchRange(scene.disparity, options.maxDisparity);
                 auto matcher = makeStereoMatcher(options.matcher, sgbm);
                 const Disparity matched = matcher->match({raw.primary, raw.secondary, format, raw.noise, rectifier.get()});
-                if (wants("stereo-est") || wants("paper-stereo-est")) {
+                if (wants("stereo-est") || wants("paper-stereo-est") || wants("learned-stereo-est")) {
                     const WarpedView est = rectifier ? warpThroughRectification(raw.secondary, matched, *rectifier, format)
                                                      : warpToPrimary(raw.secondary, matched, format);
                     if (wants("stereo-est")) score("stereo-est", restoreWith(*fused, &est, raw));
                     if (wants("paper-stereo-est")) score("paper-stereo-est", restoreWith(*paper, &est, raw));
+                    if (wants("learned-stereo-est")) score("learned-stereo-est", restoreWith(*learned, &est, raw));
                 }
                 // Scored in the primary's native geometry, as published; clean RGB matching on
                 // the dataset's rectified pair is the reference either way.

@@ -17,6 +17,7 @@ struct EvalOptions {
     std::vector<std::string> rows;    // empty = every row that can run
     std::string singleWeights;
     std::string stereoWeights;        // optional: the paper's Stereo DemosaicNet, extra rows
+    std::string learnedStereoWeights;  // optional: the learned stereo restorer (fused-stereonet), extra rows
     std::string whiteBalanceModel;    // section 6's -awb rows (isp/white_balance.h); empty = the shipped one
     float maxDisparity = 0;           // 0: 1.1 x the largest GT disparity, in multiples of 32
     std::string matcher = "sgbm-raw";

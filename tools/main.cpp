@@ -397,6 +397,7 @@ int evalCommand(int argc, char** argv) {
                     {{"single", "WEIGHTS", "single-view DemosaicNet weights (for single, oracle and the fused stereo rows)"},
                      {"awb", "FILE", "linear conditions: the automatic white balance of the -awb rows (default: the shipped one)"},
                      {"stereo", "WEIGHTS", "Stereo DemosaicNet weights: adds the paper-* rows"},
+                     {"learned-stereo", "WEIGHTS", "learned stereo restorer weights (stereo:...:fused): adds the learned-* rows"},
                      {"condition", "COND", "P10 (default), P100, G10, clean"},
                      {"cfa", "ORDER", "RGGB (default), BGGR, GRBG, GBRG"},
                      {"rows", "LIST", "comma-separated rows to run (default: all that apply)"},
@@ -436,6 +437,7 @@ int evalCommand(int argc, char** argv) {
     options.singleWeights = cli.get("single");
     options.whiteBalanceModel = cli.get("awb");
     options.stereoWeights = cli.get("stereo");
+    options.learnedStereoWeights = cli.get("learned-stereo");
     options.condition = cli.get("condition", "P10");
     options.cfa = cli.get("cfa", "RGGB");
     options.rows = splitList(cli.get("rows"));

@@ -2,6 +2,7 @@
 #include "tools/training_set.h"
 
 #include <unistd.h>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -18,6 +19,7 @@
 #include "common/machine.h"
 #include "datasets/stereo_dataset.h"
 #include "isp/colour.h"
+#include "isp/fusion.h"
 #include "isp/metrics.h"
 #include "isp/synthesis.h"
 #include "isp/training_data.h"
@@ -29,18 +31,33 @@ namespace stereoisp {
 
 namespace {
 
+// Synthesising a sample (a layered scene, matching, warp and fusion for the stereo networks)
+// can cost more than the network's step, so `workers` threads share the batch; each sample
+// draws from its own seed, so the batch is the same whatever the number of threads.
 models::TrainingBatch makeBatch(const TrainingSampler& sampler, const models::Architecture& arch, int n, int stage,
-                                double fusedShare, std::mt19937_64& rng) {
+                                double fusedShare, uint64_t seed, int workers) {
+    std::vector<TrainingSample> samples(static_cast<std::size_t>(n));
+    auto draw = [&](int first) {
+        for (int i = first; i < n; i += workers) {
+            std::mt19937_64 rng(seed * 7919ULL + static_cast<uint64_t>(i));
+            const bool fused = std::uniform_real_distribution<double>(0, 1)(rng) < fusedShare;
+            const bool linear = arch.domain == models::Architecture::Domain::LinearRaw;
+            samples[static_cast<std::size_t>(i)] =
+                arch.fused                                        ? sampler.learnedFusion(rng)
+                : arch.kind == models::Architecture::Kind::Stereo ? sampler.stereo(rng, stage, arch.validity)
+                : linear                                          ? sampler.linearRaw(rng)
+                : fused                                           ? sampler.fusedStereo(rng)
+                                                                  : sampler.single(rng);
+        }
+    };
+    std::vector<std::thread> threads;
+    for (int w = 1; w < workers; ++w) threads.emplace_back(draw, w);
+    draw(0);
+    for (auto& thread : threads) thread.join();
     models::TrainingBatch batch;
     batch.n = n;
     batch.halfHeight = batch.halfWidth = sampler.patch() / 2;
-    for (int i = 0; i < n; ++i) {
-        const bool fused = std::uniform_real_distribution<double>(0, 1)(rng) < fusedShare;
-        const bool linear = arch.domain == models::Architecture::Domain::LinearRaw;
-        const TrainingSample sample = arch.kind == models::Architecture::Kind::Stereo ? sampler.stereo(rng, stage, arch.validity)
-                                      : linear                                         ? sampler.linearRaw(rng)
-                                      : fused                                          ? sampler.fusedStereo(rng)
-                                                                                       : sampler.single(rng);
+    for (const TrainingSample& sample : samples) {
         batch.input.insert(batch.input.end(), sample.input.data.begin(), sample.input.data.end());
         std::vector<cv::Mat> channels;
         cv::split(sample.target, channels);
@@ -80,10 +97,16 @@ double validate(models::DemosaicNet& net, const std::vector<cv::Mat>& holdout) {
         cv::Mat primary = mosaicFromRgb(rgb, rggb), secondary = primary.clone();
         addNoise(primary, noise, rng);
         addNoise(secondary, noise, rng);
-        NetworkInput input = net.architecture().kind == models::Architecture::Kind::Single
-                                 ? singleViewInput(primary, noise)
-                                 : stereoViewInput(primary, secondary, cv::Mat(primary.size(), CV_8UC1, cv::Scalar(255)),
-                                                   noise, net.architecture().validity);
+        const cv::Mat allValid(primary.size(), CV_8UC1, cv::Scalar(255));
+        NetworkInput input;
+        if (net.architecture().fused) {
+            const FusedPlanes fused = fuseViewPlanes(primary, WarpedView{secondary, allValid, {}, {}}, rggb, noise);
+            input = fusedStereoInput(fused.mosaic, fused.views, secondary, allValid, noise);
+        } else {
+            input = net.architecture().kind == models::Architecture::Kind::Single
+                        ? singleViewInput(primary, noise)
+                        : stereoViewInput(primary, secondary, allValid, noise, net.architecture().validity);
+        }
         std::vector<float> out(3 * size * size);
         net.infer(input.data.data(), input.halfHeight, input.halfWidth, out.data());
         sum += psnr8(rgbFromPlanar(out, size, size), toRgb8(cv::Mat(rgb.clone())));
@@ -151,13 +174,14 @@ int runTraining(const TrainOptions& options) {
     std::cerr << "training " << arch.describe() << " on " << set.train.size() << " images, validating on "
               << set.holdout.size() << "\n";
     TrainingSampler sampler(set.train, options.patch);
+    if (arch.fused) sampler.setStereoPairs(set.stereoPairs);
 
     models::DemosaicNet net = options.init.empty() ? models::DemosaicNet(arch, options.seed)
                                                    : models::DemosaicNet::load(options.init);
     // A stereo network may start from a single-view one (the paper's stage 1; its steps count).
     const bool fromSingle = !options.init.empty() && arch.kind == models::Architecture::Kind::Stereo &&
                             net.architecture().kind == models::Architecture::Kind::Single;
-    if (fromSingle) net = models::DemosaicNet::stereoFromSingle(net, arch.validity);
+    if (fromSingle) net = models::DemosaicNet::stereoFromSingle(net, arch.validity, arch.fused);
     if (!(net.architecture() == arch))
         throw models::ModelError(options.init + " is " + net.architecture().describe() + ", not " + arch.describe());
     net.to(options.device);
@@ -190,10 +214,11 @@ int runTraining(const TrainOptions& options) {
     while (step < options.steps) {
         if (options.minutes > 0 && elapsed() > options.minutes * 60) break;
         // Each step draws from its own seed, so a resumed run sees the data a straight one would.
-        std::mt19937_64 rng(options.seed * 1000003ULL + static_cast<uint64_t>(step));
+        const uint64_t seed = options.seed * 1000003ULL + static_cast<uint64_t>(step);
         const int stage = step < options.stage1Steps ? 1 : 2;
         trainer.setLearningRate(learningRateAt(options, step));
-        const double loss = trainer.step(makeBatch(sampler, arch, options.batch, stage, options.fusedShare, rng));
+        const double loss =
+            trainer.step(makeBatch(sampler, arch, options.batch, stage, options.fusedShare, seed, std::max(1, options.threads)));
         lossAverage = step == 0 ? loss : 0.98 * lossAverage + 0.02 * loss;
         ++step;
         if (step % options.validateEvery == 0 || step == options.steps) {
@@ -245,7 +270,9 @@ int runTraining(const TrainOptions& options) {
     if (arch.kind == models::Architecture::Kind::Single)
         card << "; half of the noisy patches with parts carrying the noise of 2-2.67 averaged views and a matching "
                 "noise plane";
-    if (options.fusedShare > 0)
+    if (arch.fused)
+        card << "; " << TrainingSampler::describeLearnedFusion();
+    else if (options.fusedShare > 0)
         card << "; " << static_cast<int>(options.fusedShare * 100 + 0.5)
              << " % of the samples fused stereo: layered synthetic scenes, right view warped by ground-truth disparity "
                 "and fused into the left as the fused-demosaicnet restorer does";

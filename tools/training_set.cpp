@@ -33,11 +33,15 @@ TrainingSet loadTrainingSet(const fs::path& data) {
     int stereo = 0;
     for (const char* scene : {"Jadeplant", "Pipes", "Shelves", "Vintage"}) {
         const auto files = findStereoScenes(data / "stereo/middlebury2014q" / scene);
-        set.train.push_back(loadStereoScene(files[0]).left);
+        StereoScene loaded = loadStereoScene(files[0]);
+        set.train.push_back(loaded.left);
+        set.stereoPairs.push_back({loaded.left, loaded.right, loaded.disparity});
         ++stereo;
     }
     for (const auto& files : findStereoScenes(data / "stereo/flyingthings3d/frames_cleanpass/TRAIN")) {
-        set.train.push_back(loadStereoScene(files).left);
+        StereoScene loaded = loadStereoScene(files);
+        set.train.push_back(loaded.left);
+        set.stereoPairs.push_back({loaded.left, loaded.right, loaded.disparity});
         ++stereo;
     }
     set.sources.push_back("left views of stereo/middlebury2014q {Jadeplant, Pipes, Shelves, Vintage} and "

@@ -7,6 +7,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "isp/training_data.h"
+
 namespace stereoisp {
 
 // The CQ100, CBSD68, WED-CDM100 and Urban100-train photos and the left views of the train
@@ -14,6 +16,7 @@ namespace stereoisp {
 // validation while training (not val-split data, which is never trained or tuned on).
 struct TrainingSet {
     std::vector<cv::Mat> train, holdout;
+    std::vector<TrainingStereoPair> stereoPairs;  // the same train stereo scenes, both views and truth
     std::vector<std::string> sources;  // what was read, for model cards
 };
 
