@@ -122,6 +122,30 @@ TEST_F(EndToEnd, EveryPairArrivesInOrderAndScoresAboveBilinear) {
     EXPECT_LT(epeSum / 9, kMeanEpeBoundPx);
 }
 
+// The learned stereo restorer through the real daemon with its shipped weights: every pair
+// published, each better than bilinear demosaicking of the noisy primary.
+TEST_F(EndToEnd, TheLearnedStereoRestorerPublishesEveryPairAboveBilinear) {
+    const std::filesystem::path out = *dir_ / "learned-out";
+    const Run result = run(recording(), out, {"--restorer", "fused-stereonet"});
+    ASSERT_FALSE(result.daemon.timedOut);
+    EXPECT_EQ(result.daemon.status, 0) << result.daemon.err;
+    EXPECT_NE(result.daemon.err.find("fused_stereo_u3w16.sispnet"), std::string::npos) << result.daemon.err;
+    EXPECT_NE(result.subscriber.out.find("received 9 frames"), std::string::npos) << result.subscriber.out;
+    RecordingReader reader(recording());
+    const SensorInfo& sensor = reader.sensor();
+    for (int i = 0; i < 9; ++i) {
+        const RawPair pair = reader.read(static_cast<std::size_t>(i));
+        cv::Mat bgr = cv::imread((out / fileName("rgb", i)).string(), cv::IMREAD_COLOR);
+        ASSERT_FALSE(bgr.empty()) << "missing " << fileName("rgb", i);
+        cv::Mat rgb;
+        cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+        const cv::Mat noisy = normaliseSamples(pair.primary.samples, sensor.width, sensor.height, sensor.blackLevel,
+                                               sensor.whiteLevel);
+        EXPECT_GT(psnr8(rgb, pair.truth->primaryRgb), psnr8(demosaicBilinear(noisy, sensor.format), pair.truth->primaryRgb))
+            << pair.scene;
+    }
+}
+
 TEST_F(EndToEnd, TruncatedRecordingPublishesEveryIntactPairThenFailsClearly) {
     const std::string bytes = readFile(recording());
     const std::filesystem::path cut = *dir_ / "cut.sisp";

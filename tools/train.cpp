@@ -263,6 +263,9 @@ int runTraining(const TrainOptions& options) {
          << "\n"
          << "- Training data (PROTOCOL.md train split only):\n";
     for (const auto& source : set.sources) card << "  - " << source << "\n";
+    if (arch.fused)
+        card << "  - both views and the ground truth of those " << set.stereoPairs.size()
+             << " stereo scenes, for the real-pair samples\n";
     card << "- Samples: " << options.patch << "x" << options.patch << " patches synthesised on the fly "
          << "(random crop and flip; "
          << (arch.domain == models::Architecture::Domain::LinearRaw ? TrainingSampler::describeLinearNoise()
@@ -288,9 +291,14 @@ int runTraining(const TrainOptions& options) {
          << options.threads << " threads, device " << options.device << ")\n";
     if (!options.init.empty())
         card << "- Started from " << options.init << " (" << options.initSteps << " steps): " << options.initSteps + step
-             << " steps in all" << (fromSingle ? "; batch norms frozen (running statistics) while training" : "") << "\n";
+             << " steps in all"
+             << (fromSingle && arch.topology == models::Architecture::Topology::Flat
+                     ? "; batch norms frozen (running statistics) while training"
+                     : "")
+             << "\n";
     card << "- Validation while training (8 held-out CBSD68 photos, 128x128 centre crops, "
          << (arch.domain == models::Architecture::Domain::LinearRaw ? "unprocessed, LP10, true metadata" : "P10")
+         << (arch.kind == models::Architecture::Kind::Stereo ? ", the second view a second noisy copy of the photo" : "")
          << ", seeds 1000+i):\n";
     for (const auto& [s, psnr] : validations) card << "  - step " << s << ": " << psnr << " dB\n";
     const fs::path plot = fs::path(options.output).replace_extension(".validation.png");
