@@ -1,6 +1,7 @@
 #include "isp/calibration_file.h"
 
 #include <cctype>
+#include <cstdint>
 #include <fstream>
 #include <sstream>
 
@@ -122,21 +123,26 @@ cv::Matx<double, M, N> matrix(const cv::FileNode& node, const std::string& file,
     return out;
 }
 
+constexpr int64_t kMaxCalibratedPixels = int64_t{1} << 28;
+
 cv::Size sizeOf(const cv::FileStorage& storage, const std::string& file) {
     const int width = storage["image_width"].empty() ? 0 : static_cast<int>(storage["image_width"]);
     const int height = storage["image_height"].empty() ? 0 : static_cast<int>(storage["image_height"]);
-    if (width < 0 || height < 0 || width > 65536 || height > 65536)
+    // The pixel count too: OpenCV computes it in int (cv::Size::area), 64040 x 41801 overflowed.
+    if (width < 0 || height < 0 || width > 65536 || height > 65536 ||
+        static_cast<int64_t>(width) * height > kMaxCalibratedPixels)
         throw CalibrationError(file + ": image size " + std::to_string(width) + "x" + std::to_string(height) +
-                               " is not a sensor's (1..65536 a side)");
+                               " is not a sensor's (1..65536 a side, at most 2^28 pixels)");
     return {width, height};
 }
 
 cv::Size agreeOnSize(const cv::Size& fromFile, const cv::Size& sensor, const std::string& file) {
-    if (fromFile.area() > 0 && sensor.width > 0 && sensor.height > 0 && fromFile != sensor)
+    const bool fileHasSize = fromFile.width > 0 && fromFile.height > 0;
+    if (fileHasSize && sensor.width > 0 && sensor.height > 0 && fromFile != sensor)
         throw CalibrationError(file + ": calibrated for " + std::to_string(fromFile.width) + "x" +
                                std::to_string(fromFile.height) + ", the sensor delivers " + std::to_string(sensor.width) +
                                "x" + std::to_string(sensor.height));
-    const cv::Size size = fromFile.area() > 0 ? fromFile : sensor;
+    const cv::Size size = fileHasSize ? fromFile : sensor;
     if (size.width <= 0 || size.height <= 0) throw CalibrationError(file + ": no image size (image_width, image_height) and no sensor to take it from");
     return size;
 }

@@ -129,6 +129,10 @@ TEST(Calibration, BadFilesAreNamedWithTheProblem) {
     writeFile(dir / "huge.yaml", "image_width: 2147483647\nimage_height: 480\nM1: [1,0,0, 0,1,0, 0,0,1]\n");
     EXPECT_NE(error((dir / "huge.yaml").string(), {640, 480}).find("image size 2147483647x480 is not a sensor's"),
               std::string::npos);
+    // And a long fuzz run (session 9): each side in range, their product past int.
+    writeFile(dir / "wide.yaml", "image_width: 64040\nimage_height: 41801\nM1: [1,0,0, 0,1,0, 0,0,1]\n");
+    EXPECT_NE(error((dir / "wide.yaml").string(), {640, 480}).find("image size 64040x41801 is not a sensor's"),
+              std::string::npos);
     writeFile(dir / "junk.yaml", "this: [is not\n");
     EXPECT_NE(error((dir / "junk.yaml").string()).find("junk.yaml"), std::string::npos);
 }
