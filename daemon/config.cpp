@@ -19,20 +19,22 @@ namespace {
 struct RestorerEntry {
     const char* name;
     const char* note;  // shown in brackets, may be empty
+    bool learned;      // runs a network: has a --model, runs on CUDA
 };
 constexpr RestorerEntry kRestorers[] = {
-    {"fused-demosaicnet", "views averaged where they agree, then the network"},
-    {"fused-stereonet", "the fusion, the warped view and its validity into one learned stereo network"},
-    {"demosaicnet", "primary only"},
-    {"stereo-demosaicnet", "the paper's network"},
-    {"fused-bilinear", ""},
-    {"bilinear", "primary only"},
-    {"classic", "primary only: OpenCV demosaic + non-local means"},
+    {"fused-demosaicnet", "views averaged where they agree, then the network", true},
+    {"fused-stereonet", "the fusion, the warped view and its validity into one learned stereo network", true},
+    {"demosaicnet", "primary only", true},
+    {"stereo-demosaicnet", "the paper's network", true},
+    {"fused-bilinear", "", false},
+    {"bilinear", "primary only", false},
+    {"classic", "primary only: OpenCV demosaic + non-local means", false},
 };
 
-std::string restorerHelp(bool notes = true) {
+std::string restorerHelp(bool notes = true, bool learnedOnly = false) {
     std::string text;
     for (const auto& entry : kRestorers) {
+        if (learnedOnly && !entry.learned) continue;
         if (!text.empty()) text += ", ";
         text += entry.name;
         if (notes && *entry.note) text += std::string(" (") + entry.note + ")";
@@ -128,7 +130,7 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
         throw cli.error("device", "--device must be cpu or cuda, got '" + config.device + "'");
     if (config.device == "cuda" && !isLearnedRestorer(config.restorer))
         throw cli.error("device", "--device cuda: restorer " + config.restorer + " runs on the CPU only; the learned restorers "
-                         "(fused-demosaicnet, fused-stereonet, demosaicnet, stereo-demosaicnet) run on CUDA");
+                         "(" + restorerHelp(false, true) + ") run on CUDA");
     config.threads = static_cast<unsigned>(cli.getInteger("threads", config.threads, 1, 256));
     config.drop = cli.get("drop", config.drop);
     if (config.drop != "auto" && config.drop != "never" && config.drop != "oldest")
@@ -194,7 +196,8 @@ std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const Sen
 }
 
 bool isLearnedRestorer(const std::string& restorer) {
-    return restorer.find("demosaicnet") != std::string::npos || restorer == "fused-stereonet";
+    return std::any_of(std::begin(kRestorers), std::end(kRestorers),
+                       [&](const RestorerEntry& entry) { return entry.learned && restorer == entry.name; });
 }
 
 // The shipped default networks (models/weights/, each with its model card).

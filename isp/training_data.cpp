@@ -232,6 +232,13 @@ TrainingSample TrainingSampler::fusedStereo(std::mt19937_64& rng) const {
 
 namespace {
 
+// The disparity the daemon's default matcher estimates on a noisy raw pair.
+Disparity matchedDisparity(const cv::Mat& primary, const cv::Mat& secondary, const NoiseParams& noise, float range) {
+    SgbmOptions sgbm;
+    sgbm.maxDisparity = range;
+    return makeStereoMatcher("sgbm-raw", sgbm)->match({primary, secondary, kRggb, noise});
+}
+
 // A smooth random field in [-1, 1]: a 4x4 grid of uniform values, bicubically enlarged.
 cv::Mat smoothField(std::mt19937_64& rng, cv::Size size) {
     cv::Mat grid(4, 4, CV_32FC1), field;
@@ -275,9 +282,7 @@ TrainingSample TrainingSampler::realPairSample(std::mt19937_64& rng) const {
     cv::Mat primary = mosaicFromRgb(pair.left(wide).clone(), kRggb), secondary = mosaicFromRgb(pair.right(wide).clone(), kRggb);
     addNoise(primary, noise, rng);
     addNoise(secondary, noise, rng);
-    SgbmOptions sgbm;
-    sgbm.maxDisparity = static_cast<float>(range);
-    const Disparity disparity = makeStereoMatcher("sgbm-raw", sgbm)->match({primary, secondary, kRggb, noise});
+    const Disparity disparity = matchedDisparity(primary, secondary, noise, static_cast<float>(range));
     const WarpedView warped = warpToPrimary(secondary, disparity, kRggb);
     const FusedPlanes fused = fuseViewPlanes(primary, warped, kRggb, noise);
     const cv::Rect cut(range, 0, p, p), planeCut(range / 2, 0, p / 2, p / 2);
@@ -311,9 +316,7 @@ TrainingSample TrainingSampler::learnedFusion(std::mt19937_64& rng) const {
     addNoise(secondary, noise, rng);
     Disparity disparity;
     if (estimated) {
-        SgbmOptions sgbm;
-        sgbm.maxDisparity = 32;  // layeredScene's range
-        disparity = makeStereoMatcher("sgbm-raw", sgbm)->match({primary, secondary, kRggb, noise});
+        disparity = matchedDisparity(primary, secondary, noise, 32);  // layeredScene's range
     } else {
         disparity = disparityFromTruth(scene.disparity);
         disparity.valid &= scene.visible;

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <exception>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -50,10 +51,22 @@ models::TrainingBatch makeBatch(const TrainingSampler& sampler, const models::Ar
                                                                   : sampler.single(rng);
         }
     };
+    // A sample that throws (an OpenCV error) must reach the caller as it did on one thread, not
+    // end the process from a worker.
+    std::vector<std::exception_ptr> errors(static_cast<std::size_t>(workers));
+    auto guarded = [&](int first) {
+        try {
+            draw(first);
+        } catch (...) {
+            errors[static_cast<std::size_t>(first)] = std::current_exception();
+        }
+    };
     std::vector<std::thread> threads;
-    for (int w = 1; w < workers; ++w) threads.emplace_back(draw, w);
-    draw(0);
+    for (int w = 1; w < workers; ++w) threads.emplace_back(guarded, w);
+    guarded(0);
     for (auto& thread : threads) thread.join();
+    for (const auto& error : errors)
+        if (error) std::rethrow_exception(error);
     models::TrainingBatch batch;
     batch.n = n;
     batch.halfHeight = batch.halfWidth = sampler.patch() / 2;
