@@ -412,8 +412,7 @@ void DemosaicNet::infer(const float* input, int h, int w, float* rgb) {
     auto x = torch::from_blob(const_cast<float*>(input), {1, a.inputPlanes(), h, w}, options);
     if (impl_->device != "cpu") x = x.to(torch::Device(impl_->device));
     x = x.contiguous(at::MemoryFormat::ChannelsLast);
-    auto y = impl_->inference->forward(x).to(torch::kCPU).to(torch::kFloat32).contiguous();
-    std::memcpy(rgb, y.data_ptr<float>(), sizeof(float) * 3 * 4 * static_cast<std::size_t>(h) * w);
+    impl_->inference->inferInto(x, rgb);
 }
 
 void DemosaicNet::inferUnfolded(const float* input, int h, int w, float* rgb) {

@@ -17,6 +17,12 @@ struct RestorationModule : torch::nn::Module {
     virtual torch::Tensor forward(const torch::Tensor& input) = 0;
     // An eval-mode copy for inference on `device` (batch norms folded where there are any).
     virtual std::shared_ptr<RestorationModule> inferenceCopy(const std::string& device) = 0;
+    // forward() into `rgb` (float, planar 3 x H x W on the host): one pass from the network's
+    // last tensor to the caller's buffer where the topology allows it.
+    virtual void inferInto(const torch::Tensor& input, float* rgb) {
+        const torch::Tensor y = forward(input);
+        torch::from_blob(rgb, y.sizes()).copy_(y);
+    }
     Architecture architecture;
 };
 

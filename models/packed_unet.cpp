@@ -2,6 +2,9 @@
 // resolutions, skip connections added (not concatenated, to halve the cost of the decoder),
 // the noise plane average-pooled into every scale, output a correction to bilinear.
 #include <cmath>
+#include <tuple>
+#include <utility>
+#include <vector>
 
 #include "models/demosaicnet_impl.h"
 
@@ -14,21 +17,40 @@ nn::Conv2d conv3(int in, int out, int stride = 1) {
     return nn::Conv2d(nn::Conv2dOptions(in, out, 3).stride(stride).padding(1));
 }
 
+// In place: a frame's activations are not allocated twice (autograd keeps ReLU's output, which
+// is all its backward needs).
+nn::ReLU relu() { return nn::ReLU(nn::ReLUOptions(true)); }
+
+// pixel_shuffle for 4 * c channels ordered (2i + j) * c + channel, as the upsampling
+// convolutions write them: on a channels-last tensor the shuffle is then a copy of runs of
+// 2c contiguous values (LibTorch 1.13's pixel_shuffle gathers single values there, and was
+// slower than the convolution it follows). The result is channels-last too.
+torch::Tensor depthToSpace(const torch::Tensor& t) {
+    const int64_t n = t.size(0), c = t.size(1) / 4, h = t.size(2), w = t.size(3);
+    const torch::Tensor nhwc = t.permute({0, 2, 3, 1});  // a view when t is channels-last
+    return nhwc.reshape({n, h, w, 2, 2, c})
+        .permute({0, 1, 3, 2, 4, 5})
+        .contiguous()
+        .view({n, 2 * h, 2 * w, c})
+        .permute({0, 3, 1, 2});
+}
+
 struct PackedUNet : RestorationModule {
     explicit PackedUNet(const Architecture& a) : RestorationModule(a) {
         const int noisePlane = a.kind == Architecture::Kind::Single ? 4 : 8;
         noisePlane_ = noisePlane;
-        encoders.push_back(register_module("enc0", nn::Sequential(conv3(a.inputPlanes(), a.width), nn::ReLU(),
-                                                                   conv3(a.width, a.width), nn::ReLU())));
+        encoders.push_back(register_module("enc0", nn::Sequential(conv3(a.inputPlanes(), a.width), relu(),
+                                                                   conv3(a.width, a.width), relu())));
         for (int l = 1; l < a.scales; ++l) {
             const int c = a.width << l, above = a.width << (l - 1);
             encoders.push_back(register_module("enc" + std::to_string(l),
-                                               nn::Sequential(conv3(above + 1, c, 2), nn::ReLU(), conv3(c, c), nn::ReLU())));
+                                               nn::Sequential(conv3(above + 1, c, 2), relu(), conv3(c, c), relu())));
             ups.push_back(register_module("up" + std::to_string(l),
                                           nn::ConvTranspose2d(nn::ConvTranspose2dOptions(c, above, 2).stride(2))));
-            decoders.push_back(register_module("dec" + std::to_string(l), nn::Sequential(conv3(above, above), nn::ReLU())));
+            decoders.push_back(register_module("dec" + std::to_string(l), nn::Sequential(conv3(above, above), relu())));
         }
         head = register_module("head", conv3(a.width, 12));
+        frozenUps_.resize(ups.size());
         bilinear = register_buffer("bilinear", packedBilinearKernel());
     }
 
@@ -57,6 +79,21 @@ struct PackedUNet : RestorationModule {
     }
 
     torch::Tensor forward(const torch::Tensor& input) override {
+        const torch::Tensor packed = forwardPacked(input);
+        const int64_t n = packed.size(0), h = packed.size(2), w = packed.size(3);
+        return colourPlanes(packed).reshape({n, 3, 2 * h, 2 * w});
+    }
+
+    // The shuffle to full resolution and the copy to the caller's float buffer in one pass.
+    void inferInto(const torch::Tensor& input, float* rgb) override {
+        const torch::Tensor packed = forwardPacked(input).to(torch::kCPU);
+        const int64_t n = packed.size(0), h = packed.size(2), w = packed.size(3);
+        torch::from_blob(rgb, {n, 3, h, 2, w, 2}).copy_(colourPlanes(packed));
+    }
+
+    // Packed RGB, 12 channels (c * 4 + 2i + j: colour c at sub-position (i, j)) at the packed
+    // planes' resolution, in float: the bilinear base plus the network's correction.
+    torch::Tensor forwardPacked(const torch::Tensor& input) {
         // Every scale halves the size: pad the packed planes to a multiple (replicate keeps
         // the CFA phase since whole packed pixels are repeated), crop at the end.
         const int64_t multiple = int64_t{1} << (architecture.scales - 1);
@@ -75,24 +112,38 @@ struct PackedUNet : RestorationModule {
             noise = torch::avg_pool2d(noise, 2);
         }
         for (std::size_t l = encoders.size() - 1; l >= 1; --l) {
-            features = torch::relu(upsample(l - 1, features) + skips[l - 1]);
+            features = upsample(l - 1, features).add_(skips[l - 1]).relu_();
             features = decoders[l - 1]->forward(features);
         }
-        const torch::Tensor base = torch::conv2d(padded.narrow(1, 0, 4), bilinear.to(padded.scalar_type()), {}, 1, 1);
-        torch::Tensor rgb = torch::pixel_shuffle(head->forward(features).to(padded.scalar_type()) + base, 2);
-        if (padH || padW) rgb = rgb.narrow(2, 0, 2 * h).narrow(3, 0, 2 * w);
+        torch::Tensor rgb = torch::conv2d(padded.narrow(1, 0, 4), bilinear.to(padded.scalar_type()), {}, 1, 1);
+        rgb.add_(head->forward(features));  // accumulates in the base's float
+        if (padH || padW) rgb = rgb.narrow(2, 0, h).narrow(3, 0, w);
         return rgb;
+    }
+
+    // [n, 12, h, w] packed RGB as [n, 3, h, 2, w, 2]: full-resolution planes, not yet copied.
+    static torch::Tensor colourPlanes(const torch::Tensor& packed) {
+        const int64_t n = packed.size(0), h = packed.size(2), w = packed.size(3);
+        return packed.view({n, 3, 2, 2, h, w}).permute({0, 1, 4, 2, 5, 3});
     }
 
     // The 2x2 stride-2 transposed convolution as what it is, a 1x1 convolution to four
     // sub-positions and a pixel shuffle: the same weights, and a path LibTorch 1.13 runs in
     // bfloat16 channels-last (its transposed convolution there fails on a shape check).
+    // Output channel (2i + j) * out + o is sub-position (i, j) of channel o (depthToSpace).
     torch::Tensor upsample(std::size_t index, const torch::Tensor& features) {
         const auto& up = ups[index];
-        const torch::Tensor& w = up->weight;  // [in, out, 2, 2]
-        const torch::Tensor weight = w.permute({1, 2, 3, 0}).reshape({w.size(1) * 4, w.size(0), 1, 1});
-        const torch::Tensor bias = up->bias.repeat_interleave(4);
-        return torch::pixel_shuffle(torch::conv2d(features, weight.contiguous(features.suggest_memory_format()), bias), 2);
+        torch::Tensor weight, bias;
+        if (frozen_ && frozenUps_[index].first.defined()) {
+            std::tie(weight, bias) = frozenUps_[index];
+        } else {
+            const torch::Tensor& w = up->weight;  // [in, out, 2, 2]
+            weight = w.permute({2, 3, 1, 0}).reshape({w.size(1) * 4, w.size(0), 1, 1});
+            weight = weight.contiguous(features.suggest_memory_format());
+            bias = up->bias.repeat({4});
+            if (frozen_) frozenUps_[index] = {weight, bias};  // inference: the weights no longer change
+        }
+        return depthToSpace(torch::conv2d(features, weight, bias));
     }
 
     std::shared_ptr<RestorationModule> inferenceCopy(const std::string& device) override {
@@ -103,6 +154,7 @@ struct PackedUNet : RestorationModule {
         for (std::size_t i = 0; i < to.size(); ++i) to[i].copy_(from[i]);
         copy->to(torch::Device(device));
         copy->eval();
+        copy->frozen_ = true;
         return copy;
     }
 
@@ -111,6 +163,10 @@ struct PackedUNet : RestorationModule {
     nn::Conv2d head{nullptr};
     torch::Tensor bilinear;
     int noisePlane_ = 4;
+    // An inference copy's weights are fixed once its precision and layout are set (the first
+    // frame): the upsampling weights are rearranged then, not every frame.
+    bool frozen_ = false;
+    std::vector<std::pair<torch::Tensor, torch::Tensor>> frozenUps_;
 };
 
 }  // namespace
