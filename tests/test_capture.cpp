@@ -2,6 +2,7 @@
 // format single- and multi-planar, the driver's adjustments, frame rate and controls, buffer
 // ownership, pairing by timestamp and by sequence, drops, stalls, device loss and return, the
 // device listing, and a pipeline fed by two emulated cameras.
+#include <atomic>
 #include <cmath>
 #include <thread>
 
@@ -380,13 +381,21 @@ TEST(PairedCameras, StalledCameraIsReportedAndStopStillReturns) {
     devices->freeze("/dev/video1", false);
     for (int i = 0; i < 5; ++i) ASSERT_TRUE(source->next());
     EXPECT_EQ(source->stats().cameras[1].state, CameraState::Streaming);
-    // A consumer blocked in next() is released by stop() from another thread.
+    // A consumer blocked in next() is released by stop() from another thread. Pairs the
+    // secondary completed before it froze may still come first (a loaded machine lags behind
+    // the emulated sensors): a few, then next() blocks until stop().
     devices->freeze("/dev/video1", true);
+    std::atomic<bool> stopping{false};
     std::thread stopper([&] {
         std::this_thread::sleep_for(100ms);
+        stopping = true;
         source->stop();
     });
-    EXPECT_FALSE(source->next());
+    int buffered = 0;
+    while (source->next() && ++buffered < 8) {
+    }
+    EXPECT_LT(buffered, 8) << "pairs kept coming from a frozen camera";
+    EXPECT_TRUE(stopping) << "next() returned nothing before stop()";
     stopper.join();
 }
 
