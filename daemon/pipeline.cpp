@@ -133,6 +133,9 @@ void Pipeline::ingestLoop() {
     while (!stopRequested_) {
         std::optional<RawPair> pair = source_.next();
         if (!pair) break;
+        // A source that does not stamp its pairs (a new sensor's first driver, a test's fake)
+        // gets the ingest instant, so latency stays capture-to-publish-or-less, never since boot.
+        if (pair->acquiredNs == 0) pair->acquiredNs = monotonicNowNs();
         BusyMark busy(*this, kIngest);
         Stopwatch watch;
         FrameJob job;

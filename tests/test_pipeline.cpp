@@ -95,6 +95,9 @@ TEST(Pipeline, EveryPairOfAReplayArrivesInOrderAndTheLastStatsSayEndOfStream) {
     EXPECT_TRUE(result.sink.last.endOfStream);
     EXPECT_EQ(result.sink.last.published, 25u);
     EXPECT_EQ(result.sink.last.failed, 0u);
+    // The source stamps no acquisition time: latency counts from ingest, not from boot.
+    EXPECT_GE(result.sink.last.latency.p99Ms, 0.0);
+    EXPECT_LT(result.sink.last.latency.p99Ms, 60e3);
 }
 
 TEST(Pipeline, APairAStageThrowsOnIsCountedAndTheStreamGoesOn) {
