@@ -205,6 +205,7 @@ constexpr const char* kSrgbMosaicModel = "realtime_u3w16.sispnet";
 constexpr const char* kLinearRawModel = "realtime_u3w16_linear.sispnet";
 constexpr const char* kQualityModel = "quality_u4w32.sispnet";  // --model quality: replay and offline
 constexpr const char* kFusedStereoModel = "fused_stereo_u3w16.sispnet";  // fused-stereonet
+constexpr const char* kFusedStereoLinearModel = "fused_stereo_u3w16_linear.sispnet";
 
 std::string modelDirectory() {
     // Installed: PREFIX/bin/stereoispd and PREFIX/share/stereoisp/models, wherever PREFIX is.
@@ -220,10 +221,11 @@ std::string modelDirectory() {
 std::string whiteBalanceModelPath() { return modelDirectory() + "/awb_linear.awb"; }
 
 std::string defaultModel(const std::string& restorer, bool linearRaw) {
-    const char* file = restorer == "stereo-demosaicnet" ? "stereo_d5w32.sispnet"
-                       : restorer == "fused-stereonet"  ? kFusedStereoModel
-                       : linearRaw                      ? kLinearRawModel
-                                                        : kSrgbMosaicModel;
+    const char* file = restorer == "stereo-demosaicnet"           ? "stereo_d5w32.sispnet"
+                       : restorer == "fused-stereonet" && linearRaw ? kFusedStereoLinearModel
+                       : restorer == "fused-stereonet"              ? kFusedStereoModel
+                       : linearRaw                                  ? kLinearRawModel
+                                                                    : kSrgbMosaicModel;
     return modelDirectory() + "/" + file;
 }
 
@@ -240,25 +242,28 @@ std::string modelPath(const DaemonConfig& config, bool linearRaw) {
 
 // A network restores the domain it was trained on; the other one would give a wrong image
 // without any error, so it is refused here with the model that fits.
-std::unique_ptr<Restorer> checkedDomain(std::unique_ptr<Restorer> restorer, const std::string& model, bool linearRaw) {
+std::unique_ptr<Restorer> checkedDomain(std::unique_ptr<Restorer> restorer, const std::string& model,
+                                        const std::string& restorerName, bool linearRaw) {
     const bool linearModel = restorer->domain() == Restorer::Domain::LinearRaw;
     if (linearModel == linearRaw) return restorer;
     throw UsageError(model + " was trained on " + (linearModel ? "linear raw" : "the paper's sRGB mosaics") +
                      ", but this source delivers " + (linearRaw ? "linear raw" : "sRGB mosaics") + "; use " +
-                     defaultModel("demosaicnet", linearRaw) + " or leave --model out");
+                     defaultModel(restorerName, linearRaw) + " or leave --model out");
 }
 
 std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorInfo& sensor) {
     if (sensor.colour) {
-        if (config.restorer == "stereo-demosaicnet" || config.restorer == "fused-stereonet")
-            throw UsageError(config.restorer + " has no linear-raw path; use fused-demosaicnet, demosaicnet, "
-                             "fused-bilinear or bilinear for linear raw");
+        if (config.restorer == "stereo-demosaicnet")
+            throw UsageError(config.restorer + " has no linear-raw path; use fused-stereonet, fused-demosaicnet, "
+                             "demosaicnet, fused-bilinear or bilinear for linear raw");
         const bool learned = isLearnedRestorer(config.restorer);
         const std::string model = modelPath(config, true);
+        // fused-stereonet fuses the views itself; the others restore one view, fused here or not.
+        const LearnedKind kind = config.restorer == "fused-stereonet" ? LearnedKind::FusedStereo : LearnedKind::Single;
         std::unique_ptr<Restorer> inner =
-            learned ? checkedDomain(makeLearnedRestorer(LearnedKind::Single, model, config.device,
-                                                        static_cast<int>(config.threads), {}, config.precision),
-                                    model, true)
+            learned ? checkedDomain(makeLearnedRestorer(kind, model, config.device, static_cast<int>(config.threads),
+                                                        {}, config.precision),
+                                    model, config.restorer, true)
                     : makeBilinearRestorer();
         ColourMetadata colour = *sensor.colour;
         if (!config.whiteBalance.empty() && config.whiteBalance != "auto")
@@ -279,7 +284,7 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
     const std::string model = modelPath(config, false);
     return checkedDomain(
         makeLearnedRestorer(kind, model, config.device, static_cast<int>(config.threads), {}, config.precision), model,
-        false);
+        config.restorer, false);
 }
 
 Overflow overflowPolicy(const DaemonConfig& config, const PairSource& source) {

@@ -94,6 +94,12 @@ private:
 
 cv::Mat restoreLinearRaw(Restorer& singleView, const cv::Mat& primary, const WarpedView* warped,
                          const BayerFormat& format, const NoiseParams& noise, const std::array<double, 3>& wb) {
+    if (singleView.domain() == Restorer::Domain::LinearRaw && singleView.usesSecondary()) {
+        // A linear-raw stereo restorer (fused-stereonet) fuses the views itself.
+        cv::Mat rgb = singleView.restore({primary, warped, format, noise});
+        cv::multiply(rgb, cv::Scalar(wb[0], wb[1], wb[2]), rgb);
+        return rgb;
+    }
     cv::Mat raw = primary;
     std::optional<cv::Mat> views;
     if (warped) {

@@ -48,7 +48,8 @@ public:
 // noise model holds for every CFA colour) restored by a single-view restorer in its own
 // domain, white balanced by `whiteBalance`: linear camera RGB, ready for the colour matrix.
 // An sRGB-mosaic restorer gets the white-balanced mosaic gamma-encoded, with the noise
-// carried through the gamma; a linear-raw one gets the raw and its exact noise.
+// carried through the gamma; a linear-raw one gets the raw and its exact noise, and a
+// linear-raw one that uses the secondary (a stereo network) both views, to fuse itself.
 cv::Mat restoreLinearRaw(Restorer& singleView, const cv::Mat& primary, const WarpedView* warped,
                          const BayerFormat& format, const NoiseParams& noise, const std::array<double, 3>& whiteBalance);
 

@@ -1,6 +1,7 @@
 #include "isp/training_data.h"
 
 #include <cmath>
+#include <optional>
 
 #include <opencv2/imgproc.hpp>
 
@@ -259,6 +260,28 @@ void addHighlight(std::mt19937_64& rng, cv::Mat& view) {
         }
 }
 
+// The views of a learned-fusion sample in the network's domain: the paper's sRGB mosaic as
+// they are, with a section 1 condition; or unprocessed into one random camera's linear raw
+// (both views alike, as one rig's two sensors), with sensor noise for the primary's level.
+// The sRGB draws come first, in the order samples drew them before the linear domain existed.
+class ViewDomain {
+public:
+    ViewDomain(const TrainingSampler& sampler, std::mt19937_64& rng, bool linearRaw) {
+        if (linearRaw)
+            metadata_ = drawLinearRawMetadata(rng);
+        else
+            srgbNoise_ = sampler.randomCondition(rng).paramsFor(uniform(rng, 0.25, 0.55));
+    }
+    cv::Mat views(const cv::Mat& srgb) const { return metadata_ ? unprocessToLinear(srgb, *metadata_) : srgb; }
+    NoiseParams noise(std::mt19937_64& rng, const cv::Mat& cleanPrimary) const {
+        return metadata_ ? TrainingSampler::randomLinearNoise(rng, cv::mean(cleanPrimary)[0]) : srgbNoise_;
+    }
+
+private:
+    std::optional<LinearRawMetadata> metadata_;
+    NoiseParams srgbNoise_;
+};
+
 }  // namespace
 
 std::string TrainingSampler::describeLearnedFusion() {
@@ -272,14 +295,16 @@ std::string TrainingSampler::describeLearnedFusion() {
 // A crop of a real pair: both views `range` columns wider on the left than the patch, so that
 // every patch pixel can find its match; matched, warped and fused on the wide crop as the
 // daemon does on a frame, then the patch cut out (even offsets keep the CFA phase).
-TrainingSample TrainingSampler::realPairSample(std::mt19937_64& rng) const {
+TrainingSample TrainingSampler::realPairSample(std::mt19937_64& rng, bool linearRaw) const {
     const std::size_t index = static_cast<std::size_t>(uniformInt(rng, 0, static_cast<int>(pairs_.size()) - 1));
     const TrainingStereoPair& pair = pairs_[index];
     const int range = pairRanges_[index], p = patch_, width = p + range;
     const int x0 = 2 * uniformInt(rng, 0, (pair.left.cols - width) / 2), y0 = 2 * uniformInt(rng, 0, (pair.left.rows - p) / 2);
     const cv::Rect wide(x0, y0, width, p);
-    const NoiseParams noise = randomCondition(rng).paramsFor(uniform(rng, 0.25, 0.55));
-    cv::Mat primary = mosaicFromRgb(pair.left(wide).clone(), kRggb), secondary = mosaicFromRgb(pair.right(wide).clone(), kRggb);
+    ViewDomain domain(*this, rng, linearRaw);
+    const cv::Mat left = domain.views(pair.left(wide).clone()), right = domain.views(pair.right(wide).clone());
+    cv::Mat primary = mosaicFromRgb(left, kRggb), secondary = mosaicFromRgb(right, kRggb);
+    const NoiseParams noise = domain.noise(rng, primary);
     addNoise(primary, noise, rng);
     addNoise(secondary, noise, rng);
     const Disparity disparity = matchedDisparity(primary, secondary, noise, static_cast<float>(range));
@@ -292,12 +317,12 @@ TrainingSample TrainingSampler::realPairSample(std::mt19937_64& rng) const {
         views[i] = fused.views[i](planeCut).clone();
     }
     return {fusedStereoInput(mosaic, views, warped.mosaic(cut).clone(), warped.valid(cut).clone(), noise),
-            pair.left(cv::Rect(x0 + range, y0, p, p)).clone()};
+            left(cut).clone()};
 }
 
-TrainingSample TrainingSampler::learnedFusion(std::mt19937_64& rng) const {
-    if (!pairs_.empty() && uniform(rng, 0, 1) < 0.5) return realPairSample(rng);
-    const NoiseParams noise = randomCondition(rng).paramsFor(uniform(rng, 0.25, 0.55));
+TrainingSample TrainingSampler::learnedFusion(std::mt19937_64& rng, bool linearRaw) const {
+    if (!pairs_.empty() && uniform(rng, 0, 1) < 0.5) return realPairSample(rng, linearRaw);
+    ViewDomain domain(*this, rng, linearRaw);
     const bool estimated = uniform(rng, 0, 1) < 0.5;
     StereoPatch scene = layeredScene(rng, estimated ? 3 : 0);
     if (uniform(rng, 0, 1) < 0.5) {
@@ -310,8 +335,9 @@ TrainingSample TrainingSampler::learnedFusion(std::mt19937_64& rng) const {
         cv::multiply(scene.right, gain, scene.right);
     }
     if (uniform(rng, 0, 1) < 0.2) addHighlight(rng, uniform(rng, 0, 1) < 0.5 ? scene.left : scene.right);
-    for (cv::Mat* view : {&scene.left, &scene.right}) *view = cv::min(cv::max(*view, 0.0), 1.0);
+    for (cv::Mat* view : {&scene.left, &scene.right}) *view = domain.views(cv::min(cv::max(*view, 0.0), 1.0));
     cv::Mat primary = mosaicFromRgb(scene.left, kRggb), secondary = mosaicFromRgb(scene.right, kRggb);
+    const NoiseParams noise = domain.noise(rng, primary);
     addNoise(primary, noise, rng);
     addNoise(secondary, noise, rng);
     Disparity disparity;

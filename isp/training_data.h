@@ -69,8 +69,9 @@ public:
     // warped view is wrong in places), half a plain photo crop on a planar disparity field,
     // warped by its true disparity (so natural images stay the bulk of what it restores).
     // With real pairs set, half of the samples are crops of them instead, matched by the same
-    // matcher. Target the clean left view.
-    TrainingSample learnedFusion(std::mt19937_64& rng) const;
+    // matcher. Target the clean left view. `linearRaw`: both views unprocessed into one random
+    // camera's linear raw with sensor noise, as linearRaw() does (target linear camera RGB).
+    TrainingSample learnedFusion(std::mt19937_64& rng, bool linearRaw = false) const;
     static std::string describeLearnedFusion();  // for model cards
 
     // A background with a planar disparity field and up to `maxObjects` textured ellipses in
@@ -94,7 +95,7 @@ private:
     // Replaces rectangles of `noisy` by the average of 2-2.67 views; returns the views map.
     cv::Mat averagedViews(const cv::Mat& clean, cv::Mat& noisy, const NoiseParams& noise, std::mt19937_64& rng) const;
     cv::Mat randomCrop(std::mt19937_64& rng, int width, int height) const;
-    TrainingSample realPairSample(std::mt19937_64& rng) const;
+    TrainingSample realPairSample(std::mt19937_64& rng, bool linearRaw) const;
     std::vector<cv::Mat> images_;
     int patch_;
     std::vector<TrainingStereoPair> pairs_;

@@ -8,5 +8,9 @@ data="${STEREOISP_DATA_DIR:-../shared/data}"
 source scripts/val-scenes.sh
 mkdir -p results
 model="${STEREOISP_LINEAR_MODEL:-models/weights/realtime_u3w16_linear.sispnet}"  # the shipped default; set it to score another
-build/tools/stereoisp eval "${val_scenes[@]}" --single "$model" --condition "$condition" \
+# The learned stereo restorer's rows when its linear-raw weights are there.
+stereo="${STEREOISP_LINEAR_STEREO_MODEL:-models/weights/fused_stereo_u3w16_linear.sispnet}"
+learned=()
+[[ -f "$stereo" ]] && learned=(--learned-stereo "$stereo")
+build/tools/stereoisp eval "${val_scenes[@]}" --single "$model" "${learned[@]}" --condition "$condition" \
   --split "val (PROTOCOL v1.1)" "$@" | tee "results/linear_$condition.md"

@@ -191,8 +191,26 @@ TEST(DaemonConfig, LinearRawRestorersAndWhiteBalance) {
     EXPECT_TRUE(restorer->usesSecondary());
     config.restorer = "stereo-demosaicnet";
     EXPECT_THROW(makeRestorer(config, linear), UsageError);
+    // fused-stereonet on linear raw: its own linear-domain weights, given both views.
     config.restorer = "fused-stereonet";
-    EXPECT_THROW(makeRestorer(config, linear), UsageError);
+    EXPECT_NE(defaultModel("fused-stereonet", true).find("fused_stereo_u3w16_linear.sispnet"), std::string::npos);
+    TempDir dir;
+    const std::string linearStereo = (dir / "linear_stereo.sispnet").string();
+    models::DemosaicNet(models::parseArchitecture("stereo:U2xW4:validity:fused:linear"), 1).save(linearStereo);
+    config.model = linearStereo;
+    const auto stereo = makeRestorer(config, linear);
+    EXPECT_EQ(stereo->name().rfind("linear-fused(fused-stereonet(", 0), 0u) << stereo->name();
+    EXPECT_TRUE(stereo->usesSecondary());
+    // The sRGB-mosaic one is refused there, naming the linear weights to use.
+    const std::string srgbStereo = (dir / "srgb_stereo.sispnet").string();
+    models::DemosaicNet(models::parseArchitecture("stereo:U2xW4:validity:fused"), 1).save(srgbStereo);
+    config.model = srgbStereo;
+    try {
+        makeRestorer(config, linear);
+        ADD_FAILURE() << "an sRGB-mosaic stereo network was accepted for linear raw";
+    } catch (const UsageError& e) {
+        EXPECT_NE(std::string(e.what()).find("fused_stereo_u3w16_linear.sispnet"), std::string::npos) << e.what();
+    }
 }
 
 // The learned stereo restorer is a restorer like the others: named in the help and in the

@@ -506,6 +506,12 @@ TEST(Evaluation, LinearRawConditionMatchesTheProtocolsReference) {
                                           "--condition", "LP10"},
                                          dir / "bad");
     EXPECT_NE(bad.err.find("row 'classic' is not one of section 6's"), std::string::npos) << bad.err;
+    const ProcessResult unweighted = runProcess({kTool, "eval", (kData / "stereo/middlebury2014q").string(), "--rows",
+                                                 "learned-stereo-est", "--condition", "LP10"},
+                                                dir / "unweighted");
+    EXPECT_NE(unweighted.status, 0);
+    EXPECT_NE(unweighted.err.find("row 'learned-stereo-est' needs --learned-stereo WEIGHTS"), std::string::npos)
+        << unweighted.err;
 }
 
 // Linear raw through the daemon: a recording synthesised per PROTOCOL section 6 (LP100) carries

@@ -1,6 +1,7 @@
 // The U-Net topology and the linear-raw domain: layout, cost accounting, the bilinear base,
 // training in linear light, and the restorer's domain.
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <numeric>
 #include <random>
@@ -226,6 +227,37 @@ TEST(LearnedStereoRestorer, StartsAsTheFusedRestorerFromASingleViewUNet) {
     EXPECT_THROW(makeLearnedRestorer(LearnedKind::Fused, (dir / "stereo.sispnet").string(), "cpu", 1), models::ModelError);
 }
 
+// In linear raw the learned stereo restorer is given both views by the colour path (it fuses
+// them itself) and, started from a linear single-view U-Net, develops exactly what the fused
+// path with that single network does.
+TEST(LearnedStereoRestorer, RestoresLinearRawAsTheFusedPathDoesFromALinearUNet) {
+    TempDir dir;
+    DemosaicNet single(models::parseArchitecture("single:U2xW8:linear"), 12);
+    DemosaicNet stereo = DemosaicNet::stereoFromSingle(single, true, true);
+    EXPECT_EQ(stereo.architecture().describe(), "stereo:U2xW8:validity:fused:linear");
+    single.save((dir / "single.sispnet").string());
+    stereo.save((dir / "stereo.sispnet").string());
+    const BayerFormat rggb(BayerFormat::Order::RGGB, 16);
+    cv::Mat primary = mosaicFromRgb(randomTexture(64, 48, 3, 2.0) * 0.3, rggb);
+    cv::Mat secondary = primary.clone();  // the same scene: the fusion takes it where valid
+    std::mt19937_64 rng(6);
+    const NoiseParams noise{2e-3, 1e-5};
+    addNoise(primary, noise, rng);
+    addNoise(secondary, noise, rng);
+    cv::Mat valid = cv::Mat::zeros(primary.size(), CV_8UC1);
+    valid(cv::Rect(0, 0, primary.cols / 2, primary.rows)).setTo(255);
+    const WarpedView warped{secondary, valid, {}, {}};
+    auto alone = makeLearnedRestorer(LearnedKind::Single, (dir / "single.sispnet").string(), "cpu", 1);
+    auto learned = makeLearnedRestorer(LearnedKind::FusedStereo, (dir / "stereo.sispnet").string(), "cpu", 1);
+    ASSERT_EQ(learned->domain(), Restorer::Domain::LinearRaw);
+    const std::array<double, 3> wb{2.0, 1.0, 1.6};
+    const cv::Mat expected = restoreLinearRaw(*alone, primary, &warped, rggb, noise, wb);
+    const cv::Mat got = restoreLinearRaw(*learned, primary, &warped, rggb, noise, wb);
+    EXPECT_LT(cv::norm(got, expected, cv::NORM_INF), 1e-5);
+    // The single network alone differs: the second view was used.
+    EXPECT_GT(cv::norm(restoreLinearRaw(*alone, primary, nullptr, rggb, noise, wb), expected, cv::NORM_INF), 1e-3);
+}
+
 // Its training samples: the 10 input planes of a patch, the disparity estimated on the noisy
 // views (so the warped view is wrong somewhere), target the clean left view.
 TEST(LearnedStereoRestorer, TrainingSamplesCarryTheFusionTheWarpedViewAndItsValidity) {
@@ -267,4 +299,20 @@ TEST(LearnedStereoRestorer, TrainingSamplesCarryTheFusionTheWarpedViewAndItsVali
     }
     EXPECT_GT(fromPair, 2);
     EXPECT_LT(fromPair, 11);
+
+    // In linear raw: both views unprocessed into one camera's raw, the target its linear RGB
+    // (darker than the sRGB photo: the inverse gamma and the gains), the input as finite.
+    double linearMean = 0, srgbMean = 0;
+    for (uint64_t seed = 0; seed < 8; ++seed) {
+        std::mt19937_64 a(seed), b(seed);
+        const TrainingSample linear = withPairs.learnedFusion(a, true);
+        const TrainingSample srgb = withPairs.learnedFusion(b, false);
+        ASSERT_EQ(linear.input.data.size(), 10u * 24 * 24);
+        ASSERT_EQ(linear.target.size(), cv::Size(48, 48));
+        for (float v : linear.input.data) ASSERT_TRUE(std::isfinite(v));
+        linearMean += cv::mean(linear.target)[0] / 8;
+        srgbMean += cv::mean(srgb.target)[0] / 8;
+    }
+    EXPECT_LT(linearMean, 0.8 * srgbMean);
+    EXPECT_GT(linearMean, 0.0);
 }

@@ -44,8 +44,9 @@ const std::vector<std::string> kStereoRows{"unwarped", "stereo-gt", "stereo-est"
                                            "paper-stereo-gt", "paper-stereo-est", "paper-same", "stereo-est-awb",
                                            "learned-stereo-gt", "learned-stereo-est"};
 // PROTOCOL section 6 (linear raw): its rows in order.
-const std::vector<std::string> kLinearRows{"bilinear", "single", "stereo-gt", "stereo-est", "same", "oracle",
-                                           "single-awb", "stereo-est-awb"};
+const std::vector<std::string> kLinearRows{"bilinear",   "single",         "stereo-gt",         "stereo-est",
+                                           "same",       "oracle",         "single-awb",        "stereo-est-awb",
+                                           "learned-stereo-gt", "learned-stereo-est"};
 
 // One image under a linear condition: every row re-draws metadata, then noise, from the
 // image's seed, so they all see the same camera.
@@ -192,15 +193,30 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
     if (options.imagesOnly || options.stereoOnly || !options.calibration.empty())
         throw std::runtime_error("linear conditions take stereo folders (no --images, --stereo-only, --calibration)");
     const std::vector<Scene> scenes = loadInputs(options, std::nullopt);
-    std::vector<std::string> rows = options.rows.empty() ? kLinearRows : options.rows;
-    for (const auto& row : rows)
+    std::vector<std::string> rows = options.rows;
+    if (rows.empty())
+        for (const auto& row : kLinearRows)
+            if (row.rfind("learned-", 0) != 0 || !options.learnedStereoWeights.empty()) rows.push_back(row);
+    for (const auto& row : rows) {
         if (std::find(kLinearRows.begin(), kLinearRows.end(), row) == kLinearRows.end())
             throw std::runtime_error("row '" + row + "' is not one of section 6's");
+        if (row.rfind("learned-", 0) == 0 && options.learnedStereoWeights.empty())
+            throw std::runtime_error("row '" + row + "' needs --learned-stereo WEIGHTS");
+    }
     auto wants = [&](const std::string& row) { return std::find(rows.begin(), rows.end(), row) != rows.end(); };
     const bool needsNetwork = std::any_of(rows.begin(), rows.end(), [](const std::string& r) { return r != "bilinear"; });
     if (needsNetwork && options.singleWeights.empty()) throw std::runtime_error("rows need --single WEIGHTS");
     std::unique_ptr<Restorer> single;
     if (needsNetwork) single = makeLearnedRestorer(LearnedKind::Single, options.singleWeights, options.device, options.threads, {}, options.precision);
+    // The learned stereo restorer of the linear domain (fused-stereonet), given both views.
+    std::unique_ptr<Restorer> learned;
+    if (!options.learnedStereoWeights.empty()) {
+        learned = makeLearnedRestorer(LearnedKind::FusedStereo, options.learnedStereoWeights, options.device,
+                                      options.threads, {}, options.precision);
+        if (learned->domain() != Restorer::Domain::LinearRaw)
+            throw std::runtime_error(options.learnedStereoWeights + " is trained on sRGB mosaics; linear conditions "
+                                     "need a linear-raw fused stereo network (stereo:...:fused:linear)");
+    }
     std::printf("protocol v1.1, condition %s, CFA %s, %zu image(s)%s%s\n", condition.name.c_str(), options.cfa.c_str(),
                 scenes.size(), options.split.empty() ? "" : ", split: ", options.split.c_str());
     // The automatic white balance only for the rows that use it.
@@ -245,6 +261,10 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
             const WarpedView gt = warpToPrimary(draw.raw.secondary, disparityFromTruth(scene.disparity), format);
             score("stereo-gt", develop(*single, draw.raw.primary, &gt, draw.raw.noise, gains));
         }
+        if (wants("learned-stereo-gt")) {
+            const WarpedView gt = warpToPrimary(draw.raw.secondary, disparityFromTruth(scene.disparity), format);
+            score("learned-stereo-gt", develop(*learned, draw.raw.primary, &gt, draw.raw.noise, gains));
+        }
         // Automatic white balance from the raw picture; the exposure gain (rgb_gain) stays the
         // camera's, which set it.
         std::array<double, 3> estimated = gains;
@@ -253,7 +273,7 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
             estimated = {wb[0] * gains[1], gains[1], wb[2] * gains[1]};
         }
         if (wants("single-awb")) score("single-awb", develop(*single, draw.raw.primary, nullptr, draw.raw.noise, estimated));
-        if (wants("stereo-est") || wants("stereo-est-awb")) {
+        if (wants("stereo-est") || wants("stereo-est-awb") || wants("learned-stereo-est")) {
             SgbmOptions sgbm;
             sgbm.maxDisparity = searchRange(scene.disparity, options.maxDisparity);
             auto matcher = makeStereoMatcher(options.matcher, sgbm);
@@ -271,6 +291,8 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
                 score("stereo-est-awb", rgb);
                 deltaE.push_back(meanCiede2000(rgb, truthRgb));
             }
+            if (wants("learned-stereo-est"))
+                score("learned-stereo-est", develop(*learned, draw.raw.primary, &est, draw.raw.noise, gains));
         }
     }
     if (isatty(STDERR_FILENO)) std::fprintf(stderr, "\n");
@@ -280,7 +302,8 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
     std::printf("\n| row | PSNR dB | gain over single dB | efficiency |\n|---|---|---|---|\n");
     for (const auto& row : rows) {
         const double value = mean(psnr[row]);
-        const bool stereo = row == "stereo-gt" || row == "stereo-est" || row == "same" || row == "stereo-est-awb";
+        const bool stereo = row == "stereo-gt" || row == "stereo-est" || row == "same" || row == "stereo-est-awb" ||
+                            row.rfind("learned-", 0) == 0;
         std::printf("| %s | %.2f |", row.c_str(), value);
         if (std::isfinite(single_) && row != "single") std::printf(" %+.2f |", value - single_);
         else std::printf(" |");

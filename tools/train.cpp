@@ -44,7 +44,7 @@ models::TrainingBatch makeBatch(const TrainingSampler& sampler, const models::Ar
             const bool fused = std::uniform_real_distribution<double>(0, 1)(rng) < fusedShare;
             const bool linear = arch.domain == models::Architecture::Domain::LinearRaw;
             samples[static_cast<std::size_t>(i)] =
-                arch.fused                                        ? sampler.learnedFusion(rng)
+                arch.fused                                        ? sampler.learnedFusion(rng, linear)
                 : arch.kind == models::Architecture::Kind::Stereo ? sampler.stereo(rng, stage, arch.validity)
                 : linear                                          ? sampler.linearRaw(rng)
                 : fused                                           ? sampler.fusedStereo(rng)
@@ -96,7 +96,16 @@ double validate(models::DemosaicNet& net, const std::vector<cv::Mat>& holdout) {
             cv::Mat noisy = mosaic.clone();
             const NoiseParams noise = NoiseCondition::photons(10).paramsFor(cv::mean(mosaic)[0]);
             addNoise(noisy, noise, rng);
-            const NetworkInput input = singleViewInput(noisy, noise);
+            NetworkInput input;
+            if (net.architecture().fused) {  // the second view a second noisy copy, as below
+                cv::Mat secondary = mosaic.clone();
+                addNoise(secondary, noise, rng);
+                const cv::Mat allValid(mosaic.size(), CV_8UC1, cv::Scalar(255));
+                const FusedPlanes fused = fuseViewPlanes(noisy, WarpedView{secondary, allValid, {}, {}}, rggb, noise);
+                input = fusedStereoInput(fused.mosaic, fused.views, secondary, allValid, noise);
+            } else {
+                input = singleViewInput(noisy, noise);
+            }
             std::vector<float> out(3 * size * size);
             net.infer(input.data.data(), input.halfHeight, input.halfWidth, out.data());
             cv::Mat camera = rgbFromPlanar(out, size, size);
