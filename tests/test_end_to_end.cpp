@@ -550,6 +550,7 @@ TEST(EndToEnd_Linear, LinearRawIsDevelopedToSrgbWithTheRecordingsColour) {
     const double learned = runDaemon("learned", {});
     const double awb = runDaemon("awb", {"--white-balance", "auto"});
     const double bilinear = runDaemon("bilinear", {"--restorer", "bilinear"});
+    const double stereo = runDaemon("stereo", {"--restorer", "fused-stereonet"});
     // What the daemon published before it knew linear raw: the samples demosaicked as they are.
     double undeveloped = 0;
     for (int i = 0; i < 9; ++i) {
@@ -558,11 +559,13 @@ TEST(EndToEnd_Linear, LinearRawIsDevelopedToSrgbWithTheRecordingsColour) {
                                                 sensor.whiteLevel);
         undeveloped += psnr8(demosaicBilinear(mosaic, sensor.format), pair.truth->primaryRgb) / 9;
     }
-    std::printf("  LP100 through stereoispd: fused-demosaicnet %.2f dB, with automatic white balance %.2f dB, "
-                "bilinear %.2f dB; the linear samples undeveloped %.2f dB\n",
-                learned, awb, bilinear, undeveloped);
+    std::printf("  LP100 through stereoispd: fused-demosaicnet %.2f dB, fused-stereonet %.2f dB, with automatic white "
+                "balance %.2f dB, bilinear %.2f dB; the linear samples undeveloped %.2f dB\n",
+                learned, stereo, awb, bilinear, undeveloped);
     EXPECT_GT(bilinear, undeveloped + 5);
     EXPECT_GT(learned, bilinear + 2);
+    // The learned stereo restorer's linear weights: at least the fusion's quality.
+    EXPECT_GT(stereo, learned - 0.1);
     // The learned automatic white balance costs about 0.9 dB here (re-weighted grey world: 6.3).
     EXPECT_GT(awb, learned - 1.5);
 }
