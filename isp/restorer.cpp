@@ -92,11 +92,11 @@ private:
 
 }  // namespace
 
-cv::Mat restoreLinearRaw(Restorer& singleView, const cv::Mat& primary, const WarpedView* warped,
+cv::Mat restoreLinearRaw(Restorer& restorer, const cv::Mat& primary, const WarpedView* warped,
                          const BayerFormat& format, const NoiseParams& noise, const std::array<double, 3>& wb) {
-    if (singleView.domain() == Restorer::Domain::LinearRaw && singleView.usesSecondary()) {
+    if (restorer.domain() == Restorer::Domain::LinearRaw && restorer.usesSecondary()) {
         // A linear-raw stereo restorer (fused-stereonet) fuses the views itself.
-        cv::Mat rgb = singleView.restore({primary, warped, format, noise});
+        cv::Mat rgb = restorer.restore({primary, warped, format, noise});
         cv::multiply(rgb, cv::Scalar(wb[0], wb[1], wb[2]), rgb);
         return rgb;
     }
@@ -108,14 +108,14 @@ cv::Mat restoreLinearRaw(Restorer& singleView, const cv::Mat& primary, const War
         views = fused.views;
     }
     const cv::Mat* viewsPointer = views ? &*views : nullptr;
-    if (singleView.domain() == Restorer::Domain::LinearRaw) {
-        cv::Mat rgb = singleView.restore({raw, nullptr, format, noise, viewsPointer});
+    if (restorer.domain() == Restorer::Domain::LinearRaw) {
+        cv::Mat rgb = restorer.restore({raw, nullptr, format, noise, viewsPointer});
         cv::multiply(rgb, cv::Scalar(wb[0], wb[1], wb[2]), rgb);
         return rgb;
     }
     const cv::Mat balanced = whiteBalanceMosaic(raw, format, wb);
     const NoiseParams encodedNoise = noiseAfterGamma(noise, cv::mean(whiteBalanceMosaic(primary, format, wb))[0], wb[1]);
-    return gammaDecode(singleView.restore({gammaEncode(balanced), nullptr, format, encodedNoise, viewsPointer}));
+    return gammaDecode(restorer.restore({gammaEncode(balanced), nullptr, format, encodedNoise, viewsPointer}));
 }
 
 std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, bool fuse,

@@ -45,16 +45,16 @@ public:
 };
 
 // One linear raw view (fused with `warped` when given, in the raw linear domain where the
-// noise model holds for every CFA colour) restored by a single-view restorer in its own
+// noise model holds for every CFA colour) restored by `restorer` in its own
 // domain, white balanced by `whiteBalance`: linear camera RGB, ready for the colour matrix.
 // An sRGB-mosaic restorer gets the white-balanced mosaic gamma-encoded, with the noise
 // carried through the gamma; a linear-raw one gets the raw and its exact noise, and a
 // linear-raw one that uses the secondary (a stereo network) both views, to fuse itself.
-cv::Mat restoreLinearRaw(Restorer& singleView, const cv::Mat& primary, const WarpedView* warped,
+cv::Mat restoreLinearRaw(Restorer& restorer, const cv::Mat& primary, const WarpedView* warped,
                          const BayerFormat& format, const NoiseParams& noise, const std::array<double, 3>& whiteBalance);
 
-// Linear raw to display sRGB around a single-view restorer: the views fused in the raw
-// linear domain (when `fuse`), white balance (fixed, or estimated per frame and smoothed over
+// Linear raw to display sRGB around a restorer (restoreLinearRaw): the views fused in the raw
+// linear domain (when `fuse`; a linear-raw stereo restorer fuses them itself), white balance (fixed, or estimated per frame and smoothed over
 // time by `automaticWhiteBalance` when given), the network domain (gamma-encoded, isp/colour.h), the
 // inner restorer told how many views each pixel averages, then linearise, colour matrix,
 // gamma and tone.

@@ -257,13 +257,11 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
             const WarpedView view{same.raw.secondary, allValid, {}, {}};
             score("same", develop(*single, same.raw.primary, &view, same.raw.noise, gains));
         }
-        if (wants("stereo-gt")) {
+        if (wants("stereo-gt") || wants("learned-stereo-gt")) {
             const WarpedView gt = warpToPrimary(draw.raw.secondary, disparityFromTruth(scene.disparity), format);
-            score("stereo-gt", develop(*single, draw.raw.primary, &gt, draw.raw.noise, gains));
-        }
-        if (wants("learned-stereo-gt")) {
-            const WarpedView gt = warpToPrimary(draw.raw.secondary, disparityFromTruth(scene.disparity), format);
-            score("learned-stereo-gt", develop(*learned, draw.raw.primary, &gt, draw.raw.noise, gains));
+            if (wants("stereo-gt")) score("stereo-gt", develop(*single, draw.raw.primary, &gt, draw.raw.noise, gains));
+            if (wants("learned-stereo-gt"))
+                score("learned-stereo-gt", develop(*learned, draw.raw.primary, &gt, draw.raw.noise, gains));
         }
         // Automatic white balance from the raw picture; the exposure gain (rgb_gain) stays the
         // camera's, which set it.

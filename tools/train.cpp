@@ -79,6 +79,15 @@ models::TrainingBatch makeBatch(const TrainingSampler& sampler, const models::Ar
     return batch;
 }
 
+// A fused stereo network's validation input: the second view a second noisy copy of the
+// photo, valid everywhere, fused as the daemon fuses.
+NetworkInput fusedCopyInput(const cv::Mat& primary, const cv::Mat& secondary, const NoiseParams& noise,
+                            const BayerFormat& format) {
+    const cv::Mat allValid(primary.size(), CV_8UC1, cv::Scalar(255));
+    const FusedPlanes fused = fuseViewPlanes(primary, WarpedView{secondary, allValid, {}, {}}, format, noise);
+    return fusedStereoInput(fused.mosaic, fused.views, secondary, allValid, noise);
+}
+
 // Validation: fixed patches of the held-out photos at P10 (seeded), PSNR of the network.
 double validate(models::DemosaicNet& net, const std::vector<cv::Mat>& holdout) {
     const int size = 128;
@@ -97,12 +106,10 @@ double validate(models::DemosaicNet& net, const std::vector<cv::Mat>& holdout) {
             const NoiseParams noise = NoiseCondition::photons(10).paramsFor(cv::mean(mosaic)[0]);
             addNoise(noisy, noise, rng);
             NetworkInput input;
-            if (net.architecture().fused) {  // the second view a second noisy copy, as below
+            if (net.architecture().fused) {
                 cv::Mat secondary = mosaic.clone();
                 addNoise(secondary, noise, rng);
-                const cv::Mat allValid(mosaic.size(), CV_8UC1, cv::Scalar(255));
-                const FusedPlanes fused = fuseViewPlanes(noisy, WarpedView{secondary, allValid, {}, {}}, rggb, noise);
-                input = fusedStereoInput(fused.mosaic, fused.views, secondary, allValid, noise);
+                input = fusedCopyInput(noisy, secondary, noise, rggb);
             } else {
                 input = singleViewInput(noisy, noise);
             }
@@ -119,12 +126,11 @@ double validate(models::DemosaicNet& net, const std::vector<cv::Mat>& holdout) {
         cv::Mat primary = mosaicFromRgb(rgb, rggb), secondary = primary.clone();
         addNoise(primary, noise, rng);
         addNoise(secondary, noise, rng);
-        const cv::Mat allValid(primary.size(), CV_8UC1, cv::Scalar(255));
         NetworkInput input;
         if (net.architecture().fused) {
-            const FusedPlanes fused = fuseViewPlanes(primary, WarpedView{secondary, allValid, {}, {}}, rggb, noise);
-            input = fusedStereoInput(fused.mosaic, fused.views, secondary, allValid, noise);
+            input = fusedCopyInput(primary, secondary, noise, rggb);
         } else {
+            const cv::Mat allValid(primary.size(), CV_8UC1, cv::Scalar(255));
             input = net.architecture().kind == models::Architecture::Kind::Single
                         ? singleViewInput(primary, noise)
                         : stereoViewInput(primary, secondary, allValid, noise, net.architecture().validity);
