@@ -1,6 +1,7 @@
 // Inference speed of restoration network topologies, weights random (speed does not depend
 // on them): multiply-adds per pixel, ms per frame and the GMAC/s reached.
-// Run: build/bench/network_bench [--size WxH] [--threads N] [--precision fp32|bf16] [--repeat N] ARCH...
+// Run: build/bench/network_bench [--size WxH] [--threads N] [--precision fp32|bf16] [--repeat N]
+//        [--engine auto|libtorch] ARCH...
 //   e.g. network_bench single:D5xW32:F16 single:U3xW16
 #include <algorithm>
 #include <chrono>
@@ -20,6 +21,7 @@ int main(int argc, char** argv) {
     int width = 640, height = 480, threads = 2, repeat = 20;
     models::Precision precision = models::Precision::Float32;
     std::string precisionName = "fp32";
+    models::InferenceEngine engine = models::InferenceEngine::Auto;
     std::vector<std::string> architectures;
     for (int i = 1; i < argc; ++i) {
         const std::string arg = argv[i];
@@ -33,6 +35,13 @@ int main(int argc, char** argv) {
         } else if (arg == "--precision" && i + 1 < argc) {
             precisionName = argv[++i];
             precision = models::parsePrecision(precisionName);
+        } else if (arg == "--engine" && i + 1 < argc) {
+            const std::string name = argv[++i];
+            if (name != "auto" && name != "libtorch") {
+                std::fprintf(stderr, "--engine is auto or libtorch\n");
+                return 2;
+            }
+            engine = name == "auto" ? models::InferenceEngine::Auto : models::InferenceEngine::LibTorch;
         } else if (arg == "--repeat" && i + 1 < argc) {
             repeat = std::max(1, std::atoi(argv[++i]));
         } else {
@@ -43,11 +52,12 @@ int main(int argc, char** argv) {
     models::setTorchThreads(threads);
     const int h = height / 2, w = width / 2;
     std::printf("%dx%d, %d threads, %s, median of %d frames\n", width, height, threads, precisionName.c_str(), repeat);
-    std::printf("%-24s %10s %10s %9s %9s\n", "architecture", "params", "MAC/px", "ms/frame", "GMAC/s");
+    std::printf("%-24s %-9s %10s %10s %9s %9s\n", "architecture", "engine", "params", "MAC/px", "ms/frame", "GMAC/s");
     for (const std::string& text : architectures) {
         try {
             models::DemosaicNet net(models::parseArchitecture(text), 1);
             net.setPrecision(precision);
+            net.setInferenceEngine(engine);
             std::vector<float> input(static_cast<std::size_t>(net.architecture().inputPlanes()) * h * w);
             std::mt19937 rng(1);
             std::uniform_real_distribution<float> uniform(0.f, 1.f);
@@ -63,8 +73,8 @@ int main(int argc, char** argv) {
             std::nth_element(ms.begin(), ms.begin() + ms.size() / 2, ms.end());
             const double median = ms[ms.size() / 2];
             const double macs = net.macsPerPixel() * width * height;
-            std::printf("%-24s %10ld %10.0f %9.2f %9.1f\n", net.architecture().describe().c_str(),
-                        static_cast<long>(net.parameterCount()), net.macsPerPixel(), median, macs / median / 1e6);
+            std::printf("%-24s %-9s %10ld %10.0f %9.2f %9.1f\n", net.architecture().describe().c_str(),
+                        net.inferenceEngineName().c_str(), static_cast<long>(net.parameterCount()), net.macsPerPixel(), median, macs / median / 1e6);
         } catch (const std::exception& e) {
             std::fprintf(stderr, "%s: %s\n", text.c_str(), e.what());
             return 1;

@@ -342,14 +342,14 @@ void DemosaicNet::to(const std::string& device) {
     if (device != "cpu" && device != "cuda") throw ModelError("unknown device '" + device + "' (cpu or cuda)");
     impl_->device = device;
     impl_->module->to(torch::Device(device));
-    impl_->inference.reset();
+    impl_->dropInference();
 }
 
 std::string DemosaicNet::device() const { return impl_->device; }
 
 void DemosaicNet::setPrecision(Precision precision) {
     impl_->precision = precision;
-    impl_->inference.reset();
+    impl_->dropInference();
 }
 
 Precision DemosaicNet::precision() const { return impl_->precision; }
@@ -394,7 +394,30 @@ Precision parsePrecision(const std::string& text) {
 
 // Inference: a copy of the network with every BatchNorm folded into the convolution before
 // it (eval-mode BN is affine), so a frame runs convolutions and ReLUs only.
+void DemosaicNet::setInferenceEngine(InferenceEngine engine) {
+    impl_->engine = engine;
+    impl_->dropInference();
+}
+
+std::string DemosaicNet::inferenceEngineName() {
+    return usesFusedEngine() ? "onednn" : "libtorch";
+}
+
+bool DemosaicNet::usesFusedEngine() {
+    if (impl_->device != "cpu" || impl_->engine == InferenceEngine::LibTorch) return false;
+    if (!impl_->fusedTried) {
+        impl_->fusedTried = true;
+        torch::NoGradGuard noGrad;
+        impl_->fused = impl_->module->oneDnnCopy(impl_->precision == Precision::BFloat16);
+    }
+    return impl_->fused != nullptr;
+}
+
 void DemosaicNet::infer(const float* input, int h, int w, float* rgb) {
+    if (usesFusedEngine()) {
+        impl_->fused->infer(input, h, w, rgb);
+        return;
+    }
     torch::NoGradGuard noGrad;
     if (!impl_->inference) {
         impl_->inference = impl_->module->inferenceCopy(impl_->device);

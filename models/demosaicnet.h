@@ -62,6 +62,11 @@ Architecture parseArchitecture(const std::string& text);
 // Inference precision. bfloat16 runs the convolutions at twice the rate on CPUs with
 // AVX512-BF16 (and on GPUs); the U-Net keeps its bilinear base in float32 either way.
 enum class Precision { Float32, BFloat16 };
+
+// Who runs infer() on the CPU. Auto: the U-Net as fused oneDNN primitives where this build has
+// oneDNN (models/onednn_unet.h), LibTorch's modules otherwise; LibTorch: always the modules
+// (the reference the fused engine is tested against). GPUs always run LibTorch.
+enum class InferenceEngine { Auto, LibTorch };
 Precision parsePrecision(const std::string& text);  // "fp32" or "bf16"; ModelError otherwise
 // "auto": bf16 on a CPU with native bfloat16 arithmetic (AVX512-BF16 or AMX), else fp32 (GPUs
 // too, until measured on one); "fp32" and "bf16" as themselves.
@@ -97,6 +102,9 @@ public:
     std::string device() const;
     void setPrecision(Precision precision);  // of infer(); training stays float32
     Precision precision() const;
+    void setInferenceEngine(InferenceEngine engine);
+    // "onednn" or "libtorch": what infer() runs with the current device, precision and engine.
+    std::string inferenceEngineName();
 
     // Inference on one frame (batch 1), eval mode, batch norms folded into the convolutions.
     void infer(const float* input, int halfHeight, int halfWidth, float* rgb);
@@ -109,6 +117,7 @@ public:
     Impl& impl();
 
 private:
+    bool usesFusedEngine();  // makes the fused engine on first use
     std::unique_ptr<Impl> impl_;
 };
 

@@ -8,6 +8,7 @@
 #include <torch/torch.h>
 
 #include "models/demosaicnet.h"
+#include "models/onednn_unet.h"
 
 namespace stereoisp::models {
 
@@ -23,6 +24,8 @@ struct RestorationModule : torch::nn::Module {
         const torch::Tensor y = forward(input);
         torch::from_blob(rgb, y.sizes()).copy_(y);
     }
+    // The same network as fused oneDNN primitives (CPU), or null where the topology has none.
+    virtual std::unique_ptr<OneDnnUNet> oneDnnCopy(bool bfloat16) { return nullptr; }
     Architecture architecture;
 };
 
@@ -47,9 +50,19 @@ torch::Tensor maskedMosaicFromPlanes(const torch::Tensor& planes);
 
 struct DemosaicNet::Impl {
     std::shared_ptr<RestorationModule> module;
-    std::shared_ptr<RestorationModule> inference;  // made on first infer(), dropped on training
+    // Made on first infer(), dropped when the weights, device or precision change.
+    std::shared_ptr<RestorationModule> inference;
+    std::unique_ptr<OneDnnUNet> fused;  // CPU U-Net inference where oneDNN is built in
+    bool fusedTried = false;
     std::string device = "cpu";
     Precision precision = Precision::Float32;
+    InferenceEngine engine = InferenceEngine::Auto;
+
+    void dropInference() {
+        inference.reset();
+        fused.reset();
+        fusedTried = false;
+    }
 };
 
 }  // namespace stereoisp::models

@@ -146,6 +146,48 @@ struct PackedUNet : RestorationModule {
         return depthToSpace(torch::conv2d(features, weight, bias));
     }
 
+    std::unique_ptr<OneDnnUNet> oneDnnCopy(bool bfloat16) override {
+        if (!OneDnnUNet::available()) return nullptr;
+        auto host = [](const torch::Tensor& t) {
+            const torch::Tensor c = t.detach().to(torch::kCPU, torch::kFloat32).contiguous();
+            return std::vector<float>(c.data_ptr<float>(), c.data_ptr<float>() + c.numel());
+        };
+        auto convolution = [&](const nn::Conv2dImpl& conv) {
+            ConvWeights w;
+            w.out = static_cast<int>(conv.weight.size(0));
+            w.in = static_cast<int>(conv.weight.size(1));
+            w.kernel = static_cast<int>(conv.weight.size(2));
+            w.stride = static_cast<int>((*conv.options.stride())[0]);
+            w.weight = host(conv.weight);
+            if (conv.bias.defined()) w.bias = host(conv.bias);
+            return w;
+        };
+        auto convolutionsOf = [&](const nn::Sequential& sequence, std::vector<ConvWeights>& to) {
+            for (const auto& child : sequence->children())
+                if (const auto* conv = child->as<nn::Conv2dImpl>()) to.push_back(convolution(*conv));
+        };
+        PackedUNetWeights w;
+        w.inputPlanes = architecture.inputPlanes();
+        w.noisePlane = noisePlane_;
+        for (const auto& encoder : encoders) convolutionsOf(encoder, w.encoders);
+        for (const auto& decoder : decoders) convolutionsOf(decoder, w.decoders);
+        for (const auto& up : ups) {
+            ConvWeights u;  // [in, out, 2, 2]
+            u.in = static_cast<int>(up->weight.size(0));
+            u.out = static_cast<int>(up->weight.size(1));
+            u.kernel = 2;
+            u.stride = 2;
+            u.weight = host(up->weight);
+            u.bias = host(up->bias);
+            w.ups.push_back(std::move(u));
+        }
+        w.head = convolution(*head);
+        w.bilinear.in = 4;
+        w.bilinear.out = 12;
+        w.bilinear.weight = host(bilinear);
+        return std::make_unique<OneDnnUNet>(w, bfloat16);
+    }
+
     std::shared_ptr<RestorationModule> inferenceCopy(const std::string& device) override {
         // No batch norms: a plain copy (so that its precision and layout can change).
         auto copy = std::make_shared<PackedUNet>(architecture);

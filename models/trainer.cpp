@@ -37,7 +37,7 @@ double Trainer::step(const TrainingBatch& batch) {
     if (frozenBatchNorm_)
         for (const auto& child : module->modules(false))
             if (auto* norm = child->as<torch::nn::BatchNorm2d>()) norm->eval();
-    net_.impl().inference.reset();
+    net_.impl().dropInference();
     const Architecture& a = net_.architecture();
     const torch::Device device(net_.device());
     auto input = torch::from_blob(const_cast<float*>(batch.input.data()),
@@ -95,6 +95,7 @@ int64_t Trainer::loadCheckpoint(const std::string& folder) {
         auto sourceBuffers = loaded.impl().module->buffers();
         for (std::size_t i = 0; i < targetBuffers.size(); ++i) targetBuffers[i].copy_(sourceBuffers[i]);
     }
+    net_.impl().dropInference();
     if (std::filesystem::exists(folder + "/optimizer.pt")) torch::load(*state_->optimizer, folder + "/optimizer.pt");
     return step;
 }

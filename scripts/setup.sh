@@ -5,7 +5,7 @@ set -euo pipefail
 packages=(
   build-essential cmake ninja-build pkg-config
   libopencv-dev libopencv-contrib-dev libzmq3-dev cppzmq-dev libprotobuf-dev protobuf-compiler
-  libspdlog-dev libv4l-dev libcamera-dev libsystemd-dev zlib1g-dev libtorch-dev
+  libspdlog-dev libv4l-dev libcamera-dev libsystemd-dev zlib1g-dev libtorch-dev libdnnl-dev
   libraw-dev libtiff-dev libcpp-httplib-dev chromium chromium-driver
   libgtest-dev libgmock-dev libbenchmark-dev clang libclang-rt-14-dev
   systemd dpkg-dev

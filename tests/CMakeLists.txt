@@ -46,6 +46,9 @@ target_link_libraries(test_models PRIVATE stereoisp_models stereoisp_learned ste
 find_package(Torch REQUIRED)
 target_link_libraries(test_models PRIVATE ${TORCH_LIBRARIES})
 target_compile_options(test_models PRIVATE -Wno-unused-parameter -Wno-sign-compare)
+if(DNNL_INCLUDE_DIR AND DNNL_LIBRARY)  # found by models/: the fused engine must then be there
+  target_compile_definitions(test_models PRIVATE STEREOISP_EXPECT_ONEDNN)
+endif()
 
 # What users install: the prefix install (unit verified and rated by systemd-analyze, the CMake
 # package and pkg-config file used by an example client, the daemon relocated) and the .deb.

@@ -17,6 +17,7 @@
 #include "learned/learned_restorer.h"
 #include "models/demosaicnet.h"
 #include "models/demosaicnet_impl.h"
+#include "models/onednn_unet.h"
 #include "models/trainer.h"
 #include "recording_fixture.h"
 #include "test_images.h"
@@ -124,6 +125,49 @@ TEST(PackedUNet, BFloat16InferenceStaysCloseToFloat32) {
     EXPECT_LT(worst, 0.02 * range);
     EXPECT_GT(worst, 0.0);  // it did run in reduced precision
     EXPECT_THROW(models::parsePrecision("fp16"), models::ModelError);
+}
+
+TEST(PackedUNet, TheFusedCpuEngineRestoresAsLibTorchDoes) {
+    // The oneDNN engine (every ReLU, skip addition and noise share fused into a convolution)
+    // against LibTorch's modules: the same function, every topology the project ships (three
+    // and four scales, single and fused-stereo inputs), sizes that need padding. Random weights,
+    // so no layer's output is negligible.
+#ifdef STEREOISP_EXPECT_ONEDNN
+    ASSERT_TRUE(models::OneDnnUNet::available()) << "CMake found oneDNN, the engine must be built";
+#endif
+    if (!models::OneDnnUNet::available()) GTEST_SKIP() << "built without oneDNN";
+    for (const char* text : {"single:U3xW8", "single:U4xW8", "stereo:U3xW8:validity:fused"}) {
+        DemosaicNet net(models::parseArchitecture(text), 7);
+        {
+            torch::NoGradGuard noGrad;  // trained biases are not zero: neither are these
+            for (auto& item : net.impl().module->named_parameters())
+                if (item.key().find("bias") != std::string::npos) item.value().uniform_(-0.2, 0.2);
+        }
+        for (auto [h, w] : {std::pair{12, 16}, std::pair{9, 14}}) {
+            const auto input = uniformInput(net.architecture().inputPlanes(), h, w, 3);
+            for (auto precision : {models::Precision::Float32, models::Precision::BFloat16}) {
+                net.setPrecision(precision);
+                std::vector<float> reference(3u * 4 * h * w), fused(reference.size());
+                net.setInferenceEngine(models::InferenceEngine::LibTorch);
+                ASSERT_EQ(net.inferenceEngineName(), "libtorch");
+                net.infer(input.data(), h, w, reference.data());
+                net.setInferenceEngine(models::InferenceEngine::Auto);
+                ASSERT_EQ(net.inferenceEngineName(), "onednn");
+                net.infer(input.data(), h, w, fused.data());
+                double worst = 0, range = 0;
+                for (std::size_t i = 0; i < fused.size(); ++i) {
+                    worst = std::max(worst, static_cast<double>(std::abs(fused[i] - reference[i])));
+                    range = std::max(range, static_cast<double>(std::abs(reference[i])));
+                }
+                // float: rounding only; bfloat16: both round every layer, in different places
+                const double bound = precision == models::Precision::Float32 ? 1e-5 : 0.02;
+                EXPECT_LT(worst, bound * range) << text << " " << h << "x" << w;
+            }
+        }
+    }
+    // The flat stack has no fused engine: LibTorch runs it.
+    DemosaicNet flat(models::parseArchitecture("single:D2xW8:F8"), 1);
+    EXPECT_EQ(flat.inferenceEngineName(), "libtorch");
 }
 
 TEST(LinearRawTraining, SamplesAreUnprocessedAndTheLossFalls) {
