@@ -9,6 +9,8 @@
 #include "models/demosaicnet.h"
 
 #ifdef STEREOISP_WITH_ONEDNN
+#include <omp.h>
+
 #include <oneapi/dnnl/dnnl.hpp>
 #endif
 
@@ -92,8 +94,8 @@ std::pair<ConvWeights, ConvWeights> splitLastInput(const ConvWeights& conv) {
 }  // namespace
 
 struct OneDnnUNet::Impl {
-    Impl(const PackedUNetWeights& w, bool bf16)
-        : weights(w), activation(bf16 ? Type::bf16 : Type::f32) {}
+    Impl(const PackedUNetWeights& w, bool bf16, int threadCount)
+        : weights(w), activation(bf16 ? Type::bf16 : Type::f32), threads(threadCount) {}
 
     dnnl::memory::desc planes(int channels, int height, int width, Type type) const {
         return dnnl::memory::desc({1, channels, height, width}, type, Tag::nhwc);
@@ -289,6 +291,9 @@ struct OneDnnUNet::Impl {
     }
 
     void infer(const float* planesIn, int h, int w, float* rgb) {
+        // OpenMP's thread count is per calling thread, and oneDNN sizes its work by it when a
+        // primitive is made: set before building.
+        if (omp_get_max_threads() != threads) omp_set_num_threads(threads);
         const int multiple = 1 << (static_cast<int>(weights.encoders.size()) / 2 - 1);
         const int Hp = (h + multiple - 1) / multiple * multiple, Wp = (w + multiple - 1) / multiple * multiple;
         if (Hp != height || Wp != widthPadded) build(Hp, Wp);
@@ -307,6 +312,7 @@ struct OneDnnUNet::Impl {
 
     PackedUNetWeights weights;
     Type activation;
+    int threads;
     dnnl::engine engine{dnnl::engine::kind::cpu, 0};
     dnnl::stream stream{engine};
     int height = -1, widthPadded = -1;
@@ -319,9 +325,9 @@ struct OneDnnUNet::Impl {
 
 bool OneDnnUNet::available() { return true; }
 
-OneDnnUNet::OneDnnUNet(const PackedUNetWeights& weights, bool bfloat16) {
+OneDnnUNet::OneDnnUNet(const PackedUNetWeights& weights, bool bfloat16, int threads) {
     try {
-        impl_ = std::make_unique<Impl>(weights, bfloat16);
+        impl_ = std::make_unique<Impl>(weights, bfloat16, threads > 0 ? threads : 1);
     } catch (const dnnl::error& e) {
         throw ModelError(std::string("oneDNN: ") + e.what());
     }
@@ -339,7 +345,7 @@ void OneDnnUNet::infer(const float* input, int halfHeight, int halfWidth, float*
 
 struct OneDnnUNet::Impl {};
 bool OneDnnUNet::available() { return false; }
-OneDnnUNet::OneDnnUNet(const PackedUNetWeights&, bool) {
+OneDnnUNet::OneDnnUNet(const PackedUNetWeights&, bool, int) {
     throw ModelError("this build has no oneDNN (install libdnnl-dev and rebuild)");
 }
 void OneDnnUNet::infer(const float*, int, int, float*) {}

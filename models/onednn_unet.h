@@ -9,9 +9,10 @@
 // Built when the oneDNN headers are there (Debian: libdnnl-dev, the library LibTorch itself
 // links); otherwise available() is false and the LibTorch path runs.
 //
-// Thread rules: one object per thread; infer() uses the calling thread's OpenMP thread
-// count (as LibTorch does). Primitives are made for the first frame size and remade when
-// it changes; buffers are owned by the object and reused every frame.
+// Thread rules: one object per thread. infer() runs on `threads` OpenMP threads (LibTorch's
+// count, which a stage thread's own OpenMP setting would not follow). Primitives are made for
+// the first frame size and remade when it changes; buffers are owned by the object and reused
+// every frame.
 
 #include <cstdint>
 #include <memory>
@@ -44,7 +45,7 @@ public:
 
     // bfloat16: activations and weights in bfloat16, the bilinear base and the output in float
     // (as the LibTorch path). Throws ModelError when oneDNN refuses a primitive.
-    OneDnnUNet(const PackedUNetWeights& weights, bool bfloat16);
+    OneDnnUNet(const PackedUNetWeights& weights, bool bfloat16, int threads);
     ~OneDnnUNet();
     OneDnnUNet(const OneDnnUNet&) = delete;
     OneDnnUNet& operator=(const OneDnnUNet&) = delete;

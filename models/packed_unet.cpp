@@ -185,7 +185,7 @@ struct PackedUNet : RestorationModule {
         w.bilinear.in = 4;
         w.bilinear.out = 12;
         w.bilinear.weight = host(bilinear);
-        return std::make_unique<OneDnnUNet>(w, bfloat16);
+        return std::make_unique<OneDnnUNet>(w, bfloat16, torch::get_num_threads());
     }
 
     std::shared_ptr<RestorationModule> inferenceCopy(const std::string& device) override {
