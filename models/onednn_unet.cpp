@@ -334,6 +334,9 @@ OneDnnUNet::OneDnnUNet(const PackedUNetWeights& weights, bool bfloat16, int thre
 }
 
 void OneDnnUNet::infer(const float* input, int halfHeight, int halfWidth, float* rgb) {
+    if (halfHeight < 1 || halfWidth < 1)
+        throw ModelError("network input of " + std::to_string(halfHeight) + "x" + std::to_string(halfWidth) +
+                         " packed pixels: nothing to restore");
     try {
         impl_->infer(input, halfHeight, halfWidth, rgb);
     } catch (const dnnl::error& e) {
