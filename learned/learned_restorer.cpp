@@ -81,7 +81,8 @@ private:
     }
 
     std::string describeNet() const {
-        return net_.architecture().describe() + (net_.precision() == models::Precision::BFloat16 ? ", bf16" : "");
+        return net_.architecture().describe() + (net_.precision() == models::Precision::BFloat16 ? ", bf16" : "") +
+               (net_.inferenceEngineName() == "onednn" ? ", onednn" : "");
     }
     LearnedKind kind_;
     models::DemosaicNet net_;

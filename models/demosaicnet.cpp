@@ -399,12 +399,14 @@ void DemosaicNet::setInferenceEngine(InferenceEngine engine) {
     impl_->dropInference();
 }
 
-std::string DemosaicNet::inferenceEngineName() {
-    return usesFusedEngine() ? "onednn" : "libtorch";
+std::string DemosaicNet::inferenceEngineName() const {
+    const bool fused = impl_->device == "cpu" && impl_->engine == InferenceEngine::Auto &&
+                       architecture().topology == Architecture::Topology::UNet && OneDnnUNet::available();
+    return fused ? "onednn" : "libtorch";
 }
 
 bool DemosaicNet::usesFusedEngine() {
-    if (impl_->device != "cpu" || impl_->engine == InferenceEngine::LibTorch) return false;
+    if (inferenceEngineName() != "onednn") return false;
     if (!impl_->fusedTried) {
         impl_->fusedTried = true;
         torch::NoGradGuard noGrad;

@@ -104,7 +104,7 @@ public:
     Precision precision() const;
     void setInferenceEngine(InferenceEngine engine);
     // "onednn" or "libtorch": what infer() runs with the current device, precision and engine.
-    std::string inferenceEngineName();
+    std::string inferenceEngineName() const;
 
     // Inference on one frame (batch 1), eval mode, batch norms folded into the convolutions.
     void infer(const float* input, int halfHeight, int halfWidth, float* rgb);
