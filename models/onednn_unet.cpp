@@ -103,9 +103,9 @@ struct OneDnnUNet::Impl {
     dnnl::memory make(const dnnl::memory::desc& desc) { return dnnl::memory(desc, engine); }
 
     // The weights in the layout the primitive chose, converted once.
-    dnnl::memory reorderedWeights(const ConvWeights& conv, bool transposed, const dnnl::memory::desc& wanted) {
+    dnnl::memory reorderedWeights(const ConvWeights& conv, const dnnl::memory::desc& wanted) {
         const dnnl::memory::dims dims{conv.out, conv.in, conv.kernel, conv.kernel};
-        dnnl::memory user({dims, Type::f32, transposed ? Tag::iohw : Tag::oihw}, engine,
+        dnnl::memory user({dims, Type::f32, Tag::oihw}, engine,
                           const_cast<float*>(conv.weight.data()));
         dnnl::memory converted = make(wanted);
         dnnl::reorder(user, converted).execute(stream, user, converted);
@@ -145,8 +145,9 @@ struct OneDnnUNet::Impl {
                                                                    dst.get_desc(), strides, padding, padding);
         const dnnl::convolution_forward::primitive_desc pd(desc, postOps(accumulate, relu), engine);
         Step step{dnnl::convolution_forward(pd),
-                  {{DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, reorderedWeights(conv, false, pd.weights_desc())},
-                   {DNNL_ARG_DST, dst}}};
+                  {{DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, reorderedWeights(conv, pd.weights_desc())},
+                   {DNNL_ARG_DST, dst}},
+                  {}};
         if (hasBias) step.arguments.emplace(DNNL_ARG_BIAS, biasMemory(conv));
         steps.push_back(std::move(step));
     }
@@ -189,7 +190,8 @@ struct OneDnnUNet::Impl {
                                                dnnl::algorithm::pooling_avg_exclude_padding, src.get_desc(),
                                                dst.get_desc(), {2, 2}, {2, 2}, {0, 0}, {0, 0});
         steps.push_back(Step{dnnl::pooling_forward(dnnl::pooling_forward::primitive_desc(desc, engine)),
-                             {{DNNL_ARG_SRC, src}, {DNNL_ARG_DST, dst}}});
+                             {{DNNL_ARG_SRC, src}, {DNNL_ARG_DST, dst}},
+                             {}});
     }
 
     // Primitives and buffers for packed frames of paddedHeight x paddedWidth.

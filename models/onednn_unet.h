@@ -1,10 +1,11 @@
 #pragma once
 // The packed U-Net's inference (models/packed_unet.cpp) as oneDNN primitives, for the CPU:
-// every convolution carries its ReLU, and the skip additions and the noise plane's share
-// of a layer ride on the convolution as post-ops, so the network makes no pass over its
-// activations besides the convolutions themselves. LibTorch 1.13 runs the same oneDNN but
-// cannot fuse; its separate ReLU, add, concatenation and shuffle passes were a third of the
-// frame time. Torch-free and oneDNN-free header: only onednn_unet.cpp includes dnnl.hpp.
+// every convolution carries its ReLU as a post-op, the noise plane's share of a layer is its
+// own small convolution that the features' convolution sums onto (no concatenation), and the
+// upsampled features are added onto the skip, rectified, in one pass of this file's own.
+// LibTorch 1.13 runs the same oneDNN but cannot fuse; its separate ReLU, add, concatenation
+// and shuffle passes were a third of the frame time. Torch-free and oneDNN-free header: only
+// onednn_unet.cpp includes dnnl.hpp.
 //
 // Built when the oneDNN headers are there (Debian: libdnnl-dev, the library LibTorch itself
 // links); otherwise available() is false and the LibTorch path runs.
