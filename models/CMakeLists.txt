@@ -10,12 +10,13 @@ target_link_libraries(stereoisp_models PRIVATE ${TORCH_LIBRARIES})
 find_path(DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.hpp)
 find_library(DNNL_LIBRARY dnnl)
 if(DNNL_INCLUDE_DIR AND DNNL_LIBRARY)
-  set_source_files_properties(onednn_unet.cpp PROPERTIES COMPILE_DEFINITIONS STEREOISP_WITH_ONEDNN)
-  target_include_directories(stereoisp_models PRIVATE ${DNNL_INCLUDE_DIR})
-  target_link_libraries(stereoisp_models PRIVATE ${DNNL_LIBRARY})
-  # Its own passes (input, skip additions, output) share oneDNN's OpenMP threads.
+  # Its own passes (input, skip additions, output) share oneDNN's OpenMP threads: -fopenmp
+  # for that file alone, the torch translation units stay as they were.
   find_package(OpenMP REQUIRED)
-  target_link_libraries(stereoisp_models PRIVATE OpenMP::OpenMP_CXX)
+  set_source_files_properties(onednn_unet.cpp PROPERTIES COMPILE_DEFINITIONS STEREOISP_WITH_ONEDNN
+                              COMPILE_OPTIONS "${OpenMP_CXX_FLAGS}")
+  target_include_directories(stereoisp_models PRIVATE ${DNNL_INCLUDE_DIR})
+  target_link_libraries(stereoisp_models PRIVATE ${DNNL_LIBRARY} ${OpenMP_CXX_LIBRARIES})
   message(STATUS "oneDNN: ${DNNL_LIBRARY} (fused U-Net inference)")
 else()
   message(STATUS "oneDNN headers not found: the U-Net runs through LibTorch only")

@@ -392,8 +392,6 @@ Precision parsePrecision(const std::string& text) {
     throw ModelError("unknown precision '" + text + "' (fp32 or bf16)");
 }
 
-// Inference: a copy of the network with every BatchNorm folded into the convolution before
-// it (eval-mode BN is affine), so a frame runs convolutions and ReLUs only.
 void DemosaicNet::setInferenceEngine(InferenceEngine engine) {
     impl_->engine = engine;
     impl_->dropInference();
@@ -415,6 +413,9 @@ bool DemosaicNet::usesFusedEngine() {
     return impl_->fused != nullptr;
 }
 
+// Inference: a copy of the network with every BatchNorm folded into the convolution before
+// it (eval-mode BN is affine), so a frame runs convolutions and ReLUs only; or, for the U-Net
+// on the CPU, the fused oneDNN engine.
 void DemosaicNet::infer(const float* input, int h, int w, float* rgb) {
     if (usesFusedEngine()) {
         impl_->fused->infer(input, h, w, rgb);

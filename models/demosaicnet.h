@@ -62,15 +62,15 @@ Architecture parseArchitecture(const std::string& text);
 // Inference precision. bfloat16 runs the convolutions at twice the rate on CPUs with
 // AVX512-BF16 (and on GPUs); the U-Net keeps its bilinear base in float32 either way.
 enum class Precision { Float32, BFloat16 };
+Precision parsePrecision(const std::string& text);  // "fp32" or "bf16"; ModelError otherwise
+// "auto": bf16 on a CPU with native bfloat16 arithmetic (AVX512-BF16 or AMX), else fp32 (GPUs
+// too, until measured on one); "fp32" and "bf16" as themselves.
+Precision resolvePrecision(const std::string& text, const std::string& device);
 
 // Who runs infer() on the CPU. Auto: the U-Net as fused oneDNN primitives where this build has
 // oneDNN (models/onednn_unet.h), LibTorch's modules otherwise; LibTorch: always the modules
 // (the reference the fused engine is tested against). GPUs always run LibTorch.
 enum class InferenceEngine { Auto, LibTorch };
-Precision parsePrecision(const std::string& text);  // "fp32" or "bf16"; ModelError otherwise
-// "auto": bf16 on a CPU with native bfloat16 arithmetic (AVX512-BF16 or AMX), else fp32 (GPUs
-// too, until measured on one); "fp32" and "bf16" as themselves.
-Precision resolvePrecision(const std::string& text, const std::string& device);
 
 class DemosaicNet {
 public:

@@ -183,8 +183,6 @@ struct OneDnnUNet::Impl {
         steps.push_back(std::move(add));
     }
 
-    std::size_t elementSize() const { return activation == Type::bf16 ? 2 : 4; }
-
     void averagePool(const dnnl::memory& src, const dnnl::memory& dst) {
         const dnnl::pooling_forward::desc desc(dnnl::prop_kind::forward_inference,
                                                dnnl::algorithm::pooling_avg_exclude_padding, src.get_desc(),

@@ -566,6 +566,6 @@ TEST(EndToEnd_Linear, LinearRawIsDevelopedToSrgbWithTheRecordingsColour) {
     EXPECT_GT(learned, bilinear + 2);
     // The learned stereo restorer's linear weights: at least the fusion's quality.
     EXPECT_GT(stereo, learned - 0.1);
-    // The learned automatic white balance costs about 0.9 dB here (re-weighted grey world: 6.3).
+    // The learned automatic white balance costs about 1.4 dB here (re-weighted grey world: 6.3).
     EXPECT_GT(awb, learned - 1.5);
 }
