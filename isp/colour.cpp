@@ -51,14 +51,19 @@ struct DisplayTone {
 cv::Mat cameraToDisplay(const cv::Mat& cameraRgb, const cv::Matx33d& cameraToSrgb) {
     CV_Assert(cameraRgb.type() == CV_32FC3);
     static const DisplayTone tone;  // immutable after construction, shared by every thread
-    cv::Mat linear;
-    cv::transform(cameraRgb, linear, cv::Matx33f(cameraToSrgb));
-    cv::Mat out(linear.size(), CV_32FC3);
-    cv::parallel_for_(cv::Range(0, linear.rows), [&](const cv::Range& rows) {
+    const cv::Matx33f m(cameraToSrgb);
+    cv::Mat out(cameraRgb.size(), CV_32FC3);
+    // Matrix and tone in one pass over the frame, rows split across OpenCV's pool.
+    cv::parallel_for_(cv::Range(0, cameraRgb.rows), [&](const cv::Range& rows) {
         for (int y = rows.start; y < rows.end; ++y) {
-            const float* in = linear.ptr<float>(y);
+            const float* in = cameraRgb.ptr<float>(y);
             float* o = out.ptr<float>(y);
-            for (int x = 0; x < 3 * linear.cols; ++x) o[x] = tone(in[x]);
+            for (int x = 0; x < 3 * cameraRgb.cols; x += 3) {
+                const float r = in[x], g = in[x + 1], b = in[x + 2];
+                o[x] = tone(m(0, 0) * r + m(0, 1) * g + m(0, 2) * b);
+                o[x + 1] = tone(m(1, 0) * r + m(1, 1) * g + m(1, 2) * b);
+                o[x + 2] = tone(m(2, 0) * r + m(2, 1) * g + m(2, 2) * b);
+            }
         }
     });
     return out;

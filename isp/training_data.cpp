@@ -5,6 +5,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "isp/demosaic.h"
 #include "isp/mosaic.h"
 #include "isp/fusion.h"
 #include "isp/restorer.h"
@@ -40,15 +41,40 @@ void TrainingSampler::setStereoPairs(std::vector<TrainingStereoPair> pairs) {
     }
 }
 
+void TrainingSampler::setSingleViewMix(const SingleViewMix& mix) {
+    CV_Assert(mix.cleanShare >= 0 && mix.cleanShare <= 1 && mix.hardCrops >= 1);
+    mix_ = mix;
+}
+
 NoiseCondition TrainingSampler::randomCondition(std::mt19937_64& rng) const {
-    const double pick = uniform(rng, 0, 1);
-    if (pick < 0.6) return NoiseCondition::photons(std::exp(uniform(rng, std::log(6.0), std::log(1000.0))));
-    if (pick < 0.8) return NoiseCondition::gaussian(uniform(rng, 1.0, 20.0));
+    const double pick = uniform(rng, 0, 1), noisy = 1.0 - mix_.cleanShare;
+    if (pick < 0.75 * noisy) return NoiseCondition::photons(std::exp(uniform(rng, std::log(6.0), std::log(1000.0))));
+    if (pick < noisy) return NoiseCondition::gaussian(uniform(rng, 1.0, 20.0));
     return NoiseCondition::clean();
 }
 
-std::string TrainingSampler::describeNoise() {
-    return "noise P6-P1000 (log-uniform) 60 %, G1-G20 20 %, clean 20 %";
+std::string TrainingSampler::describeNoise() const {
+    const auto percent = [](double share) { return std::to_string(static_cast<int>(share * 100 + 0.5)) + " %"; };
+    const double noisy = 1.0 - mix_.cleanShare;
+    std::string text = "noise P6-P1000 (log-uniform) " + percent(0.75 * noisy) + ", G1-G20 " + percent(0.25 * noisy) +
+                       ", clean " + percent(mix_.cleanShare);
+    if (mix_.hardCrops > 1)
+        text += "; each patch the hardest of " + std::to_string(mix_.hardCrops) +
+                " random crops for bilinear demosaicking (largest squared error)";
+    return text;
+}
+
+cv::Mat TrainingSampler::hardestCrop(std::mt19937_64& rng) const {
+    cv::Mat hardest;
+    double largest = -1;
+    for (int i = 0; i < mix_.hardCrops; ++i) {
+        cv::Mat crop = randomCrop(rng, patch_, patch_);
+        if (mix_.hardCrops == 1) return crop;
+        const cv::Mat error = demosaicBilinear(mosaicFromRgb(crop, kRggb), kRggb) - crop;
+        const double energy = error.dot(error);
+        if (energy > largest) largest = energy, hardest = std::move(crop);
+    }
+    return hardest;
 }
 
 cv::Mat TrainingSampler::randomCrop(std::mt19937_64& rng, int width, int height) const {
@@ -97,7 +123,7 @@ NetworkInput TrainingSampler::noisyInput(const cv::Mat& clean, const NoiseParams
 
 TrainingSample TrainingSampler::single(std::mt19937_64& rng, double fusedShare) const {
     TrainingSample sample;
-    sample.target = randomCrop(rng, patch_, patch_);
+    sample.target = hardestCrop(rng);
     const cv::Mat clean = mosaicFromRgb(sample.target, kRggb);
     // The photon level is relative to the whole image's mean, as in PROTOCOL; patches are
     // parts of images of mean brightness around 0.4.

@@ -34,12 +34,22 @@ struct TrainingStereoPair {
     cv::Mat disparity;    // CV_32FC1, left view, NaN where unknown
 };
 
+// What the single-view samples are made of (single()): the share of clean patches (the rest
+// noisy, 3:1 photon to Gaussian noise), and how many random crops compete for each patch, the
+// one that bilinear demosaicking gets most wrong kept (hard-patch mining as Gharbi et al. 2016
+// do it, on the fly: with 1 every crop is a uniform draw).
+struct SingleViewMix {
+    double cleanShare = 0.2;
+    int hardCrops = 1;
+};
+
 class TrainingSampler {
 public:
     // `images`: CV_32FC3 RGB in [0, 1], each at least patch + 64 pixels wide and patch tall.
     TrainingSampler(std::vector<cv::Mat> images, int patch);
     // Real pairs for learnedFusion (each wider than patch + its largest disparity).
     void setStereoPairs(std::vector<TrainingStereoPair> pairs);
+    void setSingleViewMix(const SingleViewMix& mix);
 
     // Noise drawn as describeNoise() says; with probability `fusedShare` parts of the patch
     // carry the noise of 2 to 2.67 views averaged, with a noise plane that says so, as a
@@ -78,7 +88,7 @@ public:
     // front of it (their number drawn from 0 to maxObjects).
     StereoPatch layeredScene(std::mt19937_64& rng, int maxObjects = 3) const;
     NoiseCondition randomCondition(std::mt19937_64& rng) const;
-    static std::string describeNoise();  // the mix randomCondition draws from, for model cards
+    std::string describeNoise() const;  // the mix randomCondition and single() draw, for model cards
     int patch() const { return patch_; }
 
 private:
@@ -95,9 +105,11 @@ private:
     // Replaces rectangles of `noisy` by the average of 2-2.67 views; returns the views map.
     cv::Mat averagedViews(const cv::Mat& clean, cv::Mat& noisy, const NoiseParams& noise, std::mt19937_64& rng) const;
     cv::Mat randomCrop(std::mt19937_64& rng, int width, int height) const;
+    cv::Mat hardestCrop(std::mt19937_64& rng) const;  // of mix_.hardCrops patch-sized crops
     TrainingSample realPairSample(std::mt19937_64& rng, bool linearRaw) const;
     std::vector<cv::Mat> images_;
     int patch_;
+    SingleViewMix mix_;
     std::vector<TrainingStereoPair> pairs_;
     std::vector<int> pairRanges_;  // search range per pair: its largest disparity, even
 };

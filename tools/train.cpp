@@ -203,6 +203,7 @@ int runTraining(const TrainOptions& options) {
               << set.holdout.size() << "\n";
     TrainingSampler sampler(set.train, options.patch);
     if (arch.fused) sampler.setStereoPairs(set.stereoPairs);
+    sampler.setSingleViewMix({options.cleanShare, options.hardCrops});
 
     models::DemosaicNet net = options.init.empty() ? models::DemosaicNet(arch, options.seed)
                                                    : models::DemosaicNet::load(options.init);
@@ -297,7 +298,7 @@ int runTraining(const TrainOptions& options) {
     card << "- Samples: " << options.patch << "x" << options.patch << " patches synthesised on the fly "
          << "(random crop and flip; "
          << (arch.domain == models::Architecture::Domain::LinearRaw ? TrainingSampler::describeLinearNoise()
-                                                                     : TrainingSampler::describeNoise());
+                                                                     : sampler.describeNoise());
     if (arch.kind == models::Architecture::Kind::Single)
         card << "; half of the noisy patches with parts carrying the noise of 2-2.67 averaged views and a matching "
                 "noise plane";
