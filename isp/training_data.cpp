@@ -1,11 +1,11 @@
 #include "isp/training_data.h"
 
 #include <cmath>
+#include <cstdio>
 #include <optional>
 
 #include <opencv2/imgproc.hpp>
 
-#include "isp/demosaic.h"
 #include "isp/mosaic.h"
 #include "isp/fusion.h"
 #include "isp/restorer.h"
@@ -42,7 +42,7 @@ void TrainingSampler::setStereoPairs(std::vector<TrainingStereoPair> pairs) {
 }
 
 void TrainingSampler::setSingleViewMix(const SingleViewMix& mix) {
-    CV_Assert(mix.cleanShare >= 0 && mix.cleanShare <= 1 && mix.hardCrops >= 1);
+    CV_Assert(mix.cleanShare >= 0 && mix.cleanShare <= 1);
     mix_ = mix;
 }
 
@@ -54,27 +54,14 @@ NoiseCondition TrainingSampler::randomCondition(std::mt19937_64& rng) const {
 }
 
 std::string TrainingSampler::describeNoise() const {
-    const auto percent = [](double share) { return std::to_string(static_cast<int>(share * 100 + 0.5)) + " %"; };
+    const auto percent = [](double share) {
+        char text[16];
+        std::snprintf(text, sizeof text, "%g %%", std::round(share * 1000) / 10);
+        return std::string(text);
+    };
     const double noisy = 1.0 - mix_.cleanShare;
-    std::string text = "noise P6-P1000 (log-uniform) " + percent(0.75 * noisy) + ", G1-G20 " + percent(0.25 * noisy) +
-                       ", clean " + percent(mix_.cleanShare);
-    if (mix_.hardCrops > 1)
-        text += "; each patch the hardest of " + std::to_string(mix_.hardCrops) +
-                " random crops for bilinear demosaicking (largest squared error)";
-    return text;
-}
-
-cv::Mat TrainingSampler::hardestCrop(std::mt19937_64& rng) const {
-    cv::Mat hardest;
-    double largest = -1;
-    for (int i = 0; i < mix_.hardCrops; ++i) {
-        cv::Mat crop = randomCrop(rng, patch_, patch_);
-        if (mix_.hardCrops == 1) return crop;
-        const cv::Mat error = demosaicBilinear(mosaicFromRgb(crop, kRggb), kRggb) - crop;
-        const double energy = error.dot(error);
-        if (energy > largest) largest = energy, hardest = std::move(crop);
-    }
-    return hardest;
+    return "noise P6-P1000 (log-uniform) " + percent(0.75 * noisy) + ", G1-G20 " + percent(0.25 * noisy) +
+           ", clean " + percent(mix_.cleanShare);
 }
 
 cv::Mat TrainingSampler::randomCrop(std::mt19937_64& rng, int width, int height) const {
@@ -123,7 +110,7 @@ NetworkInput TrainingSampler::noisyInput(const cv::Mat& clean, const NoiseParams
 
 TrainingSample TrainingSampler::single(std::mt19937_64& rng, double fusedShare) const {
     TrainingSample sample;
-    sample.target = hardestCrop(rng);
+    sample.target = randomCrop(rng, patch_, patch_);
     const cv::Mat clean = mosaicFromRgb(sample.target, kRggb);
     // The photon level is relative to the whole image's mean, as in PROTOCOL; patches are
     // parts of images of mean brightness around 0.4.

@@ -34,13 +34,11 @@ struct TrainingStereoPair {
     cv::Mat disparity;    // CV_32FC1, left view, NaN where unknown
 };
 
-// What the single-view samples are made of (single()): the share of clean patches (the rest
-// noisy, 3:1 photon to Gaussian noise), and how many random crops compete for each patch, the
-// one that bilinear demosaicking gets most wrong kept (hard-patch mining as Gharbi et al. 2016
-// do it, on the fly: with 1 every crop is a uniform draw).
+// The noise mix of the sRGB-mosaic samples (randomCondition): the share of clean patches, the
+// rest noisy (3:1 photon to Gaussian noise). More clean patches buy good-light demosaicking for
+// a little denoising (NOTES.md, session 12).
 struct SingleViewMix {
     double cleanShare = 0.2;
-    int hardCrops = 1;
 };
 
 class TrainingSampler {
@@ -105,7 +103,6 @@ private:
     // Replaces rectangles of `noisy` by the average of 2-2.67 views; returns the views map.
     cv::Mat averagedViews(const cv::Mat& clean, cv::Mat& noisy, const NoiseParams& noise, std::mt19937_64& rng) const;
     cv::Mat randomCrop(std::mt19937_64& rng, int width, int height) const;
-    cv::Mat hardestCrop(std::mt19937_64& rng) const;  // of mix_.hardCrops patch-sized crops
     TrainingSample realPairSample(std::mt19937_64& rng, bool linearRaw) const;
     std::vector<cv::Mat> images_;
     int patch_;

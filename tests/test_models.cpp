@@ -1,5 +1,6 @@
 // The LibTorch networks: layout, weights files, batch-norm folding, training, and the
 // restorers built on them.
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -227,6 +228,30 @@ TEST(TrainingSampler, LayeredScenesHaveConsistentDisparity) {
         }
         EXPECT_GT(cv::countNonZero(patch.visible), 64 * 64 / 2);
     }
+}
+
+TEST(TrainingSampler, TheCleanShareSetsHowManySinglePatchesAreNoiseFree) {
+    std::vector<cv::Mat> images;
+    for (uint64_t s = 0; s < 3; ++s) images.push_back(randomTexture(200, 80, s + 30, 1.5));
+    TrainingSampler sampler(images, 16);
+    auto cleanFraction = [&](double share) {
+        sampler.setSingleViewMix({share});
+        std::mt19937_64 rng(5);
+        int clean = 0;
+        const int draws = 400;
+        for (int i = 0; i < draws; ++i) {
+            const TrainingSample sample = sampler.single(rng, 0.0);
+            // The noise plane (plane 4) is zero exactly for a noise-free patch.
+            const auto plane = sample.input.data.begin() + 4 * 8 * 8;
+            clean += std::all_of(plane, plane + 8 * 8, [](float v) { return v == 0.0f; });
+        }
+        return static_cast<double>(clean) / draws;
+    };
+    EXPECT_EQ(cleanFraction(0.0), 0.0);
+    EXPECT_NEAR(cleanFraction(0.2), 0.2, 0.06);  // the default, as the shipped networks had it
+    EXPECT_NEAR(cleanFraction(0.7), 0.7, 0.07);
+    EXPECT_EQ(cleanFraction(1.0), 1.0);
+    EXPECT_NE(sampler.describeNoise().find("clean 100 %"), std::string::npos) << sampler.describeNoise();
 }
 
 TEST(TrainingSampler, FusedStereoSamplesCarryTheViewsFusionReports) {

@@ -252,15 +252,13 @@ int trainCommand(int argc, char** argv) {
                      {"validate-every", "N", "steps between validation + checkpoint (default 500)"},
                      {"device", "DEVICE", "cpu (default) or cuda"},
                      {"fused-share", "F", "single: share of fused stereo samples, 0..1 (default 0)"},
-                     {"clean-share", "C", "single, sRGB: share of clean patches, 0..1 (default 0.2)"},
-                     {"hard-crops", "K", "single, sRGB: random crops per patch, the hardest to demosaic kept (default 1)"},
+                     {"clean-share", "C", "sRGB mosaics: share of clean patches, 0..1 (default 0.2)"},
                      {"init", "WEIGHTS", "start from these weights (fine-tuning)"},
                      {"init-steps", "N", "steps the --init weights were trained, for the model card"}});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     TrainOptions options;
     options.fusedShare = cli.getNumber("fused-share", 0, 0, 1);
     options.cleanShare = cli.getNumber("clean-share", options.cleanShare, 0, 1);
-    options.hardCrops = static_cast<int>(cli.getInteger("hard-crops", options.hardCrops, 1, 64));
     options.init = cli.get("init");
     options.initSteps = cli.getInteger("init-steps", 0, 0, 100000000);
     options.architecture = cli.get("arch", options.architecture);

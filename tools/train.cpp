@@ -88,8 +88,9 @@ NetworkInput fusedCopyInput(const cv::Mat& primary, const cv::Mat& secondary, co
     return fusedStereoInput(fused.mosaic, fused.views, secondary, allValid, noise);
 }
 
-// Validation: fixed patches of the held-out photos at P10 (seeded), PSNR of the network.
-double validate(models::DemosaicNet& net, const std::vector<cv::Mat>& holdout) {
+// Validation: fixed patches of the held-out photos at P10 (seeded), PSNR of the network; with
+// `clean`, the same patches without noise (sRGB single-view networks: good-light demosaicking).
+double validate(models::DemosaicNet& net, const std::vector<cv::Mat>& holdout, bool clean = false) {
     const int size = 128;
     double sum = 0;
     int count = 0;
@@ -122,7 +123,8 @@ double validate(models::DemosaicNet& net, const std::vector<cv::Mat>& holdout) {
             ++count;
             continue;
         }
-        const NoiseParams noise = NoiseCondition::photons(10).paramsFor(cv::mean(mosaicFromRgb(rgb, rggb))[0]);
+        const NoiseParams noise = clean ? NoiseParams{}
+                                        : NoiseCondition::photons(10).paramsFor(cv::mean(mosaicFromRgb(rgb, rggb))[0]);
         cv::Mat primary = mosaicFromRgb(rgb, rggb), secondary = primary.clone();
         addNoise(primary, noise, rng);
         addNoise(secondary, noise, rng);
@@ -203,7 +205,7 @@ int runTraining(const TrainOptions& options) {
               << set.holdout.size() << "\n";
     TrainingSampler sampler(set.train, options.patch);
     if (arch.fused) sampler.setStereoPairs(set.stereoPairs);
-    sampler.setSingleViewMix({options.cleanShare, options.hardCrops});
+    sampler.setSingleViewMix({options.cleanShare});
 
     models::DemosaicNet net = options.init.empty() ? models::DemosaicNet(arch, options.seed)
                                                    : models::DemosaicNet::load(options.init);
@@ -225,20 +227,34 @@ int runTraining(const TrainOptions& options) {
     const int64_t firstStep = step;
     const auto start = std::chrono::steady_clock::now();
     auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
-    double lossAverage = 0, lastValidation = 0;
-    // Validation history survives resumes: one "step psnr" line per validation.
+    double lossAverage = 0, lastValidation = 0, lastCleanValidation = NAN;
+    // The clean figure for the sRGB single-view networks, whose clean demosaicking is a target.
+    const bool validatesClean = arch.kind == models::Architecture::Kind::Single &&
+                                arch.domain != models::Architecture::Domain::LinearRaw;
+    // Validation history survives resumes: one "step psnr [clean psnr]" line per validation
+    // (histories from before the clean figure have two columns).
     std::vector<std::pair<int64_t, double>> validations;
+    std::vector<double> cleanValidations;
     if (std::ifstream history(checkpoint + "/validation.txt"); history) {
-        int64_t s = 0;
-        double v = 0;
-        while (history >> s >> v)
-            if (s <= step) validations.emplace_back(s, v);
+        for (std::string line; std::getline(history, line);) {
+            std::istringstream fields(line);
+            int64_t s = 0;
+            double v = 0, c = NAN;
+            if (!(fields >> s >> v) || s > step) continue;
+            if (!(fields >> c)) c = NAN;
+            validations.emplace_back(s, v);
+            cleanValidations.push_back(c);
+        }
     }
     auto saveState = [&] {
         trainer.saveCheckpoint(checkpoint, step);
         std::ofstream(checkpoint + "/seconds.txt") << previousSeconds + elapsed() << "\n";
         std::ofstream history(checkpoint + "/validation.txt");
-        for (const auto& [s, v] : validations) history << s << " " << v << "\n";
+        for (std::size_t i = 0; i < validations.size(); ++i) {
+            history << validations[i].first << " " << validations[i].second;
+            if (!std::isnan(cleanValidations[i])) history << " " << cleanValidations[i];
+            history << "\n";
+        }
     };
     while (step < options.steps) {
         if (options.minutes > 0 && elapsed() > options.minutes * 60) break;
@@ -252,7 +268,9 @@ int runTraining(const TrainOptions& options) {
         ++step;
         if (step % options.validateEvery == 0 || step == options.steps) {
             lastValidation = validate(net, set.holdout);
+            if (validatesClean) lastCleanValidation = validate(net, set.holdout, true);
             validations.emplace_back(step, lastValidation);
+            cleanValidations.push_back(lastCleanValidation);
             saveState();
         }
         // A terminal gets a progress bar every 20 steps; a log file one line per validation.
@@ -261,9 +279,11 @@ int runTraining(const TrainOptions& options) {
             const int width = 30;
             const int filled = static_cast<int>(width * static_cast<double>(step) / options.steps);
             const double perStep = elapsed() / static_cast<double>(step - firstStep);
-            std::fprintf(stderr, "%sstep %ld/%ld [%s%s] loss %.5f val P10 %.2f dB elapsed %s ETA %s%s", terminal ? "\r" : "",
-                         static_cast<long>(step), options.steps, std::string(filled, '=').c_str(),
-                         std::string(width - filled, ' ').c_str(), lossAverage, lastValidation,
+            const std::string clean =
+                std::isnan(lastCleanValidation) ? "" : " clean " + std::to_string(lastCleanValidation).substr(0, 5);
+            std::fprintf(stderr, "%sstep %ld/%ld [%s%s] loss %.5f val P10 %.2f dB%s elapsed %s ETA %s%s",
+                         terminal ? "\r" : "", static_cast<long>(step), options.steps, std::string(filled, '=').c_str(),
+                         std::string(width - filled, ' ').c_str(), lossAverage, lastValidation, clean.c_str(),
                          formatDuration(previousSeconds + elapsed()).c_str(),
                          formatDuration(perStep * static_cast<double>(options.steps - step)).c_str(), terminal ? "" : "\n");
             std::fflush(stderr);
@@ -328,8 +348,12 @@ int runTraining(const TrainOptions& options) {
     card << "- Validation while training (8 held-out CBSD68 photos, 128x128 centre crops, "
          << (arch.domain == models::Architecture::Domain::LinearRaw ? "unprocessed, LP10, true metadata" : "P10")
          << (arch.kind == models::Architecture::Kind::Stereo ? ", the second view a second noisy copy of the photo" : "")
-         << ", seeds 1000+i):\n";
-    for (const auto& [s, psnr] : validations) card << "  - step " << s << ": " << psnr << " dB\n";
+         << ", seeds 1000+i" << (validatesClean ? "; and the same crops clean" : "") << "):\n";
+    for (std::size_t i = 0; i < validations.size(); ++i) {
+        card << "  - step " << validations[i].first << ": " << validations[i].second << " dB";
+        if (!std::isnan(cleanValidations[i])) card << ", clean " << cleanValidations[i] << " dB";
+        card << "\n";
+    }
     const fs::path plot = fs::path(options.output).replace_extension(".validation.png");
     writeValidationPlot(validations, arch.describe() + ": held-out PSNR (dB) while training", plot);
     card << "- Validation curve: ![validation](" << plot.filename().string() << ")\n";

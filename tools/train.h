@@ -23,8 +23,7 @@ struct TrainOptions {
     long validateEvery = 500;
     std::string device = "cpu";
     double fusedShare = 0;        // single: share of samples that are fused stereo (fusedStereo)
-    double cleanShare = 0.2;      // single, sRGB domain: share of clean patches
-    int hardCrops = 1;            // single, sRGB domain: crops per patch, the hardest kept
+    double cleanShare = 0.2;      // sRGB-mosaic samples: share of clean patches
     std::string init;             // start from these weights (fine-tuning); their steps count too
     long initSteps = 0;           // steps the init weights had, for the model card
 };
