@@ -9,6 +9,7 @@
 #include <stdexcept>
 
 #include "replay/recorder.h"
+#include "isp/self_ensemble.h"
 #include "learned/learned_restorer.h"
 
 namespace stereoisp {
@@ -68,6 +69,8 @@ CommandLine daemonCommandLine() {
         {"device", "DEVICE", "where models run: cpu (default) or cuda"},
         {"precision", "P", "learned restorers' arithmetic: auto (default: bf16 where the CPU has AVX512-BF16 or AMX, "
                            "else fp32), fp32 or bf16"},
+        {"self-ensemble", "N", "learned restorers: restore N transposed / flipped copies and average them (1 default, 2, 4, "
+                               "8): N times the restore's compute, for replay and offline use (with --model quality)"},
         {"threads", "N", "worker threads for parallel loops (default 2)"},
         {"drop", "POLICY", "when a stage falls behind: auto (drop oldest for live sources only), never, oldest"},
         {"wait-subscribers", "N", "hold the source until N subscribers joined (default 0)"},
@@ -131,6 +134,12 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
     if (config.device == "cuda" && !isLearnedRestorer(config.restorer))
         throw cli.error("device", "--device cuda: restorer " + config.restorer + " runs on the CPU only; the learned restorers "
                          "(" + restorerHelp(false, true) + ") run on CUDA");
+    config.selfEnsemble = static_cast<int>(cli.getInteger("self-ensemble", 1, 1, 8));
+    if (config.selfEnsemble & (config.selfEnsemble - 1))
+        throw cli.error("self-ensemble", "--self-ensemble must be 1, 2, 4 or 8, got " + std::to_string(config.selfEnsemble));
+    if (config.selfEnsemble > 1 && !isLearnedRestorer(config.restorer))
+        throw cli.error("self-ensemble", "--self-ensemble: restorer " + config.restorer + " has no network to ensemble; "
+                        "the learned restorers (" + restorerHelp(false, true) + ") do");
     config.threads = static_cast<unsigned>(cli.getInteger("threads", config.threads, 1, 256));
     config.drop = cli.get("drop", config.drop);
     if (config.drop != "auto" && config.drop != "never" && config.drop != "oldest")
@@ -251,6 +260,17 @@ std::unique_ptr<Restorer> checkedDomain(std::unique_ptr<Restorer> restorer, cons
                      defaultModel(restorerName, linearRaw) + " or leave --model out");
 }
 
+namespace {
+
+// A learned restorer as configured: device, precision, and the self-ensemble around it.
+std::unique_ptr<Restorer> learnedRestorer(const DaemonConfig& config, LearnedKind kind, const std::string& model) {
+    auto restorer = makeLearnedRestorer(kind, model, config.device, static_cast<int>(config.threads), {}, config.precision);
+    if (config.selfEnsemble == 1) return restorer;
+    return makeSelfEnsembleRestorer(std::move(restorer), config.selfEnsemble);
+}
+
+}  // namespace
+
 std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorInfo& sensor) {
     if (sensor.colour) {
         if (config.restorer == "stereo-demosaicnet")
@@ -260,11 +280,8 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
         const std::string model = modelPath(config, true);
         // fused-stereonet fuses the views itself; the others restore one view, fused here or not.
         const LearnedKind kind = config.restorer == "fused-stereonet" ? LearnedKind::FusedStereo : LearnedKind::Single;
-        std::unique_ptr<Restorer> inner =
-            learned ? checkedDomain(makeLearnedRestorer(kind, model, config.device, static_cast<int>(config.threads),
-                                                        {}, config.precision),
-                                    model, config.restorer, true)
-                    : makeBilinearRestorer();
+        std::unique_ptr<Restorer> inner = learned ? checkedDomain(learnedRestorer(config, kind, model), model, config.restorer, true)
+                                                  : makeBilinearRestorer();
         ColourMetadata colour = *sensor.colour;
         if (!config.whiteBalance.empty() && config.whiteBalance != "auto")
             std::sscanf(config.whiteBalance.c_str(), "%lf,%lf,%lf", &colour.whiteBalance[0], &colour.whiteBalance[1],
@@ -282,9 +299,7 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
                              : config.restorer == "fused-stereonet"    ? LearnedKind::FusedStereo
                                                                        : LearnedKind::Fused;
     const std::string model = modelPath(config, false);
-    return checkedDomain(
-        makeLearnedRestorer(kind, model, config.device, static_cast<int>(config.threads), {}, config.precision), model,
-        config.restorer, false);
+    return checkedDomain(learnedRestorer(config, kind, model), model, config.restorer, false);
 }
 
 Overflow overflowPolicy(const DaemonConfig& config, const PairSource& source) {

@@ -28,6 +28,7 @@ struct DaemonConfig {
     double minDepth = 0;                 // metres; with a calibrated rig sets the search range
     std::string device = "cpu";
     std::string precision = "auto";  // of the learned restorers: auto, fp32 or bf16
+    int selfEnsemble = 1;                // learned restorers averaged over 1, 2, 4 or 8 transposed / flipped copies
     unsigned threads = 2;
     std::string drop = "auto";           // auto | never | oldest
     int waitSubscribers = 0;

@@ -8,6 +8,7 @@ add_library(stereoisp_isp STATIC
   stereo_matcher.cpp
   warp.cpp
   restorer.cpp
+  self_ensemble.cpp
   fusion.cpp
   metrics.cpp
   synthesis.cpp

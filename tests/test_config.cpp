@@ -77,6 +77,12 @@ TEST(DaemonConfig, BadValuesAreNamed) {
     EXPECT_NE(errorOf({"--source", "replay:x", "--matcher", "census"}).find("unknown matcher 'census' (available: sgbm-raw"),
               std::string::npos);
     EXPECT_NE(errorOf({"--source", "replay:x", "--device", "tpu"}).find("--device"), std::string::npos);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--self-ensemble", "3"}).find("--self-ensemble must be 1, 2, 4 or 8"),
+              std::string::npos);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--restorer", "bilinear", "--self-ensemble", "2"})
+                  .find("restorer bilinear has no network to ensemble"),
+              std::string::npos);
+    EXPECT_EQ(parse({"--source", "replay:x", "--model", "quality", "--self-ensemble", "8"}).selfEnsemble, 8);
     EXPECT_NE(errorOf({"--bogus"}).find("unknown option --bogus"), std::string::npos);
     EXPECT_NE(errorOf({"--source"}).find("needs a value"), std::string::npos);
 }

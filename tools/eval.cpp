@@ -24,6 +24,7 @@
 #include "isp/colour.h"
 #include "isp/metrics.h"
 #include "isp/rectification.h"
+#include "isp/self_ensemble.h"
 #include "isp/synthesis.h"
 #include "isp/white_balance.h"
 #include "daemon/config.h"
@@ -180,6 +181,16 @@ std::string jsonNumber(double value) {
     return text;
 }
 
+// A learned restorer as the options ask for it: alone, or in a geometric self-ensemble.
+std::unique_ptr<Restorer> learnedRestorer(const EvalOptions& options, LearnedKind kind, const std::string& weights) {
+    auto restorer = makeLearnedRestorer(kind, weights, options.device, options.threads, {}, options.precision);
+    if (options.selfEnsemble == 1) return restorer;
+    return makeSelfEnsembleRestorer(std::move(restorer), options.selfEnsemble);
+}
+std::string ensembleNote(const EvalOptions& options) {
+    return options.selfEnsemble > 1 ? ", learned restorers self-ensembled x" + std::to_string(options.selfEnsemble) : "";
+}
+
 }  // namespace
 
 // PROTOCOL section 6: linear raw by unprocessing, restored and processed back to sRGB.
@@ -207,18 +218,18 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
     const bool needsNetwork = std::any_of(rows.begin(), rows.end(), [](const std::string& r) { return r != "bilinear"; });
     if (needsNetwork && options.singleWeights.empty()) throw std::runtime_error("rows need --single WEIGHTS");
     std::unique_ptr<Restorer> single;
-    if (needsNetwork) single = makeLearnedRestorer(LearnedKind::Single, options.singleWeights, options.device, options.threads, {}, options.precision);
+    if (needsNetwork) single = learnedRestorer(options, LearnedKind::Single, options.singleWeights);
     // The learned stereo restorer of the linear domain (fused-stereonet), given both views.
     std::unique_ptr<Restorer> learned;
     if (!options.learnedStereoWeights.empty()) {
-        learned = makeLearnedRestorer(LearnedKind::FusedStereo, options.learnedStereoWeights, options.device,
-                                      options.threads, {}, options.precision);
+        learned = learnedRestorer(options, LearnedKind::FusedStereo, options.learnedStereoWeights);
         if (learned->domain() != Restorer::Domain::LinearRaw)
             throw std::runtime_error(options.learnedStereoWeights + " is trained on sRGB mosaics; linear conditions "
                                      "need a linear-raw fused stereo network (stereo:...:fused:linear)");
     }
-    std::printf("protocol v1.1, condition %s, CFA %s, %zu image(s)%s%s\n", condition.name.c_str(), options.cfa.c_str(),
-                scenes.size(), options.split.empty() ? "" : ", split: ", options.split.c_str());
+    std::printf("protocol v1.1, condition %s, CFA %s, %zu image(s)%s%s%s\n", condition.name.c_str(), options.cfa.c_str(),
+                scenes.size(), options.split.empty() ? "" : ", split: ", options.split.c_str(),
+                ensembleNote(options).c_str());
     // The automatic white balance only for the rows that use it.
     const bool automaticRows = wants("single-awb") || wants("stereo-est-awb");
     std::optional<WhiteBalanceModel> awb;
@@ -366,22 +377,21 @@ int runEvaluation(const EvalOptions& options) {
     if (needsNetwork && options.singleWeights.empty()) throw std::runtime_error("rows need --single WEIGHTS");
     std::unique_ptr<Restorer> single, fused, paper, learned;
     if (needsNetwork) {
-        single = makeLearnedRestorer(LearnedKind::Single, options.singleWeights, options.device, options.threads, {}, options.precision);
-        fused = makeLearnedRestorer(LearnedKind::Fused, options.singleWeights, options.device, options.threads, {}, options.precision);
+        single = learnedRestorer(options, LearnedKind::Single, options.singleWeights);
+        fused = learnedRestorer(options, LearnedKind::Fused, options.singleWeights);
     }
     if (!options.stereoWeights.empty())
-        paper = makeLearnedRestorer(LearnedKind::Stereo, options.stereoWeights, options.device, options.threads, {}, options.precision);
+        paper = learnedRestorer(options, LearnedKind::Stereo, options.stereoWeights);
     if (!options.learnedStereoWeights.empty())
-        learned = makeLearnedRestorer(LearnedKind::FusedStereo, options.learnedStereoWeights, options.device,
-                                      options.threads, {}, options.precision);
+        learned = learnedRestorer(options, LearnedKind::FusedStereo, options.learnedStereoWeights);
     for (const auto& row : rows)
         if ((row.rfind("paper-", 0) == 0 && !paper) || (row.rfind("learned-", 0) == 0 && !learned))
             throw std::runtime_error("row '" + row + "' needs " + (paper ? "--learned-stereo" : "--stereo") + " WEIGHTS");
     if (!options.dump.empty()) fs::create_directories(options.dump);
 
-    std::printf("protocol v1, condition %s, CFA %s, %zu image(s)%s%s\n", condition->name().c_str(),
+    std::printf("protocol v1, condition %s, CFA %s, %zu image(s)%s%s%s\n", condition->name().c_str(),
                 options.cfa.c_str(), scenes.size(), options.split.empty() ? "" : ", split: ",
-                options.split.c_str());
+                options.split.c_str(), ensembleNote(options).c_str());
     std::vector<ImageResult> results;
     for (std::size_t i = 0; i < scenes.size(); ++i) {
         const Scene& scene = scenes[i];

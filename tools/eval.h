@@ -25,6 +25,7 @@ struct EvalOptions {
     int threads = 2;
     std::string device = "cpu";
     std::string precision = "fp32";
+    int selfEnsemble = 1;             // geometric self-ensemble of the learned restorers: 1, 2, 4 or 8 maps
     std::string calibration;          // un-rectify each scene through this rig, score in native geometry
     int cropWidth = 0, cropHeight = 0;  // centre-crop each scene first (0 = whole scene)
 };

@@ -413,6 +413,7 @@ int evalCommand(int argc, char** argv) {
                      {"threads", "N", "threads (default 2)"},
                      {"device", "DEVICE", "cpu (default) or cuda"},
                      {"precision", "P", "learned restorers: fp32 (default), bf16 or auto"},
+                     {"self-ensemble", "N", "learned restorers averaged over N transposed / flipped copies: 1 (default), 2, 4, 8"},
                      {"calibration", "FILE[,FILE]", "un-rectify every scene through this rig (see `stereoisp rig`) and score "
                                                     "the whole path in the primary's native geometry"},
                      {"crop", "WxH", "centre-crop every scene first (the rectified comparison for --calibration)"}});
@@ -450,6 +451,9 @@ int evalCommand(int argc, char** argv) {
     options.threads = static_cast<int>(cli.getInteger("threads", 2, 1, 256));
     options.device = cli.get("device", "cpu");
     options.precision = cli.get("precision", "fp32");
+    options.selfEnsemble = static_cast<int>(cli.getInteger("self-ensemble", 1, 1, 8));
+    if (options.selfEnsemble & (options.selfEnsemble - 1))
+        throw UsageError("--self-ensemble must be 1, 2, 4 or 8, not " + std::to_string(options.selfEnsemble));
     return runEvaluation(options);
 }
 

@@ -1,0 +1,113 @@
+#include "isp/self_ensemble.h"
+
+#include <array>
+#include <optional>
+#include <stdexcept>
+#include <string>
+
+#include <opencv2/core.hpp>
+
+namespace stereoisp {
+
+BayerFormat transformedFormat(const BayerFormat& format, SquareSymmetry symmetry, cv::Size size) {
+    const cv::Size mapped = symmetry.transpose ? cv::Size(size.height, size.width) : size;
+    // Each corner sample of the mapped tile comes from one place in the original.
+    auto colourAfter = [&](int x, int y) {
+        if (symmetry.flip == 1 || symmetry.flip == -1) x = mapped.width - 1 - x;
+        if (symmetry.flip == 0 || symmetry.flip == -1) y = mapped.height - 1 - y;
+        return symmetry.transpose ? format.colourAt(y, x) : format.colourAt(x, y);
+    };
+    for (const auto order : {BayerFormat::Order::RGGB, BayerFormat::Order::GRBG, BayerFormat::Order::GBRG,
+                             BayerFormat::Order::BGGR}) {
+        const BayerFormat candidate(order, format.bitDepth(), format.packing());
+        bool same = true;
+        for (int i = 0; i < 4; ++i) same = same && candidate.colourAt(i % 2, i / 2) == colourAfter(i % 2, i / 2);
+        if (same) return candidate;
+    }
+    throw std::logic_error("no Bayer order after the map");  // unreachable: the maps keep the tile a Bayer tile
+}
+
+cv::Mat applySymmetry(const cv::Mat& image, SquareSymmetry symmetry) {
+    if (image.empty()) return image;
+    cv::Mat out = image;
+    if (symmetry.transpose) cv::transpose(image, out);
+    if (symmetry.flip != SquareSymmetry::kNoFlip) {
+        cv::Mat flipped;
+        cv::flip(out, flipped, symmetry.flip);
+        out = flipped;
+    }
+    return out;
+}
+
+cv::Mat undoSymmetry(const cv::Mat& image, SquareSymmetry symmetry) {
+    if (image.empty()) return image;
+    cv::Mat out = image;
+    if (symmetry.flip != SquareSymmetry::kNoFlip) cv::flip(image, out, symmetry.flip);  // flips undo themselves
+    if (symmetry.transpose) {
+        cv::Mat back;
+        cv::transpose(out, back);
+        out = back;
+    }
+    return out;
+}
+
+namespace {
+
+// The half turn is both flips; with the transpose it is the anti-transpose.
+constexpr std::array<SquareSymmetry, 8> kSymmetries{{{false, SquareSymmetry::kNoFlip},
+                                                     {true, SquareSymmetry::kNoFlip},
+                                                     {false, -1},
+                                                     {true, -1},
+                                                     {false, 1},
+                                                     {false, 0},
+                                                     {true, 1},
+                                                     {true, 0}}};
+
+class SelfEnsembleRestorer final : public Restorer {
+public:
+    SelfEnsembleRestorer(std::unique_ptr<Restorer> inner, int transforms)
+        : inner_(std::move(inner)), transforms_(transforms) {}
+
+    std::string name() const override { return inner_->name() + " x" + std::to_string(transforms_); }
+    bool usesSecondary() const override { return inner_->usesSecondary(); }
+    Domain domain() const override { return inner_->domain(); }
+    std::optional<ColourMetadata> colourUsed() const override { return inner_->colourUsed(); }
+
+    cv::Mat restore(const RestoreInput& in) override {
+        cv::Mat sum;
+        for (int i = 0; i < transforms_; ++i) {
+            const SquareSymmetry symmetry = kSymmetries[static_cast<std::size_t>(i)];
+            const cv::Mat primary = applySymmetry(in.primary, symmetry);
+            const BayerFormat format = transformedFormat(in.format, symmetry, in.primary.size());
+            std::optional<WarpedView> warped;
+            if (in.warped)
+                warped = WarpedView{applySymmetry(in.warped->mosaic, symmetry), applySymmetry(in.warped->valid, symmetry),
+                                    applySymmetry(in.warped->noiseScale, symmetry),
+                                    applySymmetry(in.warped->measured, symmetry)};
+            const cv::Mat views = in.views ? applySymmetry(*in.views, symmetry) : cv::Mat();
+            const cv::Mat rgb = undoSymmetry(
+                inner_->restore({primary, warped ? &*warped : nullptr, format, in.noise, in.views ? &views : nullptr}),
+                symmetry);
+            if (transforms_ == 1) return rgb;
+            if (i == 0)
+                sum = rgb.clone();
+            else
+                sum += rgb;
+        }
+        return sum / transforms_;
+    }
+
+private:
+    std::unique_ptr<Restorer> inner_;
+    int transforms_;
+};
+
+}  // namespace
+
+std::unique_ptr<Restorer> makeSelfEnsembleRestorer(std::unique_ptr<Restorer> inner, int transforms) {
+    if (transforms != 1 && transforms != 2 && transforms != 4 && transforms != 8)
+        throw std::invalid_argument("self-ensemble takes 1, 2, 4 or 8 transforms, not " + std::to_string(transforms));
+    return std::make_unique<SelfEnsembleRestorer>(std::move(inner), transforms);
+}
+
+}  // namespace stereoisp
