@@ -27,28 +27,34 @@ BayerFormat transformedFormat(const BayerFormat& format, SquareSymmetry symmetry
     throw std::logic_error("no Bayer order after the map");  // unreachable: the maps keep the tile a Bayer tile
 }
 
+namespace {
+
+// Every step writes a new image: an output header that shares the input's buffer would be
+// written in place (cv::transpose of a square image transposed the caller's mosaic).
+cv::Mat transposed(const cv::Mat& image) {
+    cv::Mat out;
+    cv::transpose(image, out);
+    return out;
+}
+cv::Mat flipped(const cv::Mat& image, int flip) {
+    cv::Mat out;
+    cv::flip(image, out, flip);
+    return out;
+}
+
+}  // namespace
+
 cv::Mat applySymmetry(const cv::Mat& image, SquareSymmetry symmetry) {
     if (image.empty()) return image;
-    cv::Mat out = image;
-    if (symmetry.transpose) cv::transpose(image, out);
-    if (symmetry.flip != SquareSymmetry::kNoFlip) {
-        cv::Mat flipped;
-        cv::flip(out, flipped, symmetry.flip);
-        out = flipped;
-    }
-    return out;
+    const cv::Mat out = symmetry.transpose ? transposed(image) : image;
+    return symmetry.flip == SquareSymmetry::kNoFlip ? out : flipped(out, symmetry.flip);
 }
 
 cv::Mat undoSymmetry(const cv::Mat& image, SquareSymmetry symmetry) {
     if (image.empty()) return image;
-    cv::Mat out = image;
-    if (symmetry.flip != SquareSymmetry::kNoFlip) cv::flip(image, out, symmetry.flip);  // flips undo themselves
-    if (symmetry.transpose) {
-        cv::Mat back;
-        cv::transpose(out, back);
-        out = back;
-    }
-    return out;
+    // Flips undo themselves; the transpose was first, so it is undone last.
+    const cv::Mat out = symmetry.flip == SquareSymmetry::kNoFlip ? image : flipped(image, symmetry.flip);
+    return symmetry.transpose ? transposed(out) : out;
 }
 
 namespace {

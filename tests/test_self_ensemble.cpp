@@ -25,7 +25,8 @@ double largestDifference(const cv::Mat& a, const cv::Mat& b) { return cv::norm(a
 }  // namespace
 
 TEST(SelfEnsemble, AMappedMosaicIsTheMosaicOfTheMappedImageInTheMappedOrder) {
-    for (const cv::Size size : {cv::Size(12, 8), cv::Size(11, 7)}) {  // odd sizes move the phase too
+    // Odd sizes move the phase too; a square one maps onto its own size.
+    for (const cv::Size size : {cv::Size(12, 8), cv::Size(11, 7), cv::Size(10, 10)}) {
         const cv::Mat rgb = randomTexture(size.width, size.height, 3, 1.0);
         for (const auto order : {BayerFormat::Order::RGGB, BayerFormat::Order::GRBG, BayerFormat::Order::GBRG,
                                  BayerFormat::Order::BGGR}) {
@@ -38,7 +39,9 @@ TEST(SelfEnsemble, AMappedMosaicIsTheMosaicOfTheMappedImageInTheMappedOrder) {
                           0.0)
                     << BayerFormat::orderName(order) << " " << size << " transpose " << symmetry.transpose << " flip "
                     << symmetry.flip;
-                EXPECT_EQ(largestDifference(undoSymmetry(applySymmetry(rgb, symmetry), symmetry), rgb), 0.0);
+                const cv::Mat original = rgb.clone();
+                EXPECT_EQ(largestDifference(undoSymmetry(applySymmetry(rgb, symmetry), symmetry), original), 0.0);
+                EXPECT_EQ(largestDifference(rgb, original), 0.0) << "the input must stay as it was";
             }
         }
     }
@@ -47,19 +50,30 @@ TEST(SelfEnsemble, AMappedMosaicIsTheMosaicOfTheMappedImageInTheMappedOrder) {
 TEST(SelfEnsemble, ARestorerThatCommutesWithTheMapsIsUnchanged) {
     // Bilinear demosaicking and the fusion (square windows, mirrored borders) commute with
     // every map, so their self-ensemble must give their own result: a wrong order or a map
-    // not undone would differ by whole colours.
-    const AlignedPair pair = alignedPair("P10");
-    for (const auto order : {BayerFormat::Order::RGGB, BayerFormat::Order::GBRG}) {
-        const BayerFormat format(order, 12);
-        const RestoreInput input{pair.raw.primary, &pair.warped, format, pair.raw.noise};
-        for (int transforms : {2, 4, 8}) {
-            auto single = makeBilinearRestorer(), fused = makeFusedBilinearRestorer();
-            auto singleEnsemble = makeSelfEnsembleRestorer(makeBilinearRestorer(), transforms);
-            auto fusedEnsemble = makeSelfEnsembleRestorer(makeFusedBilinearRestorer(), transforms);
-            EXPECT_EQ(fusedEnsemble->usesSecondary(), fused->usesSecondary());
-            EXPECT_NE(fusedEnsemble->name().find("x" + std::to_string(transforms)), std::string::npos);
-            EXPECT_LT(largestDifference(singleEnsemble->restore(input), single->restore(input)), 1e-5) << transforms;
-            EXPECT_LT(largestDifference(fusedEnsemble->restore(input), fused->restore(input)), 1e-4) << transforms;
+    // not undone would differ by whole colours. Square views too: there a map keeps the size.
+    const AlignedPair wide = alignedPair("P10");
+    const cv::Rect squareCrop(0, 0, 96, 96);
+    const AlignedPair square{
+        wide.rgb(squareCrop).clone(),
+        {wide.raw.primary(squareCrop).clone(), wide.raw.secondary(squareCrop).clone(), wide.raw.noise},
+        {wide.warped.mosaic(squareCrop).clone(), wide.warped.valid(squareCrop).clone(), {}, {}}};
+    for (const AlignedPair* pair : {&wide, &square}) {
+        for (const auto order : {BayerFormat::Order::RGGB, BayerFormat::Order::GBRG}) {
+            const BayerFormat format(order, 12);
+            const cv::Mat primary = pair->raw.primary.clone();
+            const RestoreInput input{primary, &pair->warped, format, pair->raw.noise};
+            for (int transforms : {2, 4, 8}) {
+                auto single = makeBilinearRestorer(), fused = makeFusedBilinearRestorer();
+                auto singleEnsemble = makeSelfEnsembleRestorer(makeBilinearRestorer(), transforms);
+                auto fusedEnsemble = makeSelfEnsembleRestorer(makeFusedBilinearRestorer(), transforms);
+                EXPECT_EQ(fusedEnsemble->usesSecondary(), fused->usesSecondary());
+                EXPECT_NE(fusedEnsemble->name().find("x" + std::to_string(transforms)), std::string::npos);
+                EXPECT_LT(largestDifference(singleEnsemble->restore(input), single->restore(input)), 1e-5)
+                    << pair->rgb.size() << " x" << transforms;
+                EXPECT_LT(largestDifference(fusedEnsemble->restore(input), fused->restore(input)), 1e-4)
+                    << pair->rgb.size() << " x" << transforms;
+                EXPECT_EQ(largestDifference(primary, pair->raw.primary), 0.0) << "the input must stay as it was";
+            }
         }
     }
 }
