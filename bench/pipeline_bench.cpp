@@ -20,6 +20,7 @@
 #include "isp/mosaic.h"
 #include "isp/rectification.h"
 #include "isp/restorer.h"
+#include "isp/self_ensemble.h"
 #include "isp/stereo_matcher.h"
 #include "isp/synthesis.h"
 #include "isp/warp.h"
@@ -182,6 +183,17 @@ void learnedRestore(benchmark::State& state, LearnedKind kind) {
     setSize(state);
 }
 void BM_RestoreDemosaicNet(benchmark::State& state) { learnedRestore(state, LearnedKind::Single); }
+
+// The quality network (fused-demosaicnet --model quality, bf16) in the self-ensemble that
+// replay and offline use can afford (third argument: the maps, --self-ensemble).
+void BM_RestoreQualityEnsemble(benchmark::State& state) {
+    const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+    auto restorer = makeSelfEnsembleRestorer(
+        makeLearnedRestorer(LearnedKind::Fused, STEREOISP_QUALITY_MODEL, "cpu", 2, {}, "bf16"), static_cast<int>(state.range(2)));
+    state.SetLabel(restorer->name());
+    for (auto _ : state) benchmark::DoNotOptimize(restorer->restore({in.raw.primary, &in.warped, kFormat, in.raw.noise}));
+    setSize(state);
+}
 void BM_RestoreFusedDemosaicNet(benchmark::State& state) { learnedRestore(state, LearnedKind::Fused); }
 
 void BM_Publish(benchmark::State& state) {
@@ -266,6 +278,7 @@ BENCHMARK(BM_RestoreFusedBilinear) SIZES;
     ->Args({1280, 720, 0})->Args({1280, 720, 1})->Unit(benchmark::kMillisecond)
 BENCHMARK(BM_RestoreDemosaicNet) LEARNED_SIZES;
 BENCHMARK(BM_RestoreFusedDemosaicNet) LEARNED_SIZES;
+BENCHMARK(BM_RestoreQualityEnsemble)->ArgsProduct({{640}, {480}, {1, 2, 4, 8}})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Publish) SIZES;
 BENCHMARK(BM_ColourStages)->Args({640, 480, 0})->Args({640, 480, 1})->Args({1280, 720, 0})->Args({1280, 720, 1})->Unit(benchmark::kMillisecond);
 // Third argument: 0 = fused-bilinear restorer, 1 = fused-demosaicnet (the daemon's default),
