@@ -135,7 +135,7 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
         throw cli.error("device", "--device cuda: restorer " + config.restorer + " runs on the CPU only; the learned restorers "
                          "(" + restorerHelp(false, true) + ") run on CUDA");
     config.selfEnsemble = static_cast<int>(cli.getInteger("self-ensemble", 1, 1, 8));
-    if (config.selfEnsemble & (config.selfEnsemble - 1))
+    if (!isSelfEnsembleSize(config.selfEnsemble))
         throw cli.error("self-ensemble", "--self-ensemble must be 1, 2, 4 or 8, got " + std::to_string(config.selfEnsemble));
     if (config.selfEnsemble > 1 && !isLearnedRestorer(config.restorer))
         throw cli.error("self-ensemble", "--self-ensemble: restorer " + config.restorer + " has no network to ensemble; "
@@ -264,9 +264,9 @@ namespace {
 
 // A learned restorer as configured: device, precision, and the self-ensemble around it.
 std::unique_ptr<Restorer> learnedRestorer(const DaemonConfig& config, LearnedKind kind, const std::string& model) {
-    auto restorer = makeLearnedRestorer(kind, model, config.device, static_cast<int>(config.threads), {}, config.precision);
-    if (config.selfEnsemble == 1) return restorer;
-    return makeSelfEnsembleRestorer(std::move(restorer), config.selfEnsemble);
+    return makeSelfEnsembleRestorer(
+        makeLearnedRestorer(kind, model, config.device, static_cast<int>(config.threads), {}, config.precision),
+        config.selfEnsemble);
 }
 
 }  // namespace

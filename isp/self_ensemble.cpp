@@ -1,6 +1,5 @@
 #include "isp/self_ensemble.h"
 
-#include <array>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -11,20 +10,17 @@ namespace stereoisp {
 
 BayerFormat transformedFormat(const BayerFormat& format, SquareSymmetry symmetry, cv::Size size) {
     const cv::Size mapped = symmetry.transpose ? cv::Size(size.height, size.width) : size;
-    // Each corner sample of the mapped tile comes from one place in the original.
-    auto colourAfter = [&](int x, int y) {
+    // Each sample of the mapped 2x2 tile comes from one place in the original; the tile's
+    // colours, read in order, name the mapped order ("BGGR").
+    std::string name;
+    for (int i = 0; i < 4; ++i) {
+        int x = i % 2, y = i / 2;
         if (symmetry.flip == 1 || symmetry.flip == -1) x = mapped.width - 1 - x;
         if (symmetry.flip == 0 || symmetry.flip == -1) y = mapped.height - 1 - y;
-        return symmetry.transpose ? format.colourAt(y, x) : format.colourAt(x, y);
-    };
-    for (const auto order : {BayerFormat::Order::RGGB, BayerFormat::Order::GRBG, BayerFormat::Order::GBRG,
-                             BayerFormat::Order::BGGR}) {
-        const BayerFormat candidate(order, format.bitDepth(), format.packing());
-        bool same = true;
-        for (int i = 0; i < 4; ++i) same = same && candidate.colourAt(i % 2, i / 2) == colourAfter(i % 2, i / 2);
-        if (same) return candidate;
+        name += "RGB"[static_cast<int>(symmetry.transpose ? format.colourAt(y, x) : format.colourAt(x, y))];
     }
-    throw std::logic_error("no Bayer order after the map");  // unreachable: the maps keep the tile a Bayer tile
+    // The maps keep a Bayer tile a Bayer tile, so the name is always one of the four orders.
+    return BayerFormat(BayerFormat::orderFromString(name).value(), format.bitDepth(), format.packing());
 }
 
 namespace {
@@ -59,16 +55,6 @@ cv::Mat undoSymmetry(const cv::Mat& image, SquareSymmetry symmetry) {
 
 namespace {
 
-// The half turn is both flips; with the transpose it is the anti-transpose.
-constexpr std::array<SquareSymmetry, 8> kSymmetries{{{false, SquareSymmetry::kNoFlip},
-                                                     {true, SquareSymmetry::kNoFlip},
-                                                     {false, -1},
-                                                     {true, -1},
-                                                     {false, 1},
-                                                     {false, 0},
-                                                     {true, 1},
-                                                     {true, 0}}};
-
 class SelfEnsembleRestorer final : public Restorer {
 public:
     SelfEnsembleRestorer(std::unique_ptr<Restorer> inner, int transforms)
@@ -82,7 +68,7 @@ public:
     cv::Mat restore(const RestoreInput& in) override {
         cv::Mat sum;
         for (int i = 0; i < transforms_; ++i) {
-            const SquareSymmetry symmetry = kSymmetries[static_cast<std::size_t>(i)];
+            const SquareSymmetry symmetry = kSquareSymmetries[static_cast<std::size_t>(i)];
             const cv::Mat primary = applySymmetry(in.primary, symmetry);
             const BayerFormat format = transformedFormat(in.format, symmetry, in.primary.size());
             std::optional<WarpedView> warped;
@@ -94,7 +80,6 @@ public:
             const cv::Mat rgb = undoSymmetry(
                 inner_->restore({primary, warped ? &*warped : nullptr, format, in.noise, in.views ? &views : nullptr}),
                 symmetry);
-            if (transforms_ == 1) return rgb;
             if (i == 0)
                 sum = rgb.clone();
             else
@@ -111,8 +96,9 @@ private:
 }  // namespace
 
 std::unique_ptr<Restorer> makeSelfEnsembleRestorer(std::unique_ptr<Restorer> inner, int transforms) {
-    if (transforms != 1 && transforms != 2 && transforms != 4 && transforms != 8)
+    if (!isSelfEnsembleSize(transforms))
         throw std::invalid_argument("self-ensemble takes 1, 2, 4 or 8 transforms, not " + std::to_string(transforms));
+    if (transforms == 1) return inner;
     return std::make_unique<SelfEnsembleRestorer>(std::move(inner), transforms);
 }
 

@@ -5,6 +5,7 @@
 // truth, for n times the compute (Lim et al. 2017's "+" models). A Bayer mosaic stays a Bayer
 // mosaic under these maps; only its 2x2 order changes, and every restorer takes every order.
 
+#include <array>
 #include <memory>
 
 #include "isp/bayer_format.h"
@@ -20,15 +21,30 @@ struct SquareSymmetry {
     int flip = kNoFlip;
 };
 
+// The eight maps in the ensemble's order: identity; then the transpose, the half turn (both
+// flips) and the anti-transpose; then the four flips. The first 2 and the first 4 are subgroups.
+inline constexpr std::array<SquareSymmetry, 8> kSquareSymmetries{{{false, SquareSymmetry::kNoFlip},
+                                                                  {true, SquareSymmetry::kNoFlip},
+                                                                  {false, -1},
+                                                                  {true, -1},
+                                                                  {false, 1},
+                                                                  {false, 0},
+                                                                  {true, 1},
+                                                                  {true, 0}}};
+
+// Whether `transforms` is an ensemble size: 1, 2, 4 or 8 (the command lines check with it).
+constexpr bool isSelfEnsembleSize(int transforms) {
+    return transforms == 1 || transforms == 2 || transforms == 4 || transforms == 8;
+}
+
 // The order of the mosaic `format` describes after `symmetry` maps a `size` image.
 BayerFormat transformedFormat(const BayerFormat& format, SquareSymmetry symmetry, cv::Size size);
 // The image under the map, and back.
 cv::Mat applySymmetry(const cv::Mat& image, SquareSymmetry symmetry);
 cv::Mat undoSymmetry(const cv::Mat& image, SquareSymmetry symmetry);
 
-// The first `transforms` maps (1, 2, 4 or 8: identity; then the transpose, the half turn and
-// the anti-transpose; then the four flips) around `inner`, which keeps its thread rules.
-// Throws std::invalid_argument for another count.
+// The first `transforms` of kSquareSymmetries around `inner`, which keeps its thread rules;
+// with 1, `inner` itself. Throws std::invalid_argument for a count that isSelfEnsembleSize refuses.
 std::unique_ptr<Restorer> makeSelfEnsembleRestorer(std::unique_ptr<Restorer> inner, int transforms);
 
 }  // namespace stereoisp

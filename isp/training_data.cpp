@@ -46,9 +46,14 @@ void TrainingSampler::setSingleViewMix(const SingleViewMix& mix) {
     mix_ = mix;
 }
 
+namespace {
+// Of the noisy patches, this share photon (shot) noise, the rest Gaussian.
+constexpr double kPhotonShareOfNoisy = 0.75;
+}  // namespace
+
 NoiseCondition TrainingSampler::randomCondition(std::mt19937_64& rng) const {
     const double pick = uniform(rng, 0, 1), noisy = 1.0 - mix_.cleanShare;
-    if (pick < 0.75 * noisy) return NoiseCondition::photons(std::exp(uniform(rng, std::log(6.0), std::log(1000.0))));
+    if (pick < kPhotonShareOfNoisy * noisy) return NoiseCondition::photons(std::exp(uniform(rng, std::log(6.0), std::log(1000.0))));
     if (pick < noisy) return NoiseCondition::gaussian(uniform(rng, 1.0, 20.0));
     return NoiseCondition::clean();
 }
@@ -60,7 +65,8 @@ std::string TrainingSampler::describeNoise() const {
         return std::string(text);
     };
     const double noisy = 1.0 - mix_.cleanShare;
-    return "noise P6-P1000 (log-uniform) " + percent(0.75 * noisy) + ", G1-G20 " + percent(0.25 * noisy) +
+    return "noise P6-P1000 (log-uniform) " + percent(kPhotonShareOfNoisy * noisy) + ", G1-G20 " +
+           percent((1.0 - kPhotonShareOfNoisy) * noisy) +
            ", clean " + percent(mix_.cleanShare);
 }
 

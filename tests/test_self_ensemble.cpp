@@ -17,9 +17,6 @@ using stereoisp::fixtures::randomTexture;
 
 namespace {
 
-const SquareSymmetry kAll[8] = {{false, SquareSymmetry::kNoFlip}, {true, SquareSymmetry::kNoFlip}, {false, -1}, {true, -1},
-                                {false, 1}, {false, 0}, {true, 1}, {true, 0}};
-
 double largestDifference(const cv::Mat& a, const cv::Mat& b) { return cv::norm(a, b, cv::NORM_INF); }
 
 }  // namespace
@@ -31,7 +28,7 @@ TEST(SelfEnsemble, AMappedMosaicIsTheMosaicOfTheMappedImageInTheMappedOrder) {
         for (const auto order : {BayerFormat::Order::RGGB, BayerFormat::Order::GRBG, BayerFormat::Order::GBRG,
                                  BayerFormat::Order::BGGR}) {
             const BayerFormat format(order, 12);
-            for (const SquareSymmetry symmetry : kAll) {
+            for (const SquareSymmetry symmetry : kSquareSymmetries) {
                 const BayerFormat mapped = transformedFormat(format, symmetry, size);
                 EXPECT_EQ(mapped.bitDepth(), 12u);
                 EXPECT_EQ(largestDifference(applySymmetry(mosaicFromRgb(rgb, format), symmetry),

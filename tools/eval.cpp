@@ -183,9 +183,8 @@ std::string jsonNumber(double value) {
 
 // A learned restorer as the options ask for it: alone, or in a geometric self-ensemble.
 std::unique_ptr<Restorer> learnedRestorer(const EvalOptions& options, LearnedKind kind, const std::string& weights) {
-    auto restorer = makeLearnedRestorer(kind, weights, options.device, options.threads, {}, options.precision);
-    if (options.selfEnsemble == 1) return restorer;
-    return makeSelfEnsembleRestorer(std::move(restorer), options.selfEnsemble);
+    return makeSelfEnsembleRestorer(
+        makeLearnedRestorer(kind, weights, options.device, options.threads, {}, options.precision), options.selfEnsemble);
 }
 std::string ensembleNote(const EvalOptions& options) {
     return options.selfEnsemble > 1 ? ", learned restorers self-ensembled x" + std::to_string(options.selfEnsemble) : "";

@@ -19,6 +19,7 @@
 #include "common/cli.h"
 #include "isp/mosaic.h"
 #include "isp/noise.h"
+#include "isp/self_ensemble.h"
 #include "isp/stereo_matcher.h"
 #include "replay/raw_still.h"
 #include "replay/recording.h"
@@ -452,7 +453,7 @@ int evalCommand(int argc, char** argv) {
     options.device = cli.get("device", "cpu");
     options.precision = cli.get("precision", "fp32");
     options.selfEnsemble = static_cast<int>(cli.getInteger("self-ensemble", 1, 1, 8));
-    if (options.selfEnsemble & (options.selfEnsemble - 1))
+    if (!isSelfEnsembleSize(options.selfEnsemble))
         throw UsageError("--self-ensemble must be 1, 2, 4 or 8, not " + std::to_string(options.selfEnsemble));
     return runEvaluation(options);
 }
