@@ -184,12 +184,14 @@ void learnedRestore(benchmark::State& state, LearnedKind kind) {
 }
 void BM_RestoreDemosaicNet(benchmark::State& state) { learnedRestore(state, LearnedKind::Single); }
 
-// The quality network (fused-demosaicnet --model quality, bf16) in the self-ensemble that
-// replay and offline use can afford (third argument: the maps, --self-ensemble).
-void BM_RestoreQualityEnsemble(benchmark::State& state) {
+// fused-demosaicnet in bf16 in the self-ensemble (third argument: the maps, --self-ensemble),
+// with the default network (fourth argument 0) or the quality one (1, --model quality: replay
+// and offline).
+void BM_RestoreEnsemble(benchmark::State& state) {
     const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
-    auto restorer = makeSelfEnsembleRestorer(
-        makeLearnedRestorer(LearnedKind::Fused, STEREOISP_QUALITY_MODEL, "cpu", 2, {}, "bf16"), static_cast<int>(state.range(2)));
+    const char* model = state.range(3) == 1 ? STEREOISP_QUALITY_MODEL : STEREOISP_SINGLE_MODEL;
+    auto restorer = makeSelfEnsembleRestorer(makeLearnedRestorer(LearnedKind::Fused, model, "cpu", 2, {}, "bf16"),
+                                             static_cast<int>(state.range(2)));
     state.SetLabel(restorer->name());
     for (auto _ : state) benchmark::DoNotOptimize(restorer->restore({in.raw.primary, &in.warped, kFormat, in.raw.noise}));
     setSize(state);
@@ -248,9 +250,11 @@ void BM_PipelineEndToEnd(benchmark::State& state) {
         auto matcher = makeSgbmRawMatcher({});
         const int64_t variant = state.range(2);
         auto restorer = variant == 0 ? makeFusedBilinearRestorer()
-                                     : makeLearnedRestorer(LearnedKind::Fused,
-                                                           variant == 3 ? STEREOISP_PREVIOUS_MODEL : STEREOISP_SINGLE_MODEL,
-                                                           "cpu", 2, {}, variant == 2 ? "bf16" : "fp32");
+                                     : makeSelfEnsembleRestorer(
+                                           makeLearnedRestorer(LearnedKind::Fused,
+                                                               variant == 3 ? STEREOISP_PREVIOUS_MODEL : STEREOISP_SINGLE_MODEL,
+                                                               "cpu", 2, {}, variant == 2 || variant == 4 ? "bf16" : "fp32"),
+                                           variant == 4 ? 2 : 1);
         state.SetLabel(restorer->name());
         PipelineOptions pipelineOptions;
         pipelineOptions.threads = 2;
@@ -278,13 +282,15 @@ BENCHMARK(BM_RestoreFusedBilinear) SIZES;
     ->Args({1280, 720, 0})->Args({1280, 720, 1})->Unit(benchmark::kMillisecond)
 BENCHMARK(BM_RestoreDemosaicNet) LEARNED_SIZES;
 BENCHMARK(BM_RestoreFusedDemosaicNet) LEARNED_SIZES;
-BENCHMARK(BM_RestoreQualityEnsemble)->ArgsProduct({{640}, {480}, {1, 2, 4, 8}})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RestoreEnsemble)->ArgsProduct({{640}, {480}, {1, 2}, {0}})->ArgsProduct({{640}, {480}, {1, 2, 4, 8}, {1}})
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Publish) SIZES;
 BENCHMARK(BM_ColourStages)->Args({640, 480, 0})->Args({640, 480, 1})->Args({1280, 720, 0})->Args({1280, 720, 1})->Unit(benchmark::kMillisecond);
 // Third argument: 0 = fused-bilinear restorer, 1 = fused-demosaicnet (the daemon's default),
-// 2 = the same in bf16, 3 = fused-demosaicnet with the previous default network (D5xW32).
+// 2 = the same in bf16, 3 = fused-demosaicnet with the previous default network (D5xW32),
+// 4 = the default in bf16 with --self-ensemble 2.
 BENCHMARK(BM_PipelineEndToEnd)
-    ->ArgsProduct({{640}, {480}, {0, 1, 2, 3}})
+    ->ArgsProduct({{640}, {480}, {0, 1, 2, 3, 4}})
     ->ArgsProduct({{1280}, {720}, {0, 1, 2, 3}})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()

@@ -25,6 +25,7 @@ class FusedBilinearRestorer final : public Restorer {
 public:
     std::string name() const override { return "fused-bilinear"; }
     bool usesSecondary() const override { return true; }
+    std::optional<FusionOptions> fusesFirst() const override { return FusionOptions{}; }
     cv::Mat restore(const RestoreInput& input) override {
         if (!input.warped) return demosaicBilinear(input.primary, input.format);
         const FusedMosaic fused = fuseViews(input.primary, *input.warped, input.format, input.noise);

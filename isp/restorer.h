@@ -42,6 +42,10 @@ public:
     // trained on unprocessed raw).
     enum class Domain { SrgbMosaic, LinearRaw };
     virtual Domain domain() const { return Domain::SrgbMosaic; }
+    // For restorers that fuse the views first and then restore the fusion as one view told how
+    // many samples each pixel averages (`views`): the fusion they apply. Decorators that run
+    // the restorer on several copies of one input (the self-ensemble) then fuse once.
+    virtual std::optional<FusionOptions> fusesFirst() const { return std::nullopt; }
 };
 
 // One linear raw view (fused with `warped` when given, in the raw linear domain where the

@@ -66,6 +66,21 @@ public:
     std::optional<ColourMetadata> colourUsed() const override { return inner_->colourUsed(); }
 
     cv::Mat restore(const RestoreInput& in) override {
+        // A restorer that fuses first gets the fusion, made once, as its one view: the maps then
+        // share it (the fusion is what every map would make, up to its windows' borders).
+        if (in.warped && !in.views) {
+            if (const std::optional<FusionOptions> fusion = inner_->fusesFirst()) {
+                const FusedMosaic fused = fuseViews(in.primary, *in.warped, in.format, in.noise, *fusion);
+                return restoreMapped({fused.mosaic, nullptr, in.format, in.noise, &fused.views});
+            }
+        }
+        return restoreMapped(in);
+    }
+
+    std::optional<FusionOptions> fusesFirst() const override { return inner_->fusesFirst(); }
+
+private:
+    cv::Mat restoreMapped(const RestoreInput& in) {
         cv::Mat sum;
         for (int i = 0; i < transforms_; ++i) {
             const SquareSymmetry symmetry = kSquareSymmetries[static_cast<std::size_t>(i)];
@@ -88,7 +103,6 @@ public:
         return sum / transforms_;
     }
 
-private:
     std::unique_ptr<Restorer> inner_;
     int transforms_;
 };

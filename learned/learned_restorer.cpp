@@ -27,6 +27,10 @@ public:
                                                                                      : Domain::SrgbMosaic;
     }
 
+    std::optional<FusionOptions> fusesFirst() const override {
+        return kind_ == LearnedKind::Fused ? std::optional<FusionOptions>(fusion_) : std::nullopt;
+    }
+
     cv::Mat restore(const RestoreInput& in) override {
         const RggbAlignment align = rggbAlignment(in.format);
         const cv::Mat primary = align.pad(in.primary);
