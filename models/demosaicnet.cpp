@@ -165,6 +165,18 @@ DemosaicNet::DemosaicNet(DemosaicNet&&) noexcept = default;
 DemosaicNet& DemosaicNet::operator=(DemosaicNet&&) noexcept = default;
 DemosaicNet::Impl& DemosaicNet::impl() { return *impl_; }
 
+DemosaicNet DemosaicNet::transferredToDomain(DemosaicNet& trained, Architecture::Domain domain) {
+    Architecture to = trained.architecture();
+    to.domain = domain;
+    DemosaicNet out(to, 0);
+    torch::NoGradGuard noGrad;
+    auto target = out.impl_->module->named_parameters();
+    for (const auto& item : trained.impl_->module->named_parameters()) target[item.key()].copy_(item.value());
+    auto targetBuffers = out.impl_->module->named_buffers();
+    for (const auto& item : trained.impl_->module->named_buffers()) targetBuffers[item.key()].copy_(item.value());
+    return out;
+}
+
 DemosaicNet DemosaicNet::stereoFromSingle(DemosaicNet& single, bool validity, bool fused) {
     const Architecture& from = single.architecture();
     if (from.kind != Architecture::Kind::Single)

@@ -91,6 +91,10 @@ public:
     // becomes a stereo U-Net whose first convolution ignores the second view and validity;
     // with `fused`, one that restores a fused mosaic exactly as the single network does.
     static DemosaicNet stereoFromSingle(DemosaicNet& single, bool validity, bool fused = false);
+    // The same weights as a network of the other domain (no layer depends on it): a start for
+    // fine-tuning there, e.g. a linear-raw network from a long-trained sRGB one, not a network
+    // that restores the new domain as it is.
+    static DemosaicNet transferredToDomain(DemosaicNet& trained, Architecture::Domain domain);
 
     const Architecture& architecture() const;
     int64_t parameterCount() const;

@@ -221,6 +221,26 @@ TEST(LearnedRestorer, ReportsTheDomainItsNetworkWasTrainedOn) {
     EXPECT_EQ(DemosaicNet::load((dir / "l.sispnet").string()).architecture().describe(), "single:U2xW4:linear");
 }
 
+// A long sRGB training can start a linear-raw one: the weights carry over as they are (the
+// network computes what it computed), only the domain it is labelled with changes.
+TEST(PackedUNet, TransfersItsWeightsToTheOtherDomain) {
+    DemosaicNet srgb(models::parseArchitecture("single:U2xW8"), 21);
+    DemosaicNet linear = DemosaicNet::transferredToDomain(srgb, Architecture::Domain::LinearRaw);
+    EXPECT_EQ(linear.architecture().describe(), "single:U2xW8:linear");
+    const auto input = uniformInput(5, 12, 16, 6);
+    std::vector<float> expected(3u * 4 * 12 * 16), got(expected.size()), fresh(expected.size());
+    srgb.infer(input.data(), 12, 16, expected.data());
+    linear.infer(input.data(), 12, 16, got.data());
+    auto worstDifference = [&](const std::vector<float>& a) {
+        double worst = 0;
+        for (std::size_t i = 0; i < a.size(); ++i) worst = std::max(worst, std::abs(double(a[i]) - expected[i]));
+        return worst;
+    };
+    EXPECT_LT(worstDifference(got), 1e-6);
+    DemosaicNet(models::parseArchitecture("single:U2xW8:linear"), 22).infer(input.data(), 12, 16, fresh.data());
+    EXPECT_GT(worstDifference(fresh), 1e-3);  // a network of its own computes something else
+}
+
 // The learned stereo restorer starts from a trained single-view U-Net as exactly the fused
 // restorer it replaces (the warped view's and validity's weights zero), and is refused by the
 // restorers that need another network.

@@ -213,6 +213,10 @@ int runTraining(const TrainOptions& options) {
     const bool fromSingle = !options.init.empty() && arch.kind == models::Architecture::Kind::Stereo &&
                             net.architecture().kind == models::Architecture::Kind::Single;
     if (fromSingle) net = models::DemosaicNet::stereoFromSingle(net, arch.validity, arch.fused);
+    // A network of the other domain lends its weights (a long sRGB training as the start of a
+    // linear-raw one); the card says so.
+    const bool fromOtherDomain = !options.init.empty() && !fromSingle && net.architecture().domain != arch.domain;
+    if (fromOtherDomain) net = models::DemosaicNet::transferredToDomain(net, arch.domain);
     if (!(net.architecture() == arch))
         throw models::ModelError(options.init + " is " + net.architecture().describe() + ", not " + arch.describe());
     net.to(options.device);
@@ -344,6 +348,7 @@ int runTraining(const TrainOptions& options) {
              << (fromSingle && arch.topology == models::Architecture::Topology::Flat
                      ? "; batch norms frozen (running statistics) while training"
                      : "")
+             << (fromOtherDomain ? "; those weights were trained on the other domain and only lend their start" : "")
              << "\n";
     card << "- Validation while training (8 held-out CBSD68 photos, 128x128 centre crops, "
          << (arch.domain == models::Architecture::Domain::LinearRaw ? "unprocessed, LP10, true metadata" : "P10")
