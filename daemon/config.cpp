@@ -213,6 +213,7 @@ bool isLearnedRestorer(const std::string& restorer) {
 constexpr const char* kSrgbMosaicModel = "realtime_u3w16.sispnet";
 constexpr const char* kLinearRawModel = "realtime_u3w16_linear.sispnet";
 constexpr const char* kQualityModel = "quality_u4w32.sispnet";  // --model quality: replay and offline
+constexpr const char* kQualityLinearModel = "quality_u4w32_linear.sispnet";
 constexpr const char* kFusedStereoModel = "fused_stereo_u3w16.sispnet";  // fused-stereonet
 constexpr const char* kFusedStereoLinearModel = "fused_stereo_u3w16_linear.sispnet";
 
@@ -241,10 +242,10 @@ std::string defaultModel(const std::string& restorer, bool linearRaw) {
 std::string modelPath(const DaemonConfig& config, bool linearRaw) {
     if (config.model.empty() || config.model == "realtime") return defaultModel(config.restorer, linearRaw);
     if (config.model == "quality") {
-        if (linearRaw || config.restorer == "stereo-demosaicnet" || config.restorer == "fused-stereonet")
-            throw UsageError("--model quality: the quality network is trained on the paper's sRGB mosaics for "
-                             "demosaicnet and fused-demosaicnet only; use realtime (the default) here");
-        return modelDirectory() + "/" + kQualityModel;
+        if (config.restorer == "stereo-demosaicnet" || config.restorer == "fused-stereonet")
+            throw UsageError("--model quality: the quality networks are single-view ones, for demosaicnet and "
+                             "fused-demosaicnet only; use realtime (the default) with " + config.restorer);
+        return modelDirectory() + "/" + (linearRaw ? kQualityLinearModel : kQualityModel);
     }
     return config.model;
 }

@@ -298,6 +298,8 @@ TEST(DaemonConfig, ModelNamesPickTheShippedNetworks) {
     EXPECT_NE(modelPath(realtime, true).find("realtime_u3w16_linear.sispnet"), std::string::npos);
     const DaemonConfig quality = parse({"--source", "replay:x", "--model", "quality"});
     EXPECT_NE(modelPath(quality, false).find("quality_u4w32.sispnet"), std::string::npos);
-    EXPECT_THROW(modelPath(quality, true), UsageError) << "no quality network for linear raw yet";
+    EXPECT_NE(modelPath(quality, true).find("quality_u4w32_linear.sispnet"), std::string::npos);
+    EXPECT_THROW(modelPath(parse({"--source", "replay:x", "--model", "quality", "--restorer", "fused-stereonet"}), false),
+                 UsageError);
     EXPECT_EQ(modelPath(parse({"--source", "replay:x", "--model", "/tmp/mine.sispnet"}), false), "/tmp/mine.sispnet");
 }
