@@ -266,6 +266,18 @@ TEST(DaemonConfig, ANetworkIsRefusedOnTheDomainItWasNotTrainedOn) {
     EXPECT_EQ(errorOf(srgbModel, srgb), "");
 }
 
+// The shipped files themselves: `--model quality` loads a network of the source's domain for both.
+TEST(DaemonConfig, TheShippedQualityNetworksServeTheirDomains) {
+    SensorInfo srgb, linear;
+    linear.colour = ColourMetadata{};
+    const DaemonConfig quality = parse({"--source", "replay:x", "--model", "quality"});
+    std::unique_ptr<Restorer> restorer;
+    ASSERT_NO_THROW(restorer = makeRestorer(quality, linear));
+    EXPECT_EQ(restorer->name().rfind("linear-", 0), 0u) << restorer->name();
+    ASSERT_NO_THROW(restorer = makeRestorer(quality, srgb));
+    EXPECT_EQ(restorer->name().rfind("linear-", 0), std::string::npos) << restorer->name();
+}
+
 TEST(DaemonConfig, CamerasDeliveringLinearRawTakeAColourMatrix) {
     const DaemonConfig config =
         parse({"--source", "v4l2:/dev/a,/dev/b", "--colour-matrix", "1.8,-0.6,-0.2,-0.3,1.5,-0.2,0.0,-0.5,1.5"});
