@@ -62,7 +62,7 @@ CommandLine daemonCommandLine() {
         {"no-fill", "", "matcher: publish and warp measured disparity only (default: holes filled, marked 128)"},
         {"restorer", "NAME", "demosaic/denoise: " + restorerHelp() + "; default fused-demosaicnet"},
         {"model", "FILE", "weights for the learned restorers: realtime (default: the shipped network for the domain), "
-                          "quality (the shipped quality network, ~10x the compute: replay and offline) or a .sispnet file"},
+                          "quality (the shipped quality network for the domain, 5x the compute: replay and offline) or a .sispnet file"},
         {"max-disparity", "PX", "disparity search range in pixels (default: from --min-depth, else the recording's hint, else 128)"},
         {"min-depth", "M", "calibrated rig: the nearest distance to match, in metres; sets the search range to "
                            "focal x baseline / M, rounded up to the matcher's step (the recording's worst case may be far wider)"},

@@ -68,7 +68,7 @@ bool isLearnedRestorer(const std::string& restorer);
 // the paper's sRGB mosaics), from modelDirectory().
 std::string defaultModel(const std::string& restorer, bool linearRaw);
 // The weights --model names: "" or "realtime" = the shipped default for the domain, "quality" =
-// the shipped quality network (sRGB mosaics), else a file. Throws UsageError for a name
+// the shipped quality network for the domain (single-view restorers only), else a file. Throws UsageError for a name
 // without such a network.
 std::string modelPath(const DaemonConfig& config, bool linearRaw);
 // PREFIX/share/stereoisp/models beside an installed stereoispd or stereoisp, else the source

@@ -311,7 +311,7 @@ TEST(DaemonConfig, ModelNamesPickTheShippedNetworks) {
     const DaemonConfig quality = parse({"--source", "replay:x", "--model", "quality"});
     EXPECT_NE(modelPath(quality, false).find("quality_u4w32.sispnet"), std::string::npos);
     EXPECT_NE(modelPath(quality, true).find("quality_u4w32_linear.sispnet"), std::string::npos);
-    EXPECT_THROW(modelPath(parse({"--source", "replay:x", "--model", "quality", "--restorer", "fused-stereonet"}), false),
+    EXPECT_THROW(modelPath(parse({"--source", "replay:x", "--model", "quality", "--restorer", "stereo-demosaicnet"}), true),
                  UsageError);
     EXPECT_EQ(modelPath(parse({"--source", "replay:x", "--model", "/tmp/mine.sispnet"}), false), "/tmp/mine.sispnet");
 }
