@@ -39,7 +39,9 @@ struct DisplayTone {
         }
     }
     float operator()(float x) const {
-        const float s = std::sqrt(std::min(std::max(x, 0.f), 1.f)) * kSize;
+        // Written so that NaN maps to black too: an index made from NaN reads anywhere (a
+        // frame holding inf - inf crashed the benchmark).
+        const float s = std::sqrt(x > 0.f ? std::min(x, 1.f) : 0.f) * kSize;
         const int i = std::min(static_cast<int>(s), kSize - 1);
         const float t = s - static_cast<float>(i);
         return table[static_cast<std::size_t>(i)] + t * (table[static_cast<std::size_t>(i) + 1] - table[static_cast<std::size_t>(i)]);

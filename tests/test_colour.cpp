@@ -1,4 +1,5 @@
 // The colour stages of a camera pipeline and PROTOCOL section 6's unprocessing.
+#include <cmath>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -64,6 +65,18 @@ TEST(Colour, TheTabulatedToneIsTheFormula) {
             worst = std::max(worst, std::abs(out.at<cv::Vec3f>(0, i)[c] - expected));
         }
     EXPECT_LT(worst, 2e-5);
+    // What no restorer should give, but a pixel may: NaN, and infinities that the matrix turns
+    // into inf - inf. Black or white, never a read outside the table.
+    cv::Mat broken(1, 3, CV_32FC3);
+    broken.at<cv::Vec3f>(0, 0) = {std::nanf(""), 0.5f, 0.5f};
+    broken.at<cv::Vec3f>(0, 1) = {INFINITY, INFINITY, -INFINITY};
+    broken.at<cv::Vec3f>(0, 2) = {-INFINITY, 0.2f, INFINITY};
+    const cv::Mat shown = cameraToDisplay(broken, cv::Matx33d(1.8, -0.6, -0.2, -0.3, 1.5, -0.2, 0.0, -0.5, 1.5));
+    for (int i = 0; i < 3; ++i)
+        for (int c = 0; c < 3; ++c) {
+            const float v = shown.at<cv::Vec3f>(0, i)[c];
+            EXPECT_TRUE(v >= 0.f && v <= 1.f) << "pixel " << i << " colour " << c << ": " << v;
+        }
 }
 
 TEST(Colour, WhiteBalanceActsOnEachCfaColour) {
