@@ -15,6 +15,7 @@
 #include "daemon/publisher.h"
 #include "datasets/stereo_dataset.h"
 #include "isp/colour.h"
+#include "isp/lens_shading.h"
 #include "isp/white_balance.h"
 #include "isp/fusion.h"
 #include "isp/mosaic.h"
@@ -154,20 +155,34 @@ void BM_RestoreFusedBilinear(benchmark::State& state) {
     setSize(state);
 }
 
-// Linear raw's colour stages around the restorer (isp/colour.h, isp/white_balance.h): the
-// automatic white balance's estimate (with the second argument 1), white balance on the
-// mosaic, then colour matrix, gamma and tone on the restored RGB.
+// Linear raw's colour stages around the restorer (isp/colour.h, isp/white_balance.h,
+// isp/lens_shading.h): the automatic white balance's estimate (third argument bit 0), white
+// balance on the mosaic, the lens shading gains (bit 1: on the restored RGB, and on the
+// mosaic the estimate sees), then colour matrix, gamma and tone on the restored RGB.
 void BM_ColourStages(benchmark::State& state) {
     const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
     const cv::Mat rgb = makeBilinearRestorer()->restore({in.raw.primary, nullptr, kFormat, in.raw.noise});
     std::array<double, 3> gains{2.1, 1.0, 1.7};
     const cv::Matx33d matrix(1.8, -0.6, -0.2, -0.3, 1.5, -0.2, 0.0, -0.5, 1.5);
-    const bool automatic = state.range(2) == 1;
+    const bool automatic = (state.range(2) & 1) != 0, shaded = (state.range(2) & 2) != 0;
     const WhiteBalanceModel awb = WhiteBalanceModel::load(STEREOISP_AWB_MODEL);
+    // A lens and its inverse, taken in turn: applied in place (as the restorer does), the
+    // frame returns to itself every second time instead of drifting to infinity.
+    LensShading lens, inverse;
+    lens.imageSize = inverse.imageSize = rgb.size();
+    for (int c = 0; c < 3; ++c) {
+        lens.gains[c] = cv::Mat(24, 32, CV_32FC1, cv::Scalar(1.5f));
+        inverse.gains[c] = cv::Mat(24, 32, CV_32FC1, cv::Scalar(1 / 1.5f));
+    }
+    const cv::Mat corrections[2] = {lensShadingGainMap(lens), lensShadingGainMap(inverse)};
+    const cv::Mat mosaicGains = shaded ? lensShadingMosaicGains(lens, kFormat) : cv::Mat();
+    cv::Mat corrected = rgb.clone();
+    int turn = 0;
     for (auto _ : state) {
-        if (automatic) gains = awb.estimate(in.raw.primary, kFormat);
+        if (automatic) gains = awb.estimate(shaded ? cv::Mat(in.raw.primary.mul(mosaicGains)) : in.raw.primary, kFormat);
         benchmark::DoNotOptimize(whiteBalanceMosaic(in.raw.primary, kFormat, gains));
-        benchmark::DoNotOptimize(cameraToDisplay(rgb, matrix));
+        if (shaded) cv::multiply(corrected, corrections[turn ^= 1], corrected);
+        benchmark::DoNotOptimize(cameraToDisplay(shaded ? corrected : rgb, matrix));
     }
     setSize(state);
 }
@@ -285,7 +300,8 @@ BENCHMARK(BM_RestoreFusedDemosaicNet) LEARNED_SIZES;
 BENCHMARK(BM_RestoreEnsemble)->ArgsProduct({{640}, {480}, {1, 2}, {0}})->ArgsProduct({{640}, {480}, {1, 2, 4, 8}, {1}})
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Publish) SIZES;
-BENCHMARK(BM_ColourStages)->Args({640, 480, 0})->Args({640, 480, 1})->Args({1280, 720, 0})->Args({1280, 720, 1})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ColourStages)->ArgsProduct({{640}, {480}, {0, 1, 2, 3}})->ArgsProduct({{1280}, {720}, {0, 1, 2, 3}})
+    ->Unit(benchmark::kMillisecond);
 // Third argument: 0 = fused-bilinear restorer, 1 = fused-demosaicnet (the daemon's default),
 // 2 = the same in bf16, 3 = fused-demosaicnet with the previous default network (D5xW32),
 // 4 = the default in bf16 with --self-ensemble 2.

@@ -86,6 +86,8 @@ CommandLine daemonCommandLine() {
         {"depth-filled", "", "depth: include the filled disparities too"},
         {"white-balance", "WB", "linear raw: auto (estimated per frame by the shipped awb_linear model, smoothed over time) or R,G,B gains (default: "
                                 "the recording's or --colour-matrix camera's metadata)"},
+        {"lens-shading", "FILE", "linear raw: correct the primary lens's vignetting and colour shading with this table "
+                                 "(`stereoisp shading` from flat-field captures; default: none)"},
         {"frame-id", "ID", "frame id of the primary camera in published camera models (default stereoisp_primary)"},
         {"version", "", "print the version and exit"},
     };
@@ -165,6 +167,7 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
             !(b > 0) || r > 100 || g > 100 || b > 100)
             throw cli.error("white-balance", "--white-balance must be auto or three gains R,G,B in (0, 100], got '" + config.whiteBalance + "'");
     }
+    config.lensShading = cli.get("lens-shading");
     config.publishRectified = cli.getBool("publish-rectified");
     config.publishSingle = cli.getBool("publish-single");
     config.publishDepth = cli.getBool("publish-depth");
@@ -239,10 +242,17 @@ std::string defaultModel(const std::string& restorer, bool linearRaw) {
     return modelDirectory() + "/" + file;
 }
 
+namespace {
+// The quality networks are single-view ones.
+bool hasQualityNetwork(const std::string& restorer) {
+    return restorer != "stereo-demosaicnet" && restorer != "fused-stereonet";
+}
+}  // namespace
+
 std::string modelPath(const DaemonConfig& config, bool linearRaw) {
     if (config.model.empty() || config.model == "realtime") return defaultModel(config.restorer, linearRaw);
     if (config.model == "quality") {
-        if (config.restorer == "stereo-demosaicnet" || config.restorer == "fused-stereonet")
+        if (!hasQualityNetwork(config.restorer))
             throw UsageError("--model quality: the quality networks are single-view ones, for demosaicnet and "
                              "fused-demosaicnet only; use realtime (the default) with " + config.restorer);
         return modelDirectory() + "/" + (linearRaw ? kQualityLinearModel : kQualityModel);
@@ -258,7 +268,9 @@ std::unique_ptr<Restorer> checkedDomain(std::unique_ptr<Restorer> restorer, cons
     if (linearModel == linearRaw) return restorer;
     throw UsageError(model + " was trained on " + (linearModel ? "linear raw" : "the paper's sRGB mosaics") +
                      ", but this source delivers " + (linearRaw ? "linear raw" : "sRGB mosaics") + "; use " +
-                     defaultModel(restorerName, linearRaw) + " or leave --model out");
+                     defaultModel(restorerName, linearRaw) +
+                     (hasQualityNetwork(restorerName) ? ", --model quality (the larger network for it)" : "") +
+                     " or leave --model out");
 }
 
 namespace {
@@ -289,9 +301,16 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
                         &colour.whiteBalance[2]);
         std::optional<WhiteBalanceModel> automatic;
         if (config.whiteBalance == "auto") automatic = WhiteBalanceModel::load(whiteBalanceModelPath());
+        std::optional<LensShading> shading;
+        if (!config.lensShading.empty())
+            shading = readLensShading(config.lensShading, "primary",
+                                      cv::Size(static_cast<int>(sensor.width), static_cast<int>(sensor.height)));
         return makeLinearColourRestorer(std::move(inner), config.restorer.rfind("fused-", 0) == 0, colour,
-                                        std::move(automatic));
+                                        std::move(automatic), std::move(shading));
     }
+    if (!config.lensShading.empty())
+        throw UsageError("--lens-shading corrects a sensor's linear raw; this source delivers the paper's sRGB mosaics, "
+                         "which have no lens");
     if (config.restorer == "bilinear") return makeBilinearRestorer();
     if (config.restorer == "fused-bilinear") return makeFusedBilinearRestorer();
     if (config.restorer == "classic") return makeClassicRestorer();

@@ -21,7 +21,8 @@ namespace {
 
 // Keys swapped together: one rebuild of the stage they configure.
 const std::set<std::string> kMatcherKeys{"matcher", "no-fill", "max-disparity", "min-depth"};
-const std::set<std::string> kRestorerKeys{"restorer", "model", "device", "precision", "self-ensemble", "white-balance"};
+const std::set<std::string> kRestorerKeys{"restorer", "model", "device", "precision", "self-ensemble", "white-balance",
+                                        "lens-shading"};
 
 std::set<std::string> changedKeys(const CommandLine& a, const CommandLine& b) {
     std::set<std::string> changed;

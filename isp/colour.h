@@ -17,6 +17,7 @@ struct ColourMetadata {
     std::array<double, 3> whiteBalance{1, 1, 1};  // gains on camera R, G, B
     cv::Matx33d cameraToSrgb = cv::Matx33d::eye();  // white-balanced camera RGB -> linear sRGB
     bool estimated = false;                       // the gains came from automatic white balance
+    bool lensShading = false;                     // corrected for the lens's shading (isp/lens_shading.h)
 };
 
 // Each sample times the gain of its CFA colour.

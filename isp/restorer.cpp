@@ -1,6 +1,7 @@
 #include "isp/restorer.h"
 
 #include <cmath>
+#include <stdexcept>
 
 #include <opencv2/imgproc.hpp>
 
@@ -53,17 +54,28 @@ namespace {
 class LinearColourRestorer final : public Restorer {
 public:
     LinearColourRestorer(std::unique_ptr<Restorer> inner, bool fuse, const ColourMetadata& colour,
-                         std::optional<WhiteBalanceModel> automatic)
-        : inner_(std::move(inner)), fuse_(fuse), colour_(colour), automatic_(std::move(automatic)) {}
+                         std::optional<WhiteBalanceModel> automatic, std::optional<LensShading> shading)
+        : inner_(std::move(inner)), fuse_(fuse), colour_(colour), automatic_(std::move(automatic)),
+          shading_(std::move(shading)) {
+        if (shading_) {
+            shadingGains_ = lensShadingGainMap(*shading_);
+            colour_.lensShading = true;
+        }
+    }
     std::string name() const override { return (fuse_ ? "linear-fused(" : "linear(") + inner_->name() + ")"; }
     bool usesSecondary() const override { return fuse_; }
     std::optional<ColourMetadata> colourUsed() const override { return used_; }
 
     cv::Mat restore(const RestoreInput& in) override {
+        if (shading_ && in.primary.size() != shading_->imageSize)
+            throw std::invalid_argument("lens shading for " + std::to_string(shading_->imageSize.width) + "x" +
+                                        std::to_string(shading_->imageSize.height) + " frames, but a frame is " +
+                                        std::to_string(in.primary.cols) + "x" + std::to_string(in.primary.rows));
         ColourMetadata colour = colour_;
         if (automatic_) colour.whiteBalance = smoothedWhiteBalance(in.primary, in.format), colour.estimated = true;
-        const cv::Mat camera = restoreLinearRaw(*inner_, in.primary, fuse_ ? in.warped : nullptr, in.format, in.noise,
-                                                colour.whiteBalance);
+        cv::Mat camera = restoreLinearRaw(*inner_, in.primary, fuse_ ? in.warped : nullptr, in.format, in.noise,
+                                          colour.whiteBalance);
+        if (shading_) cv::multiply(camera, shadingGains_, camera);
         used_ = colour;
         return cameraToDisplay(camera, colour.cameraToSrgb);
     }
@@ -72,7 +84,9 @@ private:
     // Per frame an estimate, over time an exponential average of the log gains: a static scene
     // gets steady gains (no flicker); a new light is followed within about 20 frames.
     std::array<double, 3> smoothedWhiteBalance(const cv::Mat& mosaic, const BayerFormat& format) {
-        const auto estimate = automatic_->estimate(mosaic, format);
+        // The corners' colour shading would otherwise tint the estimate.
+        if (shading_ && shadingMosaicGains_.empty()) shadingMosaicGains_ = lensShadingMosaicGains(*shading_, format);
+        const auto estimate = automatic_->estimate(shading_ ? cv::Mat(mosaic.mul(shadingMosaicGains_)) : mosaic, format);
         const double exposure = colour_.whiteBalance[1];  // the camera's brightness gain stays
         for (int c = 0; c < 3; ++c) {
             const double target = std::log(estimate[c] * exposure);
@@ -86,6 +100,9 @@ private:
     bool fuse_;
     ColourMetadata colour_;
     std::optional<WhiteBalanceModel> automatic_;
+    std::optional<LensShading> shading_;
+    cv::Mat shadingGains_;        // CV_32FC3, the frame's size
+    cv::Mat shadingMosaicGains_;  // CV_32FC1, per CFA sample; made at the first estimate
     std::array<double, 3> logGains_{0, 0, 0};
     uint64_t frames_ = 0;
     std::optional<ColourMetadata> used_;
@@ -121,8 +138,10 @@ cv::Mat restoreLinearRaw(Restorer& restorer, const cv::Mat& primary, const Warpe
 
 std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, bool fuse,
                                                    const ColourMetadata& colour,
-                                                   std::optional<WhiteBalanceModel> automaticWhiteBalance) {
-    return std::make_unique<LinearColourRestorer>(std::move(singleView), fuse, colour, std::move(automaticWhiteBalance));
+                                                   std::optional<WhiteBalanceModel> automaticWhiteBalance,
+                                                   std::optional<LensShading> lensShading) {
+    return std::make_unique<LinearColourRestorer>(std::move(singleView), fuse, colour, std::move(automaticWhiteBalance),
+                                                  std::move(lensShading));
 }
 
 }  // namespace stereoisp

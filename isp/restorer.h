@@ -12,6 +12,7 @@
 #include "isp/colour.h"
 #include "isp/noise.h"
 #include "isp/fusion.h"
+#include "isp/lens_shading.h"
 #include "isp/warp.h"
 #include "isp/white_balance.h"
 
@@ -60,11 +61,13 @@ cv::Mat restoreLinearRaw(Restorer& restorer, const cv::Mat& primary, const Warpe
 // Linear raw to display sRGB around a restorer (restoreLinearRaw): the views fused in the raw
 // linear domain (when `fuse`; a linear-raw stereo restorer fuses them itself), white balance (fixed, or estimated per frame and smoothed over
 // time by `automaticWhiteBalance` when given), the network domain (gamma-encoded, isp/colour.h), the
-// inner restorer told how many views each pixel averages, then linearise, colour matrix,
+// inner restorer told how many views each pixel averages, then linearise, the primary lens's
+// shading gains (when given; the estimate of the white balance sees them too), colour matrix,
 // gamma and tone.
 std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, bool fuse,
                                                    const ColourMetadata& colour,
-                                                   std::optional<WhiteBalanceModel> automaticWhiteBalance);
+                                                   std::optional<WhiteBalanceModel> automaticWhiteBalance,
+                                                   std::optional<LensShading> lensShading = std::nullopt);
 
 // Single view: bilinear demosaic of the primary, no denoising.
 std::unique_ptr<Restorer> makeBilinearRestorer();

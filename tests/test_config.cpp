@@ -262,6 +262,7 @@ TEST(DaemonConfig, ANetworkIsRefusedOnTheDomainItWasNotTrainedOn) {
               std::string::npos);
     EXPECT_NE(errorOf(srgbModel, linear).find("trained on the paper's sRGB mosaics, but this source delivers linear raw"),
               std::string::npos);
+    EXPECT_NE(errorOf(srgbModel, linear).find("--model quality"), std::string::npos) << "the larger network is named too";
     EXPECT_EQ(errorOf(linearModel, linear), "");
     EXPECT_EQ(errorOf(srgbModel, srgb), "");
 }
@@ -276,6 +277,47 @@ TEST(DaemonConfig, TheShippedQualityNetworksServeTheirDomains) {
     EXPECT_EQ(restorer->name().rfind("linear-", 0), 0u) << restorer->name();
     ASSERT_NO_THROW(restorer = makeRestorer(quality, srgb));
     EXPECT_EQ(restorer->name().rfind("linear-", 0), std::string::npos) << restorer->name();
+}
+
+// --lens-shading: a table of the sensor's size corrects linear raw; anything else is refused
+// at start with the file and the problem.
+TEST(DaemonConfig, LensShadingServesLinearRawOfItsOwnSize) {
+    TempDir dir;
+    LensShading shading;
+    shading.imageSize = {64, 48};
+    for (auto& gains : shading.gains) gains = cv::Mat(3, 4, CV_32FC1, cv::Scalar(1.5f));
+    const std::string file = (dir / "shading.yml").string();
+    writeLensShading(file, shading, shading, "test");
+    const DaemonConfig config = parse({"--source", "replay:x", "--restorer", "bilinear", "--lens-shading", file.c_str()});
+    EXPECT_EQ(config.lensShading, file);
+    SensorInfo linear, wrongSize, srgb;
+    linear.width = 64, linear.height = 48;
+    linear.colour = ColourMetadata{};
+    wrongSize = linear;
+    wrongSize.width = 640, wrongSize.height = 480;
+    std::unique_ptr<Restorer> restorer;
+    ASSERT_NO_THROW(restorer = makeRestorer(config, linear));
+    const cv::Mat frame(48, 64, CV_32FC1, cv::Scalar(0.2f));
+    const NoiseParams noise{0, 0};
+    restorer->restore({frame, nullptr, linear.format, noise});
+    ASSERT_TRUE(restorer->colourUsed());
+    EXPECT_TRUE(restorer->colourUsed()->lensShading);
+    auto failure = [&](const DaemonConfig& c, const SensorInfo& sensor) {
+        try {
+            makeRestorer(c, sensor);
+        } catch (const std::exception& e) {
+            return std::string(e.what());
+        }
+        return std::string();
+    };
+    const std::string sized = failure(config, wrongSize);
+    EXPECT_NE(sized.find(file), std::string::npos) << sized;
+    EXPECT_NE(sized.find("describes 64x48 frames, the sensor delivers 640x480"), std::string::npos) << sized;
+    EXPECT_NE(failure(config, srgb).find("--lens-shading corrects a sensor's linear raw"), std::string::npos);
+    const std::string missing = (dir / "none.yml").string();
+    EXPECT_NE(failure(parse({"--source", "replay:x", "--restorer", "bilinear", "--lens-shading", missing.c_str()}), linear)
+                  .find("cannot read"),
+              std::string::npos);
 }
 
 TEST(DaemonConfig, CamerasDeliveringLinearRawTakeAColourMatrix) {

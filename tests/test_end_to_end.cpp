@@ -3,6 +3,7 @@
 // `stereoisp sub` writes what it receives; the images are then scored against the ground
 // truth stored in the recording.
 #include <cmath>
+#include <random>
 #include <regex>
 
 #include <gtest/gtest.h>
@@ -13,9 +14,12 @@
 #include "isp/metrics.h"
 #include "isp/calibration_file.h"
 #include "isp/mosaic.h"
+#include "isp/noise.h"
 #include "notify_listener.h"
 #include "process.h"
 #include "recording_fixture.h"
+#include "replay/recorder.h"
+#include "vignette.h"
 
 using namespace stereoisp;
 using namespace stereoisp::fixtures;
@@ -330,6 +334,14 @@ TEST(CommandLine, BadInputGivesOneClearLineAndNonZeroExit) {
         {{kDaemon, "--source", small, "--curve-secret", (dir / "none.key").string()}, 2, "CURVE needs both"},
         {{kTool, "ctl", "ipc://" + (dir / "nobody.ipc").string(), "status", "--timeout", "0.3"}, 2, "no reply from"},
         {{kTool, "ctl", "ipc://" + (dir / "nobody.ipc").string(), "frobnicate"}, 2, "unknown ctl command"},
+        {{kTool, "shading", (dir / "missing.sisp").string(), "--out", (dir / "s.yml").string()}, 2, "recording not found"},
+        {{kTool, "shading", (dir / "small.sisp").string(), "--out", (dir / "s.yml").string()}, 2,
+         "not a sensor's linear raw"},
+        {{kTool, "shading", (dir / "small.sisp").string(), "--out", (dir / "s.yml").string(), "--grid", "1x1"}, 2,
+         "--grid must be"},
+        {{kTool, "shading", (dir / "small.sisp").string()}, 2, "shading needs --out"},
+        {{kDaemon, "--source", small, "--lens-shading", (dir / "none.yml").string()}, 2,
+         "--lens-shading corrects a sensor's linear raw"},
     };
     int n = 0;
     for (const Case& c : cases) {
@@ -345,7 +357,8 @@ TEST(CommandLine, EveryCommandHasHelp) {
     TempDir dir;
     for (const auto& args : std::vector<std::vector<std::string>>{
              {kDaemon, "--help"}, {kTool, "--help"}, {kTool, "synth", "--help"}, {kTool, "sub", "--help"},
-             {kTool, "info", "--help"}, {kTool, "ctl", "--help"}, {kTool, "keygen", "--help"}, {kDaemon, "-h"},
+             {kTool, "info", "--help"}, {kTool, "ctl", "--help"}, {kTool, "keygen", "--help"}, {kTool, "shading", "--help"},
+             {kDaemon, "-h"},
              {kTool, "sub", "-h"}}) {
         const ProcessResult result = runProcess(args, dir / "help", 30s);
         EXPECT_EQ(result.status, 0) << args.back();
@@ -568,4 +581,96 @@ TEST(EndToEnd_Linear, LinearRawIsDevelopedToSrgbWithTheRecordingsColour) {
     EXPECT_GT(stereo, learned - 0.1);
     // The learned automatic white balance costs about 1.4 dB here (re-weighted grey world: 6.3).
     EXPECT_GT(awb, learned - 1.5);
+}
+
+// A rig's lens, end to end: the LP100 scenes seen through a vignetting lens (the samples
+// darkened per colour towards the corners), a flat-field recording through the same lens,
+// `stereoisp shading` on it, and stereoispd with and without the table. With it, what
+// subscribers get is the scene again; without it, dark and tinted corners.
+TEST(EndToEnd_Linear, ALensShadingTableFromAFlatFieldFlattensThePublishedImages) {
+    TempDir dir;
+    const auto clean = dir / "lp100.sisp";
+    const ProcessResult synth = runProcess({kTool, "synth", (kData / "stereo/middlebury2014q").string(), "--out",
+                                            clean.string(), "--condition", "LP100", "--crop", "346x276"},
+                                           dir / "synth");
+    ASSERT_EQ(synth.status, 0) << synth.err;
+    RecordingReader reader(clean);
+    const SensorInfo sensor = reader.sensor();
+    ASSERT_TRUE(sensor.colour);
+    const cv::Size size(static_cast<int>(sensor.width), static_cast<int>(sensor.height));
+    auto throughLens = [&](const std::vector<uint16_t>& samples) {
+        // The noise is scaled with the light here, not drawn for the darker level: close enough
+        // for the colour path, which is what this test is about.
+        const cv::Mat mosaic = normaliseSamples(samples, sensor.width, sensor.height, sensor.blackLevel, sensor.whiteLevel);
+        return quantiseMosaic(vignetted(mosaic, sensor.format), sensor.blackLevel, sensor.whiteLevel,
+                              sensor.format.bitDepth());
+    };
+    RecorderOptions scenes;
+    scenes.path = dir / "lens.sisp";
+    scenes.provenance = "LP100 scenes through the vignette of tests/vignette.h";
+    {
+        PairRecorder recorder(sensor, scenes);
+        for (std::size_t i = 0; i < reader.size(); ++i) {
+            RawPair pair = reader.read(i);
+            pair.primary.samples = throughLens(pair.primary.samples);
+            pair.secondary.samples = throughLens(pair.secondary.samples);
+            recorder.append(pair);
+        }
+    }
+    RecorderOptions flat;
+    flat.path = dir / "flat.sisp";
+    flat.provenance = "a white card through the same lens";
+    {
+        PairRecorder recorder(sensor, flat);
+        std::mt19937_64 rng(3);
+        const cv::Mat card = vignetted(cv::Mat(size, CV_32FC1, cv::Scalar(0.6)), sensor.format);
+        for (int i = 0; i < 16; ++i) {
+            cv::Mat noisy = card.clone();
+            addNoise(noisy, {2e-4, 1e-6}, rng);
+            RawPair pair;
+            pair.sequence = static_cast<uint64_t>(i);
+            pair.primary.samples = pair.secondary.samples =
+                quantiseMosaic(noisy, sensor.blackLevel, sensor.whiteLevel, sensor.format.bitDepth());
+            pair.primary.captured.monotonicNs = pair.secondary.captured.monotonicNs = i * 100000000LL;
+            recorder.append(pair);
+        }
+    }
+    const auto table = dir / "shading.yml";
+    const ProcessResult measured = runProcess({kTool, "shading", flat.path.string(), "--out", table.string()}, dir / "shading");
+    ASSERT_EQ(measured.status, 0) << measured.err << measured.out;
+
+    auto meanPsnr = [&](const std::string& name, std::vector<std::string> extra,
+                        const std::filesystem::path& recording) {
+        const std::string endpoint = "ipc://" + (dir / (name + ".ipc")).string();
+        ChildProcess sub({kTool, "sub", endpoint, "--out", (dir / name).string(), "--timeout", "60"}, dir / (name + "-sub"));
+        std::vector<std::string> args{kDaemon, "--source", "replay:" + recording.string(), "--rate", "max", "--publish",
+                                      endpoint, "--wait-subscribers", "1", "--wait-timeout", "30"};
+        args.insert(args.end(), extra.begin(), extra.end());
+        const ProcessResult daemon = runProcess(args, dir / (name + "-daemon"), 300s);
+        sub.wait(60s);
+        EXPECT_EQ(daemon.status, 0) << daemon.err;
+        double mean = 0;
+        for (std::size_t i = 0; i < reader.size(); ++i) {
+            const RawPair pair = reader.read(i);
+            cv::Mat bgr = cv::imread((dir / name / fileName("rgb", static_cast<int>(i))).string(), cv::IMREAD_COLOR), rgb;
+            if (bgr.empty()) return -1.0;
+            cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+            mean += psnr8(rgb, pair.truth->primaryRgb, 0) / static_cast<double>(reader.size());
+        }
+        return mean;
+    };
+    const double noLens = meanPsnr("no-lens", {}, clean);
+    const double shaded = meanPsnr("shaded", {}, scenes.path);
+    const double corrected = meanPsnr("corrected", {"--lens-shading", table.string()}, scenes.path);
+    std::printf("  LP100 through a vignetting lens, stereoispd fused-demosaicnet: %.2f dB, with the measured table "
+                "%.2f dB; the scenes without the lens %.2f dB (every pixel counts)\n", shaded, corrected, noLens);
+    EXPECT_GT(corrected, shaded + 3);
+    EXPECT_GT(corrected, noLens - 1);
+
+    // The sRGB mosaics of the paper have no lens: refused at start with one line.
+    const ProcessResult srgb = runProcess({kDaemon, "--source", "replay:" + std::string(STEREOISP_SAMPLE_RECORDING),
+                                           "--lens-shading", table.string(), "--publish", "ipc://" + (dir / "s.ipc").string()},
+                                          dir / "srgb");
+    EXPECT_EQ(srgb.status, 2);
+    EXPECT_NE(srgb.err.find("--lens-shading corrects a sensor's linear raw"), std::string::npos) << srgb.err;
 }

@@ -63,7 +63,9 @@ TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
     FrameSubscriber subscriber(endpoint);
     ASSERT_EQ(publisher.waitForSubscribers(1, 5000), 1);
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    publisher.publish(frame(7));
+    ProcessedFrame linear = frame(7);
+    linear.colour = ColourMetadata{{2.1, 1.0, 1.6}, cv::Matx33d(1.8, -0.6, -0.2, -0.3, 1.5, -0.2, 0.0, -0.5, 1.5), true, true};
+    publisher.publish(linear);
     PipelineSnapshot stats;
     stats.published = 1;
     stats.endOfStream = true;
@@ -96,6 +98,14 @@ TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
     EXPECT_EQ(rgb.info().secondary_meta().sensor_sequence(), 40u);
     EXPECT_DOUBLE_EQ(rgb.info().primary_meta().exposure_us(), 8000);
     EXPECT_DOUBLE_EQ(rgb.info().primary_meta().analogue_gain(), 2.5);
+    // The colour stages the frame went through, for linear raw.
+    EXPECT_EQ(rgb.info().colour().domain(), "linear");
+    ASSERT_EQ(rgb.info().colour().white_balance_size(), 3);
+    EXPECT_DOUBLE_EQ(rgb.info().colour().white_balance(2), 1.6);
+    ASSERT_EQ(rgb.info().colour().camera_to_srgb_size(), 9);
+    EXPECT_DOUBLE_EQ(rgb.info().colour().camera_to_srgb(7), -0.5);
+    EXPECT_TRUE(rgb.info().colour().estimated());
+    EXPECT_TRUE(rgb.info().colour().lens_shading());
     EXPECT_EQ(rgb.image().encoding(), "rgb8");
     EXPECT_EQ(rgb.image().step(), 30u);
     const cv::Mat image = decodeImage(rgb.image());

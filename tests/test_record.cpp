@@ -8,8 +8,12 @@
 
 #include "chessboard_recording.h"
 #include "isp/calibration_file.h"
+#include "isp/lens_shading.h"
+#include "isp/noise.h"
+#include "replay/recorder.h"
 #include "process.h"
 #include "recording_fixture.h"
+#include "vignette.h"
 
 using namespace stereoisp;
 using namespace stereoisp::fixtures;
@@ -305,6 +309,58 @@ TEST(Calibrate, RecoversTheRigFromAChArUcoRecording) {
 }
 
 // Issue: a recording without one intact record exited 2, the code systemd does not restart.
+// `stereoisp shading` on a flat-field recording of a rig whose lenses differ: each camera's
+// table undoes its own lens; a recording that is no sensor's raw is refused and an older
+// table stays as it was.
+TEST(Shading, MeasuresEachLensFromAFlatFieldRecording) {
+    TempDir dir;
+    SensorInfo sensor;
+    sensor.width = 320, sensor.height = 240;
+    sensor.format = BayerFormat(BayerFormat::Order::RGGB, 12);
+    sensor.blackLevel = 256, sensor.whiteLevel = 4095;
+    sensor.noise = {2e-4, 1e-6};
+    sensor.colour = ColourMetadata{};
+    RecorderOptions options;
+    options.path = dir / "flat.sisp";
+    options.provenance = "a white card through two lenses (tests/vignette.h)";
+    PairRecorder recorder(sensor, options);
+    const cv::Size size(320, 240);
+    const cv::Mat card(size, CV_32FC1, cv::Scalar(0.55));
+    const cv::Mat primaryLens = vignetted(card, sensor.format);
+    cv::Mat secondaryLens = 0.5 * (primaryLens + card);  // half the fall-off
+    std::mt19937_64 rng(21);
+    for (int i = 0; i < 8; ++i) {
+        cv::Mat a = primaryLens.clone(), b = secondaryLens.clone();
+        addNoise(a, sensor.noise, rng);
+        addNoise(b, sensor.noise, rng);
+        RawPair pair;
+        pair.sequence = static_cast<uint64_t>(i);
+        pair.primary.samples = quantiseMosaic(a, sensor.blackLevel, sensor.whiteLevel, 12);
+        pair.secondary.samples = quantiseMosaic(b, sensor.blackLevel, sensor.whiteLevel, 12);
+        pair.primary.captured.monotonicNs = pair.secondary.captured.monotonicNs = i * 100000000LL;
+        recorder.append(pair);
+    }
+    const std::string out = (dir / "shading.yml").string();
+    const ProcessResult r = runProcess({kTool, "shading", options.path.string(), "--out", out, "--grid", "16x12"},
+                                       dir / "shading");
+    ASSERT_EQ(r.status, 0) << r.err << r.out;
+    std::printf("%s", r.out.c_str());
+    const cv::Mat primary = lensShadingGainMap(readLensShading(out, "primary", size));
+    const cv::Mat secondary = lensShadingGainMap(readLensShading(out, "secondary", size));
+    for (const cv::Point corner : {cv::Point(0, 0), cv::Point(319, 239)})
+        for (int c = 0; c < 3; ++c) {
+            const double lens = vignette(c, corner.x, corner.y, size);
+            EXPECT_NEAR(primary.at<cv::Vec3f>(corner)[c] * lens, 1.0, 0.03) << corner << " colour " << c;
+            EXPECT_NEAR(secondary.at<cv::Vec3f>(corner)[c] * 0.5 * (lens + 1), 1.0, 0.03) << corner << " colour " << c;
+        }
+
+    const std::string before = readFile(out);
+    const ProcessResult srgb = runProcess({kTool, "shading", kSample.string(), "--out", out}, dir / "srgb");
+    EXPECT_EQ(srgb.status, 2);
+    EXPECT_NE(srgb.err.find("holds the paper's sRGB mosaics, not a sensor's linear raw"), std::string::npos) << srgb.err;
+    EXPECT_EQ(readFile(out), before);
+}
+
 TEST(Record, RecordingWithoutAnIntactRecordIsDamagedInputExitOne) {
     TempDir dir;
     std::string bytes = readFile(kSample);

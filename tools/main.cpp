@@ -18,6 +18,7 @@
 #include "common/allocator.h"
 #include "common/cli.h"
 #include "isp/mosaic.h"
+#include "isp/lens_shading.h"
 #include "isp/noise.h"
 #include "isp/self_ensemble.h"
 #include "isp/stereo_matcher.h"
@@ -53,6 +54,7 @@ constexpr const char* kUsage =
     "  rig --out FILE               write a realistic unrectified rig's calibration (test data)\n"
     "  calibrate FILE --board CxR --square M --out FILE   stereo calibration from a chessboard recording\n"
     "  noise FILE                   fit the cameras' noise model from a recording of a still scene\n"
+    "  shading FILE --out FILE      measure the lenses' shading from a recording of a flat field\n"
     "  train --arch ARCH --out FILE  train a learned restorer (checkpointed, resumable)\n"
     "  fit-awb --out FILE           fit the automatic white balance on the train split\n"
     "  eval INPUT_DIR... --single W  PROTOCOL.md v1 quality table and stereo metrics\n"
@@ -228,6 +230,61 @@ int noiseCommand(int argc, char** argv) {
     // The daemon takes one model for both cameras (a rig runs them at one gain).
     std::printf("\nnoise-a = %.4g\nnoise-b = %.4g\n", 0.5 * (fits[0].params.a + fits[1].params.a),
                 0.5 * (fits[0].params.b + fits[1].params.b));
+    return 0;
+}
+
+int shadingCommand(int argc, char** argv) {
+    CommandLine cli("usage: stereoisp shading FILE --out SHADING.yml [--grid 32x24] [--max-gain 4] [--max-frames N]\n\n"
+                    "Measures each camera's lens shading (vignetting and colour shading) from a recording of a flat\n"
+                    "field: a white card or a diffuser evenly lit in front of both lenses, out of focus, filling the view,\n"
+                    "its brightest part well under white (`stereoisp record`, a few records; more average the noise).\n"
+                    "Writes the gain tables of both cameras for stereoispd --lens-shading.",
+                    {{"out", "FILE", "the lens shading file to write (OpenCV YAML)"},
+                     {"grid", "COLSxROWS", "cells of the gain table (default 32x24)"},
+                     {"max-gain", "G", "largest gain a corner may get, 1-16 (default 4)"},
+                     {"max-frames", "N", "use at most the first N records (default 64)"}});
+    if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
+    if (cli.positional().size() != 1) throw UsageError("shading needs exactly one FILE");
+    if (!cli.has("out")) throw UsageError("shading needs --out FILE");
+    unsigned cols = 32, rows = 24;
+    if (cli.has("grid") && (!parseWxH(cli.get("grid"), cols, rows) || cols < 2 || rows < 2 || cols > 256 || rows > 256))
+        throw UsageError("--grid must be COLSxROWS, 2x2 to 256x256, got '" + cli.get("grid") + "'");
+    const double maxGain = cli.getNumber("max-gain", 4, 1.01, kMaxLensShadingGain);
+    const auto maxFrames = static_cast<std::size_t>(cli.getInteger("max-frames", 64, 1, 100000));
+    RecordingReader reader(cli.positional()[0]);
+    const SensorInfo& sensor = reader.sensor();
+    if (!sensor.colour)
+        throw std::runtime_error(reader.path().string() + " holds the paper's sRGB mosaics, not a sensor's linear raw: "
+                                 "lens shading is measured on a camera's flat-field recording");
+    std::vector<cv::Mat> views[2];
+    for (std::size_t i = 0; i < std::min(reader.size(), maxFrames); ++i) {
+        const RawPair pair = reader.read(i);
+        views[0].push_back(normaliseSamples(pair.primary.samples, sensor.width, sensor.height, sensor.blackLevel, sensor.whiteLevel));
+        views[1].push_back(normaliseSamples(pair.secondary.samples, sensor.width, sensor.height, sensor.blackLevel, sensor.whiteLevel));
+    }
+    const cv::Size grid(static_cast<int>(cols), static_cast<int>(rows));
+    const char* names[] = {"primary", "secondary"};
+    LensShadingFit fits[2];
+    for (int v = 0; v < 2; ++v) {
+        try {
+            fits[v] = measureLensShading(views[v], sensor.format, grid, maxGain);
+        } catch (const std::runtime_error& e) {
+            throw std::runtime_error(reader.path().string() + ", " + names[v] + " camera: " + e.what());
+        }
+        std::printf("%-10s %zu frames, level %.3f of white at the brightest cell, largest gain %.2f, %d cell gain(s) "
+                    "clamped to %.2f, roughness %.2f %%\n",
+                    names[v], views[v].size(), fits[v].referenceLevel, fits[v].largestGain, fits[v].clampedCells, maxGain,
+                    100 * fits[v].roughness);
+        if (fits[v].roughness > 0.02)
+            std::printf("warning: the %s table is rough (%.1f %% from cell to cell): a flat field gives a smooth one; "
+                        "check that the card fills the view, evenly lit and out of focus\n",
+                        names[v], 100 * fits[v].roughness);
+    }
+    const std::string comment = "lens shading of " + reader.path().filename().string() + " (" + std::to_string(views[0].size()) +
+                                " frames), stereoisp shading --grid " + std::to_string(cols) + "x" + std::to_string(rows) +
+                                " --max-gain " + cli.get("max-gain", "4");
+    writeLensShading(cli.get("out"), fits[0].shading, fits[1].shading, comment);
+    std::printf("wrote %s (stereoispd --lens-shading %s)\n", cli.get("out").c_str(), cli.get("out").c_str());
     return 0;
 }
 
@@ -502,12 +559,13 @@ int main(int argc, char** argv) {
     }
     const std::map<std::string, int (*)(int, char**)> commands{
         {"synth", synthCommand}, {"sub", subCommand}, {"info", infoCommand}, {"noise", noiseCommand},
+        {"shading", shadingCommand},
         {"train", trainCommand}, {"fit-awb", fitAwbCommand}, {"eval", evalCommand}, {"record", recordCommand}, {"import", importCommand}, {"bench", benchCommand},
         {"devices", devicesCommand}, {"ctl", ctlCommand}, {"view", viewCommand}, {"keygen", keygenCommand},
         {"rig", rigCommand}, {"calibrate", calibrateCommand}};
     const auto command = commands.find(argv[1]);
     if (command == commands.end()) {
-        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, view, ctl, keygen, info, noise, record, import, devices, rig, calibrate, train, fit-awb, eval, bench; see --help)\n";
+        std::cerr << "stereoisp: unknown command '" << argv[1] << "' (synth, sub, view, ctl, keygen, info, noise, shading, record, import, devices, rig, calibrate, train, fit-awb, eval, bench; see --help)\n";
         return 2;
     }
     try {
