@@ -87,7 +87,8 @@ CommandLine daemonCommandLine() {
         {"white-balance", "WB", "linear raw: auto (estimated per frame by the shipped awb_linear model, smoothed over time) or R,G,B gains (default: "
                                 "the recording's or --colour-matrix camera's metadata)"},
         {"lens-shading", "FILE", "linear raw: correct the primary lens's vignetting and colour shading with this table "
-                                 "(`stereoisp shading` from flat-field captures; default: none)"},
+                                 "(`stereoisp shading` from flat-field captures), or none (default: the recording's "
+                                 "table, e.g. a DNG's GainMap, when it has one)"},
         {"frame-id", "ID", "frame id of the primary camera in published camera models (default stereoisp_primary)"},
         {"version", "", "print the version and exit"},
     };
@@ -301,14 +302,15 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
                         &colour.whiteBalance[2]);
         std::optional<WhiteBalanceModel> automatic;
         if (config.whiteBalance == "auto") automatic = WhiteBalanceModel::load(whiteBalanceModelPath());
-        std::optional<LensShading> shading;
-        if (!config.lensShading.empty())
+        std::optional<LensShading> shading = sensor.lensShading;  // the recording's, when it has one
+        if (config.lensShading == "none") shading.reset();
+        else if (!config.lensShading.empty())
             shading = readLensShading(config.lensShading, "primary",
                                       cv::Size(static_cast<int>(sensor.width), static_cast<int>(sensor.height)));
         return makeLinearColourRestorer(std::move(inner), config.restorer.rfind("fused-", 0) == 0, colour,
                                         std::move(automatic), std::move(shading));
     }
-    if (!config.lensShading.empty())
+    if (!config.lensShading.empty() && config.lensShading != "none")
         throw UsageError("--lens-shading corrects a sensor's linear raw; this source delivers the paper's sRGB mosaics, "
                          "which have no lens");
     if (config.restorer == "bilinear") return makeBilinearRestorer();

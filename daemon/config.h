@@ -39,7 +39,7 @@ struct DaemonConfig {
     std::string logLevel = "info";
     std::string frameId = "stereoisp_primary";
     std::string whiteBalance;            // linear raw: "" = the metadata's, "auto", or "R,G,B" gains
-    std::string lensShading;             // linear raw: the lens shading file (`stereoisp shading`); "" = none
+    std::string lensShading;             // linear raw: a lens shading file, "none", or "" = the source's table if any
     bool publishRectified = false;
     bool publishSingle = false;
     bool publishDepth = false;

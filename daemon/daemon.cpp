@@ -58,8 +58,8 @@ void writePng(const std::filesystem::path& path, const cv::Mat& image) {
 const std::vector<std::string>& Daemon::liveKeys() {
     static const std::vector<std::string> keys{"matcher",       "no-fill",        "max-disparity", "min-depth",
                                                "restorer",      "model",          "device",        "precision",
-                                               "self-ensemble", "white-balance",  "rgb-encoding",  "stats-interval",
-                                               "log-level"};
+                                               "self-ensemble", "white-balance",  "lens-shading",  "rgb-encoding",
+                                               "stats-interval", "log-level"};
     return keys;
 }
 
@@ -285,6 +285,7 @@ std::vector<v1::Setting> Daemon::settings() const {
     add("precision", config_.precision);
     add("self-ensemble", std::to_string(config_.selfEnsemble));
     add("white-balance", config_.whiteBalance);
+    add("lens-shading", config_.lensShading);
     add("rgb-encoding", config_.rgb16 ? "rgb16" : "rgb8");
     add("stats-interval", std::to_string(config_.statsIntervalMs));
     add("log-level", config_.logLevel);

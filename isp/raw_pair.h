@@ -16,6 +16,7 @@
 
 #include "isp/bayer_format.h"
 #include "isp/colour.h"
+#include "isp/lens_shading.h"
 #include "isp/noise.h"
 #include "isp/source_stats.h"
 #include "isp/stereo_rig.h"
@@ -35,6 +36,10 @@ struct SensorInfo {
     // Set when the samples are linear light (a sensor, PROTOCOL section 6), not the paper's
     // mosaicked sRGB: the colour stages to apply after restoration.
     std::optional<ColourMetadata> colour;
+    // Linear raw: the lenses' shading gains when the source knows them (a recording's header,
+    // from a DNG's GainMap or `stereoisp shading`); stereoispd applies the primary's.
+    std::optional<LensShading> lensShading;
+    std::optional<LensShading> secondaryLensShading;
 };
 
 struct Timestamp {

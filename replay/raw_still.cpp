@@ -10,6 +10,7 @@
 #include <libraw/libraw.h>
 
 #include "common/isolated_call.h"
+#include "replay/dng_gain_map.h"
 
 namespace stereoisp {
 namespace {
@@ -82,6 +83,14 @@ std::string encode(const RawStill& still) {
     out.put(still.iso);
     out.putBytes(still.camera.data(), still.camera.size());
     out.putBytes(still.samples.data(), still.samples.size() * sizeof(uint16_t));
+    out.put(still.gainMaps);
+    out.putBytes(still.lensShadingNote.data(), still.lensShadingNote.size());
+    out.put(still.lensShading.has_value());
+    if (still.lensShading) {
+        out.put(still.lensShading->grid().width);
+        out.put(still.lensShading->grid().height);
+        for (const cv::Mat& gains : still.lensShading->gains) out.putBytes(gains.ptr<float>(), gains.total() * sizeof(float));
+    }
     return out.take();
 }
 
@@ -108,6 +117,22 @@ RawStill decode(const std::string& bytes, const std::string& name) {
     if (size != static_cast<std::size_t>(still.width) * still.height * sizeof(uint16_t)) in.fail();
     still.samples.resize(size / sizeof(uint16_t));
     std::memcpy(still.samples.data(), samples, size);
+    still.gainMaps = in.get<int>();
+    const char* note = in.getBytes(size);
+    still.lensShadingNote.assign(note, size);
+    if (in.get<bool>()) {
+        LensShading shading;
+        shading.imageSize = {static_cast<int>(still.width), static_cast<int>(still.height)};
+        const int cols = in.get<int>(), rows = in.get<int>();
+        if (cols < 2 || rows < 2 || cols > 4096 || rows > 4096) in.fail();
+        for (cv::Mat& gains : shading.gains) {
+            const char* values = in.getBytes(size);
+            if (size != static_cast<std::size_t>(cols) * rows * sizeof(float)) in.fail();
+            gains = cv::Mat(rows, cols, CV_32FC1);
+            std::memcpy(gains.ptr<float>(), values, size);
+        }
+        still.lensShading = std::move(shading);
+    }
     in.expectEnd();
     return still;
 }
@@ -251,6 +276,11 @@ RawStill decodeRawStillInProcess(const void* bytes, std::size_t size, const std:
     still.camera = trimmed(d.idata.make) + " " + trimmed(d.idata.model);
     still.exposureUs = d.other.shutter > 0 ? d.other.shutter * 1e6 : 0;
     still.iso = d.other.iso_speed;
+    const DngGainMaps maps = readDngGainMaps(bytes, size, {static_cast<int>(still.width), static_cast<int>(still.height)},
+                                             still.format);
+    still.lensShading = maps.shading;
+    still.gainMaps = maps.maps;
+    still.lensShadingNote = maps.note;
     return still;
 }
 

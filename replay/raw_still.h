@@ -13,6 +13,7 @@
 
 #include "isp/bayer_format.h"
 #include "isp/colour.h"
+#include "isp/lens_shading.h"
 
 namespace stereoisp {
 
@@ -39,6 +40,11 @@ struct RawStill {
     // hasColourMatrix is false when the file has none (identity then, and the import says so).
     ColourMetadata colour;
     bool hasColourMatrix = false;
+    // A DNG's GainMaps (lens shading) as a table of the visible area; gainMaps counts them, and
+    // lensShadingNote says why maps that were there gave no table.
+    std::optional<LensShading> lensShading;
+    int gainMaps = 0;
+    std::string lensShadingNote;
     std::string camera;              // make and model
     double exposureUs = 0;           // 0 when unknown
     double iso = 0;

@@ -44,6 +44,10 @@ v1::RecordingHeader headerForSensor(const SensorInfo& sensor, const RecorderOpti
     else header.mutable_calibration()->clear_rig();
     if (sensor.colour) *header.mutable_colour() = colourToMessage(*sensor.colour);
     else header.clear_colour();
+    if (sensor.lensShading) *header.mutable_primary_lens_shading() = lensShadingToMessage(*sensor.lensShading);
+    else header.clear_primary_lens_shading();
+    if (sensor.secondaryLensShading) *header.mutable_secondary_lens_shading() = lensShadingToMessage(*sensor.secondaryLensShading);
+    else header.clear_secondary_lens_shading();
     if (!options.provenance.empty()) header.set_provenance(options.provenance);
     header.set_created_by("stereoisp 0.1.0 recorder");
     header.set_created_wall_ns(wallNowNs());

@@ -131,6 +131,46 @@ std::optional<ColourMetadata> colourFromMessage(const v1::ColourInfo& message) {
     return colour;
 }
 
+v1::LensShadingTable lensShadingToMessage(const LensShading& shading) {
+    v1::LensShadingTable message;
+    message.set_image_width(static_cast<uint32_t>(shading.imageSize.width));
+    message.set_image_height(static_cast<uint32_t>(shading.imageSize.height));
+    message.set_grid_width(static_cast<uint32_t>(shading.grid().width));
+    message.set_grid_height(static_cast<uint32_t>(shading.grid().height));
+    google::protobuf::RepeatedField<float>* tables[3] = {message.mutable_red(), message.mutable_green(),
+                                                         message.mutable_blue()};
+    for (int c = 0; c < 3; ++c) {
+        const cv::Mat gains = shading.gains[c].isContinuous() ? shading.gains[c] : shading.gains[c].clone();
+        tables[c]->Add(gains.ptr<float>(), gains.ptr<float>() + gains.total());
+    }
+    return message;
+}
+
+std::optional<LensShading> lensShadingFromMessage(const v1::LensShadingTable& message) {
+    if (message.ByteSizeLong() == 0) return std::nullopt;
+    const uint32_t cols = message.grid_width(), rows = message.grid_height();
+    if (cols < 2 || rows < 2 || cols > 1024 || rows > 1024)
+        throw std::invalid_argument("a " + std::to_string(cols) + "x" + std::to_string(rows) +
+                                    " grid (2x2 to 1024x1024 cells)");
+    if (message.image_width() == 0 || message.image_height() == 0 || message.image_width() > 16384 ||
+        message.image_height() > 16384)
+        throw std::invalid_argument("an image size of " + std::to_string(message.image_width()) + "x" +
+                                    std::to_string(message.image_height()));
+    LensShading shading;
+    shading.imageSize = {static_cast<int>(message.image_width()), static_cast<int>(message.image_height())};
+    const google::protobuf::RepeatedField<float>* tables[3] = {&message.red(), &message.green(), &message.blue()};
+    const char* names[3] = {"red", "green", "blue"};
+    for (int c = 0; c < 3; ++c) {
+        if (static_cast<uint32_t>(tables[c]->size()) != cols * rows)
+            throw std::invalid_argument(std::to_string(tables[c]->size()) + " " + names[c] + " gains for " +
+                                        std::to_string(cols) + "x" + std::to_string(rows) + " cells");
+        shading.gains[c] = cv::Mat(static_cast<int>(rows), static_cast<int>(cols), CV_32FC1);
+        std::copy(tables[c]->begin(), tables[c]->end(), shading.gains[c].ptr<float>());
+    }
+    validateLensShading(shading);
+    return shading;
+}
+
 SensorInfo sensorInfoFromHeader(const v1::RecordingHeader& header, const std::string& file) {
     const auto order = BayerFormat::orderFromString(header.cfa());
     if (!order) throw RecordingError(file + ": unknown CFA order '" + header.cfa() + "' (expected RGGB, BGGR, GRBG or GBRG)");
@@ -162,6 +202,17 @@ SensorInfo sensorInfoFromHeader(const v1::RecordingHeader& header, const std::st
     } catch (const std::invalid_argument& e) {
         throw RecordingError(file + ": colour: " + e.what());
     }
+    try {
+        sensor.lensShading = lensShadingFromMessage(header.primary_lens_shading());
+        sensor.secondaryLensShading = lensShadingFromMessage(header.secondary_lens_shading());
+    } catch (const std::invalid_argument& e) {
+        throw RecordingError(file + ": lens shading: " + e.what());
+    }
+    for (const auto* shading : {&sensor.lensShading, &sensor.secondaryLensShading})
+        if (*shading && (*shading)->imageSize != cv::Size(static_cast<int>(sensor.width), static_cast<int>(sensor.height)))
+            throw RecordingError(file + ": lens shading describes " + std::to_string((*shading)->imageSize.width) + "x" +
+                                 std::to_string((*shading)->imageSize.height) + ", the frames are " +
+                                 std::to_string(sensor.width) + "x" + std::to_string(sensor.height));
     if (header.calibration().has_rig()) {
         try {
             sensor.rig = rigFromMessage(header.calibration().rig());

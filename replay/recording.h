@@ -49,6 +49,10 @@ StereoRig rigFromMessage(const v1::StereoRigModel& message);
 // are not positive and finite, or a matrix that is singular or non-finite.
 v1::ColourInfo colourToMessage(const ColourMetadata& colour);
 std::optional<ColourMetadata> colourFromMessage(const v1::ColourInfo& message);
+// A lens shading table in the schema and back; lensShadingFromMessage returns nullopt for an
+// empty message and throws std::invalid_argument naming what is wrong.
+v1::LensShadingTable lensShadingToMessage(const LensShading& shading);
+std::optional<LensShading> lensShadingFromMessage(const v1::LensShadingTable& message);
 
 // The file header bytes: magic, size, CRC and the serialised header.
 std::string encodeFileHeader(const v1::RecordingHeader& header);

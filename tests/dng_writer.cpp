@@ -1,5 +1,6 @@
 #include "dng_writer.h"
 
+#include <cstring>
 #include <stdexcept>
 
 #include <tiffio.h>
@@ -37,6 +38,13 @@ void writeDng(const std::filesystem::path& file, const DngContent& c) {
     TIFFSetField(tif, TIFFTAG_COLORMATRIX1, 9, matrix);
     TIFFSetField(tif, TIFFTAG_ASSHOTNEUTRAL, 3, neutral);
     TIFFSetField(tif, TIFFTAG_CALIBRATIONILLUMINANT1, 21);  // D65
+    if (!c.opcodeList2.empty()) {
+        // libtiff does not know the DNG 1.3 opcode tags: declared here as what they are.
+        static const TIFFFieldInfo opcodeList2[] = {
+            {51009, TIFF_VARIABLE2, TIFF_VARIABLE2, TIFF_UNDEFINED, FIELD_CUSTOM, 1, 1, const_cast<char*>("OpcodeList2")}};
+        TIFFMergeFieldInfo(tif, opcodeList2, 1);
+        TIFFSetField(tif, 51009, static_cast<uint32_t>(c.opcodeList2.size()), c.opcodeList2.data());
+    }
     std::vector<uint16_t> row(c.width);
     for (unsigned y = 0; y < c.height; ++y) {
         for (unsigned x = 0; x < c.width; ++x) row[x] = c.samples[static_cast<std::size_t>(y) * c.width + x];
@@ -46,6 +54,36 @@ void writeDng(const std::filesystem::path& file, const DngContent& c) {
         }
     }
     TIFFClose(tif);
+}
+
+std::vector<uint8_t> gainMapOpcodes(const std::vector<DngGainMap>& maps) {
+    std::vector<uint8_t> out;
+    auto u32 = [&](uint32_t v) {
+        for (int shift = 24; shift >= 0; shift -= 8) out.push_back(static_cast<uint8_t>(v >> shift));
+    };
+    auto f64 = [&](double v) {
+        uint64_t bits;
+        std::memcpy(&bits, &v, sizeof bits);
+        u32(static_cast<uint32_t>(bits >> 32));
+        u32(static_cast<uint32_t>(bits));
+    };
+    auto f32 = [&](float v) {
+        uint32_t bits;
+        std::memcpy(&bits, &v, sizeof bits);
+        u32(bits);
+    };
+    u32(static_cast<uint32_t>(maps.size()));
+    for (const DngGainMap& m : maps) {
+        u32(9);             // GainMap
+        u32(0x01030000);    // DNG 1.3
+        u32(0);             // flags
+        u32(static_cast<uint32_t>(76 + 4 * m.gains.size()));
+        for (uint32_t v : {m.top, m.left, m.bottom, m.right, 0u, 1u, m.rowPitch, m.colPitch, m.pointsV, m.pointsH}) u32(v);
+        for (double v : {m.spacingV, m.spacingH, m.originV, m.originH}) f64(v);
+        u32(1);             // map planes
+        for (float g : m.gains) f32(g);
+    }
+    return out;
 }
 
 }  // namespace stereoisp::fixtures

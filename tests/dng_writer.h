@@ -20,8 +20,20 @@ struct DngContent {
     std::array<double, 3> asShotNeutral{1, 1, 1};  // camera RGB of a neutral (1 / gains)
     std::array<double, 9> colorMatrix1{1, 0, 0, 0, 1, 0, 0, 0, 1};  // XYZ -> camera, D65
     std::string make = "StereoISP", model = "Test Sensor";
+    std::vector<uint8_t> opcodeList2;          // OpcodeList2 as stored (gainMapOpcodes); empty: none
 };
 
 void writeDng(const std::filesystem::path& file, const DngContent& content);
+
+// One GainMap opcode (DNG 1.3, opcode 9) on plane 0: `gains` holds pointsV x pointsH values,
+// row-major, at relative positions origin + index * spacing of the rectangle.
+struct DngGainMap {
+    uint32_t top = 0, left = 0, bottom = 0, right = 0, rowPitch = 1, colPitch = 1;
+    uint32_t pointsV = 0, pointsH = 0;
+    double spacingV = 0, spacingH = 0, originV = 0, originH = 0;
+    std::vector<float> gains;
+};
+// An OpcodeList2 of these maps, big-endian as the DNG specification stores opcode lists.
+std::vector<uint8_t> gainMapOpcodes(const std::vector<DngGainMap>& maps);
 
 }  // namespace stereoisp::fixtures

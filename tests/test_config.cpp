@@ -314,6 +314,20 @@ TEST(DaemonConfig, LensShadingServesLinearRawOfItsOwnSize) {
     EXPECT_NE(sized.find(file), std::string::npos) << sized;
     EXPECT_NE(sized.find("describes 64x48 frames, the sensor delivers 640x480"), std::string::npos) << sized;
     EXPECT_NE(failure(config, srgb).find("--lens-shading corrects a sensor's linear raw"), std::string::npos);
+    // A recording's own table (a DNG's GainMap) by default; `none` turns it off.
+    SensorInfo carried = linear;
+    carried.lensShading = shading;
+    auto appliesShading = [&](const DaemonConfig& c, const SensorInfo& sensor) {
+        auto r = makeRestorer(c, sensor);
+        r->restore({frame, nullptr, sensor.format, noise});
+        return r->colourUsed()->lensShading;
+    };
+    const DaemonConfig plain = parse({"--source", "replay:x", "--restorer", "bilinear"});
+    const DaemonConfig none = parse({"--source", "replay:x", "--restorer", "bilinear", "--lens-shading", "none"});
+    EXPECT_TRUE(appliesShading(plain, carried));
+    EXPECT_FALSE(appliesShading(none, carried));
+    EXPECT_FALSE(appliesShading(plain, linear));
+    EXPECT_NO_THROW(makeRestorer(none, srgb));
     const std::string missing = (dir / "none.yml").string();
     EXPECT_NE(failure(parse({"--source", "replay:x", "--restorer", "bilinear", "--lens-shading", missing.c_str()}), linear)
                   .find("cannot read"),

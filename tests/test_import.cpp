@@ -16,6 +16,7 @@
 #include "process.h"
 #include "recording_fixture.h"
 #include "replay/raw_still.h"
+#include "vignette.h"
 
 using namespace stereoisp;
 using namespace stereoisp::fixtures;
@@ -31,10 +32,13 @@ const std::filesystem::path kScenes = std::filesystem::path(STEREOISP_DATA_DIR) 
 const cv::Matx33d kRgbToXyz(0.4124564, 0.3575761, 0.1804375, 0.2126729, 0.7151522, 0.0721750, 0.0193339, 0.1191920,
                             0.9503041);
 
-// A linear raw still of `rgb` as a 12-bit sensor with black 256 would deliver it.
-DngContent stillOf(const cv::Mat& rgb, const LinearRawMetadata& metadata, const NoiseParams& noise, uint64_t seed) {
+// A linear raw still of `rgb` as a 12-bit sensor with black 256 would deliver it (through
+// the vignetting lens of tests/vignette.h when `lens`).
+DngContent stillOf(const cv::Mat& rgb, const LinearRawMetadata& metadata, const NoiseParams& noise, uint64_t seed,
+                   bool lens = false) {
     const BayerFormat rggb(BayerFormat::Order::RGGB, 12);
     cv::Mat mosaic = mosaicFromRgb(unprocessToLinear(rgb, metadata), rggb);
+    if (lens) mosaic = vignetted(mosaic, rggb);
     std::mt19937_64 rng(seed);
     addNoise(mosaic, noise, rng);
     DngContent dng;
@@ -50,6 +54,29 @@ DngContent stillOf(const cv::Mat& rgb, const LinearRawMetadata& metadata, const 
     const cv::Matx33d xyzToCamera = metadata.rgbToCamera * kRgbToXyz.inv();
     for (int i = 0; i < 9; ++i) dng.colorMatrix1[i] = xyzToCamera(i / 3, i % 3);
     return dng;
+}
+
+// The GainMaps a phone writes for that lens: one per CFA position (pitch 2), 9x7 points over
+// the frame, each the inverse of the lens's fall-off for the position's colour (RGGB).
+std::vector<uint8_t> lensGainMaps(unsigned width, unsigned height) {
+    const BayerFormat rggb(BayerFormat::Order::RGGB, 12);
+    std::vector<DngGainMap> maps;
+    for (uint32_t py = 0; py < 2; ++py)
+        for (uint32_t px = 0; px < 2; ++px) {
+            DngGainMap m;
+            m.top = py, m.left = px, m.bottom = height, m.right = width, m.rowPitch = 2, m.colPitch = 2;
+            m.pointsV = 7, m.pointsH = 9, m.spacingV = 1.0 / 6, m.spacingH = 1.0 / 8;
+            const int colour = static_cast<int>(rggb.colourAt(static_cast<int>(px), static_cast<int>(py)));
+            for (uint32_t i = 0; i < m.pointsV; ++i)
+                for (uint32_t j = 0; j < m.pointsH; ++j) {
+                    // The map's point (i, j) sits at (i / 6, j / 8) of the image, relative.
+                    const double y = i * m.spacingV * height - 0.5, x = j * m.spacingH * width - 0.5;
+                    m.gains.push_back(static_cast<float>(1 / vignette(colour, x, y, cv::Size(static_cast<int>(width),
+                                                                                              static_cast<int>(height)))));
+                }
+            maps.push_back(std::move(m));
+        }
+    return gainMapOpcodes(maps);
 }
 
 LinearRawMetadata cameraWithUnitGreenGain(uint64_t seed) {
@@ -249,4 +276,73 @@ TEST(Import, MismatchedStillsAreNamedAndNoRecordingIsLeft) {
     const ProcessResult odd = runProcess({kTool, "import", (dir / "p.dng").string(), "--out", out.string()}, dir / "o");
     EXPECT_EQ(odd.status, 2);
     EXPECT_NE(odd.err.find("stills come in pairs"), std::string::npos) << odd.err;
+}
+
+// A DNG that states its lens's shading as GainMaps (phones do): the import keeps them as the
+// recording's table, and stereoispd applies it unless told `--lens-shading none`.
+TEST(Import, ADngsGainMapsCorrectItsLensThroughTheDaemon) {
+    TempDir dir;
+    const StereoScene scene = loadStereoScene(findStereoScenes(kScenes / "ArtL")[0]);
+    const cv::Rect crop(10, 10, 320, 240);
+    const LinearRawMetadata metadata = cameraWithUnitGreenGain(7);
+    const NoiseParams noise{2e-4, 1e-6};
+    DngContent left = stillOf(scene.left(crop).clone(), metadata, noise, 1, true);
+    DngContent right = stillOf(scene.right(crop).clone(), metadata, noise, 2, true);
+    left.opcodeList2 = right.opcodeList2 = lensGainMaps(320, 240);
+    writeDng(dir / "left.dng", left);
+    writeDng(dir / "right.dng", right);
+
+    const RawStill still = readRawStill(dir / "left.dng");
+    EXPECT_EQ(still.gainMaps, 4);
+    ASSERT_TRUE(still.lensShading) << still.lensShadingNote;
+    const cv::Mat gains = lensShadingGainMap(*still.lensShading);
+    const cv::Size size(320, 240);
+    for (const cv::Point p : {cv::Point(0, 0), cv::Point(160, 120), cv::Point(300, 30), cv::Point(319, 239)})
+        for (int c = 0; c < 3; ++c)
+            EXPECT_NEAR(gains.at<cv::Vec3f>(p)[c] * vignette(c, p.x, p.y, size), 1.0, 0.02) << p << " colour " << c;
+
+    const auto file = dir / "lens.sisp";
+    const ProcessResult imported = runProcess({kTool, "import", (dir / "left.dng").string(), (dir / "right.dng").string(),
+                                               "--out", file.string(), "--max-disparity", "64"},
+                                              dir / "import");
+    ASSERT_EQ(imported.status, 0) << imported.err;
+    EXPECT_NE(imported.out.find("lens shading: 4 GainMap(s) in"), std::string::npos) << imported.out;
+    RecordingReader reader(file);
+    ASSERT_TRUE(reader.sensor().lensShading);
+    ASSERT_TRUE(reader.sensor().secondaryLensShading);
+    const ProcessResult info = runProcess({kTool, "info", file.string()}, dir / "info");
+    EXPECT_NE(info.out.find("lens shading: primary, 32x24 cells"), std::string::npos) << info.out;
+
+    auto developed = [&](const std::string& name, std::vector<std::string> extra) {
+        const std::string endpoint = "ipc://" + (dir / (name + ".ipc")).string();
+        ChildProcess sub({kTool, "sub", endpoint, "--out", (dir / name).string(), "--timeout", "60"}, dir / (name + "-sub"));
+        std::vector<std::string> args{kDaemon, "--source", "replay:" + file.string(), "--rate", "max", "--publish", endpoint,
+                                      "--restorer", "fused-bilinear", "--wait-subscribers", "1", "--wait-timeout", "30"};
+        args.insert(args.end(), extra.begin(), extra.end());
+        const ProcessResult daemon = runProcess(args, dir / (name + "-daemon"), 120s);
+        sub.wait(60s);
+        EXPECT_EQ(daemon.status, 0) << daemon.err;
+        const cv::Mat bgr = cv::imread((dir / name / "rgb_000000.png").string(), cv::IMREAD_COLOR);
+        if (bgr.empty()) return -1.0;
+        cv::Mat rgb;
+        cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+        return psnr8(rgb, toRgb8(scene.left(crop).clone()), 0);
+    };
+    const double corrected = developed("corrected", {}), ignored = developed("ignored", {"--lens-shading", "none"});
+    std::printf("  a vignetted DNG pair through stereoispd (fused-bilinear): %.2f dB with its GainMaps, %.2f dB without\n",
+                corrected, ignored);
+    EXPECT_GT(corrected, ignored + 3);
+
+    // Maps that cannot be used cost the table, named, not the import.
+    DngContent broken = left;
+    broken.opcodeList2.resize(broken.opcodeList2.size() - 40);  // the last map's gains cut off
+    writeDng(dir / "broken.dng", broken);
+    const RawStill cut = readRawStill(dir / "broken.dng");
+    EXPECT_FALSE(cut.lensShading);
+    EXPECT_NE(cut.lensShadingNote.find("cut short"), std::string::npos) << cut.lensShadingNote;
+    const ProcessResult partly = runProcess({kTool, "import", (dir / "broken.dng").string(), (dir / "right.dng").string(),
+                                             "--out", (dir / "partly.sisp").string()},
+                                            dir / "partly");
+    EXPECT_EQ(partly.status, 0) << partly.err;
+    EXPECT_NE(partly.out.find("lens shading: none kept from"), std::string::npos) << partly.out;
 }

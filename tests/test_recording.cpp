@@ -242,3 +242,43 @@ TEST(Recording, DisparityHintBeyondTheMatchersRangeIsRefused) {
         EXPECT_NE(std::string(e.what()).find("disparity hint 100000"), std::string::npos) << e.what();
     }
 }
+
+// The lenses' shading tables travel in the header; a table that cannot be one, or one of
+// another frame size, refuses the recording by name.
+TEST(Recording, LensShadingTablesRoundTripAndBadOnesAreNamed) {
+    TempDir dir;
+    LensShading shading;
+    shading.imageSize = {16, 8};
+    for (int c = 0; c < 3; ++c) shading.gains[c] = cv::Mat(2, 4, CV_32FC1, cv::Scalar(1.0f + 0.25f * c));
+    shading.gains[1].at<float>(1, 3) = 2.5f;
+    v1::RecordingHeader header = smallHeader();
+    *header.mutable_colour() = colourToMessage(ColourMetadata{});
+    *header.mutable_primary_lens_shading() = lensShadingToMessage(shading);
+    writeFile(dir / "a.sisp", encodeFileHeader(header) + encodeRecord(smallRecord(0)));
+    RecordingReader reader(dir / "a.sisp");
+    ASSERT_TRUE(reader.sensor().lensShading);
+    EXPECT_FALSE(reader.sensor().secondaryLensShading);
+    EXPECT_EQ(reader.sensor().lensShading->grid(), cv::Size(4, 2));
+    EXPECT_FLOAT_EQ(reader.sensor().lensShading->gains[1].at<float>(1, 3), 2.5f);
+    EXPECT_FLOAT_EQ(reader.sensor().lensShading->gains[2].at<float>(0, 0), 1.5f);
+
+    auto refusal = [&](v1::RecordingHeader bad) {
+        writeFile(dir / "bad.sisp", encodeFileHeader(bad) + encodeRecord(smallRecord(0)));
+        try {
+            RecordingReader broken(dir / "bad.sisp");
+        } catch (const RecordingError& e) {
+            return std::string(e.what());
+        }
+        return std::string();
+    };
+    v1::RecordingHeader shortTable = header;
+    shortTable.mutable_primary_lens_shading()->mutable_blue()->RemoveLast();
+    EXPECT_NE(refusal(shortTable).find("lens shading: 7 blue gains for 4x2 cells"), std::string::npos);
+    v1::RecordingHeader notAGain = header;
+    notAGain.mutable_secondary_lens_shading()->CopyFrom(header.primary_lens_shading());
+    notAGain.mutable_secondary_lens_shading()->set_red(0, -1.0f);
+    EXPECT_NE(refusal(notAGain).find("red gain"), std::string::npos);
+    v1::RecordingHeader otherSize = header;
+    otherSize.mutable_primary_lens_shading()->set_image_width(32);
+    EXPECT_NE(refusal(otherSize).find("lens shading describes 32x8, the frames are 16x8"), std::string::npos);
+}

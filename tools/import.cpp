@@ -68,8 +68,8 @@ int importCommand(int argc, char** argv) {
                     "       stereoisp import --list PAIRS.txt --out FILE\n\n"
                     "Imports raw stills of a two-camera rig (DNG from rpicam-still --raw, phones and cameras, or\n"
                     "any raw format LibRaw reads) into a recording that stereoispd replays as linear raw: black and\n"
-                    "white levels, CFA order, as-shot white balance and the colour matrix come from the files; the\n"
-                    "noise model from --noise-a/--noise-b or, without them, estimated from the first primary. Pairs\n"
+                    "white levels, CFA order, as-shot white balance, the colour matrix and a DNG's lens shading\n"
+                    "(GainMap opcodes) come from the files; the noise model from --noise-a/--noise-b or, without them, estimated from the first primary. Pairs\n"
                     "are given in order (primary first) or one 'PRIMARY SECONDARY' line each in --list.",
                     {{"out", "FILE", "recording to write (.sisp)"},
                      {"list", "FILE", "pairs, one 'PRIMARY SECONDARY' per line (# comments)"},
@@ -122,6 +122,17 @@ int importCommand(int argc, char** argv) {
         sensor.noise = fit.params;
         std::printf("noise estimated from %s: a=%.4g b=%.4g (%d brightness levels)\n", pairs.front().primary.c_str(),
                     fit.params.a, fit.params.b, fit.bins);
+    }
+    // The lenses' shading as the files state it (GainMaps), from the first pair: one rig.
+    const RawStill& firstSecondary = stills.front().second;
+    sensor.lensShading = first.lensShading;
+    sensor.secondaryLensShading = firstSecondary.lensShading;
+    for (const auto& [still, file] : {std::pair{&first, &pairs.front().primary}, std::pair{&firstSecondary, &pairs.front().secondary}}) {
+        if (still->lensShading)
+            std::printf("lens shading: %d GainMap(s) in %s, kept as a %dx%d table (stereoispd applies the primary's)\n",
+                        still->gainMaps, file->c_str(), still->lensShading->grid().width, still->lensShading->grid().height);
+        else if (!still->lensShadingNote.empty())
+            std::printf("lens shading: none kept from %s: %s\n", file->c_str(), still->lensShadingNote.c_str());
     }
     std::printf("%s, %ux%u %s, %u bits, black %u, white %u, white balance %.3f %.3f %.3f%s\n", first.camera.c_str(),
                 first.width, first.height, BayerFormat::orderName(first.format.order()).c_str(), first.format.bitDepth(),

@@ -174,6 +174,17 @@ int infoCommand(int argc, char** argv) {
         std::cout << "colour:      linear raw, white balance " << sensor.colour->whiteBalance[0] << ", "
                   << sensor.colour->whiteBalance[1] << ", " << sensor.colour->whiteBalance[2]
                   << ", colour matrix to sRGB given\n";
+    for (const auto& [camera, shading] : {std::pair{"primary", &sensor.lensShading}, std::pair{"secondary", &sensor.secondaryLensShading}})
+        if (*shading) {
+            double largest = 0;
+            for (const cv::Mat& gains : (*shading)->gains) {
+                double high = 0;
+                cv::minMaxLoc(gains, nullptr, &high);
+                largest = std::max(largest, high);
+            }
+            std::cout << "lens shading: " << camera << ", " << (*shading)->grid().width << "x" << (*shading)->grid().height
+                      << " cells, largest gain " << largest << "\n";
+        }
     if (sensor.rig)
         std::cout << "rig:         calibrated, rectified focal " << sensor.rig->focal() << " px, baseline "
                   << sensor.rig->baseline() << " m\n";
