@@ -15,6 +15,7 @@
 #include "daemon/publisher.h"
 #include "datasets/stereo_dataset.h"
 #include "isp/colour.h"
+#include "isp/defective_pixels.h"
 #include "isp/lens_shading.h"
 #include "isp/white_balance.h"
 #include "isp/fusion.h"
@@ -187,6 +188,16 @@ void BM_ColourStages(benchmark::State& state) {
     setSize(state);
 }
 
+// Defective pixel correction of one view (at ingest, both views get it for linear raw).
+void BM_DefectCorrection(benchmark::State& state) {
+    const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+    for (auto _ : state) {
+        cv::Mat mosaic = in.raw.primary.clone();
+        benchmark::DoNotOptimize(correctDefectivePixels(mosaic, kFormat, in.raw.noise));
+    }
+    setSize(state);
+}
+
 // The learned restorers with the shipped single-view model (STEREOISP_SINGLE_MODEL).
 void learnedRestore(benchmark::State& state, LearnedKind kind) {
     const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
@@ -300,6 +311,7 @@ BENCHMARK(BM_RestoreFusedDemosaicNet) LEARNED_SIZES;
 BENCHMARK(BM_RestoreEnsemble)->ArgsProduct({{640}, {480}, {1, 2}, {0}})->ArgsProduct({{640}, {480}, {1, 2, 4, 8}, {1}})
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Publish) SIZES;
+BENCHMARK(BM_DefectCorrection)->Args({640, 480})->Args({1280, 720})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ColourStages)->ArgsProduct({{640}, {480}, {0, 1, 2, 3}})->ArgsProduct({{1280}, {720}, {0, 1, 2, 3}})
     ->Unit(benchmark::kMillisecond);
 // Third argument: 0 = fused-bilinear restorer, 1 = fused-demosaicnet (the daemon's default),

@@ -86,6 +86,8 @@ CommandLine daemonCommandLine() {
         {"depth-filled", "", "depth: include the filled disparities too"},
         {"white-balance", "WB", "linear raw: auto (estimated per frame by the shipped awb_linear model, smoothed over time) or R,G,B gains (default: "
                                 "the recording's or --colour-matrix camera's metadata)"},
+        {"defect-correction", "MODE", "hot and dead samples replaced by their neighbours' median: auto (default: for "
+                                      "linear raw, i.e. cameras, DNGs and linear recordings), on or off"},
         {"lens-shading", "FILE", "linear raw: correct the primary lens's vignetting and colour shading with this table "
                                  "(`stereoisp shading` from flat-field captures), or none (default: the recording's "
                                  "table, e.g. a DNG's GainMap, when it has one)"},
@@ -169,6 +171,10 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
             throw cli.error("white-balance", "--white-balance must be auto or three gains R,G,B in (0, 100], got '" + config.whiteBalance + "'");
     }
     config.lensShading = cli.get("lens-shading");
+    config.defectCorrection = cli.get("defect-correction", config.defectCorrection);
+    if (config.defectCorrection != "auto" && config.defectCorrection != "on" && config.defectCorrection != "off")
+        throw cli.error("defect-correction", "--defect-correction must be auto, on or off, got '" +
+                                                 config.defectCorrection + "'");
     config.publishRectified = cli.getBool("publish-rectified");
     config.publishSingle = cli.getBool("publish-single");
     config.publishDepth = cli.getBool("publish-depth");
@@ -322,6 +328,10 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
                                                                        : LearnedKind::Fused;
     const std::string model = modelPath(config, false);
     return checkedDomain(learnedRestorer(config, kind, model), model, config.restorer, false);
+}
+
+bool correctsDefects(const DaemonConfig& config, const SensorInfo& sensor) {
+    return config.defectCorrection == "on" || (config.defectCorrection == "auto" && sensor.colour.has_value());
 }
 
 Overflow overflowPolicy(const DaemonConfig& config, const PairSource& source) {

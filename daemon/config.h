@@ -39,6 +39,7 @@ struct DaemonConfig {
     std::string logLevel = "info";
     std::string frameId = "stereoisp_primary";
     std::string whiteBalance;            // linear raw: "" = the metadata's, "auto", or "R,G,B" gains
+    std::string defectCorrection = "auto";  // auto (linear raw only), on, off
     std::string lensShading;             // linear raw: a lens shading file, "none", or "" = the source's table if any
     bool publishRectified = false;
     bool publishSingle = false;
@@ -78,5 +79,8 @@ std::string modelDirectory();
 // The shipped automatic white balance (--white-balance auto; fitted by `stereoisp fit-awb`).
 std::string whiteBalanceModelPath();
 Overflow overflowPolicy(const DaemonConfig& config, const PairSource& source);
+// Whether hot and dead samples are corrected at ingest: --defect-correction, where auto means
+// for sensors' linear raw (the paper's synthesised sRGB mosaics have no defects).
+bool correctsDefects(const DaemonConfig& config, const SensorInfo& sensor);
 
 }  // namespace stereoisp

@@ -147,6 +147,8 @@ Daemon::Daemon(std::vector<std::string> args) : args_(std::move(args)), cli_(rea
     options.rectifier = rectifier_.get();
     options.rectifiedOutput = config_.publishRectified;
     options.singleViewOutput = config_.publishSingle;
+    options.correctDefects = correctsDefects(config_, source_->sensor());
+    spdlog::info("defect correction {}", options.correctDefects ? "on" : "off");
     options.onStats = [this](const PipelineSnapshot& stats) {
         {
             std::lock_guard lock(statsMutex_);

@@ -10,6 +10,7 @@
 
 #include "common/clock.h"
 #include "isp/mosaic.h"
+#include "isp/defective_pixels.h"
 #include "isp/rectification.h"
 #include "isp/warp.h"
 
@@ -150,6 +151,11 @@ void Pipeline::ingestLoop() {
                                                sensor.whiteLevel);
                 job.secondary = normaliseSamples(pair->secondary.samples, sensor.width, sensor.height,
                                                  sensor.blackLevel, sensor.whiteLevel);
+                if (options_.correctDefects) {
+                    const NoiseParams noise = pair->noise.value_or(sensor.noise);
+                    correctDefectivePixels(job.primary, sensor.format, noise);
+                    correctDefectivePixels(job.secondary, sensor.format, noise);
+                }
             }))
             continue;
         // The samples are no longer needed (unless for a snapshot); free them before the job

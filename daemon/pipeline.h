@@ -84,6 +84,8 @@ struct PipelineOptions {
     const StereoRectifier* rectifier = nullptr;
     bool rectifiedOutput = false;  // also the RGB and disparity in the rectified frame
     bool singleViewOutput = false;  // also the primary restored alone (costs a second restore)
+    // Hot and dead samples replaced in both views at ingest (isp/defective_pixels.h).
+    bool correctDefects = false;
     std::chrono::milliseconds statsInterval{1000};
     unsigned threads = 0;  // for OpenCV's parallel loops; 0 = leave as is
     // Called on the publish thread after each stats message (the service status, control).

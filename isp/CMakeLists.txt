@@ -20,7 +20,8 @@ add_library(stereoisp_isp STATIC
   rectification.cpp
   colour.cpp
   white_balance.cpp
-  lens_shading.cpp)
+  lens_shading.cpp
+  defective_pixels.cpp)
 target_include_directories(stereoisp_isp PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(stereoisp_isp PUBLIC opencv_core opencv_imgproc PRIVATE opencv_calib3d opencv_photo)
 # The fusion's per-sample loops divide in both arms of a select; GCC vectorises them only when

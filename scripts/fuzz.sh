@@ -12,7 +12,7 @@ runs="${1:-20000}"
 seed="${STEREOISP_FUZZ_SEED:-1}"
 build_dir="${STEREOISP_FUZZ_DIR:-build-fuzz}"
 CC=clang CXX=clang++ cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSTEREOISP_FUZZ=ON >/dev/null
-targets=(recording config calibration messages dng awb)
+targets=(recording config calibration messages dng gain_map awb)
 for target in "${targets[@]}"; do mkdir -p "fuzz/regressions/$target"; done
 cmake --build "$build_dir" --parallel "$(nproc)" --target "${targets[@]/#/fuzz_}"
 failed=0

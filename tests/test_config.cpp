@@ -334,6 +334,18 @@ TEST(DaemonConfig, LensShadingServesLinearRawOfItsOwnSize) {
               std::string::npos);
 }
 
+TEST(DaemonConfig, DefectCorrectionIsForSensorsUnlessSaidOtherwise) {
+    SensorInfo linear, srgb;
+    linear.colour = ColourMetadata{};
+    const DaemonConfig automatic = parse({"--source", "replay:x"});
+    EXPECT_TRUE(correctsDefects(automatic, linear));
+    EXPECT_FALSE(correctsDefects(automatic, srgb)) << "the paper's synthesised mosaics have no defects";
+    EXPECT_TRUE(correctsDefects(parse({"--source", "replay:x", "--defect-correction", "on"}), srgb));
+    EXPECT_FALSE(correctsDefects(parse({"--source", "replay:x", "--defect-correction", "off"}), linear));
+    EXPECT_NE(errorOf({"--source", "replay:x", "--defect-correction", "maybe"}).find("--defect-correction must be auto, on or off"),
+              std::string::npos);
+}
+
 TEST(DaemonConfig, CamerasDeliveringLinearRawTakeAColourMatrix) {
     const DaemonConfig config =
         parse({"--source", "v4l2:/dev/a,/dev/b", "--colour-matrix", "1.8,-0.6,-0.2,-0.3,1.5,-0.2,0.0,-0.5,1.5"});

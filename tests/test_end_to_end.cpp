@@ -79,6 +79,30 @@ protected:
     static inline std::unique_ptr<TempDir> dir_;
 };
 
+// stereoispd (default restorer) on `recording`, `stereoisp sub` writing what arrives; the mean
+// PSNR of the published RGB against the truth `reference` stores, every pixel counted; -1 when
+// a frame is missing.
+double meanPsnrThroughDaemon(const TempDir& dir, const std::string& name, const std::filesystem::path& recording,
+                             RecordingReader& reference, std::vector<std::string> extra) {
+    const std::string endpoint = "ipc://" + (dir / (name + ".ipc")).string();
+    ChildProcess sub({kTool, "sub", endpoint, "--out", (dir / name).string(), "--timeout", "60"}, dir / (name + "-sub"));
+    std::vector<std::string> args{kDaemon, "--source", "replay:" + recording.string(), "--rate", "max", "--publish",
+                                  endpoint, "--wait-subscribers", "1", "--wait-timeout", "30"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const ProcessResult daemon = runProcess(args, dir / (name + "-daemon"), 300s);
+    sub.wait(60s);
+    EXPECT_EQ(daemon.status, 0) << daemon.err;
+    double mean = 0;
+    for (std::size_t i = 0; i < reference.size(); ++i) {
+        const RawPair pair = reference.read(i);
+        cv::Mat bgr = cv::imread((dir / name / fileName("rgb", static_cast<int>(i))).string(), cv::IMREAD_COLOR), rgb;
+        if (bgr.empty()) return -1.0;
+        cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+        mean += psnr8(rgb, pair.truth->primaryRgb, 0) / static_cast<double>(reference.size());
+    }
+    return mean;
+}
+
 }  // namespace
 
 TEST_F(EndToEnd, EveryPairArrivesInOrderAndScoresAboveBilinear) {
@@ -639,29 +663,9 @@ TEST(EndToEnd_Linear, ALensShadingTableFromAFlatFieldFlattensThePublishedImages)
     const ProcessResult measured = runProcess({kTool, "shading", flat.path.string(), "--out", table.string()}, dir / "shading");
     ASSERT_EQ(measured.status, 0) << measured.err << measured.out;
 
-    auto meanPsnr = [&](const std::string& name, std::vector<std::string> extra,
-                        const std::filesystem::path& recording) {
-        const std::string endpoint = "ipc://" + (dir / (name + ".ipc")).string();
-        ChildProcess sub({kTool, "sub", endpoint, "--out", (dir / name).string(), "--timeout", "60"}, dir / (name + "-sub"));
-        std::vector<std::string> args{kDaemon, "--source", "replay:" + recording.string(), "--rate", "max", "--publish",
-                                      endpoint, "--wait-subscribers", "1", "--wait-timeout", "30"};
-        args.insert(args.end(), extra.begin(), extra.end());
-        const ProcessResult daemon = runProcess(args, dir / (name + "-daemon"), 300s);
-        sub.wait(60s);
-        EXPECT_EQ(daemon.status, 0) << daemon.err;
-        double mean = 0;
-        for (std::size_t i = 0; i < reader.size(); ++i) {
-            const RawPair pair = reader.read(i);
-            cv::Mat bgr = cv::imread((dir / name / fileName("rgb", static_cast<int>(i))).string(), cv::IMREAD_COLOR), rgb;
-            if (bgr.empty()) return -1.0;
-            cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
-            mean += psnr8(rgb, pair.truth->primaryRgb, 0) / static_cast<double>(reader.size());
-        }
-        return mean;
-    };
-    const double noLens = meanPsnr("no-lens", {}, clean);
-    const double shaded = meanPsnr("shaded", {}, scenes.path);
-    const double corrected = meanPsnr("corrected", {"--lens-shading", table.string()}, scenes.path);
+    const double noLens = meanPsnrThroughDaemon(dir, "no-lens", clean, reader, {});
+    const double shaded = meanPsnrThroughDaemon(dir, "shaded", scenes.path, reader, {});
+    const double corrected = meanPsnrThroughDaemon(dir, "corrected", scenes.path, reader, {"--lens-shading", table.string()});
     std::printf("  LP100 through a vignetting lens, stereoispd fused-demosaicnet: %.2f dB, with the measured table "
                 "%.2f dB; the scenes without the lens %.2f dB (every pixel counts)\n", shaded, corrected, noLens);
     EXPECT_GT(corrected, shaded + 3);
@@ -673,4 +677,40 @@ TEST(EndToEnd_Linear, ALensShadingTableFromAFlatFieldFlattensThePublishedImages)
                                           dir / "srgb");
     EXPECT_EQ(srgb.status, 2);
     EXPECT_NE(srgb.err.find("--lens-shading corrects a sensor's linear raw"), std::string::npos) << srgb.err;
+}
+
+// Hot and dead samples, as every real sensor has a few (here 0.05 % of them, stuck at white or
+// black), through stereoispd: corrected at ingest by default for linear raw, so the published
+// images are as if the sensor had none; with --defect-correction off each leaves a blob.
+TEST(EndToEnd_Linear, HotAndDeadSamplesAreCorrectedBeforeTheyReachTheImage) {
+    TempDir dir;
+    const auto clean = dir / "lp100.sisp";
+    const ProcessResult synth = runProcess({kTool, "synth", (kData / "stereo/middlebury2014q").string(), "--out",
+                                            clean.string(), "--condition", "LP100", "--crop", "346x276"},
+                                           dir / "synth");
+    ASSERT_EQ(synth.status, 0) << synth.err;
+    RecordingReader reader(clean);
+    const SensorInfo sensor = reader.sensor();
+    RecorderOptions defective;
+    defective.path = dir / "defective.sisp";
+    defective.provenance = "LP100 scenes with 0.05 % of the samples stuck";
+    {
+        PairRecorder recorder(sensor, defective);
+        std::mt19937_64 rng(8);
+        std::uniform_int_distribution<std::size_t> sample(0, std::size_t{sensor.width} * sensor.height - 1);
+        for (std::size_t i = 0; i < reader.size(); ++i) {
+            RawPair pair = reader.read(i);
+            for (auto* samples : {&pair.primary.samples, &pair.secondary.samples})
+                for (std::size_t k = 0; k < samples->size() / 2000; ++k)
+                    (*samples)[sample(rng)] = static_cast<uint16_t>(k % 4 ? sensor.whiteLevel : sensor.blackLevel);
+            recorder.append(pair);
+        }
+    }
+    const double none = meanPsnrThroughDaemon(dir, "none", clean, reader, {});
+    const double corrected = meanPsnrThroughDaemon(dir, "corrected", defective.path, reader, {});
+    const double left = meanPsnrThroughDaemon(dir, "left", defective.path, reader, {"--defect-correction", "off"});
+    std::printf("  LP100 with 0.05 %% stuck samples, stereoispd fused-demosaicnet: %.2f dB corrected, %.2f dB with "
+                "--defect-correction off; without defects %.2f dB\n", corrected, left, none);
+    EXPECT_GT(corrected, left + 1);
+    EXPECT_GT(corrected, none - 0.3);
 }

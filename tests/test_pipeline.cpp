@@ -18,10 +18,10 @@ using namespace stereoisp::fixtures;
 
 namespace {
 
-// `count` pairs of a flat 32x16 grey.
+// `count` pairs of a flat 32x16 grey (with one hot sample in the primary when asked).
 class MemorySource final : public PairSource {
 public:
-    explicit MemorySource(uint64_t count) : count_(count) {
+    explicit MemorySource(uint64_t count, bool hotSample = false) : count_(count), hot_(hotSample) {
         sensor_.width = 32;
         sensor_.height = 16;
         sensor_.format = BayerFormat(BayerFormat::Order::RGGB, 12);
@@ -35,6 +35,7 @@ public:
         pair.sequence = next_++;
         pair.primary.samples.assign(32 * 16, 2000);
         pair.secondary.samples.assign(32 * 16, 2000);
+        if (hot_) pair.primary.samples[5 * 32 + 10] = 4095;
         return pair;
     }
     void stop() override { stopped_ = true; }
@@ -44,6 +45,7 @@ public:
 private:
     SensorInfo sensor_;
     uint64_t count_, next_ = 0;
+    bool hot_;
     std::atomic<bool> stopped_{false};
 };
 
@@ -263,4 +265,33 @@ TEST(Pipeline, ARestorerSwappedInThatUsesBothViewsGetsTheWarpedViewForEveryPair)
     ASSERT_EQ(sink.frames.size(), 2000u);
     EXPECT_GT(needsWarp.restored.load(), 0) << "the replacement never ran";
     EXPECT_EQ(needsWarp.withoutWarp.load(), 0);
+}
+
+// With defect correction the stages after ingest never see a hot sample; without, they do.
+TEST(Pipeline, DefectCorrectionAtIngestHidesAHotSampleFromEveryStage) {
+    class Brightest final : public Restorer {
+    public:
+        std::string name() const override { return "brightest"; }
+        bool usesSecondary() const override { return false; }
+        cv::Mat restore(const RestoreInput& input) override {
+            double high = 0;
+            cv::minMaxLoc(input.primary, nullptr, &high);
+            brightest = std::max(brightest.load(), high);
+            return cv::Mat::zeros(input.primary.size(), CV_32FC3);
+        }
+        std::atomic<double> brightest{0};
+    };
+    for (const bool correct : {false, true}) {
+        MemorySource source(3, true);
+        FlakyMatcher matcher({});
+        Brightest restorer;
+        CollectingSink sink;
+        PipelineOptions options;
+        options.correctDefects = correct;
+        Pipeline pipeline(source, matcher, restorer, sink, options);
+        EXPECT_EQ(pipeline.run(), "");
+        ASSERT_EQ(sink.frames.size(), 3u);
+        if (correct) EXPECT_NEAR(restorer.brightest.load(), 2000.0 / 4095, 1e-3);
+        else EXPECT_DOUBLE_EQ(restorer.brightest.load(), 1.0);
+    }
 }

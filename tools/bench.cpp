@@ -180,6 +180,7 @@ void runPipeline(const DaemonConfig& config, const BenchInput& input, ReplayOpti
     options.threads = 2;
     options.overflow = overflow;
     options.statsInterval = std::chrono::milliseconds(100000);
+    options.correctDefects = correctsDefects(config, source.sensor());  // as stereoispd does
     Pipeline pipeline(source, *matcher, *restorer, sink, options);
     const std::string error = pipeline.run();
     if (!error.empty()) throw std::runtime_error("bench pipeline: " + error);
