@@ -153,8 +153,8 @@ void Pipeline::ingestLoop() {
                                                  sensor.blackLevel, sensor.whiteLevel);
                 if (options_.correctDefects) {
                     const NoiseParams noise = pair->noise.value_or(sensor.noise);
-                    correctDefectivePixels(job.primary, sensor.format, noise);
-                    correctDefectivePixels(job.secondary, sensor.format, noise);
+                    defectsCorrected_ += static_cast<uint64_t>(correctDefectivePixels(job.primary, sensor.format, noise) +
+                                                               correctDefectivePixels(job.secondary, sensor.format, noise));
                 }
             }))
             continue;
@@ -241,6 +241,7 @@ PipelineSnapshot Pipeline::snapshot(bool endOfStream) {
     stats.published = published_;
     stats.dropped = toMatch_.dropped() + toRestore_.dropped() + toPublish_.dropped();
     stats.failed = failed_;
+    stats.defectsCorrected = defectsCorrected_;
     const auto now = std::chrono::steady_clock::now();
     const double seconds = std::chrono::duration<double>(now - lastStats_).count();
     if (seconds > 0) stats.fps = static_cast<double>(stats.published - publishedAtLastStats_) / seconds;
@@ -345,6 +346,9 @@ std::string Pipeline::run() {
     spdlog::info("{} pairs in {:.2f} s ({:.1f} fps), {} acquired, {} dropped, {} failed, latency p50 {:.1f} ms p99 {:.1f} ms",
                  last.published, seconds, static_cast<double>(last.published) / seconds, last.acquired, last.dropped, last.failed,
                  last.latency.p50Ms, last.latency.p99Ms);
+    if (options_.correctDefects)
+        spdlog::info("{} defective samples corrected ({:.1f} a pair)", last.defectsCorrected,
+                     last.acquired ? static_cast<double>(last.defectsCorrected) / static_cast<double>(last.acquired) : 0.0);
     for (const auto& stage : last.stages)
         spdlog::info("  {:<8} mean {:6.2f} ms  p50 {:6.2f} ms  p99 {:6.2f} ms", stage.stage, stage.timing.meanMs,
                      stage.timing.p50Ms, stage.timing.p99Ms);

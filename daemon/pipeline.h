@@ -58,6 +58,7 @@ struct StageStats {
 struct PipelineSnapshot {
     uint64_t acquired = 0, published = 0, dropped = 0;
     uint64_t failed = 0;  // pairs a stage threw on: dropped, the stream went on
+    uint64_t defectsCorrected = 0;  // samples replaced at ingest (PipelineOptions::correctDefects)
     double fps = 0;  // since the previous snapshot
     TimingSummary latency;
     std::vector<StageStats> stages;
@@ -184,7 +185,7 @@ private:
 
     Channel<FrameJob> toMatch_, toRestore_, toPublish_;
     StageTimer ingestTime_, matchTime_, restoreTime_, publishTime_, latency_;
-    std::atomic<uint64_t> acquired_{0}, published_{0}, failed_{0};
+    std::atomic<uint64_t> acquired_{0}, published_{0}, failed_{0}, defectsCorrected_{0};
     std::atomic<bool> stopRequested_{false};
     uint64_t publishedAtLastStats_ = 0;
     std::chrono::steady_clock::time_point lastStats_;

@@ -206,6 +206,7 @@ v1::PipelineStats statsMessage(const PipelineSnapshot& stats) {
     message.set_pairs_published(stats.published);
     message.set_pairs_dropped(stats.dropped);
     message.set_pairs_failed(stats.failed);
+    message.set_defects_corrected(stats.defectsCorrected);
     message.set_fps(stats.fps);
     message.set_latency_p50_ms(stats.latency.p50Ms);
     message.set_latency_p99_ms(stats.latency.p99Ms);

@@ -293,5 +293,6 @@ TEST(Pipeline, DefectCorrectionAtIngestHidesAHotSampleFromEveryStage) {
         ASSERT_EQ(sink.frames.size(), 3u);
         if (correct) EXPECT_NEAR(restorer.brightest.load(), 2000.0 / 4095, 1e-3);
         else EXPECT_DOUBLE_EQ(restorer.brightest.load(), 1.0);
+        EXPECT_EQ(sink.last.defectsCorrected, correct ? 3u : 0u) << "one a pair, counted in the stats";
     }
 }

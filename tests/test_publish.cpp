@@ -68,6 +68,7 @@ TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
     publisher.publish(linear);
     PipelineSnapshot stats;
     stats.published = 1;
+    stats.defectsCorrected = 12;
     stats.endOfStream = true;
     stats.stages = {{"match", {1, 2.0, 2.0, 2.0}}};
     CameraStats lost;
@@ -134,6 +135,7 @@ TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
     ASSERT_TRUE(statsMessage);
     const auto& received = std::get<v1::PipelineStats>(*statsMessage);
     EXPECT_TRUE(received.end_of_stream());
+    EXPECT_EQ(received.defects_corrected(), 12u);
     ASSERT_EQ(received.stages_size(), 1);
     EXPECT_EQ(received.stages(0).stage(), "match");
     ASSERT_EQ(received.cameras_size(), 2);
