@@ -267,11 +267,24 @@ int shadingCommand(int argc, char** argv) {
     if (!sensor.colour)
         throw std::runtime_error(reader.path().string() + " holds the paper's sRGB mosaics, not a sensor's linear raw: "
                                  "lens shading is measured on a camera's flat-field recording");
+    // Summed as they are read: a 12-megapixel sensor's 64 frames would not fit in memory.
+    cv::Mat sums[2];
+    std::size_t frames = 0;
+    for (; frames < std::min(reader.size(), maxFrames); ++frames) {
+        const RawPair pair = reader.read(frames);
+        const RawFrame* both[2] = {&pair.primary, &pair.secondary};
+        for (int v = 0; v < 2; ++v) {
+            const cv::Mat frame = normaliseSamples(both[v]->samples, sensor.width, sensor.height, sensor.blackLevel, sensor.whiteLevel);
+            if (sums[v].empty()) sums[v] = cv::Mat::zeros(frame.size(), CV_64FC1);
+            cv::add(sums[v], frame, sums[v], cv::noArray(), CV_64F);
+        }
+    }
+    if (frames == 0) throw std::runtime_error(reader.path().string() + " holds no intact record");
     std::vector<cv::Mat> views[2];
-    for (std::size_t i = 0; i < std::min(reader.size(), maxFrames); ++i) {
-        const RawPair pair = reader.read(i);
-        views[0].push_back(normaliseSamples(pair.primary.samples, sensor.width, sensor.height, sensor.blackLevel, sensor.whiteLevel));
-        views[1].push_back(normaliseSamples(pair.secondary.samples, sensor.width, sensor.height, sensor.blackLevel, sensor.whiteLevel));
+    for (int v = 0; v < 2; ++v) {
+        cv::Mat mean;
+        sums[v].convertTo(mean, CV_32F, 1.0 / static_cast<double>(frames));
+        views[v].push_back(mean);
     }
     const cv::Size grid(static_cast<int>(cols), static_cast<int>(rows));
     const char* names[] = {"primary", "secondary"};
@@ -284,14 +297,14 @@ int shadingCommand(int argc, char** argv) {
         }
         std::printf("%-10s %zu frames, level %.3f of white at the brightest cell, largest gain %.2f, %d cell gain(s) "
                     "clamped to %.2f, roughness %.2f %%\n",
-                    names[v], views[v].size(), fits[v].referenceLevel, fits[v].largestGain, fits[v].clampedCells, maxGain,
+                    names[v], frames, fits[v].referenceLevel, fits[v].largestGain, fits[v].clampedCells, maxGain,
                     100 * fits[v].roughness);
         if (fits[v].roughness > 0.02)
             std::printf("warning: the %s table is rough (%.1f %% from cell to cell): a flat field gives a smooth one; "
                         "check that the card fills the view, evenly lit and out of focus\n",
                         names[v], 100 * fits[v].roughness);
     }
-    const std::string comment = "lens shading of " + reader.path().filename().string() + " (" + std::to_string(views[0].size()) +
+    const std::string comment = "lens shading of " + reader.path().filename().string() + " (" + std::to_string(frames) +
                                 " frames), stereoisp shading --grid " + std::to_string(cols) + "x" + std::to_string(rows) +
                                 " --max-gain " + cli.get("max-gain", "4");
     writeLensShading(cli.get("out"), fits[0].shading, fits[1].shading, comment);
