@@ -86,12 +86,16 @@ double meanPsnrThroughDaemon(const TempDir& dir, const std::string& name, const 
                              RecordingReader& reference, std::vector<std::string> extra) {
     const std::string endpoint = "ipc://" + (dir / (name + ".ipc")).string();
     ChildProcess sub({kTool, "sub", endpoint, "--out", (dir / name).string(), "--timeout", "60"}, dir / (name + "-sub"));
+    // --hwm: a replay at full rate must not outrun a subscriber writing PNGs on a loaded machine
+    // (ZeroMQ drops what exceeds the high-water mark; CI lost a last frame so once).
     std::vector<std::string> args{kDaemon, "--source", "replay:" + recording.string(), "--rate", "max", "--publish",
-                                  endpoint, "--wait-subscribers", "1", "--wait-timeout", "30"};
+                                  endpoint, "--wait-subscribers", "1", "--wait-timeout", "30", "--hwm", "10000"};
     args.insert(args.end(), extra.begin(), extra.end());
     const ProcessResult daemon = runProcess(args, dir / (name + "-daemon"), 300s);
-    sub.wait(60s);
+    const ProcessResult subscriber = sub.wait(60s);
     EXPECT_EQ(daemon.status, 0) << daemon.err;
+    EXPECT_NE(subscriber.out.find("received " + std::to_string(reference.size()) + " frames"), std::string::npos)
+        << name << ": " << subscriber.out << subscriber.err;
     double mean = 0;
     for (std::size_t i = 0; i < reference.size(); ++i) {
         const RawPair pair = reference.read(i);

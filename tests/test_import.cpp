@@ -317,7 +317,8 @@ TEST(Import, ADngsGainMapsCorrectItsLensThroughTheDaemon) {
         const std::string endpoint = "ipc://" + (dir / (name + ".ipc")).string();
         ChildProcess sub({kTool, "sub", endpoint, "--out", (dir / name).string(), "--timeout", "60"}, dir / (name + "-sub"));
         std::vector<std::string> args{kDaemon, "--source", "replay:" + file.string(), "--rate", "max", "--publish", endpoint,
-                                      "--restorer", "fused-bilinear", "--wait-subscribers", "1", "--wait-timeout", "30"};
+                                      "--restorer", "fused-bilinear", "--wait-subscribers", "1", "--wait-timeout", "30",
+                                      "--hwm", "10000"};  // the subscriber must not be outrun (see test_end_to_end)
         args.insert(args.end(), extra.begin(), extra.end());
         const ProcessResult daemon = runProcess(args, dir / (name + "-daemon"), 120s);
         sub.wait(60s);
