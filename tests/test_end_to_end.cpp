@@ -3,6 +3,7 @@
 // `stereoisp sub` writes what it receives; the images are then scored against the ground
 // truth stored in the recording.
 #include <cmath>
+#include <functional>
 #include <random>
 #include <regex>
 
@@ -105,6 +106,31 @@ double meanPsnrThroughDaemon(const TempDir& dir, const std::string& name, const 
         mean += psnr8(rgb, pair.truth->primaryRgb, 0) / static_cast<double>(reference.size());
     }
     return mean;
+}
+
+// The nine Middlebury 2014 quarter scenes at LP100, cropped to one size, as `stereoisp synth`
+// writes them (linear raw with its colour metadata and the truth), in `dir`.
+std::filesystem::path synthesiseLp100(const TempDir& dir) {
+    const auto file = dir / "lp100.sisp";
+    const ProcessResult synth = runProcess({kTool, "synth", (kData / "stereo/middlebury2014q").string(), "--out",
+                                            file.string(), "--condition", "LP100", "--crop", "346x276"},
+                                           dir / "synth");
+    EXPECT_EQ(synth.status, 0) << synth.err;
+    return file;
+}
+
+// Every record of `reader` through `change`, into a new recording at `path` with the same sensor.
+void rewriteRecording(RecordingReader& reader, const std::filesystem::path& path, const std::string& provenance,
+                      const std::function<void(RawPair&)>& change) {
+    RecorderOptions options;
+    options.path = path;
+    options.provenance = provenance;
+    PairRecorder recorder(reader.sensor(), options);
+    for (std::size_t i = 0; i < reader.size(); ++i) {
+        RawPair pair = reader.read(i);
+        change(pair);
+        recorder.append(pair);
+    }
 }
 
 }  // namespace
@@ -617,11 +643,8 @@ TEST(EndToEnd_Linear, LinearRawIsDevelopedToSrgbWithTheRecordingsColour) {
 // subscribers get is the scene again; without it, dark and tinted corners.
 TEST(EndToEnd_Linear, ALensShadingTableFromAFlatFieldFlattensThePublishedImages) {
     TempDir dir;
-    const auto clean = dir / "lp100.sisp";
-    const ProcessResult synth = runProcess({kTool, "synth", (kData / "stereo/middlebury2014q").string(), "--out",
-                                            clean.string(), "--condition", "LP100", "--crop", "346x276"},
-                                           dir / "synth");
-    ASSERT_EQ(synth.status, 0) << synth.err;
+    const auto clean = synthesiseLp100(dir);
+    ASSERT_FALSE(::testing::Test::HasFailure());
     RecordingReader reader(clean);
     const SensorInfo sensor = reader.sensor();
     ASSERT_TRUE(sensor.colour);
@@ -633,18 +656,11 @@ TEST(EndToEnd_Linear, ALensShadingTableFromAFlatFieldFlattensThePublishedImages)
         return quantiseMosaic(vignetted(mosaic, sensor.format), sensor.blackLevel, sensor.whiteLevel,
                               sensor.format.bitDepth());
     };
-    RecorderOptions scenes;
-    scenes.path = dir / "lens.sisp";
-    scenes.provenance = "LP100 scenes through the vignette of tests/vignette.h";
-    {
-        PairRecorder recorder(sensor, scenes);
-        for (std::size_t i = 0; i < reader.size(); ++i) {
-            RawPair pair = reader.read(i);
-            pair.primary.samples = throughLens(pair.primary.samples);
-            pair.secondary.samples = throughLens(pair.secondary.samples);
-            recorder.append(pair);
-        }
-    }
+    const auto scenes = dir / "lens.sisp";
+    rewriteRecording(reader, scenes, "LP100 scenes through the vignette of tests/vignette.h", [&](RawPair& pair) {
+        pair.primary.samples = throughLens(pair.primary.samples);
+        pair.secondary.samples = throughLens(pair.secondary.samples);
+    });
     RecorderOptions flat;
     flat.path = dir / "flat.sisp";
     flat.provenance = "a white card through the same lens";
@@ -668,8 +684,8 @@ TEST(EndToEnd_Linear, ALensShadingTableFromAFlatFieldFlattensThePublishedImages)
     ASSERT_EQ(measured.status, 0) << measured.err << measured.out;
 
     const double noLens = meanPsnrThroughDaemon(dir, "no-lens", clean, reader, {});
-    const double shaded = meanPsnrThroughDaemon(dir, "shaded", scenes.path, reader, {});
-    const double corrected = meanPsnrThroughDaemon(dir, "corrected", scenes.path, reader, {"--lens-shading", table.string()});
+    const double shaded = meanPsnrThroughDaemon(dir, "shaded", scenes, reader, {});
+    const double corrected = meanPsnrThroughDaemon(dir, "corrected", scenes, reader, {"--lens-shading", table.string()});
     std::printf("  LP100 through a vignetting lens, stereoispd fused-demosaicnet: %.2f dB, with the measured table "
                 "%.2f dB; the scenes without the lens %.2f dB (every pixel counts)\n", shaded, corrected, noLens);
     EXPECT_GT(corrected, shaded + 3);
@@ -688,31 +704,21 @@ TEST(EndToEnd_Linear, ALensShadingTableFromAFlatFieldFlattensThePublishedImages)
 // images are as if the sensor had none; with --defect-correction off each leaves a blob.
 TEST(EndToEnd_Linear, HotAndDeadSamplesAreCorrectedBeforeTheyReachTheImage) {
     TempDir dir;
-    const auto clean = dir / "lp100.sisp";
-    const ProcessResult synth = runProcess({kTool, "synth", (kData / "stereo/middlebury2014q").string(), "--out",
-                                            clean.string(), "--condition", "LP100", "--crop", "346x276"},
-                                           dir / "synth");
-    ASSERT_EQ(synth.status, 0) << synth.err;
+    const auto clean = synthesiseLp100(dir);
+    ASSERT_FALSE(::testing::Test::HasFailure());
     RecordingReader reader(clean);
     const SensorInfo sensor = reader.sensor();
-    RecorderOptions defective;
-    defective.path = dir / "defective.sisp";
-    defective.provenance = "LP100 scenes with 0.05 % of the samples stuck";
-    {
-        PairRecorder recorder(sensor, defective);
-        std::mt19937_64 rng(8);
-        std::uniform_int_distribution<std::size_t> sample(0, std::size_t{sensor.width} * sensor.height - 1);
-        for (std::size_t i = 0; i < reader.size(); ++i) {
-            RawPair pair = reader.read(i);
-            for (auto* samples : {&pair.primary.samples, &pair.secondary.samples})
-                for (std::size_t k = 0; k < samples->size() / 2000; ++k)
-                    (*samples)[sample(rng)] = static_cast<uint16_t>(k % 4 ? sensor.whiteLevel : sensor.blackLevel);
-            recorder.append(pair);
-        }
-    }
+    const auto defective = dir / "defective.sisp";
+    std::mt19937_64 rng(8);
+    std::uniform_int_distribution<std::size_t> sample(0, std::size_t{sensor.width} * sensor.height - 1);
+    rewriteRecording(reader, defective, "LP100 scenes with 0.05 % of the samples stuck", [&](RawPair& pair) {
+        for (auto* samples : {&pair.primary.samples, &pair.secondary.samples})
+            for (std::size_t k = 0; k < samples->size() / 2000; ++k)
+                (*samples)[sample(rng)] = static_cast<uint16_t>(k % 4 ? sensor.whiteLevel : sensor.blackLevel);
+    });
     const double none = meanPsnrThroughDaemon(dir, "none", clean, reader, {});
-    const double corrected = meanPsnrThroughDaemon(dir, "corrected", defective.path, reader, {});
-    const double left = meanPsnrThroughDaemon(dir, "left", defective.path, reader, {"--defect-correction", "off"});
+    const double corrected = meanPsnrThroughDaemon(dir, "corrected", defective, reader, {});
+    const double left = meanPsnrThroughDaemon(dir, "left", defective, reader, {"--defect-correction", "off"});
     std::printf("  LP100 with 0.05 %% stuck samples, stereoispd fused-demosaicnet: %.2f dB corrected, %.2f dB with "
                 "--defect-correction off; without defects %.2f dB\n", corrected, left, none);
     EXPECT_GT(corrected, left + 1);
