@@ -11,6 +11,7 @@
 #include <string>
 
 #include "isp/bayer_format.h"
+#include "isp/exposure_settings.h"
 #include "isp/raw_pair.h"
 
 namespace stereoisp {
@@ -45,6 +46,11 @@ struct CameraRequest {
     double fps = 0;             // 0 = the driver's default
     double exposureUs = 0;      // 0 = leave as is
     double analogueGain = 0;    // 0 = leave as is
+    // The rig's exposure loop will drive this camera (libcamera: its own AE is switched off).
+    bool externalExposure = false;
+    // V4L2: the gain control's value that means unity gain (its codes are taken as linear in
+    // gain); 0 = the control's default value.
+    double gainUnity = 0;
 };
 
 // Thread rules: a stream is used by one thread at a time (its camera thread); it owns its
@@ -58,6 +64,16 @@ public:
     virtual std::string name() const = 0;
     // The frame rate the device settled on, 0 when unknown.
     virtual double fps() const { return 0; }
+
+    // Exposure control for the rig's loop (isp/exposure_settings.h for the units): what the
+    // camera accepts, nullopt when its exposure cannot be set (then the other two are unused).
+    virtual std::optional<ExposureRange> exposureRange() const { return std::nullopt; }
+    // The settings the camera runs with now, as far as it knows.
+    virtual ExposureSettings exposureSettings() const { return {}; }
+    // Asks for new settings for the frames from about now (sensors apply them a few frames
+    // later) and returns what the device set (drivers round). A camera that refuses keeps its
+    // settings, logs why and returns them; this does not throw for a refusal.
+    virtual ExposureSettings setExposure(const ExposureSettings& wanted) { return wanted; }
 };
 
 // Opens (or reopens, after a loss) one camera; throws CaptureError when it cannot.

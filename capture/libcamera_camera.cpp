@@ -1,5 +1,6 @@
 #include "capture/libcamera_camera.h"
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <condition_variable>
@@ -8,6 +9,7 @@
 #include <deque>
 #include <map>
 #include <mutex>
+#include <optional>
 
 #include <sys/mman.h>
 
@@ -68,6 +70,21 @@ public:
     std::string name() const override { return name_; }
     double fps() const override { return request_.fps; }
 
+    std::optional<ExposureRange> exposureRange() const override { return exposureRange_; }
+    ExposureSettings exposureSettings() const override {
+        std::lock_guard lock(mutex_);
+        return settings_;
+    }
+    // Handed to libcamera's thread, which sets it on the next request it queues.
+    ExposureSettings setExposure(const ExposureSettings& wanted) override {
+        if (!exposureRange_) return exposureSettings();
+        std::lock_guard lock(mutex_);
+        settings_.exposure = std::clamp(std::round(wanted.exposure), exposureRange_->minExposure, exposureRange_->maxExposure);
+        settings_.gain = std::clamp(wanted.gain, exposureRange_->minGain, exposureRange_->maxGain);
+        pendingExposure_ = true;
+        return settings_;
+    }
+
 private:
     void configure() {
         const libcamera::PixelFormat pixel = libcameraFormatFor(request_.format);
@@ -117,7 +134,41 @@ private:
         }
     }
 
+    // The rig's loop drives ExposureTime and AnalogueGain where the camera has both.
+    void findExposureRange() {
+        const libcamera::ControlInfoMap& info = camera_->controls();
+        const auto time = info.find(&libcamera::controls::ExposureTime);
+        const auto gain = info.find(&libcamera::controls::AnalogueGain);
+        if (time == info.end() || gain == info.end()) {
+            spdlog::warn("libcamera camera '{}': has no ExposureTime and AnalogueGain controls; the rig's auto "
+                         "exposure cannot drive it", name_);
+            return;
+        }
+        ExposureRange range;
+        range.minExposure = std::max(1, time->second.min().get<int32_t>());
+        range.maxExposure = time->second.max().get<int32_t>();
+        range.minGain = std::max(1.0f, gain->second.min().get<float>());
+        range.maxGain = gain->second.max().get<float>();
+        range.microseconds = true;
+        if (request_.fps > 0) range.maxExposure = std::min(range.maxExposure, std::floor(1e6 / request_.fps));
+        if (!(range.maxExposure >= range.minExposure && range.maxGain >= range.minGain)) {
+            spdlog::warn("libcamera camera '{}': reports empty exposure or gain ranges; the rig's auto exposure cannot "
+                         "drive it", name_);
+            return;
+        }
+        exposureRange_ = range;
+        settings_.exposure = std::clamp(request_.exposureUs > 0 ? request_.exposureUs : 10000.0, range.minExposure,
+                                        range.maxExposure);
+        settings_.gain = std::clamp(request_.analogueGain > 0 ? request_.analogueGain : 1.0, range.minGain, range.maxGain);
+    }
+
+    void setExposureControls(libcamera::ControlList& controls) const {
+        controls.set(libcamera::controls::ExposureTime, static_cast<int32_t>(std::lround(settings_.exposure)));
+        controls.set(libcamera::controls::AnalogueGain, static_cast<float>(settings_.gain));
+    }
+
     void start() {
+        if (request_.externalExposure) findExposureRange();
         camera_->requestCompleted.connect(this, &LibcameraStream::completed);
         camera_->disconnected.connect(this, &LibcameraStream::lost);
         connected_ = true;
@@ -126,6 +177,10 @@ private:
         if (request_.exposureUs > 0)
             controls.set(libcamera::controls::ExposureTime, static_cast<int32_t>(std::lround(request_.exposureUs)));
         if (request_.analogueGain > 0) controls.set(libcamera::controls::AnalogueGain, static_cast<float>(request_.analogueGain));
+        if (exposureRange_) {
+            controls.set(libcamera::controls::AeEnable, false);  // one loop for both cameras: ours
+            setExposureControls(controls);
+        }
         if (request_.fps > 0) {
             const int64_t frameUs = static_cast<int64_t>(std::lround(1e6 / request_.fps));
             controls.set(libcamera::controls::FrameDurationLimits, libcamera::Span<const int64_t, 2>({frameUs, frameUs}));
@@ -174,6 +229,11 @@ private:
         }
         wake_.notify_all();
         request->reuse(libcamera::Request::ReuseBuffers);
+        {
+            std::lock_guard lock(mutex_);
+            if (pendingExposure_) setExposureControls(request->controls());
+            pendingExposure_ = false;
+        }
         camera_->queueRequest(request);
     }
 
@@ -214,8 +274,12 @@ private:
     std::vector<std::unique_ptr<libcamera::Request>> requests_;
     bool acquired_ = false, connected_ = false, started_ = false;
 
-    std::mutex mutex_;
+    std::optional<ExposureRange> exposureRange_;  // set in start(), then read-only
+
+    mutable std::mutex mutex_;
     std::condition_variable wake_;
+    ExposureSettings settings_;     // guarded by mutex_
+    bool pendingExposure_ = false;  // guarded by mutex_: settings_ not yet on a request
     std::deque<RawFrame> frames_;
     std::string failure_;
     bool disconnected_ = false;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 #include <spdlog/spdlog.h>
 
@@ -33,7 +34,104 @@ PairedCameraSource::PairedCameraSource(const SensorInfo& sensor, std::string des
     spdlog::info("{}: pairing by {} ({} fps nominal, tolerance {:.2f} ms), stall after {} ms", description_,
                  options.sync == SyncMode::Timestamp ? "timestamp" : "sequence number", fps, toleranceNs_ / 1e6,
                  stallAfter_.count());
+    startAutoExposure();
     for (std::size_t i = 0; i < 2; ++i) cameras_[i].thread = std::thread([this, i] { cameraLoop(i); });
+}
+
+void PairedCameraSource::startAutoExposure() {
+    const RigExposureOptions& options = options_.exposure;
+    if (options.mode == RigExposureOptions::Mode::Off) return;
+    const bool required = options.mode == RigExposureOptions::Mode::Required;
+    std::optional<ExposureRange> range;
+    std::string problem;
+    for (const Camera& camera : cameras_) {
+        const auto own = camera.stream->exposureRange();
+        if (!own) {
+            problem = camera.stats.name + ": its exposure cannot be set";
+            break;
+        }
+        if (!range) {
+            range = own;
+            continue;
+        }
+        if (own->microseconds != range->microseconds) {
+            problem = "the cameras count exposure in different units (microseconds and driver units)";
+            break;
+        }
+        range->minExposure = std::max(range->minExposure, own->minExposure);
+        range->maxExposure = std::min(range->maxExposure, own->maxExposure);
+        range->minGain = std::max(range->minGain, own->minGain);
+        range->maxGain = std::min(range->maxGain, own->maxGain);
+        if (range->maxExposure < range->minExposure || range->maxGain < range->minGain)
+            problem = "the cameras' exposure or gain ranges do not overlap";
+    }
+    if (!problem.empty()) {
+        if (required) throw CaptureError(description_ + ": auto exposure: " + problem);
+        spdlog::info("{}: the rig's auto exposure is off ({})", description_, problem);
+        return;
+    }
+    autoExposure_ = std::make_unique<AutoExposure>(options.loop, *range, cameras_[0].stream->exposureSettings());
+    const ExposureRange& used = autoExposure_->range();
+    const ExposureSettings& start = autoExposure_->settings();
+    // Both cameras start from the primary's settings, so the views match from the first pairs.
+    const ExposureSettings applied = cameras_[0].stream->setExposure(start);
+    cameras_[1].stream->setExposure(start);
+    autoExposure_->adopt(applied);
+    changeAtNs_ = monotonicNs();
+    rigExposure_ = autoExposure_->settings();
+    framesGain_ = autoExposure_->settings().gain;
+    exposureStats_.automatic = true;
+    exposureStats_.targetLevel = options.loop.targetLevel;
+    exposureStats_.microseconds = used.microseconds;
+    exposureStats_.exposure = rigExposure_->exposure;
+    exposureStats_.gain = rigExposure_->gain;
+    const char* unit = used.microseconds ? "us" : "driver units";
+    spdlog::info("{}: the rig's auto exposure drives both cameras: exposure {}-{} {}, gain {:.3g}-{:.3g}x, target "
+                 "level {:.3g}, starting at {} {} x {:.3g}", description_, used.minExposure, used.maxExposure, unit,
+                 used.minGain, used.maxGain, options.loop.targetLevel, rigExposure_->exposure, unit, rigExposure_->gain);
+}
+
+void PairedCameraSource::runAutoExposure(RawPair& pair) {
+    const SensorInfo& sensor = sensor_;
+    const AutoExposureOptions& options = options_.exposure.loop;
+    const ExposureMeasurement measured = meterExposure(pair.primary.samples.data(), sensor.width, sensor.height,
+                                                       sensor.blackLevel, sensor.whiteLevel, options.highlightQuantile,
+                                                       options.meterStep);
+    bool taken = true;  // with the current settings, or at least after they were set
+    {
+        std::lock_guard lock(mutex_);
+        // What the driver really set for the last change, once its camera thread set it.
+        if (auto applied = std::exchange(cameras_[0].appliedExposure, std::nullopt)) {
+            autoExposure_->adopt(*applied);
+            changeAtNs_ = cameras_[0].appliedAtNs;
+        }
+        if (cameras_[0].pendingExposure) taken = false;
+    }
+    // Frames queued before the change (the pairing queue, the driver's buffers) say nothing
+    // about it: only frames captured since count, and then after the sensor's delay.
+    if (pair.primary.captured.monotonicNs < changeAtNs_) taken = false;
+    std::optional<ExposureSettings> next;
+    if (taken) {
+        // Past the sensor's delay, the frames carry the settings the loop last set.
+        if (autoExposure_->settled()) framesGain_ = autoExposure_->settings().gain;
+        next = autoExposure_->update(measured);
+    }
+    if (sensor.noise.a > 0 || sensor.noise.b > 0) {
+        const double scale = framesGain_ / options_.exposure.noiseGain;
+        if (std::abs(scale - 1) > 1e-6) pair.noise = NoiseParams{sensor.noise.a * scale, sensor.noise.b * scale * scale};
+    }
+    std::lock_guard lock(mutex_);
+    exposureStats_.converged = autoExposure_->converged();
+    exposureStats_.level = measured.mean;
+    if (!next) return;
+    rigExposure_ = next;
+    for (auto& camera : cameras_) {
+        camera.pendingExposure = next;
+        camera.appliedExposure.reset();  // a previous change's, now superseded
+    }
+    ++exposureStats_.changes;
+    exposureStats_.exposure = next->exposure;
+    exposureStats_.gain = next->gain;
 }
 
 PairedCameraSource::~PairedCameraSource() {
@@ -60,6 +158,7 @@ bool PairedCameraSource::reopen(std::size_t index, std::chrono::milliseconds& de
         auto stream = camera.open();
         std::lock_guard lock(mutex_);
         camera.stream = std::move(stream);
+        camera.pendingExposure = rigExposure_;  // a fresh device starts from its defaults
         camera.haveSequence = false;
         camera.stats.state = CameraState::Streaming;
         ++camera.stats.reopens;
@@ -90,6 +189,19 @@ void PairedCameraSource::cameraLoop(std::size_t index) {
             continue;
         }
         try {
+            std::optional<ExposureSettings> exposure;
+            {
+                std::lock_guard lock(mutex_);
+                exposure = std::exchange(camera.pendingExposure, std::nullopt);
+            }
+            if (exposure) {
+                const ExposureSettings applied = camera.stream->setExposure(*exposure);
+                std::lock_guard lock(mutex_);
+                if (!camera.pendingExposure) {  // unless superseded meanwhile
+                    camera.appliedExposure = applied;
+                    camera.appliedAtNs = monotonicNs();
+                }
+            }
             std::optional<RawFrame> frame = camera.stream->next(options_.pollMs);
             const auto now = std::chrono::steady_clock::now();
             std::lock_guard lock(mutex_);
@@ -144,6 +256,12 @@ void PairedCameraSource::recordSkew(int64_t atNs, int64_t skewNs) {
 }
 
 std::optional<RawPair> PairedCameraSource::next() {
+    std::optional<RawPair> pair = nextPair();
+    if (pair && autoExposure_) runAutoExposure(*pair);
+    return pair;
+}
+
+std::optional<RawPair> PairedCameraSource::nextPair() {
     std::unique_lock lock(mutex_);
     auto& left = cameras_[0].queue;
     auto& right = cameras_[1].queue;
@@ -199,6 +317,7 @@ SourceStats PairedCameraSource::stats() const {
     SourceStats stats;
     for (const auto& camera : cameras_) stats.cameras.push_back(camera.stats);
     SkewStats& skew = stats.skew;
+    stats.exposure = exposureStats_;
     skew.pairs = pairs_;
     skew.toleranceUs = toleranceNs_ / 1e3;
     if (skewWindow_.empty()) return stats;

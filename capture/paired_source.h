@@ -7,7 +7,9 @@
 //   - stall detection: a camera that stops delivering is logged and reported, never a silent
 //     stall of the stream;
 //   - device loss: the camera is closed and reopened with back-off (1 s doubling to 30 s by
-//     default) until it returns, while next() keeps waiting and stats keep flowing.
+//     default) until it returns, while next() keeps waiting and stats keep flowing;
+//   - the rig's auto exposure: one loop (isp/auto_exposure.h) meters the paired primary frames
+//     and sets both cameras alike; each pair then carries the noise of the gain it was taken at.
 //
 // Thread rules: next() on one thread (the pipeline's ingest), stop() and stats() from any.
 // Frames are moved from the camera threads to next() under one mutex; no buffer is shared.
@@ -24,10 +26,23 @@
 #include <vector>
 
 #include "capture/camera_stream.h"
+#include "isp/auto_exposure.h"
 
 namespace stereoisp {
 
 enum class SyncMode { Timestamp, Sequence };
+
+struct RigExposureOptions {
+    enum class Mode {
+        Off,       // the cameras keep their own settings (libcamera: its AE, per camera)
+        Auto,      // the rig's loop where both cameras can be driven, else off with a line
+        Required,  // the rig's loop; a camera that cannot be driven is a CaptureError
+    } mode = Mode::Off;
+    AutoExposureOptions loop;
+    // The analogue gain (multiplier) at which the sensor's noise model was measured: a pair at
+    // gain g gets shot noise a * g / noiseGain and read noise b * (g / noiseGain)^2.
+    double noiseGain = 1;
+};
 
 struct PairingOptions {
     SyncMode sync = SyncMode::Timestamp;
@@ -38,6 +53,7 @@ struct PairingOptions {
     std::chrono::milliseconds stallAfter{0};  // 0 = 10 frame periods, at least 500 ms
     std::size_t queueFrames = 4;              // per camera, waiting for a partner
     int pollMs = 50;                          // camera threads' wait per attempt (bounds stop latency)
+    RigExposureOptions exposure;
 };
 
 class PairedCameraSource final : public PairSource {
@@ -57,6 +73,7 @@ public:
     std::string describe() const override { return description_; }
     SourceStats stats() const override;
     int64_t toleranceNs() const { return toleranceNs_; }
+    bool autoExposure() const { return autoExposure_ != nullptr; }
 
 private:
     struct Camera {
@@ -66,12 +83,18 @@ private:
         CameraStats stats;               // guarded by mutex_
         bool haveSequence = false;       // camera thread only
         uint64_t lastSequence = 0;
+        std::optional<ExposureSettings> pendingExposure;  // guarded by mutex_: for the camera thread to set
+        std::optional<ExposureSettings> appliedExposure;  // guarded by mutex_: what the device set
+        int64_t appliedAtNs = 0;                          // guarded by mutex_: when (monotonic)
         std::thread thread;
     };
+    std::optional<RawPair> nextPair();
     void cameraLoop(std::size_t index);
     bool reopen(std::size_t index, std::chrono::milliseconds& delay);
     bool waitStop(std::chrono::milliseconds duration);  // true when stopped meanwhile
     void recordSkew(int64_t atNs, int64_t skewNs);      // caller holds mutex_
+    void startAutoExposure();
+    void runAutoExposure(RawPair& pair);                  // ingest thread, mutex_ not held
 
     SensorInfo sensor_;
     std::string description_;
@@ -89,6 +112,14 @@ private:
     // Recent (capture time, skew) samples for the skew statistics.
     std::vector<std::pair<int64_t, int64_t>> skewWindow_;
     std::size_t skewNext_ = 0;
+
+    // The rig's exposure loop, used by the ingest thread (next()); what it asked for last is
+    // kept under mutex_ for a camera that reopens, and its state for stats().
+    std::unique_ptr<AutoExposure> autoExposure_;
+    std::optional<ExposureSettings> rigExposure_;  // guarded by mutex_
+    ExposureStats exposureStats_;                  // guarded by mutex_
+    double framesGain_ = 1;                        // ingest thread: the gain the frames now carry
+    int64_t changeAtNs_ = 0;                       // ingest thread: frames captured before are older
 };
 
 }  // namespace stereoisp

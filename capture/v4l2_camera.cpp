@@ -51,6 +51,7 @@ V4l2Camera::V4l2Camera(std::shared_ptr<VideoDevices> devices, std::string device
         setFormat();
         setFrameRate();
         setControls();
+        if (request_.externalExposure) findExposureRange();
         startStreaming();
     } catch (...) {
         release();
@@ -166,6 +167,84 @@ void V4l2Camera::setControls() {
         spdlog::warn("{}: asked for exposure {} us, the driver set {} us", device_, request_.exposureUs, controls_.exposureUs);
     if (request_.analogueGain > 0 && controls_.analogueGain != std::round(request_.analogueGain))
         spdlog::warn("{}: asked for gain {}, the driver set {}", device_, request_.analogueGain, controls_.analogueGain);
+}
+
+std::optional<int32_t> V4l2Camera::getControl(uint32_t id) const {
+    v4l2_control control {id, 0};
+    if (devices_->ioctl(fd_, VIDIOC_G_CTRL, &control) < 0) return std::nullopt;
+    return control.value;
+}
+
+void V4l2Camera::findExposureRange() {
+    auto query = [&](uint32_t id) -> std::optional<v4l2_queryctrl> {
+        v4l2_queryctrl q {};
+        q.id = id;
+        if (devices_->ioctl(fd_, VIDIOC_QUERYCTRL, &q) != 0) return std::nullopt;
+        if (q.flags & (V4L2_CTRL_FLAG_DISABLED | V4L2_CTRL_FLAG_READ_ONLY | V4L2_CTRL_FLAG_GRABBED)) return std::nullopt;
+        if (q.type != V4L2_CTRL_TYPE_INTEGER || q.maximum <= 0) return std::nullopt;
+        return q;
+    };
+    ExposureRange range;
+    std::optional<v4l2_queryctrl> exposure = query(V4L2_CID_EXPOSURE_ABSOLUTE);
+    if (exposure) {
+        exposureControl_ = V4L2_CID_EXPOSURE_ABSOLUTE;
+        exposureUnit_ = 100;  // the control counts 100 us steps
+        range.microseconds = true;
+    } else if ((exposure = query(V4L2_CID_EXPOSURE))) {
+        exposureControl_ = V4L2_CID_EXPOSURE;
+        exposureUnit_ = 1;  // the driver's units, usually sensor lines
+        range.microseconds = false;
+    } else {
+        spdlog::warn("{}: no settable exposure control (EXPOSURE_ABSOLUTE or EXPOSURE): the rig's auto exposure "
+                     "cannot drive it (on CSI-2 boards the sensor's controls are on its sub-device: use the libcamera source)",
+                     device_);
+        return;
+    }
+    range.minExposure = std::max<int32_t>(exposure->minimum, 1) * exposureUnit_;
+    range.maxExposure = exposure->maximum * exposureUnit_;
+    const auto current = getControl(exposureControl_);
+    settings_.exposure = (current && *current > 0 ? *current : exposure->default_value) * exposureUnit_;
+
+    std::optional<v4l2_queryctrl> gain = query(V4L2_CID_ANALOGUE_GAIN);
+    gainControl_ = gain ? V4L2_CID_ANALOGUE_GAIN : 0;
+    if (!gain && (gain = query(V4L2_CID_GAIN))) gainControl_ = V4L2_CID_GAIN;
+    gainUnity_ = request_.gainUnity > 0 ? request_.gainUnity : gain ? gain->default_value : 0;
+    if (gain && gainUnity_ > 0 && gain->maximum > gainUnity_) {
+        // The loop never asks for less than unity gain: below it, a longer exposure is better.
+        range.minGain = 1;
+        range.maxGain = gain->maximum / gainUnity_;
+        const auto code = getControl(gainControl_);
+        settings_.gain = std::max(1.0, (code ? *code : gain->default_value) / gainUnity_);
+    } else {
+        gainControl_ = 0;
+        gainUnity_ = 0;
+        spdlog::info("{}: the rig's auto exposure drives the exposure time only ({})", device_,
+                     !gain ? "no settable gain control" : "its gain control has no value above unity; see --v4l2-gain-unity");
+    }
+    exposureRange_ = range;
+}
+
+ExposureSettings V4l2Camera::setExposure(const ExposureSettings& wanted) {
+    if (!exposureRange_ || exposureRefused_) return settings_;
+    auto set = [&](uint32_t id, int32_t value) {
+        v4l2_control control {id, value};
+        if (devices_->ioctl(fd_, VIDIOC_S_CTRL, &control) == 0) return true;
+        if (isLossErrno(errno)) fail("cannot set the exposure");  // the device is gone: a loss, not a refusal
+        spdlog::warn("{}: refused an exposure or gain setting ({}); the rig's auto exposure leaves it as it is",
+                     device_, errnoText(errno));
+        exposureRefused_ = true;  // e.g. the driver's own auto exposure holds the control
+        return false;
+    };
+    const auto steps = static_cast<int32_t>(std::lround(wanted.exposure / exposureUnit_));
+    if (set(exposureControl_, std::max<int32_t>(steps, 1)))
+        if (auto value = getControl(exposureControl_)) settings_.exposure = *value * exposureUnit_;
+    if (gainControl_ && !exposureRefused_ && set(gainControl_, static_cast<int32_t>(std::lround(wanted.gain * gainUnity_))))
+        if (auto code = getControl(gainControl_)) {
+            settings_.gain = *code / gainUnity_;
+            controls_.analogueGain = *code;
+        }
+    if (exposureControl_ == V4L2_CID_EXPOSURE_ABSOLUTE) controls_.exposureUs = settings_.exposure;
+    return settings_;
 }
 
 void V4l2Camera::startStreaming() {

@@ -34,6 +34,9 @@ public:
     bool multiPlanar() const { return multiPlanar_; }
     std::size_t stride() const { return stride_; }
     const FrameControls& controls() const { return controls_; }
+    std::optional<ExposureRange> exposureRange() const override { return exposureRange_; }
+    ExposureSettings exposureSettings() const override { return settings_; }
+    ExposureSettings setExposure(const ExposureSettings& wanted) override;
 
 private:
     struct Mapping {
@@ -44,6 +47,8 @@ private:
     void setFormat();
     void setFrameRate();
     void setControls();
+    void findExposureRange();
+    std::optional<int32_t> getControl(uint32_t id) const;
     void startStreaming();
     void release();
 
@@ -56,6 +61,13 @@ private:
     std::size_t stride_ = 0;
     double fps_ = 0;
     FrameControls controls_;
+    // The rig's exposure loop: the controls it drives and their ranges (set when both exist).
+    std::optional<ExposureRange> exposureRange_;
+    uint32_t exposureControl_ = 0, gainControl_ = 0;
+    double exposureUnit_ = 1;  // camera units per control step (100 us for EXPOSURE_ABSOLUTE)
+    double gainUnity_ = 0;     // the gain control's value for unity gain; 0 = gain not driven
+    ExposureSettings settings_;
+    bool exposureRefused_ = false;
     std::vector<Mapping> mappings_;
     bool streaming_ = false;
 };

@@ -174,6 +174,13 @@ int runSubscriber(const SubscribeOptions& options, std::ostream& log) {
                 if (stats.has_pair_skew())
                     log << "pair skew |p50| " << stats.pair_skew().p50_abs_us() << " us, |p99| "
                         << stats.pair_skew().p99_abs_us() << " us, drift " << stats.pair_skew().drift_us_per_s() << " us/s\n";
+                if (stats.has_auto_exposure()) {
+                    const auto& ae = stats.auto_exposure();
+                    log << "auto exposure " << (ae.converged() ? "converged" : "adjusting") << ": level " << ae.level()
+                        << " (target " << ae.target_level() << "), exposure " << ae.exposure()
+                        << (ae.exposure_in_us() ? " us" : " driver units") << ", gain " << ae.gain() << "x, "
+                        << ae.changes() << " changes\n";
+                }
                 if (!stats.error().empty()) return finish(1, "stream ended with an error: " + stats.error());
                 return finish(0, "end of stream");
             }

@@ -235,6 +235,16 @@ v1::PipelineStats statsMessage(const PipelineSnapshot& stats) {
         out->set_exposure_us(camera.exposureUs);
         out->set_analogue_gain(camera.analogueGain);
     }
+    if (const ExposureStats& exposure = stats.source.exposure; exposure.automatic) {
+        v1::AutoExposure* out = message.mutable_auto_exposure();
+        out->set_converged(exposure.converged);
+        out->set_level(exposure.level);
+        out->set_target_level(exposure.targetLevel);
+        out->set_exposure(exposure.exposure);
+        out->set_exposure_in_us(exposure.microseconds);
+        out->set_gain(exposure.gain);
+        out->set_changes(exposure.changes);
+    }
     if (!stats.source.cameras.empty()) {
         const SkewStats& skew = stats.source.skew;
         v1::PairSkew* out = message.mutable_pair_skew();

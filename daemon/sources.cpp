@@ -33,8 +33,20 @@ std::vector<OptionSpec> sourceOptionSpecs() {
         {"height", "H", "cameras: frame height (default 720)"},
         {"format", "FMT", "cameras: Bayer format, e.g. RGGB10, BGGR8, GRBG12P (CSI-2 packed) (default RGGB10)"},
         {"fps", "F", "cameras: frame rate to ask for (default 30; 0 = the driver's)"},
-        {"exposure-us", "US", "cameras: fixed exposure time (default: leave the sensor's)"},
+        {"exposure-us", "US", "cameras: fixed exposure time (turns the rig's auto exposure off)"},
         {"analogue-gain", "G", "cameras: fixed analogue gain; libcamera: a multiplier, v4l2: the driver's gain value"},
+        {"auto-exposure", "MODE", "cameras: auto (default: one loop drives both cameras alike where both can be "
+                                  "driven and no fixed exposure or gain is given), on (required), off (each camera "
+                                  "as it is; libcamera: its own AE per camera)"},
+        {"ae-target", "L", "auto exposure: mean raw level to reach, 0 black to 1 white (default 0.15)"},
+        {"ae-max-exposure-us", "US", "auto exposure: longest exposure time, e.g. against motion blur (default: "
+                                     "the camera's, libcamera: one frame period)"},
+        {"ae-max-gain", "G", "auto exposure: highest analogue gain, a multiplier (default: the camera's)"},
+        {"ae-settle-frames", "N", "auto exposure: frames a new setting takes to reach the frames (default 3)"},
+        {"v4l2-gain-unity", "N", "v4l2 auto exposure: the gain control's value for unity gain, its values taken as "
+                                 "linear in gain (default: the control's default value)"},
+        {"noise-gain", "G", "cameras: the analogue gain (multiplier) at which --noise-a and --noise-b were measured; "
+                            "with auto exposure each pair's noise follows its gain (default 1)"},
         {"buffers", "N", "cameras: capture buffers per camera (default 4)"},
         {"sync", "MODE", "cameras: pair by timestamp (default) or by sequence (hardware-triggered sensors)"},
         {"max-skew-ms", "MS", "cameras: largest capture-time difference within a pair (default half a frame period)"},
@@ -82,6 +94,24 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
     config.camera.exposureUs = cli.getNumber("exposure-us", 0, 0, 1e8);
     config.camera.analogueGain = cli.getNumber("analogue-gain", 0, 0, 1e6);
     config.camera.buffers = static_cast<unsigned>(cli.getInteger("buffers", 4, 2, 32));
+    RigExposureOptions& exposure = config.pairing.exposure;
+    const std::string mode = cli.get("auto-exposure", "auto");
+    if (mode != "auto" && mode != "on" && mode != "off")
+        throw cli.error("auto-exposure", "--auto-exposure must be auto, on or off, got '" + mode + "'");
+    const bool fixed = config.camera.exposureUs > 0 || config.camera.analogueGain > 0;
+    if (mode == "on" && fixed)
+        throw cli.error("auto-exposure", "--auto-exposure on sets exposure and gain itself: drop --exposure-us and "
+                                         "--analogue-gain, or use --auto-exposure off");
+    exposure.mode = mode == "on"                ? RigExposureOptions::Mode::Required
+                    : mode == "auto" && !fixed ? RigExposureOptions::Mode::Auto
+                                               : RigExposureOptions::Mode::Off;
+    exposure.loop.targetLevel = cli.getNumber("ae-target", exposure.loop.targetLevel, 0.01, 0.8);
+    exposure.loop.maxExposureUs = cli.getNumber("ae-max-exposure-us", 0, 1, 1e8);
+    exposure.loop.maxGain = cli.getNumber("ae-max-gain", 0, 1, 1e4);
+    exposure.loop.settleFrames = static_cast<unsigned>(cli.getInteger("ae-settle-frames", exposure.loop.settleFrames, 0, 30));
+    exposure.noiseGain = cli.getNumber("noise-gain", 1, 1e-3, 1e4);
+    config.camera.gainUnity = cli.getNumber("v4l2-gain-unity", 0, 1, 1e6);
+    config.camera.externalExposure = exposure.mode != RigExposureOptions::Mode::Off;
     const std::string sync = cli.get("sync", "timestamp");
     if (sync != "timestamp" && sync != "sequence") throw cli.error("sync", "--sync must be timestamp or sequence, got '" + sync + "'");
     config.pairing.sync = sync == "timestamp" ? SyncMode::Timestamp : SyncMode::Sequence;

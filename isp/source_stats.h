@@ -47,9 +47,22 @@ struct SkewStats {
     double toleranceUs = 0;             // pairs further apart are not formed
 };
 
+// The rig's auto exposure (one loop for both cameras), when it runs.
+struct ExposureStats {
+    bool automatic = false;      // the loop drives the cameras
+    bool converged = false;      // settled within the dead band, or at the end of the range
+    double level = 0;            // the last metered mean level (0 black, 1 white)
+    double targetLevel = 0;
+    double exposure = 0;         // what the loop set: camera units (microseconds where
+    bool microseconds = true;    // the camera counts in them, else e.g. sensor lines)
+    double gain = 0;             // multiplier
+    uint64_t changes = 0;        // settings changes since the start
+};
+
 struct SourceStats {
     std::vector<CameraStats> cameras;  // primary first; empty for sources without cameras
     SkewStats skew;
+    ExposureStats exposure;
 };
 
 }  // namespace stereoisp

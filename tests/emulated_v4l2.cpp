@@ -50,8 +50,10 @@ void EmulatedV4l2::add(EmulatedSensor sensor) {
 
 void EmulatedV4l2::resetNegotiation(Device& device) {
     device.fps = device.spec.rates.empty() ? 30 : device.spec.rates.front();
-    device.exposure = 100;
-    device.gain = 16;
+    device.exposure = device.frameExposure = 100;
+    device.gain = device.frameGain = 16;
+    device.controlQueue.clear();
+    device.renderedFactor = 1;
     if (!device.spec.fourccs.empty() && !device.spec.sizes.empty())
         setFormat(device, device.spec.fourccs.front(), device.spec.sizes.front().first, device.spec.sizes.front().second);
 }
@@ -86,18 +88,28 @@ void EmulatedV4l2::setFormat(Device& device, uint32_t fourcc, unsigned width, un
     device.sizeimage = format.sizeimage;
     device.frame = packSamples(samplesOf(device), device.width, device.height, *bayerFormatForV4l2(device.fourcc),
                                device.stride);
+    device.renderedFactor = 1;
 }
 
-std::vector<uint16_t> EmulatedV4l2::samplesOf(const Device& device) const {
+double EmulatedV4l2::brightnessFactor(const Device& device) const {
+    if (!device.spec.respondsToExposure) return 1;
+    return device.spec.light * (static_cast<double>(device.frameExposure) * device.frameGain) / (100.0 * 16.0);
+}
+
+std::vector<uint16_t> EmulatedV4l2::samplesOf(const Device& device, double factor) const {
     const BayerFormat format = *bayerFormatForV4l2(device.fourcc);
+    const double black = device.spec.blackLevel, white = (1u << format.bitDepth()) - 1;
     std::vector<uint16_t> samples(static_cast<std::size_t>(device.width) * device.height);
     const cv::Mat& scene = device.spec.scene;
     for (unsigned y = 0; y < device.height; ++y)
         for (unsigned x = 0; x < device.width; ++x) {
             // Tiled by whole 2x2 tiles so the CFA phase stays the scene's.
             const int sy = static_cast<int>(y % (scene.rows & ~1)), sx = static_cast<int>(x % (scene.cols & ~1));
-            const uint16_t value = scene.at<uint16_t>(sy, sx);
-            samples[static_cast<std::size_t>(y) * device.width + x] = static_cast<uint16_t>(value >> (16 - format.bitDepth()));
+            const uint16_t value = static_cast<uint16_t>(scene.at<uint16_t>(sy, sx) >> (16 - format.bitDepth()));
+            samples[static_cast<std::size_t>(y) * device.width + x] =
+                factor == 1 ? value
+                            : static_cast<uint16_t>(std::clamp(std::round(black + (std::max(value - black, 0.0)) * factor),
+                                                               0.0, white));
         }
     return samples;
 }
@@ -105,7 +117,18 @@ std::vector<uint16_t> EmulatedV4l2::samplesOf(const Device& device) const {
 std::vector<uint16_t> EmulatedV4l2::expectedSamples(const std::string& path) const {
     std::lock_guard lock(mutex_);
     const Device* device = byPath(path);
-    return device ? samplesOf(*device) : std::vector<uint16_t>{};
+    return device ? samplesOf(*device, brightnessFactor(*device)) : std::vector<uint16_t>{};
+}
+
+void EmulatedV4l2::setLight(const std::string& path, double light) {
+    std::lock_guard lock(mutex_);
+    if (Device* device = byPath(path)) device->spec.light = light;
+}
+
+std::pair<int32_t, int32_t> EmulatedV4l2::frameControls(const std::string& path) const {
+    std::lock_guard lock(mutex_);
+    const Device* device = byPath(path);
+    return device ? std::pair{device->frameExposure, device->frameGain} : std::pair{0, 0};
 }
 
 uint64_t EmulatedV4l2::framesDelivered(const std::string& path) const {
@@ -246,6 +269,16 @@ void EmulatedV4l2::advance(Device& device, int64_t nowNs) {
         Buffer& buffer = device.buffers[device.queued.front()];
         device.done.push_back(device.queued.front());
         device.queued.erase(device.queued.begin());
+        while (!device.controlQueue.empty() && std::get<0>(device.controlQueue.front()) <= sequence) {
+            device.frameExposure = std::get<1>(device.controlQueue.front());
+            device.frameGain = std::get<2>(device.controlQueue.front());
+            device.controlQueue.pop_front();
+        }
+        if (const double factor = brightnessFactor(device); factor != device.renderedFactor) {
+            device.frame = packSamples(samplesOf(device, factor), device.width, device.height,
+                                       *bayerFormatForV4l2(device.fourcc), device.stride);
+            device.renderedFactor = factor;
+        }
         std::copy(device.frame.begin(), device.frame.end(), buffer.memory.begin());
         buffer.state = Buffer::State::Done;
         buffer.bytesused = static_cast<uint32_t>(device.sizeimage);
@@ -398,6 +431,7 @@ int EmulatedV4l2::handle(Device& d, unsigned long request, void* arg) {
         if (request == VIDIOC_S_CTRL) {
             const bool exposure = control->id == V4L2_CID_EXPOSURE_ABSOLUTE;
             *value = std::clamp(control->value, exposure ? kExposureMin : kGainMin, exposure ? kExposureMax : kGainMax);
+            d.controlQueue.emplace_back(d.nextFrame + d.spec.controlDelay, d.exposure, d.gain);
         }
         control->value = *value;
         return 0;

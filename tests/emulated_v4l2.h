@@ -23,6 +23,8 @@
 // Thread-safe: one mutex guards every device; poll sleeps without holding it.
 
 #include <chrono>
+#include <deque>
+#include <tuple>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -66,6 +68,14 @@ struct EmulatedSensor {
     std::chrono::milliseconds goneFor{0};     // after failing: absent this long, then back
     uint32_t seed = 1;
     cv::Mat scene = defaultScene();           // CV_16UC1 at full 16-bit scale, even size
+    // Frame content that follows the exposure controls, as a sensor's does: the scene above the
+    // black level is scaled by light x (exposure x gain) / (their defaults, 100 x 16), clipped at
+    // the format's white level, from `controlDelay` frames after a control is set (sensors
+    // apply new settings at a later frame). Off: the content ignores the controls.
+    bool respondsToExposure = false;
+    unsigned controlDelay = 2;
+    unsigned blackLevel = 0;                  // in the format's bit depth
+    double light = 1;
 };
 
 class EmulatedV4l2 final : public VideoDevices {
@@ -77,6 +87,9 @@ public:
     // Test controls.
     void fail(const std::string& path, int error, std::chrono::milliseconds goneFor);
     void freeze(const std::string& path, bool frozen);  // open and streaming, but no frames
+    void setLight(const std::string& path, double light);  // for sensors that respond to exposure
+    // The exposure and gain the last delivered frame was taken with (control values).
+    std::pair<int32_t, int32_t> frameControls(const std::string& path) const;
     // The samples a frame carries at the negotiated size and bit depth.
     std::vector<uint16_t> expectedSamples(const std::string& path) const;
     uint64_t framesDelivered(const std::string& path) const;
@@ -117,6 +130,10 @@ private:
         std::size_t stride = 0, sizeimage = 0;
         double fps = 0;
         int32_t exposure = 100, gain = 16;
+        // Control values on their way to the frames: (first frame that has them, exposure, gain).
+        std::deque<std::tuple<uint64_t, int32_t, int32_t>> controlQueue;
+        int32_t frameExposure = 100, frameGain = 16;
+        double renderedFactor = 1;   // the brightness factor `frame` was rendered with
         std::vector<uint8_t> frame;  // packed content, sizeimage bytes
         std::vector<Buffer> buffers;
         std::size_t bufferSpan = 0;  // bytes between buffers' mmap offsets
@@ -135,7 +152,8 @@ private:
         std::size_t stride = 0, sizeimage = 0;
     };
     Negotiated negotiate(const Device& device, uint32_t fourcc, unsigned width, unsigned height) const;
-    std::vector<uint16_t> samplesOf(const Device& device) const;
+    std::vector<uint16_t> samplesOf(const Device& device, double factor = 1) const;
+    double brightnessFactor(const Device& device) const;
     void resetNegotiation(Device& device);
     void setFormat(Device& device, uint32_t fourcc, unsigned width, unsigned height);
     void advance(Device& device, int64_t nowNs);

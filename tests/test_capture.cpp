@@ -475,3 +475,158 @@ TEST(PairedCameras, PipelineOverTwoEmulatedCamerasPublishesPairsAndCameraStats) 
     EXPECT_GE(sink.last.source.cameras[1].frames, sink.frames.size());
     EXPECT_EQ(sink.last.source.skew.pairs, sink.last.acquired);
 }
+
+namespace {
+
+// Two sensors whose frames follow their exposure controls, `light` times the default scene.
+std::shared_ptr<EmulatedV4l2> respondingSensors(double light) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    for (const char* path : {"/dev/video0", "/dev/video1"}) {
+        EmulatedSensor spec = sensor(path);
+        spec.respondsToExposure = true;
+        spec.blackLevel = 16;  // sensorInfo()'s
+        spec.light = light;
+        devices->add(spec);
+    }
+    return devices;
+}
+
+PairingOptions autoExposurePairing(RigExposureOptions::Mode mode) {
+    PairingOptions options = fastPairing();
+    options.exposure.mode = mode;
+    options.exposure.loop.maxExposureUs = 20000;  // so that the dim scene needs gain too
+    return options;
+}
+
+CameraRequest drivenRequest() {
+    CameraRequest r = request();
+    r.externalExposure = true;
+    return r;
+}
+
+// Pairs until `count` more arrived; the last one.
+RawPair pairsUntil(PairSource& source, int count) {
+    std::optional<RawPair> last;
+    for (int i = 0; i < count; ++i) {
+        last = source.next();
+        if (!last) break;
+    }
+    EXPECT_TRUE(last);
+    return last ? std::move(*last) : RawPair{};
+}
+
+double meanLevel(const RawPair& pair, const SensorInfo& info) {
+    return meterExposure(pair.primary.samples.data(), info.width, info.height, info.blackLevel, info.whiteLevel, 0.98, 4)
+        .mean;
+}
+
+}  // namespace
+
+TEST(PairedCameras, AutoExposureDrivesBothCamerasToOneSettingAndHoldsIt) {
+    auto devices = respondingSensors(0.05);  // dim: 20 ms at unity gain are not enough
+    const PairingOptions options = autoExposurePairing(RigExposureOptions::Mode::Required);
+    auto source = pairedSource(devices, drivenRequest(), options);
+    ASSERT_TRUE(source->autoExposure());
+    const SensorInfo info = source->sensor();
+    const double startLevel = meanLevel(pairsUntil(*source, 1), info);
+    EXPECT_LT(startLevel, options.exposure.loop.targetLevel / 4);
+
+    // 200 fps: 300 pairs are 1.5 s, far more than the loop needs (a few changes of 4 frames).
+    RawPair pair = pairsUntil(*source, 300);
+    SourceStats stats = source->stats();
+    ASSERT_TRUE(stats.exposure.automatic);
+    EXPECT_TRUE(stats.exposure.converged);
+    const double target = options.exposure.loop.targetLevel;
+    EXPECT_NEAR(meanLevel(pair, info), target, target * (options.exposure.loop.deadBand + 0.05));
+    EXPECT_NEAR(meanLevel(pair, info), stats.exposure.level, 0.01);
+    EXPECT_DOUBLE_EQ(stats.exposure.exposure, 20000) << "exposure time first, up to its limit ...";
+    EXPECT_GT(stats.exposure.gain, 2) << "... then gain";
+    // One setting for both: the same control values on both sensors, and the same brightness.
+    EXPECT_EQ(devices->frameControls("/dev/video0"), devices->frameControls("/dev/video1"));
+    const auto secondaryLevel = meterExposure(pair.secondary.samples.data(), info.width, info.height, info.blackLevel,
+                                              info.whiteLevel, 0.98, 4).mean;
+    EXPECT_NEAR(secondaryLevel, meanLevel(pair, info), 1e-9);
+    // The pair's noise is the sensor's at the gain the frames were taken with (unity = 16).
+    const double gain = devices->frameControls("/dev/video0").second / 16.0;
+    ASSERT_TRUE(pair.noise);
+    EXPECT_NEAR(pair.noise->a, info.noise.a * gain, 1e-9);
+    EXPECT_NEAR(pair.noise->b, info.noise.b * gain * gain, 1e-12);
+
+    // A static scene: the settings never change again.
+    const uint64_t changes = stats.exposure.changes;
+    pairsUntil(*source, 100);
+    EXPECT_EQ(source->stats().exposure.changes, changes);
+
+    // Eight times the light: back to the target, gain first to unity.
+    devices->setLight("/dev/video0", 0.4);
+    devices->setLight("/dev/video1", 0.4);
+    pair = pairsUntil(*source, 300);
+    stats = source->stats();
+    EXPECT_TRUE(stats.exposure.converged);
+    EXPECT_NEAR(meanLevel(pair, info), target, target * (options.exposure.loop.deadBand + 0.05));
+    EXPECT_LT(stats.exposure.gain, 2);
+}
+
+TEST(PairedCameras, AutoExposureSettingsReachACameraThatCameBack) {
+    auto devices = respondingSensors(0.05);
+    auto source = pairedSource(devices, drivenRequest(), autoExposurePairing(RigExposureOptions::Mode::Required));
+    pairsUntil(*source, 300);
+    const auto settled = devices->frameControls("/dev/video0");
+    ASSERT_NE(settled, (std::pair<int32_t, int32_t>{100, 16})) << "the loop changed the defaults";
+    devices->fail("/dev/video1", ENODEV, 100ms);  // comes back with the driver's defaults
+    for (int i = 0; i < 2000 && source->stats().cameras[1].reopens == 0; ++i) std::this_thread::sleep_for(5ms);
+    ASSERT_EQ(source->stats().cameras[1].reopens, 1u);
+    pairsUntil(*source, 50);
+    EXPECT_EQ(devices->frameControls("/dev/video1"), devices->frameControls("/dev/video0"));
+}
+
+TEST(PairedCameras, AutoExposureWithoutControlsIsAnErrorWhenRequiredElseOff) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    for (const char* path : {"/dev/video0", "/dev/video1"}) {
+        EmulatedSensor spec = sensor(path);
+        spec.controls = false;
+        devices->add(spec);
+    }
+    const std::string error =
+        errorOf([&] { pairedSource(devices, drivenRequest(), autoExposurePairing(RigExposureOptions::Mode::Required)); });
+    EXPECT_NE(error.find("auto exposure: /dev/video0: its exposure cannot be set"), std::string::npos) << error;
+    auto source = pairedSource(devices, drivenRequest(), autoExposurePairing(RigExposureOptions::Mode::Auto));
+    EXPECT_FALSE(source->autoExposure());
+    EXPECT_TRUE(source->next());
+    EXPECT_FALSE(source->stats().exposure.automatic);
+}
+
+TEST(SourceSpec, AutoExposureOptionsReachTheLoopAndConflictsAreNamed) {
+    auto parse = [](std::vector<const char*> extra) {
+        std::vector<const char*> args = {"x", "--source", "v4l2:/dev/video0,/dev/video1", "--width", "320", "--height", "240"};
+        args.insert(args.end(), extra.begin(), extra.end());
+        CommandLine cli("x", sourceOptionSpecs());
+        cli.parse(static_cast<int>(args.size()), args.data());
+        return parseSourceConfig(cli);
+    };
+    EXPECT_EQ(parse({}).pairing.exposure.mode, RigExposureOptions::Mode::Auto);
+    EXPECT_TRUE(parse({}).camera.externalExposure);
+    EXPECT_EQ(parse({"--exposure-us", "5000"}).pairing.exposure.mode, RigExposureOptions::Mode::Off)
+        << "a fixed exposure turns the loop off";
+    EXPECT_FALSE(parse({"--auto-exposure", "off"}).camera.externalExposure);
+    const SourceConfig on = parse({"--auto-exposure", "on", "--ae-target", "0.2", "--ae-max-exposure-us", "8000",
+                                   "--ae-max-gain", "4", "--ae-settle-frames", "2", "--noise-gain", "2",
+                                   "--v4l2-gain-unity", "256"});
+    EXPECT_EQ(on.pairing.exposure.mode, RigExposureOptions::Mode::Required);
+    EXPECT_DOUBLE_EQ(on.pairing.exposure.loop.targetLevel, 0.2);
+    EXPECT_DOUBLE_EQ(on.pairing.exposure.loop.maxExposureUs, 8000);
+    EXPECT_DOUBLE_EQ(on.pairing.exposure.loop.maxGain, 4);
+    EXPECT_EQ(on.pairing.exposure.loop.settleFrames, 2u);
+    EXPECT_DOUBLE_EQ(on.pairing.exposure.noiseGain, 2);
+    EXPECT_DOUBLE_EQ(on.camera.gainUnity, 256);
+    EXPECT_NE(errorOf([&] { parse({"--auto-exposure", "on", "--analogue-gain", "2"}); }).find("--auto-exposure on sets"),
+              std::string::npos);
+    EXPECT_NE(errorOf([&] { parse({"--auto-exposure", "sometimes"}); }).find("auto, on or off"), std::string::npos);
+    EXPECT_NE(errorOf([&] { parse({"--ae-target", "0.95"}); }).find("--ae-target"), std::string::npos);
+
+    // Through makeSource: the loop runs on the emulated pair.
+    auto devices = respondingSensors(0.05);
+    auto source = makeSource(parse({"--auto-exposure", "on", "--black-level", "16"}), devices);
+    ASSERT_TRUE(source->next());
+    EXPECT_TRUE(source->stats().exposure.automatic);
+}

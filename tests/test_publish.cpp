@@ -82,6 +82,7 @@ TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
     stats.source.skew.pairs = 88;
     stats.source.skew.p99AbsUs = 120;
     stats.source.skew.driftUsPerS = -0.5;
+    stats.source.exposure = {true, true, 0.148, 0.15, 20000, true, 3.5, 7};
     publisher.publishStats(stats);
 
     auto rgbMessage = subscriber.receive(std::chrono::seconds(5));
@@ -149,6 +150,13 @@ TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
     EXPECT_EQ(received.pair_skew().pairs(), 88u);
     EXPECT_DOUBLE_EQ(received.pair_skew().p99_abs_us(), 120);
     EXPECT_DOUBLE_EQ(received.pair_skew().drift_us_per_s(), -0.5);
+    ASSERT_TRUE(received.has_auto_exposure());
+    EXPECT_TRUE(received.auto_exposure().converged());
+    EXPECT_DOUBLE_EQ(received.auto_exposure().level(), 0.148);
+    EXPECT_DOUBLE_EQ(received.auto_exposure().exposure(), 20000);
+    EXPECT_TRUE(received.auto_exposure().exposure_in_us());
+    EXPECT_DOUBLE_EQ(received.auto_exposure().gain(), 3.5);
+    EXPECT_EQ(received.auto_exposure().changes(), 7u);
 }
 
 TEST(Publisher, PublishingWithoutSubscribersReturnsAndLeavesTheSocketUsable) {
