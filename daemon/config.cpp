@@ -3,8 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
 #include <cstdlib>
+#include <filesystem>
 #include <sstream>
 #include <stdexcept>
 
@@ -86,6 +86,8 @@ CommandLine daemonCommandLine() {
         {"depth-filled", "", "depth: include the filled disparities too"},
         {"white-balance", "WB", "linear raw: auto (estimated per frame by the shipped awb_linear model, smoothed over time) or R,G,B gains (default: "
                                 "the recording's or --colour-matrix camera's metadata)"},
+        {"awb-model", "FILE", "--white-balance auto: the estimator (default the shipped awb_linear.awb, fitted to "
+                              "PROTOCOL section 6's camera; `stereoisp fit-awb --tuning SENSOR` fits one to a sensor)"},
         {"defect-correction", "MODE", "hot and dead samples replaced by their neighbours' median: auto (default: for "
                                       "linear raw, i.e. cameras, DNGs and linear recordings), on or off"},
         {"lens-shading", "FILE", "linear raw: correct the primary lens's vignetting and colour shading with this table "
@@ -170,6 +172,9 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
             !(b > 0) || r > 100 || g > 100 || b > 100)
             throw cli.error("white-balance", "--white-balance must be auto or three gains R,G,B in (0, 100], got '" + config.whiteBalance + "'");
     }
+    config.awbModel = cli.get("awb-model");
+    if (!config.awbModel.empty() && config.whiteBalance != "auto")
+        throw cli.error("awb-model", "--awb-model is the estimator of --white-balance auto; add --white-balance auto");
     config.lensShading = cli.get("lens-shading");
     config.defectCorrection = cli.get("defect-correction", config.defectCorrection);
     if (config.defectCorrection != "auto" && config.defectCorrection != "on" && config.defectCorrection != "off")
@@ -240,6 +245,12 @@ std::string modelDirectory() {
 
 std::string whiteBalanceModelPath() { return modelDirectory() + "/awb_linear.awb"; }
 
+std::string sensorWhiteBalanceModelPath(const std::string& tuningFile) {
+    const std::string path = modelDirectory() + "/awb_" + std::filesystem::path(tuningFile).stem().string() + ".awb";
+    std::error_code error;
+    return std::filesystem::is_regular_file(path, error) ? path : "";
+}
+
 std::string defaultModel(const std::string& restorer, bool linearRaw) {
     const char* file = restorer == "stereo-demosaicnet"           ? "stereo_d5w32.sispnet"
                        : restorer == "fused-stereonet" && linearRaw ? kFusedStereoLinearModel
@@ -307,15 +318,23 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
             std::sscanf(config.whiteBalance.c_str(), "%lf,%lf,%lf", &colour.whiteBalance[0], &colour.whiteBalance[1],
                         &colour.whiteBalance[2]);
         std::optional<WhiteBalanceModel> automatic;
-        if (config.whiteBalance == "auto") automatic = WhiteBalanceModel::load(whiteBalanceModelPath());
+        if (config.whiteBalance == "auto") {
+            std::string path = config.awbModel;
+            if (path.empty() && config.source.tuning) path = sensorWhiteBalanceModelPath(config.source.tuning->source);
+            if (path.empty()) path = whiteBalanceModelPath();
+            automatic = WhiteBalanceModel::load(path);
+        }
         std::optional<LensShading> shading = sensor.lensShading;  // the recording's, when it has one
         if (config.lensShading == "none") shading.reset();
         else if (!config.lensShading.empty())
             shading = readLensShading(config.lensShading, "primary",
                                       cv::Size(static_cast<int>(sensor.width), static_cast<int>(sensor.height)));
         return makeLinearColourRestorer(std::move(inner), config.restorer.rfind("fused-", 0) == 0, colour,
-                                        std::move(automatic), std::move(shading));
+                                        std::move(automatic), std::move(shading), config.source.tuning);
     }
+    if (config.source.tuning)
+        throw UsageError("--tuning gives a sensor's colour; this source delivers the paper's sRGB mosaics, which have "
+                         "no sensor colour");
     if (!config.lensShading.empty() && config.lensShading != "none")
         throw UsageError("--lens-shading corrects a sensor's linear raw; this source delivers the paper's sRGB mosaics, "
                          "which have no lens");

@@ -39,6 +39,7 @@ struct DaemonConfig {
     std::string logLevel = "info";
     std::string frameId = "stereoisp_primary";
     std::string whiteBalance;            // linear raw: "" = the metadata's, "auto", or "R,G,B" gains
+    std::string awbModel;                // --white-balance auto: the estimator's file; "" = the shipped one
     std::string defectCorrection = "auto";  // auto (linear raw only), on, off
     std::string lensShading;             // linear raw: a lens shading file, "none", or "" = the source's table if any
     bool publishRectified = false;
@@ -78,6 +79,9 @@ std::string modelPath(const DaemonConfig& config, bool linearRaw);
 std::string modelDirectory();
 // The shipped automatic white balance (--white-balance auto; fitted by `stereoisp fit-awb`).
 std::string whiteBalanceModelPath();
+// The shipped estimator fitted to the sensor of a tuning file (awb_<sensor>.awb beside the
+// others, by the file's name: imx219.json -> awb_imx219.awb), "" when none was shipped.
+std::string sensorWhiteBalanceModelPath(const std::string& tuningFile);
 Overflow overflowPolicy(const DaemonConfig& config, const PairSource& source);
 // Whether hot and dead samples are corrected at ingest: --defect-correction, where auto means
 // for sensors' linear raw (the paper's synthesised sRGB mosaics have no defects).

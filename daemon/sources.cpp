@@ -1,5 +1,6 @@
 #include "daemon/sources.h"
 
+#include <cmath>
 #include <sstream>
 
 #include "capture/v4l2_camera.h"
@@ -57,6 +58,10 @@ std::vector<OptionSpec> sourceOptionSpecs() {
         {"colour-matrix", "M00,...,M22", "cameras: the samples are linear light; this 3x3 matrix (row-major) takes "
                                          "white-balanced camera RGB to linear sRGB (e.g. a DNG's or the sensor vendor's); "
                                          "white balance with --white-balance"},
+        {"tuning", "SENSOR|FILE", "the sensor's colour tuning: a libcamera Raspberry Pi tuning file or the name of one "
+                                  "Debian's libcamera-ipa installs (imx219, imx477, ov5647, ...): the samples are linear "
+                                  "light, the colour matrix follows the light's colour temperature, the black level "
+                                  "defaults to the file's"},
         {"calibration", "FILE[,FILE]", "the rig's calibration: an OpenCV stereo file (M1 D1 M2 D2 R T) or a ROS "
                                        "camera_info pair LEFT,RIGHT; frames are rectified through it (default: a "
                                        "recording's own, else the pair is taken as rectified)"},
@@ -80,6 +85,15 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
     config.format = cli.get("format", config.format);
     const auto format = BayerFormat::fromString(config.format);
     if (!format) throw cli.error("format", "unknown Bayer format '" + config.format + "' (e.g. RGGB10, BGGR12, GRBG10P)");
+    if (cli.has("tuning")) {
+        try {
+            config.tuning = readRaspberryPiTuning(findTuningFile(cli.get("tuning")));
+        } catch (const TuningError& e) {
+            throw cli.error("tuning", std::string("--tuning: ") + e.what());
+        }
+        if (config.tuning->blackLevel)  // the files count in 16 bits
+            config.blackLevel = static_cast<unsigned>(std::lround(*config.tuning->blackLevel * (1u << format->bitDepth())));
+    }
     config.blackLevel = static_cast<unsigned>(cli.getInteger("black-level", config.blackLevel, 0, 65535));
     config.whiteLevel = static_cast<unsigned>(cli.getInteger("white-level", config.whiteLevel, 1, 65535));
     if (config.whiteLevel <= config.blackLevel || config.whiteLevel >= (1u << format->bitDepth()))
@@ -132,6 +146,8 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
                              cli.get("colour-matrix") + "'");
         config.colourMatrix = m;
     }
+    if (config.colourMatrix && config.tuning)
+        throw cli.error("colour-matrix", "--colour-matrix and --tuning both give the colour matrix: use one");
     return config;
 }
 
@@ -146,6 +162,8 @@ std::unique_ptr<PairSource> makeSource(const SourceConfig& config, std::shared_p
     sensor.noise = config.noise;
     sensor.maxDisparity = config.maxDisparity;
     if (config.colourMatrix) sensor.colour = ColourMetadata{{1, 1, 1}, *config.colourMatrix, false};
+    // The restorer picks the tuning's matrix for each frame's light (daemon/config.cpp).
+    if (config.tuning) sensor.colour = ColourMetadata{{1, 1, 1}, config.tuning->matrixAt(kUnknownLightKelvin), false};
     if (!config.calibration.empty())
         sensor.rig = readCalibration(config.calibration, {static_cast<int>(sensor.width), static_cast<int>(sensor.height)});
     std::array<CameraOpener, 2> openers;

@@ -12,6 +12,7 @@
 #include "capture/paired_source.h"
 #include "capture/video_device.h"
 #include "common/cli.h"
+#include "isp/colour_tuning.h"
 #include "isp/raw_pair.h"
 #include "replay/replay_source.h"
 
@@ -28,6 +29,7 @@ struct SourceConfig {
     float maxDisparity = 0;  // search-range hint stored with recordings; 0 = unknown
     std::string calibration; // "FILE" (OpenCV) or "LEFT,RIGHT" (ROS); "" = rectified or the recording's
     std::optional<cv::Matx33d> colourMatrix;  // cameras: linear raw with this camera -> sRGB matrix
+    std::optional<ColourTuning> tuning;       // --tuning: the sensor's matrices by colour temperature
     CameraRequest camera;    // size and format filled from the fields above
     PairingOptions pairing;
 };

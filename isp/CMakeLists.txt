@@ -22,7 +22,8 @@ add_library(stereoisp_isp STATIC
   white_balance.cpp
   lens_shading.cpp
   defective_pixels.cpp
-  auto_exposure.cpp)
+  auto_exposure.cpp
+  colour_tuning.cpp)
 target_include_directories(stereoisp_isp PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(stereoisp_isp PUBLIC opencv_core opencv_imgproc PRIVATE opencv_calib3d opencv_photo)
 # The fusion's per-sample loops divide in both arms of a select; GCC vectorises them only when

@@ -18,6 +18,7 @@ struct ColourMetadata {
     cv::Matx33d cameraToSrgb = cv::Matx33d::eye();  // white-balanced camera RGB -> linear sRGB
     bool estimated = false;                       // the gains came from automatic white balance
     bool lensShading = false;                     // corrected for the lens's shading (isp/lens_shading.h)
+    double colourTemperature = 0;                 // K: the light a sensor tuning chose the matrix for; 0 = none
 };
 
 // Each sample times the gain of its CFA colour.

@@ -54,9 +54,10 @@ namespace {
 class LinearColourRestorer final : public Restorer {
 public:
     LinearColourRestorer(std::unique_ptr<Restorer> inner, bool fuse, const ColourMetadata& colour,
-                         std::optional<WhiteBalanceModel> automatic, std::optional<LensShading> shading)
+                         std::optional<WhiteBalanceModel> automatic, std::optional<LensShading> shading,
+                         std::optional<ColourTuning> tuning)
         : inner_(std::move(inner)), fuse_(fuse), colour_(colour), automatic_(std::move(automatic)),
-          shading_(std::move(shading)) {
+          shading_(std::move(shading)), tuning_(std::move(tuning)) {
         if (shading_) {
             shadingGains_ = lensShadingGainMap(*shading_);
             colour_.lensShading = true;
@@ -76,6 +77,11 @@ public:
         cv::Mat camera = restoreLinearRaw(*inner_, in.primary, fuse_ ? in.warped : nullptr, in.format, in.noise,
                                           colour.whiteBalance);
         if (shading_) cv::multiply(camera, shadingGains_, camera);
+        if (tuning_) {
+            // The matrix measured nearest the light these gains balance.
+            colour.colourTemperature = tuning_->colourTemperatureOf(colour.whiteBalance);
+            colour.cameraToSrgb = tuning_->matrixAt(colour.colourTemperature);
+        }
         used_ = colour;
         return cameraToDisplay(camera, colour.cameraToSrgb);
     }
@@ -86,7 +92,9 @@ private:
     std::array<double, 3> smoothedWhiteBalance(const cv::Mat& mosaic, const BayerFormat& format) {
         // The corners' colour shading would otherwise tint the estimate.
         if (shading_ && shadingMosaicGains_.empty()) shadingMosaicGains_ = lensShadingMosaicGains(*shading_, format);
-        const auto estimate = automatic_->estimate(shading_ ? cv::Mat(mosaic.mul(shadingMosaicGains_)) : mosaic, format);
+        auto estimate = automatic_->estimate(shading_ ? cv::Mat(mosaic.mul(shadingMosaicGains_)) : mosaic, format);
+        // A sensor's lights lie near its white-point curve (libcamera's AWB searches along it).
+        if (tuning_) estimate = tuning_->constrainedToCurve(estimate);
         const double exposure = colour_.whiteBalance[1];  // the camera's brightness gain stays
         for (int c = 0; c < 3; ++c) {
             const double target = std::log(estimate[c] * exposure);
@@ -101,6 +109,7 @@ private:
     ColourMetadata colour_;
     std::optional<WhiteBalanceModel> automatic_;
     std::optional<LensShading> shading_;
+    std::optional<ColourTuning> tuning_;
     cv::Mat shadingGains_;        // CV_32FC3, the frame's size
     cv::Mat shadingMosaicGains_;  // CV_32FC1, per CFA sample; made at the first estimate
     std::array<double, 3> logGains_{0, 0, 0};
@@ -139,9 +148,10 @@ cv::Mat restoreLinearRaw(Restorer& restorer, const cv::Mat& primary, const Warpe
 std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, bool fuse,
                                                    const ColourMetadata& colour,
                                                    std::optional<WhiteBalanceModel> automaticWhiteBalance,
-                                                   std::optional<LensShading> lensShading) {
+                                                   std::optional<LensShading> lensShading,
+                                                   std::optional<ColourTuning> tuning) {
     return std::make_unique<LinearColourRestorer>(std::move(singleView), fuse, colour, std::move(automaticWhiteBalance),
-                                                  std::move(lensShading));
+                                                  std::move(lensShading), std::move(tuning));
 }
 
 }  // namespace stereoisp

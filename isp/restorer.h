@@ -10,6 +10,7 @@
 
 #include "isp/bayer_format.h"
 #include "isp/colour.h"
+#include "isp/colour_tuning.h"
 #include "isp/noise.h"
 #include "isp/fusion.h"
 #include "isp/lens_shading.h"
@@ -62,12 +63,14 @@ cv::Mat restoreLinearRaw(Restorer& restorer, const cv::Mat& primary, const Warpe
 // linear domain (when `fuse`; a linear-raw stereo restorer fuses them itself), white balance (fixed, or estimated per frame and smoothed over
 // time by `automaticWhiteBalance` when given), the network domain (gamma-encoded, isp/colour.h), the
 // inner restorer told how many views each pixel averages, then linearise, the primary lens's
-// shading gains (when given; the estimate of the white balance sees them too), colour matrix,
-// gamma and tone.
+// shading gains (when given; the estimate of the white balance sees them too), colour matrix
+// (with a sensor `tuning`, the one for the light the gains balance; the estimated gains are then
+// kept near its white-point curve), gamma and tone.
 std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, bool fuse,
                                                    const ColourMetadata& colour,
                                                    std::optional<WhiteBalanceModel> automaticWhiteBalance,
-                                                   std::optional<LensShading> lensShading = std::nullopt);
+                                                   std::optional<LensShading> lensShading = std::nullopt,
+                                                   std::optional<ColourTuning> tuning = std::nullopt);
 
 // Single view: bilinear demosaic of the primary, no denoising.
 std::unique_ptr<Restorer> makeBilinearRestorer();

@@ -23,6 +23,22 @@ NoisyRawPair synthesiseRawPair(const cv::Mat& primaryRgb, const cv::Mat& seconda
     return pair;
 }
 
+LinearRawMetadata drawTunedSensorMetadata(const ColourTuning& tuning, std::mt19937_64& rng) {
+    if (tuning.whitePoints.size() < 2) throw std::invalid_argument(tuning.source + ": has no white-point curve to draw lights from");
+    const double lowMired = 1e6 / tuning.whitePoints.back().kelvin, highMired = 1e6 / tuning.whitePoints.front().kelvin;
+    const double kelvin = 1e6 / std::uniform_real_distribution<double>(lowMired, highMired)(rng);
+    const double across =
+        std::uniform_real_distribution<double>(-tuning.transverseNegative, tuning.transversePositive + 1e-12)(rng);
+    LinearRawMetadata metadata;
+    metadata.cameraToSrgb = tuning.matrixAt(kelvin);
+    metadata.rgbToCamera = metadata.cameraToSrgb.inv();
+    std::normal_distribution<double> brightness(0.8, 0.1);
+    const double rgbGain = 1.0 / brightness(rng);
+    const auto gains = tuning.whiteBalanceAt(kelvin, across);
+    metadata.whiteBalance = {gains[0] * rgbGain, rgbGain, gains[2] * rgbGain};
+    return metadata;
+}
+
 LinearRawMetadata drawLinearRawMetadata(std::mt19937_64& rng) {
     // Brooks et al.'s four XYZ-to-camera matrices and the sRGB (D65) RGB-to-XYZ matrix.
     static const cv::Matx33d kXyzToCamera[4] = {

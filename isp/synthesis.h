@@ -9,6 +9,7 @@
 #include <opencv2/core.hpp>
 
 #include "isp/bayer_format.h"
+#include "isp/colour_tuning.h"
 #include "isp/noise.h"
 #include "isp/stereo_rig.h"
 
@@ -29,6 +30,10 @@ struct LinearRawMetadata {
 };
 // Draws, in this order: the four XYZ-to-camera weights, rgb_gain, red_gain, blue_gain.
 LinearRawMetadata drawLinearRawMetadata(std::mt19937_64& rng);
+// A real sensor's camera instead of section 6's random one (`stereoisp fit-awb --tuning`): a light
+// drawn uniformly in mired along the tuning's white-point curve and uniformly across it within
+// its transverse allowance, the tuning's matrix for that light, and section 6's brightness draw.
+LinearRawMetadata drawTunedSensorMetadata(const ColourTuning& tuning, std::mt19937_64& rng);
 // Inverse smoothstep, inverse gamma 2.2, rgb2cam, gains divided out with the highlight-
 // preserving mask (inflection 0.9), clip to [0, 1]. CV_32FC3 in and out.
 cv::Mat unprocessToLinear(const cv::Mat& srgb, const LinearRawMetadata& metadata);

@@ -6,7 +6,7 @@ packages=(
   build-essential cmake ninja-build pkg-config
   libopencv-dev libopencv-contrib-dev libzmq3-dev cppzmq-dev libprotobuf-dev protobuf-compiler
   libspdlog-dev libv4l-dev libcamera-dev libsystemd-dev zlib1g-dev libtorch-dev libdnnl-dev
-  libraw-dev libtiff-dev libcpp-httplib-dev chromium chromium-driver
+  libraw-dev libtiff-dev libcpp-httplib-dev libcamera-ipa chromium chromium-driver
   libgtest-dev libgmock-dev libbenchmark-dev clang libclang-rt-14-dev
   systemd dpkg-dev
   python3 python3-zmq python3-protobuf

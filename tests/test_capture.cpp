@@ -478,6 +478,15 @@ TEST(PairedCameras, PipelineOverTwoEmulatedCamerasPublishesPairsAndCameraStats) 
 
 namespace {
 
+// The source options of a v4l2 pair at 320x240 plus `extra`.
+SourceConfig parseCameraSource(std::vector<const char*> extra) {
+    std::vector<const char*> args = {"x", "--source", "v4l2:/dev/video0,/dev/video1", "--width", "320", "--height", "240"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    CommandLine cli("x", sourceOptionSpecs());
+    cli.parse(static_cast<int>(args.size()), args.data());
+    return parseSourceConfig(cli);
+}
+
 // Two sensors whose frames follow their exposure controls, `light` times the default scene.
 std::shared_ptr<EmulatedV4l2> respondingSensors(double light) {
     auto devices = std::make_shared<EmulatedV4l2>();
@@ -597,19 +606,12 @@ TEST(PairedCameras, AutoExposureWithoutControlsIsAnErrorWhenRequiredElseOff) {
 }
 
 TEST(SourceSpec, AutoExposureOptionsReachTheLoopAndConflictsAreNamed) {
-    auto parse = [](std::vector<const char*> extra) {
-        std::vector<const char*> args = {"x", "--source", "v4l2:/dev/video0,/dev/video1", "--width", "320", "--height", "240"};
-        args.insert(args.end(), extra.begin(), extra.end());
-        CommandLine cli("x", sourceOptionSpecs());
-        cli.parse(static_cast<int>(args.size()), args.data());
-        return parseSourceConfig(cli);
-    };
-    EXPECT_EQ(parse({}).pairing.exposure.mode, RigExposureOptions::Mode::Auto);
-    EXPECT_TRUE(parse({}).camera.externalExposure);
-    EXPECT_EQ(parse({"--exposure-us", "5000"}).pairing.exposure.mode, RigExposureOptions::Mode::Off)
+    EXPECT_EQ(parseCameraSource({}).pairing.exposure.mode, RigExposureOptions::Mode::Auto);
+    EXPECT_TRUE(parseCameraSource({}).camera.externalExposure);
+    EXPECT_EQ(parseCameraSource({"--exposure-us", "5000"}).pairing.exposure.mode, RigExposureOptions::Mode::Off)
         << "a fixed exposure turns the loop off";
-    EXPECT_FALSE(parse({"--auto-exposure", "off"}).camera.externalExposure);
-    const SourceConfig on = parse({"--auto-exposure", "on", "--ae-target", "0.2", "--ae-max-exposure-us", "8000",
+    EXPECT_FALSE(parseCameraSource({"--auto-exposure", "off"}).camera.externalExposure);
+    const SourceConfig on = parseCameraSource({"--auto-exposure", "on", "--ae-target", "0.2", "--ae-max-exposure-us", "8000",
                                    "--ae-max-gain", "4", "--ae-settle-frames", "2", "--noise-gain", "2",
                                    "--v4l2-gain-unity", "256"});
     EXPECT_EQ(on.pairing.exposure.mode, RigExposureOptions::Mode::Required);
@@ -619,14 +621,31 @@ TEST(SourceSpec, AutoExposureOptionsReachTheLoopAndConflictsAreNamed) {
     EXPECT_EQ(on.pairing.exposure.loop.settleFrames, 2u);
     EXPECT_DOUBLE_EQ(on.pairing.exposure.noiseGain, 2);
     EXPECT_DOUBLE_EQ(on.camera.gainUnity, 256);
-    EXPECT_NE(errorOf([&] { parse({"--auto-exposure", "on", "--analogue-gain", "2"}); }).find("--auto-exposure on sets"),
+    EXPECT_NE(errorOf([&] { parseCameraSource({"--auto-exposure", "on", "--analogue-gain", "2"}); }).find("--auto-exposure on sets"),
               std::string::npos);
-    EXPECT_NE(errorOf([&] { parse({"--auto-exposure", "sometimes"}); }).find("auto, on or off"), std::string::npos);
-    EXPECT_NE(errorOf([&] { parse({"--ae-target", "0.95"}); }).find("--ae-target"), std::string::npos);
+    EXPECT_NE(errorOf([&] { parseCameraSource({"--auto-exposure", "sometimes"}); }).find("auto, on or off"), std::string::npos);
+    EXPECT_NE(errorOf([&] { parseCameraSource({"--ae-target", "0.95"}); }).find("--ae-target"), std::string::npos);
 
     // Through makeSource: the loop runs on the emulated pair.
     auto devices = respondingSensors(0.05);
-    auto source = makeSource(parse({"--auto-exposure", "on", "--black-level", "16"}), devices);
+    auto source = makeSource(parseCameraSource({"--auto-exposure", "on", "--black-level", "16"}), devices);
     ASSERT_TRUE(source->next());
     EXPECT_TRUE(source->stats().exposure.automatic);
+}
+
+TEST(SourceSpec, ASensorTuningMakesTheCamerasLinearRawWithItsBlackLevel) {
+    const SourceConfig tuned = parseCameraSource({"--tuning", "imx219"});
+    ASSERT_TRUE(tuned.tuning);
+    EXPECT_EQ(tuned.blackLevel, 64u) << "the file's 4096 of 65536, in 10 bits";
+    EXPECT_EQ(parseCameraSource({"--tuning", "imx219", "--format", "RGGB12", "--white-level", "4095"}).blackLevel, 256u);
+    EXPECT_EQ(parseCameraSource({"--tuning", "imx219", "--black-level", "60"}).blackLevel, 60u) << "an explicit level wins";
+    auto devices = twoSensors();
+    auto source = makeSource(tuned, devices);
+    ASSERT_TRUE(source->sensor().colour) << "linear raw: the colour stages run";
+    EXPECT_EQ(source->sensor().colour->cameraToSrgb, tuned.tuning->matrixAt(kUnknownLightKelvin));
+    EXPECT_NE(errorOf([&] { parseCameraSource({"--tuning", "imx219", "--colour-matrix", "1,0,0,0,1,0,0,0,1"}); }).find("use one"),
+              std::string::npos);
+    const std::string unknown = errorOf([&] { parseCameraSource({"--tuning", "imx999"}); });
+    EXPECT_NE(unknown.find("--tuning: no tuning file for sensor 'imx999' (installed: imx219"), std::string::npos) << unknown;
+    EXPECT_NE(errorOf([&] { parseCameraSource({"--tuning", "imx296_mono"}); }).find("monochrome"), std::string::npos);
 }

@@ -383,3 +383,39 @@ TEST(DaemonConfig, ModelNamesPickTheShippedNetworks) {
                  UsageError);
     EXPECT_EQ(modelPath(parse({"--source", "replay:x", "--model", "/tmp/mine.sispnet"}), false), "/tmp/mine.sispnet");
 }
+
+// --tuning: the colour stages follow the sensor's tuning; an sRGB-mosaic source is refused; the
+// white balance estimator can be chosen, and only where it is used.
+TEST(DaemonConfig, ASensorTuningReachesTheColourStages) {
+    const DaemonConfig config = parse({"--source", "replay:x", "--restorer", "bilinear", "--tuning", "imx219"});
+    ASSERT_TRUE(config.source.tuning);
+    SensorInfo linear, srgb;
+    linear.width = 64, linear.height = 48;
+    linear.colour = ColourMetadata{{1.2, 1, 2.3}, cv::Matx33d::eye(), false};  // a warm light's gains for an imx219
+    std::unique_ptr<Restorer> restorer;
+    ASSERT_NO_THROW(restorer = makeRestorer(config, linear));
+    restorer->restore({cv::Mat(48, 64, CV_32FC1, cv::Scalar(0.2f)), nullptr, linear.format, NoiseParams{}});
+    ASSERT_TRUE(restorer->colourUsed());
+    const double kelvin = restorer->colourUsed()->colourTemperature;
+    EXPECT_NEAR(kelvin, config.source.tuning->colourTemperatureOf({1.2, 1, 2.3}), 1e-9);
+    EXPECT_LT(kelvin, 3200) << "tungsten";
+    EXPECT_EQ(restorer->colourUsed()->cameraToSrgb, config.source.tuning->matrixAt(kelvin));
+    try {
+        makeRestorer(config, srgb);
+        ADD_FAILURE() << "--tuning accepted for sRGB mosaics";
+    } catch (const UsageError& e) {
+        EXPECT_NE(std::string(e.what()).find("--tuning gives a sensor's colour"), std::string::npos) << e.what();
+    }
+    EXPECT_NE(errorOf({"--source", "replay:x", "--awb-model", "x.awb"}).find("add --white-balance auto"), std::string::npos);
+    EXPECT_EQ(sensorWhiteBalanceModelPath("/usr/share/libcamera/ipa/raspberrypi/imx999.json"), "");
+    // The shipped IMX219 fit is the default estimator for --tuning imx219 --white-balance auto, and loads.
+    const std::string imx219 = sensorWhiteBalanceModelPath(config.source.tuning->source);
+    EXPECT_EQ(imx219, modelDirectory() + "/awb_imx219.awb");
+    EXPECT_NO_THROW(WhiteBalanceModel::load(imx219));
+    const DaemonConfig automatic =
+        parse({"--source", "replay:x", "--restorer", "bilinear", "--tuning", "imx219", "--white-balance", "auto"});
+    restorer = makeRestorer(automatic, linear);
+    restorer->restore({cv::Mat(48, 64, CV_32FC1, cv::Scalar(0.2f)), nullptr, linear.format, NoiseParams{}});
+    EXPECT_TRUE(restorer->colourUsed()->estimated);
+    EXPECT_GT(restorer->colourUsed()->colourTemperature, 0);
+}

@@ -64,7 +64,7 @@ TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
     ASSERT_EQ(publisher.waitForSubscribers(1, 5000), 1);
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
     ProcessedFrame linear = frame(7);
-    linear.colour = ColourMetadata{{2.1, 1.0, 1.6}, cv::Matx33d(1.8, -0.6, -0.2, -0.3, 1.5, -0.2, 0.0, -0.5, 1.5), true, true};
+    linear.colour = ColourMetadata{{2.1, 1.0, 1.6}, cv::Matx33d(1.8, -0.6, -0.2, -0.3, 1.5, -0.2, 0.0, -0.5, 1.5), true, true, 3120};
     publisher.publish(linear);
     PipelineSnapshot stats;
     stats.published = 1;
@@ -108,6 +108,7 @@ TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
     EXPECT_DOUBLE_EQ(rgb.info().colour().camera_to_srgb(7), -0.5);
     EXPECT_TRUE(rgb.info().colour().estimated());
     EXPECT_TRUE(rgb.info().colour().lens_shading());
+    EXPECT_DOUBLE_EQ(rgb.info().colour().colour_temperature_k(), 3120);
     EXPECT_EQ(rgb.image().encoding(), "rgb8");
     EXPECT_EQ(rgb.image().step(), 30u);
     const cv::Mat image = decodeImage(rgb.image());

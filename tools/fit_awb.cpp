@@ -12,6 +12,7 @@
 
 #include <unistd.h>
 
+#include "isp/colour_tuning.h"
 #include "isp/mosaic.h"
 #include "isp/noise.h"
 #include "isp/synthesis.h"
@@ -24,6 +25,7 @@ namespace {
 
 struct Example {
     WhiteBalanceCues cues;
+    WhiteBalanceCues compareCues;  // on the compared model's histogram grid
     cv::Vec2d target;  // true log gains of red and blue against green
     bool heldOut = false;
 };
@@ -117,6 +119,15 @@ WhiteBalanceModel withHistogramFilter(const WhiteBalanceModel& cueFit, const std
 }  // namespace
 
 int runFitAwb(const FitAwbOptions& options) {
+    std::optional<ColourTuning> tuning;
+    if (!options.tuning.empty()) {
+        tuning = readRaspberryPiTuning(findTuningFile(options.tuning));
+        if (tuning->whitePoints.size() < 2)
+            throw TuningError(tuning->source + ": has no white-point curve (rpi.awb ct_curve) to draw lights along");
+    }
+    std::optional<WhiteBalanceModel> compared;
+    if (!options.compare.empty()) compared = WhiteBalanceModel::load(options.compare);
+    auto draw = [&](std::mt19937_64& rng) { return tuning ? drawTunedSensorMetadata(*tuning, rng) : drawLinearRawMetadata(rng); };
     const TrainingSet set = loadTrainingSet(options.dataDir);
     const BayerFormat format(BayerFormat::Order::RGGB, 16);
     const std::vector<std::string> conditions{"LP10", "LP100", "LREAD", "Lclean"};
@@ -133,7 +144,7 @@ int runFitAwb(const FitAwbOptions& options) {
     for (std::size_t i = 0; i < images.size(); ++i)
         for (int d = 0; d < options.draws; ++d) {
             std::mt19937_64 rng(drawSeed(i, d));
-            const auto wb = drawLinearRawMetadata(rng).whiteBalance;
+            const auto wb = draw(rng).whiteBalance;
             const cv::Vec2d light(std::log(wb[0] / wb[1]), std::log(wb[2] / wb[1]));
             for (int c = 0; c < 2; ++c) lowest[c] = std::min(lowest[c], light[c]), highest[c] = std::max(highest[c], light[c]);
         }
@@ -153,12 +164,13 @@ int runFitAwb(const FitAwbOptions& options) {
         const cv::Mat rgb = cropToEven(*images[i]);
         for (int d = 0; d < options.draws; ++d) {
             std::mt19937_64 rng(drawSeed(i, d));
-            const LinearRawMetadata metadata = drawLinearRawMetadata(rng);
+            const LinearRawMetadata metadata = draw(rng);
             cv::Mat mosaic = mosaicFromRgb(unprocessToLinear(rgb, metadata), format);
             const auto condition = parseLinearCondition(conditions[static_cast<std::size_t>(d) % conditions.size()]);
             addNoise(mosaic, linearNoiseFor(*condition, mosaic, rng), rng);
             Example e;
             e.cues = measureWhiteBalanceCues(mosaic, format, grid);
+            if (compared) e.compareCues = measureWhiteBalanceCues(mosaic, format, compared->histogramGrid());
             e.target = {std::log(metadata.whiteBalance[0] / metadata.whiteBalance[1]),
                         std::log(metadata.whiteBalance[2] / metadata.whiteBalance[1])};
             e.heldOut = heldOut;
@@ -189,7 +201,15 @@ int runFitAwb(const FitAwbOptions& options) {
     report << "fitted by: stereoisp fit-awb --draws " << options.draws << " --seed " << options.seed << " --ridge "
            << options.ridge << " --filter-size " << options.filterSize << " --histogram-step " << options.histogramStep
            << " --smoothness " << options.smoothness << " --iterations " << options.iterations << "\n";
-    report << "data: PROTOCOL.md train split, unprocessed (section 6's camera, gain and brightness draws), noise LP10 / "
+    if (tuning) {
+        char lights[160];
+        std::snprintf(lights, sizeof lights, "%.0f-%.0f K, up to %.3f / %.3f across", tuning->whitePoints.front().kelvin,
+                      tuning->whitePoints.back().kelvin, tuning->transversePositive, tuning->transverseNegative);
+        report << "sensor: --tuning " << tuning->source << " (its matrices; lights uniform in mired along its white-point "
+               << "curve, " << lights << ")\n";
+    }
+    report << "data: PROTOCOL.md train split, unprocessed (" << (tuning ? "the sensor's camera" : "section 6's camera")
+           << ", gain and brightness draws), noise LP10 / "
               "LP100 / LREAD / Lclean in turn; every tenth photo and the 8 held-out CBSD68 photos score only\n";
     report << "angular error of the light, degrees (mean / median / worst quarter), held-out examples:\n";
     auto line = [&](const std::string& name, const std::function<std::array<double, 3>(const Example&)>& estimator) {
@@ -202,6 +222,13 @@ int runFitAwb(const FitAwbOptions& options) {
     line("model", [&](const Example& e) { return model.estimate(e.cues); });
     if (withFilter) line("cue fit alone", [&](const Example& e) { return cueFit.estimate(e.cues); });
     line("prior only", [&](const Example& e) { return prior.estimate(e.cues); });
+    if (compared) line("compared (--compare)", [&](const Example& e) { return compared->estimate(e.compareCues); });
+    if (tuning) {
+        // What the daemon does with --tuning: the estimate kept near the sensor's white-point curve.
+        line("model on the curve", [&](const Example& e) { return tuning->constrainedToCurve(model.estimate(e.cues)); });
+        if (compared)
+            line("compared, on curve", [&](const Example& e) { return tuning->constrainedToCurve(compared->estimate(e.compareCues)); });
+    }
     for (int c = 0; c < WhiteBalanceCues::kCues; ++c) line(WhiteBalanceCues::names()[static_cast<std::size_t>(c)], cue(c));
     std::fputs(report.str().c_str(), stdout);
     model.save(options.output, report.str());

@@ -1,6 +1,7 @@
 #pragma once
 // `stereoisp fit-awb`: fits the automatic white balance (isp/white_balance.h) on the train
-// split, unprocessed into random cameras' linear raw as PROTOCOL.md section 6 does.
+// split, unprocessed into random cameras' linear raw as PROTOCOL.md section 6 does, or into one
+// real sensor's (`--tuning`: its colour matrices and the lights along its white-point curve).
 
 #include <cstdint>
 #include <string>
@@ -17,6 +18,8 @@ struct FitAwbOptions {
     double histogramStep = 0.04;  // log chroma per histogram bin
     double smoothness = 1e-3;
     int iterations = 400;
+    std::string tuning;    // a sensor's tuning (name or file): its lights and matrices, not section 6's
+    std::string compare;   // also score this model file on the same held-out examples
 };
 
 int runFitAwb(const FitAwbOptions& options);

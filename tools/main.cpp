@@ -376,6 +376,9 @@ int fitAwbCommand(int argc, char** argv) {
                      {"seed", "N", "seed of the draws (default 1)"},
                      {"ridge", "L", "ridge penalty on the cue weights (default 1e-3)"},
                      {"filter-size", "N", "taps per axis of the log-chroma histogram filter (default 40; 0: cues only)"},
+                     {"tuning", "SENSOR|FILE", "fit for this sensor (a libcamera Raspberry Pi tuning, e.g. imx219): its colour "
+                                               "matrices and lights along its white-point curve instead of section 6's cameras"},
+                     {"compare", "FILE", "also score this model (e.g. the shipped awb_linear.awb) on the same held-out examples"},
                      {"histogram-step", "S", "log chroma per histogram bin (default 0.04)"},
                      {"smoothness", "W", "penalty on the filter's roughness (default 1e-3)"},
                      {"iterations", "N", "gradient steps of the filter fit (default 400)"}});
@@ -391,6 +394,8 @@ int fitAwbCommand(int argc, char** argv) {
     options.histogramStep = cli.getNumber("histogram-step", options.histogramStep, 1e-3, 1);
     options.smoothness = cli.getNumber("smoothness", options.smoothness, 0, 1e6);
     options.iterations = static_cast<int>(cli.getInteger("iterations", options.iterations, 0, 100000));
+    options.tuning = cli.get("tuning");
+    options.compare = cli.get("compare");
     return runFitAwb(options);
 }
 

@@ -1,0 +1,194 @@
+#include "isp/colour_tuning.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <limits>
+
+namespace stereoisp {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Where libcamera installs the Raspberry Pi tuning files: Debian 12's 0.0.3, then the layout
+// of later releases (VC4 boards), each under /usr and /usr/local.
+const char* const kTuningDirs[] = {
+    "/usr/share/libcamera/ipa/raspberrypi",
+    "/usr/share/libcamera/ipa/rpi/vc4",
+    "/usr/local/share/libcamera/ipa/raspberrypi",
+    "/usr/local/share/libcamera/ipa/rpi/vc4",
+};
+
+double interpolate(double x, double x0, double x1, double y0, double y1) {
+    return x1 == x0 ? y0 : y0 + (y1 - y0) * (x - x0) / (x1 - x0);
+}
+
+}  // namespace
+
+namespace {
+
+struct CurvePoint {
+    double kelvin = 0;
+    double r = 0, b = 0;            // the nearest point on the curve
+    double tangentR = 1, tangentB = 0;  // the curve's direction there (unit)
+};
+
+// The white-point curve's nearest point to the light (r, b) = (G/R, G/B) of the gains.
+CurvePoint nearestOnCurve(const std::vector<WhitePoint>& curve, double r, double b) {
+    double best = std::numeric_limits<double>::infinity();
+    CurvePoint out;
+    for (std::size_t i = 0; i + 1 < curve.size(); ++i) {
+        const WhitePoint& p = curve[i];
+        const WhitePoint& q = curve[i + 1];
+        const double dr = q.redRatio - p.redRatio, db = q.blueRatio - p.blueRatio;
+        const double length2 = dr * dr + db * db;
+        const double t = length2 > 0 ? std::clamp(((r - p.redRatio) * dr + (b - p.blueRatio) * db) / length2, 0.0, 1.0) : 0;
+        const double cr = p.redRatio + t * dr, cb = p.blueRatio + t * db;
+        const double distance2 = (cr - r) * (cr - r) + (cb - b) * (cb - b);
+        if (distance2 < best) {
+            best = distance2;
+            const double length = std::sqrt(length2);
+            out = {p.kelvin + t * (q.kelvin - p.kelvin), cr, cb, length > 0 ? dr / length : 1, length > 0 ? db / length : 0};
+        }
+    }
+    return out;
+}
+
+}  // namespace
+
+double ColourTuning::colourTemperatureOf(const std::array<double, 3>& wb) const {
+    if (whitePoints.size() < 2) return kUnknownLightKelvin;
+    if (!(wb[0] > 0 && wb[1] > 0 && wb[2] > 0)) return whitePoints.front().kelvin;
+    return nearestOnCurve(whitePoints, wb[1] / wb[0], wb[1] / wb[2]).kelvin;
+}
+
+std::array<double, 3> ColourTuning::constrainedToCurve(const std::array<double, 3>& wb) const {
+    if (whitePoints.size() < 2 || !(wb[0] > 0 && wb[1] > 0 && wb[2] > 0)) return wb;
+    const double r = wb[1] / wb[0], b = wb[1] / wb[2];
+    const CurvePoint c = nearestOnCurve(whitePoints, r, b);
+    // The signed offset across the curve (its normal: the tangent turned a quarter left).
+    const double normalR = -c.tangentB, normalB = c.tangentR;
+    const double across = (r - c.r) * normalR + (b - c.b) * normalB;
+    const double kept = std::clamp(across, -transverseNegative, transversePositive);
+    const double nr = c.r + kept * normalR, nb = c.b + kept * normalB;
+    if (!(nr > 0 && nb > 0)) return {wb[1] / c.r, wb[1], wb[1] / c.b};
+    return {wb[1] / nr, wb[1], wb[1] / nb};
+}
+
+cv::Matx33d ColourTuning::matrixAt(double kelvin) const {
+    if (matrices.empty()) throw std::logic_error("colour tuning without matrices");
+    if (kelvin <= matrices.front().kelvin) return matrices.front().cameraToSrgb;
+    if (kelvin >= matrices.back().kelvin) return matrices.back().cameraToSrgb;
+    std::size_t i = 1;
+    while (matrices[i].kelvin < kelvin) ++i;
+    const ColourTemperatureMatrix& lo = matrices[i - 1];
+    const ColourTemperatureMatrix& hi = matrices[i];
+    const double t = (kelvin - lo.kelvin) / (hi.kelvin - lo.kelvin);
+    return lo.cameraToSrgb * (1 - t) + hi.cameraToSrgb * t;
+}
+
+std::array<double, 3> ColourTuning::whiteBalanceAt(double kelvin, double across) const {
+    if (whitePoints.size() < 2) throw std::logic_error("colour tuning without a white-point curve");
+    const double k = std::clamp(kelvin, whitePoints.front().kelvin, whitePoints.back().kelvin);
+    std::size_t i = 1;
+    while (i + 1 < whitePoints.size() && whitePoints[i].kelvin < k) ++i;
+    const WhitePoint& lo = whitePoints[i - 1];
+    const WhitePoint& hi = whitePoints[i];
+    double r = interpolate(k, lo.kelvin, hi.kelvin, lo.redRatio, hi.redRatio);
+    double b = interpolate(k, lo.kelvin, hi.kelvin, lo.blueRatio, hi.blueRatio);
+    if (across != 0) {
+        const double dr = hi.redRatio - lo.redRatio, db = hi.blueRatio - lo.blueRatio;
+        const double length = std::hypot(dr, db);
+        if (length > 0) r += across * -db / length, b += across * dr / length;
+    }
+    return {1 / r, 1, 1 / b};
+}
+
+ColourTuning readRaspberryPiTuning(const std::string& path) {
+    auto fail = [&](const std::string& why) { return TuningError(path + ": " + why); };
+    std::error_code error;
+    if (!fs::is_regular_file(path, error)) throw fail("no such tuning file");
+    cv::FileStorage file;
+    try {
+        file.open(path, cv::FileStorage::READ | cv::FileStorage::FORMAT_JSON);
+    } catch (const cv::Exception& e) {
+        throw fail(std::string("not a readable JSON tuning file (") + e.err + ")");
+    }
+    if (!file.isOpened()) throw fail("cannot be read as JSON");
+    const cv::FileNode algorithms = file["algorithms"];
+    if (!algorithms.isSeq())
+        throw fail("has no \"algorithms\" list (a libcamera Raspberry Pi tuning file of version 2 is expected)");
+    ColourTuning tuning;
+    tuning.source = path;
+    auto number = [&](const cv::FileNode& node, const std::string& what) {
+        if (!node.isReal() && !node.isInt()) throw fail(what + " is not a number");
+        const double value = node.real();
+        if (!std::isfinite(value)) throw fail(what + " is not finite");
+        return value;
+    };
+    for (const cv::FileNode& algorithm : algorithms) {
+        if (const cv::FileNode black = algorithm["rpi.black_level"]; black.isMap() && !black["black_level"].empty()) {
+            const double level = number(black["black_level"], "rpi.black_level black_level");
+            if (level < 0 || level >= 65535) throw fail("rpi.black_level black_level must be within 0..65535");
+            tuning.blackLevel = level / 65536.0;  // the files count in 16 bits
+        }
+        if (const cv::FileNode awb = algorithm["rpi.awb"]; awb.isMap() && !awb["ct_curve"].empty()) {
+            if (!awb["transverse_pos"].empty()) tuning.transversePositive = std::abs(number(awb["transverse_pos"], "transverse_pos"));
+            if (!awb["transverse_neg"].empty()) tuning.transverseNegative = std::abs(number(awb["transverse_neg"], "transverse_neg"));
+            const cv::FileNode curve = awb["ct_curve"];
+            if (!curve.isSeq() || curve.size() % 3 != 0) throw fail("rpi.awb ct_curve must be triples (ct, r, b)");
+            for (std::size_t i = 0; i < curve.size(); i += 3) {
+                WhitePoint p{number(curve[static_cast<int>(i)], "ct_curve"), number(curve[static_cast<int>(i + 1)], "ct_curve"),
+                             number(curve[static_cast<int>(i + 2)], "ct_curve")};
+                if (!(p.kelvin > 1000 && p.kelvin < 30000 && p.redRatio > 0 && p.blueRatio > 0))
+                    throw fail("rpi.awb ct_curve has an impossible point (" + std::to_string(p.kelvin) + " K)");
+                if (!tuning.whitePoints.empty() && p.kelvin <= tuning.whitePoints.back().kelvin)
+                    throw fail("rpi.awb ct_curve temperatures must ascend");
+                tuning.whitePoints.push_back(p);
+            }
+        }
+        if (const cv::FileNode ccm = algorithm["rpi.ccm"]; ccm.isMap()) {
+            const cv::FileNode list = ccm["ccms"];
+            if (!list.isSeq()) throw fail("rpi.ccm has no ccms list");
+            for (const cv::FileNode& entry : list) {
+                const cv::FileNode values = entry["ccm"];
+                if (!values.isSeq() || values.size() != 9) throw fail("an rpi.ccm matrix must have 9 values");
+                ColourTemperatureMatrix m;
+                m.kelvin = number(entry["ct"], "rpi.ccm ct");
+                for (int k = 0; k < 9; ++k) m.cameraToSrgb.val[k] = number(values[k], "rpi.ccm value");
+                if (std::abs(cv::determinant(m.cameraToSrgb)) < 1e-6)
+                    throw fail("the rpi.ccm matrix at " + std::to_string(m.kelvin) + " K is singular");
+                if (!tuning.matrices.empty() && m.kelvin <= tuning.matrices.back().kelvin)
+                    throw fail("rpi.ccm temperatures must ascend");
+                tuning.matrices.push_back(m);
+            }
+        }
+    }
+    if (tuning.matrices.empty()) throw fail("has no rpi.ccm colour matrices (a monochrome sensor?)");
+    if (tuning.whitePoints.size() == 1) throw fail("rpi.awb ct_curve needs two or more points");
+    return tuning;
+}
+
+std::string findTuningFile(const std::string& nameOrPath) {
+    const bool isPath = nameOrPath.find('/') != std::string::npos ||
+                        (nameOrPath.size() > 5 && nameOrPath.substr(nameOrPath.size() - 5) == ".json");
+    if (isPath) return nameOrPath;
+    std::vector<std::string> found;
+    std::error_code error;
+    for (const char* dir : kTuningDirs) {
+        const fs::path candidate = fs::path(dir) / (nameOrPath + ".json");
+        if (fs::is_regular_file(candidate, error)) return candidate.string();
+        for (fs::directory_iterator it(dir, error), end; !error && it != end; it.increment(error))
+            if (it->path().extension() == ".json") found.push_back(it->path().stem().string());
+    }
+    std::sort(found.begin(), found.end());
+    found.erase(std::unique(found.begin(), found.end()), found.end());
+    std::string list;
+    for (const std::string& name : found) list += (list.empty() ? "" : ", ") + name;
+    throw TuningError("no tuning file for sensor '" + nameOrPath + "' (" +
+                      (list.empty() ? std::string("none installed: apt-get install libcamera-ipa, or give a file's path")
+                                    : "installed: " + list) +
+                      ")");
+}
+
+}  // namespace stereoisp

@@ -1,0 +1,77 @@
+#pragma once
+// A sensor's colour calibration as camera tuning files give it: the colour of a grey under
+// lights of several colour temperatures (the white-point curve) and a colour correction matrix
+// measured at each of several temperatures. A light's temperature is found from the white
+// balance gains, and the matrix follows it, as libcamera's Raspberry Pi IPA (rpi.awb ct_curve,
+// rpi.ccm) does: one matrix measured in daylight renders tungsten-lit scenes with wrong colours.
+//
+// Source: the Raspberry Pi tuning files Debian ships in libcamera-ipa
+// (/usr/share/libcamera/ipa/raspberrypi/<sensor>.json: imx219, imx477, ov5647, ...), read by
+// readRaspberryPiTuning.
+
+#include <array>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+namespace stereoisp {
+
+// A tuning file that cannot be used; the message names the file and the problem.
+class TuningError : public std::runtime_error {
+public:
+    using std::runtime_error::runtime_error;
+};
+
+struct WhitePoint {
+    double kelvin = 0;
+    double redRatio = 0;   // camera R / G of a grey under this light
+    double blueRatio = 0;  // camera B / G
+};
+
+struct ColourTemperatureMatrix {
+    double kelvin = 0;
+    cv::Matx33d cameraToSrgb;  // white-balanced camera RGB -> linear sRGB
+};
+
+// The light assumed where a tuning has no white-point curve: between tungsten and daylight.
+inline constexpr double kUnknownLightKelvin = 5000;
+
+struct ColourTuning {
+    std::string source;                   // the file it was read from
+    std::optional<double> blackLevel;     // as a fraction of full scale, when the file gives it
+    // By temperature, ascending; empty where the file has none (NoIR modules, whose white
+    // balance is grey world: the temperature is then taken as kUnknownLightKelvin).
+    std::vector<WhitePoint> whitePoints;
+    std::vector<ColourTemperatureMatrix> matrices;  // by temperature, ascending
+    // How far (in camera R/G, B/G) an estimated light may lie off the curve on either side
+    // (rpi.awb transverse_pos / transverse_neg; lights off the Planckian locus, e.g.
+    // fluorescent tubes, lie a little off it).
+    double transversePositive = 0, transverseNegative = 0;
+
+    // The temperature whose white point is nearest to the light the gains (on camera R, G, B)
+    // balance: the gains' (G/R, G/B) projected onto the piecewise-linear white-point curve.
+    double colourTemperatureOf(const std::array<double, 3>& whiteBalance) const;
+    // Gains moved onto the white-point curve, keeping up to the transverse allowance of their
+    // offset from it (G stays as given). Without a curve, the gains as they are.
+    std::array<double, 3> constrainedToCurve(const std::array<double, 3>& whiteBalance) const;
+    // The matrix at a temperature: linear between the two measured nearest it, the end ones
+    // beyond them.
+    cv::Matx33d matrixAt(double kelvin) const;
+    // The gains (G = 1) that balance a grey under a light on the white-point curve (which must
+    // exist), or `across` off it (in camera R/G, B/G, along the curve's left normal).
+    std::array<double, 3> whiteBalanceAt(double kelvin, double across = 0) const;
+};
+
+// Reads a libcamera Raspberry Pi tuning file (version 2 JSON: rpi.black_level, rpi.awb's
+// ct_curve, rpi.ccm's ccms). Throws TuningError naming the file and what is missing or wrong
+// (no matrices: a monochrome sensor; a singular or non-finite matrix, temperatures out of order).
+ColourTuning readRaspberryPiTuning(const std::string& path);
+
+// A sensor's name (e.g. "imx219") to the tuning file Debian's libcamera-ipa installs, or a path
+// as it is; throws TuningError listing the sensors found when there is no such file.
+std::string findTuningFile(const std::string& nameOrPath);
+
+}  // namespace stereoisp
