@@ -14,6 +14,7 @@
 #include "daemon/pipeline.h"
 #include "daemon/publisher.h"
 #include "datasets/stereo_dataset.h"
+#include "isp/auto_exposure.h"
 #include "isp/colour.h"
 #include "isp/defective_pixels.h"
 #include "isp/lens_shading.h"
@@ -198,6 +199,20 @@ void BM_DefectCorrection(benchmark::State& state) {
     setSize(state);
 }
 
+// The rig's auto exposure metering one primary frame (the pairing thread does it per pair).
+void BM_MeterExposure(benchmark::State& state) {
+    const int width = static_cast<int>(state.range(0)), height = static_cast<int>(state.range(1));
+    const Input& in = input(width, height);
+    std::vector<uint16_t> samples(in.raw.primary.total());
+    for (std::size_t i = 0; i < samples.size(); ++i)
+        samples[i] = static_cast<uint16_t>(std::clamp(in.raw.primary.ptr<float>()[i], 0.f, 1.f) * 1023);
+    const AutoExposureOptions options;
+    for (auto _ : state)
+        benchmark::DoNotOptimize(meterExposure(samples.data(), static_cast<unsigned>(width), static_cast<unsigned>(height),
+                                               0, 1023, options.highlightQuantile, options.meterStep));
+    setSize(state);
+}
+
 // The learned restorers with the shipped single-view model (STEREOISP_SINGLE_MODEL).
 void learnedRestore(benchmark::State& state, LearnedKind kind) {
     const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
@@ -312,6 +327,7 @@ BENCHMARK(BM_RestoreEnsemble)->ArgsProduct({{640}, {480}, {1, 2}, {0}})->ArgsPro
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Publish) SIZES;
 BENCHMARK(BM_DefectCorrection)->Args({640, 480})->Args({1280, 720})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_MeterExposure)->Args({640, 480})->Args({1280, 720})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_ColourStages)->ArgsProduct({{640}, {480}, {0, 1, 2, 3}})->ArgsProduct({{1280}, {720}, {0, 1, 2, 3}})
     ->Unit(benchmark::kMillisecond);
 // Third argument: 0 = fused-bilinear restorer, 1 = fused-demosaicnet (the daemon's default),

@@ -169,22 +169,28 @@ ColourTuning readRaspberryPiTuning(const std::string& path) {
     return tuning;
 }
 
+std::vector<std::string> installedTunings() {
+    std::vector<std::string> found;
+    std::error_code error;
+    for (const char* dir : kTuningDirs)
+        for (fs::directory_iterator it(dir, error), end; !error && it != end; it.increment(error))
+            if (it->path().extension() == ".json") found.push_back(it->path().stem().string());
+    std::sort(found.begin(), found.end());
+    found.erase(std::unique(found.begin(), found.end()), found.end());
+    return found;
+}
+
 std::string findTuningFile(const std::string& nameOrPath) {
     const bool isPath = nameOrPath.find('/') != std::string::npos ||
                         (nameOrPath.size() > 5 && nameOrPath.substr(nameOrPath.size() - 5) == ".json");
     if (isPath) return nameOrPath;
-    std::vector<std::string> found;
     std::error_code error;
     for (const char* dir : kTuningDirs) {
         const fs::path candidate = fs::path(dir) / (nameOrPath + ".json");
         if (fs::is_regular_file(candidate, error)) return candidate.string();
-        for (fs::directory_iterator it(dir, error), end; !error && it != end; it.increment(error))
-            if (it->path().extension() == ".json") found.push_back(it->path().stem().string());
     }
-    std::sort(found.begin(), found.end());
-    found.erase(std::unique(found.begin(), found.end()), found.end());
     std::string list;
-    for (const std::string& name : found) list += (list.empty() ? "" : ", ") + name;
+    for (const std::string& name : installedTunings()) list += (list.empty() ? "" : ", ") + name;
     throw TuningError("no tuning file for sensor '" + nameOrPath + "' (" +
                       (list.empty() ? std::string("none installed: apt-get install libcamera-ipa, or give a file's path")
                                     : "installed: " + list) +

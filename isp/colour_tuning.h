@@ -70,6 +70,9 @@ struct ColourTuning {
 // (no matrices: a monochrome sensor; a singular or non-finite matrix, temperatures out of order).
 ColourTuning readRaspberryPiTuning(const std::string& path);
 
+// The sensors with a tuning file installed (libcamera-ipa's folders), sorted, without ".json".
+std::vector<std::string> installedTunings();
+
 // A sensor's name (e.g. "imx219") to the tuning file Debian's libcamera-ipa installs, or a path
 // as it is; throws TuningError listing the sensors found when there is no such file.
 std::string findTuningFile(const std::string& nameOrPath);

@@ -1,6 +1,7 @@
 // Sensor colour tuning from the Raspberry Pi tuning files Debian's libcamera-ipa installs
 // (scripts/setup.sh installs the package): white-point curve, matrices per colour temperature,
 // and files that cannot be used refused by name.
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -136,6 +137,9 @@ TEST(ColourTuning, FilesThatCannotBeUsedAreRefusedByFileAndProblem) {
     EXPECT_NE(unknown.find("no tuning file for sensor 'imx999'"), std::string::npos) << unknown;
     EXPECT_NE(unknown.find("imx219"), std::string::npos) << "lists what is installed: " << unknown;
     EXPECT_EQ(findTuningFile("./mine.json"), "./mine.json");
+    const std::vector<std::string> installed = installedTunings();
+    EXPECT_NE(std::find(installed.begin(), installed.end(), "imx219"), installed.end());
+    EXPECT_TRUE(std::is_sorted(installed.begin(), installed.end()));
 }
 
 namespace {

@@ -17,6 +17,7 @@
 
 #include "capture/device_list.h"
 #include "isp/calibration_file.h"
+#include "isp/colour_tuning.h"
 #include "isp/rectification.h"
 #include "common/cli.h"
 #include "common/signal_watcher.h"
@@ -149,7 +150,8 @@ int recordCommand(int argc, char** argv) {
 int devicesCommand(int argc, char** argv) {
     CommandLine cli("usage: stereoisp devices\n\n"
                     "Lists the V4L2 video nodes with their raw Bayer formats, sizes and frame rates (the values\n"
-                    "--format, --width, --height and --fps take), and the cameras libcamera sees (for libcamera:ID0,ID1).",
+                    "--format, --width, --height and --fps take), the cameras libcamera sees (for libcamera:ID0,ID1)\n"
+                    "and the sensors with a colour tuning installed (for --tuning).",
                     {});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     auto devices = systemVideoDevices();
@@ -166,6 +168,10 @@ int devicesCommand(int argc, char** argv) {
 #else
     std::cout << "libcamera: not in this build\n";
 #endif
+    const std::vector<std::string> tunings = installedTunings();
+    std::cout << "sensor tunings (--tuning): ";
+    if (tunings.empty()) std::cout << "none installed (apt-get install libcamera-ipa)\n";
+    for (std::size_t i = 0; i < tunings.size(); ++i) std::cout << tunings[i] << (i + 1 < tunings.size() ? ", " : "\n");
     return 0;
 }
 
