@@ -412,6 +412,7 @@ TEST(DaemonConfig, ASensorTuningReachesTheColourStages) {
     const std::string imx219 = sensorWhiteBalanceModelPath(config.source.tuning->source);
     EXPECT_EQ(imx219, modelDirectory() + "/awb_imx219.awb");
     EXPECT_NO_THROW(WhiteBalanceModel::load(imx219));
+    EXPECT_NO_THROW(WhiteBalanceModel::load(sensorWhiteBalanceModelPath(findTuningFile("ov5647"))));
     const DaemonConfig automatic =
         parse({"--source", "replay:x", "--restorer", "bilinear", "--tuning", "imx219", "--white-balance", "auto"});
     restorer = makeRestorer(automatic, linear);
