@@ -86,8 +86,9 @@ CommandLine daemonCommandLine() {
         {"depth-filled", "", "depth: include the filled disparities too"},
         {"white-balance", "WB", "linear raw: auto (estimated per frame by the shipped awb_linear model, smoothed over time) or R,G,B gains (default: "
                                 "the recording's or --colour-matrix camera's metadata)"},
-        {"awb-model", "FILE", "--white-balance auto: the estimator (default the shipped awb_linear.awb, fitted to "
-                              "PROTOCOL section 6's camera; `stereoisp fit-awb --tuning SENSOR` fits one to a sensor)"},
+        {"awb-model", "FILE", "--white-balance auto: the estimator (default: the shipped awb_SENSOR.awb for --tuning "
+                              "SENSOR where there is one, else awb_linear.awb, fitted to PROTOCOL section 6's camera; "
+                              "`stereoisp fit-awb --tuning SENSOR` fits one to a sensor)"},
         {"defect-correction", "MODE", "hot and dead samples replaced by their neighbours' median: auto (default: for "
                                       "linear raw, i.e. cameras, DNGs and linear recordings), on or off"},
         {"lens-shading", "FILE", "linear raw: correct the primary lens's vignetting and colour shading with this table "
