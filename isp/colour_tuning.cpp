@@ -23,10 +23,6 @@ double interpolate(double x, double x0, double x1, double y0, double y1) {
     return x1 == x0 ? y0 : y0 + (y1 - y0) * (x - x0) / (x1 - x0);
 }
 
-}  // namespace
-
-namespace {
-
 struct CurvePoint {
     double kelvin = 0;
     double r = 0, b = 0;            // the nearest point on the curve
