@@ -49,8 +49,11 @@ struct CameraRequest {
     // The rig's exposure loop will drive this camera (libcamera: its own AE is switched off).
     bool externalExposure = false;
     // V4L2: the gain control's value that means unity gain (its codes are taken as linear in
-    // gain); 0 = the control's default value.
+    // gain); 0 = the control's default value. Unused when gainLaw names a sensor.
     double gainUnity = 0;
+    // V4L2: the sensor whose gain law the gain control follows (capture/sensor_gain_law.h, e.g.
+    // imx219); analogueGain is then a multiplier. Empty: codes linear about gainUnity.
+    std::string gainLaw;
 };
 
 // Thread rules: a stream is used by one thread at a time (its camera thread); it owns its

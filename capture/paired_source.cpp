@@ -104,6 +104,8 @@ void PairedCameraSource::runAutoExposure(RawPair& pair) {
         if (auto applied = std::exchange(cameras_[0].appliedExposure, std::nullopt)) {
             autoExposure_->adopt(*applied);
             changeAtNs_ = cameras_[0].appliedAtNs;
+            exposureStats_.exposure = applied->exposure;  // the stats say what runs, not what was asked
+            exposureStats_.gain = applied->gain;
         }
         if (cameras_[0].pendingExposure) taken = false;
     }

@@ -48,6 +48,9 @@ V4l2Camera::V4l2Camera(std::shared_ptr<VideoDevices> devices, std::string device
         else throw CaptureError(device_ + ": not a video capture device (" + reinterpret_cast<const char*>(cap.card) + ")");
         if (!(caps & V4L2_CAP_STREAMING)) throw CaptureError(device_ + ": does not support streaming I/O");
         bufferType_ = multiPlanar_ ? V4L2_BUF_TYPE_VIDEO_CAPTURE_MPLANE : V4L2_BUF_TYPE_VIDEO_CAPTURE;
+        if (!request_.gainLaw.empty() && !(sensorLaw_ = SensorGainLaw::forSensor(request_.gainLaw)))
+            throw CaptureError(device_ + ": no gain law known for sensor '" + request_.gainLaw + "' (known: " +
+                               SensorGainLaw::knownSensors() + ")");
         setFormat();
         setFrameRate();
         setControls();
@@ -139,15 +142,17 @@ void V4l2Camera::setControls() {
         if (devices_->ioctl(fd_, VIDIOC_G_CTRL, &control) < 0) return std::nullopt;
         return control.value;
     };
-    // Exposure: EXPOSURE_ABSOLUTE is in 100 us units; plain EXPOSURE is in the driver's units
-    // (sensor lines on most), so it is passed through and not reported in microseconds.
+    // Exposure: EXPOSURE_ABSOLUTE is in 100 us units; plain EXPOSURE is in the driver's units,
+    // sensor lines on CSI-2 sensors, whose length the driver's PIXEL_RATE and HBLANK give.
     const bool absolute = has(V4L2_CID_EXPOSURE_ABSOLUTE);
     const bool lines = !absolute && has(V4L2_CID_EXPOSURE);
+    const double lineTime = lines ? lineTimeUs().value_or(0) : 0;  // 0: not known
     if (request_.exposureUs > 0) {
         if (absolute) set(V4L2_CID_EXPOSURE_ABSOLUTE, static_cast<int32_t>(std::lround(request_.exposureUs / 100)), "exposure");
+        else if (lineTime > 0) set(V4L2_CID_EXPOSURE, static_cast<int32_t>(std::lround(request_.exposureUs / lineTime)), "exposure");
         else if (lines) {
-            spdlog::warn("{}: only V4L2_CID_EXPOSURE (driver units, usually lines): setting it to {}", device_,
-                         request_.exposureUs);
+            spdlog::warn("{}: only V4L2_CID_EXPOSURE in driver units (no PIXEL_RATE and HBLANK to convert): setting it "
+                         "to {}", device_, request_.exposureUs);
             set(V4L2_CID_EXPOSURE, static_cast<int32_t>(std::lround(request_.exposureUs)), "exposure");
         } else {
             throw CaptureError(device_ + ": has no exposure control (V4L2_CID_EXPOSURE_ABSOLUTE or V4L2_CID_EXPOSURE); "
@@ -156,17 +161,43 @@ void V4l2Camera::setControls() {
     }
     if (absolute)
         if (auto value = get(V4L2_CID_EXPOSURE_ABSOLUTE)) controls_.exposureUs = *value * 100.0;
+    if (lineTime > 0)
+        if (auto value = get(V4L2_CID_EXPOSURE)) controls_.exposureUs = *value * lineTime;
+    // Gain: the driver's value, or a multiplier where the sensor's gain law is known.
     const uint32_t gainId = has(V4L2_CID_ANALOGUE_GAIN) ? V4L2_CID_ANALOGUE_GAIN : has(V4L2_CID_GAIN) ? V4L2_CID_GAIN : 0;
     if (request_.analogueGain > 0) {
         if (!gainId) throw CaptureError(device_ + ": has no gain control (V4L2_CID_ANALOGUE_GAIN or V4L2_CID_GAIN)");
-        set(gainId, static_cast<int32_t>(std::lround(request_.analogueGain)), "analogue gain");
+        const double code = sensorLaw_ ? sensorLaw_->code(request_.analogueGain) : request_.analogueGain;
+        set(gainId, static_cast<int32_t>(std::lround(code)), "analogue gain");
     }
     if (gainId)
-        if (auto value = get(gainId)) controls_.analogueGain = *value;
-    if (request_.exposureUs > 0 && absolute && std::abs(controls_.exposureUs - request_.exposureUs) > 100)
+        if (auto value = get(gainId)) controls_.analogueGain = sensorLaw_ ? sensorLaw_->gain(*value) : *value;
+    const double exposureStepUs = absolute ? 100 : lineTime;  // 0: not in microseconds
+    if (request_.exposureUs > 0 && exposureStepUs > 0 && std::abs(controls_.exposureUs - request_.exposureUs) > exposureStepUs)
         spdlog::warn("{}: asked for exposure {} us, the driver set {} us", device_, request_.exposureUs, controls_.exposureUs);
-    if (request_.analogueGain > 0 && controls_.analogueGain != std::round(request_.analogueGain))
+    if (request_.analogueGain > 0 && std::abs(controls_.analogueGain - request_.analogueGain) > 0.01 * request_.analogueGain)
         spdlog::warn("{}: asked for gain {}, the driver set {}", device_, request_.analogueGain, controls_.analogueGain);
+}
+
+std::optional<double> V4l2Camera::lineTimeUs() const {
+    // V4L2's sensor model: a line is width + HBLANK pixels read at PIXEL_RATE (a 64-bit control).
+    v4l2_ext_control rate {};
+    rate.id = V4L2_CID_PIXEL_RATE;
+    v4l2_ext_controls list {};
+    list.which = V4L2_CTRL_WHICH_CUR_VAL;
+    list.count = 1;
+    list.controls = &rate;
+    if (devices_->ioctl(fd_, VIDIOC_G_EXT_CTRLS, &list) < 0 || rate.value64 <= 0) return std::nullopt;
+    const auto hblank = getControl(V4L2_CID_HBLANK);
+    if (!hblank || *hblank < 0) return std::nullopt;
+    return (request_.width + static_cast<double>(*hblank)) * 1e6 / static_cast<double>(rate.value64);
+}
+
+std::optional<SensorGainLaw> V4l2Camera::gainLaw(int32_t defaultCode) const {
+    if (sensorLaw_) return sensorLaw_;
+    const double unity = request_.gainUnity > 0 ? request_.gainUnity : defaultCode;
+    if (unity <= 0) return std::nullopt;
+    return SensorGainLaw::linear(unity);
 }
 
 std::optional<int32_t> V4l2Camera::getControl(uint32_t id) const {
@@ -192,8 +223,11 @@ void V4l2Camera::findExposureRange() {
         range.microseconds = true;
     } else if ((exposure = query(V4L2_CID_EXPOSURE))) {
         exposureControl_ = V4L2_CID_EXPOSURE;
-        exposureUnit_ = 1;  // the driver's units, usually sensor lines
-        range.microseconds = false;
+        // Sensor lines: in microseconds where the line length is known, else in the driver's units.
+        const std::optional<double> lineTime = lineTimeUs();
+        exposureUnit_ = lineTime.value_or(1);
+        range.microseconds = lineTime.has_value();
+        if (lineTime) spdlog::info("{}: exposure in sensor lines of {:.3g} us", device_, *lineTime);
     } else {
         spdlog::warn("{}: no settable exposure control (EXPOSURE_ABSOLUTE or EXPOSURE): the rig's auto exposure "
                      "cannot drive it (on CSI-2 boards the sensor's controls are on its sub-device: use the libcamera source)",
@@ -208,18 +242,22 @@ void V4l2Camera::findExposureRange() {
     std::optional<v4l2_queryctrl> gain = query(V4L2_CID_ANALOGUE_GAIN);
     gainControl_ = gain ? V4L2_CID_ANALOGUE_GAIN : 0;
     if (!gain && (gain = query(V4L2_CID_GAIN))) gainControl_ = V4L2_CID_GAIN;
-    gainUnity_ = request_.gainUnity > 0 ? request_.gainUnity : gain ? gain->default_value : 0;
-    if (gain && gainUnity_ > 0 && gain->maximum > gainUnity_) {
+    const std::optional<SensorGainLaw> law = gain ? gainLaw(gain->default_value) : std::nullopt;
+    if (law && law->gain(gain->maximum) > 1) {
         // The loop never asks for less than unity gain: below it, a longer exposure is better.
         range.minGain = 1;
-        range.maxGain = gain->maximum / gainUnity_;
+        range.maxGain = law->gain(gain->maximum);
         const auto code = getControl(gainControl_);
-        settings_.gain = std::max(1.0, (code ? *code : gain->default_value) / gainUnity_);
+        settings_.gain = std::max(1.0, law->gain(code ? *code : gain->default_value));
+        gainLaw_ = law;
+        spdlog::info("{}: gain codes {}-{} read as {} ({:.3g}-{:.3g}x)", device_, gain->minimum, gain->maximum,
+                     law->description(), law->gain(gain->minimum), range.maxGain);
     } else {
         gainControl_ = 0;
-        gainUnity_ = 0;
         spdlog::info("{}: the rig's auto exposure drives the exposure time only ({})", device_,
-                     !gain ? "no settable gain control" : "its gain control has no value above unity; see --v4l2-gain-unity");
+                     !gain  ? "no settable gain control"
+                     : !law ? "no unity gain value; see --v4l2-gain-unity or --v4l2-gain-law"
+                            : "its gain control has no value above unity; see --v4l2-gain-unity or --v4l2-gain-law");
     }
     exposureRange_ = range;
 }
@@ -238,12 +276,12 @@ ExposureSettings V4l2Camera::setExposure(const ExposureSettings& wanted) {
     const auto steps = static_cast<int32_t>(std::lround(wanted.exposure / exposureUnit_));
     if (set(exposureControl_, std::max<int32_t>(steps, 1)))
         if (auto value = getControl(exposureControl_)) settings_.exposure = *value * exposureUnit_;
-    if (gainControl_ && !exposureRefused_ && set(gainControl_, static_cast<int32_t>(std::lround(wanted.gain * gainUnity_))))
+    if (gainLaw_ && !exposureRefused_ && set(gainControl_, static_cast<int32_t>(std::lround(gainLaw_->code(wanted.gain)))))
         if (auto code = getControl(gainControl_)) {
-            settings_.gain = *code / gainUnity_;
-            controls_.analogueGain = *code;
+            settings_.gain = gainLaw_->gain(*code);
+            controls_.analogueGain = sensorLaw_ ? settings_.gain : *code;
         }
-    if (exposureControl_ == V4L2_CID_EXPOSURE_ABSOLUTE) controls_.exposureUs = settings_.exposure;
+    if (exposureRange_->microseconds) controls_.exposureUs = settings_.exposure;
     return settings_;
 }
 

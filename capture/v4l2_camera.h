@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "capture/camera_stream.h"
+#include "capture/sensor_gain_law.h"
 #include "capture/v4l2_formats.h"
 #include "capture/video_device.h"
 
@@ -49,6 +50,9 @@ private:
     void setControls();
     void findExposureRange();
     std::optional<int32_t> getControl(uint32_t id) const;
+    std::optional<double> lineTimeUs() const;
+    // The gain control's law: the named sensor's, else linear about unity (nullopt: no unity known).
+    std::optional<SensorGainLaw> gainLaw(int32_t defaultCode) const;
     void startStreaming();
     void release();
 
@@ -65,7 +69,8 @@ private:
     std::optional<ExposureRange> exposureRange_;
     uint32_t exposureControl_ = 0, gainControl_ = 0;
     double exposureUnit_ = 1;  // camera units per control step (100 us for EXPOSURE_ABSOLUTE)
-    double gainUnity_ = 0;     // the gain control's value for unity gain; 0 = gain not driven
+    std::optional<SensorGainLaw> sensorLaw_;  // the request's gainLaw, resolved
+    std::optional<SensorGainLaw> gainLaw_;    // the driven gain control's law; unset = gain not driven
     ExposureSettings settings_;
     bool exposureRefused_ = false;
     std::vector<Mapping> mappings_;

@@ -1,8 +1,10 @@
 #include "daemon/sources.h"
 
 #include <cmath>
+#include <filesystem>
 #include <sstream>
 
+#include "capture/sensor_gain_law.h"
 #include "capture/v4l2_camera.h"
 #include "isp/calibration_file.h"
 #ifdef STEREOISP_WITH_LIBCAMERA
@@ -35,7 +37,8 @@ std::vector<OptionSpec> sourceOptionSpecs() {
         {"format", "FMT", "cameras: Bayer format, e.g. RGGB10, BGGR8, GRBG12P (CSI-2 packed) (default RGGB10)"},
         {"fps", "F", "cameras: frame rate to ask for (default 30; 0 = the driver's)"},
         {"exposure-us", "US", "cameras: fixed exposure time (turns the rig's auto exposure off)"},
-        {"analogue-gain", "G", "cameras: fixed analogue gain; libcamera: a multiplier, v4l2: the driver's gain value"},
+        {"analogue-gain", "G", "cameras: fixed analogue gain; libcamera: a multiplier, v4l2: the driver's gain value (a "
+                                       "multiplier with --v4l2-gain-law)"},
         {"auto-exposure", "MODE", "cameras: auto (default: one loop drives both cameras alike where both can be "
                                   "driven and no fixed exposure or gain is given), on (required), off (each camera "
                                   "as it is; libcamera: its own AE per camera)"},
@@ -46,6 +49,9 @@ std::vector<OptionSpec> sourceOptionSpecs() {
         {"ae-settle-frames", "N", "auto exposure: frames a new setting takes to reach the frames (default 3)"},
         {"v4l2-gain-unity", "N", "v4l2 auto exposure: the gain control's value for unity gain, its values taken as "
                                  "linear in gain (default: the control's default value)"},
+        {"v4l2-gain-law", "SENSOR", "v4l2: the sensor whose analogue-gain law the gain control follows (" +
+                                        SensorGainLaw::knownSensors() + ", or linear); --analogue-gain is then a "
+                                        "multiplier (default: the --tuning sensor's where known, else linear)"},
         {"noise-gain", "G", "cameras: the analogue gain (multiplier) at which --noise-a and --noise-b were measured; "
                             "with auto exposure each pair's noise follows its gain (default 1)"},
         {"buffers", "N", "cameras: capture buffers per camera (default 4)"},
@@ -125,6 +131,17 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
     exposure.loop.settleFrames = static_cast<unsigned>(cli.getInteger("ae-settle-frames", exposure.loop.settleFrames, 0, 30));
     exposure.noiseGain = cli.getNumber("noise-gain", 1, 1e-3, 1e4);
     config.camera.gainUnity = cli.getNumber("v4l2-gain-unity", 0, 1, 1e6);
+    // A CSI-2 sensor's gain codes are not linear; its tuning names the sensor, and so its law.
+    const std::string tunedSensor = cli.has("tuning") ? std::filesystem::path(cli.get("tuning")).stem().string() : "";
+    const bool tunedLaw = SensorGainLaw::forSensor(tunedSensor) && !cli.has("v4l2-gain-unity");
+    const std::string law = cli.get("v4l2-gain-law", tunedLaw ? tunedSensor : "linear");
+    if (law != "linear" && !SensorGainLaw::forSensor(law))
+        throw cli.error("v4l2-gain-law", "--v4l2-gain-law: no gain law known for '" + law + "' (known: " +
+                                             SensorGainLaw::knownSensors() + ", or linear)");
+    if (law != "linear" && cli.has("v4l2-gain-unity"))
+        throw cli.error("v4l2-gain-unity", "--v4l2-gain-unity is for linear gain codes; the " + law +
+                                               "'s law fixes its unity code");
+    if (law != "linear") config.camera.gainLaw = law;
     config.camera.externalExposure = exposure.mode != RigExposureOptions::Mode::Off;
     const std::string sync = cli.get("sync", "timestamp");
     if (sync != "timestamp" && sync != "sequence") throw cli.error("sync", "--sync must be timestamp or sequence, got '" + sync + "'");

@@ -53,7 +53,7 @@ struct ExposureStats {
     bool converged = false;      // settled within the dead band, or at the end of the range
     double level = 0;            // the last metered mean level (0 black, 1 white)
     double targetLevel = 0;
-    double exposure = 0;         // what the loop set: camera units (microseconds where
+    double exposure = 0;         // what the camera set for the loop: camera units (microseconds where
     bool microseconds = true;    // the camera counts in them, else e.g. sensor lines)
     double gain = 0;             // multiplier
     uint64_t changes = 0;        // settings changes since the start

@@ -25,8 +25,47 @@ int refuse(int error) {
     return -1;
 }
 
-constexpr int32_t kExposureMin = 1, kExposureMax = 10000;  // 100 us units
-constexpr int32_t kGainMin = 0, kGainMax = 255;
+struct Control {
+    uint32_t id;
+    const char* name;
+    int32_t min, max, initial;
+    bool readOnly = false;
+};
+
+// A UVC-like camera's: exposure in 100 us units, gain linear with unity at 16.
+constexpr Control kUvcControls[] = {
+    {V4L2_CID_EXPOSURE_ABSOLUTE, "Exposure Time, Absolute", 1, 10000, 100},
+    {V4L2_CID_ANALOGUE_GAIN, "Analogue Gain", 0, 255, 16},
+};
+// An IMX219's (drivers/media/i2c/imx219.c): exposure in lines, its gain register's codes.
+constexpr int64_t kImx219PixelRate = 182400000;
+constexpr int32_t kImx219LineLength = 3448;  // pixels, width + HBLANK
+constexpr Control kImx219Controls[] = {
+    {V4L2_CID_EXPOSURE, "Exposure", 4, 1759, 1600},
+    {V4L2_CID_ANALOGUE_GAIN, "Analogue Gain", 0, 232, 0},
+    {V4L2_CID_HBLANK, "Horizontal Blanking", 0, kImx219LineLength, 0, true},  // the value: line length - width
+};
+
+template <std::size_t N>
+const Control* findControl(const Control (&table)[N], uint32_t id) {
+    for (const Control& control : table)
+        if (control.id == id) return &control;
+    return nullptr;
+}
+
+const Control* controlOf(const EmulatedSensor& spec, uint32_t id) {
+    if (!spec.controls) return nullptr;
+    return spec.imx219Controls ? findControl(kImx219Controls, id) : findControl(kUvcControls, id);
+}
+
+uint32_t exposureId(const EmulatedSensor& spec) {
+    return spec.imx219Controls ? V4L2_CID_EXPOSURE : V4L2_CID_EXPOSURE_ABSOLUTE;
+}
+
+// The exposure time x gain that controls mean, in arbitrary units of the sensor's.
+double exposureOf(const EmulatedSensor& spec, int32_t exposure, int32_t gain) {
+    return spec.imx219Controls ? exposure * 256.0 / (256 - gain) : static_cast<double>(exposure) * gain;
+}
 
 void copyText(uint8_t* out, std::size_t size, const std::string& text) {
     std::memset(out, 0, size);
@@ -50,8 +89,10 @@ void EmulatedV4l2::add(EmulatedSensor sensor) {
 
 void EmulatedV4l2::resetNegotiation(Device& device) {
     device.fps = device.spec.rates.empty() ? 30 : device.spec.rates.front();
-    device.exposure = device.frameExposure = 100;
-    device.gain = device.frameGain = 16;
+    const Control* exposure = controlOf(device.spec, exposureId(device.spec));
+    const Control* gain = controlOf(device.spec, V4L2_CID_ANALOGUE_GAIN);
+    device.exposure = device.frameExposure = exposure ? exposure->initial : 100;
+    device.gain = device.frameGain = gain ? gain->initial : 16;
     device.controlQueue.clear();
     device.renderedFactor = 1;
     if (!device.spec.fourccs.empty() && !device.spec.sizes.empty())
@@ -93,7 +134,9 @@ void EmulatedV4l2::setFormat(Device& device, uint32_t fourcc, unsigned width, un
 
 double EmulatedV4l2::brightnessFactor(const Device& device) const {
     if (!device.spec.respondsToExposure) return 1;
-    return device.spec.light * (static_cast<double>(device.frameExposure) * device.frameGain) / (100.0 * 16.0);
+    const EmulatedSensor& spec = device.spec;
+    const double defaults = spec.imx219Controls ? exposureOf(spec, 1600, 0) : exposureOf(spec, 100, 16);
+    return spec.light * exposureOf(spec, device.frameExposure, device.frameGain) / defaults;
 }
 
 std::vector<uint16_t> EmulatedV4l2::samplesOf(const Device& device, double factor) const {
@@ -398,42 +441,44 @@ int EmulatedV4l2::handle(Device& d, unsigned long request, void* arg) {
     }
     case VIDIOC_QUERYCTRL: {
         auto* query = static_cast<v4l2_queryctrl*>(arg);
-        if (!d.spec.controls) return refuse(EINVAL);
-        struct Control {
-            uint32_t id;
-            const char* name;
-            int32_t min, max, initial;
-        };
-        static constexpr Control kControls[] = {
-            {V4L2_CID_EXPOSURE_ABSOLUTE, "Exposure Time, Absolute", kExposureMin, kExposureMax, 100},
-            {V4L2_CID_ANALOGUE_GAIN, "Analogue Gain", kGainMin, kGainMax, 16},
-        };
-        for (const Control& control : kControls) {
-            if (query->id != control.id) continue;
-            *query = {};
-            query->id = control.id;
-            query->type = V4L2_CTRL_TYPE_INTEGER;
-            copyText(query->name, sizeof query->name, control.name);
-            query->minimum = control.min, query->maximum = control.max, query->step = 1;
-            query->default_value = control.initial;
-            return 0;
-        }
-        return refuse(EINVAL);
+        const Control* control = controlOf(d.spec, query->id);
+        if (!control) return refuse(EINVAL);
+        *query = {};
+        query->id = control->id;
+        query->type = V4L2_CTRL_TYPE_INTEGER;
+        copyText(query->name, sizeof query->name, control->name);
+        query->minimum = control->min, query->maximum = control->max, query->step = 1;
+        query->default_value = control->initial;
+        query->flags = control->readOnly ? V4L2_CTRL_FLAG_READ_ONLY : 0;
+        return 0;
     }
     case VIDIOC_G_CTRL:
     case VIDIOC_S_CTRL: {
         auto* control = static_cast<v4l2_control*>(arg);
-        int32_t* value = !d.spec.controls                             ? nullptr
-                         : control->id == V4L2_CID_EXPOSURE_ABSOLUTE ? &d.exposure
-                         : control->id == V4L2_CID_ANALOGUE_GAIN     ? &d.gain
-                                                                     : nullptr;
-        if (!value) return refuse(EINVAL);
+        const Control* known = controlOf(d.spec, control->id);
+        if (!known) return refuse(EINVAL);
+        if (control->id == V4L2_CID_HBLANK) {
+            if (request == VIDIOC_S_CTRL) return refuse(EACCES);  // read-only
+            control->value = kImx219LineLength - static_cast<int32_t>(d.width);
+            return 0;
+        }
+        int32_t* value = control->id == exposureId(d.spec) ? &d.exposure : &d.gain;
         if (request == VIDIOC_S_CTRL) {
-            const bool exposure = control->id == V4L2_CID_EXPOSURE_ABSOLUTE;
-            *value = std::clamp(control->value, exposure ? kExposureMin : kGainMin, exposure ? kExposureMax : kGainMax);
+            *value = std::clamp(control->value, known->min, known->max);
             d.controlQueue.emplace_back(d.nextFrame + d.spec.controlDelay, d.exposure, d.gain);
         }
         control->value = *value;
+        return 0;
+    }
+    case VIDIOC_G_EXT_CTRLS: {
+        // Only PIXEL_RATE, the one 64-bit control the capture code reads.
+        auto* list = static_cast<v4l2_ext_controls*>(arg);
+        if (list->count != 1 || list->controls == nullptr) return refuse(EINVAL);
+        if (!d.spec.controls || !d.spec.imx219Controls || list->controls[0].id != V4L2_CID_PIXEL_RATE) {
+            list->error_idx = 0;
+            return refuse(EINVAL);
+        }
+        list->controls[0].value64 = kImx219PixelRate;
         return 0;
     }
     case VIDIOC_REQBUFS: {

@@ -54,7 +54,12 @@ struct EmulatedSensor {
     unsigned strideAlign = 1;                 // bytesperline rounded up to a multiple of this
     std::vector<double> rates{100};           // selectable frame rates; the first is the default
     bool timePerFrame = true;                 // V4L2_CAP_TIMEPERFRAME
-    bool controls = true;                     // EXPOSURE_ABSOLUTE and ANALOGUE_GAIN
+    bool controls = true;                     // EXPOSURE_ABSOLUTE and ANALOGUE_GAIN (linear, unity 16)
+    // Instead, the controls an IMX219's driver registers (and a Raspberry Pi's unicam node
+    // exposes): EXPOSURE in lines 4-1759 (default 1600), ANALOGUE_GAIN codes 0-232 meaning
+    // 256 / (256 - code) (default 0), PIXEL_RATE 182.4 MHz (64-bit) and HBLANK (read-only) that
+    // make a line 3448 pixels, 18.9 us.
+    bool imx219Controls = false;
     // Frame clocks: free-running sensors tick on a clock shared by the emulation, offset by
     // phaseNs, so the skew between two of them is exactly the phase difference. Triggered
     // sensors tick together once all triggered ones stream, sequence numbers counting
@@ -69,7 +74,7 @@ struct EmulatedSensor {
     uint32_t seed = 1;
     cv::Mat scene = defaultScene();           // CV_16UC1 at full 16-bit scale, even size
     // Frame content that follows the exposure controls, as a sensor's does: the scene above the
-    // black level is scaled by light x (exposure x gain) / (their defaults, 100 x 16), clipped at
+    // black level is scaled by light x (exposure time x gain) / (that at the defaults), clipped at
     // the format's white level, from `controlDelay` frames after a control is set (sensors
     // apply new settings at a later frame). Off: the content ignores the controls.
     bool respondsToExposure = false;

@@ -14,6 +14,7 @@
 #include "capture/device_list.h"
 #include "collecting_sink.h"
 #include "capture/paired_source.h"
+#include "capture/sensor_gain_law.h"
 #include "capture/v4l2_camera.h"
 #include "daemon/pipeline.h"
 #include "daemon/sources.h"
@@ -605,6 +606,120 @@ TEST(PairedCameras, AutoExposureWithoutControlsIsAnErrorWhenRequiredElseOff) {
     EXPECT_FALSE(source->stats().exposure.automatic);
 }
 
+TEST(SensorGainLaw, CodesMeanTheGainsOfTheSensorsDatasheets) {
+    const auto imx219 = SensorGainLaw::forSensor("imx219");
+    ASSERT_TRUE(imx219);
+    EXPECT_DOUBLE_EQ(imx219->gain(0), 1);
+    EXPECT_DOUBLE_EQ(imx219->gain(128), 2);
+    EXPECT_DOUBLE_EQ(imx219->gain(232), 256.0 / 24);
+    EXPECT_DOUBLE_EQ(imx219->code(4), 192);
+    EXPECT_DOUBLE_EQ(SensorGainLaw::forSensor("imx477")->gain(512), 2);
+    EXPECT_DOUBLE_EQ(SensorGainLaw::forSensor("ov5647")->gain(32), 2);
+    EXPECT_NEAR(SensorGainLaw::forSensor("imx290")->gain(20), 1.9953, 1e-4) << "6 dB in 0.3 dB steps";
+    EXPECT_NEAR(SensorGainLaw::forSensor("imx296")->gain(60), 1.9953, 1e-4) << "6 dB in 0.1 dB steps";
+    EXPECT_DOUBLE_EQ(SensorGainLaw::linear(16).gain(48), 3);
+    for (const char* name : {"imx219", "imx477", "imx290", "imx296", "ov5647"})
+        for (double gain : {1.0, 1.7, 4.0, 8.0})
+            EXPECT_NEAR(SensorGainLaw::forSensor(name)->gain(SensorGainLaw::forSensor(name)->code(gain)), gain, 1e-9) << name;
+    // Names as users meet them: a tuning file's variant, a sub-device's entity name.
+    EXPECT_TRUE(SensorGainLaw::forSensor("imx219_noir"));
+    EXPECT_TRUE(SensorGainLaw::forSensor("IMX477 10-001a"));
+    EXPECT_FALSE(SensorGainLaw::forSensor("imx999"));
+    EXPECT_FALSE(SensorGainLaw::forSensor(""));
+    EXPECT_NE(SensorGainLaw::knownSensors().find("imx219, imx477"), std::string::npos);
+}
+
+namespace {
+
+// Two sensors with an IMX219's controls (lines, its gain codes), following them, as
+// respondingSensors.
+std::shared_ptr<EmulatedV4l2> imx219Sensors(double light) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    for (const char* path : {"/dev/video0", "/dev/video1"}) {
+        EmulatedSensor spec = sensor(path);
+        spec.imx219Controls = true;
+        spec.respondsToExposure = true;
+        spec.blackLevel = 16;
+        spec.light = light;
+        devices->add(spec);
+    }
+    return devices;
+}
+
+}  // namespace
+
+TEST(EmulatedCapture, ACsi2SensorsLinesAndGainCodesAreReadThroughItsLaw) {
+    auto devices = imx219Sensors(1);
+    const double lineUs = 3448 / 182.4;  // the emulated IMX219's line: 3448 pixels at 182.4 MHz
+    CameraRequest fixed = request();
+    fixed.gainLaw = "imx219";
+    fixed.exposureUs = 10000;
+    fixed.analogueGain = 4;
+    {
+        V4l2Camera camera(devices, "/dev/video0", fixed);
+        EXPECT_NEAR(camera.controls().exposureUs, 10000, lineUs / 2) << "microseconds, through the line length";
+        EXPECT_DOUBLE_EQ(camera.controls().analogueGain, 4) << "code 192, read back as a multiplier";
+    }
+    CameraRequest driven = request();
+    driven.externalExposure = true;
+    driven.gainLaw = "imx219";
+    V4l2Camera camera(devices, "/dev/video1", driven);
+    const auto range = camera.exposureRange();
+    ASSERT_TRUE(range);
+    EXPECT_TRUE(range->microseconds);
+    EXPECT_NEAR(range->minExposure, 4 * lineUs, 1e-9);
+    EXPECT_NEAR(range->maxExposure, 1759 * lineUs, 1e-9);
+    EXPECT_DOUBLE_EQ(range->maxGain, 256.0 / 24);
+    EXPECT_DOUBLE_EQ(camera.exposureSettings().gain, 1) << "the driver's default code 0 is unity";
+    const ExposureSettings set = camera.setExposure({5000, 2});
+    EXPECT_NEAR(set.exposure, 5000, lineUs / 2);
+    EXPECT_DOUBLE_EQ(set.gain, 2);
+    EXPECT_EQ(devices->frameControls("/dev/video1").second, 0) << "applied two frames late";
+    nextFrame(camera);
+    nextFrame(camera);
+    nextFrame(camera);
+    EXPECT_EQ(devices->frameControls("/dev/video1"), (std::pair<int32_t, int32_t>{static_cast<int32_t>(std::lround(5000 / lineUs)), 128}));
+
+    // Read as linear codes, the same sensor has no unity code (its default is 0): time alone.
+    CameraRequest linear = driven;
+    linear.gainLaw.clear();
+    {
+        V4l2Camera timeOnly(devices, "/dev/video0", linear);
+        ASSERT_TRUE(timeOnly.exposureRange());
+        EXPECT_DOUBLE_EQ(timeOnly.exposureRange()->maxGain, 1);
+    }
+    CameraRequest unknown = driven;
+    unknown.gainLaw = "imx999";
+    const std::string error = errorOf([&] { V4l2Camera(devices, "/dev/video0", unknown); });
+    EXPECT_NE(error.find("/dev/video0: no gain law known for sensor 'imx999' (known: imx219"), std::string::npos) << error;
+}
+
+TEST(PairedCameras, AutoExposureDrivesTwoCsi2SensorsThroughTheirGainLaw) {
+    auto devices = imx219Sensors(0.25);  // dim: 20 ms at unity are not enough
+    CameraRequest driven = drivenRequest();
+    driven.gainLaw = "imx219";
+    const PairingOptions options = autoExposurePairing(RigExposureOptions::Mode::Required);
+    auto source = pairedSource(devices, driven, options);
+    ASSERT_TRUE(source->autoExposure());
+    const SensorInfo info = source->sensor();
+    RawPair pair = pairsUntil(*source, 300);
+    const SourceStats stats = source->stats();
+    EXPECT_TRUE(stats.exposure.converged);
+    EXPECT_TRUE(stats.exposure.microseconds);
+    const double target = options.exposure.loop.targetLevel;
+    EXPECT_NEAR(meanLevel(pair, info), target, target * (options.exposure.loop.deadBand + 0.05))
+        << stats.exposure.exposure << " us x " << stats.exposure.gain;
+    EXPECT_NEAR(stats.exposure.exposure, 20000, 3448 / 182.4) << "the --ae-max-exposure-us limit, in lines";
+    const auto [lines, code] = devices->frameControls("/dev/video0");
+    EXPECT_EQ(devices->frameControls("/dev/video1"), (std::pair{lines, code}));
+    // The level the sensor made (exposure time x 256 / (256 - code)) is the one the loop counts on:
+    // the gain it reports is the code's under the law, not the code.
+    EXPECT_NEAR(stats.exposure.gain, 256.0 / (256 - code), 1e-9);
+    EXPECT_GT(stats.exposure.gain, 2);
+    ASSERT_TRUE(pair.noise);
+    EXPECT_NEAR(pair.noise->a, info.noise.a * stats.exposure.gain, 1e-9);
+}
+
 TEST(SourceSpec, AutoExposureOptionsReachTheLoopAndConflictsAreNamed) {
     EXPECT_EQ(parseCameraSource({}).pairing.exposure.mode, RigExposureOptions::Mode::Auto);
     EXPECT_TRUE(parseCameraSource({}).camera.externalExposure);
@@ -648,4 +763,18 @@ TEST(SourceSpec, ASensorTuningMakesTheCamerasLinearRawWithItsBlackLevel) {
     const std::string unknown = errorOf([&] { parseCameraSource({"--tuning", "imx999"}); });
     EXPECT_NE(unknown.find("--tuning: no tuning file for sensor 'imx999' (installed: imx219"), std::string::npos) << unknown;
     EXPECT_NE(errorOf([&] { parseCameraSource({"--tuning", "imx296_mono"}); }).find("monochrome"), std::string::npos);
+
+    // The tuning names the sensor, and so the law of its gain codes.
+    EXPECT_EQ(tuned.camera.gainLaw, "imx219");
+    EXPECT_EQ(parseCameraSource({"--tuning", "imx219_noir"}).camera.gainLaw, "imx219_noir");
+    EXPECT_EQ(parseCameraSource({"--tuning", "imx219", "--v4l2-gain-unity", "16"}).camera.gainLaw, "")
+        << "a unity code given: linear codes";
+    EXPECT_EQ(parseCameraSource({"--tuning", "imx219", "--v4l2-gain-law", "linear"}).camera.gainLaw, "");
+    EXPECT_EQ(parseCameraSource({"--v4l2-gain-law", "ov5647"}).camera.gainLaw, "ov5647");
+    EXPECT_EQ(parseCameraSource({}).camera.gainLaw, "");
+    const std::string law = errorOf([&] { parseCameraSource({"--v4l2-gain-law", "imx999"}); });
+    EXPECT_NE(law.find("--v4l2-gain-law: no gain law known for 'imx999' (known: imx219"), std::string::npos) << law;
+    EXPECT_NE(errorOf([&] { parseCameraSource({"--v4l2-gain-law", "imx219", "--v4l2-gain-unity", "16"}); })
+                  .find("--v4l2-gain-unity is for linear gain codes"),
+              std::string::npos);
 }
