@@ -330,8 +330,10 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
         else if (!config.lensShading.empty())
             shading = readLensShading(config.lensShading, "primary",
                                       cv::Size(static_cast<int>(sensor.width), static_cast<int>(sensor.height)));
+        // --tuning names the sensor; else the source's own (a recording's header).
+        std::optional<ColourTuning> tuning = config.source.tuning ? config.source.tuning : sensor.colourTuning;
         return makeLinearColourRestorer(std::move(inner), config.restorer.rfind("fused-", 0) == 0, colour,
-                                        std::move(automatic), std::move(shading), config.source.tuning);
+                                        std::move(automatic), std::move(shading), std::move(tuning));
     }
     if (config.source.tuning)
         throw UsageError("--tuning gives a sensor's colour; this source delivers the paper's sRGB mosaics, which have "

@@ -180,7 +180,10 @@ std::unique_ptr<PairSource> makeSource(const SourceConfig& config, std::shared_p
     sensor.maxDisparity = config.maxDisparity;
     if (config.colourMatrix) sensor.colour = ColourMetadata{{1, 1, 1}, *config.colourMatrix, false};
     // The restorer picks the tuning's matrix for each frame's light (daemon/config.cpp).
-    if (config.tuning) sensor.colour = ColourMetadata{{1, 1, 1}, config.tuning->matrixAt(kUnknownLightKelvin), false};
+    if (config.tuning) {
+        sensor.colour = ColourMetadata{{1, 1, 1}, config.tuning->matrixAt(kUnknownLightKelvin), false};
+        sensor.colourTuning = config.tuning;  // so that a recording of the rig carries it
+    }
     if (!config.calibration.empty())
         sensor.rig = readCalibration(config.calibration, {static_cast<int>(sensor.width), static_cast<int>(sensor.height)});
     std::array<CameraOpener, 2> openers;

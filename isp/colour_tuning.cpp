@@ -29,8 +29,9 @@ struct CurvePoint {
     double tangentR = 1, tangentB = 0;  // the curve's direction there (unit)
 };
 
-// The white-point curve's nearest point to the light (r, b) = (G/R, G/B) of the gains.
-CurvePoint nearestOnCurve(const std::vector<WhitePoint>& curve, double r, double b) {
+// The white-point curve's nearest point to the light (r, b) = (G/R, G/B) of the gains; its
+// temperature linear in kelvin along a segment, or in mired.
+CurvePoint nearestOnCurve(const std::vector<WhitePoint>& curve, double r, double b, bool mired = false) {
     double best = std::numeric_limits<double>::infinity();
     CurvePoint out;
     for (std::size_t i = 0; i + 1 < curve.size(); ++i) {
@@ -44,22 +45,139 @@ CurvePoint nearestOnCurve(const std::vector<WhitePoint>& curve, double r, double
         if (distance2 < best) {
             best = distance2;
             const double length = std::sqrt(length2);
-            out = {p.kelvin + t * (q.kelvin - p.kelvin), cr, cb, length > 0 ? dr / length : 1, length > 0 ? db / length : 0};
+            const double kelvin = mired ? 1 / (1 / p.kelvin + t * (1 / q.kelvin - 1 / p.kelvin))
+                                        : p.kelvin + t * (q.kelvin - p.kelvin);
+            out = {kelvin, cr, cb, length > 0 ? dr / length : 1, length > 0 ? db / length : 0};
         }
     }
     return out;
 }
 
+// CIE XYZ (Y = 1) of a white of chromaticity (x, y).
+cv::Vec3d whiteXyz(double x, double y) { return {x / y, 1, (1 - x - y) / y}; }
+
+// Linear sRGB (D65) from CIE XYZ (IEC 61966-2-1).
+const cv::Matx33d kXyzToSrgb(3.2404542, -1.5371385, -0.4985314, -0.9692660, 1.8760108, 0.0415560, 0.0556434,
+                             -0.2040259, 1.0572252);
+// Bradford's cone response matrix, for adapting one white to another.
+const cv::Matx33d kBradford(0.8951, 0.2664, -0.1614, -0.7502, 1.7135, 0.0367, 0.0389, -0.0685, 1.0296);
+constexpr double kD65x = 0.31271, kD65y = 0.32902;
+
+cv::Matx33d bradfordToD65(double x, double y) {
+    const cv::Vec3d from = kBradford * whiteXyz(x, y), to = kBradford * whiteXyz(kD65x, kD65y);
+    const cv::Matx33d scale = cv::Matx33d::diag({to[0] / from[0], to[1] / from[1], to[2] / from[2]});
+    return kBradford.inv() * scale * kBradford;
+}
+
 }  // namespace
+
+void validateColourTuning(const ColourTuning& tuning) {
+    auto kelvinText = [](double k) { return std::to_string(static_cast<long>(std::lround(k))) + " K"; };
+    auto checkTemperature = [&](double kelvin, double previous, const char* what) {
+        if (!(kelvin > 1000 && kelvin < 30000)) throw TuningError(std::string(what) + " at an impossible temperature");
+        if (kelvin <= previous) throw TuningError(std::string(what) + " temperatures must ascend (" + kelvinText(kelvin) + ")");
+    };
+    if (tuning.matrices.empty()) throw TuningError("no colour matrices");
+    double previous = 0;
+    for (const WhitePoint& p : tuning.whitePoints) {
+        checkTemperature(p.kelvin, previous, "white point");
+        if (!(p.redRatio > 0 && p.blueRatio > 0 && std::isfinite(p.redRatio) && std::isfinite(p.blueRatio)))
+            throw TuningError("the white point at " + kelvinText(p.kelvin) + " is not positive and finite");
+        previous = p.kelvin;
+    }
+    if (tuning.whitePoints.size() == 1) throw TuningError("a white-point curve needs two or more points");
+    previous = 0;
+    for (const ColourTemperatureMatrix& m : tuning.matrices) {
+        checkTemperature(m.kelvin, previous, "colour matrix");
+        for (double v : m.cameraToSrgb.val)
+            if (!std::isfinite(v)) throw TuningError("the colour matrix at " + kelvinText(m.kelvin) + " holds a non-finite value");
+        if (std::abs(cv::determinant(m.cameraToSrgb)) < 1e-6)
+            throw TuningError("the colour matrix at " + kelvinText(m.kelvin) + " is singular");
+        previous = m.kelvin;
+    }
+    for (double t : {tuning.transversePositive, tuning.transverseNegative})
+        if (!(t >= 0 && std::isfinite(t))) throw TuningError("a transverse allowance is negative or not finite");
+}
+
+std::optional<IlluminantCalibration> exifLightSource(int code) {
+    // CIE chromaticities of the standard lights, the fluorescent ones as CIE F1-F8; the
+    // weather codes as the DNG SDK reads them (fine weather D55, cloudy D65, shade D75).
+    struct Light {
+        int code;
+        double kelvin, x, y;
+    };
+    static constexpr Light kLights[] = {
+        {1, 5503, 0.33242, 0.34743},   // daylight: D55
+        {2, 4230, 0.37208, 0.37529},   // fluorescent: F2 (cool white)
+        {3, 2856, 0.44757, 0.40745},   // tungsten: A
+        {4, 5503, 0.33242, 0.34743},   // flash: D55
+        {9, 5503, 0.33242, 0.34743},   // fine weather: D55
+        {10, 6504, 0.31271, 0.32902},  // cloudy: D65
+        {11, 7504, 0.29902, 0.31485},  // shade: D75
+        {12, 6430, 0.31310, 0.33727},  // daylight fluorescent: F1
+        {13, 5000, 0.34588, 0.35875},  // day white fluorescent: F8
+        {14, 4230, 0.37208, 0.37529},  // cool white fluorescent: F2
+        {15, 3450, 0.40910, 0.39430},  // white fluorescent: F3
+        {17, 2856, 0.44757, 0.40745},  // standard light A
+        {18, 4874, 0.34842, 0.35161},  // standard light B
+        {19, 6774, 0.31006, 0.31616},  // standard light C
+        {20, 5503, 0.33242, 0.34743},  // D55
+        {21, 6504, 0.31271, 0.32902},  // D65
+        {22, 7504, 0.29902, 0.31485},  // D75
+        {23, 5003, 0.34567, 0.35850},  // D50
+        {24, 3200, 0.42329, 0.39910},  // ISO studio tungsten
+    };
+    for (const Light& light : kLights)
+        if (light.code == code) return IlluminantCalibration{light.kelvin, light.x, light.y, cv::Matx33d::zeros()};
+    return std::nullopt;
+}
+
+ColourTuning tuningFromCalibrations(std::vector<IlluminantCalibration> calibrations, const std::string& source) {
+    auto fail = [&](const std::string& why) { return TuningError(source + ": " + why); };
+    if (calibrations.size() < 2) throw fail("two or more colour calibrations are needed for a tuning");
+    std::sort(calibrations.begin(), calibrations.end(),
+              [](const IlluminantCalibration& a, const IlluminantCalibration& b) { return a.kelvin < b.kelvin; });
+    ColourTuning tuning;
+    tuning.source = source;
+    tuning.whitePointsAreLocus = false;
+    tuning.interpolateInMired = true;
+    for (const IlluminantCalibration& c : calibrations) {
+        const std::string light = std::to_string(static_cast<int>(std::lround(c.kelvin))) + " K";
+        for (double v : c.xyzToCamera.val)
+            if (!std::isfinite(v)) throw fail("the colour matrix for " + light + " holds a non-finite value");
+        if (!(c.y > 0) || std::abs(cv::determinant(c.xyzToCamera)) < 1e-12)
+            throw fail("the colour matrix for " + light + " is singular");
+        if (!tuning.whitePoints.empty() && c.kelvin <= tuning.whitePoints.back().kelvin)
+            throw fail("two colour calibrations are for the same light (" + light + ")");
+        // The camera's response to the light's white: its white point, and the gains balancing it.
+        const cv::Vec3d white = whiteXyz(c.x, c.y);
+        const cv::Vec3d neutral = c.xyzToCamera * white;
+        if (!(neutral[0] > 0 && neutral[1] > 0 && neutral[2] > 0))
+            throw fail("the colour matrix for " + light + " gives a white a non-positive camera response");
+        const cv::Vec3d balanced = neutral / neutral[1];
+        // White-balanced camera RGB -> the light's XYZ -> adapted to D65 -> linear sRGB; rows
+        // scaled to sum to 1, so that balanced white stays white (they do up to rounding).
+        cv::Matx33d matrix = kXyzToSrgb * bradfordToD65(c.x, c.y) * c.xyzToCamera.inv() *
+                             cv::Matx33d::diag(balanced);
+        for (int i = 0; i < 3; ++i) {
+            const double sum = matrix(i, 0) + matrix(i, 1) + matrix(i, 2);
+            if (!(std::abs(sum) > 1e-9)) throw fail("the colour matrix for " + light + " renders white as black");
+            for (int j = 0; j < 3; ++j) matrix(i, j) /= sum;
+        }
+        tuning.whitePoints.push_back({c.kelvin, balanced[0], balanced[2]});
+        tuning.matrices.push_back({c.kelvin, matrix});
+    }
+    return tuning;
+}
 
 double ColourTuning::colourTemperatureOf(const std::array<double, 3>& wb) const {
     if (whitePoints.size() < 2) return kUnknownLightKelvin;
     if (!(wb[0] > 0 && wb[1] > 0 && wb[2] > 0)) return whitePoints.front().kelvin;
-    return nearestOnCurve(whitePoints, wb[1] / wb[0], wb[1] / wb[2]).kelvin;
+    return nearestOnCurve(whitePoints, wb[1] / wb[0], wb[1] / wb[2], interpolateInMired).kelvin;
 }
 
 std::array<double, 3> ColourTuning::constrainedToCurve(const std::array<double, 3>& wb) const {
-    if (whitePoints.size() < 2 || !(wb[0] > 0 && wb[1] > 0 && wb[2] > 0)) return wb;
+    if (!whitePointsAreLocus || whitePoints.size() < 2 || !(wb[0] > 0 && wb[1] > 0 && wb[2] > 0)) return wb;
     const double r = wb[1] / wb[0], b = wb[1] / wb[2];
     const CurvePoint c = nearestOnCurve(whitePoints, r, b);
     // The signed offset across the curve (its normal: the tangent turned a quarter left).
@@ -79,7 +197,8 @@ cv::Matx33d ColourTuning::matrixAt(double kelvin) const {
     while (matrices[i].kelvin < kelvin) ++i;
     const ColourTemperatureMatrix& lo = matrices[i - 1];
     const ColourTemperatureMatrix& hi = matrices[i];
-    const double t = (kelvin - lo.kelvin) / (hi.kelvin - lo.kelvin);
+    const double t = interpolateInMired ? (1 / kelvin - 1 / lo.kelvin) / (1 / hi.kelvin - 1 / lo.kelvin)
+                                        : (kelvin - lo.kelvin) / (hi.kelvin - lo.kelvin);
     return lo.cameraToSrgb * (1 - t) + hi.cameraToSrgb * t;
 }
 
@@ -90,8 +209,10 @@ std::array<double, 3> ColourTuning::whiteBalanceAt(double kelvin, double across)
     while (i + 1 < whitePoints.size() && whitePoints[i].kelvin < k) ++i;
     const WhitePoint& lo = whitePoints[i - 1];
     const WhitePoint& hi = whitePoints[i];
-    double r = interpolate(k, lo.kelvin, hi.kelvin, lo.redRatio, hi.redRatio);
-    double b = interpolate(k, lo.kelvin, hi.kelvin, lo.blueRatio, hi.blueRatio);
+    const double t = interpolateInMired ? interpolate(1 / k, 1 / lo.kelvin, 1 / hi.kelvin, 0, 1)
+                                        : interpolate(k, lo.kelvin, hi.kelvin, 0, 1);
+    double r = lo.redRatio + t * (hi.redRatio - lo.redRatio);
+    double b = lo.blueRatio + t * (hi.blueRatio - lo.blueRatio);
     if (across != 0) {
         const double dr = hi.redRatio - lo.redRatio, db = hi.blueRatio - lo.blueRatio;
         const double length = std::hypot(dr, db);

@@ -50,6 +50,13 @@ struct ColourTuning {
     // (rpi.awb transverse_pos / transverse_neg; lights off the Planckian locus, e.g.
     // fluorescent tubes, lie a little off it).
     double transversePositive = 0, transverseNegative = 0;
+    // The white points trace the sensor's measured locus of lights (a tuning file's ct_curve), so
+    // estimated lights are kept near it; false where they are only the lights the matrices were
+    // calibrated under (a DNG's two), which real lights need not lie between.
+    bool whitePointsAreLocus = true;
+    // Matrices interpolated linearly in inverse temperature (mired), as the DNG specification
+    // does between its two calibrations; else linearly in kelvin, as libcamera's IPA does.
+    bool interpolateInMired = false;
 
     // The temperature whose white point is nearest to the light the gains (on camera R, G, B)
     // balance: the gains' (G/R, G/B) projected onto the piecewise-linear white-point curve.
@@ -64,6 +71,31 @@ struct ColourTuning {
     // exist), or `across` off it (in camera R/G, B/G, along the curve's left normal).
     std::array<double, 3> whiteBalanceAt(double kelvin, double across = 0) const;
 };
+
+// Throws TuningError (without the source: the caller names it) for a tuning that cannot be
+// used: no matrices, temperatures not ascending or outside 1000-30000 K, white points not
+// positive, matrices singular or non-finite, transverse allowances negative or non-finite.
+void validateColourTuning(const ColourTuning& tuning);
+
+// A colour calibration under one light, as a DNG gives it (ColorMatrix1 / 2 with
+// CalibrationIlluminant1 / 2).
+struct IlluminantCalibration {
+    double kelvin = 0;        // the light's correlated colour temperature
+    double x = 0, y = 0;      // the CIE 1931 xy chromaticity of its white
+    cv::Matx33d xyzToCamera;  // CIE XYZ -> camera RGB, not white-balanced (the DNG's ColorMatrix)
+};
+
+// The light of an EXIF LightSource code (DNG CalibrationIlluminant: 17 standard light A, 21
+// D65, 23 D50, 10 cloudy, 14 cool white fluorescent, ...) with xyzToCamera left zero; nullopt
+// for 0 (unknown), 255 (other) and codes without a defined light (e.g. 4 flash is taken as D55).
+std::optional<IlluminantCalibration> exifLightSource(int code);
+
+// The tuning two or more calibrations imply: under each light, the camera's white point and the
+// matrix rendering white-balanced camera RGB to linear sRGB (the light's white adapted to D65's
+// by Bradford's transform), interpolated in mired; the white points are not a locus. Throws
+// TuningError naming `source` for fewer than two calibrations, two of one temperature, or a
+// singular or non-finite matrix.
+ColourTuning tuningFromCalibrations(std::vector<IlluminantCalibration> calibrations, const std::string& source);
 
 // Reads a libcamera Raspberry Pi tuning file (version 2 JSON: rpi.black_level, rpi.awb's
 // ct_curve, rpi.ccm's ccms). Throws TuningError naming the file and what is missing or wrong

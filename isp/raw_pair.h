@@ -16,6 +16,7 @@
 
 #include "isp/bayer_format.h"
 #include "isp/colour.h"
+#include "isp/colour_tuning.h"
 #include "isp/lens_shading.h"
 #include "isp/noise.h"
 #include "isp/source_stats.h"
@@ -40,6 +41,9 @@ struct SensorInfo {
     // from a DNG's GainMap or `stereoisp shading`); stereoispd applies the primary's.
     std::optional<LensShading> lensShading;
     std::optional<LensShading> secondaryLensShading;
+    // Linear raw: the sensor's colour by light when the source knows it (a recording's header, a
+    // rig's --tuning): the restorer takes the matrix for each frame's light.
+    std::optional<ColourTuning> colourTuning;
 };
 
 struct Timestamp {

@@ -83,6 +83,14 @@ std::string encode(const RawStill& still) {
     out.put(still.iso);
     out.putBytes(still.camera.data(), still.camera.size());
     out.putBytes(still.samples.data(), still.samples.size() * sizeof(uint16_t));
+    out.put(still.calibrations.size());
+    for (const IlluminantCalibration& c : still.calibrations) {
+        out.put(c.kelvin);
+        out.put(c.x);
+        out.put(c.y);
+        out.put(c.xyzToCamera);
+    }
+    out.putBytes(still.calibrationNote.data(), still.calibrationNote.size());
     out.put(still.gainMaps);
     out.putBytes(still.lensShadingNote.data(), still.lensShadingNote.size());
     out.put(still.lensShading.has_value());
@@ -117,6 +125,18 @@ RawStill decode(const std::string& bytes, const std::string& name) {
     if (size != static_cast<std::size_t>(still.width) * still.height * sizeof(uint16_t)) in.fail();
     still.samples.resize(size / sizeof(uint16_t));
     std::memcpy(still.samples.data(), samples, size);
+    const auto calibrations = in.get<std::size_t>();
+    if (calibrations > 2) in.fail();
+    for (std::size_t i = 0; i < calibrations; ++i) {
+        IlluminantCalibration c;
+        c.kelvin = in.get<double>();
+        c.x = in.get<double>();
+        c.y = in.get<double>();
+        c.xyzToCamera = in.get<cv::Matx33d>();
+        still.calibrations.push_back(c);
+    }
+    const char* calibrationNote = in.getBytes(size);
+    still.calibrationNote.assign(calibrationNote, size);
     still.gainMaps = in.get<int>();
     const char* note = in.getBytes(size);
     still.lensShadingNote.assign(note, size);
@@ -273,6 +293,30 @@ RawStill decodeRawStillInProcess(const void* bytes, std::size_t size, const std:
     still.hasColourMatrix = cv::norm(matrix - cv::Matx33d::eye()) > 1e-6;
     if (std::abs(cv::determinant(matrix)) < 1e-6) throw fail("has a singular colour matrix");
     still.colour.cameraToSrgb = matrix;
+    // The calibrations behind rgb_cam (LibRaw uses one of them): each with its light, so the
+    // matrix can follow the scene's.
+    // LibRaw 0.20 fills the values but not parsedfields: a matrix of zeros is an absent one.
+    for (int i = 0; i < 2; ++i) {
+        const libraw_dng_color_t& dng = d.color.dng_color[i];
+        cv::Matx33d colorMatrix, calibration;
+        for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) {
+                colorMatrix(r, c) = dng.colormatrix[r][c];
+                calibration(r, c) = dng.calibration[r][c];
+            }
+        if (cv::norm(colorMatrix) == 0) continue;
+        std::optional<IlluminantCalibration> light = exifLightSource(dng.illuminant);
+        if (!light) {
+            still.calibrationNote = "ColorMatrix" + std::to_string(i + 1) + " left out: its CalibrationIlluminant" +
+                                    std::to_string(i + 1) + " (" + std::to_string(dng.illuminant) +
+                                    ") is not a defined light";
+            continue;
+        }
+        // CameraCalibration (a per-unit correction of the model's matrix), where the file has one.
+        const bool calibrated = std::abs(cv::determinant(calibration)) > 1e-9;
+        light->xyzToCamera = calibrated ? calibration * colorMatrix : colorMatrix;
+        still.calibrations.push_back(*light);
+    }
     still.camera = trimmed(d.idata.make) + " " + trimmed(d.idata.model);
     still.exposureUs = d.other.shutter > 0 ? d.other.shutter * 1e6 : 0;
     still.iso = d.other.iso_speed;

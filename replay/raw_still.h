@@ -13,6 +13,7 @@
 
 #include "isp/bayer_format.h"
 #include "isp/colour.h"
+#include "isp/colour_tuning.h"
 #include "isp/lens_shading.h"
 
 namespace stereoisp {
@@ -40,6 +41,12 @@ struct RawStill {
     // hasColourMatrix is false when the file has none (identity then, and the import says so).
     ColourMetadata colour;
     bool hasColourMatrix = false;
+    // A DNG's colour calibrations (ColorMatrix1 / 2 under CalibrationIlluminant1 / 2, with
+    // CameraCalibration applied), those whose light is a defined one; two make a tuning that
+    // follows the light (isp/colour_tuning.h tuningFromCalibrations). calibrationNote says
+    // why a matrix the file has was left out.
+    std::vector<IlluminantCalibration> calibrations;
+    std::string calibrationNote;
     // A DNG's GainMaps (lens shading) as a table of the visible area; gainMaps counts them, and
     // lensShadingNote says why maps that were there gave no table.
     std::optional<LensShading> lensShading;

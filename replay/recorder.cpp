@@ -44,6 +44,8 @@ v1::RecordingHeader headerForSensor(const SensorInfo& sensor, const RecorderOpti
     else header.mutable_calibration()->clear_rig();
     if (sensor.colour) *header.mutable_colour() = colourToMessage(*sensor.colour);
     else header.clear_colour();
+    if (sensor.colourTuning) *header.mutable_colour_tuning() = colourTuningToMessage(*sensor.colourTuning);
+    else header.clear_colour_tuning();
     if (sensor.lensShading) *header.mutable_primary_lens_shading() = lensShadingToMessage(*sensor.lensShading);
     else header.clear_primary_lens_shading();
     if (sensor.secondaryLensShading) *header.mutable_secondary_lens_shading() = lensShadingToMessage(*sensor.secondaryLensShading);

@@ -171,6 +171,57 @@ std::optional<LensShading> lensShadingFromMessage(const v1::LensShadingTable& me
     return shading;
 }
 
+v1::ColourTuningTable colourTuningToMessage(const ColourTuning& tuning) {
+    v1::ColourTuningTable message;
+    message.set_source(tuning.source);
+    for (const WhitePoint& p : tuning.whitePoints) {
+        message.add_white_point_kelvin(p.kelvin);
+        message.add_white_point_red(p.redRatio);
+        message.add_white_point_blue(p.blueRatio);
+    }
+    for (const ColourTemperatureMatrix& m : tuning.matrices) {
+        message.add_matrix_kelvin(m.kelvin);
+        for (double v : m.cameraToSrgb.val) message.add_camera_to_srgb(v);
+    }
+    message.set_transverse_positive(tuning.transversePositive);
+    message.set_transverse_negative(tuning.transverseNegative);
+    message.set_white_points_are_locus(tuning.whitePointsAreLocus);
+    message.set_interpolate_in_mired(tuning.interpolateInMired);
+    return message;
+}
+
+std::optional<ColourTuning> colourTuningFromMessage(const v1::ColourTuningTable& message) {
+    if (message.ByteSizeLong() == 0) return std::nullopt;
+    const int points = message.white_point_kelvin_size(), matrices = message.matrix_kelvin_size();
+    if (message.white_point_red_size() != points || message.white_point_blue_size() != points)
+        throw std::invalid_argument(std::to_string(points) + " white-point temperatures with " +
+                                    std::to_string(message.white_point_red_size()) + " red and " +
+                                    std::to_string(message.white_point_blue_size()) + " blue ratios");
+    if (message.camera_to_srgb_size() != 9 * matrices)
+        throw std::invalid_argument(std::to_string(message.camera_to_srgb_size()) + " matrix values for " +
+                                    std::to_string(matrices) + " 3x3 matrices");
+    ColourTuning tuning;
+    tuning.source = message.source();
+    for (int i = 0; i < points; ++i)
+        tuning.whitePoints.push_back({message.white_point_kelvin(i), message.white_point_red(i), message.white_point_blue(i)});
+    for (int i = 0; i < matrices; ++i) {
+        ColourTemperatureMatrix m;
+        m.kelvin = message.matrix_kelvin(i);
+        for (int k = 0; k < 9; ++k) m.cameraToSrgb.val[k] = message.camera_to_srgb(9 * i + k);
+        tuning.matrices.push_back(m);
+    }
+    tuning.transversePositive = message.transverse_positive();
+    tuning.transverseNegative = message.transverse_negative();
+    tuning.whitePointsAreLocus = message.white_points_are_locus();
+    tuning.interpolateInMired = message.interpolate_in_mired();
+    try {
+        validateColourTuning(tuning);
+    } catch (const TuningError& e) {
+        throw std::invalid_argument(e.what());
+    }
+    return tuning;
+}
+
 SensorInfo sensorInfoFromHeader(const v1::RecordingHeader& header, const std::string& file) {
     const auto order = BayerFormat::orderFromString(header.cfa());
     if (!order) throw RecordingError(file + ": unknown CFA order '" + header.cfa() + "' (expected RGGB, BGGR, GRBG or GBRG)");
@@ -202,6 +253,13 @@ SensorInfo sensorInfoFromHeader(const v1::RecordingHeader& header, const std::st
     } catch (const std::invalid_argument& e) {
         throw RecordingError(file + ": colour: " + e.what());
     }
+    try {
+        sensor.colourTuning = colourTuningFromMessage(header.colour_tuning());
+    } catch (const std::invalid_argument& e) {
+        throw RecordingError(file + ": colour tuning: " + e.what());
+    }
+    if (sensor.colourTuning && !sensor.colour)
+        throw RecordingError(file + ": colour tuning: given for sRGB mosaics, which have no sensor colour");
     try {
         sensor.lensShading = lensShadingFromMessage(header.primary_lens_shading());
         sensor.secondaryLensShading = lensShadingFromMessage(header.secondary_lens_shading());

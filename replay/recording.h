@@ -54,6 +54,12 @@ std::optional<ColourMetadata> colourFromMessage(const v1::ColourInfo& message);
 v1::LensShadingTable lensShadingToMessage(const LensShading& shading);
 std::optional<LensShading> lensShadingFromMessage(const v1::LensShadingTable& message);
 
+// A sensor's colour tuning in the schema and back; colourTuningFromMessage returns nullopt for
+// an empty message and throws std::invalid_argument naming what is wrong (counts, order,
+// singular or non-finite matrices).
+v1::ColourTuningTable colourTuningToMessage(const ColourTuning& tuning);
+std::optional<ColourTuning> colourTuningFromMessage(const v1::ColourTuningTable& message);
+
 // The file header bytes: magic, size, CRC and the serialised header.
 std::string encodeFileHeader(const v1::RecordingHeader& header);
 // One record's bytes: record header and serialised payload.

@@ -37,7 +37,13 @@ void writeDng(const std::filesystem::path& file, const DngContent& c) {
     TIFFSetField(tif, TIFFTAG_WHITELEVEL, 1, &white);
     TIFFSetField(tif, TIFFTAG_COLORMATRIX1, 9, matrix);
     TIFFSetField(tif, TIFFTAG_ASSHOTNEUTRAL, 3, neutral);
-    TIFFSetField(tif, TIFFTAG_CALIBRATIONILLUMINANT1, 21);  // D65
+    TIFFSetField(tif, TIFFTAG_CALIBRATIONILLUMINANT1, c.illuminant1);
+    if (c.colorMatrix2) {
+        float second[9];
+        for (int i = 0; i < 9; ++i) second[i] = static_cast<float>((*c.colorMatrix2)[i]);
+        TIFFSetField(tif, TIFFTAG_COLORMATRIX2, 9, second);
+        TIFFSetField(tif, TIFFTAG_CALIBRATIONILLUMINANT2, c.illuminant2);
+    }
     if (!c.opcodeList2.empty()) {
         // libtiff does not know the DNG 1.3 opcode tags: declared here as what they are.
         static const TIFFFieldInfo opcodeList2[] = {

@@ -5,6 +5,7 @@
 #include <array>
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -18,7 +19,10 @@ struct DngContent {
     double blackLevel = 0;
     unsigned whiteLevel = 65535;
     std::array<double, 3> asShotNeutral{1, 1, 1};  // camera RGB of a neutral (1 / gains)
-    std::array<double, 9> colorMatrix1{1, 0, 0, 0, 1, 0, 0, 0, 1};  // XYZ -> camera, D65
+    std::array<double, 9> colorMatrix1{1, 0, 0, 0, 1, 0, 0, 0, 1};  // XYZ -> camera under illuminant1
+    uint16_t illuminant1 = 21;                                      // EXIF LightSource: 21 D65, 17 A
+    std::optional<std::array<double, 9>> colorMatrix2;              // a second calibration, if any
+    uint16_t illuminant2 = 17;
     std::string make = "StereoISP", model = "Test Sensor";
     std::vector<uint8_t> opcodeList2;          // OpcodeList2 as stored (gainMapOpcodes); empty: none
 };

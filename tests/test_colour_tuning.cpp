@@ -219,3 +219,96 @@ TEST(ColourTuning, EstimatedGainsAreKeptNearTheWhitePointCurve) {
     EXPECT_NEAR(keptSlightly[0], slightly[0], 1e-6);
     EXPECT_NEAR(keptSlightly[2], slightly[2], 1e-6);
 }
+
+namespace {
+
+// sRGB (D65) <-> CIE XYZ and Bradford's cone space: the standard constants, independent of the
+// code under test.
+const cv::Matx33d kSrgbToXyz(0.4124564, 0.3575761, 0.1804375, 0.2126729, 0.7151522, 0.0721750, 0.0193339, 0.1191920,
+                             0.9503041);
+const cv::Matx33d kBradfordCones(0.8951, 0.2664, -0.1614, -0.7502, 1.7135, 0.0367, 0.0389, -0.0685, 1.0296);
+
+cv::Vec3d xyzOfWhite(double x, double y) { return {x / y, 1, (1 - x - y) / y}; }
+
+// A camera calibrated as a phone's DNG states it: XYZ -> camera under light A and under D65
+// (two different sensor responses, as real calibrations are).
+IlluminantCalibration calibrationUnder(int exifCode, const cv::Matx33d& rgbToCamera) {
+    IlluminantCalibration c = *exifLightSource(exifCode);
+    c.xyzToCamera = rgbToCamera * kSrgbToXyz.inv();
+    return c;
+}
+const cv::Matx33d kCameraA(0.70, 0.25, 0.05, 0.15, 0.75, 0.10, 0.05, 0.30, 0.65);
+const cv::Matx33d kCameraD65(0.65, 0.28, 0.07, 0.12, 0.78, 0.10, 0.04, 0.26, 0.70);
+
+}  // namespace
+
+TEST(ColourTuning, ADngsTwoCalibrationsRenderColoursUnderEachLightAndFollowTheLightBetween) {
+    EXPECT_DOUBLE_EQ(exifLightSource(17)->kelvin, 2856);
+    EXPECT_DOUBLE_EQ(exifLightSource(21)->kelvin, 6504);
+    EXPECT_DOUBLE_EQ(exifLightSource(23)->kelvin, 5003);
+    EXPECT_FALSE(exifLightSource(0)) << "unknown";
+    EXPECT_FALSE(exifLightSource(255)) << "other";
+    const IlluminantCalibration a = calibrationUnder(17, kCameraA), d65 = calibrationUnder(21, kCameraD65);
+    const ColourTuning tuning = tuningFromCalibrations({d65, a}, "phone.dng");
+    ASSERT_EQ(tuning.matrices.size(), 2u);
+    EXPECT_DOUBLE_EQ(tuning.matrices.front().kelvin, 2856) << "sorted by temperature";
+    EXPECT_FALSE(tuning.whitePointsAreLocus);
+
+    // Under D65 no adaptation: the matrix is the classic inverse of the row-normalised
+    // camera-from-sRGB matrix (dcraw's and LibRaw's rgb_cam).
+    cv::Matx33d cameraFromSrgb = d65.xyzToCamera * kSrgbToXyz;
+    for (int i = 0; i < 3; ++i) {
+        const double sum = cameraFromSrgb(i, 0) + cameraFromSrgb(i, 1) + cameraFromSrgb(i, 2);
+        for (int j = 0; j < 3; ++j) cameraFromSrgb(i, j) /= sum;
+    }
+    EXPECT_LT(cv::norm(tuning.matrixAt(6504) - cameraFromSrgb.inv()), 1e-3) << "(D65's xy to 5 digits)";
+
+    // Under A: a colour whose D65-adapted appearance is `shown` reaches the camera as the
+    // A-lit colour's XYZ (Bradford back from D65 to A) through the A calibration; balanced with
+    // the gains of A's white point and rendered, it comes out as `shown`, up to one exposure
+    // factor for all colours (the camera's green response to A's white).
+    const cv::Vec3d coneA = kBradfordCones * xyzOfWhite(a.x, a.y), coneD65 = kBradfordCones * xyzOfWhite(0.31271, 0.32902);
+    const cv::Matx33d d65ToA =
+        kBradfordCones.inv() * cv::Matx33d::diag({coneA[0] / coneD65[0], coneA[1] / coneD65[1], coneA[2] / coneD65[2]}) *
+        kBradfordCones;
+    const std::array<double, 3> gains = tuning.whiteBalanceAt(2856);
+    EXPECT_NEAR(tuning.colourTemperatureOf(gains), 2856, 1e-6);
+    auto render = [&](const cv::Vec3d& shown) {
+        const cv::Vec3d camera = a.xyzToCamera * (d65ToA * (kSrgbToXyz * shown));
+        return cv::Vec3d(tuning.matrixAt(2856) * cv::Vec3d(camera[0] * gains[0], camera[1] * gains[1], camera[2] * gains[2]));
+    };
+    const double exposure = render({0.5, 0.5, 0.5})[1] / 0.5;
+    for (const cv::Vec3d shown : {cv::Vec3d(0.5, 0.5, 0.5), cv::Vec3d(0.6, 0.2, 0.1), cv::Vec3d(0.1, 0.3, 0.5)}) {
+        const cv::Vec3d rendered = render(shown) / exposure;
+        EXPECT_LT(cv::norm(rendered - shown), 5e-4) << shown << " came out " << rendered;  // D65 to 5 digits
+    }
+    // With the daylight matrix instead (what one matrix gives), the colours are off.
+    const cv::Vec3d camera = a.xyzToCamera * (d65ToA * (kSrgbToXyz * cv::Vec3d(0.6, 0.2, 0.1)));
+    const cv::Vec3d daylight = tuning.matrixAt(6504) * cv::Vec3d(camera[0] * gains[0], camera[1] * gains[1], camera[2] * gains[2]);
+    EXPECT_GT(cv::norm(daylight / exposure - cv::Vec3d(0.6, 0.2, 0.1)), 0.01);
+    // Between the lights: linear in mired, as the DNG specification interpolates.
+    const double between = 1 / (0.5 / 2856 + 0.5 / 6504);
+    EXPECT_LT(cv::norm(tuning.matrixAt(between) - 0.5 * (tuning.matrixAt(2856) + tuning.matrixAt(6504))), 1e-9);
+    EXPECT_NEAR(tuning.colourTemperatureOf(tuning.whiteBalanceAt(between)), between, 1e-6);
+    // Two calibration lights are not a locus: estimates are not pulled towards their line.
+    const std::array<double, 3> greenish{1.5, 1, 1.9};
+    EXPECT_EQ(tuning.constrainedToCurve(greenish), greenish);
+    validateColourTuning(tuning);
+}
+
+TEST(ColourTuning, CalibrationsThatCannotMakeATuningAreNamed) {
+    const IlluminantCalibration a = calibrationUnder(17, kCameraA), d65 = calibrationUnder(21, kCameraD65);
+    auto error = [](std::vector<IlluminantCalibration> c) { return errorOf([&] { tuningFromCalibrations(c, "x.dng"); }); };
+    EXPECT_NE(error({a}).find("x.dng: two or more colour calibrations"), std::string::npos);
+    EXPECT_NE(error({a, a}).find("x.dng: two colour calibrations are for the same light (2856 K)"), std::string::npos);
+    IlluminantCalibration singular = d65;
+    singular.xyzToCamera = cv::Matx33d(1, 1, 1, 1, 1, 1, 0, 0, 1);
+    EXPECT_NE(error({a, singular}).find("the colour matrix for 6504 K is singular"), std::string::npos);
+    IlluminantCalibration nan = d65;
+    nan.xyzToCamera(1, 1) = std::nan("");
+    EXPECT_NE(error({a, nan}).find("non-finite"), std::string::npos);
+    // And a tuning carried by a recording is checked as a file's would be.
+    ColourTuning tuning = tuningFromCalibrations({a, d65}, "x.dng");
+    tuning.matrices[1].kelvin = 2000;
+    EXPECT_NE(errorOf([&] { validateColourTuning(tuning); }).find("temperatures must ascend"), std::string::npos);
+}

@@ -384,6 +384,28 @@ TEST(DaemonConfig, ModelNamesPickTheShippedNetworks) {
     EXPECT_EQ(modelPath(parse({"--source", "replay:x", "--model", "/tmp/mine.sispnet"}), false), "/tmp/mine.sispnet");
 }
 
+// A source's own tuning (a recording of a tuned rig, an import of a DNG with two calibrations)
+// reaches the colour stages; --tuning overrides it.
+TEST(DaemonConfig, ASourcesOwnTuningReachesTheColourStagesAndTuningOverridesIt) {
+    ColourTuning own = readRaspberryPiTuning(findTuningFile("ov5647"));
+    SensorInfo linear;
+    linear.width = 64, linear.height = 48;
+    linear.colour = ColourMetadata{{1.2, 1, 2.3}, cv::Matx33d::eye(), false};
+    linear.colourTuning = own;
+    auto kelvinUsed = [&](const DaemonConfig& config) {
+        std::unique_ptr<Restorer> restorer = makeRestorer(config, linear);
+        restorer->restore({cv::Mat(48, 64, CV_32FC1, cv::Scalar(0.2f)), nullptr, linear.format, NoiseParams{}});
+        EXPECT_TRUE(restorer->colourUsed());
+        return restorer->colourUsed() ? restorer->colourUsed()->colourTemperature : 0.0;
+    };
+    EXPECT_NEAR(kelvinUsed(parse({"--source", "replay:x", "--restorer", "bilinear"})), own.colourTemperatureOf({1.2, 1, 2.3}),
+                1e-9);
+    const DaemonConfig overridden = parse({"--source", "replay:x", "--restorer", "bilinear", "--tuning", "imx219"});
+    EXPECT_NEAR(kelvinUsed(overridden), overridden.source.tuning->colourTemperatureOf({1.2, 1, 2.3}), 1e-9);
+    ASSERT_NE(own.colourTemperatureOf({1.2, 1, 2.3}), overridden.source.tuning->colourTemperatureOf({1.2, 1, 2.3}))
+        << "the two sensors must tell apart";
+}
+
 // --tuning: the colour stages follow the sensor's tuning; an sRGB-mosaic source is refused; the
 // white balance estimator can be chosen, and only where it is used.
 TEST(DaemonConfig, ASensorTuningReachesTheColourStages) {

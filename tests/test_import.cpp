@@ -278,6 +278,75 @@ TEST(Import, MismatchedStillsAreNamedAndNoRecordingIsLeft) {
     EXPECT_NE(odd.err.find("stills come in pairs"), std::string::npos) << odd.err;
 }
 
+// A phone's DNG calibrates its colour under two lights (ColorMatrix1 under light A, 2 under
+// D65): the import keeps both as the recording's tuning, and takes the matrix for the as-shot
+// light, not LibRaw's single one; a calibration without a defined light is left out and said.
+TEST(Import, ADngsTwoCalibrationsMakeATuningThatFollowsTheLight) {
+    TempDir dir;
+    const cv::Matx33d cameraA(0.70, 0.25, 0.05, 0.15, 0.75, 0.10, 0.05, 0.30, 0.65);
+    const cv::Matx33d cameraD65(0.65, 0.28, 0.07, 0.12, 0.78, 0.10, 0.04, 0.26, 0.70);
+    const cv::Matx33d xyzA = cameraA * kRgbToXyz.inv(), xyzD65 = cameraD65 * kRgbToXyz.inv();
+    DngContent dng;
+    dng.width = dng.height = 32;
+    dng.whiteLevel = 4095;
+    dng.samples.assign(32 * 32, 1000);
+    for (int i = 0; i < 9; ++i) dng.colorMatrix1[i] = xyzA(i / 3, i % 3);
+    dng.illuminant1 = 17;
+    dng.colorMatrix2 = std::array<double, 9>{};
+    for (int i = 0; i < 9; ++i) (*dng.colorMatrix2)[i] = xyzD65(i / 3, i % 3);
+    dng.illuminant2 = 21;
+    // Shot under tungsten: the neutral is the camera's response to light A's white.
+    const cv::Vec3d neutral = xyzA * cv::Vec3d(0.44757 / 0.40745, 1, (1 - 0.44757 - 0.40745) / 0.40745);
+    for (int c = 0; c < 3; ++c) dng.asShotNeutral[c] = neutral[c] / neutral[1];
+    writeDng(dir / "p.dng", dng);
+    writeDng(dir / "s.dng", dng);
+    const RawStill still = readRawStill(dir / "p.dng");
+    ASSERT_EQ(still.calibrations.size(), 2u);
+    EXPECT_DOUBLE_EQ(still.calibrations[0].kelvin, 2856);
+    EXPECT_DOUBLE_EQ(still.calibrations[1].kelvin, 6504);
+    EXPECT_LT(cv::norm(still.calibrations[0].xyzToCamera - xyzA), 1e-5) << "ColorMatrix1 as written (floats)";
+    EXPECT_LT(cv::norm(still.calibrations[1].xyzToCamera - xyzD65), 1e-5);
+
+    const auto out = dir / "two.sisp";
+    const ProcessResult r =
+        runProcess({kTool, "import", (dir / "p.dng").string(), (dir / "s.dng").string(), "--out", out.string(),
+                    "--noise-a", "0.001", "--noise-b", "0.00001"},
+                   dir / "r");
+    ASSERT_EQ(r.status, 0) << r.err;
+    EXPECT_NE(r.out.find("calibrated under 2856 K and 6504 K; the as-shot light is 2856 K"), std::string::npos) << r.out;
+    RecordingReader reader(out);
+    const SensorInfo& sensor = reader.sensor();
+    ASSERT_TRUE(sensor.colourTuning) << "the recording carries the tuning";
+    EXPECT_TRUE(sensor.colourTuning->interpolateInMired);
+    EXPECT_EQ(sensor.colourTuning->matrices.size(), 2u);
+    EXPECT_NEAR(sensor.colourTuning->colourTemperatureOf(sensor.colour->whiteBalance), 2856, 5);
+    const cv::Matx33d tungsten = sensor.colourTuning->matrixAt(2856);
+    EXPECT_LT(cv::norm(sensor.colour->cameraToSrgb - tungsten), 1e-2);
+    EXPECT_GT(cv::norm(still.colour.cameraToSrgb - tungsten), 0.02) << "LibRaw's one matrix is another light's";
+
+    // One calibration of an undefined light (0, unknown): one matrix, as before, and the note.
+    DngContent unknown = dng;
+    unknown.colorMatrix2.reset();
+    unknown.illuminant1 = 0;
+    writeDng(dir / "u.dng", unknown);
+    const RawStill plain = readRawStill(dir / "u.dng");
+    EXPECT_TRUE(plain.calibrations.empty());
+    EXPECT_NE(plain.calibrationNote.find("ColorMatrix1 left out: its CalibrationIlluminant1 (0) is not a defined light"),
+              std::string::npos)
+        << plain.calibrationNote;
+    // Two calibrations of one light cannot make a tuning: the file and the problem, no recording.
+    DngContent twice = dng;
+    twice.illuminant2 = 17;
+    writeDng(dir / "t.dng", twice);
+    const auto none = dir / "none.sisp";
+    const ProcessResult bad = runProcess({kTool, "import", (dir / "t.dng").string(), (dir / "t.dng").string(), "--out",
+                                          none.string(), "--noise-a", "0.001", "--noise-b", "0.00001"},
+                                         dir / "b");
+    EXPECT_NE(bad.status, 0);
+    EXPECT_NE(bad.err.find("t.dng: two colour calibrations are for the same light (2856 K)"), std::string::npos) << bad.err;
+    EXPECT_FALSE(std::filesystem::exists(none));
+}
+
 // A DNG that states its lens's shading as GainMaps (phones do): the import keeps them as the
 // recording's table, and stereoispd applies it unless told `--lens-shading none`.
 TEST(Import, ADngsGainMapsCorrectItsLensThroughTheDaemon) {

@@ -68,7 +68,8 @@ int importCommand(int argc, char** argv) {
                     "       stereoisp import --list PAIRS.txt --out FILE\n\n"
                     "Imports raw stills of a two-camera rig (DNG from rpicam-still --raw, phones and cameras, or\n"
                     "any raw format LibRaw reads) into a recording that stereoispd replays as linear raw: black and\n"
-                    "white levels, CFA order, as-shot white balance, the colour matrix and a DNG's lens shading\n"
+                    "white levels, CFA order, as-shot white balance, the colour matrix (a DNG's two calibrations\n"
+                    "as a tuning that follows the light) and a DNG's lens shading\n"
                     "(GainMap opcodes) come from the files; the noise model from --noise-a/--noise-b or, without them, estimated from the first primary. Pairs\n"
                     "are given in order (primary first) or one 'PRIMARY SECONDARY' line each in --list.",
                     {{"out", "FILE", "recording to write (.sisp)"},
@@ -133,6 +134,21 @@ int importCommand(int argc, char** argv) {
                         still->gainMaps, file->c_str(), still->lensShading->grid().width, still->lensShading->grid().height);
         else if (!still->lensShadingNote.empty())
             std::printf("lens shading: none kept from %s: %s\n", file->c_str(), still->lensShadingNote.c_str());
+    }
+    // Two calibrations (a phone's ColorMatrix1 / 2): the matrix follows the light, from the
+    // as-shot white balance here and from each frame's (or the estimated) white balance in replay.
+    if (first.calibrations.size() >= 2) {
+        try {
+            sensor.colourTuning = tuningFromCalibrations(first.calibrations, pairs.front().primary);
+        } catch (const TuningError& e) {
+            throw std::runtime_error(std::string(e.what()) + " (a DNG's ColorMatrix1 / 2)");
+        }
+        const double kelvin = sensor.colourTuning->colourTemperatureOf(first.colour.whiteBalance);
+        sensor.colour->cameraToSrgb = sensor.colourTuning->matrixAt(kelvin);
+        std::printf("colour: calibrated under %.0f K and %.0f K; the as-shot light is %.0f K, the matrix follows the light\n",
+                    sensor.colourTuning->matrices.front().kelvin, sensor.colourTuning->matrices.back().kelvin, kelvin);
+    } else if (!first.calibrationNote.empty()) {
+        std::printf("colour: %s\n", first.calibrationNote.c_str());
     }
     std::printf("%s, %ux%u %s, %u bits, black %u, white %u, white balance %.3f %.3f %.3f%s\n", first.camera.c_str(),
                 first.width, first.height, BayerFormat::orderName(first.format.order()).c_str(), first.format.bitDepth(),

@@ -174,6 +174,12 @@ int infoCommand(int argc, char** argv) {
         std::cout << "colour:      linear raw, white balance " << sensor.colour->whiteBalance[0] << ", "
                   << sensor.colour->whiteBalance[1] << ", " << sensor.colour->whiteBalance[2]
                   << ", colour matrix to sRGB given\n";
+    if (sensor.colourTuning) {
+        const ColourTuning& tuning = *sensor.colourTuning;
+        std::cout << "colour tuning: " << tuning.matrices.size() << " matrices, " << tuning.matrices.front().kelvin << "-"
+                  << tuning.matrices.back().kelvin << " K, " << tuning.whitePoints.size() << " white points"
+                  << (tuning.interpolateInMired ? ", interpolated in mired" : "") << ", from " << tuning.source << "\n";
+    }
     for (const auto& [camera, shading] : {std::pair{"primary", &sensor.lensShading}, std::pair{"secondary", &sensor.secondaryLensShading}})
         if (*shading) {
             double largest = 0;
