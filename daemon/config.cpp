@@ -92,8 +92,10 @@ CommandLine daemonCommandLine() {
         {"defect-correction", "MODE", "hot and dead samples replaced by their neighbours' median: auto (default: for "
                                       "linear raw, i.e. cameras, DNGs and linear recordings), on or off"},
         {"lens-shading", "FILE", "linear raw: correct the primary lens's vignetting and colour shading with this table "
-                                 "(`stereoisp shading` from flat-field captures), or none (default: the recording's "
-                                 "table, e.g. a DNG's GainMap, when it has one)"},
+                                 "(`stereoisp shading` from flat-field captures), tuning (the --tuning file's tables "
+                                 "for the sensor's own lens module, over its whole field of view: not for cropped "
+                                 "modes), or none (default: the recording's table, e.g. a DNG's GainMap, when it has "
+                                 "one)"},
         {"frame-id", "ID", "frame id of the primary camera in published camera models (default stereoisp_primary)"},
         {"version", "", "print the version and exit"},
     };
@@ -326,10 +328,16 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
             automatic = WhiteBalanceModel::load(path);
         }
         std::optional<LensShading> shading = sensor.lensShading;  // the recording's, when it has one
+        const cv::Size frame(static_cast<int>(sensor.width), static_cast<int>(sensor.height));
         if (config.lensShading == "none") shading.reset();
-        else if (!config.lensShading.empty())
-            shading = readLensShading(config.lensShading, "primary",
-                                      cv::Size(static_cast<int>(sensor.width), static_cast<int>(sensor.height)));
+        else if (config.lensShading == "tuning") {
+            if (!config.source.tuning)
+                throw UsageError("--lens-shading tuning takes the table from the sensor's tuning file: add --tuning SENSOR");
+            if (!config.source.tuning->lensShading)
+                throw UsageError("--lens-shading tuning: " + config.source.tuning->source + " has no rpi.alsc tables");
+            shading = config.source.tuning->lensShading->at(kUnknownLightKelvin, frame);
+        } else if (!config.lensShading.empty())
+            shading = readLensShading(config.lensShading, "primary", frame);
         // --tuning names the sensor; else the source's own (a recording's header).
         std::optional<ColourTuning> tuning = config.source.tuning ? config.source.tuning : sensor.colourTuning;
         return makeLinearColourRestorer(std::move(inner), config.restorer.rfind("fused-", 0) == 0, colour,

@@ -71,6 +71,40 @@ cv::Matx33d bradfordToD65(double x, double y) {
 
 }  // namespace
 
+LensShading TunedLensShading::at(double kelvin, const cv::Size& imageSize) const {
+    // The colour table at a temperature: linear between measured ones, the end ones beyond.
+    auto colourAt = [&](const std::vector<ColourTable>& tables) {
+        std::vector<float> out(static_cast<std::size_t>(grid.area()), 1.0f);
+        if (tables.empty()) return out;
+        std::size_t hi = 0;
+        while (hi < tables.size() && tables[hi].kelvin < kelvin) ++hi;
+        const ColourTable& upper = tables[std::min(hi, tables.size() - 1)];
+        const ColourTable& lower = tables[hi == 0 ? 0 : hi - 1];
+        const double t = upper.kelvin == lower.kelvin ? 0 : std::clamp((kelvin - lower.kelvin) / (upper.kelvin - lower.kelvin), 0.0, 1.0);
+        for (std::size_t i = 0; i < out.size(); ++i)
+            out[i] = static_cast<float>(lower.gains[i] + t * (upper.gains[i] - lower.gains[i]));
+        return out;
+    };
+    // libcamera's Raspberry Pi ALSC applies the luminance table at a strength: 1 + (lut - 1) x s.
+    std::vector<float> applied(luminance.size());
+    for (std::size_t i = 0; i < luminance.size(); ++i)
+        applied[i] = static_cast<float>(1 + (luminance[i] - 1) * luminanceStrength);
+    const std::size_t brightest = static_cast<std::size_t>(std::min_element(applied.begin(), applied.end()) - applied.begin());
+    const std::vector<float> redGains = colourAt(red), blueGains = colourAt(blue);
+    LensShading shading;
+    shading.imageSize = imageSize;
+    const std::vector<float>* colour[3] = {&redGains, nullptr, &blueGains};
+    for (int c = 0; c < 3; ++c) {
+        shading.gains[c] = cv::Mat(grid, CV_32FC1);
+        float* out = shading.gains[c].ptr<float>();
+        const float reference = colour[c] ? (*colour[c])[brightest] : 1.0f;
+        for (std::size_t i = 0; i < applied.size(); ++i)
+            out[i] = applied[i] * (colour[c] ? (*colour[c])[i] / reference : 1.0f);
+    }
+    validateLensShading(shading);
+    return shading;
+}
+
 void validateColourTuning(const ColourTuning& tuning) {
     auto kelvinText = [](double k) { return std::to_string(static_cast<long>(std::lround(k))) + " K"; };
     auto checkTemperature = [&](double kelvin, double previous, const char* what) {
@@ -279,6 +313,38 @@ ColourTuning readRaspberryPiTuning(const std::string& path) {
                     throw fail("rpi.ccm temperatures must ascend");
                 tuning.matrices.push_back(m);
             }
+        }
+        if (const cv::FileNode alsc = algorithm["rpi.alsc"]; alsc.isMap() && !alsc["luminance_lut"].empty()) {
+            TunedLensShading shading;
+            shading.grid = {16, 12};  // the Raspberry Pi ISP's ALSC grid
+            auto table = [&](const cv::FileNode& node, const std::string& what) {
+                if (!node.isSeq() || node.size() != static_cast<std::size_t>(shading.grid.area()))
+                    throw fail("rpi.alsc " + what + " must have " + std::to_string(shading.grid.area()) + " values");
+                std::vector<float> gains;
+                for (const cv::FileNode& value : node) {
+                    const double gain = number(value, "rpi.alsc " + what);
+                    if (!(gain > 1 / kMaxLensShadingGain && gain < kMaxLensShadingGain))
+                        throw fail("rpi.alsc " + what + " holds an impossible gain (" + std::to_string(gain) + ")");
+                    gains.push_back(static_cast<float>(gain));
+                }
+                return gains;
+            };
+            shading.luminance = table(alsc["luminance_lut"], "luminance_lut");
+            if (!alsc["luminance_strength"].empty())
+                shading.luminanceStrength = std::clamp(number(alsc["luminance_strength"], "luminance_strength"), 0.0, 1.0);
+            for (const auto& [key, list] : {std::pair{"calibrations_Cr", &shading.red}, std::pair{"calibrations_Cb", &shading.blue}}) {
+                const cv::FileNode calibrations = alsc[key];
+                if (calibrations.empty()) continue;
+                if (!calibrations.isSeq()) throw fail(std::string("rpi.alsc ") + key + " is not a list");
+                for (const cv::FileNode& entry : calibrations) {
+                    TunedLensShading::ColourTable t{number(entry["ct"], std::string("rpi.alsc ") + key + " ct"),
+                                                    table(entry["table"], std::string(key) + " table")};
+                    if (!list->empty() && t.kelvin <= list->back().kelvin)
+                        throw fail(std::string("rpi.alsc ") + key + " temperatures must ascend");
+                    list->push_back(std::move(t));
+                }
+            }
+            tuning.lensShading = std::move(shading);
         }
     }
     if (tuning.matrices.empty()) throw fail("has no rpi.ccm colour matrices (a monochrome sensor?)");

@@ -17,6 +17,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "isp/lens_shading.h"
+
 namespace stereoisp {
 
 // A tuning file that cannot be used; the message names the file and the problem.
@@ -34,6 +36,25 @@ struct WhitePoint {
 struct ColourTemperatureMatrix {
     double kelvin = 0;
     cv::Matx33d cameraToSrgb;  // white-balanced camera RGB -> linear sRGB
+};
+
+// A tuning file's lens shading (rpi.alsc), for the sensor's own lens module over its whole
+// field of view: a luminance table (gains, 1 at the brightest cell) applied at a strength, and
+// per colour temperature the red and blue gains relative to green of a flat field.
+struct TunedLensShading {
+    cv::Size grid;                         // cells, e.g. 16 x 12
+    std::vector<float> luminance;          // grid.area() gains, row-major from the top left
+    double luminanceStrength = 1;          // 1 + (luminance - 1) x strength is applied
+    struct ColourTable {
+        double kelvin = 0;
+        std::vector<float> gains;          // grid.area(), row-major
+    };
+    std::vector<ColourTable> red, blue;    // by temperature, ascending
+
+    // The table for a frame of imageSize under a light of `kelvin` (colour tables linear in
+    // temperature between the measured ones), each colour's gain 1 at the brightest cell, so
+    // the white balance keeps its meaning at the centre of the lens.
+    LensShading at(double kelvin, const cv::Size& imageSize) const;
 };
 
 // The light assumed where a tuning has no white-point curve: between tungsten and daylight.
@@ -57,6 +78,8 @@ struct ColourTuning {
     // Matrices interpolated linearly in inverse temperature (mired), as the DNG specification
     // does between its two calibrations; else linearly in kelvin, as libcamera's IPA does.
     bool interpolateInMired = false;
+    // The file's lens shading (rpi.alsc), when it has one (not carried by recordings).
+    std::optional<TunedLensShading> lensShading;
 
     // The temperature whose white point is nearest to the light the gains (on camera R, G, B)
     // balance: the gains' (G/R, G/B) projected onto the piecewise-linear white-point curve.
@@ -98,7 +121,7 @@ std::optional<IlluminantCalibration> exifLightSource(int code);
 ColourTuning tuningFromCalibrations(std::vector<IlluminantCalibration> calibrations, const std::string& source);
 
 // Reads a libcamera Raspberry Pi tuning file (version 2 JSON: rpi.black_level, rpi.awb's
-// ct_curve, rpi.ccm's ccms). Throws TuningError naming the file and what is missing or wrong
+// ct_curve, rpi.ccm's ccms, rpi.alsc's tables). Throws TuningError naming the file and what is missing or wrong
 // (no matrices: a monochrome sensor; a singular or non-finite matrix, temperatures out of order).
 ColourTuning readRaspberryPiTuning(const std::string& path);
 

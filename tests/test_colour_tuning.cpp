@@ -110,6 +110,36 @@ TEST(ColourTuning, EveryShippedColourSensorLoadsAndMonochromeOnesAreRefusedByNam
     EXPECT_EQ(refused, 2) << "imx296_mono, ov9281_mono";
 }
 
+// The file's lens shading (rpi.alsc) for the module's own lens: the luminance table at the
+// file's strength, red and blue relative to green from the flat-field tables, 1 at the brightest
+// cell.
+TEST(ColourTuning, TheShippedImx219TuningsLensShadingBrightensTheCornersAtItsStrength) {
+    const ColourTuning tuning = readRaspberryPiTuning(findTuningFile("imx219"));
+    ASSERT_TRUE(tuning.lensShading);
+    const TunedLensShading& alsc = *tuning.lensShading;
+    EXPECT_EQ(alsc.grid, cv::Size(16, 12));
+    EXPECT_DOUBLE_EQ(alsc.luminanceStrength, 0.7);
+    ASSERT_EQ(alsc.red.size(), 3u);
+    EXPECT_DOUBLE_EQ(alsc.red.front().kelvin, 3000);
+    const LensShading shading = alsc.at(5000, {1640, 1232});
+    EXPECT_EQ(shading.imageSize, cv::Size(1640, 1232));
+    EXPECT_EQ(shading.grid(), cv::Size(16, 12));
+    double greenMin = 0, greenMax = 0;
+    cv::minMaxLoc(shading.gains[1], &greenMin, &greenMax);
+    const float lutMax = *std::max_element(alsc.luminance.begin(), alsc.luminance.end());
+    EXPECT_NEAR(greenMin, 1, 0.01) << "green is 1 at the brightest cell";
+    EXPECT_NEAR(greenMax, 1 + (lutMax - 1) * 0.7, 1e-5) << "the luminance table at the file's strength";
+    // The corners need more light than the centre, red more than green (the IR filter cuts more
+    // red at oblique angles: the flat field's G/R rises towards the edges).
+    const float corner = shading.gains[1].at<float>(0, 0), centre = shading.gains[1].at<float>(6, 8);
+    EXPECT_GT(corner, 1.8f * centre);
+    EXPECT_GT(shading.gains[0].at<float>(6, 0) / shading.gains[1].at<float>(6, 0), 1.15f);
+    EXPECT_NO_THROW(validateLensShading(shading));
+    // Colour tables follow the light between the measured ones.
+    const LensShading warm = alsc.at(3000, {1640, 1232}), cool = alsc.at(6000, {1640, 1232});
+    EXPECT_NE(cv::norm(warm.gains[0], cool.gains[0]), 0.0);
+}
+
 TEST(ColourTuning, FilesThatCannotBeUsedAreRefusedByFileAndProblem) {
     TempDir dir;
     auto refused = [&](const std::string& name, const std::string& text) {
@@ -131,6 +161,15 @@ TEST(ColourTuning, FilesThatCannotBeUsedAreRefusedByFileAndProblem) {
               std::string::npos);
     EXPECT_NE(refused("one.json", std::string(text).replace(text.find(", 6500.0, 0.5, 0.7"), 18, "")).find("two or more"),
               std::string::npos);
+    // A lens-shading table of the wrong size, and one with an impossible gain.
+    // (the tuning's last "]}" closes the algorithms and the file)
+    const std::string alsc = std::string(text).replace(text.rfind("]}"), 2, R"(, {"rpi.alsc": {"luminance_lut": [1.0, 2.0]}}]})");
+    EXPECT_NE(refused("alsc.json", alsc).find("rpi.alsc luminance_lut must have 192 values"), std::string::npos);
+    std::string lut = "1.0";
+    for (int i = 1; i < 192; ++i) lut += i == 100 ? ", 40.0" : ", 1.5";
+    const std::string huge = std::string(text).replace(text.rfind("]}"), 2, R"(, {"rpi.alsc": {"luminance_lut": [)" + lut + "]}}]}");
+    EXPECT_NE(refused("huge.json", huge).find("impossible gain"), std::string::npos);
+    EXPECT_FALSE(readRaspberryPiTuning(write(dir, "plain.json", text)).lensShading) << "no rpi.alsc: no table";
     EXPECT_NE(errorOf([&] { readRaspberryPiTuning((dir / "none.json").string()); }).find("no such tuning file"),
               std::string::npos);
     const std::string unknown = errorOf([] { findTuningFile("imx999"); });
@@ -278,7 +317,7 @@ TEST(ColourTuning, ADngsTwoCalibrationsRenderColoursUnderEachLightAndFollowTheLi
         return cv::Vec3d(tuning.matrixAt(2856) * cv::Vec3d(camera[0] * gains[0], camera[1] * gains[1], camera[2] * gains[2]));
     };
     const double exposure = render({0.5, 0.5, 0.5})[1] / 0.5;
-    for (const cv::Vec3d shown : {cv::Vec3d(0.5, 0.5, 0.5), cv::Vec3d(0.6, 0.2, 0.1), cv::Vec3d(0.1, 0.3, 0.5)}) {
+    for (const cv::Vec3d& shown : {cv::Vec3d(0.5, 0.5, 0.5), cv::Vec3d(0.6, 0.2, 0.1), cv::Vec3d(0.1, 0.3, 0.5)}) {
         const cv::Vec3d rendered = render(shown) / exposure;
         EXPECT_LT(cv::norm(rendered - shown), 5e-4) << shown << " came out " << rendered;  // D65 to 5 digits
     }

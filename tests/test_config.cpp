@@ -406,6 +406,41 @@ TEST(DaemonConfig, ASourcesOwnTuningReachesTheColourStagesAndTuningOverridesIt) 
         << "the two sensors must tell apart";
 }
 
+// --lens-shading tuning: the tuning file's tables for the module's own lens correct the frames.
+TEST(DaemonConfig, TheTuningsLensShadingIsUsedWhenAskedFor) {
+    SensorInfo linear;
+    linear.width = 64, linear.height = 48;
+    linear.colour = ColourMetadata{{1.6, 1, 1.8}, cv::Matx33d::eye(), false};
+    linear.format = BayerFormat(BayerFormat::Order::RGGB, 10);
+    const DaemonConfig config =
+        parse({"--source", "replay:x", "--restorer", "bilinear", "--tuning", "imx219", "--lens-shading", "tuning"});
+    // A flat grey under the light the gains balance (RGGB samples divided by the gains).
+    cv::Mat grey(48, 64, CV_32FC1);
+    for (int y = 0; y < 48; ++y)
+        for (int x = 0; x < 64; ++x)
+            grey.at<float>(y, x) = static_cast<float>(0.1 / (y % 2 == 0 && x % 2 == 0 ? 1.6 : y % 2 && x % 2 ? 1.8 : 1.0));
+    auto brightness = [](const cv::Mat& rgb, int y, int x) {
+        const cv::Vec3f v = rgb.at<cv::Vec3f>(y, x);
+        return (v[0] + v[1] + v[2]) / 3;
+    };
+    std::unique_ptr<Restorer> restorer = makeRestorer(config, linear);
+    const cv::Mat out = restorer->restore({grey, nullptr, linear.format, NoiseParams{}});
+    ASSERT_TRUE(restorer->colourUsed());
+    EXPECT_TRUE(restorer->colourUsed()->lensShading);
+    // After the correction the corners are brighter than the centre (the module's vignetting,
+    // undone); without it the grey stays flat.
+    EXPECT_GT(brightness(out, 2, 2), brightness(out, 24, 32) * 1.2f);
+    const cv::Mat plain = makeRestorer(parse({"--source", "replay:x", "--restorer", "bilinear", "--tuning", "imx219"}), linear)
+                              ->restore({grey, nullptr, linear.format, NoiseParams{}});
+    EXPECT_NEAR(brightness(plain, 2, 2), brightness(plain, 24, 32), 0.01);
+    try {
+        makeRestorer(parse({"--source", "replay:x", "--restorer", "bilinear", "--lens-shading", "tuning"}), linear);
+        ADD_FAILURE() << "--lens-shading tuning without a tuning";
+    } catch (const UsageError& e) {
+        EXPECT_NE(std::string(e.what()).find("add --tuning SENSOR"), std::string::npos) << e.what();
+    }
+}
+
 // --tuning: the colour stages follow the sensor's tuning; an sRGB-mosaic source is refused; the
 // white balance estimator can be chosen, and only where it is used.
 TEST(DaemonConfig, ASensorTuningReachesTheColourStages) {
