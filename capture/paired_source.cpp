@@ -94,9 +94,11 @@ void PairedCameraSource::startAutoExposure() {
 void PairedCameraSource::runAutoExposure(RawPair& pair) {
     const SensorInfo& sensor = sensor_;
     const AutoExposureOptions& options = options_.exposure.loop;
-    const ExposureMeasurement measured = meterExposure(pair.primary.samples.data(), sensor.width, sensor.height,
-                                                       sensor.blackLevel, sensor.whiteLevel, options.highlightQuantile,
-                                                       options.meterStep);
+    auto meter = [&](const RawFrame& frame) {
+        return meterExposure(frame.samples.data(), sensor.width, sensor.height, sensor.blackLevel, sensor.whiteLevel,
+                             options.highlightQuantile, options.meterStep);
+    };
+    const ExposureMeasurement measured = combineRigViews(meter(pair.primary), meter(pair.secondary));
     bool taken = true;  // with the current settings, or at least after they were set
     {
         std::lock_guard lock(mutex_);

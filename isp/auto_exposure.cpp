@@ -30,6 +30,13 @@ std::string validate(const AutoExposureOptions& o) {
     return {};
 }
 
+ExposureMeasurement combineRigViews(const ExposureMeasurement& primary, const ExposureMeasurement& secondary) {
+    ExposureMeasurement rig = primary;
+    rig.highlight = std::max(primary.highlight, secondary.highlight);
+    rig.clipped = std::max(primary.clipped, secondary.clipped);
+    return rig;
+}
+
 ExposureMeasurement meterExposure(const uint16_t* samples, unsigned width, unsigned height, unsigned blackLevel,
                                   unsigned whiteLevel, double highlightQuantile, unsigned step) {
     if (width % 2 || height % 2) throw std::invalid_argument("meterExposure: the mosaic needs even sizes");

@@ -56,6 +56,12 @@ std::string validate(const AutoExposureOptions& options);
 ExposureMeasurement meterExposure(const uint16_t* samples, unsigned width, unsigned height, unsigned blackLevel,
                                   unsigned whiteLevel, double highlightQuantile, unsigned step);
 
+// One measurement for a rig from its two views' (metered alike): the primary's mean (the
+// published view; a covered or obstructed secondary must not brighten it) with the brighter
+// view's highlights and clipping, so that neither view's highlights clip (two lenses or sensors
+// are never equally bright, and the fusion can only use what both views kept).
+ExposureMeasurement combineRigViews(const ExposureMeasurement& primary, const ExposureMeasurement& secondary);
+
 class AutoExposure {
 public:
     // `range`: what both cameras accept (the intersection); `start`: the settings the cameras

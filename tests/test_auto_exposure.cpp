@@ -159,8 +159,19 @@ TEST(AutoExposure, UsesGainOnlyOnceTheExposureTimeIsAtItsLongest) {
     EXPECT_GT(ae.settings().gain, 2);
     EXPECT_NEAR(run.level.back(), options.targetLevel, options.targetLevel * (options.deadBand + 0.05));
     for (const ExposureSettings& s : run.applied) {
-        if (s.gain > 1) EXPECT_DOUBLE_EQ(s.exposure, 10000) << "gain before the time was at its limit";
+        if (s.gain > 1) {
+            EXPECT_DOUBLE_EQ(s.exposure, 10000) << "gain before the time was at its limit";
+        }
     }
+}
+
+TEST(AutoExposure, ARigIsMeteredOnThePrimarysMeanAndTheBrighterViewsHighlights) {
+    const ExposureMeasurement primary{0.15, 0.6, 0.0, 100}, secondary{0.05, 0.95, 0.02, 100};
+    const ExposureMeasurement rig = combineRigViews(primary, secondary);
+    EXPECT_DOUBLE_EQ(rig.mean, 0.15) << "a covered secondary must not brighten the published view";
+    EXPECT_DOUBLE_EQ(rig.highlight, 0.95);
+    EXPECT_DOUBLE_EQ(rig.clipped, 0.02);
+    EXPECT_DOUBLE_EQ(combineRigViews(secondary, primary).highlight, 0.95);
 }
 
 TEST(AutoExposure, ProtectsHighlightsButNotAtAnyCostToTheRest) {

@@ -577,6 +577,25 @@ TEST(PairedCameras, AutoExposureDrivesBothCamerasToOneSettingAndHoldsIt) {
     EXPECT_LT(stats.exposure.gain, 2);
 }
 
+// Two lenses are never equally bright: the loop keeps the brighter view's highlights too.
+TEST(PairedCameras, AutoExposureKeepsTheBrighterViewsHighlights) {
+    auto devices = respondingSensors(0.05);
+    devices->setLight("/dev/video1", 0.05 * 3);  // the secondary's lens passes three times the light
+    const PairingOptions options = autoExposurePairing(RigExposureOptions::Mode::Required);
+    auto source = pairedSource(devices, drivenRequest(), options);
+    const SensorInfo info = source->sensor();
+    const RawPair pair = pairsUntil(*source, 300);
+    EXPECT_TRUE(source->stats().exposure.converged);
+    auto meter = [&](const RawFrame& frame) {
+        return meterExposure(frame.samples.data(), info.width, info.height, info.blackLevel, info.whiteLevel,
+                             options.exposure.loop.highlightQuantile, 4);
+    };
+    const ExposureMeasurement primary = meter(pair.primary), secondary = meter(pair.secondary);
+    EXPECT_LE(secondary.highlight, options.exposure.loop.highlightLevel * 1.1) << "the secondary's highlights kept";
+    EXPECT_LT(primary.mean, options.exposure.loop.targetLevel * 0.9) << "at some cost to the primary's mean";
+    EXPECT_GT(primary.mean, options.exposure.loop.targetLevel / 4) << "at most two stops";
+}
+
 TEST(PairedCameras, AutoExposureSettingsReachACameraThatCameBack) {
     auto devices = respondingSensors(0.05);
     auto source = pairedSource(devices, drivenRequest(), autoExposurePairing(RigExposureOptions::Mode::Required));
