@@ -52,8 +52,12 @@ struct CameraRequest {
     // gain); 0 = the control's default value. Unused when gainLaw names a sensor.
     double gainUnity = 0;
     // V4L2: the sensor whose gain law the gain control follows (capture/sensor_gain_law.h, e.g.
-    // imx219); analogueGain is then a multiplier. Empty: codes linear about gainUnity.
+    // imx219); analogueGain is then a multiplier. "linear": codes linear about gainUnity. Empty:
+    // the control sub-device's sensor where its name is a known one, else linear.
     std::string gainLaw;
+    // V4L2: the sensor's sub-device (/dev/v4l-subdevN) holding its exposure and gain controls, on
+    // media-controller boards whose video node has none; empty: the video node's.
+    std::string controlSubdevice;
 };
 
 // Thread rules: a stream is used by one thread at a time (its camera thread); it owns its

@@ -7,6 +7,7 @@
 #include <fcntl.h>
 #include <linux/videodev2.h>
 
+#include "capture/sensor_gain_law.h"
 #include "capture/v4l2_formats.h"
 
 namespace stereoisp {
@@ -122,6 +123,20 @@ std::string formatDeviceList(const std::vector<VideoDeviceInfo>& devices) {
             for (const auto& size : format.sizes) out << "        " << size << "\n";
         }
         if (!anyBayer) out << "  (no raw Bayer format: stereoispd cannot use this node)\n";
+    }
+    return out.str();
+}
+
+std::string formatSubdeviceList(VideoDevices& devices) {
+    const std::vector<std::string> nodes = devices.listSubdevices();
+    if (nodes.empty()) return "";
+    std::ostringstream out;
+    out << "sub-devices (--v4l2-controls takes the two sensors'):\n";
+    for (const std::string& node : nodes) {
+        const std::string name = devices.entityName(node);
+        out << "  " << node << ": " << (name.empty() ? "(no name)" : name);
+        if (const auto law = SensorGainLaw::forSensor(name)) out << ", gain codes " << law->description();
+        out << "\n";
     }
     return out.str();
 }

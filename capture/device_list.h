@@ -29,4 +29,8 @@ struct VideoDeviceInfo {
 std::vector<VideoDeviceInfo> listVideoDevices(VideoDevices& devices);
 std::string formatDeviceList(const std::vector<VideoDeviceInfo>& devices);
 
+// The sub-device nodes (media-controller boards' sensors and receivers, for --v4l2-controls):
+// their entity names, and the gain law of a sensor the table knows.
+std::string formatSubdeviceList(VideoDevices& devices);
+
 }  // namespace stereoisp

@@ -86,8 +86,8 @@ void PairedCameraSource::startAutoExposure() {
     exposureStats_.exposure = rigExposure_->exposure;
     exposureStats_.gain = rigExposure_->gain;
     const char* unit = used.microseconds ? "us" : "driver units";
-    spdlog::info("{}: the rig's auto exposure drives both cameras: exposure {}-{} {}, gain {:.3g}-{:.3g}x, target "
-                 "level {:.3g}, starting at {} {} x {:.3g}", description_, used.minExposure, used.maxExposure, unit,
+    spdlog::info("{}: the rig's auto exposure drives both cameras: exposure {:.0f}-{:.0f} {}, gain {:.3g}-{:.3g}x, "
+                 "target level {:.3g}, starting at {:.0f} {} x {:.3g}", description_, used.minExposure, used.maxExposure, unit,
                  used.minGain, used.maxGain, options.loop.targetLevel, rigExposure_->exposure, unit, rigExposure_->gain);
 }
 

@@ -48,9 +48,18 @@ V4l2Camera::V4l2Camera(std::shared_ptr<VideoDevices> devices, std::string device
         else throw CaptureError(device_ + ": not a video capture device (" + reinterpret_cast<const char*>(cap.card) + ")");
         if (!(caps & V4L2_CAP_STREAMING)) throw CaptureError(device_ + ": does not support streaming I/O");
         bufferType_ = multiPlanar_ ? V4L2_BUF_TYPE_VIDEO_CAPTURE_MPLANE : V4L2_BUF_TYPE_VIDEO_CAPTURE;
-        if (!request_.gainLaw.empty() && !(sensorLaw_ = SensorGainLaw::forSensor(request_.gainLaw)))
+        if (!request_.controlSubdevice.empty()) openControlSubdevice();
+        if (request_.gainLaw.empty() && subdeviceFd_ >= 0) {
+            // The sensor's sub-device names it ("imx219 10-0010"), and so the law of its gain codes.
+            const std::string sensor = devices_->entityName(request_.controlSubdevice);
+            if ((sensorLaw_ = SensorGainLaw::forSensor(sensor)))
+                spdlog::info("{}: gain codes read as {} (the sensor sub-device is '{}')", device_, sensorLaw_->description(),
+                             sensor);
+        } else if (!request_.gainLaw.empty() && request_.gainLaw != "linear" &&
+                   !(sensorLaw_ = SensorGainLaw::forSensor(request_.gainLaw))) {
             throw CaptureError(device_ + ": no gain law known for sensor '" + request_.gainLaw + "' (known: " +
                                SensorGainLaw::knownSensors() + ")");
+        }
         setFormat();
         setFrameRate();
         setControls();
@@ -60,6 +69,21 @@ V4l2Camera::V4l2Camera(std::shared_ptr<VideoDevices> devices, std::string device
         release();
         throw;
     }
+}
+
+void V4l2Camera::openControlSubdevice() {
+    const std::string& path = request_.controlSubdevice;
+    struct stat info {};
+    if (devices_->stat(path, &info) != 0)
+        throw CaptureError(device_ + ": its control sub-device " + path + ": no such device (" + errnoText(errno) + ")");
+    if (!S_ISCHR(info.st_mode)) throw CaptureError(device_ + ": its control sub-device " + path + " is not a character device");
+    subdeviceFd_ = devices_->open(path, O_RDWR | O_CLOEXEC);
+    if (subdeviceFd_ < 0)
+        throw CaptureError(device_ + ": cannot open its control sub-device " + path + " (" + errnoText(errno) + ")");
+    v4l2_queryctrl probe {};
+    probe.id = V4L2_CTRL_FLAG_NEXT_CTRL;  // the first control it has
+    if (devices_->ioctl(subdeviceFd_, VIDIOC_QUERYCTRL, &probe) != 0 && errno == ENOTTY)
+        throw CaptureError(device_ + ": " + path + " has no controls (not a V4L2 sub-device?)");
 }
 
 void V4l2Camera::setFormat() {
@@ -131,15 +155,15 @@ void V4l2Camera::setControls() {
     auto has = [&](uint32_t id) {
         v4l2_queryctrl query {};
         query.id = id;
-        return devices_->ioctl(fd_, VIDIOC_QUERYCTRL, &query) == 0 && !(query.flags & V4L2_CTRL_FLAG_DISABLED);
+        return devices_->ioctl(controlFd(), VIDIOC_QUERYCTRL, &query) == 0 && !(query.flags & V4L2_CTRL_FLAG_DISABLED);
     };
     auto set = [&](uint32_t id, int32_t value, const char* what) {
         v4l2_control control {id, value};
-        if (devices_->ioctl(fd_, VIDIOC_S_CTRL, &control) < 0) fail(std::string("cannot set ") + what);
+        if (devices_->ioctl(controlFd(), VIDIOC_S_CTRL, &control) < 0) fail(std::string("cannot set ") + what);
     };
     auto get = [&](uint32_t id) -> std::optional<int32_t> {
         v4l2_control control {id, 0};
-        if (devices_->ioctl(fd_, VIDIOC_G_CTRL, &control) < 0) return std::nullopt;
+        if (devices_->ioctl(controlFd(), VIDIOC_G_CTRL, &control) < 0) return std::nullopt;
         return control.value;
     };
     // Exposure: EXPOSURE_ABSOLUTE is in 100 us units; plain EXPOSURE is in the driver's units,
@@ -187,7 +211,7 @@ std::optional<double> V4l2Camera::lineTimeUs() const {
     list.which = V4L2_CTRL_WHICH_CUR_VAL;
     list.count = 1;
     list.controls = &rate;
-    if (devices_->ioctl(fd_, VIDIOC_G_EXT_CTRLS, &list) < 0 || rate.value64 <= 0) return std::nullopt;
+    if (devices_->ioctl(controlFd(), VIDIOC_G_EXT_CTRLS, &list) < 0 || rate.value64 <= 0) return std::nullopt;
     const auto hblank = getControl(V4L2_CID_HBLANK);
     if (!hblank || *hblank < 0) return std::nullopt;
     return (request_.width + static_cast<double>(*hblank)) * 1e6 / static_cast<double>(rate.value64);
@@ -202,7 +226,7 @@ std::optional<SensorGainLaw> V4l2Camera::gainLaw(int32_t defaultCode) const {
 
 std::optional<int32_t> V4l2Camera::getControl(uint32_t id) const {
     v4l2_control control {id, 0};
-    if (devices_->ioctl(fd_, VIDIOC_G_CTRL, &control) < 0) return std::nullopt;
+    if (devices_->ioctl(controlFd(), VIDIOC_G_CTRL, &control) < 0) return std::nullopt;
     return control.value;
 }
 
@@ -210,7 +234,7 @@ void V4l2Camera::findExposureRange() {
     auto query = [&](uint32_t id) -> std::optional<v4l2_queryctrl> {
         v4l2_queryctrl q {};
         q.id = id;
-        if (devices_->ioctl(fd_, VIDIOC_QUERYCTRL, &q) != 0) return std::nullopt;
+        if (devices_->ioctl(controlFd(), VIDIOC_QUERYCTRL, &q) != 0) return std::nullopt;
         if (q.flags & (V4L2_CTRL_FLAG_DISABLED | V4L2_CTRL_FLAG_READ_ONLY | V4L2_CTRL_FLAG_GRABBED)) return std::nullopt;
         if (q.type != V4L2_CTRL_TYPE_INTEGER || q.maximum <= 0) return std::nullopt;
         return q;
@@ -266,7 +290,7 @@ ExposureSettings V4l2Camera::setExposure(const ExposureSettings& wanted) {
     if (!exposureRange_ || exposureRefused_) return settings_;
     auto set = [&](uint32_t id, int32_t value) {
         v4l2_control control {id, value};
-        if (devices_->ioctl(fd_, VIDIOC_S_CTRL, &control) == 0) return true;
+        if (devices_->ioctl(controlFd(), VIDIOC_S_CTRL, &control) == 0) return true;
         if (isLossErrno(errno)) fail("cannot set the exposure");  // the device is gone: a loss, not a refusal
         spdlog::warn("{}: refused an exposure or gain setting ({}); the rig's auto exposure leaves it as it is",
                      device_, errnoText(errno));
@@ -332,6 +356,8 @@ void V4l2Camera::release() {
     mappings_.clear();
     if (fd_ >= 0) devices_->close(fd_);
     fd_ = -1;
+    if (subdeviceFd_ >= 0) devices_->close(subdeviceFd_);
+    subdeviceFd_ = -1;
 }
 
 V4l2Camera::~V4l2Camera() { release(); }

@@ -2,8 +2,9 @@
 // One V4L2 raw Bayer sensor streamed through memory-mapped buffers, single- or multi-planar
 // (VIDEO_CAPTURE_MPLANE is what most CSI-2 receivers on ARM boards expose).
 //
-// Ownership: the camera owns its file descriptor and its mmap'ed buffers (RAII, released in
-// the destructor, also after the device was lost). Thread rules: one thread at a time.
+// Ownership: the camera owns its file descriptors (the video node's, and the sensor
+// sub-device's where its controls live there) and its mmap'ed buffers (RAII, released in the
+// destructor, also after the device was lost). Thread rules: one thread at a time.
 
 #include <cstdint>
 #include <memory>
@@ -45,6 +46,9 @@ private:
         std::size_t length = 0;
     };
     [[noreturn]] void fail(const std::string& step) const;
+    void openControlSubdevice();
+    // Where the sensor's controls are: its sub-device when one is given, else the video node.
+    int controlFd() const { return subdeviceFd_ >= 0 ? subdeviceFd_ : fd_; }
     void setFormat();
     void setFrameRate();
     void setControls();
@@ -60,6 +64,7 @@ private:
     std::string device_;
     CameraRequest request_;
     int fd_ = -1;
+    int subdeviceFd_ = -1;  // the sensor's sub-device (request's controlSubdevice), or -1
     bool multiPlanar_ = false;
     uint32_t bufferType_ = 0;
     std::size_t stride_ = 0;

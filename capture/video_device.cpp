@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <filesystem>
+#include <fstream>
 
 #include <fcntl.h>
 #include <sys/ioctl.h>
@@ -11,6 +12,22 @@
 
 namespace stereoisp {
 namespace {
+
+// /dev nodes whose name is `prefix` and a number, in numeric order (video2 before video10).
+std::vector<std::string> nodesNamed(const std::string& prefix) {
+    std::vector<std::string> nodes;
+    std::error_code ec;
+    for (const auto& entry : std::filesystem::directory_iterator("/dev", ec)) {
+        const std::string name = entry.path().filename().string();
+        if (name.rfind(prefix, 0) == 0 && name.size() > prefix.size() &&
+            name.find_first_not_of("0123456789", prefix.size()) == std::string::npos)
+            nodes.push_back(entry.path().string());
+    }
+    std::sort(nodes.begin(), nodes.end(), [](const std::string& a, const std::string& b) {
+        return a.size() != b.size() ? a.size() < b.size() : a < b;
+    });
+    return nodes;
+}
 
 class SystemVideoDevices final : public VideoDevices {
 public:
@@ -28,18 +45,13 @@ public:
     }
     int munmap(void* address, std::size_t length) override { return ::munmap(address, length); }
     int poll(pollfd* fds, nfds_t count, int timeoutMs) override { return ::poll(fds, count, timeoutMs); }
-    std::vector<std::string> listNodes() override {
-        std::vector<std::string> nodes;
-        std::error_code ec;
-        for (const auto& entry : std::filesystem::directory_iterator("/dev", ec)) {
-            const std::string name = entry.path().filename().string();
-            if (name.rfind("video", 0) == 0) nodes.push_back(entry.path().string());
-        }
-        // video2 before video10
-        std::sort(nodes.begin(), nodes.end(), [](const std::string& a, const std::string& b) {
-            return a.size() != b.size() ? a.size() < b.size() : a < b;
-        });
-        return nodes;
+    std::vector<std::string> listNodes() override { return nodesNamed("video"); }
+    std::vector<std::string> listSubdevices() override { return nodesNamed("v4l-subdev"); }
+    std::string entityName(const std::string& path) override {
+        std::ifstream file("/sys/class/video4linux/" + std::filesystem::path(path).filename().string() + "/name");
+        std::string name;
+        std::getline(file, name);
+        return name;
     }
 };
 

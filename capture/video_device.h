@@ -31,6 +31,11 @@ public:
     virtual int poll(pollfd* fds, nfds_t count, int timeoutMs) = 0;
     // The video device nodes present, sorted (/dev/video0, /dev/video1, ...).
     virtual std::vector<std::string> listNodes() = 0;
+    // The V4L2 sub-device nodes present, sorted (/dev/v4l-subdev0, ...): sensors, receivers.
+    virtual std::vector<std::string> listSubdevices() = 0;
+    // The kernel's name for a node's entity (sysfs `name`: "imx219 10-0010" for a sensor's
+    // sub-device, "unicam-image" for a receiver's video node); empty when unknown.
+    virtual std::string entityName(const std::string& path) = 0;
 };
 
 // The kernel's V4L2 devices.

@@ -51,7 +51,11 @@ std::vector<OptionSpec> sourceOptionSpecs() {
                                  "linear in gain (default: the control's default value)"},
         {"v4l2-gain-law", "SENSOR", "v4l2: the sensor whose analogue-gain law the gain control follows (" +
                                         SensorGainLaw::knownSensors() + ", or linear); --analogue-gain is then a "
-                                        "multiplier (default: the --tuning sensor's where known, else linear)"},
+                                        "multiplier (default: the --tuning sensor's, else the control sub-device's "
+                                        "sensor where its name is known, else linear)"},
+        {"v4l2-controls", "SUBDEV_A,SUBDEV_B", "v4l2: the sensors' sub-devices (/dev/v4l-subdevN) holding their exposure "
+                                               "and gain controls, on media-controller boards (Raspberry Pi 5, RK3588, "
+                                               "i.MX8) whose video nodes have none (`media-ctl -p` shows which)"},
         {"noise-gain", "G", "cameras: the analogue gain (multiplier) at which --noise-a and --noise-b were measured; "
                             "with auto exposure each pair's noise follows its gain (default 1)"},
         {"buffers", "N", "cameras: capture buffers per camera (default 4)"},
@@ -131,17 +135,30 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
     exposure.loop.settleFrames = static_cast<unsigned>(cli.getInteger("ae-settle-frames", exposure.loop.settleFrames, 0, 30));
     exposure.noiseGain = cli.getNumber("noise-gain", 1, 1e-3, 1e4);
     config.camera.gainUnity = cli.getNumber("v4l2-gain-unity", 0, 1, 1e6);
-    // A CSI-2 sensor's gain codes are not linear; its tuning names the sensor, and so its law.
+    // A CSI-2 sensor's gain codes are not linear: its law comes from --v4l2-gain-law, else the
+    // sensor --tuning names, else (empty) the name of its control sub-device where it has one.
     const std::string tunedSensor = cli.has("tuning") ? std::filesystem::path(cli.get("tuning")).stem().string() : "";
-    const bool tunedLaw = SensorGainLaw::forSensor(tunedSensor) && !cli.has("v4l2-gain-unity");
-    const std::string law = cli.get("v4l2-gain-law", tunedLaw ? tunedSensor : "linear");
-    if (law != "linear" && !SensorGainLaw::forSensor(law))
+    const std::string impliedLaw = cli.has("v4l2-gain-unity")            ? "linear"
+                                   : SensorGainLaw::forSensor(tunedSensor) ? tunedSensor
+                                                                           : "";
+    const std::string law = cli.get("v4l2-gain-law", impliedLaw);
+    if (!law.empty() && law != "linear" && !SensorGainLaw::forSensor(law))
         throw cli.error("v4l2-gain-law", "--v4l2-gain-law: no gain law known for '" + law + "' (known: " +
                                              SensorGainLaw::knownSensors() + ", or linear)");
     if (law != "linear" && cli.has("v4l2-gain-unity"))
         throw cli.error("v4l2-gain-unity", "--v4l2-gain-unity is for linear gain codes; the " + law +
                                                "'s law fixes its unity code");
-    if (law != "linear") config.camera.gainLaw = law;
+    config.camera.gainLaw = law;
+    if (cli.has("v4l2-controls")) {
+        if (!startsWith(config.spec, "v4l2:"))
+            throw cli.error("v4l2-controls", "--v4l2-controls names V4L2 sub-devices; the source is not v4l2:");
+        const std::string list = cli.get("v4l2-controls");
+        const auto comma = list.find(',');
+        if (comma == std::string::npos || comma == 0 || comma + 1 == list.size() || list.find(',', comma + 1) != std::string::npos)
+            throw cli.error("v4l2-controls", "--v4l2-controls needs the two sensors' sub-devices, PRIMARY,SECONDARY, got '" +
+                                                 list + "'");
+        config.controlSubdevices = {list.substr(0, comma), list.substr(comma + 1)};
+    }
     config.camera.externalExposure = exposure.mode != RigExposureOptions::Mode::Off;
     const std::string sync = cli.get("sync", "timestamp");
     if (sync != "timestamp" && sync != "sequence") throw cli.error("sync", "--sync must be timestamp or sequence, got '" + sync + "'");
@@ -189,10 +206,13 @@ std::unique_ptr<PairSource> makeSource(const SourceConfig& config, std::shared_p
     std::array<CameraOpener, 2> openers;
     if (startsWith(config.spec, "v4l2:")) {
         const auto [primary, secondary] = splitPair(config.spec, "v4l2");
-        for (std::size_t i = 0; i < 2; ++i)
-            openers[i] = [devices, device = i == 0 ? primary : secondary, request = config.camera] {
+        for (std::size_t i = 0; i < 2; ++i) {
+            CameraRequest request = config.camera;
+            request.controlSubdevice = i == 0 ? config.controlSubdevices.first : config.controlSubdevices.second;
+            openers[i] = [devices, device = i == 0 ? primary : secondary, request] {
                 return std::make_unique<V4l2Camera>(devices, device, request);
             };
+        }
     } else {
         const auto [primary, secondary] = splitPair(config.spec, "libcamera");
 #ifdef STEREOISP_WITH_LIBCAMERA

@@ -30,6 +30,8 @@ struct SourceConfig {
     std::string calibration; // "FILE" (OpenCV) or "LEFT,RIGHT" (ROS); "" = rectified or the recording's
     std::optional<cv::Matx33d> colourMatrix;  // cameras: linear raw with this camera -> sRGB matrix
     std::optional<ColourTuning> tuning;       // --tuning: the sensor's matrices by colour temperature
+    // v4l2: the sensors' sub-devices holding their controls (--v4l2-controls), empty: none.
+    std::pair<std::string, std::string> controlSubdevices;
     CameraRequest camera;    // size and format filled from the fields above
     PairingOptions pairing;
 };

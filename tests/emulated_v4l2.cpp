@@ -201,10 +201,36 @@ void EmulatedV4l2::freeze(const std::string& path, bool frozen) {
     if (Device* device = byPath(path)) device->frozen = frozen;
 }
 
-EmulatedV4l2::Device* EmulatedV4l2::byFd(int fd) {
+EmulatedV4l2::Device* EmulatedV4l2::byFd(int fd, bool* subdevice) {
+    if (fd < 0) return nullptr;
     for (auto& [path, device] : devices_)
-        if (device->fd == fd && fd >= 0) return device.get();
+        if (device->fd == fd || device->subdeviceFd == fd) {
+            if (subdevice) *subdevice = device->subdeviceFd == fd;
+            return device.get();
+        }
     return nullptr;
+}
+
+EmulatedV4l2::Device* EmulatedV4l2::bySubdevice(const std::string& path) {
+    for (auto& [node, device] : devices_)
+        if (!device->spec.controlSubdevice.empty() && device->spec.controlSubdevice == path) return device.get();
+    return nullptr;
+}
+
+std::vector<std::string> EmulatedV4l2::listSubdevices() {
+    std::lock_guard lock(mutex_);
+    std::vector<std::string> nodes;
+    for (auto& [path, device] : devices_)
+        if (!device->spec.controlSubdevice.empty()) nodes.push_back(device->spec.controlSubdevice);
+    std::sort(nodes.begin(), nodes.end());
+    return nodes;
+}
+
+std::string EmulatedV4l2::entityName(const std::string& path) {
+    std::lock_guard lock(mutex_);
+    if (Device* device = bySubdevice(path)) return device->spec.subdeviceName;
+    if (Device* device = byPath(path)) return device->spec.card;
+    return "";
 }
 
 EmulatedV4l2::Device* EmulatedV4l2::byPath(const std::string& path) {
@@ -230,6 +256,7 @@ void EmulatedV4l2::refreshPresence(Device& device) {
 int EmulatedV4l2::stat(const std::string& path, struct stat* info) {
     std::lock_guard lock(mutex_);
     Device* device = byPath(path);
+    if (!device) device = bySubdevice(path);
     if (device) refreshPresence(*device);
     if (!device || !device->present) return refuse(ENOENT);
     std::memset(info, 0, sizeof *info);
@@ -239,6 +266,12 @@ int EmulatedV4l2::stat(const std::string& path, struct stat* info) {
 
 int EmulatedV4l2::open(const std::string& path, int flags) {
     std::lock_guard lock(mutex_);
+    if (Device* sensor = bySubdevice(path)) {  // the sensor's sub-device: controls only
+        refreshPresence(*sensor);
+        if (!sensor->present) return refuse(ENOENT);
+        if (sensor->subdeviceFd >= 0) return refuse(EBUSY);
+        return sensor->subdeviceFd = nextFd_++;
+    }
     Device* device = byPath(path);
     if (device) refreshPresence(*device);
     if (!device || !device->present) return refuse(ENOENT);
@@ -251,8 +284,13 @@ int EmulatedV4l2::open(const std::string& path, int flags) {
 
 int EmulatedV4l2::close(int fd) {
     std::lock_guard lock(mutex_);
-    Device* device = byFd(fd);
+    bool subdevice = false;
+    Device* device = byFd(fd, &subdevice);
     if (!device) return refuse(EBADF);
+    if (subdevice) {
+        device->subdeviceFd = -1;
+        return 0;
+    }
     // Closing releases everything the descriptor held, as the kernel does.
     device->streaming = false;
     device->waitingForTrigger = false;
@@ -334,11 +372,17 @@ void EmulatedV4l2::advance(Device& device, int64_t nowNs) {
 
 int EmulatedV4l2::ioctl(int fd, unsigned long request, void* arg) {
     std::lock_guard lock(mutex_);
-    Device* device = byFd(fd);
+    bool subdevice = false;
+    Device* device = byFd(fd, &subdevice);
     if (!device) return refuse(EBADF);
     // Frames due since the last call happened meanwhile: into the buffers queued then, or lost.
     advance(*device, monotonicNs());
     if (device->failed) return refuse(device->failErrno);
+    const bool control = request == VIDIOC_QUERYCTRL || request == VIDIOC_G_CTRL || request == VIDIOC_S_CTRL ||
+                         request == VIDIOC_G_EXT_CTRLS;
+    if (subdevice && !control) return refuse(ENOTTY);  // a sub-device does not stream
+    // With the controls on a sub-device, the video node has none.
+    if (!subdevice && control && !device->spec.controlSubdevice.empty()) return refuse(EINVAL);
     return handle(*device, request, arg);
 }
 

@@ -60,6 +60,10 @@ struct EmulatedSensor {
     // 256 / (256 - code) (default 0), PIXEL_RATE 182.4 MHz (64-bit) and HBLANK (read-only) that
     // make a line 3448 pixels, 18.9 us.
     bool imx219Controls = false;
+    // Controls on a sensor sub-device node instead of the video node, as on media-controller
+    // boards (Raspberry Pi 5, RK3588): the video node then has none.
+    std::string controlSubdevice;             // e.g. /dev/v4l-subdev0; empty: on the video node
+    std::string subdeviceName = "imx219 10-0010";
     // Frame clocks: free-running sensors tick on a clock shared by the emulation, offset by
     // phaseNs, so the skew between two of them is exactly the phase difference. Triggered
     // sensors tick together once all triggered ones stream, sequence numbers counting
@@ -109,6 +113,8 @@ public:
     int munmap(void* address, std::size_t length) override;
     int poll(pollfd* fds, nfds_t count, int timeoutMs) override;
     std::vector<std::string> listNodes() override;
+    std::vector<std::string> listSubdevices() override;
+    std::string entityName(const std::string& path) override;
 
 private:
     struct Buffer {
@@ -124,6 +130,7 @@ private:
         bool present = true;
         std::chrono::steady_clock::time_point returnsAt;
         int fd = -1;
+        int subdeviceFd = -1;
         bool nonBlocking = false;
         bool failed = false;
         int failErrno = 0;
@@ -163,7 +170,8 @@ private:
     void setFormat(Device& device, uint32_t fourcc, unsigned width, unsigned height);
     void advance(Device& device, int64_t nowNs);
     int64_t dueNs(const Device& device, uint64_t frame) const;
-    Device* byFd(int fd);
+    Device* byFd(int fd, bool* subdevice = nullptr);
+    Device* bySubdevice(const std::string& path);
     Device* byPath(const std::string& path);
     const Device* byPath(const std::string& path) const;
     void refreshPresence(Device& device);

@@ -426,6 +426,12 @@ TEST(DeviceList, ShowsFormatsSizesAndRatesLikeV4l2Ctl) {
         << text;
     EmulatedV4l2 none;
     EXPECT_EQ(formatDeviceList(listVideoDevices(none)), "no V4L2 video devices (/dev/video*)\n");
+    EXPECT_EQ(formatSubdeviceList(devices), "") << "no sub-devices, no section";
+    EmulatedSensor mc = sensor("/dev/video2");
+    mc.controlSubdevice = "/dev/v4l-subdev3";
+    devices.add(mc);
+    EXPECT_EQ(formatSubdeviceList(devices), "sub-devices (--v4l2-controls takes the two sensors'):\n"
+                                            "  /dev/v4l-subdev3: imx219 10-0010, gain codes imx219: 256 / (256 - code)\n");
 }
 
 TEST(SourceSpec, V4l2SpecOpensBothCamerasThroughTheSeam) {
@@ -713,6 +719,50 @@ TEST(EmulatedCapture, ACsi2SensorsLinesAndGainCodesAreReadThroughItsLaw) {
     EXPECT_NE(error.find("/dev/video0: no gain law known for sensor 'imx999' (known: imx219"), std::string::npos) << error;
 }
 
+// A media-controller board: the video nodes stream, the sensors' sub-devices hold the controls
+// (and name the sensors, so their gain law is known without being told).
+TEST(PairedCameras, AutoExposureDrivesSensorsThroughTheirSubdevices) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    for (int i = 0; i < 2; ++i) {
+        EmulatedSensor spec = sensor("/dev/video" + std::to_string(i));
+        spec.imx219Controls = true;
+        spec.respondsToExposure = true;
+        spec.blackLevel = 16;
+        spec.light = 0.25;
+        spec.controlSubdevice = "/dev/v4l-subdev" + std::to_string(i);
+        spec.subdeviceName = "imx219 " + std::to_string(10 + i) + "-0010";
+        devices->add(spec);
+    }
+    // Without the sub-devices the video nodes have nothing to drive.
+    EXPECT_NE(errorOf([&] { pairedSource(devices, drivenRequest(), autoExposurePairing(RigExposureOptions::Mode::Required)); })
+                  .find("its exposure cannot be set"),
+              std::string::npos);
+    const SourceConfig config =
+        parseCameraSource({"--auto-exposure", "on", "--black-level", "16", "--fps", "200", "--v4l2-controls",
+                           "/dev/v4l-subdev0,/dev/v4l-subdev1", "--ae-max-exposure-us", "20000"});
+    EXPECT_EQ(config.controlSubdevices.second, "/dev/v4l-subdev1");
+    auto source = makeSource(config, devices);
+    const RawPair pair = pairsUntil(*source, 300);
+    const SourceStats stats = source->stats();
+    EXPECT_TRUE(stats.exposure.converged);
+    EXPECT_TRUE(stats.exposure.microseconds);
+    const auto [lines, code] = devices->frameControls("/dev/video0");
+    EXPECT_EQ(devices->frameControls("/dev/video1"), (std::pair{lines, code}));
+    EXPECT_NEAR(stats.exposure.gain, 256.0 / (256 - code), 1e-9) << "the law from the sub-device's name";
+    EXPECT_GT(code, 0);
+    const double target = 0.15;
+    EXPECT_NEAR(meanLevel(pair, source->sensor()), target, target * 0.13);
+    source.reset();  // the emulated nodes take one user at a time
+
+    const std::string missing = errorOf([&] {
+        makeSource(parseCameraSource({"--v4l2-controls", "/dev/v4l-subdev0,/dev/v4l-subdev7"}), devices)->next();
+    });
+    EXPECT_NE(missing.find("/dev/video1: its control sub-device /dev/v4l-subdev7: no such device"), std::string::npos)
+        << missing;
+    EXPECT_NE(errorOf([&] { parseCameraSource({"--v4l2-controls", "/dev/v4l-subdev0"}); }).find("PRIMARY,SECONDARY"),
+              std::string::npos);
+}
+
 TEST(PairedCameras, AutoExposureDrivesTwoCsi2SensorsThroughTheirGainLaw) {
     auto devices = imx219Sensors(0.25);  // dim: 20 ms at unity are not enough
     CameraRequest driven = drivenRequest();
@@ -786,11 +836,11 @@ TEST(SourceSpec, ASensorTuningMakesTheCamerasLinearRawWithItsBlackLevel) {
     // The tuning names the sensor, and so the law of its gain codes.
     EXPECT_EQ(tuned.camera.gainLaw, "imx219");
     EXPECT_EQ(parseCameraSource({"--tuning", "imx219_noir"}).camera.gainLaw, "imx219_noir");
-    EXPECT_EQ(parseCameraSource({"--tuning", "imx219", "--v4l2-gain-unity", "16"}).camera.gainLaw, "")
+    EXPECT_EQ(parseCameraSource({"--tuning", "imx219", "--v4l2-gain-unity", "16"}).camera.gainLaw, "linear")
         << "a unity code given: linear codes";
-    EXPECT_EQ(parseCameraSource({"--tuning", "imx219", "--v4l2-gain-law", "linear"}).camera.gainLaw, "");
+    EXPECT_EQ(parseCameraSource({"--tuning", "imx219", "--v4l2-gain-law", "linear"}).camera.gainLaw, "linear");
     EXPECT_EQ(parseCameraSource({"--v4l2-gain-law", "ov5647"}).camera.gainLaw, "ov5647");
-    EXPECT_EQ(parseCameraSource({}).camera.gainLaw, "");
+    EXPECT_EQ(parseCameraSource({}).camera.gainLaw, "") << "the sub-device's sensor, if any, else linear";
     const std::string law = errorOf([&] { parseCameraSource({"--v4l2-gain-law", "imx999"}); });
     EXPECT_NE(law.find("--v4l2-gain-law: no gain law known for 'imx999' (known: imx219"), std::string::npos) << law;
     EXPECT_NE(errorOf([&] { parseCameraSource({"--v4l2-gain-law", "imx219", "--v4l2-gain-unity", "16"}); })

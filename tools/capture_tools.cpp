@@ -155,7 +155,7 @@ int devicesCommand(int argc, char** argv) {
                     {});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     auto devices = systemVideoDevices();
-    std::cout << formatDeviceList(listVideoDevices(*devices));
+    std::cout << formatDeviceList(listVideoDevices(*devices)) << formatSubdeviceList(*devices);
 #ifdef STEREOISP_WITH_LIBCAMERA
     try {
         auto cameras = LibcameraCameras::start();
