@@ -20,6 +20,32 @@
 
 namespace stereoisp {
 
+std::string cameraSummary(const v1::ColourInfo* colour, const v1::AutoExposure* exposure) {
+    std::ostringstream text;
+    text.setf(std::ios::fixed);
+    if (exposure) {
+        text.precision(0);
+        text << "exposure " << exposure->exposure() << (exposure->exposure_in_us() ? " us" : " (driver units)");
+        text.precision(2);
+        text << " x " << exposure->gain() << " gain, level ";
+        text.precision(3);
+        text << exposure->level() << " / " << exposure->target_level()
+             << (exposure->converged() ? " (converged)" : " (adjusting)");
+    }
+    if (colour && colour->domain() == "linear" && colour->white_balance_size() == 3) {
+        if (exposure) text << " | ";
+        if (colour->colour_temperature_k() > 0) {
+            text.precision(0);
+            text << colour->colour_temperature_k() << " K, ";
+        }
+        text.precision(2);
+        text << "white balance " << colour->white_balance(0) << " " << colour->white_balance(1) << " "
+             << colour->white_balance(2) << (colour->estimated() ? " (estimated)" : " (given)")
+             << (colour->lens_shading() ? ", lens shading corrected" : "");
+    }
+    return text.str();
+}
+
 namespace {
 
 using Clock = std::chrono::steady_clock;
@@ -48,6 +74,7 @@ public:
             size_ = rgb.size();
             matcher_ = frame.info().matcher();
             restorer_ = frame.info().restorer();
+            colour_ = frame.info().has_colour() ? std::optional(frame.info().colour()) : std::nullopt;
             ++frames_;
         }
     }
@@ -76,6 +103,7 @@ public:
         point.p99 = stats.latency_p99_ms();
         point.skew = stats.has_pair_skew() ? stats.pair_skew().p99_abs_us() : 0;
         point.drops = static_cast<double>(stats.pairs_dropped() + stats.pairs_failed());
+        exposure_ = stats.has_auto_exposure() ? std::optional(stats.auto_exposure()) : std::nullopt;
         history_.push_back(point);
         if (history_.size() > kHistory) history_.pop_front();
     }
@@ -89,7 +117,9 @@ public:
         json << "{\"streaming\":" << (streaming ? "true" : "false") << ",\"seq\":" << sequence_ << ",\"frames\":" << frames_
              << ",\"width\":" << size_.width << ",\"height\":" << size_.height << ",\"single\":" << (single ? "true" : "false")
              << ",\"depth\":" << (hasCamera_ ? "true" : "false") << ",\"endpoint\":\"" << escaped(endpoint)
-             << "\",\"matcher\":\"" << escaped(matcher_) << "\",\"restorer\":\"" << escaped(restorer_) << "\",\"stats\":[";
+             << "\",\"matcher\":\"" << escaped(matcher_) << "\",\"restorer\":\"" << escaped(restorer_)
+             << "\",\"camera\":\"" << escaped(cameraSummary(colour_ ? &*colour_ : nullptr, exposure_ ? &*exposure_ : nullptr))
+             << "\",\"stats\":[";
         for (std::size_t i = 0; i < history_.size(); ++i) {
             const StatsPoint& p = history_[i];
             json << (i ? "," : "") << "{\"t\":" << p.t << ",\"fps\":" << p.fps << ",\"p50\":" << p.p50 << ",\"p99\":" << p.p99
@@ -156,6 +186,8 @@ private:
     uint64_t sequence_ = 0, frames_ = 0;
     cv::Size size_;
     std::string matcher_, restorer_;
+    std::optional<v1::ColourInfo> colour_;       // the last frame's
+    std::optional<v1::AutoExposure> exposure_;   // the last stats'
     std::deque<StatsPoint> history_;
 };
 

@@ -25,6 +25,12 @@ struct ViewerOptions {
     int jpegQuality = 90;  // of the disparity colour map
 };
 
+// The page's camera line: what the restorer's colour stages used for the last frame (light,
+// white balance and whether it was estimated; nothing for the paper's sRGB mosaics) and the
+// rig's auto exposure from the last stats (exposure, gain, level against target); "" without
+// either.
+std::string cameraSummary(const v1::ColourInfo* colour, const v1::AutoExposure* exposure);
+
 // Serves until SIGINT / SIGTERM; prints the page's address to `log` first. Returns the exit
 // status (0 stopped, 2 the address could not be bound).
 int runViewer(const ViewerOptions& options, std::ostream& log);

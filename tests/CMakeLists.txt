@@ -31,7 +31,7 @@ target_link_libraries(test_capture PRIVATE stereoisp_daemon opencv_imgcodecs)
 find_package(TIFF REQUIRED)
 stereoisp_test(test_end_to_end test_end_to_end.cpp test_record.cpp test_import.cpp test_bench.cpp dng_writer.cpp
   test_viewer.cpp)
-target_link_libraries(test_end_to_end PRIVATE stereoisp_replay stereoisp_isp stereoisp_datasets opencv_imgcodecs opencv_calib3d
+target_link_libraries(test_end_to_end PRIVATE stereoisp_replay stereoisp_isp stereoisp_datasets stereoisp_viewer opencv_imgcodecs opencv_calib3d
   opencv_aruco TIFF::TIFF PkgConfig::HTTPLIB)
 target_compile_definitions(test_end_to_end PRIVATE
   STEREOISPD_PATH="$<TARGET_FILE:stereoispd>" STEREOISP_PATH="$<TARGET_FILE:stereoisp>"

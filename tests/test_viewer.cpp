@@ -9,6 +9,7 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include "clients/viewer.h"
 #include "isp/metrics.h"
 #include "process.h"
 #include "temp_dir.h"
@@ -57,6 +58,33 @@ std::string waitForLine(const std::filesystem::path& file, const std::string& pr
 }
 
 }  // namespace
+
+// The camera line: what a camera engineer tuning a rig watches (the light, the white balance,
+// the exposure loop), from the frame's colour and the stats' auto exposure.
+TEST(Viewer, TheCameraLineShowsTheColourAndExposureUsed) {
+    EXPECT_EQ(cameraSummary(nullptr, nullptr), "");
+    v1::ColourInfo srgb;  // the paper's sRGB mosaics: no sensor colour
+    EXPECT_EQ(cameraSummary(&srgb, nullptr), "");
+    v1::ColourInfo linear;
+    linear.set_domain("linear");
+    for (double g : {1.8, 1.0, 1.55}) linear.add_white_balance(g);
+    linear.set_estimated(true);
+    linear.set_colour_temperature_k(2856.4);
+    linear.set_lens_shading(true);
+    v1::AutoExposure exposure;
+    exposure.set_exposure(20000);
+    exposure.set_exposure_in_us(true);
+    exposure.set_gain(4.736);
+    exposure.set_level(0.1512);
+    exposure.set_target_level(0.15);
+    exposure.set_converged(true);
+    EXPECT_EQ(cameraSummary(&linear, &exposure),
+              "exposure 20000 us x 4.74 gain, level 0.151 / 0.150 (converged) | 2856 K, white balance 1.80 1.00 1.55 "
+              "(estimated), lens shading corrected");
+    exposure.set_exposure_in_us(false);
+    exposure.set_converged(false);
+    EXPECT_EQ(cameraSummary(nullptr, &exposure), "exposure 20000 (driver units) x 4.74 gain, level 0.151 / 0.150 (adjusting)");
+}
 
 TEST(Viewer, ShowsTheLiveStreamInABrowserAndSurvivesADaemonRestart) {
     ASSERT_TRUE(std::filesystem::exists("/usr/bin/chromium") && std::filesystem::exists("/usr/bin/chromedriver"))
