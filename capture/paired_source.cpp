@@ -17,7 +17,9 @@ constexpr std::size_t kSkewWindow = 512;
 
 PairedCameraSource::PairedCameraSource(const SensorInfo& sensor, std::string description,
                                        std::array<CameraOpener, 2> openers, const PairingOptions& options)
-    : sensor_(sensor), description_(std::move(description)), options_(options) {
+    : sensor_(sensor), description_(std::move(description)), options_(options),
+      noiseModel_(GainNoiseModel::fromMeasurement(sensor.noise, options.exposure.noiseGain,
+                                                  std::min(options.exposure.noiseReadAfterGain, sensor.noise.b))) {
     for (std::size_t i = 0; i < 2; ++i) {
         cameras_[i].open = std::move(openers[i]);
         cameras_[i].stream = cameras_[i].open();  // throws: nothing is running yet
@@ -120,10 +122,8 @@ void PairedCameraSource::runAutoExposure(RawPair& pair) {
         if (autoExposure_->settled()) framesGain_ = autoExposure_->settings().gain;
         next = autoExposure_->update(measured);
     }
-    if (sensor.noise.a > 0 || sensor.noise.b > 0) {
-        const double scale = framesGain_ / options_.exposure.noiseGain;
-        if (std::abs(scale - 1) > 1e-6) pair.noise = NoiseParams{sensor.noise.a * scale, sensor.noise.b * scale * scale};
-    }
+    if ((sensor.noise.a > 0 || sensor.noise.b > 0) && std::abs(framesGain_ / options_.exposure.noiseGain - 1) > 1e-6)
+        pair.noise = noiseModel_.at(framesGain_);
     std::lock_guard lock(mutex_);
     exposureStats_.converged = autoExposure_->converged();
     exposureStats_.level = measured.mean;

@@ -39,9 +39,12 @@ struct RigExposureOptions {
         Required,  // the rig's loop; a camera that cannot be driven is a CaptureError
     } mode = Mode::Off;
     AutoExposureOptions loop;
-    // The analogue gain (multiplier) at which the sensor's noise model was measured: a pair at
-    // gain g gets shot noise a * g / noiseGain and read noise b * (g / noiseGain)^2.
+    // The analogue gain (multiplier) at which the sensor's noise model was measured, and the
+    // part of its read-noise variance from after the gain stage: a pair at gain g gets the
+    // model's noise there (isp/noise.h GainNoiseModel: shot a * g / noiseGain, read
+    // (b - readAfterGain) * (g / noiseGain)^2 + readAfterGain).
     double noiseGain = 1;
+    double noiseReadAfterGain = 0;
 };
 
 struct PairingOptions {
@@ -119,6 +122,7 @@ private:
     std::optional<ExposureSettings> rigExposure_;  // guarded by mutex_
     ExposureStats exposureStats_;                  // guarded by mutex_
     double framesGain_ = 1;                        // ingest thread: the gain the frames now carry
+    GainNoiseModel noiseModel_;                    // the sensor's noise across gain
     int64_t changeAtNs_ = 0;                       // ingest thread: frames captured before are older
 };
 

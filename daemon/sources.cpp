@@ -58,6 +58,9 @@ std::vector<OptionSpec> sourceOptionSpecs() {
                                                "i.MX8) whose video nodes have none (`media-ctl -p` shows which)"},
         {"noise-gain", "G", "cameras: the analogue gain (multiplier) at which --noise-a and --noise-b were measured; "
                             "with auto exposure each pair's noise follows its gain (default 1)"},
+        {"noise-b-post", "B", "cameras: the part of --noise-b from after the gain stage, which the gain does not "
+                              "amplify (`stereoisp noise` on captures at several gains measures it; default 0: all "
+                              "of it scales with the gain)"},
         {"buffers", "N", "cameras: capture buffers per camera (default 4)"},
         {"sync", "MODE", "cameras: pair by timestamp (default) or by sequence (hardware-triggered sensors)"},
         {"max-skew-ms", "MS", "cameras: largest capture-time difference within a pair (default half a frame period)"},
@@ -134,6 +137,10 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
     exposure.loop.maxGain = cli.getNumber("ae-max-gain", 0, 1, 1e4);
     exposure.loop.settleFrames = static_cast<unsigned>(cli.getInteger("ae-settle-frames", exposure.loop.settleFrames, 0, 30));
     exposure.noiseGain = cli.getNumber("noise-gain", 1, 1e-3, 1e4);
+    exposure.noiseReadAfterGain = cli.getNumber("noise-b-post", 0, 0, 1);
+    if (exposure.noiseReadAfterGain > config.noise.b)
+        throw cli.error("noise-b-post", "--noise-b-post is part of --noise-b and cannot exceed it (" +
+                                            std::to_string(config.noise.b) + ")");
     config.camera.gainUnity = cli.getNumber("v4l2-gain-unity", 0, 1, 1e6);
     // A CSI-2 sensor's gain codes are not linear: its law comes from --v4l2-gain-law, else the
     // sensor --tuning names, else (empty) the name of its control sub-device where it has one.

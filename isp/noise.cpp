@@ -199,4 +199,47 @@ NoiseFit estimateNoiseFromGreens(const cv::Mat& mosaic, const BayerFormat& forma
     return fitBins(count, meanSum, varianceSum, use);
 }
 
+GainNoiseModel GainNoiseModel::fromMeasurement(const NoiseParams& measured, double gain, double readAfterGain) {
+    if (!(gain > 0)) throw std::invalid_argument("the gain of a noise measurement must be positive");
+    if (readAfterGain < 0 || readAfterGain > measured.b)
+        throw std::invalid_argument("the read noise after the gain stage must lie within 0 and the measured read noise");
+    return {measured.a / gain, (measured.b - readAfterGain) / (gain * gain), readAfterGain};
+}
+
+GainNoiseFit fitGainNoiseModel(const std::vector<std::pair<double, NoiseParams>>& perGain) {
+    std::vector<double> gains;
+    for (const auto& [gain, params] : perGain) {
+        if (!(gain > 0) || !std::isfinite(gain)) throw std::invalid_argument("a noise fit's gain must be positive");
+        if (std::find(gains.begin(), gains.end(), gain) == gains.end()) gains.push_back(gain);
+    }
+    if (gains.size() < 2) throw std::invalid_argument("fitting the noise across gain needs fits at two or more gains");
+    GainNoiseFit fit;
+    // a = k g: k = sum(a g) / sum(g^2).
+    double ag = 0, gg = 0;
+    for (const auto& [g, p] : perGain) ag += p.a * g, gg += g * g;
+    fit.model.shotPerGain = std::max(0.0, ag / gg);
+    // b = u g^2 + v: the normal equations of two unknowns; a negative part is dropped and the
+    // other refitted alone.
+    double s4 = 0, s2 = 0, n = 0, bg2 = 0, bsum = 0;
+    for (const auto& [g, p] : perGain) {
+        const double g2 = g * g;
+        s4 += g2 * g2, s2 += g2, n += 1, bg2 += p.b * g2, bsum += p.b;
+    }
+    const double det = s4 * n - s2 * s2;
+    double u = (bg2 * n - s2 * bsum) / det, v = (s4 * bsum - s2 * bg2) / det;
+    if (v < 0) u = bg2 / s4, v = 0;
+    if (u < 0) u = 0, v = bsum / n;
+    fit.model.readBeforeGain = u;
+    fit.model.readAfterGain = std::max(0.0, v);
+    double shotResidual = 0, readResidual = 0, shotMean = 0, readMean = 0;
+    for (const auto& [g, p] : perGain) {
+        const NoiseParams predicted = fit.model.at(g);
+        shotResidual += (p.a - predicted.a) * (p.a - predicted.a), readResidual += (p.b - predicted.b) * (p.b - predicted.b);
+        shotMean += p.a / n, readMean += p.b / n;
+    }
+    fit.rmsShot = shotMean > 0 ? std::sqrt(shotResidual / n) / shotMean : 0;
+    fit.rmsRead = readMean > 0 ? std::sqrt(readResidual / n) / readMean : 0;
+    return fit;
+}
+
 }  // namespace stereoisp

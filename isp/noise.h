@@ -21,6 +21,30 @@ struct NoiseParams {
     bool isClean() const { return a == 0.0 && b == 0.0; }
 };
 
+// A sensor's noise across its analogue gain g (a multiplier): shot noise's variance grows with
+// g, read noise has a part before the gain stage, amplified with the signal, and a part after
+// it, which is not: a(g) = shotPerGain g, b(g) = readBeforeGain g^2 + readAfterGain. Measured
+// at one gain, the model cannot split the read noise (readAfterGain 0: all of it scales);
+// `stereoisp noise` on captures at several gains fits both parts.
+struct GainNoiseModel {
+    double shotPerGain = 0;
+    double readBeforeGain = 0;
+    double readAfterGain = 0;
+    NoiseParams at(double gain) const { return {shotPerGain * gain, readBeforeGain * gain * gain + readAfterGain}; }
+    // From a model measured at `gain` whose read-noise variance after the gain stage is
+    // `readAfterGain` (at most measured.b).
+    static GainNoiseModel fromMeasurement(const NoiseParams& measured, double gain, double readAfterGain = 0);
+};
+
+// The model from fits at two or more gains (gain, a, b): a(g) through the origin, b(g) on g^2
+// and 1, by least squares weighted alike; both parts kept >= 0. Throws std::invalid_argument
+// for fewer than two distinct gains or a gain that is not positive.
+struct GainNoiseFit {
+    GainNoiseModel model;
+    double rmsShot = 0, rmsRead = 0;  // residuals of a and b, relative to their mean
+};
+GainNoiseFit fitGainNoiseModel(const std::vector<std::pair<double, NoiseParams>>& perGain);
+
 // "P10": 10 photons per pixel on average, shot noise only. "G10": Gaussian with
 // sigma = 10/255. "clean": no noise.
 class NoiseCondition {

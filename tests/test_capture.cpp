@@ -767,7 +767,8 @@ TEST(PairedCameras, AutoExposureDrivesTwoCsi2SensorsThroughTheirGainLaw) {
     auto devices = imx219Sensors(0.25);  // dim: 20 ms at unity are not enough
     CameraRequest driven = drivenRequest();
     driven.gainLaw = "imx219";
-    const PairingOptions options = autoExposurePairing(RigExposureOptions::Mode::Required);
+    PairingOptions options = autoExposurePairing(RigExposureOptions::Mode::Required);
+    options.exposure.noiseReadAfterGain = sensorInfo(driven).noise.b / 4;  // a quarter of the read noise is not amplified
     auto source = pairedSource(devices, driven, options);
     ASSERT_TRUE(source->autoExposure());
     const SensorInfo info = source->sensor();
@@ -786,7 +787,9 @@ TEST(PairedCameras, AutoExposureDrivesTwoCsi2SensorsThroughTheirGainLaw) {
     EXPECT_NEAR(stats.exposure.gain, 256.0 / (256 - code), 1e-9);
     EXPECT_GT(stats.exposure.gain, 2);
     ASSERT_TRUE(pair.noise);
-    EXPECT_NEAR(pair.noise->a, info.noise.a * stats.exposure.gain, 1e-9);
+    const double g = stats.exposure.gain, post = info.noise.b / 4;
+    EXPECT_NEAR(pair.noise->a, info.noise.a * g, 1e-9);
+    EXPECT_NEAR(pair.noise->b, (info.noise.b - post) * g * g + post, 1e-12) << "the read noise after the gain stage stays";
 }
 
 TEST(SourceSpec, AutoExposureOptionsReachTheLoopAndConflictsAreNamed) {
@@ -809,6 +812,10 @@ TEST(SourceSpec, AutoExposureOptionsReachTheLoopAndConflictsAreNamed) {
               std::string::npos);
     EXPECT_NE(errorOf([&] { parseCameraSource({"--auto-exposure", "sometimes"}); }).find("auto, on or off"), std::string::npos);
     EXPECT_NE(errorOf([&] { parseCameraSource({"--ae-target", "0.95"}); }).find("--ae-target"), std::string::npos);
+    EXPECT_DOUBLE_EQ(parseCameraSource({"--noise-b", "0.001", "--noise-b-post", "0.0004"}).pairing.exposure.noiseReadAfterGain,
+                     0.0004);
+    EXPECT_NE(errorOf([&] { parseCameraSource({"--noise-b", "0.001", "--noise-b-post", "0.002"}); }).find("cannot exceed it"),
+              std::string::npos);
 
     // Through makeSource: the loop runs on the emulated pair.
     auto devices = respondingSensors(0.05);

@@ -349,6 +349,61 @@ TEST(NoiseCalibration, FitsTheModelARecordingOfAStillSceneWasMadeWith) {
     EXPECT_EQ(one.status, 2);
 }
 
+// Captures of a still scene at four gains of a sensor whose read noise is partly after the gain
+// stage: the fit separates the two parts, which one gain cannot, and prints the daemon's lines.
+TEST(NoiseCalibration, FitsHowTheNoiseGrowsWithGainFromCapturesAtSeveralGains) {
+    TempDir dir;
+    const GainNoiseModel truth{2e-4, 2e-6, 2e-5};
+    SensorInfo sensor;
+    sensor.width = 256, sensor.height = 192;
+    sensor.format = BayerFormat(BayerFormat::Order::RGGB, 12);
+    sensor.blackLevel = 256, sensor.whiteLevel = 4095;
+    cv::Mat scene(192, 256, CV_32FC1);
+    for (int y = 0; y < scene.rows; ++y)
+        for (int x = 0; x < scene.cols; ++x) scene.at<float>(y, x) = 0.02f + 0.78f * x / scene.cols + 0.02f * (y % 3);
+    std::mt19937_64 rng(5);
+    std::vector<std::string> files;
+    for (double gain : {1.0, 2.0, 4.0, 8.0}) {
+        files.push_back((dir / ("gain" + std::to_string(static_cast<int>(gain)) + ".sisp")).string());
+        RecordingWriter writer(files.back(), headerForSensor(sensor, {}));
+        for (int i = 0; i < 16; ++i) {
+            RawPair pair;
+            pair.sequence = static_cast<uint64_t>(i);
+            for (RawFrame* frame : {&pair.primary, &pair.secondary}) {
+                cv::Mat noisy = scene.clone();
+                addNoise(noisy, truth.at(gain), rng);
+                for (int y = 0; y < noisy.rows; ++y)
+                    for (int x = 0; x < noisy.cols; ++x)
+                        frame->samples.push_back(static_cast<uint16_t>(
+                            std::clamp(std::lround(256 + noisy.at<float>(y, x) * (4095 - 256)), 0L, 4095L)));
+                frame->controls.analogueGain = gain;
+            }
+            writer.append(recordForPair(pair, sensor));
+        }
+    }
+    std::vector<std::string> args{kTool, "noise"};
+    args.insert(args.end(), files.begin(), files.end());
+    const ProcessResult fit = runProcess(args, dir / "noise", 120s);
+    ASSERT_EQ(fit.status, 0) << fit.err;
+    auto valueAfter = [&](const std::string& key) {
+        const auto at = fit.out.find(key);
+        EXPECT_NE(at, std::string::npos) << key << " in " << fit.out;
+        return at == std::string::npos ? 0.0 : std::stod(fit.out.substr(at + key.size()));
+    };
+    const auto across = fit.out.find("across 4 gains");
+    ASSERT_NE(across, std::string::npos) << fit.out;
+    std::printf("  %s\n", fit.out.substr(across, fit.out.find('\n', across) - across).c_str());
+    EXPECT_NEAR(valueAfter("noise-gain = "), 1, 1e-9);
+    EXPECT_NEAR(valueAfter("noise-a = "), truth.at(1).a, 0.1 * truth.at(1).a);
+    EXPECT_NEAR(valueAfter("noise-b = "), truth.at(1).b, 0.15 * truth.at(1).b);
+    EXPECT_NEAR(valueAfter("noise-b-post = "), truth.readAfterGain, 0.15 * truth.readAfterGain)
+        << "the read noise after the gain stage";
+    // One gain alone cannot tell: no noise-b-post line.
+    const ProcessResult one = runProcess({kTool, "noise", files[0]}, dir / "one", 60s);
+    ASSERT_EQ(one.status, 0) << one.err;
+    EXPECT_EQ(one.out.find("noise-b-post"), std::string::npos);
+}
+
 TEST(CommandLine, BadInputGivesOneClearLineAndNonZeroExit) {
     TempDir dir;
     struct Case {

@@ -216,37 +216,73 @@ int infoCommand(int argc, char** argv) {
 }
 
 int noiseCommand(int argc, char** argv) {
-    CommandLine cli("usage: stereoisp noise FILE [--max-frames N]\n\n"
-                    "Fits the noise model variance = a*x + b of each camera from a recording of a still scene\n"
-                    "(every record one capture of the same view, at the gain and exposure the daemon will use) and\n"
-                    "prints the noise-a / noise-b lines for stereoispd's configuration.",
-                    {{"max-frames", "N", "use at most the first N records (default 64)"}});
+    CommandLine cli("usage: stereoisp noise FILE [FILE ...] [--max-frames N]\n\n"
+                    "Fits the noise model variance = a*x + b of each camera from recordings of a still scene\n"
+                    "(every record one capture of the same view) and prints the noise lines for stereoispd's\n"
+                    "configuration. Records are grouped by the analogue gain their frames report; at two or more\n"
+                    "gains it also fits how the noise grows with the gain (shot noise with it, read noise partly\n"
+                    "before the gain stage and partly after it) and prints the model at unity gain with\n"
+                    "noise-b-post. Gains are as the frames report them: multipliers from libcamera and from V4L2\n"
+                    "with a gain law (--v4l2-gain-law), the driver's codes otherwise.",
+                    {{"max-frames", "N", "use at most the first N records of each gain (default 64)"}});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
-    if (cli.positional().size() != 1) throw UsageError("noise needs exactly one FILE");
+    if (cli.positional().empty()) throw UsageError("noise needs one or more FILEs");
     const auto maxFrames = static_cast<std::size_t>(cli.getInteger("max-frames", 64, 2, 100000));
-    RecordingReader reader(cli.positional()[0]);
-    const SensorInfo& sensor = reader.sensor();
-    std::vector<cv::Mat> primary, secondary;
-    for (std::size_t i = 0; i < std::min(reader.size(), maxFrames); ++i) {
-        const RawPair pair = reader.read(i);
-        auto normalise = [&](const RawFrame& frame) {
-            return normaliseSamples(frame.samples, sensor.width, sensor.height, sensor.blackLevel, sensor.whiteLevel);
-        };
-        primary.push_back(normalise(pair.primary));
-        secondary.push_back(normalise(pair.secondary));
+    struct Captures {
+        std::vector<cv::Mat> primary, secondary;
+    };
+    std::map<double, Captures> byGain;  // 0: the frames report no gain
+    std::optional<SensorInfo> first;
+    for (const std::string& file : cli.positional()) {
+        RecordingReader reader(file);
+        const SensorInfo& sensor = reader.sensor();
+        if (first && (sensor.width != first->width || sensor.height != first->height ||
+                      sensor.blackLevel != first->blackLevel || sensor.whiteLevel != first->whiteLevel))
+            throw std::runtime_error(file + " holds another sensor's frames (size or levels) than " + cli.positional()[0]);
+        if (!first) first = sensor;
+        for (std::size_t i = 0; i < reader.size(); ++i) {
+            const RawPair pair = reader.read(i);
+            Captures& captures = byGain[pair.primary.controls.analogueGain];
+            if (captures.primary.size() >= maxFrames) continue;
+            auto normalise = [&](const RawFrame& frame) {
+                return normaliseSamples(frame.samples, sensor.width, sensor.height, sensor.blackLevel, sensor.whiteLevel);
+            };
+            captures.primary.push_back(normalise(pair.primary));
+            captures.secondary.push_back(normalise(pair.secondary));
+        }
     }
-    if (primary.size() < 2)
-        throw std::runtime_error(reader.path().string() + " holds " + std::to_string(primary.size()) +
-                                 " intact record(s); a noise fit needs at least 2 captures of a still scene");
-    const NoiseFit fits[] = {fitNoiseModel(primary), fitNoiseModel(secondary)};
-    const char* names[] = {"primary", "secondary"};
-    for (int v = 0; v < 2; ++v)
-        std::printf("%-10s a=%.4g b=%.4g (%zu frames, %d brightness levels, rms residual %.2g)\n", names[v],
-                    fits[v].params.a, fits[v].params.b, primary.size(), fits[v].bins, fits[v].rms);
-    std::printf("recorded   a=%.4g b=%.4g (the recording's header)\n", sensor.noise.a, sensor.noise.b);
-    // The daemon takes one model for both cameras (a rig runs them at one gain).
-    std::printf("\nnoise-a = %.4g\nnoise-b = %.4g\n", 0.5 * (fits[0].params.a + fits[1].params.a),
-                0.5 * (fits[0].params.b + fits[1].params.b));
+    std::vector<std::pair<double, NoiseParams>> perGain;
+    for (const auto& [gain, captures] : byGain) {
+        if (captures.primary.size() < 2)
+            throw std::runtime_error(cli.positional()[0] + ": " + std::to_string(captures.primary.size()) +
+                                     " intact record(s) at gain " + std::to_string(gain) +
+                                     "; a noise fit needs at least 2 captures of a still scene at each gain");
+        const NoiseFit fits[] = {fitNoiseModel(captures.primary), fitNoiseModel(captures.secondary)};
+        const char* names[] = {"primary", "secondary"};
+        char at[32] = "";
+        if (gain > 0) std::snprintf(at, sizeof at, " at gain %.3g", gain);
+        for (int v = 0; v < 2; ++v)
+            std::printf("%-10s a=%.4g b=%.4g%s (%zu frames, %d brightness levels, rms residual %.2g)\n", names[v],
+                        fits[v].params.a, fits[v].params.b, at, captures.primary.size(), fits[v].bins, fits[v].rms);
+        // The daemon takes one model for both cameras (a rig runs them at one gain).
+        perGain.emplace_back(gain, NoiseParams{0.5 * (fits[0].params.a + fits[1].params.a),
+                                               0.5 * (fits[0].params.b + fits[1].params.b)});
+    }
+    std::printf("recorded   a=%.4g b=%.4g (the first recording's header)\n", first->noise.a, first->noise.b);
+    if (perGain.size() == 1 || perGain.front().first == 0) {
+        if (perGain.size() > 1) std::printf("(some frames report no gain: one model over all of them)\n");
+        NoiseParams mean;
+        for (const auto& [gain, params] : perGain) mean.a += params.a / perGain.size(), mean.b += params.b / perGain.size();
+        std::printf("\nnoise-a = %.4g\nnoise-b = %.4g\n", mean.a, mean.b);
+        return 0;
+    }
+    const GainNoiseFit fit = fitGainNoiseModel(perGain);
+    const NoiseParams unity = fit.model.at(1);
+    std::printf("across %zu gains: shot noise %.4g x gain, read noise %.4g x gain^2 + %.4g (rms residual %.1f %% / %.1f %%)\n",
+                perGain.size(), fit.model.shotPerGain, fit.model.readBeforeGain, fit.model.readAfterGain,
+                100 * fit.rmsShot, 100 * fit.rmsRead);
+    std::printf("\nnoise-gain = 1\nnoise-a = %.4g\nnoise-b = %.4g\nnoise-b-post = %.4g\n", unity.a, unity.b,
+                fit.model.readAfterGain);
     return 0;
 }
 
