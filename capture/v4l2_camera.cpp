@@ -161,11 +161,6 @@ void V4l2Camera::setControls() {
         v4l2_control control {id, value};
         if (devices_->ioctl(controlFd(), VIDIOC_S_CTRL, &control) < 0) fail(std::string("cannot set ") + what);
     };
-    auto get = [&](uint32_t id) -> std::optional<int32_t> {
-        v4l2_control control {id, 0};
-        if (devices_->ioctl(controlFd(), VIDIOC_G_CTRL, &control) < 0) return std::nullopt;
-        return control.value;
-    };
     // Exposure: EXPOSURE_ABSOLUTE is in 100 us units; plain EXPOSURE is in the driver's units,
     // sensor lines on CSI-2 sensors, whose length the driver's PIXEL_RATE and HBLANK give.
     const bool absolute = has(V4L2_CID_EXPOSURE_ABSOLUTE);
@@ -184,9 +179,9 @@ void V4l2Camera::setControls() {
         }
     }
     if (absolute)
-        if (auto value = get(V4L2_CID_EXPOSURE_ABSOLUTE)) controls_.exposureUs = *value * 100.0;
+        if (auto value = getControl(V4L2_CID_EXPOSURE_ABSOLUTE)) controls_.exposureUs = *value * 100.0;
     if (lineTime > 0)
-        if (auto value = get(V4L2_CID_EXPOSURE)) controls_.exposureUs = *value * lineTime;
+        if (auto value = getControl(V4L2_CID_EXPOSURE)) controls_.exposureUs = *value * lineTime;
     // Gain: the driver's value, or a multiplier where the sensor's gain law is known.
     const uint32_t gainId = has(V4L2_CID_ANALOGUE_GAIN) ? V4L2_CID_ANALOGUE_GAIN : has(V4L2_CID_GAIN) ? V4L2_CID_GAIN : 0;
     if (request_.analogueGain > 0) {
@@ -195,7 +190,7 @@ void V4l2Camera::setControls() {
         set(gainId, static_cast<int32_t>(std::lround(code)), "analogue gain");
     }
     if (gainId)
-        if (auto value = get(gainId)) controls_.analogueGain = sensorLaw_ ? sensorLaw_->gain(*value) : *value;
+        if (auto value = getControl(gainId)) controls_.analogueGain = sensorLaw_ ? sensorLaw_->gain(*value) : *value;
     const double exposureStepUs = absolute ? 100 : lineTime;  // 0: not in microseconds
     if (request_.exposureUs > 0 && exposureStepUs > 0 && std::abs(controls_.exposureUs - request_.exposureUs) > exposureStepUs)
         spdlog::warn("{}: asked for exposure {} us, the driver set {} us", device_, request_.exposureUs, controls_.exposureUs);

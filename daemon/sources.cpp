@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <optional>
 #include <sstream>
 
 #include "capture/sensor_gain_law.h"
@@ -14,13 +15,19 @@
 namespace stereoisp {
 namespace {
 
-std::pair<std::string, std::string> splitPair(const std::string& spec, const std::string& kind) {
-    const std::string list = spec.substr(kind.size() + 1);
+// "A,B" as its two non-empty items; nullopt for anything else.
+std::optional<std::pair<std::string, std::string>> twoItems(const std::string& list) {
     const auto comma = list.find(',');
     if (comma == std::string::npos || comma == 0 || comma + 1 == list.size() ||
         list.find(',', comma + 1) != std::string::npos)
-        throw UsageError(kind + " source needs two cameras: " + kind + ":PRIMARY,SECONDARY, got '" + spec + "'");
-    return {list.substr(0, comma), list.substr(comma + 1)};
+        return std::nullopt;
+    return std::pair{list.substr(0, comma), list.substr(comma + 1)};
+}
+
+std::pair<std::string, std::string> splitPair(const std::string& spec, const std::string& kind) {
+    const auto pair = twoItems(spec.substr(kind.size() + 1));
+    if (!pair) throw UsageError(kind + " source needs two cameras: " + kind + ":PRIMARY,SECONDARY, got '" + spec + "'");
+    return *pair;
 }
 
 bool startsWith(const std::string& text, const std::string& prefix) { return text.rfind(prefix, 0) == 0; }
@@ -144,7 +151,7 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
     config.camera.gainUnity = cli.getNumber("v4l2-gain-unity", 0, 1, 1e6);
     // A CSI-2 sensor's gain codes are not linear: its law comes from --v4l2-gain-law, else the
     // sensor --tuning names, else (empty) the name of its control sub-device where it has one.
-    const std::string tunedSensor = cli.has("tuning") ? std::filesystem::path(cli.get("tuning")).stem().string() : "";
+    const std::string tunedSensor = config.tuning ? std::filesystem::path(config.tuning->source).stem().string() : "";
     const std::string impliedLaw = cli.has("v4l2-gain-unity")            ? "linear"
                                    : SensorGainLaw::forSensor(tunedSensor) ? tunedSensor
                                                                            : "";
@@ -159,12 +166,11 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
     if (cli.has("v4l2-controls")) {
         if (!startsWith(config.spec, "v4l2:"))
             throw cli.error("v4l2-controls", "--v4l2-controls names V4L2 sub-devices; the source is not v4l2:");
-        const std::string list = cli.get("v4l2-controls");
-        const auto comma = list.find(',');
-        if (comma == std::string::npos || comma == 0 || comma + 1 == list.size() || list.find(',', comma + 1) != std::string::npos)
+        const auto subdevices = twoItems(cli.get("v4l2-controls"));
+        if (!subdevices)
             throw cli.error("v4l2-controls", "--v4l2-controls needs the two sensors' sub-devices, PRIMARY,SECONDARY, got '" +
-                                                 list + "'");
-        config.controlSubdevices = {list.substr(0, comma), list.substr(comma + 1)};
+                                                 cli.get("v4l2-controls") + "'");
+        config.controlSubdevices = *subdevices;
     }
     config.camera.externalExposure = exposure.mode != RigExposureOptions::Mode::Off;
     const std::string sync = cli.get("sync", "timestamp");

@@ -23,6 +23,15 @@ double interpolate(double x, double x0, double x1, double y0, double y1) {
     return x1 == x0 ? y0 : y0 + (y1 - y0) * (x - x0) / (x1 - x0);
 }
 
+// Where `kelvin` lies between two temperatures (0 at lo, 1 at hi), linearly in kelvin or in
+// mired (1 / K), and its inverse.
+double temperatureFraction(double kelvin, double lo, double hi, bool mired) {
+    return mired ? interpolate(1 / kelvin, 1 / lo, 1 / hi, 0, 1) : interpolate(kelvin, lo, hi, 0, 1);
+}
+double temperatureAt(double fraction, double lo, double hi, bool mired) {
+    return mired ? 1 / (1 / lo + fraction * (1 / hi - 1 / lo)) : lo + fraction * (hi - lo);
+}
+
 struct CurvePoint {
     double kelvin = 0;
     double r = 0, b = 0;            // the nearest point on the curve
@@ -45,9 +54,8 @@ CurvePoint nearestOnCurve(const std::vector<WhitePoint>& curve, double r, double
         if (distance2 < best) {
             best = distance2;
             const double length = std::sqrt(length2);
-            const double kelvin = mired ? 1 / (1 / p.kelvin + t * (1 / q.kelvin - 1 / p.kelvin))
-                                        : p.kelvin + t * (q.kelvin - p.kelvin);
-            out = {kelvin, cr, cb, length > 0 ? dr / length : 1, length > 0 ? db / length : 0};
+            out = {temperatureAt(t, p.kelvin, q.kelvin, mired), cr, cb, length > 0 ? dr / length : 1,
+                   length > 0 ? db / length : 0};
         }
     }
     return out;
@@ -231,8 +239,7 @@ cv::Matx33d ColourTuning::matrixAt(double kelvin) const {
     while (matrices[i].kelvin < kelvin) ++i;
     const ColourTemperatureMatrix& lo = matrices[i - 1];
     const ColourTemperatureMatrix& hi = matrices[i];
-    const double t = interpolateInMired ? (1 / kelvin - 1 / lo.kelvin) / (1 / hi.kelvin - 1 / lo.kelvin)
-                                        : (kelvin - lo.kelvin) / (hi.kelvin - lo.kelvin);
+    const double t = temperatureFraction(kelvin, lo.kelvin, hi.kelvin, interpolateInMired);
     return lo.cameraToSrgb * (1 - t) + hi.cameraToSrgb * t;
 }
 
@@ -243,8 +250,7 @@ std::array<double, 3> ColourTuning::whiteBalanceAt(double kelvin, double across)
     while (i + 1 < whitePoints.size() && whitePoints[i].kelvin < k) ++i;
     const WhitePoint& lo = whitePoints[i - 1];
     const WhitePoint& hi = whitePoints[i];
-    const double t = interpolateInMired ? interpolate(1 / k, 1 / lo.kelvin, 1 / hi.kelvin, 0, 1)
-                                        : interpolate(k, lo.kelvin, hi.kelvin, 0, 1);
+    const double t = temperatureFraction(k, lo.kelvin, hi.kelvin, interpolateInMired);
     double r = lo.redRatio + t * (hi.redRatio - lo.redRatio);
     double b = lo.blueRatio + t * (hi.blueRatio - lo.blueRatio);
     if (across != 0) {

@@ -62,6 +62,16 @@ uint32_t exposureId(const EmulatedSensor& spec) {
     return spec.imx219Controls ? V4L2_CID_EXPOSURE : V4L2_CID_EXPOSURE_ABSOLUTE;
 }
 
+// The controls' values a device starts with (its defaults; 100 x 16 without controls).
+int32_t initialExposure(const EmulatedSensor& spec) {
+    const Control* exposure = controlOf(spec, exposureId(spec));
+    return exposure ? exposure->initial : 100;
+}
+int32_t initialGain(const EmulatedSensor& spec) {
+    const Control* gain = controlOf(spec, V4L2_CID_ANALOGUE_GAIN);
+    return gain ? gain->initial : 16;
+}
+
 // The exposure time x gain that controls mean, in arbitrary units of the sensor's.
 double exposureOf(const EmulatedSensor& spec, int32_t exposure, int32_t gain) {
     return spec.imx219Controls ? exposure * 256.0 / (256 - gain) : static_cast<double>(exposure) * gain;
@@ -89,10 +99,8 @@ void EmulatedV4l2::add(EmulatedSensor sensor) {
 
 void EmulatedV4l2::resetNegotiation(Device& device) {
     device.fps = device.spec.rates.empty() ? 30 : device.spec.rates.front();
-    const Control* exposure = controlOf(device.spec, exposureId(device.spec));
-    const Control* gain = controlOf(device.spec, V4L2_CID_ANALOGUE_GAIN);
-    device.exposure = device.frameExposure = exposure ? exposure->initial : 100;
-    device.gain = device.frameGain = gain ? gain->initial : 16;
+    device.exposure = device.frameExposure = initialExposure(device.spec);
+    device.gain = device.frameGain = initialGain(device.spec);
     device.controlQueue.clear();
     device.renderedFactor = 1;
     if (!device.spec.fourccs.empty() && !device.spec.sizes.empty())
@@ -135,8 +143,8 @@ void EmulatedV4l2::setFormat(Device& device, uint32_t fourcc, unsigned width, un
 double EmulatedV4l2::brightnessFactor(const Device& device) const {
     if (!device.spec.respondsToExposure) return 1;
     const EmulatedSensor& spec = device.spec;
-    const double defaults = spec.imx219Controls ? exposureOf(spec, 1600, 0) : exposureOf(spec, 100, 16);
-    return spec.light * exposureOf(spec, device.frameExposure, device.frameGain) / defaults;
+    return spec.light * exposureOf(spec, device.frameExposure, device.frameGain) /
+           exposureOf(spec, initialExposure(spec), initialGain(spec));
 }
 
 std::vector<uint16_t> EmulatedV4l2::samplesOf(const Device& device, double factor) const {
