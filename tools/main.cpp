@@ -229,6 +229,7 @@ int noiseCommand(int argc, char** argv) {
     if (cli.positional().empty()) throw UsageError("noise needs one or more FILEs");
     const auto maxFrames = static_cast<std::size_t>(cli.getInteger("max-frames", 64, 2, 100000));
     struct Captures {
+        std::string file;  // the first recording holding this gain, for the messages
         std::vector<cv::Mat> primary, secondary;
     };
     std::map<double, Captures> byGain;  // 0: the frames report no gain
@@ -244,6 +245,7 @@ int noiseCommand(int argc, char** argv) {
             const RawPair pair = reader.read(i);
             Captures& captures = byGain[pair.primary.controls.analogueGain];
             if (captures.primary.size() >= maxFrames) continue;
+            if (captures.file.empty()) captures.file = file;
             auto normalise = [&](const RawFrame& frame) {
                 return normaliseSamples(frame.samples, sensor.width, sensor.height, sensor.blackLevel, sensor.whiteLevel);
             };
@@ -253,14 +255,13 @@ int noiseCommand(int argc, char** argv) {
     }
     std::vector<std::pair<double, NoiseParams>> perGain;
     for (const auto& [gain, captures] : byGain) {
-        if (captures.primary.size() < 2)
-            throw std::runtime_error(cli.positional()[0] + ": " + std::to_string(captures.primary.size()) +
-                                     " intact record(s) at gain " + std::to_string(gain) +
-                                     "; a noise fit needs at least 2 captures of a still scene at each gain");
-        const NoiseFit fits[] = {fitNoiseModel(captures.primary), fitNoiseModel(captures.secondary)};
-        const char* names[] = {"primary", "secondary"};
         char at[32] = "";
         if (gain > 0) std::snprintf(at, sizeof at, " at gain %.3g", gain);
+        if (captures.primary.size() < 2)
+            throw std::runtime_error(captures.file + ": " + std::to_string(captures.primary.size()) + " intact record(s)" +
+                                     at + "; a noise fit needs at least 2 captures of a still scene at each gain");
+        const NoiseFit fits[] = {fitNoiseModel(captures.primary), fitNoiseModel(captures.secondary)};
+        const char* names[] = {"primary", "secondary"};
         for (int v = 0; v < 2; ++v)
             std::printf("%-10s a=%.4g b=%.4g%s (%zu frames, %d brightness levels, rms residual %.2g)\n", names[v],
                         fits[v].params.a, fits[v].params.b, at, captures.primary.size(), fits[v].bins, fits[v].rms);
