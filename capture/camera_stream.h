@@ -13,6 +13,7 @@
 #include "isp/bayer_format.h"
 #include "isp/exposure_settings.h"
 #include "isp/raw_pair.h"
+#include "isp/sensor_area.h"
 
 namespace stereoisp {
 
@@ -71,6 +72,9 @@ public:
     virtual std::string name() const = 0;
     // The frame rate the device settled on, 0 when unknown.
     virtual double fps() const { return 0; }
+    // Where its frames lie on the sensor's active array (the mode's crop), nullopt when the
+    // stack does not say.
+    virtual std::optional<SensorArea> sensorArea() const { return std::nullopt; }
 
     // Exposure control for the rig's loop (isp/exposure_settings.h for the units): what the
     // camera accepts, nullopt when its exposure cannot be set (then the other two are unused).

@@ -17,6 +17,7 @@
 #include <libcamera/camera_manager.h>
 #include <libcamera/control_ids.h>
 #include <libcamera/framebuffer_allocator.h>
+#include <libcamera/property_ids.h>
 #include <libcamera/request.h>
 #include <libcamera/stream.h>
 
@@ -71,6 +72,7 @@ public:
     double fps() const override { return request_.fps; }
 
     std::optional<ExposureRange> exposureRange() const override { return exposureRange_; }
+    std::optional<SensorArea> sensorArea() const override { return sensorArea_; }
     ExposureSettings exposureSettings() const override {
         std::lock_guard lock(mutex_);
         return settings_;
@@ -111,6 +113,28 @@ private:
             throw CaptureError("libcamera camera '" + name_ + "': configure failed");
         stream_ = stream.stream();
         stride_ = stream.stride;
+        readSensorArea();
+    }
+
+    // ScalerCropMaximum is the configured mode's crop within the active area (valid once
+    // configured; the Raspberry Pi pipeline sets it to the sensor's analogue crop).
+    void readSensorArea() {
+        const libcamera::ControlList& properties = camera_->properties();
+        const auto crop = properties.get(libcamera::properties::ScalerCropMaximum);
+        const auto active = properties.get(libcamera::properties::PixelArrayActiveAreas);
+        if (!crop || !active || active->empty()) {
+            spdlog::info("libcamera camera '{}': reports no crop on its sensor; its frames are taken as the whole array", name_);
+            return;
+        }
+        const libcamera::Rectangle& array = (*active)[0];
+        const SensorArea area{{static_cast<int>(array.width), static_cast<int>(array.height)},
+                              {crop->x, crop->y, static_cast<int>(crop->width), static_cast<int>(crop->height)}};
+        try {
+            validateSensorArea(area, {static_cast<int>(request_.width), static_cast<int>(request_.height)});
+            sensorArea_ = area;
+        } catch (const std::invalid_argument& e) {
+            spdlog::warn("libcamera camera '{}': {}; its frames are taken as the whole array", name_, e.what());
+        }
     }
 
     void allocate() {
@@ -275,6 +299,7 @@ private:
     bool acquired_ = false, connected_ = false, started_ = false;
 
     std::optional<ExposureRange> exposureRange_;  // set in start(), then read-only
+    std::optional<SensorArea> sensorArea_;        // set in configure(), then read-only
 
     mutable std::mutex mutex_;
     std::condition_variable wake_;

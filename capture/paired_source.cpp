@@ -25,6 +25,13 @@ PairedCameraSource::PairedCameraSource(const SensorInfo& sensor, std::string des
         cameras_[i].stream = cameras_[i].open();  // throws: nothing is running yet
         cameras_[i].stats.name = cameras_[i].stream->name();
     }
+    // The primary's place on its sensor maps whole-array tables (a tuning's lens shading) onto it.
+    if (!sensor_.sensorArea) sensor_.sensorArea = cameras_[0].stream->sensorArea();
+    if (sensor_.sensorArea) {
+        const auto secondary = cameras_[1].stream->sensorArea();
+        spdlog::info("{}: the primary's frames come from {} active pixels of its sensor{}", description_, sensor_.sensorArea->toString(),
+                     secondary && *secondary != *sensor_.sensorArea ? "; the secondary's " + secondary->toString() : "");
+    }
     double fps = options.fps;
     if (fps <= 0) fps = std::max(cameras_[0].stream->fps(), cameras_[1].stream->fps());
     if (fps <= 0) fps = 30;

@@ -37,6 +37,8 @@ public:
     std::size_t stride() const { return stride_; }
     const FrameControls& controls() const { return controls_; }
     std::optional<ExposureRange> exposureRange() const override { return exposureRange_; }
+    // Read from the sensor sub-device (--v4l2-controls); nullopt without one.
+    std::optional<SensorArea> sensorArea() const override { return sensorArea_; }
     ExposureSettings exposureSettings() const override { return settings_; }
     ExposureSettings setExposure(const ExposureSettings& wanted) override;
 
@@ -49,6 +51,10 @@ private:
     void openControlSubdevice();
     // Where the sensor's controls are: its sub-device when one is given, else the video node.
     int controlFd() const { return subdeviceFd_ >= 0 ? subdeviceFd_ : fd_; }
+    // With a sensor sub-device: its mode (pad format) set to the request, and its crop read.
+    void setSensorMode();
+    std::vector<std::string> sensorModeSizes(uint32_t code) const;
+    void readSensorArea();
     void setFormat();
     void setFrameRate();
     void setControls();
@@ -72,6 +78,7 @@ private:
     FrameControls controls_;
     // The rig's exposure loop: the controls it drives and their ranges (set when both exist).
     std::optional<ExposureRange> exposureRange_;
+    std::optional<SensorArea> sensorArea_;
     uint32_t exposureControl_ = 0, gainControl_ = 0;
     double exposureUnit_ = 1;  // camera units per control step (100 us for EXPOSURE_ABSOLUTE)
     std::optional<SensorGainLaw> sensorLaw_;  // the request's gainLaw, resolved

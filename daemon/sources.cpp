@@ -62,7 +62,9 @@ std::vector<OptionSpec> sourceOptionSpecs() {
                                         "sensor where its name is known, else linear)"},
         {"v4l2-controls", "SUBDEV_A,SUBDEV_B", "v4l2: the sensors' sub-devices (/dev/v4l-subdevN) holding their exposure "
                                                "and gain controls, on media-controller boards (Raspberry Pi 5, RK3588, "
-                                               "i.MX8) whose video nodes have none (`media-ctl -p` shows which)"},
+                                               "i.MX8) whose video nodes have none (`media-ctl -p` shows which); "
+                                               "stereoispd also sets their mode (pad format) to --width x --height "
+                                               "and reads its crop on the sensor"},
         {"noise-gain", "G", "cameras: the analogue gain (multiplier) at which --noise-a and --noise-b were measured; "
                             "with auto exposure each pair's noise follows its gain (default 1)"},
         {"noise-b-post", "B", "cameras: the part of --noise-b from after the gain stage, which the gain does not "

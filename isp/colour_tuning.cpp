@@ -113,6 +113,22 @@ LensShading TunedLensShading::at(double kelvin, const cv::Size& imageSize) const
     return shading;
 }
 
+LensShading TunedLensShading::at(double kelvin, const cv::Size& frameSize, const std::optional<SensorArea>& area) const {
+    if (!area || area->coversWholeArray()) return at(kelvin, frameSize);
+    return lensShadingOverArea(at(kelvin, area->activeArray), *area, frameSize);
+}
+
+LensShadingSource::LensShadingSource(TunedLensShading tuned, const cv::Size& frameSize, std::optional<SensorArea> area)
+    : table_(tuned.at(kUnknownLightKelvin, frameSize, area)), tuned_(std::move(tuned)), frameSize_(frameSize),
+      area_(std::move(area)) {}
+
+bool LensShadingSource::follow(double kelvin) {
+    if (!tuned_ || !(kelvin > 0) || std::abs(1e6 / kelvin - 1e6 / kelvin_) <= kStepMired) return false;
+    table_ = tuned_->at(kelvin, frameSize_, area_);
+    kelvin_ = kelvin;
+    return true;
+}
+
 void validateColourTuning(const ColourTuning& tuning) {
     auto kelvinText = [](double k) { return std::to_string(static_cast<long>(std::lround(k))) + " K"; };
     auto checkTemperature = [&](double kelvin, double previous, const char* what) {

@@ -55,10 +55,41 @@ struct TunedLensShading {
     // temperature between the measured ones), each colour's gain 1 at the brightest cell, so
     // the white balance keeps its meaning at the centre of the lens.
     LensShading at(double kelvin, const cv::Size& imageSize) const;
+    // The same for frames read from `area` of the sensor (a cropped mode sees the middle of the
+    // table); no area: the frames cover the whole array. Throws std::invalid_argument for an
+    // area that cannot hold the frames.
+    LensShading at(double kelvin, const cv::Size& frameSize, const std::optional<SensorArea>& area) const;
 };
 
 // The light assumed where a tuning has no white-point curve: between tungsten and daylight.
 inline constexpr double kUnknownLightKelvin = 5000;
+
+// The primary lens's shading correction for a stream of frames: one measured table (a
+// recording's, `stereoisp shading`), or a tuning's tables, whose colour part was measured per
+// light and is followed frame by frame, as libcamera's ALSC follows its AWB. Owned by one
+// restorer; not thread-safe.
+class LensShadingSource {
+public:
+    // Implicit: a measured table is a source that never changes.
+    LensShadingSource(LensShading fixed) : table_(std::move(fixed)) {}
+    // The tuning's tables for frames of frameSize read from `area` of the sensor (nullopt: the
+    // whole array), starting at kUnknownLightKelvin.
+    LensShadingSource(TunedLensShading tuned, const cv::Size& frameSize, std::optional<SensorArea> area);
+
+    const LensShading& table() const { return table_; }
+    bool followsLight() const { return tuned_.has_value(); }
+    // The table for a light of `kelvin`: remade (and true returned) only when the light moved by
+    // more than kStepMired since the table was made; a measured table stays and returns false.
+    bool follow(double kelvin);
+    static constexpr double kStepMired = 5;
+
+private:
+    LensShading table_;
+    std::optional<TunedLensShading> tuned_;
+    cv::Size frameSize_;
+    std::optional<SensorArea> area_;
+    double kelvin_ = kUnknownLightKelvin;
+};
 
 struct ColourTuning {
     std::string source;                   // the file it was read from

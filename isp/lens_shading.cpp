@@ -17,6 +17,22 @@ std::string sizeText(const cv::Size& size) { return std::to_string(size.width) +
 // weights: linear between the two centres it lies between; in the outer half cells, where a
 // lens falls off fastest, a quadratic through the last three (a straight line from the last
 // two left the corners of a strong vignette 4 % short on a 16x12 table).
+struct Tap {
+    std::array<int, 3> cells;
+    std::array<float, 3> weights;
+};
+// u: the position along the axis in cell-centre units (0 = the first cell's centre).
+Tap tapAt(double u, int cells) {
+    if (cells >= 3 && (u < 0 || u > cells - 1)) {
+        const int first = u < 0 ? 0 : cells - 3;
+        const double t = u - first;  // Lagrange weights on first, first + 1, first + 2
+        return {{first, first + 1, first + 2},
+                {static_cast<float>((t - 1) * (t - 2) / 2), static_cast<float>(-t * (t - 2)), static_cast<float>(t * (t - 1) / 2)}};
+    }
+    const int lower = std::clamp(static_cast<int>(std::floor(u)), 0, cells - 2);
+    const double t = u - lower;
+    return {{lower, lower + 1, lower + 1}, {static_cast<float>(1 - t), static_cast<float>(t), 0.f}};
+}
 struct Taps {
     std::vector<std::array<int, 3>> cells;
     std::vector<std::array<float, 3>> weights;
@@ -24,19 +40,9 @@ struct Taps {
 Taps interpolationTaps(int pixels, int cells) {
     Taps taps{std::vector<std::array<int, 3>>(pixels), std::vector<std::array<float, 3>>(pixels)};
     for (int x = 0; x < pixels; ++x) {
-        const double u = (x + 0.5) * cells / pixels - 0.5;  // in cell-centre units
-        if (cells >= 3 && (u < 0 || u > cells - 1)) {
-            const int first = u < 0 ? 0 : cells - 3;
-            const double t = u - first;  // Lagrange weights on first, first + 1, first + 2
-            taps.cells[x] = {first, first + 1, first + 2};
-            taps.weights[x] = {static_cast<float>((t - 1) * (t - 2) / 2), static_cast<float>(-t * (t - 2)),
-                               static_cast<float>(t * (t - 1) / 2)};
-        } else {
-            const int lower = std::clamp(static_cast<int>(std::floor(u)), 0, cells - 2);
-            const double t = u - lower;
-            taps.cells[x] = {lower, lower + 1, lower + 1};
-            taps.weights[x] = {static_cast<float>(1 - t), static_cast<float>(t), 0.f};
-        }
+        const Tap tap = tapAt((x + 0.5) * cells / pixels - 0.5, cells);
+        taps.cells[x] = tap.cells;
+        taps.weights[x] = tap.weights;
     }
     return taps;
 }
@@ -108,6 +114,33 @@ cv::Mat lensShadingMosaicGains(const LensShading& shading, const BayerFormat& fo
         for (int x = 0; x < map.cols; ++x) out[x] = in[x][(x & 1) ? odd : even];
     }
     return gains;
+}
+
+LensShading lensShadingOverArea(const LensShading& whole, const SensorArea& area, const cv::Size& frameSize) {
+    validateLensShading(whole);
+    validateSensorArea(area, frameSize);
+    const cv::Size grid = whole.grid();
+    LensShading mapped;
+    mapped.imageSize = frameSize;
+    for (int c = 0; c < 3; ++c) mapped.gains[c] = cv::Mat(grid, CV_32FC1);
+    const float low = static_cast<float>(1 / kMaxLensShadingGain), high = static_cast<float>(kMaxLensShadingGain);
+    for (int i = 0; i < grid.height; ++i)
+        for (int j = 0; j < grid.width; ++j) {
+            // The new cell's centre on the array, then the whole table's gain there, interpolated as
+            // lensShadingGainMap does.
+            const cv::Point2d centre((j + 0.5) * frameSize.width / grid.width, (i + 0.5) * frameSize.height / grid.height);
+            const cv::Point2d onArray = area.arrayFraction(centre, frameSize);
+            const Tap across = tapAt(onArray.x * grid.width - 0.5, grid.width);
+            const Tap down = tapAt(onArray.y * grid.height - 0.5, grid.height);
+            for (int c = 0; c < 3; ++c) {
+                double gain = 0;
+                for (int a = 0; a < 3; ++a)
+                    for (int b = 0; b < 3; ++b)
+                        gain += down.weights[a] * across.weights[b] * whole.gains[c].at<float>(down.cells[a], across.cells[b]);
+                mapped.gains[c].at<float>(i, j) = std::clamp(static_cast<float>(gain), low, high);
+            }
+        }
+    return mapped;
 }
 
 LensShadingFit measureLensShading(const std::vector<cv::Mat>& flatFields, const BayerFormat& format,

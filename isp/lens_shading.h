@@ -17,6 +17,7 @@
 #include <opencv2/core.hpp>
 
 #include "isp/bayer_format.h"
+#include "isp/sensor_area.h"
 
 namespace stereoisp {
 
@@ -41,6 +42,11 @@ void validateLensShading(const LensShading& shading);
 cv::Mat lensShadingGainMap(const LensShading& shading);
 // Per mosaic sample the gain of its CFA colour (CV_32FC1, imageSize).
 cv::Mat lensShadingMosaicGains(const LensShading& shading, const BayerFormat& format);
+
+// A table measured over the sensor's whole active array (a tuning file's), for frames of
+// frameSize read from area's crop: the same grid of cells laid over the frame, each cell the
+// whole table's gain at its centre. Throws std::invalid_argument for an invalid table or area.
+LensShading lensShadingOverArea(const LensShading& whole, const SensorArea& area, const cv::Size& frameSize);
 
 // The table from captures of a flat field (normalised mosaics, CV_32FC1, all one size): per
 // colour the mean of each cell over every frame, and the gain that brings it to that colour's

@@ -19,6 +19,7 @@
 #include "isp/colour_tuning.h"
 #include "isp/lens_shading.h"
 #include "isp/noise.h"
+#include "isp/sensor_area.h"
 #include "isp/source_stats.h"
 #include "isp/stereo_rig.h"
 
@@ -44,6 +45,9 @@ struct SensorInfo {
     // Linear raw: the sensor's colour by light when the source knows it (a recording's header, a
     // rig's --tuning): the restorer takes the matrix for each frame's light.
     std::optional<ColourTuning> colourTuning;
+    // Where the primary's frames lie on its sensor, when the source knows (a sensor sub-device's
+    // crop, libcamera's ScalerCropMaximum, a recording's header): maps whole-array tables onto them.
+    std::optional<SensorArea> sensorArea;
 };
 
 struct Timestamp {

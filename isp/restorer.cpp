@@ -54,12 +54,12 @@ namespace {
 class LinearColourRestorer final : public Restorer {
 public:
     LinearColourRestorer(std::unique_ptr<Restorer> inner, bool fuse, const ColourMetadata& colour,
-                         std::optional<WhiteBalanceModel> automatic, std::optional<LensShading> shading,
+                         std::optional<WhiteBalanceModel> automatic, std::optional<LensShadingSource> shading,
                          std::optional<ColourTuning> tuning)
         : inner_(std::move(inner)), fuse_(fuse), colour_(colour), automatic_(std::move(automatic)),
           shading_(std::move(shading)), tuning_(std::move(tuning)) {
         if (shading_) {
-            shadingGains_ = lensShadingGainMap(*shading_);
+            shadingGains_ = lensShadingGainMap(shading_->table());
             colour_.lensShading = true;
         }
     }
@@ -68,20 +68,26 @@ public:
     std::optional<ColourMetadata> colourUsed() const override { return used_; }
 
     cv::Mat restore(const RestoreInput& in) override {
-        if (shading_ && in.primary.size() != shading_->imageSize)
-            throw std::invalid_argument("lens shading for " + std::to_string(shading_->imageSize.width) + "x" +
-                                        std::to_string(shading_->imageSize.height) + " frames, but a frame is " +
+        const cv::Size shadingSize = shading_ ? shading_->table().imageSize : cv::Size();
+        if (shading_ && in.primary.size() != shadingSize)
+            throw std::invalid_argument("lens shading for " + std::to_string(shadingSize.width) + "x" +
+                                        std::to_string(shadingSize.height) + " frames, but a frame is " +
                                         std::to_string(in.primary.cols) + "x" + std::to_string(in.primary.rows));
         ColourMetadata colour = colour_;
         if (automatic_) colour.whiteBalance = smoothedWhiteBalance(in.primary, in.format), colour.estimated = true;
         cv::Mat camera = restoreLinearRaw(*inner_, in.primary, fuse_ ? in.warped : nullptr, in.format, in.noise,
                                           colour.whiteBalance);
-        if (shading_) cv::multiply(camera, shadingGains_, camera);
         if (tuning_) {
             // The matrix measured nearest the light these gains balance.
             colour.colourTemperature = tuning_->colourTemperatureOf(colour.whiteBalance);
             colour.cameraToSrgb = tuning_->matrixAt(colour.colourTemperature);
+            // A tuning's colour shading follows that light too (the next estimate sees it).
+            if (shading_ && shading_->follow(colour.colourTemperature)) {
+                shadingGains_ = lensShadingGainMap(shading_->table());
+                shadingMosaicGains_.release();
+            }
         }
+        if (shading_) cv::multiply(camera, shadingGains_, camera);
         used_ = colour;
         return cameraToDisplay(camera, colour.cameraToSrgb);
     }
@@ -91,7 +97,7 @@ private:
     // gets steady gains (no flicker); a new light is followed within about 20 frames.
     std::array<double, 3> smoothedWhiteBalance(const cv::Mat& mosaic, const BayerFormat& format) {
         // The corners' colour shading would otherwise tint the estimate.
-        if (shading_ && shadingMosaicGains_.empty()) shadingMosaicGains_ = lensShadingMosaicGains(*shading_, format);
+        if (shading_ && shadingMosaicGains_.empty()) shadingMosaicGains_ = lensShadingMosaicGains(shading_->table(), format);
         auto estimate = automatic_->estimate(shading_ ? cv::Mat(mosaic.mul(shadingMosaicGains_)) : mosaic, format);
         // A sensor's lights lie near its white-point curve (libcamera's AWB searches along it).
         if (tuning_) estimate = tuning_->constrainedToCurve(estimate);
@@ -108,10 +114,10 @@ private:
     bool fuse_;
     ColourMetadata colour_;
     std::optional<WhiteBalanceModel> automatic_;
-    std::optional<LensShading> shading_;
+    std::optional<LensShadingSource> shading_;
     std::optional<ColourTuning> tuning_;
     cv::Mat shadingGains_;        // CV_32FC3, the frame's size
-    cv::Mat shadingMosaicGains_;  // CV_32FC1, per CFA sample; made at the first estimate
+    cv::Mat shadingMosaicGains_;  // CV_32FC1, per CFA sample; made at the first estimate after a new table
     std::array<double, 3> logGains_{0, 0, 0};
     uint64_t frames_ = 0;
     std::optional<ColourMetadata> used_;
@@ -148,7 +154,7 @@ cv::Mat restoreLinearRaw(Restorer& restorer, const cv::Mat& primary, const Warpe
 std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, bool fuse,
                                                    const ColourMetadata& colour,
                                                    std::optional<WhiteBalanceModel> automaticWhiteBalance,
-                                                   std::optional<LensShading> lensShading,
+                                                   std::optional<LensShadingSource> lensShading,
                                                    std::optional<ColourTuning> tuning) {
     return std::make_unique<LinearColourRestorer>(std::move(singleView), fuse, colour, std::move(automaticWhiteBalance),
                                                   std::move(lensShading), std::move(tuning));

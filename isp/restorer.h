@@ -65,11 +65,11 @@ cv::Mat restoreLinearRaw(Restorer& restorer, const cv::Mat& primary, const Warpe
 // inner restorer told how many views each pixel averages, then linearise, the primary lens's
 // shading gains (when given; the estimate of the white balance sees them too), colour matrix
 // (with a sensor `tuning`, the one for the light the gains balance; the estimated gains are then
-// kept near its white-point curve), gamma and tone.
+// kept near its white-point curve; a tuning's lens shading follows that light), gamma and tone.
 std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, bool fuse,
                                                    const ColourMetadata& colour,
                                                    std::optional<WhiteBalanceModel> automaticWhiteBalance,
-                                                   std::optional<LensShading> lensShading = std::nullopt,
+                                                   std::optional<LensShadingSource> lensShading = std::nullopt,
                                                    std::optional<ColourTuning> tuning = std::nullopt);
 
 // Single view: bilinear demosaic of the primary, no denoising.

@@ -50,6 +50,8 @@ v1::RecordingHeader headerForSensor(const SensorInfo& sensor, const RecorderOpti
     else header.clear_primary_lens_shading();
     if (sensor.secondaryLensShading) *header.mutable_secondary_lens_shading() = lensShadingToMessage(*sensor.secondaryLensShading);
     else header.clear_secondary_lens_shading();
+    if (sensor.sensorArea) *header.mutable_primary_sensor_area() = sensorAreaToMessage(*sensor.sensorArea);
+    else header.clear_primary_sensor_area();
     if (!options.provenance.empty()) header.set_provenance(options.provenance);
     header.set_created_by("stereoisp 0.1.0 recorder");
     header.set_created_wall_ns(wallNowNs());

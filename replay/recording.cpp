@@ -171,6 +171,27 @@ std::optional<LensShading> lensShadingFromMessage(const v1::LensShadingTable& me
     return shading;
 }
 
+v1::SensorAreaInfo sensorAreaToMessage(const SensorArea& area) {
+    v1::SensorAreaInfo message;
+    message.set_active_width(static_cast<uint32_t>(area.activeArray.width));
+    message.set_active_height(static_cast<uint32_t>(area.activeArray.height));
+    message.set_crop_x(static_cast<uint32_t>(area.crop.x));
+    message.set_crop_y(static_cast<uint32_t>(area.crop.y));
+    message.set_crop_width(static_cast<uint32_t>(area.crop.width));
+    message.set_crop_height(static_cast<uint32_t>(area.crop.height));
+    return message;
+}
+
+std::optional<SensorArea> sensorAreaFromMessage(const v1::SensorAreaInfo& message, const cv::Size& frameSize) {
+    if (message.ByteSizeLong() == 0) return std::nullopt;
+    // Sizes beyond int are refused by validateSensorArea once clamped here.
+    auto toInt = [](uint32_t v) { return static_cast<int>(std::min<uint32_t>(v, 1u << 20)); };
+    SensorArea area{{toInt(message.active_width()), toInt(message.active_height())},
+                    {toInt(message.crop_x()), toInt(message.crop_y()), toInt(message.crop_width()), toInt(message.crop_height())}};
+    validateSensorArea(area, frameSize);
+    return area;
+}
+
 v1::ColourTuningTable colourTuningToMessage(const ColourTuning& tuning) {
     v1::ColourTuningTable message;
     message.set_source(tuning.source);
@@ -271,6 +292,12 @@ SensorInfo sensorInfoFromHeader(const v1::RecordingHeader& header, const std::st
             throw RecordingError(file + ": lens shading describes " + std::to_string((*shading)->imageSize.width) + "x" +
                                  std::to_string((*shading)->imageSize.height) + ", the frames are " +
                                  std::to_string(sensor.width) + "x" + std::to_string(sensor.height));
+    try {
+        sensor.sensorArea = sensorAreaFromMessage(header.primary_sensor_area(),
+                                                  {static_cast<int>(sensor.width), static_cast<int>(sensor.height)});
+    } catch (const std::invalid_argument& e) {
+        throw RecordingError(file + ": " + e.what());
+    }
     if (header.calibration().has_rig()) {
         try {
             sensor.rig = rigFromMessage(header.calibration().rig());

@@ -60,6 +60,11 @@ std::optional<LensShading> lensShadingFromMessage(const v1::LensShadingTable& me
 v1::ColourTuningTable colourTuningToMessage(const ColourTuning& tuning);
 std::optional<ColourTuning> colourTuningFromMessage(const v1::ColourTuningTable& message);
 
+// Where frames lie on the sensor, in the schema and back; sensorAreaFromMessage returns nullopt
+// for an absent message and throws std::invalid_argument (validateSensorArea) for a bad one.
+v1::SensorAreaInfo sensorAreaToMessage(const SensorArea& area);
+std::optional<SensorArea> sensorAreaFromMessage(const v1::SensorAreaInfo& message, const cv::Size& frameSize);
+
 // The file header bytes: magic, size, CRC and the serialised header.
 std::string encodeFileHeader(const v1::RecordingHeader& header);
 // One record's bytes: record header and serialised payload.

@@ -7,6 +7,7 @@
 #include <thread>
 #include <time.h>
 
+#include <linux/v4l2-subdev.h>
 #include <linux/videodev2.h>
 #include <sys/mman.h>
 #include <fcntl.h>
@@ -103,6 +104,7 @@ void EmulatedV4l2::resetNegotiation(Device& device) {
     device.gain = device.frameGain = initialGain(device.spec);
     device.controlQueue.clear();
     device.renderedFactor = 1;
+    device.sensorMode = 0;
     if (!device.spec.fourccs.empty() && !device.spec.sizes.empty())
         setFormat(device, device.spec.fourccs.front(), device.spec.sizes.front().first, device.spec.sizes.front().second);
 }
@@ -388,10 +390,80 @@ int EmulatedV4l2::ioctl(int fd, unsigned long request, void* arg) {
     if (device->failed) return refuse(device->failErrno);
     const bool control = request == VIDIOC_QUERYCTRL || request == VIDIOC_G_CTRL || request == VIDIOC_S_CTRL ||
                          request == VIDIOC_G_EXT_CTRLS;
-    if (subdevice && !control) return refuse(ENOTTY);  // a sub-device does not stream
     // With the controls on a sub-device, the video node has none.
     if (!subdevice && control && !device->spec.controlSubdevice.empty()) return refuse(EINVAL);
+    if (subdevice && !control) return handleSubdevice(*device, request, arg);
     return handle(*device, request, arg);
+}
+
+std::vector<EmulatedSensor::Mode> EmulatedV4l2::sensorModes(const EmulatedSensor& spec) {
+    if (!spec.sensorModes.empty()) return spec.sensorModes;
+    std::vector<EmulatedSensor::Mode> modes;
+    for (const auto& [width, height] : spec.sizes) modes.push_back({width, height, cv::Rect({0, 0}, activeArray(spec))});
+    return modes;
+}
+
+cv::Size EmulatedV4l2::activeArray(const EmulatedSensor& spec) {
+    if (!spec.activeArray.empty()) return spec.activeArray;
+    cv::Size largest;
+    for (const auto& [width, height] : spec.sizes) largest = {std::max(largest.width, static_cast<int>(width)), std::max(largest.height, static_cast<int>(height))};
+    for (const auto& mode : spec.sensorModes) largest = {std::max(largest.width, mode.crop.br().x), std::max(largest.height, mode.crop.br().y)};
+    return largest;
+}
+
+int EmulatedV4l2::handleSubdevice(Device& d, unsigned long request, void* arg) {
+    const std::vector<EmulatedSensor::Mode> modes = sensorModes(d.spec);
+    // The bus carries the video node's Bayer order and depth (one format per emulated sensor).
+    const uint32_t code = d.spec.fourccs.empty() ? 0 : mediaBusCodeFor(*bayerFormatForV4l2(d.spec.fourccs.front()));
+    constexpr int kBorder = 8;  // the active array's offset in the native one
+    switch (request) {
+    case VIDIOC_SUBDEV_G_FMT:
+    case VIDIOC_SUBDEV_S_FMT: {
+        auto* fmt = static_cast<v4l2_subdev_format*>(arg);
+        if (fmt->pad != 0 || modes.empty()) return refuse(EINVAL);
+        std::size_t chosen = d.sensorMode;
+        if (request == VIDIOC_SUBDEV_S_FMT) {
+            if (d.streaming && fmt->which == V4L2_SUBDEV_FORMAT_ACTIVE) return refuse(EBUSY);
+            // As drivers do (v4l2_find_nearest_size): the mode nearest in size.
+            auto distance = [&](const EmulatedSensor::Mode& m) {
+                return std::abs(static_cast<long>(m.width) - fmt->format.width) + std::abs(static_cast<long>(m.height) - fmt->format.height);
+            };
+            chosen = 0;
+            for (std::size_t i = 1; i < modes.size(); ++i)
+                if (distance(modes[i]) < distance(modes[chosen])) chosen = i;
+            if (fmt->which == V4L2_SUBDEV_FORMAT_ACTIVE) d.sensorMode = chosen;
+        }
+        std::memset(&fmt->format, 0, sizeof fmt->format);
+        fmt->format.width = modes[chosen].width;
+        fmt->format.height = modes[chosen].height;
+        fmt->format.code = code;
+        fmt->format.field = V4L2_FIELD_NONE;
+        return 0;
+    }
+    case VIDIOC_SUBDEV_ENUM_FRAME_SIZE: {
+        auto* size = static_cast<v4l2_subdev_frame_size_enum*>(arg);
+        if (size->pad != 0 || size->code != code || size->index >= modes.size()) return refuse(EINVAL);
+        size->min_width = size->max_width = modes[size->index].width;
+        size->min_height = size->max_height = modes[size->index].height;
+        return 0;
+    }
+    case VIDIOC_SUBDEV_G_SELECTION: {
+        auto* sel = static_cast<v4l2_subdev_selection*>(arg);
+        if (!d.spec.reportsCrop || sel->pad != 0 || modes.empty()) return refuse(EINVAL);
+        const cv::Size array = activeArray(d.spec);
+        cv::Rect r;
+        switch (sel->target) {
+        case V4L2_SEL_TGT_CROP: r = modes[d.sensorMode].crop + cv::Point(kBorder, kBorder); break;
+        case V4L2_SEL_TGT_CROP_DEFAULT:
+        case V4L2_SEL_TGT_CROP_BOUNDS: r = cv::Rect({kBorder, kBorder}, array); break;
+        case V4L2_SEL_TGT_NATIVE_SIZE: r = cv::Rect({0, 0}, array + cv::Size(2 * kBorder, 2 * kBorder)); break;
+        default: return refuse(EINVAL);
+        }
+        sel->r = {r.x, r.y, static_cast<uint32_t>(r.width), static_cast<uint32_t>(r.height)};
+        return 0;
+    }
+    default: return refuse(ENOTTY);  // a sub-device does not stream
+    }
 }
 
 int EmulatedV4l2::handle(Device& d, unsigned long request, void* arg) {
@@ -608,6 +680,13 @@ int EmulatedV4l2::handle(Device& d, unsigned long request, void* arg) {
         if (*static_cast<int*>(arg) != static_cast<int>(type)) return refuse(EINVAL);
         if (request == VIDIOC_STREAMON) {
             if (d.buffers.empty()) return refuse(EINVAL);
+            if (!d.spec.controlSubdevice.empty()) {  // media link validation: the sensor's pad must match
+                const EmulatedSensor::Mode mode = sensorModes(d.spec)[d.sensorMode];
+                const uint32_t padCode = mediaBusCodeFor(*bayerFormatForV4l2(d.spec.fourccs.front()));
+                if (mode.width != d.width || mode.height != d.height ||
+                    mediaBusCodeFor(*bayerFormatForV4l2(d.fourcc)) != padCode)
+                    return refuse(EPIPE);
+            }
             if (!d.streaming) streamOn(d, monotonicNs());
         } else {
             d.streaming = false;

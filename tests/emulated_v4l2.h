@@ -64,6 +64,20 @@ struct EmulatedSensor {
     // boards (Raspberry Pi 5, RK3588): the video node then has none.
     std::string controlSubdevice;             // e.g. /dev/v4l-subdev0; empty: on the video node
     std::string subdeviceName = "imx219 10-0010";
+    // The sub-device's modes (pad formats), each read from a crop of the active pixel array (in
+    // its coordinates) and binned or scaled to its size, as a sensor driver has them. Empty: one
+    // mode per entry of `sizes`, each reading the whole array. The pad starts in the first mode,
+    // S_FMT picks the nearest, and the video node then streams only in its pad's size and Bayer
+    // order and depth: otherwise STREAMON fails link validation (EPIPE), as on a media-controller
+    // board. The active array lies at (8, 8) of the native one (an IMX219's left and top
+    // borders); empty activeArray: the largest mode's size.
+    struct Mode {
+        unsigned width = 0, height = 0;
+        cv::Rect crop;
+    };
+    std::vector<Mode> sensorModes;
+    cv::Size activeArray;
+    bool reportsCrop = true;                  // G_SELECTION answered (CROP, CROP_DEFAULT, ...)
     // Frame clocks: free-running sensors tick on a clock shared by the emulation, offset by
     // phaseNs, so the skew between two of them is exactly the phase difference. Triggered
     // sensors tick together once all triggered ones stream, sequence numbers counting
@@ -142,6 +156,7 @@ private:
         std::size_t stride = 0, sizeimage = 0;
         double fps = 0;
         int32_t exposure = 100, gain = 16;
+        std::size_t sensorMode = 0;  // the sub-device pad's mode (an index into sensorModes())
         // Control values on their way to the frames: (first frame that has them, exposure, gain).
         std::deque<std::tuple<uint64_t, int32_t, int32_t>> controlQueue;
         int32_t frameExposure = 100, frameGain = 16;
@@ -176,6 +191,9 @@ private:
     const Device* byPath(const std::string& path) const;
     void refreshPresence(Device& device);
     int handle(Device& device, unsigned long request, void* arg);
+    int handleSubdevice(Device& device, unsigned long request, void* arg);
+    static std::vector<EmulatedSensor::Mode> sensorModes(const EmulatedSensor& spec);
+    static cv::Size activeArray(const EmulatedSensor& spec);
 
     void streamOn(Device& device, int64_t nowNs);
 

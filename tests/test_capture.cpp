@@ -763,6 +763,72 @@ TEST(PairedCameras, AutoExposureDrivesSensorsThroughTheirSubdevices) {
               std::string::npos);
 }
 
+// An IMX219 on a media-controller board, as its driver describes it: four modes, each reading a
+// crop of the 3280x2464 active array (the 640x480 one the middle 1280x960, binned).
+EmulatedSensor mediaControllerImx219(const std::string& path, const std::string& subdevice) {
+    EmulatedSensor spec = sensor(path);
+    spec.sizes = {{640, 480}, {1640, 1232}, {1920, 1080}, {3280, 2464}};
+    spec.controlSubdevice = subdevice;
+    spec.activeArray = {3280, 2464};
+    spec.sensorModes = {{3280, 2464, {0, 0, 3280, 2464}},
+                        {1920, 1080, {680, 692, 1920, 1080}},
+                        {1640, 1232, {0, 0, 3280, 2464}},
+                        {640, 480, {1008, 760, 1280, 960}}};
+    return spec;
+}
+
+// The sensor's pad picks its mode: stereoispd sets it to the capture size (the video node alone
+// fails link validation) and reads where the mode's frames lie on the sensor.
+TEST(EmulatedCapture, AMediaControllerSensorIsSetToTheModeAndReportsItsCrop) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    devices->add(mediaControllerImx219("/dev/video0", "/dev/v4l-subdev0"));
+    CameraRequest vga = request("RGGB10", 640, 480);
+    // Without the sensor named, its pad stays in its full-array mode: streaming is refused.
+    const std::string unset = errorOf([&] { V4l2Camera camera(devices, "/dev/video0", vga); });
+    EXPECT_NE(unset.find("VIDIOC_STREAMON failed: the media pipeline's pad formats do not match the capture format "
+                         "640x480 RGGB10"),
+              std::string::npos)
+        << unset;
+    EXPECT_NE(unset.find("--v4l2-controls"), std::string::npos) << unset;
+    vga.controlSubdevice = "/dev/v4l-subdev0";
+    {
+        V4l2Camera camera(devices, "/dev/video0", vga);
+        ASSERT_TRUE(camera.sensorArea());
+        EXPECT_EQ(*camera.sensorArea(), (SensorArea{{3280, 2464}, {1008, 760, 1280, 960}}));
+        EXPECT_EQ(nextFrame(camera).samples.size(), 640u * 480u);
+    }
+    CameraRequest full = request("RGGB10", 1640, 1232);
+    full.controlSubdevice = "/dev/v4l-subdev0";
+    {
+        V4l2Camera camera(devices, "/dev/video0", full);
+        ASSERT_TRUE(camera.sensorArea());
+        EXPECT_TRUE(camera.sensorArea()->coversWholeArray()) << "binned, the whole array";
+    }
+    CameraRequest odd = request("RGGB10", 1000, 700);
+    odd.controlSubdevice = "/dev/v4l-subdev0";
+    const std::string noMode = errorOf([&] { V4l2Camera camera(devices, "/dev/video0", odd); });
+    EXPECT_NE(noMode.find("/dev/video0: the sensor /dev/v4l-subdev0 has no 1000x700 RGGB10 mode; it offered 640x480 "
+                          "RGGB10 (its modes at this format: 3280x2464, 1920x1080, 1640x1232, 640x480)"),
+              std::string::npos)
+        << noMode;
+}
+
+// The rig's source knows where the primary's frames lie, so a recording of it and the
+// tuning's lens shading do too.
+TEST(PairedCameras, TheSourceCarriesThePrimarysSensorArea) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    for (int i = 0; i < 2; ++i)
+        devices->add(mediaControllerImx219("/dev/video" + std::to_string(i), "/dev/v4l-subdev" + std::to_string(i)));
+    const char* args[] = {"x", "--source", "v4l2:/dev/video0,/dev/video1", "--width", "640", "--height", "480",
+                          "--v4l2-controls", "/dev/v4l-subdev0,/dev/v4l-subdev1", "--auto-exposure", "off"};
+    CommandLine cli("x", sourceOptionSpecs());
+    cli.parse(11, args);
+    auto source = makeSource(parseSourceConfig(cli), devices);
+    ASSERT_TRUE(source->sensor().sensorArea);
+    EXPECT_EQ(source->sensor().sensorArea->crop, cv::Rect(1008, 760, 1280, 960));
+    EXPECT_EQ(source->next()->primary.samples.size(), 640u * 480u);
+}
+
 TEST(PairedCameras, AutoExposureDrivesTwoCsi2SensorsThroughTheirGainLaw) {
     auto devices = imx219Sensors(0.25);  // dim: 20 ms at unity are not enough
     CameraRequest driven = drivenRequest();

@@ -140,6 +140,73 @@ TEST(ColourTuning, TheShippedImx219TuningsLensShadingBrightensTheCornersAtItsStr
     EXPECT_NE(cv::norm(warm.gains[0], cool.gains[0]), 0.0);
 }
 
+// An IMX219's 1080p mode reads the middle 1920x1080 of its 3280x2464 array: the tuning's table,
+// made for the whole array, must be mapped onto it, or its frames' edges get the lens corners'
+// gains (about twice what they need).
+TEST(ColourTuning, TheTuningsLensShadingFollowsACroppedMode) {
+    const ColourTuning tuning = readRaspberryPiTuning(findTuningFile("imx219"));
+    const TunedLensShading& alsc = *tuning.lensShading;
+    const SensorArea mode1080p{{3280, 2464}, {680, 692, 1920, 1080}};
+    const LensShading whole = alsc.at(5000, {1920, 1080});  // as if the frames were the whole array
+    const LensShading cropped = alsc.at(5000, {1920, 1080}, mode1080p);
+    double wholeMax = 0, croppedMax = 0;
+    cv::minMaxLoc(whole.gains[1], nullptr, &wholeMax);
+    cv::minMaxLoc(cropped.gains[1], nullptr, &croppedMax);
+    EXPECT_GT(wholeMax, 1.8);
+    EXPECT_LT(croppedMax, 1 + 0.5 * (wholeMax - 1)) << "the middle of the lens falls off far less";
+    // Mapped: the crop's corner is the whole table's gain at that point of the array.
+    const cv::Mat wholeMap = lensShadingGainMap(alsc.at(5000, {3280, 2464}));
+    const float atCropCorner = wholeMap.at<cv::Vec3f>(692, 680)[1];
+    EXPECT_NEAR(lensShadingGainMap(cropped).at<cv::Vec3f>(0, 0)[1], atCropCorner, 0.02 * atCropCorner);
+    // A mode reading the whole array, binned: the table as it was.
+    const LensShading binned = alsc.at(5000, {1640, 1232}, SensorArea{{3280, 2464}, {0, 0, 3280, 2464}});
+    EXPECT_EQ(cv::norm(binned.gains[0], alsc.at(5000, {1640, 1232}).gains[0], cv::NORM_INF), 0.0);
+}
+
+// The tuning's colour shading was measured per light; the restorer follows each frame's light
+// (the one its white balance implies), as libcamera's ALSC follows its AWB: a grey card under
+// tungsten, shaded as the tuning says the lens shades tungsten light, comes out grey to the
+// corners; the 5000 K tables alone leave the corners tinted.
+TEST(ColourTuning, TheTuningsColourShadingFollowsTheLight) {
+    const ColourTuning tuning = readRaspberryPiTuning(findTuningFile("imx219"));
+    const TunedLensShading& alsc = *tuning.lensShading;
+    const cv::Size frame(320, 240);
+    LensShadingSource source(alsc, frame, std::nullopt);
+    EXPECT_TRUE(source.followsLight());
+    EXPECT_FALSE(source.follow(5020)) << "within 5 mired of 5000 K: the table stays";
+    ASSERT_TRUE(source.follow(3000));
+    EXPECT_EQ(cv::norm(source.table().gains[0], alsc.at(3000, frame).gains[0], cv::NORM_INF), 0.0);
+    LensShadingSource measured(alsc.at(3000, frame));
+    EXPECT_FALSE(measured.follow(6000)) << "a measured table does not change";
+
+    const double kelvin = 3000;
+    const std::array<double, 3> wb = tuning.whiteBalanceAt(kelvin);
+    const cv::Mat gains = lensShadingGainMap(alsc.at(kelvin, frame));
+    cv::Mat camera(frame, CV_32FC3);
+    for (int y = 0; y < frame.height; ++y)
+        for (int x = 0; x < frame.width; ++x)
+            for (int c = 0; c < 3; ++c)
+                camera.at<cv::Vec3f>(y, x)[c] = static_cast<float>(0.3 / wb[c] / gains.at<cv::Vec3f>(y, x)[c]);
+    const BayerFormat format(BayerFormat::Order::RGGB, 10);
+    const cv::Mat mosaic = mosaicFromRgb(camera, format);
+    ColourMetadata colour;
+    colour.whiteBalance = wb;
+    auto restoreWith = [&](LensShadingSource shading) {
+        auto restorer = makeLinearColourRestorer(makeBilinearRestorer(), false, colour, std::nullopt, shading, tuning);
+        return restorer->restore({mosaic, nullptr, format, {}});
+    };
+    // Red against green near a corner (clear of the demosaic's border) and at the centre.
+    auto cornerTint = [](const cv::Mat& rgb) {
+        const cv::Vec3f corner = rgb.at<cv::Vec3f>(4, 4), centre = rgb.at<cv::Vec3f>(rgb.rows / 2, rgb.cols / 2);
+        return std::abs(std::log((corner[0] / corner[1]) / (centre[0] / centre[1]))) +
+               std::abs(std::log((corner[2] / corner[1]) / (centre[2] / centre[1])));
+    };
+    const double following = cornerTint(restoreWith(LensShadingSource(alsc, frame, std::nullopt)));
+    const double at5000 = cornerTint(restoreWith(LensShadingSource(alsc.at(kUnknownLightKelvin, frame))));
+    EXPECT_LT(following, 0.01) << following;
+    EXPECT_GT(at5000, 3 * following) << "following " << following << ", the 5000 K tables " << at5000;
+}
+
 TEST(ColourTuning, FilesThatCannotBeUsedAreRefusedByFileAndProblem) {
     TempDir dir;
     auto refused = [&](const std::string& name, const std::string& text) {

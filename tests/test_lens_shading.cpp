@@ -171,3 +171,53 @@ TEST(LensShading, TheLinearColourRestorerCorrectsTheCornersAndSaysSo) {
     EXPECT_NE(errorOf([&] { corrected->restore({small, nullptr, kFormat, noNoise}); }).find("a frame is 64x48"),
               std::string::npos);
 }
+
+// A table over the whole sensor, mapped onto a cropped mode's frames: each frame's cell gets
+// the whole table's gain where it lies on the sensor (a 640x480 mode reading the middle
+// 1280x960 of a 3280x2464 array sees the middle of the lens, not its corners).
+TEST(LensShading, AWholeSensorTableMapsOntoACroppedMode) {
+    const cv::Size array(3280, 2464), grid(16, 12);
+    // A vignette in the array's fractions: 1 in the middle, 3 in the corners.
+    auto vignette = [](double u, double v) { return 1 + 4 * ((u - 0.5) * (u - 0.5) + (v - 0.5) * (v - 0.5)); };
+    LensShading whole;
+    whole.imageSize = array;
+    for (int c = 0; c < 3; ++c) {
+        whole.gains[c] = cv::Mat(grid, CV_32FC1);
+        for (int i = 0; i < grid.height; ++i)
+            for (int j = 0; j < grid.width; ++j)
+                whole.gains[c].at<float>(i, j) = static_cast<float>((1 + 0.1 * c) * vignette((j + 0.5) / grid.width, (i + 0.5) / grid.height));
+    }
+    const SensorArea area{array, {1008, 760, 1280, 960}};
+    const cv::Size frame(640, 480);
+    const LensShading mapped = lensShadingOverArea(whole, area, frame);
+    EXPECT_EQ(mapped.imageSize, frame);
+    ASSERT_EQ(mapped.grid(), grid);
+    // Each cell is the whole table's gain (as its full-resolution map has it) where the cell's
+    // centre lies on the array, and so within the table's own interpolation error (about 0.01
+    // for this steep vignette on 16x12 cells) of the vignette there.
+    const cv::Mat wholeMap = lensShadingGainMap(whole);
+    double worstAgainstMap = 0, worstAgainstVignette = 0;
+    for (int c = 0; c < 3; ++c)
+        for (int i = 0; i < grid.height; ++i)
+            for (int j = 0; j < grid.width; ++j) {
+                const cv::Point2d onArray = area.arrayFraction({(j + 0.5) * 40, (i + 0.5) * 40}, frame);
+                const int x = static_cast<int>(std::floor(onArray.x * array.width)), y = static_cast<int>(std::floor(onArray.y * array.height));
+                const double gain = mapped.gains[c].at<float>(i, j);
+                worstAgainstMap = std::max(worstAgainstMap, std::abs(gain - wholeMap.at<cv::Vec3f>(y, x)[c]));
+                worstAgainstVignette = std::max(worstAgainstVignette, std::abs(gain - (1 + 0.1 * c) * vignette(onArray.x, onArray.y)));
+            }
+    EXPECT_LT(worstAgainstMap, 1e-3);
+    EXPECT_LT(worstAgainstVignette, 0.02);
+    // The frame's corner pixel: the crop's corner of the lens, far from the lens's own corner.
+    const cv::Vec3f corner = lensShadingGainMap(mapped).at<cv::Vec3f>(0, 0);
+    const cv::Point2d cropCorner = area.arrayFraction({0.5, 0.5}, frame);
+    EXPECT_NEAR(corner[1], 1.1 * vignette(cropCorner.x, cropCorner.y), 0.03);
+    EXPECT_LT(corner[1], 1.5) << "the unmapped table puts " << lensShadingGainMap(whole).at<cv::Vec3f>(0, 0)[1]
+                              << " there";
+    // The whole array at a binned size: the same table.
+    const LensShading binned = lensShadingOverArea(whole, SensorArea{array, {{0, 0}, array}}, {1640, 1232});
+    EXPECT_LT(cv::norm(binned.gains[2], whole.gains[2], cv::NORM_INF), 1e-4);
+
+    EXPECT_THROW(lensShadingOverArea(whole, SensorArea{array, {3000, 760, 1280, 960}}, frame), std::invalid_argument);
+    EXPECT_THROW(lensShadingOverArea(whole, area, {1920, 1080}), std::invalid_argument) << "frames bigger than the crop";
+}

@@ -3,6 +3,7 @@
 
 #include "common/byte_order.h"
 #include "recording_fixture.h"
+#include "replay/recorder.h"
 
 using namespace stereoisp;
 using namespace stereoisp::fixtures;
@@ -281,4 +282,43 @@ TEST(Recording, LensShadingTablesRoundTripAndBadOnesAreNamed) {
     v1::RecordingHeader otherSize = header;
     otherSize.mutable_primary_lens_shading()->set_image_width(32);
     EXPECT_NE(refusal(otherSize).find("lens shading describes 32x8, the frames are 16x8"), std::string::npos);
+}
+
+// Where the primary's frames lie on the sensor travels in the header (through the recorder's
+// header too); a crop that cannot hold the frames refuses the recording by name.
+TEST(Recording, TheSensorAreaRoundTripsAndABadOneIsNamed) {
+    TempDir dir;
+    SensorInfo sensor = RecordingReader([&] {
+        writeFile(dir / "plain.sisp", encodeFileHeader(smallHeader()) + encodeRecord(smallRecord(0)));
+        return dir / "plain.sisp";
+    }()).sensor();
+    EXPECT_FALSE(sensor.sensorArea) << "absent: unknown";
+    sensor.sensorArea = SensorArea{{3280, 2464}, {1008, 760, 32, 16}};  // frames 16x8, binned 2x2
+    v1::RecordingHeader header = headerForSensor(sensor, {});
+    writeFile(dir / "a.sisp", encodeFileHeader(header) + encodeRecord(smallRecord(0)));
+    RecordingReader reader(dir / "a.sisp");
+    ASSERT_TRUE(reader.sensor().sensorArea);
+    EXPECT_EQ(*reader.sensor().sensorArea, *sensor.sensorArea);
+
+    v1::RecordingHeader outside = header;
+    outside.mutable_primary_sensor_area()->set_crop_x(3270);
+    writeFile(dir / "bad.sisp", encodeFileHeader(outside) + encodeRecord(smallRecord(0)));
+    try {
+        RecordingReader broken(dir / "bad.sisp");
+        FAIL() << "a crop beyond the array was accepted";
+    } catch (const RecordingError& e) {
+        EXPECT_NE(std::string(e.what()).find("bad.sisp: sensor area: the crop 32x16 at (3270, 760) of 3280x2464 is not "
+                                             "inside the active array"),
+                  std::string::npos)
+            << e.what();
+    }
+    v1::RecordingHeader upscaled = header;
+    upscaled.mutable_primary_sensor_area()->set_crop_width(8);
+    writeFile(dir / "bad.sisp", encodeFileHeader(upscaled) + encodeRecord(smallRecord(0)));
+    try {
+        RecordingReader broken(dir / "bad.sisp");
+        FAIL() << "frames larger than their crop were accepted";
+    } catch (const RecordingError& e) {
+        EXPECT_NE(std::string(e.what()).find("16x8 frames from a 8x16 crop"), std::string::npos) << e.what();
+    }
 }

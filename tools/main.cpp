@@ -191,6 +191,8 @@ int infoCommand(int argc, char** argv) {
             std::cout << "lens shading: " << camera << ", " << (*shading)->grid().width << "x" << (*shading)->grid().height
                       << " cells, largest gain " << largest << "\n";
         }
+    if (sensor.sensorArea)
+        std::cout << "sensor area: " << sensor.sensorArea->toString() << " (the primary's frames on its sensor)\n";
     if (sensor.rig)
         std::cout << "rig:         calibrated, rectified focal " << sensor.rig->focal() << " px, baseline "
                   << sensor.rig->baseline() << " m\n";
