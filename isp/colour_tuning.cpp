@@ -70,6 +70,7 @@ const cv::Matx33d kXyzToSrgb(3.2404542, -1.5371385, -0.4985314, -0.9692660, 1.87
 // Bradford's cone response matrix, for adapting one white to another.
 const cv::Matx33d kBradford(0.8951, 0.2664, -0.1614, -0.7502, 1.7135, 0.0367, 0.0389, -0.0685, 1.0296);
 constexpr double kD65x = 0.31271, kD65y = 0.32902;
+constexpr double kD50x = 0.34567, kD50y = 0.35850;  // the profile connection space's white (DNG ForwardMatrix)
 
 cv::Matx33d bradfordToD65(double x, double y) {
     const cv::Vec3d from = kBradford * whiteXyz(x, y), to = kBradford * whiteXyz(kD65x, kD65y);
@@ -190,6 +191,46 @@ std::optional<IlluminantCalibration> exifLightSource(int code) {
     return std::nullopt;
 }
 
+CalibratedColour colourOfCalibration(const IlluminantCalibration& c, const std::string& source) {
+    auto fail = [&](const std::string& why) { return TuningError(source + ": " + why); };
+    const std::string light = std::to_string(static_cast<int>(std::lround(c.kelvin))) + " K";
+    for (double v : c.xyzToCamera.val)
+        if (!std::isfinite(v)) throw fail("the colour matrix for " + light + " holds a non-finite value");
+    if (!(c.y > 0) || std::abs(cv::determinant(c.xyzToCamera)) < 1e-12)
+        throw fail("the colour matrix for " + light + " is singular");
+    // The camera's response to the light's white: its white point, and the gains balancing it.
+    const cv::Vec3d white = whiteXyz(c.x, c.y);
+    const cv::Vec3d neutral = c.xyzToCamera * white;
+    if (!(neutral[0] > 0 && neutral[1] > 0 && neutral[2] > 0))
+        throw fail("the colour matrix for " + light + " gives a white a non-positive camera response");
+    const cv::Vec3d balanced = neutral / neutral[1];
+    // White-balanced camera RGB -> the light's XYZ -> adapted to D65 -> linear sRGB.
+    cv::Matx33d matrix = kXyzToSrgb * bradfordToD65(c.x, c.y) * c.xyzToCamera.inv() * cv::Matx33d::diag(balanced);
+    if (c.forwardMatrix) {
+        const cv::Matx33d& forward = *c.forwardMatrix;
+        for (double v : forward.val)
+            if (!std::isfinite(v)) throw fail("the forward matrix for " + light + " holds a non-finite value");
+        if (std::abs(cv::determinant(forward)) < 1e-12 || std::abs(cv::determinant(c.cameraCalibration)) < 1e-12)
+            throw fail("the forward matrix for " + light + " is singular");
+        // DNG: camera -> XYZ(D50) = ForwardMatrix x D x CameraCalibration^-1, D balancing the
+        // reference neutral; our input is already balanced (camera / white point).
+        const cv::Matx33d toReference = c.cameraCalibration.inv();
+        const cv::Vec3d reference = toReference * balanced;
+        if (!(reference[0] > 0 && reference[1] > 0 && reference[2] > 0))
+            throw fail("the camera calibration for " + light + " gives a white a non-positive response");
+        matrix = kXyzToSrgb * bradfordToD65(kD50x, kD50y) * forward *
+                 cv::Matx33d::diag({1 / reference[0], 1 / reference[1], 1 / reference[2]}) * toReference *
+                 cv::Matx33d::diag(balanced);
+    }
+    // Rows scaled to sum to 1, so that balanced white stays white (they do up to rounding).
+    for (int i = 0; i < 3; ++i) {
+        const double sum = matrix(i, 0) + matrix(i, 1) + matrix(i, 2);
+        if (!(std::abs(sum) > 1e-9)) throw fail("the colour matrix for " + light + " renders white as black");
+        for (int j = 0; j < 3; ++j) matrix(i, j) /= sum;
+    }
+    return {{c.kelvin, balanced[0], balanced[2]}, matrix};
+}
+
 ColourTuning tuningFromCalibrations(std::vector<IlluminantCalibration> calibrations, const std::string& source) {
     auto fail = [&](const std::string& why) { return TuningError(source + ": " + why); };
     if (calibrations.size() < 2) throw fail("two or more colour calibrations are needed for a tuning");
@@ -200,30 +241,12 @@ ColourTuning tuningFromCalibrations(std::vector<IlluminantCalibration> calibrati
     tuning.whitePointsAreLocus = false;
     tuning.interpolateInMired = true;
     for (const IlluminantCalibration& c : calibrations) {
-        const std::string light = std::to_string(static_cast<int>(std::lround(c.kelvin))) + " K";
-        for (double v : c.xyzToCamera.val)
-            if (!std::isfinite(v)) throw fail("the colour matrix for " + light + " holds a non-finite value");
-        if (!(c.y > 0) || std::abs(cv::determinant(c.xyzToCamera)) < 1e-12)
-            throw fail("the colour matrix for " + light + " is singular");
+        const CalibratedColour colour = colourOfCalibration(c, source);
         if (!tuning.whitePoints.empty() && c.kelvin <= tuning.whitePoints.back().kelvin)
-            throw fail("two colour calibrations are for the same light (" + light + ")");
-        // The camera's response to the light's white: its white point, and the gains balancing it.
-        const cv::Vec3d white = whiteXyz(c.x, c.y);
-        const cv::Vec3d neutral = c.xyzToCamera * white;
-        if (!(neutral[0] > 0 && neutral[1] > 0 && neutral[2] > 0))
-            throw fail("the colour matrix for " + light + " gives a white a non-positive camera response");
-        const cv::Vec3d balanced = neutral / neutral[1];
-        // White-balanced camera RGB -> the light's XYZ -> adapted to D65 -> linear sRGB; rows
-        // scaled to sum to 1, so that balanced white stays white (they do up to rounding).
-        cv::Matx33d matrix = kXyzToSrgb * bradfordToD65(c.x, c.y) * c.xyzToCamera.inv() *
-                             cv::Matx33d::diag(balanced);
-        for (int i = 0; i < 3; ++i) {
-            const double sum = matrix(i, 0) + matrix(i, 1) + matrix(i, 2);
-            if (!(std::abs(sum) > 1e-9)) throw fail("the colour matrix for " + light + " renders white as black");
-            for (int j = 0; j < 3; ++j) matrix(i, j) /= sum;
-        }
-        tuning.whitePoints.push_back({c.kelvin, balanced[0], balanced[2]});
-        tuning.matrices.push_back({c.kelvin, matrix});
+            throw fail("two colour calibrations are for the same light (" +
+                       std::to_string(static_cast<int>(std::lround(c.kelvin))) + " K)");
+        tuning.whitePoints.push_back(colour.whitePoint);
+        tuning.matrices.push_back({c.kelvin, colour.cameraToSrgb});
     }
     return tuning;
 }

@@ -132,11 +132,17 @@ struct ColourTuning {
 void validateColourTuning(const ColourTuning& tuning);
 
 // A colour calibration under one light, as a DNG gives it (ColorMatrix1 / 2 with
-// CalibrationIlluminant1 / 2).
+// CalibrationIlluminant1 / 2, ForwardMatrix1 / 2 where the file has them).
 struct IlluminantCalibration {
     double kelvin = 0;        // the light's correlated colour temperature
     double x = 0, y = 0;      // the CIE 1931 xy chromaticity of its white
-    cv::Matx33d xyzToCamera;  // CIE XYZ -> camera RGB, not white-balanced (the DNG's ColorMatrix)
+    cv::Matx33d xyzToCamera;  // CIE XYZ -> camera RGB, not white-balanced (ColorMatrix, CameraCalibration applied)
+    // White-balanced reference camera RGB -> CIE XYZ under D50 (the DNG's ForwardMatrix). Phones
+    // and Adobe's profiles state it; it is fitted for this direction, where the inverse of
+    // ColorMatrix (fitted for the other) is an approximation: preferred when present, as the DNG
+    // specification does. Its white point still comes from xyzToCamera.
+    std::optional<cv::Matx33d> forwardMatrix;
+    cv::Matx33d cameraCalibration = cv::Matx33d::eye();  // the DNG's CameraCalibration (per unit)
 };
 
 // The light of an EXIF LightSource code (DNG CalibrationIlluminant: 17 standard light A, 21
@@ -144,9 +150,18 @@ struct IlluminantCalibration {
 // for 0 (unknown), 255 (other) and codes without a defined light (e.g. 4 flash is taken as D55).
 std::optional<IlluminantCalibration> exifLightSource(int code);
 
+// One calibration's white point and white-balanced camera RGB -> linear sRGB matrix (rows
+// summing to 1); throws TuningError naming `source` for singular or non-finite matrices.
+struct CalibratedColour {
+    WhitePoint whitePoint;
+    cv::Matx33d cameraToSrgb;
+};
+CalibratedColour colourOfCalibration(const IlluminantCalibration& calibration, const std::string& source);
+
 // The tuning two or more calibrations imply: under each light, the camera's white point and the
-// matrix rendering white-balanced camera RGB to linear sRGB (the light's white adapted to D65's
-// by Bradford's transform), interpolated in mired; the white points are not a locus. Throws
+// matrix rendering white-balanced camera RGB to linear sRGB (from the forward matrix and D50 where
+// given, else from the inverse colour matrix and the light's white, adapted to D65's by
+// Bradford's transform), interpolated in mired; the white points are not a locus. Throws
 // TuningError naming `source` for fewer than two calibrations, two of one temperature, or a
 // singular or non-finite matrix.
 ColourTuning tuningFromCalibrations(std::vector<IlluminantCalibration> calibrations, const std::string& source);

@@ -89,6 +89,9 @@ std::string encode(const RawStill& still) {
         out.put(c.x);
         out.put(c.y);
         out.put(c.xyzToCamera);
+        out.put(c.cameraCalibration);
+        out.put(c.forwardMatrix.has_value());
+        if (c.forwardMatrix) out.put(*c.forwardMatrix);
     }
     out.putBytes(still.calibrationNote.data(), still.calibrationNote.size());
     out.put(still.gainMaps);
@@ -133,6 +136,8 @@ RawStill decode(const std::string& bytes, const std::string& name) {
         c.x = in.get<double>();
         c.y = in.get<double>();
         c.xyzToCamera = in.get<cv::Matx33d>();
+        c.cameraCalibration = in.get<cv::Matx33d>();
+        if (in.get<bool>()) c.forwardMatrix = in.get<cv::Matx33d>();
         still.calibrations.push_back(c);
     }
     const char* calibrationNote = in.getBytes(size);
@@ -298,11 +303,12 @@ RawStill decodeRawStillInProcess(const void* bytes, std::size_t size, const std:
     // LibRaw 0.20 fills the values but not parsedfields: a matrix of zeros is an absent one.
     for (int i = 0; i < 2; ++i) {
         const libraw_dng_color_t& dng = d.color.dng_color[i];
-        cv::Matx33d colorMatrix, calibration;
+        cv::Matx33d colorMatrix, calibration, forward;
         for (int r = 0; r < 3; ++r)
             for (int c = 0; c < 3; ++c) {
                 colorMatrix(r, c) = dng.colormatrix[r][c];
                 calibration(r, c) = dng.calibration[r][c];
+                forward(r, c) = dng.forwardmatrix[r][c];  // XYZ row, camera column, as the tag stores it
             }
         if (cv::norm(colorMatrix) == 0) continue;
         std::optional<IlluminantCalibration> light = exifLightSource(dng.illuminant);
@@ -315,6 +321,8 @@ RawStill decodeRawStillInProcess(const void* bytes, std::size_t size, const std:
         // CameraCalibration (a per-unit correction of the model's matrix), where the file has one.
         const bool calibrated = std::abs(cv::determinant(calibration)) > 1e-9;
         light->xyzToCamera = calibrated ? calibration * colorMatrix : colorMatrix;
+        if (calibrated) light->cameraCalibration = calibration;
+        if (cv::norm(forward) != 0) light->forwardMatrix = forward;
         still.calibrations.push_back(*light);
     }
     still.camera = trimmed(d.idata.make) + " " + trimmed(d.idata.model);

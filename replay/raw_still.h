@@ -42,7 +42,7 @@ struct RawStill {
     ColourMetadata colour;
     bool hasColourMatrix = false;
     // A DNG's colour calibrations (ColorMatrix1 / 2 under CalibrationIlluminant1 / 2, with
-    // CameraCalibration applied), those whose light is a defined one; two make a tuning that
+    // CameraCalibration applied, and ForwardMatrix1 / 2 where given), those whose light is a defined one; two make a tuning that
     // follows the light (isp/colour_tuning.h tuningFromCalibrations). calibrationNote says
     // why a matrix the file has was left out.
     std::vector<IlluminantCalibration> calibrations;

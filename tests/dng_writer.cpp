@@ -44,6 +44,17 @@ void writeDng(const std::filesystem::path& file, const DngContent& c) {
         TIFFSetField(tif, TIFFTAG_COLORMATRIX2, 9, second);
         TIFFSetField(tif, TIFFTAG_CALIBRATIONILLUMINANT2, c.illuminant2);
     }
+    // libtiff 4.5 does not know the DNG 1.2 ForwardMatrix tags either: SRATIONAL, 3 x colour planes.
+    static const TIFFFieldInfo forwardMatrices[] = {
+        {50964, TIFF_VARIABLE, TIFF_VARIABLE, TIFF_SRATIONAL, FIELD_CUSTOM, 1, 1, const_cast<char*>("ForwardMatrix1")},
+        {50965, TIFF_VARIABLE, TIFF_VARIABLE, TIFF_SRATIONAL, FIELD_CUSTOM, 1, 1, const_cast<char*>("ForwardMatrix2")}};
+    if (c.forwardMatrix1 || c.forwardMatrix2) TIFFMergeFieldInfo(tif, forwardMatrices, 2);
+    for (const auto& [tag, forward] : {std::pair{50964u, &c.forwardMatrix1}, std::pair{50965u, &c.forwardMatrix2}})
+        if (*forward) {
+            float values[9];
+            for (int i = 0; i < 9; ++i) values[i] = static_cast<float>((**forward)[i]);
+            TIFFSetField(tif, tag, 9, values);
+        }
     if (!c.opcodeList2.empty()) {
         // libtiff does not know the DNG 1.3 opcode tags: declared here as what they are.
         static const TIFFFieldInfo opcodeList2[] = {

@@ -23,6 +23,8 @@ struct DngContent {
     uint16_t illuminant1 = 21;                                      // EXIF LightSource: 21 D65, 17 A
     std::optional<std::array<double, 9>> colorMatrix2;              // a second calibration, if any
     uint16_t illuminant2 = 17;
+    // ForwardMatrix1 / 2 (white-balanced camera RGB -> XYZ D50), row-major; absent when unset.
+    std::optional<std::array<double, 9>> forwardMatrix1, forwardMatrix2;
     std::string make = "StereoISP", model = "Test Sensor";
     std::vector<uint8_t> opcodeList2;          // OpcodeList2 as stored (gainMapOpcodes); empty: none
 };

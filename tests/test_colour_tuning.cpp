@@ -402,6 +402,56 @@ TEST(ColourTuning, ADngsTwoCalibrationsRenderColoursUnderEachLightAndFollowTheLi
     validateColourTuning(tuning);
 }
 
+// A DNG's ColorMatrix is fitted for XYZ -> camera; inverted it only approximates the way back.
+// Its ForwardMatrix (white-balanced camera -> XYZ D50) is fitted for that way: with both, the
+// forward one renders the colours, the colour matrix still gives the white point.
+TEST(ColourTuning, ADngsForwardMatricesArePreferredToItsInvertedColourMatrices) {
+    const cv::Vec3d d50 = xyzOfWhite(0.34567, 0.35850);
+    auto adaptTo = [](const cv::Vec3d& from, const cv::Vec3d& to) {
+        const cv::Vec3d f = kBradfordCones * from, t = kBradfordCones * to;
+        return cv::Matx33d(kBradfordCones.inv() * cv::Matx33d::diag({t[0] / f[0], t[1] / f[1], t[2] / f[2]}) * kBradfordCones);
+    };
+    const IlluminantCalibration exact = calibrationUnder(17, kCameraA);  // the camera as it is, under A
+    const cv::Vec3d whiteA = xyzOfWhite(exact.x, exact.y);
+    cv::Vec3d neutral = exact.xyzToCamera * whiteA;
+    neutral /= neutral[1];
+    // The file's colour matrix: off the camera's, but right for A's white (so the white point holds).
+    const cv::Matx31d u(0.05, -0.03, 0.02);
+    const cv::Matx13d v(whiteA[1], -whiteA[0], 0);
+    IlluminantCalibration file = exact;
+    file.xyzToCamera = exact.xyzToCamera + u * v;
+    // Its forward matrix: balanced camera -> A's XYZ -> D50, exactly.
+    file.forwardMatrix = adaptTo(whiteA, d50) * exact.xyzToCamera.inv() * cv::Matx33d::diag(neutral);
+    IlluminantCalibration colourMatrixOnly = file;
+    colourMatrixOnly.forwardMatrix.reset();
+    const CalibratedColour forward = colourOfCalibration(file, "phone.dng");
+    const CalibratedColour inverted = colourOfCalibration(colourMatrixOnly, "phone.dng");
+    EXPECT_NEAR(forward.whitePoint.redRatio, neutral[0], 1e-9) << "the white point from the colour matrix";
+    EXPECT_NEAR(forward.whitePoint.blueRatio, neutral[2], 1e-9);
+    const cv::Vec3d gains(1 / neutral[0], 1, 1 / neutral[2]);
+    const cv::Matx33d d65ToA = adaptTo(xyzOfWhite(0.31271, 0.32902), whiteA);
+    auto render = [&](const cv::Matx33d& matrix, const cv::Vec3d& shown) {
+        const cv::Vec3d camera = exact.xyzToCamera * (d65ToA * (kSrgbToXyz * shown));
+        return cv::Vec3d(matrix * cv::Vec3d(camera[0] * gains[0], camera[1] * gains[1], camera[2] * gains[2]));
+    };
+    const double exposure = render(forward.cameraToSrgb, {0.5, 0.5, 0.5})[1] / 0.5;
+    double forwardError = 0, invertedError = 0;
+    for (const cv::Vec3d& shown : {cv::Vec3d(0.6, 0.2, 0.1), cv::Vec3d(0.1, 0.3, 0.5), cv::Vec3d(0.2, 0.5, 0.2)}) {
+        forwardError = std::max(forwardError, cv::norm(render(forward.cameraToSrgb, shown) / exposure - shown));
+        invertedError = std::max(invertedError, cv::norm(render(inverted.cameraToSrgb, shown) / exposure - shown));
+    }
+    EXPECT_LT(forwardError, 1e-3);
+    EXPECT_GT(invertedError, 0.01) << "the inverted colour matrix misses the colours";
+    // A tuning of two such calibrations takes the forward matrices too.
+    IlluminantCalibration d65 = calibrationUnder(21, kCameraD65);
+    const ColourTuning tuning = tuningFromCalibrations({file, d65}, "phone.dng");
+    EXPECT_EQ(tuning.matrixAt(2856), forward.cameraToSrgb);
+    IlluminantCalibration singular = file;
+    singular.forwardMatrix = cv::Matx33d(1, 1, 1, 1, 1, 1, 0, 0, 1);
+    EXPECT_NE(errorOf([&] { colourOfCalibration(singular, "x.dng"); }).find("x.dng: the forward matrix for 2856 K is singular"),
+              std::string::npos);
+}
+
 TEST(ColourTuning, CalibrationsThatCannotMakeATuningAreNamed) {
     const IlluminantCalibration a = calibrationUnder(17, kCameraA), d65 = calibrationUnder(21, kCameraD65);
     auto error = [](std::vector<IlluminantCalibration> c) { return errorOf([&] { tuningFromCalibrations(c, "x.dng"); }); };

@@ -347,6 +347,60 @@ TEST(Import, ADngsTwoCalibrationsMakeATuningThatFollowsTheLight) {
     EXPECT_FALSE(std::filesystem::exists(none));
 }
 
+// Phones' DNGs carry ForwardMatrix1 / 2 beside their colour matrices: LibRaw reads them, the
+// import's tuning renders with them (test_colour_tuning checks the colours).
+TEST(Import, ADngsForwardMatricesReachTheRecordingsTuning) {
+    TempDir dir;
+    const cv::Matx33d cameraA(0.70, 0.25, 0.05, 0.15, 0.75, 0.10, 0.05, 0.30, 0.65);
+    const cv::Matx33d cameraD65(0.65, 0.28, 0.07, 0.12, 0.78, 0.10, 0.04, 0.26, 0.70);
+    const cv::Matx33d xyzA = cameraA * kRgbToXyz.inv(), xyzD65 = cameraD65 * kRgbToXyz.inv();
+    const cv::Matx33d forwardA(0.62, 0.25, 0.09, 0.27, 0.80, -0.07, 0.05, -0.18, 0.96);
+    const cv::Matx33d forwardD65(0.64, 0.22, 0.10, 0.26, 0.82, -0.08, 0.04, -0.15, 0.94);
+    DngContent dng;
+    dng.width = dng.height = 32;
+    dng.whiteLevel = 4095;
+    dng.samples.assign(32 * 32, 1000);
+    dng.illuminant1 = 17;
+    dng.illuminant2 = 21;
+    dng.colorMatrix2 = std::array<double, 9>{};
+    dng.forwardMatrix1 = std::array<double, 9>{};
+    dng.forwardMatrix2 = std::array<double, 9>{};
+    for (int i = 0; i < 9; ++i) {
+        dng.colorMatrix1[i] = xyzA(i / 3, i % 3);
+        (*dng.colorMatrix2)[i] = xyzD65(i / 3, i % 3);
+        (*dng.forwardMatrix1)[i] = forwardA(i / 3, i % 3);
+        (*dng.forwardMatrix2)[i] = forwardD65(i / 3, i % 3);
+    }
+    writeDng(dir / "p.dng", dng);
+    const RawStill still = readRawStill(dir / "p.dng");
+    ASSERT_EQ(still.calibrations.size(), 2u);
+    ASSERT_TRUE(still.calibrations[0].forwardMatrix && still.calibrations[1].forwardMatrix);
+    EXPECT_LT(cv::norm(*still.calibrations[0].forwardMatrix - forwardA), 1e-5) << "ForwardMatrix1 as written, rows XYZ";
+    EXPECT_LT(cv::norm(*still.calibrations[1].forwardMatrix - forwardD65), 1e-5);
+    const auto out = dir / "f.sisp";
+    const ProcessResult r = runProcess({kTool, "import", (dir / "p.dng").string(), (dir / "p.dng").string(), "--out",
+                                        out.string(), "--noise-a", "0.001", "--noise-b", "0.00001"},
+                                       dir / "r");
+    ASSERT_EQ(r.status, 0) << r.err;
+    EXPECT_NE(r.out.find("calibrated under 2856 K and 6504 K (forward matrices)"), std::string::npos) << r.out;
+    RecordingReader reader(out);
+    ASSERT_TRUE(reader.sensor().colourTuning);
+    EXPECT_LT(cv::norm(reader.sensor().colourTuning->matrixAt(2856) -
+                       colourOfCalibration(still.calibrations[0], "p.dng").cameraToSrgb),
+              1e-9);
+    // Without them the same colour matrices give other matrices.
+    DngContent plain = dng;
+    plain.forwardMatrix1.reset();
+    plain.forwardMatrix2.reset();
+    writeDng(dir / "c.dng", plain);
+    const RawStill withoutForward = readRawStill(dir / "c.dng");
+    ASSERT_EQ(withoutForward.calibrations.size(), 2u);
+    EXPECT_FALSE(withoutForward.calibrations[0].forwardMatrix);
+    EXPECT_GT(cv::norm(colourOfCalibration(withoutForward.calibrations[0], "c.dng").cameraToSrgb -
+                       colourOfCalibration(still.calibrations[0], "p.dng").cameraToSrgb),
+              0.05);
+}
+
 // A DNG that states its lens's shading as GainMaps (phones do): the import keeps them as the
 // recording's table, and stereoispd applies it unless told `--lens-shading none`.
 TEST(Import, ADngsGainMapsCorrectItsLensThroughTheDaemon) {

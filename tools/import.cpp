@@ -1,5 +1,6 @@
 #include "tools/import.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -141,12 +142,24 @@ int importCommand(int argc, char** argv) {
         try {
             sensor.colourTuning = tuningFromCalibrations(first.calibrations, pairs.front().primary);
         } catch (const TuningError& e) {
-            throw std::runtime_error(std::string(e.what()) + " (a DNG's ColorMatrix1 / 2)");
+            throw std::runtime_error(std::string(e.what()) + " (a DNG's ColorMatrix1 / 2, ForwardMatrix1 / 2)");
         }
         const double kelvin = sensor.colourTuning->colourTemperatureOf(first.colour.whiteBalance);
         sensor.colour->cameraToSrgb = sensor.colourTuning->matrixAt(kelvin);
-        std::printf("colour: calibrated under %.0f K and %.0f K; the as-shot light is %.0f K, the matrix follows the light\n",
-                    sensor.colourTuning->matrices.front().kelvin, sensor.colourTuning->matrices.back().kelvin, kelvin);
+        const bool forward = std::all_of(first.calibrations.begin(), first.calibrations.end(),
+                                         [](const IlluminantCalibration& c) { return c.forwardMatrix.has_value(); });
+        std::printf("colour: calibrated under %.0f K and %.0f K%s; the as-shot light is %.0f K, the matrix follows the light\n",
+                    sensor.colourTuning->matrices.front().kelvin, sensor.colourTuning->matrices.back().kelvin,
+                    forward ? " (forward matrices)" : "", kelvin);
+    } else if (first.calibrations.size() == 1 && first.calibrations.front().forwardMatrix) {
+        // LibRaw renders from ColorMatrix alone; the file's ForwardMatrix is the better fit.
+        try {
+            sensor.colour->cameraToSrgb = colourOfCalibration(first.calibrations.front(), pairs.front().primary).cameraToSrgb;
+        } catch (const TuningError& e) {
+            throw std::runtime_error(std::string(e.what()) + " (a DNG's ForwardMatrix1)");
+        }
+        std::printf("colour: the matrix from the file's forward matrix (calibrated under %.0f K)\n",
+                    first.calibrations.front().kelvin);
     } else if (!first.calibrationNote.empty()) {
         std::printf("colour: %s\n", first.calibrationNote.c_str());
     }
