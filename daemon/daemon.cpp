@@ -21,8 +21,8 @@ namespace {
 
 // Keys swapped together: one rebuild of the stage they configure.
 const std::set<std::string> kMatcherKeys{"matcher", "no-fill", "max-disparity", "min-depth"};
-const std::set<std::string> kRestorerKeys{"restorer", "model", "device", "precision", "self-ensemble", "white-balance",
-                                        "lens-shading"};
+const std::set<std::string> kRestorerKeys{"restorer",      "model",         "device",    "precision",
+                                          "self-ensemble", "white-balance", "awb-model", "lens-shading"};
 
 std::set<std::string> changedKeys(const CommandLine& a, const CommandLine& b) {
     std::set<std::string> changed;
@@ -56,10 +56,10 @@ void writePng(const std::filesystem::path& path, const cv::Mat& image) {
 }  // namespace
 
 const std::vector<std::string>& Daemon::liveKeys() {
-    static const std::vector<std::string> keys{"matcher",       "no-fill",        "max-disparity", "min-depth",
-                                               "restorer",      "model",          "device",        "precision",
-                                               "self-ensemble", "white-balance",  "lens-shading",  "rgb-encoding",
-                                               "stats-interval", "log-level"};
+    static const std::vector<std::string> keys{"matcher",       "no-fill",       "max-disparity", "min-depth",
+                                               "restorer",      "model",         "device",        "precision",
+                                               "self-ensemble", "white-balance", "awb-model",     "lens-shading",
+                                               "rgb-encoding",  "stats-interval", "log-level"};
     return keys;
 }
 
@@ -287,6 +287,7 @@ std::vector<v1::Setting> Daemon::settings() const {
     add("precision", config_.precision);
     add("self-ensemble", std::to_string(config_.selfEnsemble));
     add("white-balance", config_.whiteBalance);
+    add("awb-model", config_.awbModel);
     add("lens-shading", config_.lensShading);
     add("rgb-encoding", config_.rgb16 ? "rgb16" : "rgb8");
     add("stats-interval", std::to_string(config_.statsIntervalMs));

@@ -11,6 +11,7 @@
 #include "clients/subscriber.h"
 #include "daemon/control.h"
 #include "daemon/daemon.h"
+#include "replay/recorder.h"
 #include "replay/recording.h"
 #include "temp_dir.h"
 
@@ -24,8 +25,8 @@ const std::string kSample = std::string(STEREOISP_SOURCE_DIR) + "/data/sample/ar
 // A daemon on the sample recording, looping at 20 fps, run on a thread of its own.
 class RunningDaemon {
 public:
-    RunningDaemon(const TempDir& dir, std::vector<std::string> extra = {}) {
-        std::vector<std::string> args{"--source", "replay:" + kSample, "--rate", "20", "--loop",
+    RunningDaemon(const TempDir& dir, std::vector<std::string> extra = {}, const std::string& recording = kSample) {
+        std::vector<std::string> args{"--source", "replay:" + recording, "--rate", "20", "--loop",
                                       "--publish", "ipc://" + (dir / "frames.ipc").string(),
                                       "--control", "ipc://" + (dir / "control.ipc").string(),
                                       "--restorer", "fused-bilinear", "--threads", "1", "--stats-interval", "100"};
@@ -58,6 +59,38 @@ public:
     std::thread thread;
     int exitStatus = -1;
 };
+
+// A few pairs of linear raw (a sensor's domain, where the white balance is the daemon's): a
+// textured grey scene, both views alike, under a warm light.
+std::string linearRecording(const TempDir& dir) {
+    SensorInfo sensor;
+    sensor.width = 128;
+    sensor.height = 96;
+    sensor.format = BayerFormat(BayerFormat::Order::RGGB, 12);
+    sensor.blackLevel = 256;
+    sensor.whiteLevel = 4095;
+    sensor.noise = {1e-3, 1e-5};
+    sensor.colour = ColourMetadata{{1.8, 1, 1.4}, cv::Matx33d::eye(), false};
+    const std::string path = (dir / "linear.sisp").string();
+    RecorderOptions options;
+    options.path = path;
+    PairRecorder recorder(sensor, options);
+    cv::RNG rng(3);
+    for (int i = 0; i < 3; ++i) {
+        RawPair pair;
+        pair.primary.samples.resize(sensor.width * sensor.height);
+        for (unsigned y = 0; y < sensor.height; ++y)
+            for (unsigned x = 0; x < sensor.width; ++x) {
+                const double level = 0.2 + 0.15 * std::sin(x * 0.3) * std::cos(y * 0.2) + rng.gaussian(0.01);
+                const double tint = (x % 2 == 0 && y % 2 == 0) ? 1 / 1.8 : (x % 2 && y % 2) ? 1 / 1.4 : 1.0;
+                pair.primary.samples[y * sensor.width + x] = static_cast<uint16_t>(256 + 3839 * std::clamp(level * tint, 0.0, 1.0));
+            }
+        pair.secondary = pair.primary;
+        pair.primary.captured.monotonicNs = pair.secondary.captured.monotonicNs = (i + 1) * 50000000LL;
+        recorder.append(pair);
+    }
+    return path;
+}
 
 v1::ControlRequest setRequest(const std::string& key, const std::string& value) {
     v1::ControlRequest request;
@@ -156,6 +189,34 @@ TEST(Service, AReloadReReadsTheConfigFileAppliesTheLiveKeysAndKeepsTheRest) {
     running.daemon->reload();  // refused as a whole, with the line named in the log
     EXPECT_EQ(running.status().matcher(), "sgbm-raw-8path");
     EXPECT_EQ(running.status().reloads(), 1u);
+}
+
+// The automatic white balance's estimator changes while the daemon runs; one that cannot be
+// loaded is refused and the running one stays.
+TEST(Service, TheWhiteBalanceEstimatorIsALiveSetting) {
+    TempDir dir;
+    RunningDaemon running(dir, {"--white-balance", "auto", "--max-disparity", "16"}, linearRecording(dir));
+    ASSERT_TRUE(running.waitForMorePairs(2));
+    auto awbSetting = [&] {
+        v1::ControlRequest request;
+        request.mutable_get();
+        const v1::ControlReply reply = running.ask(request);
+        for (const v1::Setting& setting : reply.settings())
+            if (setting.key() == "awb-model") return setting;
+        return v1::Setting();
+    };
+    EXPECT_TRUE(awbSetting().live());
+    EXPECT_EQ(awbSetting().value(), "");
+    const std::string missing = (dir / "missing.awb").string();
+    const v1::ControlReply refused = running.ask(setRequest("awb-model", missing));
+    EXPECT_FALSE(refused.ok());
+    EXPECT_NE(refused.error().find(missing), std::string::npos) << refused.error();
+    EXPECT_EQ(awbSetting().value(), "");
+    const std::string imx219 = std::string(STEREOISP_SOURCE_DIR) + "/models/weights/awb_imx219.awb";
+    const v1::ControlReply changed = running.ask(setRequest("awb-model", imx219));
+    ASSERT_TRUE(changed.ok()) << changed.error();
+    EXPECT_EQ(awbSetting().value(), imx219);
+    EXPECT_TRUE(running.waitForMorePairs(2)) << "frames keep flowing with the new estimator";
 }
 
 TEST(Service, AControlEndpointCannotBeTakenFromALiveDaemon) {
