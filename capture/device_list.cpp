@@ -8,6 +8,7 @@
 #include <linux/videodev2.h>
 
 #include "capture/sensor_gain_law.h"
+#include "capture/sensor_subdevice.h"
 #include "capture/v4l2_formats.h"
 
 namespace stereoisp {
@@ -137,6 +138,22 @@ std::string formatSubdeviceList(VideoDevices& devices) {
         out << "  " << node << ": " << (name.empty() ? "(no name)" : name);
         if (const auto law = SensorGainLaw::forSensor(name)) out << ", gain codes " << law->description();
         out << "\n";
+        // A sensor's modes, so that --width / --height can name one (stereoispd sets it).
+        const int fd = devices.open(node, O_RDWR | O_CLOEXEC);
+        if (fd < 0) {
+            out << "    cannot open (" << std::strerror(errno) << ")\n";
+            continue;
+        }
+        for (const uint32_t code : sensorBayerCodes(devices, fd))
+            out << "    " << bayerFormatForMediaBus(code)->toString() << " modes: " << sizeList(sensorModeSizes(devices, fd, code))
+                << "\n";
+        if (const auto mode = currentSensorMode(devices, fd)) {
+            const auto bayer = bayerFormatForMediaBus(mode->code);
+            out << "    now " << mode->size.width << "x" << mode->size.height << " " << (bayer ? bayer->toString() : "non-Bayer");
+            if (const auto crop = sensorCrop(devices, fd)) out << ", read from " << crop->toString() << " active pixels";
+            out << "\n";
+        }
+        devices.close(fd);
     }
     return out.str();
 }

@@ -12,6 +12,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "capture/sensor_subdevice.h"
 #include "common/clock.h"
 #include "isp/mosaic.h"
 
@@ -89,44 +90,30 @@ void V4l2Camera::openControlSubdevice() {
         throw CaptureError(device_ + ": " + path + " has no controls (not a V4L2 sub-device?)");
 }
 
-std::vector<std::string> V4l2Camera::sensorModeSizes(uint32_t code) const {
-    std::vector<std::string> sizes;
-    for (uint32_t index = 0; index < 64; ++index) {
-        v4l2_subdev_frame_size_enum size {};
-        size.index = index;
-        size.pad = 0;
-        size.code = code;
-        size.which = V4L2_SUBDEV_FORMAT_ACTIVE;
-        if (devices_->ioctl(subdeviceFd_, VIDIOC_SUBDEV_ENUM_FRAME_SIZE, &size) < 0) break;
-        sizes.push_back(std::to_string(size.max_width) + "x" + std::to_string(size.max_height));
-    }
-    return sizes;
-}
-
 void V4l2Camera::setSensorMode() {
     // On a media-controller board the sensor's pad format picks its mode; the video node's format
     // must match it, or streaming fails link validation (EPIPE).
     const std::string& path = request_.controlSubdevice;
     const uint32_t code = mediaBusCodeFor(request_.format);
-    v4l2_subdev_format fmt {};
-    fmt.which = V4L2_SUBDEV_FORMAT_ACTIVE;
-    fmt.pad = 0;
-    if (!code || devices_->ioctl(subdeviceFd_, VIDIOC_SUBDEV_G_FMT, &fmt) < 0) {
+    const auto now = code ? currentSensorMode(*devices_, subdeviceFd_) : std::nullopt;
+    if (!now) {
         spdlog::info("{}: {} reports no pad format; its mode is left as the board set it", device_, path);
         return;
     }
-    auto matches = [&] { return fmt.format.width == request_.width && fmt.format.height == request_.height && fmt.format.code == code; };
-    if (matches()) return;
+    const cv::Size wanted(static_cast<int>(request_.width), static_cast<int>(request_.height));
+    if (now->size == wanted && now->code == code) return;
+    v4l2_subdev_format fmt {};
+    fmt.which = V4L2_SUBDEV_FORMAT_ACTIVE;
+    fmt.pad = 0;
     fmt.format.width = request_.width;
     fmt.format.height = request_.height;
     fmt.format.code = code;
     fmt.format.field = V4L2_FIELD_NONE;
     if (devices_->ioctl(subdeviceFd_, VIDIOC_SUBDEV_S_FMT, &fmt) < 0) fail("cannot set the sensor mode on " + path);
-    if (!matches()) {
+    if (fmt.format.width != request_.width || fmt.format.height != request_.height || fmt.format.code != code) {
         // Sensors pick their nearest mode instead of failing: name what they have.
         const auto offered = bayerFormatForMediaBus(fmt.format.code);
-        std::string modes;
-        for (const std::string& size : sensorModeSizes(code)) modes += (modes.empty() ? "" : ", ") + size;
+        const std::string modes = sizeList(sensorModeSizes(*devices_, subdeviceFd_, code));
         throw CaptureError(device_ + ": the sensor " + path + " has no " + std::to_string(request_.width) + "x" +
                            std::to_string(request_.height) + " " + request_.format.toString() + " mode; it offered " +
                            std::to_string(fmt.format.width) + "x" + std::to_string(fmt.format.height) + " " +
@@ -138,26 +125,14 @@ void V4l2Camera::setSensorMode() {
 }
 
 void V4l2Camera::readSensorArea() {
-    auto selection = [&](uint32_t target) -> std::optional<cv::Rect> {
-        v4l2_subdev_selection sel {};
-        sel.which = V4L2_SUBDEV_FORMAT_ACTIVE;
-        sel.pad = 0;
-        sel.target = target;
-        if (devices_->ioctl(subdeviceFd_, VIDIOC_SUBDEV_G_SELECTION, &sel) < 0) return std::nullopt;
-        return cv::Rect(sel.r.left, sel.r.top, static_cast<int>(sel.r.width), static_cast<int>(sel.r.height));
-    };
-    // As libcamera reads a sensor: the mode's crop (CROP) within the active pixels (CROP_DEFAULT).
-    const auto crop = selection(V4L2_SEL_TGT_CROP);
-    auto active = selection(V4L2_SEL_TGT_CROP_DEFAULT);
-    if (!active) active = selection(V4L2_SEL_TGT_CROP_BOUNDS);
-    if (!crop || !active) {
+    const auto area = sensorCrop(*devices_, subdeviceFd_);
+    if (!area) {
         spdlog::info("{}: {} does not report its crop; its frames are taken as the whole sensor", device_,
                      request_.controlSubdevice);
         return;
     }
-    const SensorArea area{active->size(), {crop->x - active->x, crop->y - active->y, crop->width, crop->height}};
     try {
-        validateSensorArea(area, {static_cast<int>(request_.width), static_cast<int>(request_.height)});
+        validateSensorArea(*area, {static_cast<int>(request_.width), static_cast<int>(request_.height)});
         sensorArea_ = area;
     } catch (const std::invalid_argument& e) {
         spdlog::warn("{}: {} reports a crop that cannot hold its frames ({}); taken as the whole sensor", device_,

@@ -53,7 +53,6 @@ private:
     int controlFd() const { return subdeviceFd_ >= 0 ? subdeviceFd_ : fd_; }
     // With a sensor sub-device: its mode (pad format) set to the request, and its crop read.
     void setSensorMode();
-    std::vector<std::string> sensorModeSizes(uint32_t code) const;
     void readSensorArea();
     void setFormat();
     void setFrameRate();

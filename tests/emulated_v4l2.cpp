@@ -440,6 +440,12 @@ int EmulatedV4l2::handleSubdevice(Device& d, unsigned long request, void* arg) {
         fmt->format.field = V4L2_FIELD_NONE;
         return 0;
     }
+    case VIDIOC_SUBDEV_ENUM_MBUS_CODE: {
+        auto* mbus = static_cast<v4l2_subdev_mbus_code_enum*>(arg);
+        if (mbus->pad != 0 || mbus->index != 0 || !code) return refuse(EINVAL);
+        mbus->code = code;
+        return 0;
+    }
     case VIDIOC_SUBDEV_ENUM_FRAME_SIZE: {
         auto* size = static_cast<v4l2_subdev_frame_size_enum*>(arg);
         if (size->pad != 0 || size->code != code || size->index >= modes.size()) return refuse(EINVAL);

@@ -429,9 +429,12 @@ TEST(DeviceList, ShowsFormatsSizesAndRatesLikeV4l2Ctl) {
     EXPECT_EQ(formatSubdeviceList(devices), "") << "no sub-devices, no section";
     EmulatedSensor mc = sensor("/dev/video2");
     mc.controlSubdevice = "/dev/v4l-subdev3";
+    mc.sensorModes = {{640, 480, {0, 0, 640, 480}}, {320, 240, {160, 120, 320, 240}}};
     devices.add(mc);
     EXPECT_EQ(formatSubdeviceList(devices), "sub-devices (--v4l2-controls takes the two sensors'):\n"
-                                            "  /dev/v4l-subdev3: imx219 10-0010, gain codes imx219: 256 / (256 - code)\n");
+                                            "  /dev/v4l-subdev3: imx219 10-0010, gain codes imx219: 256 / (256 - code)\n"
+                                            "    RGGB10 modes: 640x480, 320x240\n"
+                                            "    now 640x480 RGGB10, read from 640x480 at (0, 0) of 640x480 active pixels\n");
 }
 
 TEST(SourceSpec, V4l2SpecOpensBothCamerasThroughTheSeam) {
