@@ -136,13 +136,14 @@ void validateColourTuning(const ColourTuning& tuning);
 struct IlluminantCalibration {
     double kelvin = 0;        // the light's correlated colour temperature
     double x = 0, y = 0;      // the CIE 1931 xy chromaticity of its white
-    cv::Matx33d xyzToCamera;  // CIE XYZ -> camera RGB, not white-balanced (ColorMatrix, CameraCalibration applied)
+    cv::Matx33d xyzToCamera;  // CIE XYZ -> camera RGB, not white-balanced (ColorMatrix, calibrations applied)
     // White-balanced reference camera RGB -> CIE XYZ under D50 (the DNG's ForwardMatrix). Phones
     // and Adobe's profiles state it; it is fitted for this direction, where the inverse of
     // ColorMatrix (fitted for the other) is an approximation: preferred when present, as the DNG
     // specification does. Its white point still comes from xyzToCamera.
     std::optional<cv::Matx33d> forwardMatrix;
-    cv::Matx33d cameraCalibration = cv::Matx33d::eye();  // the DNG's CameraCalibration (per unit)
+    // The DNG's AnalogBalance x CameraCalibration (per-unit corrections), already in xyzToCamera.
+    cv::Matx33d cameraCalibration = cv::Matx33d::eye();
 };
 
 // The light of an EXIF LightSource code (DNG CalibrationIlluminant: 17 standard light A, 21

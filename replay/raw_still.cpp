@@ -301,6 +301,13 @@ RawStill decodeRawStillInProcess(const void* bytes, std::size_t size, const std:
     // The calibrations behind rgb_cam (LibRaw uses one of them): each with its light, so the
     // matrix can follow the scene's.
     // LibRaw 0.20 fills the values but not parsedfields: a matrix of zeros is an absent one.
+    // AnalogBalance: gains the camera applied before digitising, part of XYZ -> camera as
+    // CameraCalibration is (DNG: XYZ -> camera = AnalogBalance x CameraCalibration x ColorMatrix).
+    cv::Matx33d analogBalance = cv::Matx33d::eye();
+    const float* balance = d.color.dng_levels.analogbalance;
+    if (balance[0] > 0 && balance[1] > 0 && balance[2] > 0 && std::isfinite(balance[0]) && std::isfinite(balance[1]) &&
+        std::isfinite(balance[2]))
+        analogBalance = cv::Matx33d::diag({balance[0], balance[1], balance[2]});
     for (int i = 0; i < 2; ++i) {
         const libraw_dng_color_t& dng = d.color.dng_color[i];
         cv::Matx33d colorMatrix, calibration, forward;
@@ -320,8 +327,8 @@ RawStill decodeRawStillInProcess(const void* bytes, std::size_t size, const std:
         }
         // CameraCalibration (a per-unit correction of the model's matrix), where the file has one.
         const bool calibrated = std::abs(cv::determinant(calibration)) > 1e-9;
-        light->xyzToCamera = calibrated ? calibration * colorMatrix : colorMatrix;
-        if (calibrated) light->cameraCalibration = calibration;
+        light->cameraCalibration = analogBalance * (calibrated ? calibration : cv::Matx33d::eye());
+        light->xyzToCamera = light->cameraCalibration * colorMatrix;
         if (cv::norm(forward) != 0) light->forwardMatrix = forward;
         still.calibrations.push_back(*light);
     }

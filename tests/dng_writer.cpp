@@ -55,6 +55,11 @@ void writeDng(const std::filesystem::path& file, const DngContent& c) {
             for (int i = 0; i < 9; ++i) values[i] = static_cast<float>((**forward)[i]);
             TIFFSetField(tif, tag, 9, values);
         }
+    if (c.analogBalance) {
+        float balance[3];
+        for (int i = 0; i < 3; ++i) balance[i] = static_cast<float>((*c.analogBalance)[i]);
+        TIFFSetField(tif, TIFFTAG_ANALOGBALANCE, 3, balance);
+    }
     if (!c.opcodeList2.empty()) {
         // libtiff does not know the DNG 1.3 opcode tags: declared here as what they are.
         static const TIFFFieldInfo opcodeList2[] = {

@@ -25,6 +25,7 @@ struct DngContent {
     uint16_t illuminant2 = 17;
     // ForwardMatrix1 / 2 (white-balanced camera RGB -> XYZ D50), row-major; absent when unset.
     std::optional<std::array<double, 9>> forwardMatrix1, forwardMatrix2;
+    std::optional<std::array<double, 3>> analogBalance;  // AnalogBalance; absent when unset
     std::string make = "StereoISP", model = "Test Sensor";
     std::vector<uint8_t> opcodeList2;          // OpcodeList2 as stored (gainMapOpcodes); empty: none
 };

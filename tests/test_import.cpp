@@ -388,6 +388,19 @@ TEST(Import, ADngsForwardMatricesReachTheRecordingsTuning) {
     EXPECT_LT(cv::norm(reader.sensor().colourTuning->matrixAt(2856) -
                        colourOfCalibration(still.calibrations[0], "p.dng").cameraToSrgb),
               1e-9);
+    // AnalogBalance belongs to XYZ -> camera like CameraCalibration: the white points move with it.
+    DngContent balanced = dng;
+    balanced.analogBalance = std::array<double, 3>{1.25, 1, 0.8};
+    writeDng(dir / "b.dng", balanced);
+    const RawStill withBalance = readRawStill(dir / "b.dng");
+    ASSERT_EQ(withBalance.calibrations.size(), 2u);
+    const cv::Matx33d ab = cv::Matx33d::diag({1.25, 1, 0.8});
+    EXPECT_LT(cv::norm(withBalance.calibrations[0].cameraCalibration - ab), 1e-6);
+    EXPECT_LT(cv::norm(withBalance.calibrations[0].xyzToCamera - ab * xyzA), 1e-5);
+    const WhitePoint plainWhite = colourOfCalibration(still.calibrations[0], "p.dng").whitePoint;
+    const WhitePoint balancedWhite = colourOfCalibration(withBalance.calibrations[0], "b.dng").whitePoint;
+    EXPECT_NEAR(balancedWhite.redRatio, 1.25 * plainWhite.redRatio, 1e-5);
+    EXPECT_NEAR(balancedWhite.blueRatio, 0.8 * plainWhite.blueRatio, 1e-5);
     // Without them the same colour matrices give other matrices.
     DngContent plain = dng;
     plain.forwardMatrix1.reset();
