@@ -16,6 +16,7 @@
 #include "datasets/stereo_dataset.h"
 #include "isp/auto_exposure.h"
 #include "isp/colour.h"
+#include "isp/colour_tuning.h"
 #include "isp/defective_pixels.h"
 #include "isp/lens_shading.h"
 #include "isp/white_balance.h"
@@ -189,6 +190,25 @@ void BM_ColourStages(benchmark::State& state) {
     setSize(state);
 }
 
+// A tuning's lens shading following the light: a new table when the light moves (LensShadingSource,
+// once per 5-mired step), its full-resolution gains and the mosaic gains the next estimate sees.
+// Third argument 1: an IMX219 1080p crop's mapping onto the whole array's table as well.
+void BM_LensShadingFollowsLight(benchmark::State& state) {
+    const cv::Size frame(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+    const ColourTuning tuning = readRaspberryPiTuning(findTuningFile("imx219"));
+    const std::optional<SensorArea> area =
+        state.range(2) ? std::optional<SensorArea>(SensorArea{{3280, 2464}, {680, 692, 1920, 1080}}) : std::nullopt;
+    LensShadingSource source(*tuning.lensShading, frame, area);
+    double kelvin = 3000;
+    for (auto _ : state) {
+        kelvin = kelvin == 3000 ? 6000 : 3000;  // always a step: the table is remade each time
+        source.follow(kelvin);
+        benchmark::DoNotOptimize(lensShadingGainMap(source.table()));
+        benchmark::DoNotOptimize(lensShadingMosaicGains(source.table(), kFormat));
+    }
+    setSize(state);
+}
+
 // Defective pixel correction of one view (at ingest, both views get it for linear raw).
 void BM_DefectCorrection(benchmark::State& state) {
     const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
@@ -328,6 +348,8 @@ BENCHMARK(BM_RestoreEnsemble)->ArgsProduct({{640}, {480}, {1, 2}, {0}})->ArgsPro
 BENCHMARK(BM_Publish) SIZES;
 BENCHMARK(BM_DefectCorrection)->Args({640, 480})->Args({1280, 720})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_MeterExposure)->Args({640, 480})->Args({1280, 720})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_LensShadingFollowsLight)->Args({640, 480, 0})->Args({1280, 720, 0})->Args({1920, 1080, 1})
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ColourStages)->ArgsProduct({{640}, {480}, {0, 1, 2, 3}})->ArgsProduct({{1280}, {720}, {0, 1, 2, 3}})
     ->Unit(benchmark::kMillisecond);
 // Third argument: 0 = fused-bilinear restorer, 1 = fused-demosaicnet (the daemon's default),
