@@ -169,23 +169,16 @@ void BM_ColourStages(benchmark::State& state) {
     const cv::Matx33d matrix(1.8, -0.6, -0.2, -0.3, 1.5, -0.2, 0.0, -0.5, 1.5);
     const bool automatic = (state.range(2) & 1) != 0, shaded = (state.range(2) & 2) != 0;
     const WhiteBalanceModel awb = WhiteBalanceModel::load(STEREOISP_AWB_MODEL);
-    // A lens and its inverse, taken in turn: applied in place (as the restorer does), the
-    // frame returns to itself every second time instead of drifting to infinity.
-    LensShading lens, inverse;
-    lens.imageSize = inverse.imageSize = rgb.size();
-    for (int c = 0; c < 3; ++c) {
-        lens.gains[c] = cv::Mat(24, 32, CV_32FC1, cv::Scalar(1.5f));
-        inverse.gains[c] = cv::Mat(24, 32, CV_32FC1, cv::Scalar(1 / 1.5f));
-    }
-    const cv::Mat corrections[2] = {lensShadingGainMap(lens), lensShadingGainMap(inverse)};
+    LensShading lens;
+    lens.imageSize = rgb.size();
+    for (int c = 0; c < 3; ++c) lens.gains[c] = cv::Mat(24, 32, CV_32FC1, cv::Scalar(1.5f));
+    const cv::Mat correction = shaded ? lensShadingGainMap(lens) : cv::Mat();
     const cv::Mat mosaicGains = shaded ? lensShadingMosaicGains(lens, kFormat) : cv::Mat();
-    cv::Mat corrected = rgb.clone();
-    int turn = 0;
     for (auto _ : state) {
         if (automatic) gains = awb.estimate(shaded ? cv::Mat(in.raw.primary.mul(mosaicGains)) : in.raw.primary, kFormat);
         benchmark::DoNotOptimize(whiteBalanceMosaic(in.raw.primary, kFormat, gains));
-        if (shaded) cv::multiply(corrected, corrections[turn ^= 1], corrected);
-        benchmark::DoNotOptimize(cameraToDisplay(shaded ? corrected : rgb, matrix));
+        // The shading gains in the tone pass, as the restorer applies them.
+        benchmark::DoNotOptimize(cameraToDisplay(rgb, matrix, correction));
     }
     setSize(state);
 }

@@ -51,17 +51,24 @@ struct DisplayTone {
 }  // namespace
 
 cv::Mat cameraToDisplay(const cv::Mat& cameraRgb, const cv::Matx33d& cameraToSrgb) {
+    return cameraToDisplay(cameraRgb, cameraToSrgb, cv::Mat());
+}
+
+cv::Mat cameraToDisplay(const cv::Mat& cameraRgb, const cv::Matx33d& cameraToSrgb, const cv::Mat& gains) {
     CV_Assert(cameraRgb.type() == CV_32FC3);
+    CV_Assert(gains.empty() || (gains.type() == CV_32FC3 && gains.size() == cameraRgb.size()));
     static const DisplayTone tone;  // immutable after construction, shared by every thread
     const cv::Matx33f m(cameraToSrgb);
     cv::Mat out(cameraRgb.size(), CV_32FC3);
-    // Matrix and tone in one pass over the frame, rows split across OpenCV's pool.
+    // Gains, matrix and tone in one pass over the frame, rows split across OpenCV's pool.
     cv::parallel_for_(cv::Range(0, cameraRgb.rows), [&](const cv::Range& rows) {
         for (int y = rows.start; y < rows.end; ++y) {
             const float* in = cameraRgb.ptr<float>(y);
+            const float* gain = gains.empty() ? nullptr : gains.ptr<float>(y);
             float* o = out.ptr<float>(y);
             for (int x = 0; x < 3 * cameraRgb.cols; x += 3) {
-                const float r = in[x], g = in[x + 1], b = in[x + 2];
+                float r = in[x], g = in[x + 1], b = in[x + 2];
+                if (gain) r *= gain[x], g *= gain[x + 1], b *= gain[x + 2];
                 o[x] = tone(m(0, 0) * r + m(0, 1) * g + m(0, 2) * b);
                 o[x + 1] = tone(m(1, 0) * r + m(1, 1) * g + m(1, 2) * b);
                 o[x + 2] = tone(m(2, 0) * r + m(2, 1) * g + m(2, 2) * b);

@@ -27,6 +27,9 @@ cv::Mat whiteBalanceMosaic(const cv::Mat& mosaic, const BayerFormat& format, con
 // Linear camera RGB (CV_32FC3, white balanced) -> display sRGB in [0, 1]: colour matrix,
 // clip, gamma 1/2.2, smoothstep 3x^2 - 2x^3.
 cv::Mat cameraToDisplay(const cv::Mat& cameraRgb, const cv::Matx33d& cameraToSrgb);
+// The same with per-pixel gains on camera RGB first (CV_32FC3 of the frame's size: a lens
+// shading map, isp/lens_shading.h), in the same pass; empty gains: none.
+cv::Mat cameraToDisplay(const cv::Mat& cameraRgb, const cv::Matx33d& cameraToSrgb, const cv::Mat& gains);
 
 // The network domain for linear input: the white-balanced mosaic gamma-encoded (x^(1/2.2)),
 // where the sRGB-mosaic networks were trained, with the noise carried through the gamma

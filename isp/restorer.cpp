@@ -87,9 +87,8 @@ public:
                 shadingMosaicGains_.release();
             }
         }
-        if (shading_) cv::multiply(camera, shadingGains_, camera);
         used_ = colour;
-        return cameraToDisplay(camera, colour.cameraToSrgb);
+        return cameraToDisplay(camera, colour.cameraToSrgb, shading_ ? shadingGains_ : cv::Mat());
     }
 
 private:

@@ -79,6 +79,19 @@ TEST(Colour, TheTabulatedToneIsTheFormula) {
         }
 }
 
+// Lens shading gains folded into the tone pass give what multiplying first gives.
+TEST(Colour, GainsInTheTonePassAreGainsAppliedFirst) {
+    cv::Mat camera(48, 64, CV_32FC3), gains(48, 64, CV_32FC3);
+    cv::randu(camera, 0.0, 0.6);
+    cv::randu(gains, 0.8, 2.5);
+    const cv::Matx33d matrix(1.8, -0.6, -0.2, -0.3, 1.5, -0.2, 0.0, -0.5, 1.5);
+    const cv::Mat folded = cameraToDisplay(camera, matrix, gains);
+    const cv::Mat first = cameraToDisplay(camera.mul(gains), matrix);
+    EXPECT_LT(cv::norm(folded, first, cv::NORM_INF), 1e-6);
+    EXPECT_GT(cv::norm(folded, cameraToDisplay(camera, matrix), cv::NORM_INF), 0.05) << "the gains act";
+    EXPECT_EQ(cv::norm(cameraToDisplay(camera, matrix, cv::Mat()), cameraToDisplay(camera, matrix), cv::NORM_INF), 0.0);
+}
+
 TEST(Colour, WhiteBalanceActsOnEachCfaColour) {
     const BayerFormat format(BayerFormat::Order::GRBG, 12);
     const cv::Mat mosaic(4, 4, CV_32FC1, cv::Scalar(0.25f));
