@@ -32,6 +32,16 @@ PairedCameraSource::PairedCameraSource(const SensorInfo& sensor, std::string des
         spdlog::info("{}: the primary's frames come from {} active pixels of its sensor{}", description_, sensor_.sensorArea->toString(),
                      secondary && *secondary != *sensor_.sensorArea ? "; the secondary's " + secondary->toString() : "");
     }
+    if (options.noiseAtFullResolution) {
+        const cv::Size frame(static_cast<int>(sensor_.width), static_cast<int>(sensor_.height));
+        if (sensor_.sensorArea) sensor_.noise = noiseOfMode(sensor_.noise, *sensor_.sensorArea, frame);
+        noiseModel_ = GainNoiseModel::fromMeasurement(sensor_.noise, options.exposure.noiseGain,
+                                                      std::min(options.exposure.noiseReadAfterGain, sensor_.noise.b));
+        spdlog::info("{}: noise from the sensor's tuning, a={:.3g} b={:.3g} at unity gain{} (a start: measure the rig "
+                     "with `stereoisp noise`)",
+                     description_, sensor_.noise.a, sensor_.noise.b,
+                     sensor_.sensorArea ? " for this mode's binning" : ", taken as full resolution (the crop is unknown)");
+    }
     double fps = options.fps;
     if (fps <= 0) fps = std::max(cameras_[0].stream->fps(), cameras_[1].stream->fps());
     if (fps <= 0) fps = 30;

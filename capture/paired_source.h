@@ -57,6 +57,9 @@ struct PairingOptions {
     std::size_t queueFrames = 4;              // per camera, waiting for a partner
     int pollMs = 50;                          // camera threads' wait per attempt (bounds stop latency)
     RigExposureOptions exposure;
+    // The sensor's noise is for full-resolution pixels (a tuning's profile): scaled to the mode's
+    // binning once the primary's crop is known (isp/noise.h noiseOfMode).
+    bool noiseAtFullResolution = false;
 };
 
 class PairedCameraSource final : public PairSource {

@@ -75,8 +75,9 @@ std::vector<OptionSpec> sourceOptionSpecs() {
         {"max-skew-ms", "MS", "cameras: largest capture-time difference within a pair (default half a frame period)"},
         {"black-level", "N", "cameras: black level (default 64)"},
         {"white-level", "N", "cameras: white level (default 1023)"},
-        {"noise-a", "A", "cameras: shot-noise gain a of variance a*x+b (default 0; see `stereoisp noise`)"},
-        {"noise-b", "B", "cameras: read-noise variance b (default 0)"},
+        {"noise-a", "A", "cameras: shot-noise gain a of variance a*x+b (default: the --tuning file's rpi.noise profile, "
+                         "else 0; see `stereoisp noise`)"},
+        {"noise-b", "B", "cameras: read-noise variance b (default: the --tuning file's, else 0)"},
         {"colour-matrix", "M00,...,M22", "cameras: the samples are linear light; this 3x3 matrix (row-major) takes "
                                          "white-balanced camera RGB to linear sRGB (e.g. a DNG's or the sensor vendor's); "
                                          "white balance with --white-balance"},
@@ -123,6 +124,12 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
                          std::to_string(config.blackLevel) + " and fit " + std::to_string(format->bitDepth()) + " bits");
     config.noise.a = cli.getNumber("noise-a", 0, 0, 1);
     config.noise.b = cli.getNumber("noise-b", 0, 0, 1);
+    // A tuned sensor's noise profile where the rig's noise was not measured: a start, not a
+    // calibration; the source scales it to the mode's binning once it knows the crop.
+    if (config.tuning && config.tuning->noise && !cli.has("noise-a") && !cli.has("noise-b")) {
+        config.noise = *config.tuning->noise;
+        config.pairing.noiseAtFullResolution = true;
+    }
     config.camera.width = config.width;
     config.camera.height = config.height;
     config.camera.format = *format;

@@ -328,6 +328,14 @@ ColourTuning readRaspberryPiTuning(const std::string& path) {
             if (level < 0 || level >= 65535) throw fail("rpi.black_level black_level must be within 0..65535");
             tuning.blackLevel = level / 65536.0;  // the files count in 16 bits
         }
+        if (const cv::FileNode noise = algorithm["rpi.noise"]; noise.isMap() && !noise["reference_slope"].empty()) {
+            const double slope = number(noise["reference_slope"], "rpi.noise reference_slope");
+            const double constant =
+                noise["reference_constant"].empty() ? 0 : number(noise["reference_constant"], "rpi.noise reference_constant");
+            if (slope < 0 || slope > 256 || constant < 0 || constant > 65535)
+                throw fail("rpi.noise reference_slope / reference_constant must be a sensor's noise (0..256, 0..65535)");
+            if (slope > 0 || constant > 0) tuning.noise = NoiseParams{slope * slope / 65536.0, std::pow(constant / 65536.0, 2)};
+        }
         if (const cv::FileNode awb = algorithm["rpi.awb"]; awb.isMap() && !awb["ct_curve"].empty()) {
             if (!awb["transverse_pos"].empty()) tuning.transversePositive = std::abs(number(awb["transverse_pos"], "transverse_pos"));
             if (!awb["transverse_neg"].empty()) tuning.transverseNegative = std::abs(number(awb["transverse_neg"], "transverse_neg"));

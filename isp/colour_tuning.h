@@ -18,6 +18,7 @@
 #include <opencv2/core.hpp>
 
 #include "isp/lens_shading.h"
+#include "isp/noise.h"
 
 namespace stereoisp {
 
@@ -111,6 +112,11 @@ struct ColourTuning {
     bool interpolateInMired = false;
     // The file's lens shading (rpi.alsc), when it has one (not carried by recordings).
     std::optional<TunedLensShading> lensShading;
+    // The sensor's noise at unity gain over full-resolution pixels, of the normalised signal,
+    // from rpi.noise (libcamera's profile: sigma = constant + slope sqrt(v) on 16-bit values v,
+    // so a = slope^2 / 65536 and b = (constant / 65536)^2); a starting point where nobody has
+    // measured the rig (`stereoisp noise`). Not carried by recordings.
+    std::optional<NoiseParams> noise;
 
     // The temperature whose white point is nearest to the light the gains (on camera R, G, B)
     // balance: the gains' (G/R, G/B) projected onto the piecewise-linear white-point curve.

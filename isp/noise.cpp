@@ -242,4 +242,10 @@ GainNoiseFit fitGainNoiseModel(const std::vector<std::pair<double, NoiseParams>>
     return fit;
 }
 
+NoiseParams noiseOfMode(const NoiseParams& fullResolution, const SensorArea& area, const cv::Size& frameSize) {
+    const double binned = std::max(1.0, static_cast<double>(area.crop.width) / frameSize.width) *
+                          std::max(1.0, static_cast<double>(area.crop.height) / frameSize.height);
+    return {fullResolution.a / binned, fullResolution.b / binned};
+}
+
 }  // namespace stereoisp

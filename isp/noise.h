@@ -11,6 +11,7 @@
 #include <opencv2/core.hpp>
 
 #include "isp/bayer_format.h"
+#include "isp/sensor_area.h"
 
 namespace stereoisp {
 
@@ -20,6 +21,11 @@ struct NoiseParams {
     double variance(double x) const { return a * (x > 0 ? x : 0) + b; }
     bool isClean() const { return a == 0.0 && b == 0.0; }
 };
+
+// The noise of a mode that bins or scales its crop down to frameSize, from the noise at full
+// resolution: each sample averages binX x binY pixels, so the variance falls by their number (as
+// libcamera's Raspberry Pi IPA takes a mode's noise factor, sqrt(binX binY)).
+NoiseParams noiseOfMode(const NoiseParams& fullResolution, const SensorArea& area, const cv::Size& frameSize);
 
 // A sensor's noise across its analogue gain g (a multiplier): shot noise's variance grows with
 // g, read noise has a part before the gain stage, amplified with the signal, and a part after

@@ -823,13 +823,24 @@ TEST(PairedCameras, TheSourceCarriesThePrimarysSensorArea) {
     for (int i = 0; i < 2; ++i)
         devices->add(mediaControllerImx219("/dev/video" + std::to_string(i), "/dev/v4l-subdev" + std::to_string(i)));
     const char* args[] = {"x", "--source", "v4l2:/dev/video0,/dev/video1", "--width", "640", "--height", "480",
-                          "--v4l2-controls", "/dev/v4l-subdev0,/dev/v4l-subdev1", "--auto-exposure", "off"};
+                          "--v4l2-controls", "/dev/v4l-subdev0,/dev/v4l-subdev1", "--auto-exposure", "off",
+                          "--tuning", "imx219"};
     CommandLine cli("x", sourceOptionSpecs());
-    cli.parse(11, args);
+    cli.parse(13, args);
     auto source = makeSource(parseSourceConfig(cli), devices);
     ASSERT_TRUE(source->sensor().sensorArea);
     EXPECT_EQ(source->sensor().sensorArea->crop, cv::Rect(1008, 760, 1280, 960));
     EXPECT_EQ(source->next()->primary.samples.size(), 640u * 480u);
+    // Without --noise-a / -b, the tuning's noise profile, for pixels that average 2x2 of the sensor's.
+    EXPECT_NEAR(source->sensor().noise.a, 3.67 * 3.67 / 65536 / 4, 1e-12);
+    EXPECT_EQ(source->sensor().noise.b, 0.0);
+    source.reset();
+    const char* measured[] = {"x", "--source", "v4l2:/dev/video0,/dev/video1", "--width", "640", "--height", "480",
+                              "--v4l2-controls", "/dev/v4l-subdev0,/dev/v4l-subdev1", "--auto-exposure", "off",
+                              "--tuning", "imx219", "--noise-a", "0.001"};
+    CommandLine given("x", sourceOptionSpecs());
+    given.parse(15, measured);
+    EXPECT_DOUBLE_EQ(makeSource(parseSourceConfig(given), devices)->sensor().noise.a, 0.001) << "a measured model stays";
 }
 
 TEST(PairedCameras, AutoExposureDrivesTwoCsi2SensorsThroughTheirGainLaw) {

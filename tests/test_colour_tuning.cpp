@@ -62,6 +62,21 @@ TEST(ColourTuning, ReadsTheShippedImx219Tuning) {
     EXPECT_GT(tungsten[2], daylight[2]);
 }
 
+// rpi.noise: sigma = constant + slope sqrt(v) on 16-bit values, i.e. variance slope^2 x / 65536
+// of the normalised signal: 4860 electrons at full scale for an IMX219, 3630 for an OV5647.
+TEST(ColourTuning, TheNoiseProfileIsReadAsTheNormalisedSignalsVariance) {
+    const ColourTuning imx219 = readRaspberryPiTuning(findTuningFile("imx219"));
+    ASSERT_TRUE(imx219.noise);
+    EXPECT_NEAR(imx219.noise->a, 3.67 * 3.67 / 65536, 1e-12);
+    EXPECT_EQ(imx219.noise->b, 0.0);
+    EXPECT_NEAR(1 / readRaspberryPiTuning(findTuningFile("ov5647")).noise->a, 3628, 1);
+    // A 2x2-binned mode averages four pixels: a quarter of the variance.
+    const NoiseParams binned = noiseOfMode(*imx219.noise, SensorArea{{3280, 2464}, {1008, 760, 1280, 960}}, {640, 480});
+    EXPECT_NEAR(binned.a, imx219.noise->a / 4, 1e-15);
+    const NoiseParams cropped = noiseOfMode(*imx219.noise, SensorArea{{3280, 2464}, {680, 692, 1920, 1080}}, {1920, 1080});
+    EXPECT_EQ(cropped.a, imx219.noise->a) << "a crop read pixel for pixel";
+}
+
 TEST(ColourTuning, TemperatureFromGainsAndMatricesFollowingIt) {
     TempDir dir;
     const ColourTuning tuning = readRaspberryPiTuning(write(dir, "two.json", kTwoPointTuning));
@@ -237,6 +252,9 @@ TEST(ColourTuning, FilesThatCannotBeUsedAreRefusedByFileAndProblem) {
     const std::string huge = std::string(text).replace(text.rfind("]}"), 2, R"(, {"rpi.alsc": {"luminance_lut": [)" + lut + "]}}]}");
     EXPECT_NE(refused("huge.json", huge).find("impossible gain"), std::string::npos);
     EXPECT_FALSE(readRaspberryPiTuning(write(dir, "plain.json", text)).lensShading) << "no rpi.alsc: no table";
+    EXPECT_FALSE(readRaspberryPiTuning(write(dir, "plain.json", text)).noise) << "no rpi.noise: no profile";
+    const std::string noisy = std::string(text).replace(text.rfind("]}"), 2, R"(, {"rpi.noise": {"reference_slope": -3}}]})");
+    EXPECT_NE(refused("noise.json", noisy).find("rpi.noise reference_slope"), std::string::npos);
     EXPECT_NE(errorOf([&] { readRaspberryPiTuning((dir / "none.json").string()); }).find("no such tuning file"),
               std::string::npos);
     const std::string unknown = errorOf([] { findTuningFile("imx999"); });
