@@ -187,7 +187,14 @@ std::optional<IlluminantCalibration> exifLightSource(int code) {
         {24, 3200, 0.42329, 0.39910},  // ISO studio tungsten
     };
     for (const Light& light : kLights)
-        if (light.code == code) return IlluminantCalibration{light.kelvin, light.x, light.y, cv::Matx33d::zeros()};
+        if (light.code == code) {
+            IlluminantCalibration calibration;
+            calibration.kelvin = light.kelvin;
+            calibration.x = light.x;
+            calibration.y = light.y;
+            calibration.xyzToCamera = cv::Matx33d::zeros();
+            return calibration;
+        }
     return std::nullopt;
 }
 

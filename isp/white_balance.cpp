@@ -70,7 +70,7 @@ inline float approximateLog(float x) {
     return (static_cast<float>(exponent) + log2OfMantissa) * 0.69314718f;
 }
 
-double median(std::vector<double>& values) {
+float median(std::vector<float>& values) {
     if (values.empty()) return 0;
     auto middle = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
     std::nth_element(values.begin(), middle, values.end());
@@ -116,8 +116,13 @@ WhiteBalanceCues measureWhiteBalanceCues(const cv::Mat& mosaic, const BayerForma
     const double n = static_cast<double>(samples.size());
 
     cv::Vec3d mean(0, 0, 0), fourth(0, 0, 0), edges(0, 0, 0);
-    std::vector<double> luma, logRed, logBlue;
+    // Chroma as G/R and G/B: their logs are taken only where needed (log is monotonic, so the
+    // log of the median ratio is the median log chroma), 2 libm calls per sample saved.
+    std::vector<double> luma;
+    std::vector<float> redChroma, blueChroma;
     luma.reserve(samples.size());
+    redChroma.reserve(samples.size());
+    blueChroma.reserve(samples.size());
     for (const Sample& s : samples) {
         for (int c = 0; c < 3; ++c) {
             mean[c] += s.value[c] / n;
@@ -127,8 +132,8 @@ WhiteBalanceCues measureWhiteBalanceCues(const cv::Mat& mosaic, const BayerForma
         }
         luma.push_back((s.value[0] + s.value[1] + s.value[2]) / 3.0);
         if (s.value[0] > 0 && s.value[2] > 0 && s.value[1] > 0) {
-            logRed.push_back(std::log(s.value[1] / s.value[0]));
-            logBlue.push_back(std::log(s.value[1] / s.value[2]));
+            redChroma.push_back(s.value[1] / s.value[0]);
+            blueChroma.push_back(s.value[1] / s.value[2]);
         }
     }
     putCue(cues, 0, mean);
@@ -161,7 +166,7 @@ WhiteBalanceCues measureWhiteBalanceCues(const cv::Mat& mosaic, const BayerForma
         gains = {sum[1] / sum[0], 1, sum[1] / sum[2]};
     }
     putCue(cues, 4, achromatic);
-    // Before the median below reorders logRed and logBlue apart.
+    // Before the median below reorders the two chroma lists apart.
     if (grid.bins > 0) {
         const float last = static_cast<float>(grid.bins - 1), perBin = static_cast<float>(1 / grid.step);
         const float origin[2] = {static_cast<float>(grid.origin[0]), static_cast<float>(grid.origin[1])};
@@ -172,8 +177,8 @@ WhiteBalanceCues measureWhiteBalanceCues(const cv::Mat& mosaic, const BayerForma
         // Every sixth sample is plenty for the histograms (held-out error as with every third)
         // and keeps the estimate within the colour stages' 3 ms per 640x480 frame.
         constexpr std::size_t kStride = 6;
-        for (std::size_t i = 0; i < logRed.size(); i += kStride)
-            pixels.at<float>(bin(static_cast<float>(logRed[i]), 0), bin(static_cast<float>(logBlue[i]), 1)) += 1;
+        for (std::size_t i = 0; i < redChroma.size(); i += kStride)
+            pixels.at<float>(bin(std::log(redChroma[i]), 0), bin(std::log(blueChroma[i]), 1)) += 1;
         for (std::size_t i = 0; i < samples.size(); i += kStride) {
             const cv::Vec3f& e = samples[i].edge;
             if (e[0] > 0 && e[1] > 0 && e[2] > 0)
@@ -185,9 +190,8 @@ WhiteBalanceCues measureWhiteBalanceCues(const cv::Mat& mosaic, const BayerForma
         }
         cues.histograms = {pixels, contrast};
     }
-    // The median chroma is already in log chroma.
-    cues.values[2 * 5] = median(logRed);
-    cues.values[2 * 5 + 1] = median(logBlue);
+    cues.values[2 * 5] = redChroma.empty() ? 0.0 : std::log(median(redChroma));
+    cues.values[2 * 5 + 1] = blueChroma.empty() ? 0.0 : std::log(median(blueChroma));
     return cues;
 }
 
