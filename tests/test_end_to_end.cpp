@@ -347,6 +347,10 @@ TEST(NoiseCalibration, FitsTheModelARecordingOfAStillSceneWasMadeWith) {
     EXPECT_NEAR(fitted, recorded, 0.05 * recorded) << fit.out;
     const ProcessResult one = runProcess({kTool, "noise", still, "--max-frames", "1"}, dir / "one", 60s);
     EXPECT_EQ(one.status, 2);
+    // Beside it, a tuned sensor's profile (what stereoispd --tuning would start from).
+    const ProcessResult tuned = runProcess({kTool, "noise", still, "--max-frames", "3", "--tuning", "imx219"}, dir / "t", 60s);
+    ASSERT_EQ(tuned.status, 0) << tuned.err;
+    EXPECT_NE(tuned.out.find("tuning     a=0.0002055 b=0 at unity gain"), std::string::npos) << tuned.out;
 }
 
 // Captures of a still scene at four gains of a sensor whose read noise is partly after the gain

@@ -19,6 +19,7 @@
 #include "common/cli.h"
 #include "isp/mosaic.h"
 #include "isp/lens_shading.h"
+#include "isp/colour_tuning.h"
 #include "isp/noise.h"
 #include "isp/self_ensemble.h"
 #include "isp/stereo_matcher.h"
@@ -226,7 +227,9 @@ int noiseCommand(int argc, char** argv) {
                     "before the gain stage and partly after it) and prints the model at unity gain with\n"
                     "noise-b-post. Gains are as the frames report them: multipliers from libcamera and from V4L2\n"
                     "with a gain law (--v4l2-gain-law), the driver's codes otherwise.",
-                    {{"max-frames", "N", "use at most the first N records of each gain (default 64)"}});
+                    {{"max-frames", "N", "use at most the first N records of each gain (default 64)"},
+                     {"tuning", "SENSOR|FILE", "also print the sensor's tuning noise profile (rpi.noise) for the "
+                                               "recording's mode, what stereoispd --tuning starts from, to compare"}});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     if (cli.positional().empty()) throw UsageError("noise needs one or more FILEs");
     const auto maxFrames = static_cast<std::size_t>(cli.getInteger("max-frames", 64, 2, 100000));
@@ -272,6 +275,14 @@ int noiseCommand(int argc, char** argv) {
                                                0.5 * (fits[0].params.b + fits[1].params.b)});
     }
     std::printf("recorded   a=%.4g b=%.4g (the first recording's header)\n", first->noise.a, first->noise.b);
+    if (cli.has("tuning")) {
+        const ColourTuning tuning = readRaspberryPiTuning(findTuningFile(cli.get("tuning")));
+        if (!tuning.noise) throw std::runtime_error(tuning.source + " has no rpi.noise profile");
+        const cv::Size frame(static_cast<int>(first->width), static_cast<int>(first->height));
+        const NoiseParams profile = first->sensorArea ? noiseOfMode(*tuning.noise, *first->sensorArea, frame) : *tuning.noise;
+        std::printf("tuning     a=%.4g b=%.4g at unity gain (%s's rpi.noise%s)\n", profile.a, profile.b,
+                    tuning.source.c_str(), first->sensorArea ? ", for the recording's mode" : ", full resolution");
+    }
     if (perGain.size() == 1 || perGain.front().first == 0) {
         if (perGain.size() > 1) std::printf("(some frames report no gain: one model over all of them)\n");
         NoiseParams mean;
