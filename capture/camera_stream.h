@@ -72,8 +72,8 @@ public:
     virtual std::string name() const = 0;
     // The frame rate the device settled on, 0 when unknown.
     virtual double fps() const { return 0; }
-    // Where its frames lie on the sensor's active array (the mode's crop), nullopt when the
-    // stack does not say.
+    // Where its frames lie on the sensor's active array (the mode's crop) as the stack reports
+    // it, not checked against the frames (the paired source does that); nullopt when it does not say.
     virtual std::optional<SensorArea> sensorArea() const { return std::nullopt; }
 
     // Exposure control for the rig's loop (isp/exposure_settings.h for the units): what the

@@ -127,14 +127,8 @@ private:
             return;
         }
         const libcamera::Rectangle& array = (*active)[0];
-        const SensorArea area{{static_cast<int>(array.width), static_cast<int>(array.height)},
-                              {crop->x, crop->y, static_cast<int>(crop->width), static_cast<int>(crop->height)}};
-        try {
-            validateSensorArea(area, {static_cast<int>(request_.width), static_cast<int>(request_.height)});
-            sensorArea_ = area;
-        } catch (const std::invalid_argument& e) {
-            spdlog::warn("libcamera camera '{}': {}; its frames are taken as the whole array", name_, e.what());
-        }
+        sensorArea_ = SensorArea{{static_cast<int>(array.width), static_cast<int>(array.height)},
+                                 {crop->x, crop->y, static_cast<int>(crop->width), static_cast<int>(crop->height)}};
     }
 
     void allocate() {

@@ -25,15 +25,25 @@ PairedCameraSource::PairedCameraSource(const SensorInfo& sensor, std::string des
         cameras_[i].stream = cameras_[i].open();  // throws: nothing is running yet
         cameras_[i].stats.name = cameras_[i].stream->name();
     }
-    // The primary's place on its sensor maps whole-array tables (a tuning's lens shading) onto it.
+    // The primary's place on its sensor maps whole-array tables (a tuning's lens shading) onto it;
+    // a crop that cannot hold the frames is a driver's mistake, and is taken as the whole sensor.
+    const cv::Size frame(static_cast<int>(sensor_.width), static_cast<int>(sensor_.height));
     if (!sensor_.sensorArea) sensor_.sensorArea = cameras_[0].stream->sensorArea();
+    if (sensor_.sensorArea) {
+        try {
+            validateSensorArea(*sensor_.sensorArea, frame);
+        } catch (const std::invalid_argument& e) {
+            spdlog::warn("{}: {} reports a crop that cannot hold its frames ({}); taken as the whole sensor", description_,
+                         cameras_[0].stats.name, e.what());
+            sensor_.sensorArea.reset();
+        }
+    }
     if (sensor_.sensorArea) {
         const auto secondary = cameras_[1].stream->sensorArea();
         spdlog::info("{}: the primary's frames come from {} active pixels of its sensor{}", description_, sensor_.sensorArea->toString(),
                      secondary && *secondary != *sensor_.sensorArea ? "; the secondary's " + secondary->toString() : "");
     }
     if (options.noiseAtFullResolution) {
-        const cv::Size frame(static_cast<int>(sensor_.width), static_cast<int>(sensor_.height));
         if (sensor_.sensorArea) sensor_.noise = noiseOfMode(sensor_.noise, *sensor_.sensorArea, frame);
         noiseModel_ = GainNoiseModel::fromMeasurement(sensor_.noise, options.exposure.noiseGain,
                                                       std::min(options.exposure.noiseReadAfterGain, sensor_.noise.b));

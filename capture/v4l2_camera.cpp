@@ -125,19 +125,10 @@ void V4l2Camera::setSensorMode() {
 }
 
 void V4l2Camera::readSensorArea() {
-    const auto area = sensorCrop(*devices_, subdeviceFd_);
-    if (!area) {
+    sensorArea_ = sensorCrop(*devices_, subdeviceFd_);
+    if (!sensorArea_)
         spdlog::info("{}: {} does not report its crop; its frames are taken as the whole sensor", device_,
                      request_.controlSubdevice);
-        return;
-    }
-    try {
-        validateSensorArea(*area, {static_cast<int>(request_.width), static_cast<int>(request_.height)});
-        sensorArea_ = area;
-    } catch (const std::invalid_argument& e) {
-        spdlog::warn("{}: {} reports a crop that cannot hold its frames ({}); taken as the whole sensor", device_,
-                     request_.controlSubdevice, e.what());
-    }
 }
 
 void V4l2Camera::setFormat() {

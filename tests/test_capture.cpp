@@ -843,6 +843,22 @@ TEST(PairedCameras, TheSourceCarriesThePrimarysSensorArea) {
     EXPECT_DOUBLE_EQ(makeSource(parseSourceConfig(given), devices)->sensor().noise.a, 0.001) << "a measured model stays";
 }
 
+// A driver whose crop cannot hold its frames (smaller than them) is not believed: the whole sensor.
+TEST(PairedCameras, ACropSmallerThanTheFramesIsTakenAsTheWholeSensor) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    for (int i = 0; i < 2; ++i) {
+        EmulatedSensor spec = mediaControllerImx219("/dev/video" + std::to_string(i), "/dev/v4l-subdev" + std::to_string(i));
+        spec.sensorModes.back().crop = {1008, 760, 320, 240};  // the 640x480 mode, said to read 320x240
+        devices->add(spec);
+    }
+    const char* args[] = {"x", "--source", "v4l2:/dev/video0,/dev/video1", "--width", "640", "--height", "480",
+                          "--v4l2-controls", "/dev/v4l-subdev0,/dev/v4l-subdev1", "--auto-exposure", "off"};
+    CommandLine cli("x", sourceOptionSpecs());
+    cli.parse(11, args);
+    auto source = makeSource(parseSourceConfig(cli), devices);
+    EXPECT_FALSE(source->sensor().sensorArea);
+}
+
 TEST(PairedCameras, AutoExposureDrivesTwoCsi2SensorsThroughTheirGainLaw) {
     auto devices = imx219Sensors(0.25);  // dim: 20 ms at unity are not enough
     CameraRequest driven = drivenRequest();

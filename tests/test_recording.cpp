@@ -300,25 +300,23 @@ TEST(Recording, TheSensorAreaRoundTripsAndABadOneIsNamed) {
     ASSERT_TRUE(reader.sensor().sensorArea);
     EXPECT_EQ(*reader.sensor().sensorArea, *sensor.sensorArea);
 
+    auto refusal = [&](const v1::RecordingHeader& bad) {
+        writeFile(dir / "bad.sisp", encodeFileHeader(bad) + encodeRecord(smallRecord(0)));
+        try {
+            RecordingReader broken(dir / "bad.sisp");
+        } catch (const RecordingError& e) {
+            return std::string(e.what());
+        }
+        return std::string("accepted");
+    };
     v1::RecordingHeader outside = header;
     outside.mutable_primary_sensor_area()->set_crop_x(3270);
-    writeFile(dir / "bad.sisp", encodeFileHeader(outside) + encodeRecord(smallRecord(0)));
-    try {
-        RecordingReader broken(dir / "bad.sisp");
-        FAIL() << "a crop beyond the array was accepted";
-    } catch (const RecordingError& e) {
-        EXPECT_NE(std::string(e.what()).find("bad.sisp: sensor area: the crop 32x16 at (3270, 760) of 3280x2464 is not "
-                                             "inside the active array"),
-                  std::string::npos)
-            << e.what();
-    }
+    const std::string beyond = refusal(outside);
+    EXPECT_NE(beyond.find("bad.sisp: sensor area: the crop 32x16 at (3270, 760) of 3280x2464 is not inside the active array"),
+              std::string::npos)
+        << beyond;
     v1::RecordingHeader upscaled = header;
     upscaled.mutable_primary_sensor_area()->set_crop_width(8);
-    writeFile(dir / "bad.sisp", encodeFileHeader(upscaled) + encodeRecord(smallRecord(0)));
-    try {
-        RecordingReader broken(dir / "bad.sisp");
-        FAIL() << "frames larger than their crop were accepted";
-    } catch (const RecordingError& e) {
-        EXPECT_NE(std::string(e.what()).find("16x8 frames from a 8x16 crop"), std::string::npos) << e.what();
-    }
+    const std::string larger = refusal(upscaled);
+    EXPECT_NE(larger.find("16x8 frames from a 8x16 crop"), std::string::npos) << larger;
 }
