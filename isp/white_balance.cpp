@@ -77,6 +77,38 @@ float median(std::vector<float>& values) {
     return *middle;
 }
 
+// A usable binned pixel, smoothed, and its local contrast.
+struct Sample {
+    cv::Vec3f value;
+    cv::Vec3f edge;
+};
+
+// The log-chroma histograms of the pixels (their G/R, G/B) and of their contrast, each summing to 1.
+std::array<cv::Mat, 2> chromaHistograms(const std::vector<float>& redChroma, const std::vector<float>& blueChroma,
+                                        const std::vector<Sample>& samples, const ChromaGrid& grid) {
+    const float last = static_cast<float>(grid.bins - 1), perBin = static_cast<float>(1 / grid.step);
+    const float origin[2] = {static_cast<float>(grid.origin[0]), static_cast<float>(grid.origin[1])};
+    auto bin = [&](float logChroma, int axis) {  // the nearest bin, without libm's round
+        return static_cast<int>(std::clamp((logChroma - origin[axis]) * perBin, 0.0f, last) + 0.5f);
+    };
+    cv::Mat pixels = cv::Mat::zeros(grid.bins, grid.bins, CV_32FC1), contrast = pixels.clone();
+    // Every sixth sample is plenty for the histograms (held-out error as with every third)
+    // and keeps the estimate within the colour stages' 3 ms per 640x480 frame.
+    constexpr std::size_t kStride = 6;
+    for (std::size_t i = 0; i < redChroma.size(); i += kStride)
+        pixels.at<float>(bin(std::log(redChroma[i]), 0), bin(std::log(blueChroma[i]), 1)) += 1;
+    for (std::size_t i = 0; i < samples.size(); i += kStride) {
+        const cv::Vec3f& e = samples[i].edge;
+        if (e[0] > 0 && e[1] > 0 && e[2] > 0)
+            contrast.at<float>(bin(approximateLog(e[1] / e[0]), 0), bin(approximateLog(e[1] / e[2]), 1)) += 1;
+    }
+    for (cv::Mat* counts : {&pixels, &contrast}) {
+        const double total = cv::sum(*counts)[0];
+        if (total > 0) *counts /= total;
+    }
+    return {pixels, contrast};
+}
+
 }  // namespace
 
 WhiteBalanceCues measureWhiteBalanceCues(const cv::Mat& mosaic, const BayerFormat& format, const ChromaGrid& grid) {
@@ -92,10 +124,6 @@ WhiteBalanceCues measureWhiteBalanceCues(const cv::Mat& mosaic, const BayerForma
     cv::dilate(brightest, nearClipped, cv::Mat());
     // Usable: above the noise floor, below clipping (a clipped channel hides the light's colour).
     constexpr float kDark = 0.01f, kClipped = 0.95f;
-    struct Sample {
-        cv::Vec3f value;
-        cv::Vec3f edge;
-    };
     std::vector<Sample> samples;
     samples.reserve(rgb.total());
     for (int y = 1; y + 1 < rgb.rows; ++y) {
@@ -125,10 +153,10 @@ WhiteBalanceCues measureWhiteBalanceCues(const cv::Mat& mosaic, const BayerForma
     blueChroma.reserve(samples.size());
     for (const Sample& s : samples) {
         for (int c = 0; c < 3; ++c) {
-            mean[c] += s.value[c] / n;
+            mean[c] += s.value[c];
             const double v2 = static_cast<double>(s.value[c]) * s.value[c];
-            fourth[c] += v2 * v2 / n;
-            edges[c] += s.edge[c] / n;
+            fourth[c] += v2 * v2;
+            edges[c] += s.edge[c];
         }
         luma.push_back((s.value[0] + s.value[1] + s.value[2]) / 3.0);
         if (s.value[0] > 0 && s.value[2] > 0 && s.value[1] > 0) {
@@ -136,8 +164,11 @@ WhiteBalanceCues measureWhiteBalanceCues(const cv::Mat& mosaic, const BayerForma
             blueChroma.push_back(s.value[1] / s.value[2]);
         }
     }
+    // Sums divided once (a division per sample and channel was a fifth of the estimate's time).
+    mean /= n, fourth /= n, edges /= n;
     putCue(cues, 0, mean);
     putCue(cues, 1, {std::pow(fourth[0], 0.25), std::pow(fourth[1], 0.25), std::pow(fourth[2], 0.25)});
+    putCue(cues, 3, edges);
 
     std::vector<double> sorted = luma;
     const auto top = sorted.begin() + static_cast<std::ptrdiff_t>(0.95 * n);
@@ -147,19 +178,21 @@ WhiteBalanceCues measureWhiteBalanceCues(const cv::Mat& mosaic, const BayerForma
     for (std::size_t i = 0; i < samples.size(); ++i)
         if (luma[i] >= brightLimit) bright += cv::Vec3d(samples[i].value[0], samples[i].value[1], samples[i].value[2]);
     putCue(cues, 2, bright);
-    putCue(cues, 3, edges);
 
     // Grey world re-weighted: pixels far from grey under the current gains are coloured
     // objects, not the light.
     cv::Vec3d gains(mean[0] > 0 ? mean[1] / mean[0] : 1, 1, mean[2] > 0 ? mean[1] / mean[2] : 1);
     cv::Vec3d achromatic = mean;
+    std::vector<double> inverseLuma(luma.size());
+    for (std::size_t i = 0; i < luma.size(); ++i) inverseLuma[i] = 1.0 / std::max(luma[i], 1e-6);
     for (int iteration = 0; iteration < 3; ++iteration) {
         cv::Vec3d sum(0, 0, 0);
         for (std::size_t i = 0; i < samples.size(); ++i) {
             const cv::Vec3f& p = samples[i].value;
             const double r = p[0] * gains[0], g = p[1], b = p[2] * gains[2];
-            const double chroma = (std::abs(r - g) + std::abs(b - g)) / std::max(luma[i], 1e-6);
-            sum += cv::Vec3d(p[0], p[1], p[2]) / (1.0 + 4.0 * chroma * chroma);
+            const double chroma = (std::abs(r - g) + std::abs(b - g)) * inverseLuma[i];
+            const double weight = 1.0 / (1.0 + 4.0 * chroma * chroma);
+            sum += cv::Vec3d(weight * p[0], weight * p[1], weight * p[2]);
         }
         if (sum[0] <= 0 || sum[2] <= 0) break;
         achromatic = sum;
@@ -167,29 +200,7 @@ WhiteBalanceCues measureWhiteBalanceCues(const cv::Mat& mosaic, const BayerForma
     }
     putCue(cues, 4, achromatic);
     // Before the median below reorders the two chroma lists apart.
-    if (grid.bins > 0) {
-        const float last = static_cast<float>(grid.bins - 1), perBin = static_cast<float>(1 / grid.step);
-        const float origin[2] = {static_cast<float>(grid.origin[0]), static_cast<float>(grid.origin[1])};
-        auto bin = [&](float logChroma, int axis) {  // the nearest bin, without libm's round
-            return static_cast<int>(std::clamp((logChroma - origin[axis]) * perBin, 0.0f, last) + 0.5f);
-        };
-        cv::Mat pixels = cv::Mat::zeros(grid.bins, grid.bins, CV_32FC1), contrast = pixels.clone();
-        // Every sixth sample is plenty for the histograms (held-out error as with every third)
-        // and keeps the estimate within the colour stages' 3 ms per 640x480 frame.
-        constexpr std::size_t kStride = 6;
-        for (std::size_t i = 0; i < redChroma.size(); i += kStride)
-            pixels.at<float>(bin(std::log(redChroma[i]), 0), bin(std::log(blueChroma[i]), 1)) += 1;
-        for (std::size_t i = 0; i < samples.size(); i += kStride) {
-            const cv::Vec3f& e = samples[i].edge;
-            if (e[0] > 0 && e[1] > 0 && e[2] > 0)
-                contrast.at<float>(bin(approximateLog(e[1] / e[0]), 0), bin(approximateLog(e[1] / e[2]), 1)) += 1;
-        }
-        for (cv::Mat* counts : {&pixels, &contrast}) {
-            const double total = cv::sum(*counts)[0];
-            if (total > 0) *counts /= total;
-        }
-        cues.histograms = {pixels, contrast};
-    }
+    if (grid.bins > 0) cues.histograms = chromaHistograms(redChroma, blueChroma, samples, grid);
     cues.values[2 * 5] = redChroma.empty() ? 0.0 : std::log(median(redChroma));
     cues.values[2 * 5 + 1] = blueChroma.empty() ? 0.0 : std::log(median(blueChroma));
     return cues;
