@@ -95,8 +95,8 @@ CommandLine daemonCommandLine() {
                                       "linear raw, i.e. cameras, DNGs and linear recordings), on or off"},
         {"lens-shading", "FILE", "linear raw: correct the primary lens's vignetting and colour shading with this table "
                                  "(`stereoisp shading` from flat-field captures), tuning (the --tuning file's tables "
-                                 "for the sensor's own lens module, following each frame's light and mapped onto the "
-                                 "mode's crop where the source reports it), or none (default: the recording's table, e.g. a DNG's GainMap, when it has "
+                                 "for the sensor's own lens module, or those a tuned rig's recording carries, following "
+                                 "each frame's light and mapped onto the mode's crop where the source reports it), or none (default: the recording's table, e.g. a DNG's GainMap, when it has "
                                  "one)"},
         {"frame-id", "ID", "frame id of the primary camera in published camera models (default stereoisp_primary)"},
         {"version", "", "print the version and exit"},
@@ -334,15 +334,18 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
         const cv::Size frame(static_cast<int>(sensor.width), static_cast<int>(sensor.height));
         if (config.lensShading == "none") shading.reset();
         else if (config.lensShading == "tuning") {
-            if (!config.source.tuning)
+            // --tuning's file, else the one a recording of a tuned rig carries.
+            const std::optional<ColourTuning>& tuning = config.source.tuning ? config.source.tuning : sensor.colourTuning;
+            if (!tuning)
                 throw UsageError("--lens-shading tuning takes the table from the sensor's tuning file: add --tuning SENSOR");
-            if (!config.source.tuning->lensShading)
-                throw UsageError("--lens-shading tuning: " + config.source.tuning->source + " has no rpi.alsc tables");
+            if (!tuning->lensShading)
+                throw UsageError("--lens-shading tuning: " + tuning->source + " has no rpi.alsc tables" +
+                                 (config.source.tuning ? "" : " (the recording's tuning; add --tuning SENSOR)"));
             // The table covers the whole sensor; a cropped mode sees its middle.
             if (!sensor.sensorArea)
                 spdlog::warn("--lens-shading tuning: the source does not say where its frames lie on the sensor; "
                              "taken as the whole array (a cropped mode would be over-corrected at its edges)");
-            shading = LensShadingSource(*config.source.tuning->lensShading, frame, sensor.sensorArea);
+            shading = LensShadingSource(*tuning->lensShading, frame, sensor.sensorArea);
         } else if (!config.lensShading.empty())
             shading = readLensShading(config.lensShading, "primary", frame);
         // --tuning names the sensor; else the source's own (a recording's header).

@@ -130,6 +130,35 @@ bool LensShadingSource::follow(double kelvin) {
     return true;
 }
 
+void validateTunedLensShading(const TunedLensShading& shading) {
+    constexpr int kLargestGrid = 64;
+    if (!(shading.grid.width >= 1 && shading.grid.height >= 1 && shading.grid.width <= kLargestGrid &&
+          shading.grid.height <= kLargestGrid))
+        throw TuningError("lens shading: a grid of " + std::to_string(shading.grid.width) + "x" +
+                          std::to_string(shading.grid.height) + " cells (1 to 64 a side)");
+    const std::size_t cells = static_cast<std::size_t>(shading.grid.area());
+    const std::string grid = std::to_string(shading.grid.width) + "x" + std::to_string(shading.grid.height) + " cells";
+    auto checkTable = [&](const std::vector<float>& gains, const std::string& what) {
+        if (gains.size() != cells)
+            throw TuningError("lens shading: " + std::to_string(gains.size()) + " " + what + " gains for " + grid);
+        for (float gain : gains)
+            if (!(gain > 1 / kMaxLensShadingGain && gain < kMaxLensShadingGain))
+                throw TuningError("lens shading: an impossible " + what + " gain (" + std::to_string(gain) + ")");
+    };
+    checkTable(shading.luminance, "luminance");
+    if (!(shading.luminanceStrength >= 0 && shading.luminanceStrength <= 1))
+        throw TuningError("lens shading: a luminance strength outside 0..1");
+    for (const auto& [tables, what] : {std::pair{&shading.red, "red"}, std::pair{&shading.blue, "blue"}}) {
+        double previous = 0;
+        for (const TunedLensShading::ColourTable& table : *tables) {
+            if (!(table.kelvin > 1000 && table.kelvin < 30000 && table.kelvin > previous))
+                throw TuningError(std::string("lens shading: ") + what + " tables' temperatures must ascend within 1000-30000 K");
+            checkTable(table.gains, what);
+            previous = table.kelvin;
+        }
+    }
+}
+
 void validateColourTuning(const ColourTuning& tuning) {
     auto kelvinText = [](double k) { return std::to_string(static_cast<long>(std::lround(k))) + " K"; };
     auto checkTemperature = [&](double kelvin, double previous, const char* what) {
@@ -156,6 +185,7 @@ void validateColourTuning(const ColourTuning& tuning) {
     }
     for (double t : {tuning.transversePositive, tuning.transverseNegative})
         if (!(t >= 0 && std::isfinite(t))) throw TuningError("a transverse allowance is negative or not finite");
+    if (tuning.lensShading) validateTunedLensShading(*tuning.lensShading);
 }
 
 std::optional<IlluminantCalibration> exifLightSource(int code) {

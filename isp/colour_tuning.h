@@ -62,6 +62,11 @@ struct TunedLensShading {
     LensShading at(double kelvin, const cv::Size& frameSize, const std::optional<SensorArea>& area) const;
 };
 
+// Throws TuningError naming what cannot be used: a grid of 1 to 64 cells a side, every table of
+// its size, gains within (1 / kMaxLensShadingGain, kMaxLensShadingGain), temperatures ascending
+// within 1000-30000 K, a strength within [0, 1].
+void validateTunedLensShading(const TunedLensShading& shading);
+
 // The light assumed where a tuning has no white-point curve: between tungsten and daylight.
 inline constexpr double kUnknownLightKelvin = 5000;
 
@@ -110,7 +115,7 @@ struct ColourTuning {
     // Matrices interpolated linearly in inverse temperature (mired), as the DNG specification
     // does between its two calibrations; else linearly in kelvin, as libcamera's IPA does.
     bool interpolateInMired = false;
-    // The file's lens shading (rpi.alsc), when it has one (not carried by recordings).
+    // The file's lens shading (rpi.alsc), when it has one (recordings carry it).
     std::optional<TunedLensShading> lensShading;
     // The sensor's noise at unity gain over full-resolution pixels, of the normalised signal,
     // from rpi.noise (libcamera's profile: sigma = constant + slope sqrt(v) on 16-bit values v,

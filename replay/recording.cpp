@@ -208,6 +208,20 @@ v1::ColourTuningTable colourTuningToMessage(const ColourTuning& tuning) {
     message.set_transverse_negative(tuning.transverseNegative);
     message.set_white_points_are_locus(tuning.whitePointsAreLocus);
     message.set_interpolate_in_mired(tuning.interpolateInMired);
+    if (tuning.lensShading) {
+        const TunedLensShading& shading = *tuning.lensShading;
+        v1::TunedLensShadingTable& table = *message.mutable_lens_shading();
+        table.set_grid_width(static_cast<uint32_t>(shading.grid.width));
+        table.set_grid_height(static_cast<uint32_t>(shading.grid.height));
+        table.mutable_luminance()->Add(shading.luminance.begin(), shading.luminance.end());
+        table.set_luminance_strength(shading.luminanceStrength);
+        for (const auto& [tables, out] : {std::pair{&shading.red, table.mutable_red()}, std::pair{&shading.blue, table.mutable_blue()}})
+            for (const TunedLensShading::ColourTable& t : *tables) {
+                v1::ShadingAtLight& light = *out->Add();
+                light.set_kelvin(t.kelvin);
+                light.mutable_gains()->Add(t.gains.begin(), t.gains.end());
+            }
+    }
     return message;
 }
 
@@ -235,6 +249,19 @@ std::optional<ColourTuning> colourTuningFromMessage(const v1::ColourTuningTable&
     tuning.transverseNegative = message.transverse_negative();
     tuning.whitePointsAreLocus = message.white_points_are_locus();
     tuning.interpolateInMired = message.interpolate_in_mired();
+    if (message.has_lens_shading()) {
+        const v1::TunedLensShadingTable& table = message.lens_shading();
+        TunedLensShading shading;
+        // Sizes beyond int are refused by the validation once clamped here.
+        shading.grid = {static_cast<int>(std::min<uint32_t>(table.grid_width(), 1u << 20)),
+                        static_cast<int>(std::min<uint32_t>(table.grid_height(), 1u << 20))};
+        shading.luminance.assign(table.luminance().begin(), table.luminance().end());
+        shading.luminanceStrength = table.luminance_strength();
+        for (const auto& [in, tables] : {std::pair{&table.red(), &shading.red}, std::pair{&table.blue(), &shading.blue}})
+            for (const v1::ShadingAtLight& light : *in)
+                tables->push_back({light.kelvin(), std::vector<float>(light.gains().begin(), light.gains().end())});
+        tuning.lensShading = std::move(shading);
+    }
     try {
         validateColourTuning(tuning);
     } catch (const TuningError& e) {

@@ -433,11 +433,26 @@ TEST(DaemonConfig, TheTuningsLensShadingIsUsedWhenAskedFor) {
     const cv::Mat plain = makeRestorer(parse({"--source", "replay:x", "--restorer", "bilinear", "--tuning", "imx219"}), linear)
                               ->restore({grey, nullptr, linear.format, NoiseParams{}});
     EXPECT_NEAR(brightness(plain, 2, 2), brightness(plain, 24, 32), 0.01);
+    const DaemonConfig withoutTuning = parse({"--source", "replay:x", "--restorer", "bilinear", "--lens-shading", "tuning"});
     try {
-        makeRestorer(parse({"--source", "replay:x", "--restorer", "bilinear", "--lens-shading", "tuning"}), linear);
+        makeRestorer(withoutTuning, linear);
         ADD_FAILURE() << "--lens-shading tuning without a tuning";
     } catch (const UsageError& e) {
         EXPECT_NE(std::string(e.what()).find("add --tuning SENSOR"), std::string::npos) << e.what();
+    }
+    // A tuned rig's recording carries the tuning with its tables: the replay corrects as the rig did.
+    SensorInfo recorded = linear;
+    recorded.colourTuning = config.source.tuning;
+    const cv::Mat replayed = makeRestorer(withoutTuning, recorded)->restore({grey, nullptr, linear.format, NoiseParams{}});
+    EXPECT_EQ(cv::norm(replayed, out, cv::NORM_INF), 0.0);
+    recorded.colourTuning->lensShading.reset();
+    try {
+        makeRestorer(withoutTuning, recorded);
+        ADD_FAILURE() << "--lens-shading tuning with a recording's tuning that has no tables";
+    } catch (const UsageError& e) {
+        EXPECT_NE(std::string(e.what()).find("has no rpi.alsc tables (the recording's tuning; add --tuning SENSOR)"),
+                  std::string::npos)
+            << e.what();
     }
 }
 

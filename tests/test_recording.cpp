@@ -320,3 +320,58 @@ TEST(Recording, TheSensorAreaRoundTripsAndABadOneIsNamed) {
     const std::string larger = refusal(upscaled);
     EXPECT_NE(larger.find("16x8 frames from a 8x16 crop"), std::string::npos) << larger;
 }
+
+// A tuned rig's recording carries its tuning's lens shading (the ALSC tables over the whole
+// array, per light), so that a replay corrects the lens as the rig did; a damaged table refuses
+// the recording by name.
+TEST(Recording, ATuningsLensShadingTablesRoundTripAndBadOnesAreNamed) {
+    TempDir dir;
+    SensorInfo sensor = RecordingReader([&] {
+        writeFile(dir / "plain.sisp", encodeFileHeader(smallHeader()) + encodeRecord(smallRecord(0)));
+        return dir / "plain.sisp";
+    }()).sensor();
+    const ColourTuning tuning = readRaspberryPiTuning(findTuningFile("imx219"));
+    ASSERT_TRUE(tuning.lensShading);
+    sensor.colour = ColourMetadata{};
+    sensor.colourTuning = tuning;
+    const v1::RecordingHeader header = headerForSensor(sensor, {});
+    writeFile(dir / "a.sisp", encodeFileHeader(header) + encodeRecord(smallRecord(0)));
+    RecordingReader reader(dir / "a.sisp");
+    ASSERT_TRUE(reader.sensor().colourTuning && reader.sensor().colourTuning->lensShading);
+    const TunedLensShading& read = *reader.sensor().colourTuning->lensShading;
+    const TunedLensShading& written = *tuning.lensShading;
+    EXPECT_EQ(read.grid, written.grid);
+    EXPECT_EQ(read.luminance, written.luminance);
+    EXPECT_EQ(read.luminanceStrength, written.luminanceStrength);
+    ASSERT_EQ(read.red.size(), written.red.size());
+    ASSERT_EQ(read.blue.size(), written.blue.size());
+    ASSERT_GE(written.red.size(), 2u) << "the IMX219's tables per light";
+    for (std::size_t i = 0; i < written.red.size(); ++i) {
+        EXPECT_EQ(read.red[i].kelvin, written.red[i].kelvin);
+        EXPECT_EQ(read.red[i].gains, written.red[i].gains);
+    }
+    EXPECT_EQ(read.blue.back().gains, written.blue.back().gains);
+
+    auto refusal = [&](const v1::RecordingHeader& bad) {
+        writeFile(dir / "bad.sisp", encodeFileHeader(bad) + encodeRecord(smallRecord(0)));
+        try {
+            RecordingReader broken(dir / "bad.sisp");
+        } catch (const RecordingError& e) {
+            return std::string(e.what());
+        }
+        return std::string("accepted");
+    };
+    v1::RecordingHeader shortTable = header;
+    shortTable.mutable_colour_tuning()->mutable_lens_shading()->mutable_blue(0)->mutable_gains()->RemoveLast();
+    const std::string cut = refusal(shortTable);
+    EXPECT_NE(cut.find("bad.sisp: colour tuning: lens shading: 191 blue gains for 16x12 cells"), std::string::npos) << cut;
+    v1::RecordingHeader backwards = header;
+    backwards.mutable_colour_tuning()->mutable_lens_shading()->mutable_red(1)->set_kelvin(1500);
+    EXPECT_NE(refusal(backwards).find("red tables' temperatures must ascend"), std::string::npos);
+    v1::RecordingHeader zeroGain = header;
+    zeroGain.mutable_colour_tuning()->mutable_lens_shading()->set_luminance(7, 0.0f);
+    EXPECT_NE(refusal(zeroGain).find("an impossible luminance gain"), std::string::npos);
+    v1::RecordingHeader noGrid = header;
+    noGrid.mutable_colour_tuning()->mutable_lens_shading()->set_grid_width(0);
+    EXPECT_NE(refusal(noGrid).find("a grid of 0x12 cells"), std::string::npos);
+}

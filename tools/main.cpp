@@ -180,6 +180,10 @@ int infoCommand(int argc, char** argv) {
         std::cout << "colour tuning: " << tuning.matrices.size() << " matrices, " << tuning.matrices.front().kelvin << "-"
                   << tuning.matrices.back().kelvin << " K, " << tuning.whitePoints.size() << " white points"
                   << (tuning.interpolateInMired ? ", interpolated in mired" : "") << ", from " << tuning.source << "\n";
+        if (tuning.lensShading)
+            std::cout << "tuning lens shading: " << tuning.lensShading->grid.width << "x" << tuning.lensShading->grid.height
+                      << " cells over the whole array, colour tables at " << tuning.lensShading->red.size() << " and "
+                      << tuning.lensShading->blue.size() << " lights (used with --lens-shading tuning)\n";
     }
     for (const auto& [camera, shading] : {std::pair{"primary", &sensor.lensShading}, std::pair{"secondary", &sensor.secondaryLensShading}})
         if (*shading) {
