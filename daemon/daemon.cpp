@@ -19,10 +19,38 @@ namespace stereoisp {
 
 namespace {
 
-// Keys swapped together: one rebuild of the stage they configure.
-const std::set<std::string> kMatcherKeys{"matcher", "no-fill", "max-disparity", "min-depth"};
-const std::set<std::string> kRestorerKeys{"restorer",      "model",         "device",    "precision",
-                                          "self-ensemble", "white-balance", "awb-model", "lens-shading"};
+// The options that can change while the daemon runs: what a change rebuilds, and the value in
+// force (`ctl get`). One table, so that making a key live is one line.
+enum class Rebuilds { Matcher, Restorer, Nothing };  // Nothing: applied in place (apply())
+struct LiveKey {
+    const char* key;
+    Rebuilds rebuilds;
+    std::string (*value)(const DaemonConfig& config, const SensorInfo& sensor);
+};
+using Config = const DaemonConfig&;
+using Sensor = const SensorInfo&;
+const LiveKey kLiveKeys[] = {
+    {"matcher", Rebuilds::Matcher, [](Config c, Sensor) { return c.matcher; }},
+    {"no-fill", Rebuilds::Matcher, [](Config c, Sensor) { return std::string(c.fillHoles ? "false" : "true"); }},
+    {"max-disparity", Rebuilds::Matcher, [](Config c, Sensor) { return std::to_string(static_cast<int>(c.maxDisparity)); }},
+    {"min-depth", Rebuilds::Matcher, [](Config c, Sensor) { return c.minDepth > 0 ? std::to_string(c.minDepth) : std::string(); }},
+    {"restorer", Rebuilds::Restorer, [](Config c, Sensor) { return c.restorer; }},
+    {"model", Rebuilds::Restorer,
+     [](Config c, Sensor s) { return isLearnedRestorer(c.restorer) ? modelPath(c, s.colour.has_value()) : c.model; }},
+    {"device", Rebuilds::Restorer, [](Config c, Sensor) { return c.device; }},
+    {"precision", Rebuilds::Restorer, [](Config c, Sensor) { return c.precision; }},
+    {"self-ensemble", Rebuilds::Restorer, [](Config c, Sensor) { return std::to_string(c.selfEnsemble); }},
+    {"white-balance", Rebuilds::Restorer, [](Config c, Sensor) { return c.whiteBalance; }},
+    {"awb-model", Rebuilds::Restorer, [](Config c, Sensor) { return c.awbModel; }},
+    {"lens-shading", Rebuilds::Restorer, [](Config c, Sensor) { return c.lensShading; }},
+    {"rgb-encoding", Rebuilds::Nothing, [](Config c, Sensor) { return std::string(c.rgb16 ? "rgb16" : "rgb8"); }},
+    {"stats-interval", Rebuilds::Nothing, [](Config c, Sensor) { return std::to_string(c.statsIntervalMs); }},
+    {"log-level", Rebuilds::Nothing, [](Config c, Sensor) { return c.logLevel; }},
+};
+
+bool isLive(const std::string& key) {
+    return std::any_of(std::begin(kLiveKeys), std::end(kLiveKeys), [&](const LiveKey& live) { return key == live.key; });
+}
 
 std::set<std::string> changedKeys(const CommandLine& a, const CommandLine& b) {
     std::set<std::string> changed;
@@ -56,10 +84,11 @@ void writePng(const std::filesystem::path& path, const cv::Mat& image) {
 }  // namespace
 
 const std::vector<std::string>& Daemon::liveKeys() {
-    static const std::vector<std::string> keys{"matcher",       "no-fill",       "max-disparity", "min-depth",
-                                               "restorer",      "model",         "device",        "precision",
-                                               "self-ensemble", "white-balance", "awb-model",     "lens-shading",
-                                               "rgb-encoding",  "stats-interval", "log-level"};
+    static const std::vector<std::string> keys = [] {
+        std::vector<std::string> names;
+        for (const LiveKey& live : kLiveKeys) names.emplace_back(live.key);
+        return names;
+    }();
     return keys;
 }
 
@@ -218,12 +247,12 @@ std::string Daemon::apply(CommandLine next, bool strict) {
     const std::set<std::string> changed = changedKeys(cli_, next);
     std::set<std::string> fixed;
     for (const auto& key : changed)
-        if (std::find(liveKeys().begin(), liveKeys().end(), key) == liveKeys().end()) fixed.insert(key);
+        if (!isLive(key)) fixed.insert(key);
     if (strict && !fixed.empty())
         throw UsageError(joined(fixed) + " cannot change while the daemon runs (restart it); live: " +
                          [] {
                              std::string all;
-                             for (const auto& key : liveKeys()) all += (all.empty() ? "" : ", ") + key;
+                             for (const LiveKey& live : kLiveKeys) all += (all.empty() ? "" : ", ") + std::string(live.key);
                              return all;
                          }());
     if (!strict) parseDaemonConfig(next);  // a bad value anywhere refuses the whole file, named
@@ -233,12 +262,13 @@ std::string Daemon::apply(CommandLine next, bool strict) {
     }
     const DaemonConfig config = parseDaemonConfig(next);
     const SensorInfo& sensor = source_->sensor();
-    auto touches = [&](const std::set<std::string>& group) {
-        return std::any_of(changed.begin(), changed.end(), [&](const std::string& key) { return group.count(key) > 0; });
+    auto touches = [&](Rebuilds stage) {
+        return std::any_of(std::begin(kLiveKeys), std::end(kLiveKeys),
+                           [&](const LiveKey& live) { return live.rebuilds == stage && changed.count(live.key) > 0; });
     };
     // Build everything first: a model that fails to load leaves the running stages as they are.
-    std::unique_ptr<StereoMatcher> matcher = touches(kMatcherKeys) ? makeMatcher(config, sensor, rig_) : nullptr;
-    std::unique_ptr<Restorer> restorer = touches(kRestorerKeys) ? makeRestorer(config, sensor) : nullptr;
+    std::unique_ptr<StereoMatcher> matcher = touches(Rebuilds::Matcher) ? makeMatcher(config, sensor, rig_) : nullptr;
+    std::unique_ptr<Restorer> restorer = touches(Rebuilds::Restorer) ? makeRestorer(config, sensor) : nullptr;
     std::set<std::string> applied;
     for (const auto& key : changed)
         if (!fixed.count(key)) applied.insert(key);
@@ -271,29 +301,13 @@ std::vector<v1::Setting> Daemon::settings() const {
         v1::Setting setting;
         setting.set_key(key);
         setting.set_value(value);
-        setting.set_live(std::find(liveKeys().begin(), liveKeys().end(), key) != liveKeys().end());
+        setting.set_live(isLive(key));
         out.push_back(setting);
     };
     // The live ones with their effective values, then whatever else was set.
-    add("matcher", config_.matcher);
-    add("no-fill", config_.fillHoles ? "false" : "true");
-    add("max-disparity", std::to_string(static_cast<int>(config_.maxDisparity)));
-    add("min-depth", config_.minDepth > 0 ? std::to_string(config_.minDepth) : "");
-    add("restorer", config_.restorer);
-    add("model", isLearnedRestorer(config_.restorer)
-                     ? modelPath(config_, source_->sensor().colour.has_value())
-                     : config_.model);
-    add("device", config_.device);
-    add("precision", config_.precision);
-    add("self-ensemble", std::to_string(config_.selfEnsemble));
-    add("white-balance", config_.whiteBalance);
-    add("awb-model", config_.awbModel);
-    add("lens-shading", config_.lensShading);
-    add("rgb-encoding", config_.rgb16 ? "rgb16" : "rgb8");
-    add("stats-interval", std::to_string(config_.statsIntervalMs));
-    add("log-level", config_.logLevel);
+    for (const LiveKey& live : kLiveKeys) add(live.key, live.value(config_, source_->sensor()));
     for (const auto& [key, value] : cli_.values())
-        if (std::find(liveKeys().begin(), liveKeys().end(), key) == liveKeys().end()) add(key, value);
+        if (!isLive(key)) add(key, value);
     return out;
 }
 
