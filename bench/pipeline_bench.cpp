@@ -159,8 +159,9 @@ void BM_RestoreFusedBilinear(benchmark::State& state) {
 }
 
 // Linear raw's colour stages around the restorer (isp/colour.h, isp/white_balance.h,
-// isp/lens_shading.h): the automatic white balance's estimate (third argument bit 0), white
-// balance on the mosaic, the lens shading gains (bit 1: on the restored RGB, and on the
+// isp/lens_shading.h): the automatic white balance's estimate (third argument bit 0; on every
+// fourth-argument-th frame after the first kWhiteBalanceStartupFrames, as the restorer paces it),
+// white balance on the mosaic, the lens shading gains (bit 1: on the restored RGB, and on the
 // mosaic the estimate sees), then colour matrix, gamma and tone on the restored RGB.
 void BM_ColourStages(benchmark::State& state) {
     const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
@@ -174,8 +175,12 @@ void BM_ColourStages(benchmark::State& state) {
     for (int c = 0; c < 3; ++c) lens.gains[c] = cv::Mat(24, 32, CV_32FC1, cv::Scalar(1.5f));
     const cv::Mat correction = shaded ? lensShadingGainMap(lens) : cv::Mat();
     const cv::Mat mosaicGains = shaded ? lensShadingMosaicGains(lens, kFormat) : cv::Mat();
+    const int64_t period = state.range(3);
+    int64_t frame = 0;
     for (auto _ : state) {
-        if (automatic) gains = awb.estimate(shaded ? cv::Mat(in.raw.primary.mul(mosaicGains)) : in.raw.primary, kFormat);
+        if (automatic && (frame < kWhiteBalanceStartupFrames || frame % period == 0))
+            gains = awb.estimate(shaded ? cv::Mat(in.raw.primary.mul(mosaicGains)) : in.raw.primary, kFormat);
+        ++frame;
         benchmark::DoNotOptimize(whiteBalanceMosaic(in.raw.primary, kFormat, gains));
         // The shading gains in the tone pass, as the restorer applies them.
         benchmark::DoNotOptimize(cameraToDisplay(rgb, matrix, correction));
@@ -343,7 +348,11 @@ BENCHMARK(BM_DefectCorrection)->Args({640, 480})->Args({1280, 720})->Unit(benchm
 BENCHMARK(BM_MeterExposure)->Args({640, 480})->Args({1280, 720})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_LensShadingFollowsLight)->Args({640, 480, 0})->Args({1280, 720, 0})->Args({1920, 1080, 1})
     ->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_ColourStages)->ArgsProduct({{640}, {480}, {0, 1, 2, 3}})->ArgsProduct({{1280}, {720}, {0, 1, 2, 3}})
+BENCHMARK(BM_ColourStages)
+    ->ArgsProduct({{640}, {480}, {0, 2}, {1}})
+    ->ArgsProduct({{640}, {480}, {1, 3}, {1, kDefaultWhiteBalancePeriod}})
+    ->ArgsProduct({{1280}, {720}, {0, 2}, {1}})
+    ->ArgsProduct({{1280}, {720}, {1, 3}, {1, kDefaultWhiteBalancePeriod}})
     ->Unit(benchmark::kMillisecond);
 // Third argument: 0 = fused-bilinear restorer, 1 = fused-demosaicnet (the daemon's default),
 // 2 = the same in bf16, 3 = fused-demosaicnet with the previous default network (D5xW32),

@@ -91,6 +91,8 @@ CommandLine daemonCommandLine() {
         {"awb-model", "FILE", "--white-balance auto: the estimator (default: the shipped awb_SENSOR.awb for --tuning "
                               "SENSOR where there is one, else awb_linear.awb, fitted to PROTOCOL section 6's camera; "
                               "`stereoisp fit-awb --tuning SENSOR` fits one to a sensor)"},
+        {"awb-period", "N", "--white-balance auto: estimate on every Nth frame after the first 10 (default 10, as "
+                            "libcamera's AWB; 1: every frame); the gains move towards the latest estimate on every frame"},
         {"defect-correction", "MODE", "hot and dead samples replaced by their neighbours' median: auto (default: for "
                                       "linear raw, i.e. cameras, DNGs and linear recordings), on or off"},
         {"lens-shading", "FILE", "linear raw: correct the primary lens's vignetting and colour shading with this table "
@@ -180,6 +182,9 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
     config.awbModel = cli.get("awb-model");
     if (!config.awbModel.empty() && config.whiteBalance != "auto")
         throw cli.error("awb-model", "--awb-model is the estimator of --white-balance auto; add --white-balance auto");
+    config.awbPeriod = static_cast<int>(cli.getInteger("awb-period", config.awbPeriod, 1, 1000));
+    if (cli.has("awb-period") && config.whiteBalance != "auto")
+        throw cli.error("awb-period", "--awb-period paces the estimates of --white-balance auto; add --white-balance auto");
     config.lensShading = cli.get("lens-shading");
     config.defectCorrection = cli.get("defect-correction", config.defectCorrection);
     if (config.defectCorrection != "auto" && config.defectCorrection != "on" && config.defectCorrection != "off")
@@ -351,7 +356,7 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
         // --tuning names the sensor; else the source's own (a recording's header).
         std::optional<ColourTuning> tuning = config.source.tuning ? config.source.tuning : sensor.colourTuning;
         return makeLinearColourRestorer(std::move(inner), config.restorer.rfind("fused-", 0) == 0, colour,
-                                        std::move(automatic), std::move(shading), std::move(tuning));
+                                        std::move(automatic), std::move(shading), std::move(tuning), config.awbPeriod);
     }
     if (config.source.tuning)
         throw UsageError("--tuning gives a sensor's colour; this source delivers the paper's sRGB mosaics, which have "

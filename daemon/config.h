@@ -40,6 +40,7 @@ struct DaemonConfig {
     std::string frameId = "stereoisp_primary";
     std::string whiteBalance;            // linear raw: "" = the metadata's, "auto", or "R,G,B" gains
     std::string awbModel;                // --white-balance auto: the estimator's file; "" = the shipped one
+    int awbPeriod = kDefaultWhiteBalancePeriod;  // --white-balance auto: frames between estimates
     std::string defectCorrection = "auto";  // auto (linear raw only), on, off
     std::string lensShading;             // linear raw: a lens shading file, "none", or "" = the source's table if any
     bool publishRectified = false;

@@ -42,6 +42,7 @@ const LiveKey kLiveKeys[] = {
     {"self-ensemble", Rebuilds::Restorer, [](Config c, Sensor) { return std::to_string(c.selfEnsemble); }},
     {"white-balance", Rebuilds::Restorer, [](Config c, Sensor) { return c.whiteBalance; }},
     {"awb-model", Rebuilds::Restorer, [](Config c, Sensor) { return c.awbModel; }},
+    {"awb-period", Rebuilds::Restorer, [](Config c, Sensor) { return std::to_string(c.awbPeriod); }},
     {"lens-shading", Rebuilds::Restorer, [](Config c, Sensor) { return c.lensShading; }},
     {"rgb-encoding", Rebuilds::Nothing, [](Config c, Sensor) { return std::string(c.rgb16 ? "rgb16" : "rgb8"); }},
     {"stats-interval", Rebuilds::Nothing, [](Config c, Sensor) { return std::to_string(c.statsIntervalMs); }},

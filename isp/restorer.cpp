@@ -1,5 +1,6 @@
 #include "isp/restorer.h"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -55,9 +56,10 @@ class LinearColourRestorer final : public Restorer {
 public:
     LinearColourRestorer(std::unique_ptr<Restorer> inner, bool fuse, const ColourMetadata& colour,
                          std::optional<WhiteBalanceModel> automatic, std::optional<LensShadingSource> shading,
-                         std::optional<ColourTuning> tuning)
+                         std::optional<ColourTuning> tuning, int whiteBalancePeriod)
         : inner_(std::move(inner)), fuse_(fuse), colour_(colour), automatic_(std::move(automatic)),
-          shading_(std::move(shading)), tuning_(std::move(tuning)) {
+          shading_(std::move(shading)), tuning_(std::move(tuning)),
+          whiteBalancePeriod_(static_cast<uint64_t>(std::max(whiteBalancePeriod, 1))) {
         if (shading_) {
             shadingGains_ = lensShadingGainMap(shading_->table());
             colour_.lensShading = true;
@@ -92,19 +94,22 @@ public:
     }
 
 private:
-    // Per frame an estimate, over time an exponential average of the log gains: a static scene
-    // gets steady gains (no flicker); a new light is followed within about 20 frames.
+    // An estimate now and then (each frame at first), and on every frame an exponential average
+    // of the log gains towards the latest: a static scene gets steady gains (no flicker); a new
+    // light is followed within about 20 frames of the next estimate.
     std::array<double, 3> smoothedWhiteBalance(const cv::Mat& mosaic, const BayerFormat& format) {
-        // The corners' colour shading would otherwise tint the estimate.
-        if (shading_ && shadingMosaicGains_.empty()) shadingMosaicGains_ = lensShadingMosaicGains(shading_->table(), format);
-        auto estimate = automatic_->estimate(shading_ ? cv::Mat(mosaic.mul(shadingMosaicGains_)) : mosaic, format);
-        // A sensor's lights lie near its white-point curve (libcamera's AWB searches along it).
-        if (tuning_) estimate = tuning_->constrainedToCurve(estimate);
-        const double exposure = colour_.whiteBalance[1];  // the camera's brightness gain stays
-        for (int c = 0; c < 3; ++c) {
-            const double target = std::log(estimate[c] * exposure);
-            logGains_[c] = frames_ == 0 ? target : logGains_[c] + 0.1 * (target - logGains_[c]);
+        if (frames_ < kWhiteBalanceStartupFrames || frames_ % whiteBalancePeriod_ == 0) {
+            // The corners' colour shading would otherwise tint the estimate.
+            if (shading_ && shadingMosaicGains_.empty())
+                shadingMosaicGains_ = lensShadingMosaicGains(shading_->table(), format);
+            auto estimate = automatic_->estimate(shading_ ? cv::Mat(mosaic.mul(shadingMosaicGains_)) : mosaic, format);
+            // A sensor's lights lie near its white-point curve (libcamera's AWB searches along it).
+            if (tuning_) estimate = tuning_->constrainedToCurve(estimate);
+            const double exposure = colour_.whiteBalance[1];  // the camera's brightness gain stays
+            for (int c = 0; c < 3; ++c) targetLogGains_[c] = std::log(estimate[c] * exposure);
         }
+        for (int c = 0; c < 3; ++c)
+            logGains_[c] = frames_ == 0 ? targetLogGains_[c] : logGains_[c] + 0.1 * (targetLogGains_[c] - logGains_[c]);
         ++frames_;
         return {std::exp(logGains_[0]), std::exp(logGains_[1]), std::exp(logGains_[2])};
     }
@@ -117,6 +122,8 @@ private:
     std::optional<ColourTuning> tuning_;
     cv::Mat shadingGains_;        // CV_32FC3, the frame's size
     cv::Mat shadingMosaicGains_;  // CV_32FC1, per CFA sample; made at the first estimate after a new table
+    uint64_t whiteBalancePeriod_;
+    std::array<double, 3> targetLogGains_{0, 0, 0};  // the latest estimate's
     std::array<double, 3> logGains_{0, 0, 0};
     uint64_t frames_ = 0;
     std::optional<ColourMetadata> used_;
@@ -154,9 +161,9 @@ std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> sin
                                                    const ColourMetadata& colour,
                                                    std::optional<WhiteBalanceModel> automaticWhiteBalance,
                                                    std::optional<LensShadingSource> lensShading,
-                                                   std::optional<ColourTuning> tuning) {
+                                                   std::optional<ColourTuning> tuning, int whiteBalancePeriod) {
     return std::make_unique<LinearColourRestorer>(std::move(singleView), fuse, colour, std::move(automaticWhiteBalance),
-                                                  std::move(lensShading), std::move(tuning));
+                                                  std::move(lensShading), std::move(tuning), whiteBalancePeriod);
 }
 
 }  // namespace stereoisp

@@ -66,11 +66,17 @@ cv::Mat restoreLinearRaw(Restorer& restorer, const cv::Mat& primary, const Warpe
 // shading gains (when given; the estimate of the white balance sees them too), colour matrix
 // (with a sensor `tuning`, the one for the light the gains balance; the estimated gains are then
 // kept near its white-point curve; a tuning's lens shading follows that light), gamma and tone.
+// The automatic white balance estimates on each of the first kWhiteBalanceStartupFrames frames,
+// then on every `whiteBalancePeriod`-th, the gains moving towards the latest estimate on every
+// frame (libcamera's Raspberry Pi AWB: frame_period 10, startup_frames 10).
+inline constexpr int kWhiteBalanceStartupFrames = 10;
+inline constexpr int kDefaultWhiteBalancePeriod = 10;
 std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, bool fuse,
                                                    const ColourMetadata& colour,
                                                    std::optional<WhiteBalanceModel> automaticWhiteBalance,
                                                    std::optional<LensShadingSource> lensShading = std::nullopt,
-                                                   std::optional<ColourTuning> tuning = std::nullopt);
+                                                   std::optional<ColourTuning> tuning = std::nullopt,
+                                                   int whiteBalancePeriod = kDefaultWhiteBalancePeriod);
 
 // Single view: bilinear demosaic of the primary, no denoising.
 std::unique_ptr<Restorer> makeBilinearRestorer();

@@ -111,6 +111,37 @@ TEST(Colour, Ciede2000MatchesSharmasTestData) {
     EXPECT_DOUBLE_EQ(meanCiede2000(image, image), 0.0);
 }
 
+// After its first frames the automatic white balance estimates on every Nth frame only (as
+// libcamera's AWB): a new light is seen at the next estimate, the gains moving towards the last
+// estimate in between; with a period of 1 it is seen at once.
+TEST(Colour, AutomaticWhiteBalanceEstimatesAtItsPeriodAfterTheFirstFrames) {
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    const cv::Mat scene = smoothColours(96, 64);
+    auto underLight = [&](double red, double blue) {
+        cv::Mat camera;
+        cv::multiply(scene, cv::Scalar(1 / red, 1.0, 1 / blue), camera);
+        return mosaicFromRgb(camera, format);
+    };
+    const cv::Mat warm = underLight(2.0, 1.6), cool = underLight(1.4, 2.4);
+    auto redGains = [&](int period) {
+        auto restorer = makeLinearColourRestorer(makeBilinearRestorer(), false, ColourMetadata{}, greyWorldModel(),
+                                                 std::nullopt, std::nullopt, period);
+        std::vector<double> gains;
+        for (int frame = 0; frame < 40; ++frame) {  // the light changes at frame 25
+            restorer->restore({frame < 25 ? warm : cool, nullptr, format, NoiseParams{}});
+            gains.push_back(restorer->colourUsed()->whiteBalance[0]);
+        }
+        return gains;
+    };
+    const std::vector<double> every = redGains(1), tenth = redGains(10);
+    for (int frame = 0; frame < 10; ++frame) EXPECT_DOUBLE_EQ(tenth[frame], every[frame]) << "each of the first frames";
+    EXPECT_LT(every[25], every[24] - 0.02) << "seen at once";
+    // Period 10: estimates at frames 20 and 30; frames 25-29 still head for the warm light's gains.
+    for (int frame = 25; frame < 30; ++frame) EXPECT_NEAR(tenth[frame], tenth[24], 0.01) << "frame " << frame;
+    EXPECT_LT(tenth[30], tenth[29] - 0.02) << "seen at the next estimate";
+    EXPECT_NEAR(tenth[39], every[34], 0.01) << "then followed as fast, five frames later";
+}
+
 // A stream of a still scene with fresh noise in every frame: the automatic white balance must
 // settle and then hold (no flicker), where the per-frame estimate alone would wander.
 TEST(Colour, AutomaticWhiteBalanceDoesNotFlickerOnAStillScene) {

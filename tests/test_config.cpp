@@ -479,6 +479,11 @@ TEST(DaemonConfig, ASensorTuningReachesTheColourStages) {
         EXPECT_NE(std::string(e.what()).find("--tuning gives a sensor's colour"), std::string::npos) << e.what();
     }
     EXPECT_NE(errorOf({"--source", "replay:x", "--awb-model", "x.awb"}).find("add --white-balance auto"), std::string::npos);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--awb-period", "5"}).find("add --white-balance auto"), std::string::npos);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--white-balance", "auto", "--awb-period", "0"}).find("awb-period"),
+              std::string::npos);
+    EXPECT_EQ(parse({"--source", "replay:x", "--white-balance", "auto", "--awb-period", "1"}).awbPeriod, 1);
+    EXPECT_EQ(parse({"--source", "replay:x"}).awbPeriod, kDefaultWhiteBalancePeriod);
     EXPECT_EQ(sensorWhiteBalanceModelPath("/usr/share/libcamera/ipa/raspberrypi/imx999.json"), "");
     // The shipped IMX219 fit is the default estimator for --tuning imx219 --white-balance auto, and loads.
     const std::string imx219 = sensorWhiteBalanceModelPath(config.source.tuning->source);
