@@ -57,8 +57,13 @@ struct CameraRequest {
     // the control sub-device's sensor where its name is a known one, else linear.
     std::string gainLaw;
     // V4L2: the sensor's sub-device (/dev/v4l-subdevN) holding its exposure and gain controls, on
-    // media-controller boards whose video node has none; empty: the video node's.
+    // media-controller boards whose video node has none; empty: the media graph's sensor behind
+    // the video node where it has a sub-device (configurePipeline), else the video node's.
     std::string controlSubdevice;
+    // V4L2 on a media-controller board: find the sensor behind the video node in the media graph,
+    // enable the links and set the receiver's pads to the sensor's mode (capture/media_pipeline.h);
+    // false: the pipeline is left as media-ctl set it.
+    bool configurePipeline = true;
 };
 
 // Thread rules: a stream is used by one thread at a time (its camera thread); it owns its

@@ -7,6 +7,7 @@
 #include <fcntl.h>
 #include <linux/videodev2.h>
 
+#include "capture/media_pipeline.h"
 #include "capture/sensor_gain_law.h"
 #include "capture/sensor_subdevice.h"
 #include "capture/v4l2_formats.h"
@@ -95,6 +96,8 @@ std::vector<VideoDeviceInfo> listVideoDevices(VideoDevices& devices) {
             }
         }
         devices.close(fd);
+        if (info.capture)
+            if (const auto pipeline = findMediaPipeline(devices, path)) info.pipeline = pipeline->describe();
         list.push_back(info);
     }
     return list;
@@ -124,6 +127,9 @@ std::string formatDeviceList(const std::vector<VideoDeviceInfo>& devices) {
             for (const auto& size : format.sizes) out << "        " << size << "\n";
         }
         if (!anyBayer) out << "  (no raw Bayer format: stereoispd cannot use this node)\n";
+        if (!device.pipeline.empty())
+            out << "  media pipeline: " << device.pipeline << "\n    (stereoispd enables its links and sets the stages' "
+                << "pads to the sensor's mode; --v4l2-pipeline off leaves them to media-ctl)\n";
     }
     return out.str();
 }

@@ -24,6 +24,7 @@ struct VideoDeviceInfo {
     bool capture = false, multiPlanar = false, streaming = false;
     std::string error;  // why the node could not be queried; the rest is empty then
     std::vector<VideoFormatInfo> formats;
+    std::string pipeline;  // on a media-controller board: the sensor and stages feeding it (MediaPipeline::describe)
 };
 
 std::vector<VideoDeviceInfo> listVideoDevices(VideoDevices& devices);

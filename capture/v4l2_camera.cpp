@@ -12,6 +12,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "capture/media_pipeline.h"
 #include "capture/sensor_subdevice.h"
 #include "common/clock.h"
 #include "isp/mosaic.h"
@@ -50,6 +51,7 @@ V4l2Camera::V4l2Camera(std::shared_ptr<VideoDevices> devices, std::string device
         else throw CaptureError(device_ + ": not a video capture device (" + reinterpret_cast<const char*>(cap.card) + ")");
         if (!(caps & V4L2_CAP_STREAMING)) throw CaptureError(device_ + ": does not support streaming I/O");
         bufferType_ = multiPlanar_ ? V4L2_BUF_TYPE_VIDEO_CAPTURE_MPLANE : V4L2_BUF_TYPE_VIDEO_CAPTURE;
+        if (request_.configurePipeline) findPipeline();
         if (!request_.controlSubdevice.empty()) openControlSubdevice();
         if (request_.gainLaw.empty() && subdeviceFd_ >= 0) {
             // The sensor's sub-device names it ("imx219 10-0010"), and so the law of its gain codes.
@@ -63,6 +65,11 @@ V4l2Camera::V4l2Camera(std::shared_ptr<VideoDevices> devices, std::string device
                                SensorGainLaw::knownSensors() + ")");
         }
         if (subdeviceFd_ >= 0) setSensorMode();
+        if (pipeline_) {
+            // The links and the receiver's pads, to the sensor's mode (the capture size and format).
+            configureMediaPipeline(*devices_, *pipeline_, mediaBusCodeFor(request_.format),
+                                   {static_cast<int>(request_.width), static_cast<int>(request_.height)});
+        }
         setFormat();
         if (subdeviceFd_ >= 0) readSensorArea();
         setFrameRate();
@@ -73,6 +80,36 @@ V4l2Camera::V4l2Camera(std::shared_ptr<VideoDevices> devices, std::string device
         release();
         throw;
     }
+}
+
+void V4l2Camera::findPipeline() {
+    std::optional<MediaPipeline> found = findMediaPipeline(*devices_, device_);
+    if (!found) return;  // no media graph knows the node: nothing to configure
+    const std::string& sensor = found->sensor().subdevice;
+    if (request_.controlSubdevice.empty()) {
+        if (sensor.empty()) {
+            spdlog::info("{}: media pipeline {}; the sensor has no sub-device node, its controls are the video node's",
+                         device_, found->describe());
+            return;
+        }
+        request_.controlSubdevice = sensor;
+    } else if (!sameNode(request_.controlSubdevice, sensor)) {
+        // The user named another sub-device: theirs holds the controls, and the graph is left alone.
+        spdlog::warn("{}: --v4l2-controls names {}, but the media graph has {} behind this node ({}); the pipeline "
+                     "is left as it is",
+                     device_, request_.controlSubdevice, sensor.empty() ? std::string("no sensor sub-device") : sensor,
+                     found->describe());
+        return;
+    }
+    spdlog::info("{}: media pipeline {}", device_, found->describe());
+    pipeline_ = std::move(found);
+}
+
+bool V4l2Camera::sameNode(const std::string& a, const std::string& b) const {
+    if (a == b) return true;
+    struct stat first {}, second {};
+    return !a.empty() && !b.empty() && devices_->stat(a, &first) == 0 && devices_->stat(b, &second) == 0 &&
+           first.st_rdev == second.st_rdev;
 }
 
 void V4l2Camera::openControlSubdevice() {
@@ -381,8 +418,15 @@ void V4l2Camera::startStreaming() {
         if (errno == EPIPE)
             fail("VIDIOC_STREAMON failed: the media pipeline's pad formats do not match the capture format " +
                  std::to_string(request_.width) + "x" + std::to_string(request_.height) + " " +
-                 request_.format.toString() + " (set the sensor and receiver pads with media-ctl -V, or name the "
-                 "sensor with --v4l2-controls so that stereoispd sets its mode)");
+                 request_.format.toString() +
+                 (pipeline_ ? " after stereoispd set " + pipeline_->describe() +
+                                  " (a stage it does not know converts: set the pads with media-ctl -V and run with "
+                                  "--v4l2-pipeline off)"
+                            : std::string(" (set the sensor and receiver pads with media-ctl -V, or name the sensor "
+                                          "with --v4l2-controls so that stereoispd sets its mode)")));
+        if (errno == ENOLINK)
+            fail("VIDIOC_STREAMON failed: a link of the media pipeline to " + device_ + " is not enabled (" +
+                 (pipeline_ ? pipeline_->describe() : std::string("enable it with media-ctl -l")) + ")");
         fail("VIDIOC_STREAMON failed");
     }
     streaming_ = true;

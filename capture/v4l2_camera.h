@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "capture/camera_stream.h"
+#include "capture/media_pipeline.h"
 #include "capture/sensor_gain_law.h"
 #include "capture/v4l2_formats.h"
 #include "capture/video_device.h"
@@ -48,6 +49,10 @@ private:
         std::size_t length = 0;
     };
     [[noreturn]] void fail(const std::string& step) const;
+    // On a media-controller board: the pipeline behind the video node, its sensor's sub-device
+    // taken for the controls unless the request names one.
+    void findPipeline();
+    bool sameNode(const std::string& a, const std::string& b) const;
     void openControlSubdevice();
     // Where the sensor's controls are: its sub-device when one is given, else the video node.
     int controlFd() const { return subdeviceFd_ >= 0 ? subdeviceFd_ : fd_; }
@@ -78,6 +83,7 @@ private:
     // The rig's exposure loop: the controls it drives and their ranges (set when both exist).
     std::optional<ExposureRange> exposureRange_;
     std::optional<SensorArea> sensorArea_;
+    std::optional<MediaPipeline> pipeline_;  // configured at start; nullopt: none found or left alone
     uint32_t exposureControl_ = 0, gainControl_ = 0;
     double exposureUnit_ = 1;  // camera units per control step (100 us for EXPOSURE_ABSOLUTE)
     std::optional<SensorGainLaw> sensorLaw_;  // the request's gainLaw, resolved

@@ -47,6 +47,7 @@ public:
     int poll(pollfd* fds, nfds_t count, int timeoutMs) override { return ::poll(fds, count, timeoutMs); }
     std::vector<std::string> listNodes() override { return nodesNamed("video"); }
     std::vector<std::string> listSubdevices() override { return nodesNamed("v4l-subdev"); }
+    std::vector<std::string> listMediaDevices() override { return nodesNamed("media"); }
     std::string entityName(const std::string& path) override {
         std::ifstream file("/sys/class/video4linux/" + std::filesystem::path(path).filename().string() + "/name");
         std::string name;

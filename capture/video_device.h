@@ -33,6 +33,8 @@ public:
     virtual std::vector<std::string> listNodes() = 0;
     // The V4L2 sub-device nodes present, sorted (/dev/v4l-subdev0, ...): sensors, receivers.
     virtual std::vector<std::string> listSubdevices() = 0;
+    // The media controller nodes present, sorted (/dev/media0, ...): one per board pipeline's graph.
+    virtual std::vector<std::string> listMediaDevices() = 0;
     // The kernel's name for a node's entity (sysfs `name`: "imx219 10-0010" for a sensor's
     // sub-device, "unicam-image" for a receiver's video node); empty when unknown.
     virtual std::string entityName(const std::string& path) = 0;

@@ -62,9 +62,13 @@ std::vector<OptionSpec> sourceOptionSpecs() {
                                         "sensor where its name is known, else linear)"},
         {"v4l2-controls", "SUBDEV_A,SUBDEV_B", "v4l2: the sensors' sub-devices (/dev/v4l-subdevN) holding their exposure "
                                                "and gain controls, on media-controller boards (Raspberry Pi 5, RK3588, "
-                                               "i.MX8) whose video nodes have none (`media-ctl -p` shows which); "
-                                               "stereoispd also sets their mode (pad format) to --width x --height "
-                                               "and reads its crop on the sensor"},
+                                               "i.MX8) whose video nodes have none (default: the sensor the media graph "
+                                               "has behind each video node; `stereoisp devices` shows it); stereoispd "
+                                               "also sets their mode (pad format) to --width x --height and reads its "
+                                               "crop on the sensor"},
+        {"v4l2-pipeline", "MODE", "v4l2 on media-controller boards: auto (default: enable the links from each sensor "
+                                  "to its video node and set the receivers' pads to the sensor's mode, as libcamera's "
+                                  "simple pipeline handler does) or off (leave the pipeline as media-ctl set it)"},
         {"noise-gain", "G", "cameras: the analogue gain (multiplier) at which --noise-a and --noise-b were measured; "
                             "with auto exposure each pair's noise follows its gain (default 1)"},
         {"noise-b-post", "B", "cameras: the part of --noise-b from after the gain stage, which the gain does not "
@@ -181,6 +185,12 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
                                                  cli.get("v4l2-controls") + "'");
         config.controlSubdevices = *subdevices;
     }
+    const std::string pipeline = cli.get("v4l2-pipeline", "auto");
+    if (pipeline != "auto" && pipeline != "off")
+        throw cli.error("v4l2-pipeline", "--v4l2-pipeline must be auto or off, got '" + pipeline + "'");
+    if (cli.has("v4l2-pipeline") && !startsWith(config.spec, "v4l2:"))
+        throw cli.error("v4l2-pipeline", "--v4l2-pipeline configures V4L2 media pipelines; the source is not v4l2:");
+    config.camera.configurePipeline = pipeline == "auto";
     config.camera.externalExposure = exposure.mode != RigExposureOptions::Mode::Off;
     const std::string sync = cli.get("sync", "timestamp");
     if (sync != "timestamp" && sync != "sequence") throw cli.error("sync", "--sync must be timestamp or sequence, got '" + sync + "'");

@@ -7,7 +7,9 @@
 #include <thread>
 #include <time.h>
 
+#include <linux/media.h>
 #include <linux/v4l2-subdev.h>
+#include <sys/sysmacros.h>
 #include <linux/videodev2.h>
 #include <sys/mman.h>
 #include <fcntl.h>
@@ -94,6 +96,15 @@ void EmulatedV4l2::add(EmulatedSensor sensor) {
     auto device = std::make_unique<Device>();
     device->rng.seed(sensor.seed);
     device->spec = std::move(sensor);
+    device->videoMinor = nextMinor_++;
+    device->sensorMinor = nextMinor_++;
+    device->receiverMinor = nextMinor_++;
+    device->sensorLinkEnabled = device->receiverLinkEnabled = device->spec.linksEnabled;
+    device->receiverCode = device->spec.receiverFixedCode
+                               ? device->spec.receiverFixedCode
+                               : (device->spec.fourccs.empty() ? 0 : mediaBusCodeFor(*bayerFormatForV4l2(device->spec.fourccs.front())));
+    if (!device->spec.mediaDevice.empty() && !mediaMinors_.count(device->spec.mediaDevice))
+        mediaMinors_[device->spec.mediaDevice] = static_cast<unsigned>(mediaMinors_.size());
     resetNegotiation(*device);
     devices_[device->spec.path] = std::move(device);
 }
@@ -211,13 +222,19 @@ void EmulatedV4l2::freeze(const std::string& path, bool frozen) {
     if (Device* device = byPath(path)) device->frozen = frozen;
 }
 
-EmulatedV4l2::Device* EmulatedV4l2::byFd(int fd, bool* subdevice) {
+EmulatedV4l2::Device* EmulatedV4l2::byFd(int fd, Node* node) {
     if (fd < 0) return nullptr;
     for (auto& [path, device] : devices_)
-        if (device->fd == fd || device->subdeviceFd == fd) {
-            if (subdevice) *subdevice = device->subdeviceFd == fd;
+        if (device->fd == fd || device->subdeviceFd == fd || device->receiverFd == fd) {
+            if (node) *node = device->fd == fd ? Node::Video : device->subdeviceFd == fd ? Node::Sensor : Node::Receiver;
             return device.get();
         }
+    return nullptr;
+}
+
+EmulatedV4l2::Device* EmulatedV4l2::byReceiver(const std::string& path) {
+    for (auto& [node, device] : devices_)
+        if (!device->spec.receiverSubdevice.empty() && device->spec.receiverSubdevice == path) return device.get();
     return nullptr;
 }
 
@@ -231,14 +248,29 @@ std::vector<std::string> EmulatedV4l2::listSubdevices() {
     std::lock_guard lock(mutex_);
     std::vector<std::string> nodes;
     for (auto& [path, device] : devices_)
-        if (!device->spec.controlSubdevice.empty()) nodes.push_back(device->spec.controlSubdevice);
+        for (const std::string* node : {&device->spec.controlSubdevice, &device->spec.receiverSubdevice})
+            if (!node->empty()) nodes.push_back(*node);
     std::sort(nodes.begin(), nodes.end());
     return nodes;
+}
+
+std::vector<std::string> EmulatedV4l2::listMediaDevices() {
+    std::lock_guard lock(mutex_);
+    std::vector<std::string> nodes;
+    for (const auto& [path, minor] : mediaMinors_) nodes.push_back(path);
+    return nodes;
+}
+
+std::pair<bool, bool> EmulatedV4l2::linksEnabled(const std::string& path) const {
+    std::lock_guard lock(mutex_);
+    const Device* device = byPath(path);
+    return device ? std::pair{device->sensorLinkEnabled, device->receiverLinkEnabled} : std::pair{false, false};
 }
 
 std::string EmulatedV4l2::entityName(const std::string& path) {
     std::lock_guard lock(mutex_);
     if (Device* device = bySubdevice(path)) return device->spec.subdeviceName;
+    if (Device* device = byReceiver(path)) return device->spec.receiverName;
     if (Device* device = byPath(path)) return device->spec.card;
     return "";
 }
@@ -265,17 +297,34 @@ void EmulatedV4l2::refreshPresence(Device& device) {
 
 int EmulatedV4l2::stat(const std::string& path, struct stat* info) {
     std::lock_guard lock(mutex_);
+    if (const auto media = mediaMinors_.find(path); media != mediaMinors_.end()) {
+        std::memset(info, 0, sizeof *info);
+        info->st_mode = S_IFCHR | 0660;
+        info->st_rdev = makedev(238, media->second);
+        return 0;
+    }
     Device* device = byPath(path);
-    if (!device) device = bySubdevice(path);
+    unsigned minor = device ? device->videoMinor : 0;
+    if (!device && (device = bySubdevice(path))) minor = device->sensorMinor;
+    if (!device && (device = byReceiver(path))) minor = device->receiverMinor;
     if (device) refreshPresence(*device);
     if (!device || !device->present) return refuse(ENOENT);
     std::memset(info, 0, sizeof *info);
     info->st_mode = S_IFCHR | 0660;
+    info->st_rdev = makedev(81, minor);
     return 0;
 }
 
 int EmulatedV4l2::open(const std::string& path, int flags) {
     std::lock_guard lock(mutex_);
+    if (mediaMinors_.count(path)) {  // any number of users, as the kernel allows
+        mediaFds_[nextFd_] = path;
+        return nextFd_++;
+    }
+    if (Device* receiver = byReceiver(path)) {
+        if (receiver->receiverFd >= 0) return refuse(EBUSY);
+        return receiver->receiverFd = nextFd_++;
+    }
     if (Device* sensor = bySubdevice(path)) {  // the sensor's sub-device: controls only
         refreshPresence(*sensor);
         if (!sensor->present) return refuse(ENOENT);
@@ -294,11 +343,16 @@ int EmulatedV4l2::open(const std::string& path, int flags) {
 
 int EmulatedV4l2::close(int fd) {
     std::lock_guard lock(mutex_);
-    bool subdevice = false;
-    Device* device = byFd(fd, &subdevice);
+    if (mediaFds_.erase(fd)) return 0;
+    Node node = Node::Video;
+    Device* device = byFd(fd, &node);
     if (!device) return refuse(EBADF);
-    if (subdevice) {
+    if (node == Node::Sensor) {
         device->subdeviceFd = -1;
+        return 0;
+    }
+    if (node == Node::Receiver) {
+        device->receiverFd = -1;
         return 0;
     }
     // Closing releases everything the descriptor held, as the kernel does.
@@ -382,9 +436,12 @@ void EmulatedV4l2::advance(Device& device, int64_t nowNs) {
 
 int EmulatedV4l2::ioctl(int fd, unsigned long request, void* arg) {
     std::lock_guard lock(mutex_);
-    bool subdevice = false;
-    Device* device = byFd(fd, &subdevice);
+    if (const auto media = mediaFds_.find(fd); media != mediaFds_.end()) return handleMedia(media->second, request, arg);
+    Node node = Node::Video;
+    Device* device = byFd(fd, &node);
     if (!device) return refuse(EBADF);
+    if (node == Node::Receiver) return handleReceiver(*device, request, arg);
+    const bool subdevice = node == Node::Sensor;
     // Frames due since the last call happened meanwhile: into the buffers queued then, or lost.
     advance(*device, monotonicNs());
     if (device->failed) return refuse(device->failErrno);
@@ -470,6 +527,146 @@ int EmulatedV4l2::handleSubdevice(Device& d, unsigned long request, void* arg) {
     }
     default: return refuse(ENOTTY);  // a sub-device does not stream
     }
+}
+
+int EmulatedV4l2::handleReceiver(Device& d, unsigned long request, void* arg) {
+    if (request != VIDIOC_SUBDEV_G_FMT && request != VIDIOC_SUBDEV_S_FMT) return refuse(ENOTTY);
+    auto* fmt = static_cast<v4l2_subdev_format*>(arg);
+    if (fmt->pad > 1) return refuse(EINVAL);
+    // The sink takes any size; the source always carries the sink's format.
+    if (request == VIDIOC_SUBDEV_S_FMT && fmt->pad == 0 && fmt->which == V4L2_SUBDEV_FORMAT_ACTIVE) {
+        if (d.streaming) return refuse(EBUSY);
+        d.receiverWidth = fmt->format.width;
+        d.receiverHeight = fmt->format.height;
+        if (!d.spec.receiverFixedCode) d.receiverCode = fmt->format.code;
+    }
+    std::memset(&fmt->format, 0, sizeof fmt->format);
+    fmt->format.width = d.receiverWidth;
+    fmt->format.height = d.receiverHeight;
+    fmt->format.code = d.receiverCode;
+    fmt->format.field = V4L2_FIELD_NONE;
+    return 0;
+}
+
+namespace {
+
+// One sensor's part of a media graph: ids from `base`, in the kernel's single id space.
+struct GraphIds {
+    uint32_t base;
+    uint32_t sensor() const { return base; }
+    uint32_t receiver() const { return base + 1; }
+    uint32_t video() const { return base + 2; }
+    uint32_t interface(int i) const { return base + 3 + static_cast<uint32_t>(i); }  // sensor, receiver, video
+    uint32_t pad(int i) const { return base + 6 + static_cast<uint32_t>(i); }        // sensor 0, receiver 0 / 1, video 0
+    uint32_t link(int i) const { return base + 10 + static_cast<uint32_t>(i); }
+};
+
+}  // namespace
+
+int EmulatedV4l2::handleMedia(const std::string& mediaDevice, unsigned long request, void* arg) {
+    std::vector<Device*> members;  // in path order: the ids are stable between calls
+    for (auto& [path, device] : devices_)
+        if (device->spec.mediaDevice == mediaDevice) members.push_back(device.get());
+    auto idsOf = [](std::size_t k) { return GraphIds{1 + 20 * static_cast<uint32_t>(k)}; };
+    if (request == MEDIA_IOC_G_TOPOLOGY) {
+        std::vector<media_v2_entity> entities;
+        std::vector<media_v2_interface> interfaces;
+        std::vector<media_v2_pad> pads;
+        std::vector<media_v2_link> links;
+        for (std::size_t k = 0; k < members.size(); ++k) {
+            const Device& d = *members[k];
+            const GraphIds ids = idsOf(k);
+            const bool receiver = !d.spec.receiverSubdevice.empty();
+            auto entity = [&](uint32_t id, const std::string& name, uint32_t function) {
+                media_v2_entity e {};
+                e.id = id;
+                copyText(reinterpret_cast<uint8_t*>(e.name), sizeof e.name, name);
+                e.function = function;
+                entities.push_back(e);
+            };
+            auto interface = [&](int i, uint32_t type, unsigned minor, uint32_t entityId) {
+                media_v2_interface in {};
+                in.id = ids.interface(i);
+                in.intf_type = type;
+                in.devnode.major = 81;
+                in.devnode.minor = minor;
+                interfaces.push_back(in);
+                links.push_back({ids.link(4 + i), in.id, entityId,
+                                 MEDIA_LNK_FL_INTERFACE_LINK | MEDIA_LNK_FL_ENABLED | MEDIA_LNK_FL_IMMUTABLE, {}});
+            };
+            auto pad = [&](int i, uint32_t entityId, uint32_t flags, uint32_t index) {
+                pads.push_back({ids.pad(i), entityId, flags, index, {}});
+            };
+            entity(ids.sensor(), d.spec.subdeviceName, MEDIA_ENT_F_CAM_SENSOR);
+            interface(0, MEDIA_INTF_T_V4L_SUBDEV, d.sensorMinor, ids.sensor());
+            pad(0, ids.sensor(), MEDIA_PAD_FL_SOURCE, 0);
+            if (receiver) {
+                entity(ids.receiver(), d.spec.receiverName, MEDIA_ENT_F_VID_IF_BRIDGE);
+                interface(1, MEDIA_INTF_T_V4L_SUBDEV, d.receiverMinor, ids.receiver());
+                pad(1, ids.receiver(), MEDIA_PAD_FL_SINK, 0);
+                pad(2, ids.receiver(), MEDIA_PAD_FL_SOURCE, 1);
+            }
+            entity(ids.video(), d.spec.card, MEDIA_ENT_F_IO_V4L);
+            interface(2, MEDIA_INTF_T_V4L_VIDEO, d.videoMinor, ids.video());
+            pad(3, ids.video(), MEDIA_PAD_FL_SINK | MEDIA_PAD_FL_MUST_CONNECT, 0);
+            const uint32_t data = MEDIA_LNK_FL_DATA_LINK;
+            links.push_back({ids.link(0), ids.pad(0), receiver ? ids.pad(1) : ids.pad(3),
+                             data | (d.sensorLinkEnabled ? MEDIA_LNK_FL_ENABLED : 0u), {}});
+            if (receiver)
+                links.push_back({ids.link(1), ids.pad(2), ids.pad(3), data | (d.receiverLinkEnabled ? MEDIA_LNK_FL_ENABLED : 0u), {}});
+        }
+        auto* topology = static_cast<media_v2_topology*>(arg);
+        // The kernel fills an array only when given room for all of it (ENOSPC otherwise), and
+        // always reports the counts.
+        auto give = [](const auto& items, uint32_t room, uint64_t pointer) {
+            const bool fits = pointer == 0 || room >= items.size();
+            if (pointer != 0 && fits) std::memcpy(reinterpret_cast<void*>(pointer), items.data(), items.size() * sizeof items[0]);
+            return fits;
+        };
+        topology->topology_version = 1;
+        const bool fits = give(entities, topology->num_entities, topology->ptr_entities) &&
+                          give(interfaces, topology->num_interfaces, topology->ptr_interfaces) &&
+                          give(pads, topology->num_pads, topology->ptr_pads) && give(links, topology->num_links, topology->ptr_links);
+        topology->num_entities = static_cast<uint32_t>(entities.size());
+        topology->num_interfaces = static_cast<uint32_t>(interfaces.size());
+        topology->num_pads = static_cast<uint32_t>(pads.size());
+        topology->num_links = static_cast<uint32_t>(links.size());
+        return fits ? 0 : refuse(ENOSPC);
+    }
+    if (request == MEDIA_IOC_SETUP_LINK) {
+        const auto* desc = static_cast<const media_link_desc*>(arg);
+        for (std::size_t k = 0; k < members.size(); ++k) {
+            Device& d = *members[k];
+            const GraphIds ids = idsOf(k);
+            const bool receiver = !d.spec.receiverSubdevice.empty();
+            bool* enabled = nullptr;
+            if (desc->source.entity == ids.sensor() && desc->source.index == 0 &&
+                desc->sink.entity == (receiver ? ids.receiver() : ids.video()) && desc->sink.index == 0)
+                enabled = &d.sensorLinkEnabled;
+            else if (receiver && desc->source.entity == ids.receiver() && desc->source.index == 1 &&
+                     desc->sink.entity == ids.video() && desc->sink.index == 0)
+                enabled = &d.receiverLinkEnabled;
+            if (!enabled) continue;
+            if (d.streaming) return refuse(EBUSY);
+            *enabled = (desc->flags & MEDIA_LNK_FL_ENABLED) != 0;
+            return 0;
+        }
+        return refuse(EINVAL);  // no such link
+    }
+    return refuse(ENOTTY);
+}
+
+int EmulatedV4l2::validateMediaPipeline(const Device& d) const {
+    const bool receiver = !d.spec.receiverSubdevice.empty();
+    if (!d.sensorLinkEnabled || (receiver && !d.receiverLinkEnabled)) return ENOLINK;
+    const EmulatedSensor::Mode mode = sensorModes(d.spec)[d.sensorMode];
+    const uint32_t sensorCode = mediaBusCodeFor(*bayerFormatForV4l2(d.spec.fourccs.front()));
+    const uint32_t videoCode = mediaBusCodeFor(*bayerFormatForV4l2(d.fourcc));
+    // Each link's two pads must agree; the receiver's source is its sink.
+    const bool sensorToNext = receiver ? mode.width == d.receiverWidth && mode.height == d.receiverHeight && sensorCode == d.receiverCode
+                                       : mode.width == d.width && mode.height == d.height && sensorCode == videoCode;
+    const bool receiverToVideo = !receiver || (d.receiverWidth == d.width && d.receiverHeight == d.height && d.receiverCode == videoCode);
+    return sensorToNext && receiverToVideo ? 0 : EPIPE;
 }
 
 int EmulatedV4l2::handle(Device& d, unsigned long request, void* arg) {
@@ -686,7 +883,9 @@ int EmulatedV4l2::handle(Device& d, unsigned long request, void* arg) {
         if (*static_cast<int*>(arg) != static_cast<int>(type)) return refuse(EINVAL);
         if (request == VIDIOC_STREAMON) {
             if (d.buffers.empty()) return refuse(EINVAL);
-            if (!d.spec.controlSubdevice.empty()) {  // media link validation: the sensor's pad must match
+            if (!d.spec.mediaDevice.empty()) {
+                if (const int error = validateMediaPipeline(d)) return refuse(error);
+            } else if (!d.spec.controlSubdevice.empty()) {  // media link validation: the sensor's pad must match
                 const EmulatedSensor::Mode mode = sensorModes(d.spec)[d.sensorMode];
                 const uint32_t padCode = mediaBusCodeFor(*bayerFormatForV4l2(d.spec.fourccs.front()));
                 if (mode.width != d.width || mode.height != d.height ||

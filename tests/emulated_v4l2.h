@@ -78,6 +78,20 @@ struct EmulatedSensor {
     std::vector<Mode> sensorModes;
     cv::Size activeArray;
     bool reportsCrop = true;                  // G_SELECTION answered (CROP, CROP_DEFAULT, ...)
+    // A media-controller board's graph (with controlSubdevice), read through the media node
+    // `mediaDevice` (MEDIA_IOC_G_TOPOLOGY, SETUP_LINK; sensors naming one node share its graph):
+    // the sensor's entity (CAM_SENSOR, source pad 0), a CSI-2 receiver's (VID_IF_BRIDGE, its
+    // sub-device `receiverSubdevice`: sink pad 0, source pad 1 following the sink, as receivers'
+    // do) and the video node's (IO_V4L, sink pad 0), linked sensor -> receiver -> video node (or
+    // sensor -> video node without a receiver). Device numbers: 81:N for V4L2 nodes, 238:N for
+    // media nodes. The data links start disabled unless linksEnabled; streaming then needs them
+    // enabled (else ENOLINK) and every pad on the way in the sensor's mode (else EPIPE). A receiver
+    // with a fixedCode keeps that media-bus code whatever it is asked (a stage that converts).
+    std::string mediaDevice;                  // e.g. /dev/media0; empty: no graph
+    std::string receiverSubdevice;            // e.g. /dev/v4l-subdev1
+    std::string receiverName = "csi2-receiver";
+    bool linksEnabled = false;
+    uint32_t receiverFixedCode = 0;
     // Frame clocks: free-running sensors tick on a clock shared by the emulation, offset by
     // phaseNs, so the skew between two of them is exactly the phase difference. Triggered
     // sensors tick together once all triggered ones stream, sequence numbers counting
@@ -128,6 +142,10 @@ public:
     int poll(pollfd* fds, nfds_t count, int timeoutMs) override;
     std::vector<std::string> listNodes() override;
     std::vector<std::string> listSubdevices() override;
+    std::vector<std::string> listMediaDevices() override;
+    // The media graph's data links as the test sees them: (sensor -> receiver or video node,
+    // receiver -> video node) enabled.
+    std::pair<bool, bool> linksEnabled(const std::string& path) const;
     std::string entityName(const std::string& path) override;
 
 private:
@@ -157,6 +175,13 @@ private:
         double fps = 0;
         int32_t exposure = 100, gain = 16;
         std::size_t sensorMode = 0;  // the sub-device pad's mode (an index into sensorModes())
+        // The media graph: device numbers (minors), the receiver's descriptor and sink format,
+        // the two data links.
+        unsigned videoMinor = 0, sensorMinor = 0, receiverMinor = 0;
+        int receiverFd = -1;
+        uint32_t receiverCode = 0;
+        unsigned receiverWidth = 0, receiverHeight = 0;
+        bool sensorLinkEnabled = false, receiverLinkEnabled = false;
         // Control values on their way to the frames: (first frame that has them, exposure, gain).
         std::deque<std::tuple<uint64_t, int32_t, int32_t>> controlQueue;
         int32_t frameExposure = 100, frameGain = 16;
@@ -185,13 +210,19 @@ private:
     void setFormat(Device& device, uint32_t fourcc, unsigned width, unsigned height);
     void advance(Device& device, int64_t nowNs);
     int64_t dueNs(const Device& device, uint64_t frame) const;
-    Device* byFd(int fd, bool* subdevice = nullptr);
+    enum class Node { Video, Sensor, Receiver };
+    Device* byFd(int fd, Node* node = nullptr);
     Device* bySubdevice(const std::string& path);
+    Device* byReceiver(const std::string& path);
     Device* byPath(const std::string& path);
     const Device* byPath(const std::string& path) const;
     void refreshPresence(Device& device);
     int handle(Device& device, unsigned long request, void* arg);
     int handleSubdevice(Device& device, unsigned long request, void* arg);
+    int handleReceiver(Device& device, unsigned long request, void* arg);
+    int handleMedia(const std::string& mediaDevice, unsigned long request, void* arg);
+    // STREAMON's check of the graph's links and pads; 0 or the errno.
+    int validateMediaPipeline(const Device& device) const;
     static std::vector<EmulatedSensor::Mode> sensorModes(const EmulatedSensor& spec);
     static cv::Size activeArray(const EmulatedSensor& spec);
 
@@ -202,6 +233,9 @@ private:
     const int64_t epochNs_;
     int64_t triggerStartNs_ = 0;  // 0: the trigger has not started
     int nextFd_ = 1000;
+    unsigned nextMinor_ = 0;
+    std::map<std::string, unsigned> mediaMinors_;  // media node -> its minor
+    std::map<int, std::string> mediaFds_;          // open media node descriptors
 };
 
 // The real 10-bit Bayer crop of ../shared/data (GRBG-phased, 344x256), scaled to 16 bits.

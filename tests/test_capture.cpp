@@ -12,6 +12,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "capture/device_list.h"
+#include "capture/media_pipeline.h"
 #include "collecting_sink.h"
 #include "capture/paired_source.h"
 #include "capture/sensor_gain_law.h"
@@ -814,6 +815,106 @@ TEST(EmulatedCapture, AMediaControllerSensorIsSetToTheModeAndReportsItsCrop) {
                           "RGGB10 (its modes at this format: 3280x2464, 1920x1080, 1640x1232, 640x480)"),
               std::string::npos)
         << noMode;
+}
+
+// A board's graph: the sensor behind a CSI-2 receiver, both links disabled, as a media-controller
+// board boots (Raspberry Pi 5's CFE, RK3588).
+EmulatedSensor imx219BehindAReceiver(int index) {
+    const std::string n = std::to_string(index);
+    EmulatedSensor spec = mediaControllerImx219("/dev/video" + n, "/dev/v4l-subdev" + std::to_string(2 * index));
+    spec.card = "rx" + n + "-video";
+    spec.subdeviceName = "imx219 1" + n + "-0010";
+    spec.mediaDevice = "/dev/media0";
+    spec.receiverSubdevice = "/dev/v4l-subdev" + std::to_string(2 * index + 1);
+    spec.receiverName = "csi2-receiver-" + n;
+    return spec;
+}
+
+// stereoispd finds the sensor behind each video node in the media graph, takes its sub-device
+// for the controls and the mode, enables the links and sets the receiver's pads: the part of a
+// media-controller board's pipeline that media-ctl did before.
+TEST(EmulatedCapture, AMediaControllerPipelineIsFoundLinkedAndSetToTheSensorsMode) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    devices->add(imx219BehindAReceiver(0));
+    devices->add(imx219BehindAReceiver(1));
+    devices->add(sensor("/dev/video9"));  // a camera no graph knows (USB)
+    EXPECT_FALSE(findMediaPipeline(*devices, "/dev/video9"));
+    const auto pipeline = findMediaPipeline(*devices, "/dev/video1");
+    ASSERT_TRUE(pipeline);
+    EXPECT_EQ(pipeline->describe(),
+              "imx219 11-0010 (/dev/v4l-subdev2) -> csi2-receiver-1 (/dev/v4l-subdev3) -> rx1-video on /dev/media0");
+    ASSERT_EQ(pipeline->links.size(), 2u);
+    EXPECT_FALSE(pipeline->links[0].enabled || pipeline->links[1].enabled);
+    EXPECT_EQ(pipeline->stages[1].sinkPad, 0u);
+    EXPECT_EQ(pipeline->stages[1].sourcePad, 1u);
+
+    CameraRequest vga = request("RGGB10", 640, 480);
+    vga.configurePipeline = false;  // --v4l2-pipeline off: left as it booted
+    vga.controlSubdevice = "/dev/v4l-subdev0";
+    const std::string unlinked = errorOf([&] { V4l2Camera camera(devices, "/dev/video0", vga); });
+    EXPECT_NE(unlinked.find("/dev/video0: VIDIOC_STREAMON failed: a link of the media pipeline to /dev/video0 is not enabled"),
+              std::string::npos)
+        << unlinked;
+    {
+        V4l2Camera camera(devices, "/dev/video0", request("RGGB10", 640, 480));  // nothing named
+        EXPECT_EQ(devices->linksEnabled("/dev/video0"), std::pair(true, true));
+        EXPECT_EQ(devices->linksEnabled("/dev/video1"), std::pair(false, false)) << "the other sensor's are its own";
+        ASSERT_TRUE(camera.sensorArea()) << "the sensor's sub-device was found: its crop is read";
+        EXPECT_EQ(camera.sensorArea()->crop, cv::Rect(1008, 760, 1280, 960));
+        EXPECT_EQ(nextFrame(camera).samples.size(), 640u * 480u);
+    }
+    {  // another mode: the receiver follows
+        V4l2Camera camera(devices, "/dev/video0", request("RGGB10", 1920, 1080));
+        EXPECT_EQ(nextFrame(camera).samples.size(), 1920u * 1080u);
+    }
+    // `stereoisp devices` shows each node's pipeline.
+    const std::string listed = formatDeviceList(listVideoDevices(*devices));
+    EXPECT_NE(listed.find("  media pipeline: imx219 10-0010 (/dev/v4l-subdev0) -> csi2-receiver-0 (/dev/v4l-subdev1) -> "
+                          "rx0-video on /dev/media0\n"),
+              std::string::npos)
+        << listed;
+    // A sub-device named by hand that is not the graph's sensor: the graph is left alone.
+    CameraRequest other = request("RGGB10", 640, 480);
+    other.controlSubdevice = "/dev/v4l-subdev0";
+    const std::string mismatch = errorOf([&] { V4l2Camera camera(devices, "/dev/video1", other); });
+    EXPECT_NE(mismatch.find("is not enabled"), std::string::npos) << mismatch;
+}
+
+// A stage that converts (a receiver that keeps its own code) is named, with the way out.
+TEST(EmulatedCapture, AMediaPipelineStageThatConvertsIsNamed) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    EmulatedSensor spec = imx219BehindAReceiver(0);
+    spec.receiverFixedCode = mediaBusCodeFor(BayerFormat(BayerFormat::Order::RGGB, 8));
+    devices->add(spec);
+    const std::string refused = errorOf([&] { V4l2Camera camera(devices, "/dev/video0", request("RGGB10", 640, 480)); });
+    EXPECT_NE(refused.find("/dev/v4l-subdev1 (csi2-receiver-0) pad 0: asked for the sensor's 640x480 RGGB10, it took "
+                           "640x480 RGGB8 (a pipeline that scales or converts is media-ctl's to set: --v4l2-pipeline off)"),
+              std::string::npos)
+        << refused;
+}
+
+// The rig on a media-controller board needs no more than its video nodes: the sensors' sub-devices
+// come from the graph (their crop reaches the source), and --v4l2-pipeline off leaves it alone.
+TEST(PairedCameras, AMediaControllerRigNeedsOnlyItsVideoNodes) {
+    auto devices = std::make_shared<EmulatedV4l2>();
+    devices->add(imx219BehindAReceiver(0));
+    devices->add(imx219BehindAReceiver(1));
+    auto source = makeSource(parseCameraSource({"--width", "640", "--height", "480", "--auto-exposure", "off"}), devices);
+    ASSERT_TRUE(source->sensor().sensorArea) << "read from the graph's sensor sub-device";
+    EXPECT_EQ(source->sensor().sensorArea->crop, cv::Rect(1008, 760, 1280, 960));
+    EXPECT_EQ(source->next()->secondary.samples.size(), 640u * 480u);
+    source.reset();
+    auto fresh = std::make_shared<EmulatedV4l2>();
+    fresh->add(imx219BehindAReceiver(0));
+    fresh->add(imx219BehindAReceiver(1));
+    const std::string off = errorOf([&] {
+        makeSource(parseCameraSource({"--width", "640", "--height", "480", "--auto-exposure", "off", "--v4l2-pipeline", "off"}),
+                   fresh)
+            ->next();
+    });
+    EXPECT_NE(off.find("is not enabled"), std::string::npos) << off;
+    EXPECT_NE(errorOf([&] { parseCameraSource({"--v4l2-pipeline", "manual"}); }).find("--v4l2-pipeline must be auto or off"),
+              std::string::npos);
 }
 
 // The rig's source knows where the primary's frames lie, so a recording of it and the
