@@ -226,8 +226,13 @@ void configureMediaPipeline(VideoDevices& devices, const MediaPipeline& pipeline
             fmt.format.code = code;
             fmt.format.field = V4L2_FIELD_NONE;
             const std::string where = stage.subdevice + " (" + stage.name + ") pad " + std::to_string(pad);
-            if (devices.ioctl(node.fd(), VIDIOC_SUBDEV_S_FMT, &fmt) < 0)
-                throw CaptureError(where + ": cannot set " + wanted + " (" + std::strerror(errno) + ")");
+            if (devices.ioctl(node.fd(), VIDIOC_SUBDEV_S_FMT, &fmt) < 0) {
+                const int error = errno;
+                // A source pad whose format follows the sink (routing drivers refuse to set it): as it is.
+                fmt.format = {};
+                if (pad != stage.sourcePad || devices.ioctl(node.fd(), VIDIOC_SUBDEV_G_FMT, &fmt) < 0)
+                    throw CaptureError(where + ": cannot set " + wanted + " (" + std::strerror(error) + ")");
+            }
             if (fmt.format.width != static_cast<uint32_t>(size.width) || fmt.format.height != static_cast<uint32_t>(size.height) ||
                 fmt.format.code != code) {
                 const auto got = bayerFormatForMediaBus(fmt.format.code);

@@ -533,6 +533,7 @@ int EmulatedV4l2::handleReceiver(Device& d, unsigned long request, void* arg) {
     if (request != VIDIOC_SUBDEV_G_FMT && request != VIDIOC_SUBDEV_S_FMT) return refuse(ENOTTY);
     auto* fmt = static_cast<v4l2_subdev_format*>(arg);
     if (fmt->pad > 1) return refuse(EINVAL);
+    if (request == VIDIOC_SUBDEV_S_FMT && fmt->pad == 1 && d.spec.receiverSourceReadOnly) return refuse(EINVAL);
     // The sink takes any size; the source always carries the sink's format.
     if (request == VIDIOC_SUBDEV_S_FMT && fmt->pad == 0 && fmt->which == V4L2_SUBDEV_FORMAT_ACTIVE) {
         if (d.streaming) return refuse(EBUSY);

@@ -92,6 +92,7 @@ struct EmulatedSensor {
     std::string receiverName = "csi2-receiver";
     bool linksEnabled = false;
     uint32_t receiverFixedCode = 0;
+    bool receiverSourceReadOnly = false;      // S_FMT on its source pad: EINVAL (drivers with routing)
     // Frame clocks: free-running sensors tick on a clock shared by the emulation, offset by
     // phaseNs, so the skew between two of them is exactly the phase difference. Triggered
     // sensors tick together once all triggered ones stream, sequence numbers counting

@@ -867,6 +867,14 @@ TEST(EmulatedCapture, AMediaControllerPipelineIsFoundLinkedAndSetToTheSensorsMod
         V4l2Camera camera(devices, "/dev/video0", request("RGGB10", 1920, 1080));
         EXPECT_EQ(nextFrame(camera).samples.size(), 1920u * 1080u);
     }
+    {  // a receiver whose source pad cannot be set (it follows the sink) is read instead
+        auto routing = std::make_shared<EmulatedV4l2>();
+        EmulatedSensor spec = imx219BehindAReceiver(0);
+        spec.receiverSourceReadOnly = true;
+        routing->add(spec);
+        V4l2Camera camera(routing, "/dev/video0", request("RGGB10", 640, 480));
+        EXPECT_EQ(nextFrame(camera).samples.size(), 640u * 480u);
+    }
     // `stereoisp devices` shows each node's pipeline.
     const std::string listed = formatDeviceList(listVideoDevices(*devices));
     EXPECT_NE(listed.find("  media pipeline: imx219 10-0010 (/dev/v4l-subdev0) -> csi2-receiver-0 (/dev/v4l-subdev1) -> "
