@@ -159,7 +159,8 @@ std::optional<MediaPipeline> findMediaPipeline(VideoDevices& devices, const std:
         auto stageFor = [&](uint32_t entityId) {
             MediaPipelineStage stage;
             stage.entity = entityId;
-            stage.name = graph->entity(entityId)->name;
+            const media_v2_entity& entity = *graph->entity(entityId);
+            stage.name.assign(entity.name, strnlen(entity.name, sizeof entity.name));
             if (const auto number = graph->subdeviceOf(entityId)) stage.subdevice = nodeWithNumber(devices, subdevices, *number);
             return stage;
         };
