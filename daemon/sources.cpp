@@ -54,6 +54,9 @@ std::vector<OptionSpec> sourceOptionSpecs() {
                                      "the camera's, libcamera: one frame period)"},
         {"ae-max-gain", "G", "auto exposure: highest analogue gain, a multiplier (default: the camera's)"},
         {"ae-settle-frames", "N", "auto exposure: frames a new setting takes to reach the frames (default 3)"},
+        {"ae-flicker", "HZ", "auto exposure: the mains frequency whose lamps' flicker to avoid, 50 or 60 (exposures of "
+                             "a flicker period or more become whole periods, the gain making up the rest), or off "
+                             "(default)"},
         {"v4l2-gain-unity", "N", "v4l2 auto exposure: the gain control's value for unity gain, its values taken as "
                                  "linear in gain (default: the control's default value)"},
         {"v4l2-gain-law", "SENSOR", "v4l2: the sensor whose analogue-gain law the gain control follows (" +
@@ -156,6 +159,10 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
     exposure.loop.maxExposureUs = cli.getNumber("ae-max-exposure-us", 0, 1, 1e8);
     exposure.loop.maxGain = cli.getNumber("ae-max-gain", 0, 1, 1e4);
     exposure.loop.settleFrames = static_cast<unsigned>(cli.getInteger("ae-settle-frames", exposure.loop.settleFrames, 0, 30));
+    const std::string flicker = cli.get("ae-flicker", "off");
+    if (flicker != "off" && flicker != "50" && flicker != "60")
+        throw cli.error("ae-flicker", "--ae-flicker must be 50, 60 or off, got '" + flicker + "'");
+    if (flicker != "off") exposure.loop.flickerPeriodUs = 1e6 / (2 * std::stod(flicker));
     exposure.noiseGain = cli.getNumber("noise-gain", 1, 1e-3, 1e4);
     exposure.noiseReadAfterGain = cli.getNumber("noise-b-post", 0, 0, 1);
     if (exposure.noiseReadAfterGain > config.noise.b)

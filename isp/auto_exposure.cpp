@@ -27,6 +27,7 @@ std::string validate(const AutoExposureOptions& o) {
     if (o.settleFrames > 30) return "settle frames must be at most 30";
     if (o.meterStep < 1 || o.meterStep > 64) return "meter step must be within 1..64";
     if (!(o.maxExposureUs >= 0) || !(o.maxGain >= 0)) return "exposure and gain limits must not be negative";
+    if (!(o.flickerPeriodUs >= 0 && o.flickerPeriodUs <= 1e6)) return "the flicker period must be within 0..1 s";
     return {};
 }
 
@@ -101,6 +102,12 @@ AutoExposure::AutoExposure(const AutoExposureOptions& options, const ExposureRan
 ExposureSettings AutoExposure::split(double total) const {
     ExposureSettings out;
     out.exposure = std::clamp(total / range_.minGain, range_.minExposure, range_.maxExposure);
+    const double period = range_.microseconds ? options_.flickerPeriodUs : 0;
+    if (period > 0 && out.exposure >= period) {
+        // Whole periods of the lamps' flicker; the gain makes up the rest where it can.
+        const double whole = std::floor(out.exposure / period) * period;
+        if (whole >= range_.minExposure && total / whole <= range_.maxGain) out.exposure = whole;
+    }
     out.gain = std::clamp(total / out.exposure, range_.minGain, range_.maxGain);
     return out;
 }

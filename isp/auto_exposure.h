@@ -45,6 +45,12 @@ struct AutoExposureOptions {
     // microseconds is applied only when the camera's exposure unit is the microsecond.
     double maxExposureUs = 0;
     double maxGain = 0;
+    // Flicker avoidance (libcamera's AeFlickerPeriod): lamps on mains power pulse at twice its
+    // frequency (10000 us at 50 Hz, 8333 at 60 Hz). An exposure of one period or more is cut to a
+    // whole number of periods, the gain making up the rest where it can, so that every frame
+    // (and every row of a rolling shutter) collects the same light. 0: off. Applied only when
+    // the camera's exposure unit is the microsecond.
+    double flickerPeriodUs = 0;
 };
 
 // Empty when the options are usable, else the first problem, naming the option.

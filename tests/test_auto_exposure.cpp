@@ -165,6 +165,40 @@ TEST(AutoExposure, UsesGainOnlyOnceTheExposureTimeIsAtItsLongest) {
     }
 }
 
+// Under lamps on 50 Hz mains (flicker every 10 ms) every exposure of 10 ms or more is a whole
+// number of periods, the gain making up the rest; shorter ones cannot avoid it and stay.
+TEST(AutoExposure, AvoidsTheLampsFlickerWithWholePeriods) {
+    AutoExposureOptions options;
+    options.flickerPeriodUs = 10000;
+    const AutoExposure ae(options, kRange, {1000, 1});
+    EXPECT_DOUBLE_EQ(ae.split(23000).exposure, 20000);
+    EXPECT_DOUBLE_EQ(ae.split(23000).gain, 1.15);
+    EXPECT_DOUBLE_EQ(ae.split(6000).exposure, 6000) << "under one period";
+    EXPECT_DOUBLE_EQ(ae.split(10000).exposure, 10000);
+    const AutoExposure noGain(options, {30, 33000, 1, 1, true}, {1000, 1});
+    EXPECT_DOUBLE_EQ(noGain.split(23000).exposure, 23000) << "no gain to make up the rest: the light wins";
+    const AutoExposure lines(options, {1, 2000, 1, 16, false}, {100, 1});
+    EXPECT_DOUBLE_EQ(lines.split(1500).exposure, 1500) << "in sensor lines the period is unknown";
+
+    SimulatedSensor sensor(sceneMosaic(5), 0.016, 2);  // wants about 25 ms at unity gain
+    AutoExposure loop(options, kRange, {1000, 1});
+    const LoopTrace run = runLoop(loop, sensor, 120, options);
+    EXPECT_TRUE(loop.converged());
+    EXPECT_NEAR(run.level.back(), options.targetLevel, options.targetLevel * (options.deadBand + 0.05));
+    for (const ExposureSettings& s : run.applied) {
+        if (s.exposure >= 10000) {
+            EXPECT_NEAR(std::fmod(s.exposure, 10000.0), 0.0, 1e-6) << s.exposure;
+        }
+    }
+    const double total = loop.settings().total();
+    ASSERT_GT(total, 10500) << "the scene must need more than a period";
+    EXPECT_DOUBLE_EQ(loop.settings().exposure, std::floor(total / 10000) * 10000);
+    EXPECT_GT(loop.settings().gain, 1.04) << "the rest in gain";
+    AutoExposureOptions bad;
+    bad.flickerPeriodUs = -1;
+    EXPECT_NE(validate(bad).find("flicker period"), std::string::npos);
+}
+
 TEST(AutoExposure, ARigIsMeteredOnThePrimarysMeanAndTheBrighterViewsHighlights) {
     const ExposureMeasurement primary{0.15, 0.6, 0.0, 100}, secondary{0.05, 0.95, 0.02, 100};
     const ExposureMeasurement rig = combineRigViews(primary, secondary);

@@ -925,6 +925,14 @@ TEST(PairedCameras, AMediaControllerRigNeedsOnlyItsVideoNodes) {
               std::string::npos);
 }
 
+TEST(SourceSpec, TheMainsFrequencyGivesTheFlickerPeriod) {
+    EXPECT_EQ(parseCameraSource({}).pairing.exposure.loop.flickerPeriodUs, 0.0) << "off by default";
+    EXPECT_NEAR(parseCameraSource({"--ae-flicker", "60"}).pairing.exposure.loop.flickerPeriodUs, 8333.33, 0.01);
+    EXPECT_DOUBLE_EQ(parseCameraSource({"--ae-flicker", "50"}).pairing.exposure.loop.flickerPeriodUs, 10000);
+    EXPECT_NE(errorOf([&] { parseCameraSource({"--ae-flicker", "55"}); }).find("--ae-flicker must be 50, 60 or off"),
+              std::string::npos);
+}
+
 // The rig's source knows where the primary's frames lie, so a recording of it and the
 // tuning's lens shading do too.
 TEST(PairedCameras, TheSourceCarriesThePrimarysSensorArea) {
