@@ -18,6 +18,16 @@ namespace stereoisp {
 
 namespace {
 
+// "5600K": a light's colour temperature for --white-balance; nullopt for anything else.
+std::optional<double> whiteBalanceKelvin(const std::string& text) {
+    if (text.size() < 2 || (text.back() != 'K' && text.back() != 'k')) return std::nullopt;
+    const std::string number = text.substr(0, text.size() - 1);
+    if (number.find_first_not_of("0123456789.") != std::string::npos || number.front() == '.') return std::nullopt;
+    char* end = nullptr;
+    const double kelvin = std::strtod(number.c_str(), &end);
+    return end && *end == '\0' ? std::optional<double>(kelvin) : std::nullopt;
+}
+
 // The restorers by name: one table gives the help, the validation and the error message.
 struct RestorerEntry {
     const char* name;
@@ -86,8 +96,10 @@ CommandLine daemonCommandLine() {
                                "stereo gain live, e.g. in `stereoisp view`; costs a second restore)"},
         {"publish-depth", "", "calibrated rigs: also publish depth (metres, 32FC1, NaN where unmeasured: REP 117)"},
         {"depth-filled", "", "depth: include the filled disparities too"},
-        {"white-balance", "WB", "linear raw: auto (estimated per frame by the shipped awb_linear model, smoothed over time) or R,G,B gains (default: "
-                                "the recording's or --colour-matrix camera's metadata)"},
+        {"white-balance", "WB", "linear raw: auto (estimated per frame by the shipped awb_linear model, smoothed over time), "
+                                "R,G,B gains, or a light's colour temperature, e.g. 5600K (the sensor tuning's white point "
+                                "there; needs --tuning or a tuned source) (default: the recording's or --colour-matrix "
+                                "camera's metadata)"},
         {"awb-model", "FILE", "--white-balance auto: the estimator (default: the shipped awb_SENSOR.awb for --tuning "
                               "SENSOR where there is one, else awb_linear.awb, fitted to PROTOCOL section 6's camera; "
                               "`stereoisp fit-awb --tuning SENSOR` fits one to a sensor)"},
@@ -172,12 +184,17 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
                                          config.logLevel + "'");
     config.frameId = cli.get("frame-id", config.frameId);
     config.whiteBalance = cli.get("white-balance");
-    if (!config.whiteBalance.empty() && config.whiteBalance != "auto") {
+    if (const std::optional<double> kelvin = whiteBalanceKelvin(config.whiteBalance)) {
+        if (!(*kelvin >= 1500 && *kelvin <= 15000))
+            throw cli.error("white-balance", "--white-balance " + config.whiteBalance +
+                                                 ": a light's colour temperature within 1500K..15000K");
+    } else if (!config.whiteBalance.empty() && config.whiteBalance != "auto") {
         double r = 0, g = 0, b = 0;
         char extra = 0;
         if (std::sscanf(config.whiteBalance.c_str(), "%lf,%lf,%lf%c", &r, &g, &b, &extra) != 3 || !(r > 0) || !(g > 0) ||
             !(b > 0) || r > 100 || g > 100 || b > 100)
-            throw cli.error("white-balance", "--white-balance must be auto or three gains R,G,B in (0, 100], got '" + config.whiteBalance + "'");
+            throw cli.error("white-balance", "--white-balance must be auto, three gains R,G,B in (0, 100] or a colour "
+                                             "temperature such as 5600K, got '" + config.whiteBalance + "'");
     }
     config.awbModel = cli.get("awb-model");
     if (!config.awbModel.empty() && config.whiteBalance != "auto")
@@ -324,7 +341,17 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
         std::unique_ptr<Restorer> inner = learned ? checkedDomain(learnedRestorer(config, kind, model), model, config.restorer, true)
                                                   : makeBilinearRestorer();
         ColourMetadata colour = *sensor.colour;
-        if (!config.whiteBalance.empty() && config.whiteBalance != "auto")
+        if (const std::optional<double> kelvin = whiteBalanceKelvin(config.whiteBalance)) {
+            // The sensor's grey under that light, from its tuning's white-point curve; the
+            // source's green gain (its brightness) stays.
+            const std::optional<ColourTuning>& tuning = config.source.tuning ? config.source.tuning : sensor.colourTuning;
+            if (!tuning || tuning->whitePoints.empty())
+                throw UsageError("--white-balance " + config.whiteBalance + " takes the light's gains from a sensor "
+                                 "tuning's white-point curve: add --tuning SENSOR" +
+                                 (tuning ? " (" + tuning->source + " has no curve)" : std::string()));
+            const std::array<double, 3> gains = tuning->whiteBalanceAt(*kelvin);
+            for (int c = 0; c < 3; ++c) colour.whiteBalance[c] = gains[c] * sensor.colour->whiteBalance[1];
+        } else if (!config.whiteBalance.empty() && config.whiteBalance != "auto")
             std::sscanf(config.whiteBalance.c_str(), "%lf,%lf,%lf", &colour.whiteBalance[0], &colour.whiteBalance[1],
                         &colour.whiteBalance[2]);
         std::optional<WhiteBalanceModel> automatic;

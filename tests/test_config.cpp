@@ -186,7 +186,7 @@ TEST(DaemonConfig, FilesThatAreNoConfigurationAreRefused) {
 TEST(DaemonConfig, LinearRawRestorersAndWhiteBalance) {
     EXPECT_EQ(parse({"--source", "replay:x", "--white-balance", "auto"}).whiteBalance, "auto");
     EXPECT_EQ(parse({"--source", "replay:x", "--white-balance", "2.1,1,1.7"}).whiteBalance, "2.1,1,1.7");
-    EXPECT_NE(errorOf({"--source", "replay:x", "--white-balance", "warm"}).find("--white-balance must be auto or three gains"),
+    EXPECT_NE(errorOf({"--source", "replay:x", "--white-balance", "warm"}).find("--white-balance must be auto, three gains"),
               std::string::npos);
     EXPECT_NE(errorOf({"--source", "replay:x", "--white-balance", "2,0,1"}).find("--white-balance"), std::string::npos);
     SensorInfo linear;
@@ -404,6 +404,32 @@ TEST(DaemonConfig, ASourcesOwnTuningReachesTheColourStagesAndTuningOverridesIt) 
     EXPECT_NEAR(kelvinUsed(overridden), overridden.source.tuning->colourTemperatureOf({1.2, 1, 2.3}), 1e-9);
     ASSERT_NE(own.colourTemperatureOf({1.2, 1, 2.3}), overridden.source.tuning->colourTemperatureOf({1.2, 1, 2.3}))
         << "the two sensors must tell apart";
+}
+
+// --white-balance 3000K: the gains of the sensor's grey under that light, from its tuning's
+// white-point curve; the colour matrix follows the same light. Without a tuning it is refused.
+TEST(DaemonConfig, AColourTemperatureWhiteBalanceTakesTheTuningsWhitePoint) {
+    SensorInfo linear;
+    linear.width = 64, linear.height = 48;
+    linear.colour = ColourMetadata{{1.0, 1.25, 1.0}, cv::Matx33d::eye(), false};  // the source's brightness gain 1.25
+    const DaemonConfig config = parse({"--source", "replay:x", "--restorer", "bilinear", "--tuning", "imx219",
+                                       "--white-balance", "3000K"});
+    std::unique_ptr<Restorer> restorer = makeRestorer(config, linear);
+    restorer->restore({cv::Mat(48, 64, CV_32FC1, cv::Scalar(0.2f)), nullptr, linear.format, NoiseParams{}});
+    ASSERT_TRUE(restorer->colourUsed());
+    const std::array<double, 3> expected = config.source.tuning->whiteBalanceAt(3000);
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(restorer->colourUsed()->whiteBalance[c], 1.25 * expected[c], 1e-12) << c;
+    EXPECT_NEAR(restorer->colourUsed()->colourTemperature, 3000, 30) << "the matrix for that light";
+    EXPECT_GT(expected[2], 1.5 * expected[0]) << "tungsten: blue far weaker than red";
+    try {
+        makeRestorer(parse({"--source", "replay:x", "--restorer", "bilinear", "--white-balance", "3000K"}), linear);
+        ADD_FAILURE() << "a colour temperature without a tuning";
+    } catch (const UsageError& e) {
+        EXPECT_NE(std::string(e.what()).find("white-point curve: add --tuning SENSOR"), std::string::npos) << e.what();
+    }
+    EXPECT_NE(errorOf({"--source", "replay:x", "--white-balance", "900K"}).find("within 1500K..15000K"), std::string::npos);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--white-balance", "warm"}).find("a colour temperature such as 5600K"),
+              std::string::npos);
 }
 
 // --lens-shading tuning: the tuning file's tables for the module's own lens correct the frames.
