@@ -105,6 +105,9 @@ CommandLine daemonCommandLine() {
                               "`stereoisp fit-awb --tuning SENSOR` fits one to a sensor)"},
         {"awb-period", "N", "--white-balance auto: estimate on every Nth frame after the first 10 (default 10, as "
                             "libcamera's AWB; 1: every frame); the gains move towards the latest estimate on every frame"},
+        {"rgb-transfer", "T", "linear raw: srgb (default: gamma 1/2.2 and a tone curve, for display) or linear (linear "
+                              "sRGB primaries, the colour matrix alone, clipped: for machine vision that wants light "
+                              "in proportion; with --rgb-encoding rgb16 for the shadows)"},
         {"defect-correction", "MODE", "hot and dead samples replaced by their neighbours' median: auto (default: for "
                                       "linear raw, i.e. cameras, DNGs and linear recordings), on or off"},
         {"lens-shading", "FILE", "linear raw: correct the primary lens's vignetting and colour shading with this table "
@@ -175,6 +178,9 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
     const std::string encoding = cli.get("rgb-encoding", "rgb8");
     if (encoding != "rgb8" && encoding != "rgb16") throw cli.error("rgb-encoding", "--rgb-encoding must be rgb8 or rgb16");
     config.rgb16 = encoding == "rgb16";
+    config.rgbTransfer = cli.get("rgb-transfer", "srgb");
+    if (config.rgbTransfer != "srgb" && config.rgbTransfer != "linear")
+        throw cli.error("rgb-transfer", "--rgb-transfer must be srgb or linear, got '" + config.rgbTransfer + "'");
     config.sendHighWaterMark = static_cast<int>(cli.getInteger("hwm", config.sendHighWaterMark, 1, 100000));
     config.statsIntervalMs = static_cast<int>(cli.getInteger("stats-interval", config.statsIntervalMs, 10, 3600000));
     config.logLevel = cli.get("log-level", config.logLevel);
@@ -340,11 +346,15 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
         const LearnedKind kind = config.restorer == "fused-stereonet" ? LearnedKind::FusedStereo : LearnedKind::Single;
         std::unique_ptr<Restorer> inner = learned ? checkedDomain(learnedRestorer(config, kind, model), model, config.restorer, true)
                                                   : makeBilinearRestorer();
+        // --tuning names the sensor; else the source's own (a tuned rig's recording, a DNG's two calibrations).
+        const std::optional<ColourTuning>& tuning = config.source.tuning ? config.source.tuning : sensor.colourTuning;
+        ColourStageOptions stages;
+        stages.tuning = tuning;
+        stages.linearOutput = config.rgbTransfer == "linear";
         ColourMetadata colour = *sensor.colour;
         if (const std::optional<double> kelvin = whiteBalanceKelvin(config.whiteBalance)) {
             // The sensor's grey under that light, from its tuning's white-point curve; the
             // source's green gain (its brightness) stays.
-            const std::optional<ColourTuning>& tuning = config.source.tuning ? config.source.tuning : sensor.colourTuning;
             if (!tuning || tuning->whitePoints.empty())
                 throw UsageError("--white-balance " + config.whiteBalance + " takes the light's gains from a sensor "
                                  "tuning's white-point curve: add --tuning SENSOR" +
@@ -354,20 +364,18 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
         } else if (!config.whiteBalance.empty() && config.whiteBalance != "auto")
             std::sscanf(config.whiteBalance.c_str(), "%lf,%lf,%lf", &colour.whiteBalance[0], &colour.whiteBalance[1],
                         &colour.whiteBalance[2]);
-        std::optional<WhiteBalanceModel> automatic;
         if (config.whiteBalance == "auto") {
             std::string path = config.awbModel;
             if (path.empty() && config.source.tuning) path = sensorWhiteBalanceModelPath(config.source.tuning->source);
             if (path.empty()) path = whiteBalanceModelPath();
-            automatic = WhiteBalanceModel::load(path);
+            stages.automaticWhiteBalance = WhiteBalanceModel::load(path);
+            stages.whiteBalancePeriod = config.awbPeriod;
         }
-        std::optional<LensShadingSource> shading;
-        if (sensor.lensShading) shading = *sensor.lensShading;  // the recording's, when it has one
+        if (sensor.lensShading) stages.lensShading = *sensor.lensShading;  // the recording's, when it has one
         const cv::Size frame(static_cast<int>(sensor.width), static_cast<int>(sensor.height));
-        if (config.lensShading == "none") shading.reset();
+        if (config.lensShading == "none") stages.lensShading.reset();
         else if (config.lensShading == "tuning") {
             // --tuning's file, else the one a recording of a tuned rig carries.
-            const std::optional<ColourTuning>& tuning = config.source.tuning ? config.source.tuning : sensor.colourTuning;
             if (!tuning)
                 throw UsageError("--lens-shading tuning takes the table from the sensor's tuning file: add --tuning SENSOR");
             if (!tuning->lensShading)
@@ -377,14 +385,14 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
             if (!sensor.sensorArea)
                 spdlog::warn("--lens-shading tuning: the source does not say where its frames lie on the sensor; "
                              "taken as the whole array (a cropped mode would be over-corrected at its edges)");
-            shading = LensShadingSource(*tuning->lensShading, frame, sensor.sensorArea);
+            stages.lensShading = LensShadingSource(*tuning->lensShading, frame, sensor.sensorArea);
         } else if (!config.lensShading.empty())
-            shading = readLensShading(config.lensShading, "primary", frame);
-        // --tuning names the sensor; else the source's own (a recording's header).
-        std::optional<ColourTuning> tuning = config.source.tuning ? config.source.tuning : sensor.colourTuning;
-        return makeLinearColourRestorer(std::move(inner), config.restorer.rfind("fused-", 0) == 0, colour,
-                                        std::move(automatic), std::move(shading), std::move(tuning), config.awbPeriod);
+            stages.lensShading = readLensShading(config.lensShading, "primary", frame);
+        return makeLinearColourRestorer(std::move(inner), config.restorer.rfind("fused-", 0) == 0, colour, std::move(stages));
     }
+    if (config.rgbTransfer == "linear")
+        throw UsageError("--rgb-transfer linear needs linear raw (cameras, DNGs, linear recordings); this source delivers "
+                         "the paper's sRGB mosaics, restored to display sRGB");
     if (config.source.tuning)
         throw UsageError("--tuning gives a sensor's colour; this source delivers the paper's sRGB mosaics, which have "
                          "no sensor colour");

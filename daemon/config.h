@@ -41,6 +41,7 @@ struct DaemonConfig {
     std::string whiteBalance;            // linear raw: "" = the metadata's, "auto", or "R,G,B" gains
     std::string awbModel;                // --white-balance auto: the estimator's file; "" = the shipped one
     int awbPeriod = kDefaultWhiteBalancePeriod;  // --white-balance auto: frames between estimates
+    std::string rgbTransfer = "srgb";    // linear raw: "srgb" (gamma and tone) or "linear"
     std::string defectCorrection = "auto";  // auto (linear raw only), on, off
     std::string lensShading;             // linear raw: a lens shading file, "none", or "" = the source's table if any
     bool publishRectified = false;

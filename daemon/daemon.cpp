@@ -44,6 +44,7 @@ const LiveKey kLiveKeys[] = {
     {"awb-model", Rebuilds::Restorer, [](Config c, Sensor) { return c.awbModel; }},
     {"awb-period", Rebuilds::Restorer, [](Config c, Sensor) { return std::to_string(c.awbPeriod); }},
     {"lens-shading", Rebuilds::Restorer, [](Config c, Sensor) { return c.lensShading; }},
+    {"rgb-transfer", Rebuilds::Restorer, [](Config c, Sensor) { return c.rgbTransfer; }},
     {"rgb-encoding", Rebuilds::Nothing, [](Config c, Sensor) { return std::string(c.rgb16 ? "rgb16" : "rgb8"); }},
     {"stats-interval", Rebuilds::Nothing, [](Config c, Sensor) { return std::to_string(c.statsIntervalMs); }},
     {"log-level", Rebuilds::Nothing, [](Config c, Sensor) { return c.logLevel; }},

@@ -123,6 +123,7 @@ void fillInfo(const ProcessedFrame& frame, const PublisherOptions& options, v1::
         colour->set_estimated(frame.colour->estimated);
         colour->set_lens_shading(frame.colour->lensShading);
         colour->set_colour_temperature_k(frame.colour->colourTemperature);
+        colour->set_transfer(frame.colour->linearOutput ? "linear" : "srgb");
     }
 }
 

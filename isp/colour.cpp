@@ -54,13 +54,15 @@ cv::Mat cameraToDisplay(const cv::Mat& cameraRgb, const cv::Matx33d& cameraToSrg
     return cameraToDisplay(cameraRgb, cameraToSrgb, cv::Mat());
 }
 
-cv::Mat cameraToDisplay(const cv::Mat& cameraRgb, const cv::Matx33d& cameraToSrgb, const cv::Mat& gains) {
+namespace {
+
+// Gains, matrix and `transfer` in one pass over the frame, rows split across OpenCV's pool.
+template <typename Transfer>
+cv::Mat colourPass(const cv::Mat& cameraRgb, const cv::Matx33d& cameraToSrgb, const cv::Mat& gains, const Transfer& transfer) {
     CV_Assert(cameraRgb.type() == CV_32FC3);
     CV_Assert(gains.empty() || (gains.type() == CV_32FC3 && gains.size() == cameraRgb.size()));
-    static const DisplayTone tone;  // immutable after construction, shared by every thread
     const cv::Matx33f m(cameraToSrgb);
     cv::Mat out(cameraRgb.size(), CV_32FC3);
-    // Gains, matrix and tone in one pass over the frame, rows split across OpenCV's pool.
     cv::parallel_for_(cv::Range(0, cameraRgb.rows), [&](const cv::Range& rows) {
         for (int y = rows.start; y < rows.end; ++y) {
             const float* in = cameraRgb.ptr<float>(y);
@@ -69,13 +71,25 @@ cv::Mat cameraToDisplay(const cv::Mat& cameraRgb, const cv::Matx33d& cameraToSrg
             for (int x = 0; x < 3 * cameraRgb.cols; x += 3) {
                 float r = in[x], g = in[x + 1], b = in[x + 2];
                 if (gain) r *= gain[x], g *= gain[x + 1], b *= gain[x + 2];
-                o[x] = tone(m(0, 0) * r + m(0, 1) * g + m(0, 2) * b);
-                o[x + 1] = tone(m(1, 0) * r + m(1, 1) * g + m(1, 2) * b);
-                o[x + 2] = tone(m(2, 0) * r + m(2, 1) * g + m(2, 2) * b);
+                o[x] = transfer(m(0, 0) * r + m(0, 1) * g + m(0, 2) * b);
+                o[x + 1] = transfer(m(1, 0) * r + m(1, 1) * g + m(1, 2) * b);
+                o[x + 2] = transfer(m(2, 0) * r + m(2, 1) * g + m(2, 2) * b);
             }
         }
     });
     return out;
+}
+
+}  // namespace
+
+cv::Mat cameraToDisplay(const cv::Mat& cameraRgb, const cv::Matx33d& cameraToSrgb, const cv::Mat& gains) {
+    static const DisplayTone tone;  // immutable after construction, shared by every thread
+    return colourPass(cameraRgb, cameraToSrgb, gains, tone);
+}
+
+cv::Mat cameraToLinearSrgb(const cv::Mat& cameraRgb, const cv::Matx33d& cameraToSrgb, const cv::Mat& gains) {
+    // Written so that NaN maps to black, as the tone does.
+    return colourPass(cameraRgb, cameraToSrgb, gains, [](float v) { return v > 0.f ? std::min(v, 1.f) : 0.f; });
 }
 
 cv::Mat gammaEncode(const cv::Mat& linear) {

@@ -19,6 +19,7 @@ struct ColourMetadata {
     bool estimated = false;                       // the gains came from automatic white balance
     bool lensShading = false;                     // corrected for the lens's shading (isp/lens_shading.h)
     double colourTemperature = 0;                 // K: the light a sensor tuning chose the matrix for; 0 = none
+    bool linearOutput = false;                    // the output is linear sRGB (no gamma, no tone)
 };
 
 // Each sample times the gain of its CFA colour.
@@ -30,6 +31,9 @@ cv::Mat cameraToDisplay(const cv::Mat& cameraRgb, const cv::Matx33d& cameraToSrg
 // The same with per-pixel gains on camera RGB first (CV_32FC3 of the frame's size: a lens
 // shading map, isp/lens_shading.h), in the same pass; empty gains: none.
 cv::Mat cameraToDisplay(const cv::Mat& cameraRgb, const cv::Matx33d& cameraToSrgb, const cv::Mat& gains);
+// For machine vision that wants light in proportion (photometry, its own tone): the gains and
+// the colour matrix alone, clipped to [0, 1]: linear sRGB primaries, no gamma, no tone curve.
+cv::Mat cameraToLinearSrgb(const cv::Mat& cameraRgb, const cv::Matx33d& cameraToSrgb, const cv::Mat& gains);
 
 // The network domain for linear input: the white-balanced mosaic gamma-encoded (x^(1/2.2)),
 // where the sRGB-mosaic networks were trained, with the noise carried through the gamma

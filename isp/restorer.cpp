@@ -54,16 +54,15 @@ namespace {
 
 class LinearColourRestorer final : public Restorer {
 public:
-    LinearColourRestorer(std::unique_ptr<Restorer> inner, bool fuse, const ColourMetadata& colour,
-                         std::optional<WhiteBalanceModel> automatic, std::optional<LensShadingSource> shading,
-                         std::optional<ColourTuning> tuning, int whiteBalancePeriod)
-        : inner_(std::move(inner)), fuse_(fuse), colour_(colour), automatic_(std::move(automatic)),
-          shading_(std::move(shading)), tuning_(std::move(tuning)),
-          whiteBalancePeriod_(static_cast<uint64_t>(std::max(whiteBalancePeriod, 1))) {
+    LinearColourRestorer(std::unique_ptr<Restorer> inner, bool fuse, const ColourMetadata& colour, ColourStageOptions stages)
+        : inner_(std::move(inner)), fuse_(fuse), colour_(colour), automatic_(std::move(stages.automaticWhiteBalance)),
+          shading_(std::move(stages.lensShading)), tuning_(std::move(stages.tuning)),
+          whiteBalancePeriod_(static_cast<uint64_t>(std::max(stages.whiteBalancePeriod, 1))) {
         if (shading_) {
             shadingGains_ = lensShadingGainMap(shading_->table());
             colour_.lensShading = true;
         }
+        colour_.linearOutput = stages.linearOutput;
     }
     std::string name() const override { return (fuse_ ? "linear-fused(" : "linear(") + inner_->name() + ")"; }
     bool usesSecondary() const override { return fuse_; }
@@ -90,7 +89,9 @@ public:
             }
         }
         used_ = colour;
-        return cameraToDisplay(camera, colour.cameraToSrgb, shading_ ? shadingGains_ : cv::Mat());
+        const cv::Mat gains = shading_ ? shadingGains_ : cv::Mat();
+        return colour.linearOutput ? cameraToLinearSrgb(camera, colour.cameraToSrgb, gains)
+                                   : cameraToDisplay(camera, colour.cameraToSrgb, gains);
     }
 
 private:
@@ -158,12 +159,8 @@ cv::Mat restoreLinearRaw(Restorer& restorer, const cv::Mat& primary, const Warpe
 }
 
 std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, bool fuse,
-                                                   const ColourMetadata& colour,
-                                                   std::optional<WhiteBalanceModel> automaticWhiteBalance,
-                                                   std::optional<LensShadingSource> lensShading,
-                                                   std::optional<ColourTuning> tuning, int whiteBalancePeriod) {
-    return std::make_unique<LinearColourRestorer>(std::move(singleView), fuse, colour, std::move(automaticWhiteBalance),
-                                                  std::move(lensShading), std::move(tuning), whiteBalancePeriod);
+                                                   const ColourMetadata& colour, ColourStageOptions stages) {
+    return std::make_unique<LinearColourRestorer>(std::move(singleView), fuse, colour, std::move(stages));
 }
 
 }  // namespace stereoisp

@@ -59,24 +59,33 @@ public:
 cv::Mat restoreLinearRaw(Restorer& restorer, const cv::Mat& primary, const WarpedView* warped,
                          const BayerFormat& format, const NoiseParams& noise, const std::array<double, 3>& whiteBalance);
 
-// Linear raw to display sRGB around a restorer (restoreLinearRaw): the views fused in the raw
-// linear domain (when `fuse`; a linear-raw stereo restorer fuses them itself), white balance (fixed, or estimated per frame and smoothed over
-// time by `automaticWhiteBalance` when given), the network domain (gamma-encoded, isp/colour.h), the
-// inner restorer told how many views each pixel averages, then linearise, the primary lens's
-// shading gains (when given; the estimate of the white balance sees them too), colour matrix
-// (with a sensor `tuning`, the one for the light the gains balance; the estimated gains are then
-// kept near its white-point curve; a tuning's lens shading follows that light), gamma and tone.
-// The automatic white balance estimates on each of the first kWhiteBalanceStartupFrames frames,
-// then on every `whiteBalancePeriod`-th, the gains moving towards the latest estimate on every
-// frame (libcamera's Raspberry Pi AWB: frame_period 10, startup_frames 10).
 inline constexpr int kWhiteBalanceStartupFrames = 10;
 inline constexpr int kDefaultWhiteBalancePeriod = 10;
+
+// How the colour stages around a linear-raw restorer run.
+struct ColourStageOptions {
+    // Estimated per frame and smoothed over time when given, else the metadata's gains. It
+    // estimates on each of the first kWhiteBalanceStartupFrames frames, then on every
+    // `whiteBalancePeriod`-th, the gains moving towards the latest estimate on every frame
+    // (libcamera's Raspberry Pi AWB: frame_period 10, startup_frames 10).
+    std::optional<WhiteBalanceModel> automaticWhiteBalance;
+    int whiteBalancePeriod = kDefaultWhiteBalancePeriod;
+    // The primary lens's shading gains; the estimate of the white balance sees them too.
+    std::optional<LensShadingSource> lensShading;
+    // A sensor tuning: the colour matrix for the light the gains balance; estimated gains kept
+    // near its white-point curve; its lens shading follows that light.
+    std::optional<ColourTuning> tuning;
+    // Linear sRGB out (cameraToLinearSrgb) instead of display sRGB (gamma and tone).
+    bool linearOutput = false;
+};
+
+// Linear raw to sRGB around a restorer (restoreLinearRaw): the views fused in the raw linear
+// domain (when `fuse`; a linear-raw stereo restorer fuses them itself), white balance, the
+// network domain (gamma-encoded, isp/colour.h), the inner restorer told how many views each
+// pixel averages, then linearise, the lens shading gains, colour matrix, gamma and tone (or
+// linear output), as `stages` says.
 std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, bool fuse,
-                                                   const ColourMetadata& colour,
-                                                   std::optional<WhiteBalanceModel> automaticWhiteBalance,
-                                                   std::optional<LensShadingSource> lensShading = std::nullopt,
-                                                   std::optional<ColourTuning> tuning = std::nullopt,
-                                                   int whiteBalancePeriod = kDefaultWhiteBalancePeriod);
+                                                   const ColourMetadata& colour, ColourStageOptions stages = {});
 
 // Single view: bilinear demosaic of the primary, no denoising.
 std::unique_ptr<Restorer> makeBilinearRestorer();

@@ -102,6 +102,30 @@ TEST(Colour, WhiteBalanceActsOnEachCfaColour) {
     EXPECT_FLOAT_EQ(out.at<float>(1, 1), 0.25f);   // G
 }
 
+// Linear output: the gains and the matrix alone, clipped, where display sRGB adds the gamma
+// and the tone curve; NaN and negatives are black in both.
+TEST(Colour, LinearOutputIsTheMatrixAloneClipped) {
+    const cv::Matx33d matrix(1.8, -0.6, -0.2, -0.3, 1.5, -0.2, 0.0, -0.5, 1.5);
+    cv::Mat camera(1, 4, CV_32FC3);
+    camera.at<cv::Vec3f>(0, 0) = {0.1f, 0.2f, 0.3f};
+    camera.at<cv::Vec3f>(0, 1) = {0.9f, 0.9f, 0.9f};
+    camera.at<cv::Vec3f>(0, 2) = {std::nanf(""), -1.f, 0.05f};
+    camera.at<cv::Vec3f>(0, 3) = {0.02f, 0.01f, 0.01f};
+    cv::Mat gains(1, 4, CV_32FC3, cv::Scalar(1.0, 2.0, 1.0));
+    const cv::Mat linear = cameraToLinearSrgb(camera, matrix, gains), display = cameraToDisplay(camera, matrix, gains);
+    for (int x = 0; x < 4; ++x) {
+        const cv::Vec3f in = camera.at<cv::Vec3f>(0, x);
+        const cv::Vec3d gained(in[0], 2.0 * in[1], in[2]);
+        const cv::Vec3d expected = matrix * gained;
+        for (int c = 0; c < 3; ++c) {
+            const double want = std::isnan(expected[c]) ? 0.0 : std::clamp(expected[c], 0.0, 1.0);
+            EXPECT_NEAR(linear.at<cv::Vec3f>(0, x)[c], want, 1e-6) << x << "," << c;
+        }
+    }
+    // The tone lifts the shadows: a dark linear value becomes a far brighter display one.
+    EXPECT_LT(linear.at<cv::Vec3f>(0, 3)[0], 0.5 * display.at<cv::Vec3f>(0, 3)[0]);
+}
+
 TEST(Colour, Ciede2000MatchesSharmasTestData) {
     // Sharma, Wu and Dalal (2005), table 1: pairs 1, 7 and 17.
     EXPECT_NEAR(ciede2000({50.0, 2.6772, -79.7751}, {50.0, 0.0, -82.7485}), 2.0425, 1e-4);
@@ -124,8 +148,10 @@ TEST(Colour, AutomaticWhiteBalanceEstimatesAtItsPeriodAfterTheFirstFrames) {
     };
     const cv::Mat warm = underLight(2.0, 1.6), cool = underLight(1.4, 2.4);
     auto redGains = [&](int period) {
-        auto restorer = makeLinearColourRestorer(makeBilinearRestorer(), false, ColourMetadata{}, greyWorldModel(),
-                                                 std::nullopt, std::nullopt, period);
+        ColourStageOptions stages;
+        stages.automaticWhiteBalance = greyWorldModel();
+        stages.whiteBalancePeriod = period;
+        auto restorer = makeLinearColourRestorer(makeBilinearRestorer(), false, ColourMetadata{}, stages);
         std::vector<double> gains;
         for (int frame = 0; frame < 40; ++frame) {  // the light changes at frame 25
             restorer->restore({frame < 25 ? warm : cool, nullptr, format, NoiseParams{}});
@@ -150,7 +176,9 @@ TEST(Colour, AutomaticWhiteBalanceDoesNotFlickerOnAStillScene) {
     cv::multiply(camera, cv::Scalar(1 / 2.0, 1.0, 1 / 1.6), camera);  // a warm light
     const cv::Mat clean = mosaicFromRgb(camera, format);
     ColourMetadata colour;
-    auto restorer = makeLinearColourRestorer(makeBilinearRestorer(), false, colour, greyWorldModel());
+    ColourStageOptions stages;
+    stages.automaticWhiteBalance = greyWorldModel();
+    auto restorer = makeLinearColourRestorer(makeBilinearRestorer(), false, colour, stages);
     std::mt19937_64 rng(9);
     const NoiseParams noise{0.002, 1e-5};
     std::vector<std::array<double, 3>> gains;

@@ -207,7 +207,10 @@ TEST(ColourTuning, TheTuningsColourShadingFollowsTheLight) {
     ColourMetadata colour;
     colour.whiteBalance = wb;
     auto restoreWith = [&](LensShadingSource shading) {
-        auto restorer = makeLinearColourRestorer(makeBilinearRestorer(), false, colour, std::nullopt, shading, tuning);
+        ColourStageOptions stages;
+        stages.lensShading = shading;
+        stages.tuning = tuning;
+        auto restorer = makeLinearColourRestorer(makeBilinearRestorer(), false, colour, stages);
         return restorer->restore({mosaic, nullptr, format, {}});
     };
     // Red against green near a corner (clear of the demosaic's border) and at the centre.
@@ -306,8 +309,10 @@ TEST(ColourTuning, TheRestorerRendersATungstenSceneWithTheTungstenMatrix) {
     ColourMetadata colour;
     colour.whiteBalance = tuning.whiteBalanceAt(kelvin);  // e.g. a DNG's as-shot neutral
     colour.cameraToSrgb = tuning.matrixAt(6500);          // one daylight matrix: what a plain matrix gives
-    auto plain = makeLinearColourRestorer(makeBilinearRestorer(), false, colour, std::nullopt);
-    auto tuned = makeLinearColourRestorer(makeBilinearRestorer(), false, colour, std::nullopt, std::nullopt, tuning);
+    auto plain = makeLinearColourRestorer(makeBilinearRestorer(), false, colour);
+    ColourStageOptions tunedStages;
+    tunedStages.tuning = tuning;
+    auto tuned = makeLinearColourRestorer(makeBilinearRestorer(), false, colour, tunedStages);
     const cv::Mat withDaylight = plain->restore({mosaic, nullptr, format, {}});
     const cv::Mat withTuning = tuned->restore({mosaic, nullptr, format, {}});
     ASSERT_TRUE(tuned->colourUsed());

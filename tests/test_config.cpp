@@ -406,6 +406,34 @@ TEST(DaemonConfig, ASourcesOwnTuningReachesTheColourStagesAndTuningOverridesIt) 
         << "the two sensors must tell apart";
 }
 
+// --rgb-transfer linear: the colour stages end at the matrix (linear sRGB), the frames say so;
+// for the paper's sRGB mosaics it is refused.
+TEST(DaemonConfig, LinearOutputEndsTheColourStagesAtTheMatrix) {
+    SensorInfo linear, srgb;
+    linear.width = srgb.width = 64, linear.height = srgb.height = 48;
+    linear.colour = ColourMetadata{{1.6, 1, 1.8}, cv::Matx33d(1.8, -0.6, -0.2, -0.3, 1.5, -0.2, 0.0, -0.5, 1.5), false};
+    const cv::Mat mosaic(48, 64, CV_32FC1, cv::Scalar(0.1f));
+    const DaemonConfig config = parse({"--source", "replay:x", "--restorer", "bilinear", "--rgb-transfer", "linear"});
+    std::unique_ptr<Restorer> restorer = makeRestorer(config, linear);
+    const cv::Mat out = restorer->restore({mosaic, nullptr, linear.format, NoiseParams{}});
+    ASSERT_TRUE(restorer->colourUsed());
+    EXPECT_TRUE(restorer->colourUsed()->linearOutput);
+    // A flat mosaic: camera RGB is the gains times 0.1, then the matrix.
+    const cv::Vec3d expected = linear.colour->cameraToSrgb * cv::Vec3d(0.16, 0.1, 0.18);
+    const cv::Vec3f centre = out.at<cv::Vec3f>(24, 32);
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(centre[c], std::clamp(expected[c], 0.0, 1.0), 1e-5) << c;
+    const cv::Mat display = makeRestorer(parse({"--source", "replay:x", "--restorer", "bilinear"}), linear)
+                                ->restore({mosaic, nullptr, linear.format, NoiseParams{}});
+    EXPECT_GT(display.at<cv::Vec3f>(24, 32)[1], 1.5 * centre[1]) << "display sRGB is gamma-encoded";
+    try {
+        makeRestorer(config, srgb);
+        ADD_FAILURE() << "linear output of sRGB mosaics";
+    } catch (const UsageError& e) {
+        EXPECT_NE(std::string(e.what()).find("--rgb-transfer linear needs linear raw"), std::string::npos) << e.what();
+    }
+    EXPECT_NE(errorOf({"--source", "replay:x", "--rgb-transfer", "log"}).find("must be srgb or linear"), std::string::npos);
+}
+
 // --white-balance 3000K: the gains of the sensor's grey under that light, from its tuning's
 // white-point curve; the colour matrix follows the same light. Without a tuning it is refused.
 TEST(DaemonConfig, AColourTemperatureWhiteBalanceTakesTheTuningsWhitePoint) {

@@ -153,12 +153,14 @@ TEST(LensShading, TheLinearColourRestorerCorrectsTheCornersAndSaysSo) {
     const cv::Mat throughLens = vignetted(scene, kFormat);
     const NoiseParams noNoise{0, 0};
     ColourMetadata colour;
-    auto plain = makeLinearColourRestorer(makeBilinearRestorer(), false, colour, std::nullopt);
+    auto plain = makeLinearColourRestorer(makeBilinearRestorer(), false, colour);
     const cv::Mat truth = plain->restore({scene, nullptr, kFormat, noNoise});
     EXPECT_FALSE(plain->colourUsed()->lensShading);
 
     const LensShading shading = measureLensShading(flatFields(size, 0.6, 4), kFormat, {12, 9}, 4).shading;
-    auto corrected = makeLinearColourRestorer(makeBilinearRestorer(), false, colour, std::nullopt, shading);
+    ColourStageOptions stages;
+    stages.lensShading = shading;
+    auto corrected = makeLinearColourRestorer(makeBilinearRestorer(), false, colour, stages);
     const cv::Mat shaded = plain->restore({throughLens, nullptr, kFormat, noNoise});
     const cv::Mat flattened = corrected->restore({throughLens, nullptr, kFormat, noNoise});
     EXPECT_TRUE(corrected->colourUsed()->lensShading);

@@ -109,6 +109,7 @@ TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
     EXPECT_TRUE(rgb.info().colour().estimated());
     EXPECT_TRUE(rgb.info().colour().lens_shading());
     EXPECT_DOUBLE_EQ(rgb.info().colour().colour_temperature_k(), 3120);
+    EXPECT_EQ(rgb.info().colour().transfer(), "srgb") << "display sRGB unless --rgb-transfer linear";
     EXPECT_EQ(rgb.image().encoding(), "rgb8");
     EXPECT_EQ(rgb.image().step(), 30u);
     const cv::Mat image = decodeImage(rgb.image());

@@ -81,6 +81,8 @@ TEST(Viewer, TheCameraLineShowsTheColourAndExposureUsed) {
     EXPECT_EQ(cameraSummary(&linear, &exposure),
               "exposure 20000 us x 4.74 gain, level 0.151 / 0.150 (converged) | 2856 K, white balance 1.80 1.00 1.55 "
               "(estimated), lens shading corrected");
+    linear.set_transfer("linear");
+    EXPECT_NE(cameraSummary(&linear, nullptr).find("lens shading corrected, linear RGB (shown as is: dark)"), std::string::npos);
     exposure.set_exposure_in_us(false);
     exposure.set_converged(false);
     EXPECT_EQ(cameraSummary(nullptr, &exposure), "exposure 20000 (driver units) x 4.74 gain, level 0.151 / 0.150 (adjusting)");
