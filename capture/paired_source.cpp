@@ -125,7 +125,7 @@ void PairedCameraSource::runAutoExposure(RawPair& pair) {
     const AutoExposureOptions& options = options_.exposure.loop;
     auto meter = [&](const RawFrame& frame) {
         return meterExposure(frame.samples.data(), sensor.width, sensor.height, sensor.blackLevel, sensor.whiteLevel,
-                             options.highlightQuantile, options.meterStep);
+                             options.highlightQuantile, options.meterStep, options.metering);
     };
     const ExposureMeasurement measured = combineRigViews(meter(pair.primary), meter(pair.secondary));
     bool taken = true;  // with the current settings, or at least after they were set

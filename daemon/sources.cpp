@@ -54,6 +54,9 @@ std::vector<OptionSpec> sourceOptionSpecs() {
                                      "the camera's, libcamera: one frame period)"},
         {"ae-max-gain", "G", "auto exposure: highest analogue gain, a multiplier (default: the camera's)"},
         {"ae-settle-frames", "N", "auto exposure: frames a new setting takes to reach the frames (default 3)"},
+        {"ae-metering", "MODE", "auto exposure: where the mean level is taken: average (default: the whole frame), "
+                                "centre (weighted 3 / 2 / 1 from the centre out, libcamera's default) or spot (the "
+                                "centre's tenth); the highlights are always the whole frame's"},
         {"ae-flicker", "HZ", "auto exposure: the mains frequency whose lamps' flicker to avoid, 50 or 60 (exposures of "
                              "a flicker period or more become whole periods, the gain making up the rest), or off "
                              "(default)"},
@@ -159,6 +162,11 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
     exposure.loop.maxExposureUs = cli.getNumber("ae-max-exposure-us", 0, 1, 1e8);
     exposure.loop.maxGain = cli.getNumber("ae-max-gain", 0, 1, 1e4);
     exposure.loop.settleFrames = static_cast<unsigned>(cli.getInteger("ae-settle-frames", exposure.loop.settleFrames, 0, 30));
+    const std::string metering = cli.get("ae-metering", "average");
+    if (metering == "average") exposure.loop.metering = Metering::Average;
+    else if (metering == "centre" || metering == "center") exposure.loop.metering = Metering::CentreWeighted;
+    else if (metering == "spot") exposure.loop.metering = Metering::Spot;
+    else throw cli.error("ae-metering", "--ae-metering must be average, centre or spot, got '" + metering + "'");
     const std::string flicker = cli.get("ae-flicker", "off");
     if (flicker != "off" && flicker != "50" && flicker != "60")
         throw cli.error("ae-flicker", "--ae-flicker must be 50, 60 or off, got '" + flicker + "'");

@@ -38,15 +38,29 @@ ExposureMeasurement combineRigViews(const ExposureMeasurement& primary, const Ex
     return rig;
 }
 
+namespace {
+
+// The weight of a cell at (x, y) of a width x height frame in the mean.
+double meteringWeight(Metering metering, unsigned x, unsigned y, unsigned width, unsigned height) {
+    if (metering == Metering::Average) return 1;
+    // Distance from the centre in half-diagonals: 0 at the centre, 1 at the corners.
+    const double dx = (x + 1.0) / width - 0.5, dy = (y + 1.0) / height - 0.5;
+    const double r = std::sqrt((dx * dx + dy * dy) / 0.5);
+    if (metering == Metering::Spot) return r < 0.1 ? 1 : 0;
+    return r < 0.25 ? 3 : r < 0.5 ? 2 : 1;
+}
+
+}  // namespace
+
 ExposureMeasurement meterExposure(const uint16_t* samples, unsigned width, unsigned height, unsigned blackLevel,
-                                  unsigned whiteLevel, double highlightQuantile, unsigned step) {
+                                  unsigned whiteLevel, double highlightQuantile, unsigned step, Metering metering) {
     if (width % 2 || height % 2) throw std::invalid_argument("meterExposure: the mosaic needs even sizes");
     if (whiteLevel <= blackLevel) throw std::invalid_argument("meterExposure: white level must exceed black level");
     step = std::max(1u, step);
     const double scale = 1.0 / (4.0 * (whiteLevel - blackLevel));
     std::array<std::size_t, kHistogramBins> histogram{};
     ExposureMeasurement out;
-    double sum = 0;
+    double sum = 0, weightedSum = 0, weights = 0;
     std::size_t clipped = 0;
     for (unsigned y = 0; y + 1 < height; y += 2 * step) {
         const uint16_t* top = samples + static_cast<std::size_t>(y) * width;
@@ -61,14 +75,18 @@ ExposureMeasurement meterExposure(const uint16_t* samples, unsigned width, unsig
                 total += value > blackLevel ? value - blackLevel : 0;
             }
             const double level = total * scale;
+            const double weight = meteringWeight(metering, x, y, width, height);
             sum += level;
+            weightedSum += weight * level;
+            weights += weight;
             clipped += atWhite;
             ++histogram[std::min(kHistogramBins - 1, static_cast<int>(level * kHistogramBins))];
             ++out.cells;
         }
     }
     if (out.cells == 0) return out;
-    out.mean = sum / out.cells;
+    // A spot no metered cell falls in (a tiny frame, a coarse step): the whole frame.
+    out.mean = weights > 0 ? weightedSum / weights : sum / out.cells;
     out.clipped = static_cast<double>(clipped) / out.cells;
     // The quantile, interpolated within its bin.
     const double wanted = std::clamp(highlightQuantile, 0.0, 1.0) * out.cells;

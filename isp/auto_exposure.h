@@ -33,6 +33,12 @@ struct ExposureMeasurement {
     std::size_t cells = 0;   // cells metered
 };
 
+// Where the mean level is taken (libcamera's AeMeteringMode): the whole frame alike; weighted
+// to the centre (3 within a quarter of the half-diagonal, 2 within half, 1 beyond: a subject in
+// the middle, as libcamera's default); or a spot (the centre's tenth alone). The highlight
+// constraint always sees the whole frame.
+enum class Metering { Average, CentreWeighted, Spot };
+
 struct AutoExposureOptions {
     double targetLevel = 0.15;        // mean level wanted: about 2.7 stops below clipping
     double highlightQuantile = 0.98;  // the highlight constraint's cell quantile ...
@@ -41,6 +47,7 @@ struct AutoExposureOptions {
     double deadBand = 0.08;           // relative level error tolerated without a change
     unsigned settleFrames = 3;        // frames a change takes to reach the frames (sensor delay)
     unsigned meterStep = 4;           // meter every meterStep-th 2x2 cell in each direction
+    Metering metering = Metering::Average;
     // Where a value is set (> 0) it further limits the camera's range; a time limit in
     // microseconds is applied only when the camera's exposure unit is the microsecond.
     double maxExposureUs = 0;
@@ -60,7 +67,8 @@ std::string validate(const AutoExposureOptions& options);
 // in each direction, the cell's mean over its four samples (a luminance proxy that needs no
 // white balance), normalised by the black and white levels.
 ExposureMeasurement meterExposure(const uint16_t* samples, unsigned width, unsigned height, unsigned blackLevel,
-                                  unsigned whiteLevel, double highlightQuantile, unsigned step);
+                                  unsigned whiteLevel, double highlightQuantile, unsigned step,
+                                  Metering metering = Metering::Average);
 
 // One measurement for a rig from its two views' (metered alike): the primary's mean (the
 // published view; a covered or obstructed secondary must not brighten it) with the brighter

@@ -117,6 +117,31 @@ TEST(AutoExposure, MetersLevelsClippingAndTheHighlightQuantile) {
     EXPECT_THROW(meterExposure(samples.data(), w, h, kWhite, kBlack, 0.98, 1), std::invalid_argument);
 }
 
+// A subject in the middle of a dark room: average metering sees mostly the room, centre-weighted
+// more of the subject, a spot the subject alone; the highlights and clipping stay the whole frame's.
+TEST(AutoExposure, CentreWeightedAndSpotMeteringFavourTheMiddle) {
+    const unsigned w = 160, h = 120;
+    const double subject = 0.4, room = 0.05;
+    std::vector<uint16_t> samples(w * h);
+    for (unsigned y = 0; y < h; ++y)
+        for (unsigned x = 0; x < w; ++x) {
+            const bool middle = std::abs(static_cast<int>(x) - 80) < 24 && std::abs(static_cast<int>(y) - 60) < 18;
+            samples[y * w + x] = static_cast<uint16_t>(kBlack + (middle ? subject : room) * (kWhite - kBlack));
+        }
+    const ExposureMeasurement average = meterExposure(samples.data(), w, h, kBlack, kWhite, 0.98, 1);
+    const ExposureMeasurement centre = meterExposure(samples.data(), w, h, kBlack, kWhite, 0.98, 1, Metering::CentreWeighted);
+    const ExposureMeasurement spot = meterExposure(samples.data(), w, h, kBlack, kWhite, 0.98, 1, Metering::Spot);
+    EXPECT_LT(average.mean, 0.1);
+    EXPECT_GT(centre.mean, 1.25 * average.mean);
+    EXPECT_LT(centre.mean, spot.mean) << "weighted, not the centre alone";
+    EXPECT_NEAR(spot.mean, subject, 3e-3) << "the spot lies within the subject";
+    EXPECT_EQ(centre.highlight, average.highlight);
+    EXPECT_EQ(spot.cells, average.cells);
+    // A frame too small for the spot to hold a metered cell is metered whole.
+    const ExposureMeasurement coarse = meterExposure(samples.data(), w, h, kBlack, kWhite, 0.98, 16, Metering::Spot);
+    EXPECT_GT(coarse.mean, 0);
+}
+
 TEST(AutoExposure, ConvergesFromTooDarkAndTooBrightThenHoldsStill) {
     const AutoExposureOptions options;
     for (const double startExposure : {300.0, 30000.0}) {  // half the target's level, then clipped

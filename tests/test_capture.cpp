@@ -931,6 +931,10 @@ TEST(SourceSpec, TheMainsFrequencyGivesTheFlickerPeriod) {
     EXPECT_DOUBLE_EQ(parseCameraSource({"--ae-flicker", "50"}).pairing.exposure.loop.flickerPeriodUs, 10000);
     EXPECT_NE(errorOf([&] { parseCameraSource({"--ae-flicker", "55"}); }).find("--ae-flicker must be 50, 60 or off"),
               std::string::npos);
+    EXPECT_EQ(parseCameraSource({"--ae-metering", "centre"}).pairing.exposure.loop.metering, Metering::CentreWeighted);
+    EXPECT_EQ(parseCameraSource({}).pairing.exposure.loop.metering, Metering::Average);
+    EXPECT_NE(errorOf([&] { parseCameraSource({"--ae-metering", "matrix"}); }).find("must be average, centre or spot"),
+              std::string::npos);
 }
 
 // The rig's source knows where the primary's frames lie, so a recording of it and the
