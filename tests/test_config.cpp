@@ -26,6 +26,16 @@ std::string errorOf(std::vector<const char*> args, const std::string& file = "")
     return "";
 }
 
+// What makeRestorer refuses with, "accepted" when it builds.
+std::string restorerError(const DaemonConfig& config, const SensorInfo& sensor) {
+    try {
+        makeRestorer(config, sensor);
+    } catch (const UsageError& e) {
+        return e.what();
+    }
+    return "accepted";
+}
+
 }  // namespace
 
 TEST(DaemonConfig, ParsesTheDocumentedForms) {
@@ -211,11 +221,9 @@ TEST(DaemonConfig, LinearRawRestorersAndWhiteBalance) {
     const std::string srgbStereo = (dir / "srgb_stereo.sispnet").string();
     models::DemosaicNet(models::parseArchitecture("stereo:U2xW4:validity:fused"), 1).save(srgbStereo);
     config.model = srgbStereo;
-    try {
-        makeRestorer(config, linear);
-        ADD_FAILURE() << "an sRGB-mosaic stereo network was accepted for linear raw";
-    } catch (const UsageError& e) {
-        EXPECT_NE(std::string(e.what()).find("fused_stereo_u3w16_linear.sispnet"), std::string::npos) << e.what();
+    {
+        const std::string refused = restorerError(config, linear);
+        EXPECT_NE(refused.find("fused_stereo_u3w16_linear.sispnet"), std::string::npos) << refused;
     }
 }
 
@@ -425,11 +433,9 @@ TEST(DaemonConfig, LinearOutputEndsTheColourStagesAtTheMatrix) {
     const cv::Mat display = makeRestorer(parse({"--source", "replay:x", "--restorer", "bilinear"}), linear)
                                 ->restore({mosaic, nullptr, linear.format, NoiseParams{}});
     EXPECT_GT(display.at<cv::Vec3f>(24, 32)[1], 1.5 * centre[1]) << "display sRGB is gamma-encoded";
-    try {
-        makeRestorer(config, srgb);
-        ADD_FAILURE() << "linear output of sRGB mosaics";
-    } catch (const UsageError& e) {
-        EXPECT_NE(std::string(e.what()).find("--rgb-transfer linear needs linear raw"), std::string::npos) << e.what();
+    {
+        const std::string refused = restorerError(config, srgb);
+        EXPECT_NE(refused.find("--rgb-transfer linear needs linear raw"), std::string::npos) << refused;
     }
     EXPECT_NE(errorOf({"--source", "replay:x", "--rgb-transfer", "log"}).find("must be srgb or linear"), std::string::npos);
 }
@@ -449,11 +455,10 @@ TEST(DaemonConfig, AColourTemperatureWhiteBalanceTakesTheTuningsWhitePoint) {
     for (int c = 0; c < 3; ++c) EXPECT_NEAR(restorer->colourUsed()->whiteBalance[c], 1.25 * expected[c], 1e-12) << c;
     EXPECT_NEAR(restorer->colourUsed()->colourTemperature, 3000, 30) << "the matrix for that light";
     EXPECT_GT(expected[2], 1.5 * expected[0]) << "tungsten: blue far weaker than red";
-    try {
-        makeRestorer(parse({"--source", "replay:x", "--restorer", "bilinear", "--white-balance", "3000K"}), linear);
-        ADD_FAILURE() << "a colour temperature without a tuning";
-    } catch (const UsageError& e) {
-        EXPECT_NE(std::string(e.what()).find("white-point curve: add --tuning SENSOR"), std::string::npos) << e.what();
+    {
+        const std::string refused =
+            restorerError(parse({"--source", "replay:x", "--restorer", "bilinear", "--white-balance", "3000K"}), linear);
+        EXPECT_NE(refused.find("white-point curve: add --tuning SENSOR"), std::string::npos) << refused;
     }
     EXPECT_NE(errorOf({"--source", "replay:x", "--white-balance", "900K"}).find("within 1500K..15000K"), std::string::npos);
     EXPECT_NE(errorOf({"--source", "replay:x", "--white-balance", "warm"}).find("a colour temperature such as 5600K"),
@@ -488,11 +493,9 @@ TEST(DaemonConfig, TheTuningsLensShadingIsUsedWhenAskedFor) {
                               ->restore({grey, nullptr, linear.format, NoiseParams{}});
     EXPECT_NEAR(brightness(plain, 2, 2), brightness(plain, 24, 32), 0.01);
     const DaemonConfig withoutTuning = parse({"--source", "replay:x", "--restorer", "bilinear", "--lens-shading", "tuning"});
-    try {
-        makeRestorer(withoutTuning, linear);
-        ADD_FAILURE() << "--lens-shading tuning without a tuning";
-    } catch (const UsageError& e) {
-        EXPECT_NE(std::string(e.what()).find("add --tuning SENSOR"), std::string::npos) << e.what();
+    {
+        const std::string refused = restorerError(withoutTuning, linear);
+        EXPECT_NE(refused.find("add --tuning SENSOR"), std::string::npos) << refused;
     }
     // A tuned rig's recording carries the tuning with its tables: the replay corrects as the rig did.
     SensorInfo recorded = linear;
@@ -500,13 +503,10 @@ TEST(DaemonConfig, TheTuningsLensShadingIsUsedWhenAskedFor) {
     const cv::Mat replayed = makeRestorer(withoutTuning, recorded)->restore({grey, nullptr, linear.format, NoiseParams{}});
     EXPECT_EQ(cv::norm(replayed, out, cv::NORM_INF), 0.0);
     recorded.colourTuning->lensShading.reset();
-    try {
-        makeRestorer(withoutTuning, recorded);
-        ADD_FAILURE() << "--lens-shading tuning with a recording's tuning that has no tables";
-    } catch (const UsageError& e) {
-        EXPECT_NE(std::string(e.what()).find("has no rpi.alsc tables (the recording's tuning; add --tuning SENSOR)"),
-                  std::string::npos)
-            << e.what();
+    {
+        const std::string refused = restorerError(withoutTuning, recorded);
+        EXPECT_NE(refused.find("has no rpi.alsc tables (the recording's tuning; add --tuning SENSOR)"), std::string::npos)
+            << refused;
     }
 }
 
@@ -526,11 +526,9 @@ TEST(DaemonConfig, ASensorTuningReachesTheColourStages) {
     EXPECT_NEAR(kelvin, config.source.tuning->colourTemperatureOf({1.2, 1, 2.3}), 1e-9);
     EXPECT_LT(kelvin, 3200) << "tungsten";
     EXPECT_EQ(restorer->colourUsed()->cameraToSrgb, config.source.tuning->matrixAt(kelvin));
-    try {
-        makeRestorer(config, srgb);
-        ADD_FAILURE() << "--tuning accepted for sRGB mosaics";
-    } catch (const UsageError& e) {
-        EXPECT_NE(std::string(e.what()).find("--tuning gives a sensor's colour"), std::string::npos) << e.what();
+    {
+        const std::string refused = restorerError(config, srgb);
+        EXPECT_NE(refused.find("--tuning gives a sensor's colour"), std::string::npos) << refused;
     }
     EXPECT_NE(errorOf({"--source", "replay:x", "--awb-model", "x.awb"}).find("add --white-balance auto"), std::string::npos);
     EXPECT_NE(errorOf({"--source", "replay:x", "--awb-period", "5"}).find("add --white-balance auto"), std::string::npos);

@@ -20,6 +20,23 @@ void expectIntactRecords(RecordingReader& reader, std::vector<uint16_t> firstSam
     }
 }
 
+// Why a recording with this header is refused ("accepted" when it is read), written to `file`.
+std::string refusalOf(const std::filesystem::path& file, const v1::RecordingHeader& header) {
+    writeFile(file, encodeFileHeader(header) + encodeRecord(smallRecord(0)));
+    try {
+        RecordingReader broken(file);
+    } catch (const RecordingError& e) {
+        return e.what();
+    }
+    return "accepted";
+}
+
+// The sensor a plain small recording describes, as a base to change.
+SensorInfo plainSensor(const std::filesystem::path& file) {
+    writeFile(file, encodeFileHeader(smallHeader()) + encodeRecord(smallRecord(0)));
+    return RecordingReader(file).sensor();
+}
+
 }  // namespace
 
 TEST(Recording, RoundTripsHeaderRecordsAndTimestamps) {
@@ -263,15 +280,7 @@ TEST(Recording, LensShadingTablesRoundTripAndBadOnesAreNamed) {
     EXPECT_FLOAT_EQ(reader.sensor().lensShading->gains[1].at<float>(1, 3), 2.5f);
     EXPECT_FLOAT_EQ(reader.sensor().lensShading->gains[2].at<float>(0, 0), 1.5f);
 
-    auto refusal = [&](v1::RecordingHeader bad) {
-        writeFile(dir / "bad.sisp", encodeFileHeader(bad) + encodeRecord(smallRecord(0)));
-        try {
-            RecordingReader broken(dir / "bad.sisp");
-        } catch (const RecordingError& e) {
-            return std::string(e.what());
-        }
-        return std::string();
-    };
+    auto refusal = [&](const v1::RecordingHeader& bad) { return refusalOf(dir / "bad.sisp", bad); };
     v1::RecordingHeader shortTable = header;
     shortTable.mutable_primary_lens_shading()->mutable_blue()->RemoveLast();
     EXPECT_NE(refusal(shortTable).find("lens shading: 7 blue gains for 4x2 cells"), std::string::npos);
@@ -288,10 +297,7 @@ TEST(Recording, LensShadingTablesRoundTripAndBadOnesAreNamed) {
 // header too); a crop that cannot hold the frames refuses the recording by name.
 TEST(Recording, TheSensorAreaRoundTripsAndABadOneIsNamed) {
     TempDir dir;
-    SensorInfo sensor = RecordingReader([&] {
-        writeFile(dir / "plain.sisp", encodeFileHeader(smallHeader()) + encodeRecord(smallRecord(0)));
-        return dir / "plain.sisp";
-    }()).sensor();
+    SensorInfo sensor = plainSensor(dir / "plain.sisp");
     EXPECT_FALSE(sensor.sensorArea) << "absent: unknown";
     sensor.sensorArea = SensorArea{{3280, 2464}, {1008, 760, 32, 16}};  // frames 16x8, binned 2x2
     v1::RecordingHeader header = headerForSensor(sensor, {});
@@ -300,15 +306,7 @@ TEST(Recording, TheSensorAreaRoundTripsAndABadOneIsNamed) {
     ASSERT_TRUE(reader.sensor().sensorArea);
     EXPECT_EQ(*reader.sensor().sensorArea, *sensor.sensorArea);
 
-    auto refusal = [&](const v1::RecordingHeader& bad) {
-        writeFile(dir / "bad.sisp", encodeFileHeader(bad) + encodeRecord(smallRecord(0)));
-        try {
-            RecordingReader broken(dir / "bad.sisp");
-        } catch (const RecordingError& e) {
-            return std::string(e.what());
-        }
-        return std::string("accepted");
-    };
+    auto refusal = [&](const v1::RecordingHeader& bad) { return refusalOf(dir / "bad.sisp", bad); };
     v1::RecordingHeader outside = header;
     outside.mutable_primary_sensor_area()->set_crop_x(3270);
     const std::string beyond = refusal(outside);
@@ -326,10 +324,7 @@ TEST(Recording, TheSensorAreaRoundTripsAndABadOneIsNamed) {
 // the recording by name.
 TEST(Recording, ATuningsLensShadingTablesRoundTripAndBadOnesAreNamed) {
     TempDir dir;
-    SensorInfo sensor = RecordingReader([&] {
-        writeFile(dir / "plain.sisp", encodeFileHeader(smallHeader()) + encodeRecord(smallRecord(0)));
-        return dir / "plain.sisp";
-    }()).sensor();
+    SensorInfo sensor = plainSensor(dir / "plain.sisp");
     const ColourTuning tuning = readRaspberryPiTuning(findTuningFile("imx219"));
     ASSERT_TRUE(tuning.lensShading);
     sensor.colour = ColourMetadata{};
@@ -352,15 +347,7 @@ TEST(Recording, ATuningsLensShadingTablesRoundTripAndBadOnesAreNamed) {
     }
     EXPECT_EQ(read.blue.back().gains, written.blue.back().gains);
 
-    auto refusal = [&](const v1::RecordingHeader& bad) {
-        writeFile(dir / "bad.sisp", encodeFileHeader(bad) + encodeRecord(smallRecord(0)));
-        try {
-            RecordingReader broken(dir / "bad.sisp");
-        } catch (const RecordingError& e) {
-            return std::string(e.what());
-        }
-        return std::string("accepted");
-    };
+    auto refusal = [&](const v1::RecordingHeader& bad) { return refusalOf(dir / "bad.sisp", bad); };
     v1::RecordingHeader shortTable = header;
     shortTable.mutable_colour_tuning()->mutable_lens_shading()->mutable_blue(0)->mutable_gains()->RemoveLast();
     const std::string cut = refusal(shortTable);
@@ -370,7 +357,7 @@ TEST(Recording, ATuningsLensShadingTablesRoundTripAndBadOnesAreNamed) {
     EXPECT_NE(refusal(backwards).find("red tables' temperatures must ascend"), std::string::npos);
     v1::RecordingHeader zeroGain = header;
     zeroGain.mutable_colour_tuning()->mutable_lens_shading()->set_luminance(7, 0.0f);
-    EXPECT_NE(refusal(zeroGain).find("an impossible luminance gain"), std::string::npos);
+    EXPECT_NE(refusal(zeroGain).find("the luminance table holds an impossible gain"), std::string::npos);
     v1::RecordingHeader noGrid = header;
     noGrid.mutable_colour_tuning()->mutable_lens_shading()->set_grid_width(0);
     EXPECT_NE(refusal(noGrid).find("a grid of 0x12 cells"), std::string::npos);
