@@ -143,7 +143,7 @@ void validateTunedLensShading(const TunedLensShading& shading) {
             throw TuningError("lens shading: " + std::to_string(gains.size()) + " " + what + " gains for " + grid);
         for (float gain : gains)
             if (!(gain > 1 / kMaxLensShadingGain && gain < kMaxLensShadingGain))
-                throw TuningError("lens shading: an impossible " + what + " gain (" + std::to_string(gain) + ")");
+                throw TuningError("lens shading: the " + what + " table holds an impossible gain (" + std::to_string(gain) + ")");
     };
     checkTable(shading.luminance, "luminance");
     if (!(shading.luminanceStrength >= 0 && shading.luminanceStrength <= 1))
@@ -411,12 +411,7 @@ ColourTuning readRaspberryPiTuning(const std::string& path) {
                 if (!node.isSeq() || node.size() != static_cast<std::size_t>(shading.grid.area()))
                     throw fail("rpi.alsc " + what + " must have " + std::to_string(shading.grid.area()) + " values");
                 std::vector<float> gains;
-                for (const cv::FileNode& value : node) {
-                    const double gain = number(value, "rpi.alsc " + what);
-                    if (!(gain > 1 / kMaxLensShadingGain && gain < kMaxLensShadingGain))
-                        throw fail("rpi.alsc " + what + " holds an impossible gain (" + std::to_string(gain) + ")");
-                    gains.push_back(static_cast<float>(gain));
-                }
+                for (const cv::FileNode& value : node) gains.push_back(static_cast<float>(number(value, "rpi.alsc " + what)));
                 return gains;
             };
             shading.luminance = table(alsc["luminance_lut"], "luminance_lut");
@@ -426,13 +421,15 @@ ColourTuning readRaspberryPiTuning(const std::string& path) {
                 const cv::FileNode calibrations = alsc[key];
                 if (calibrations.empty()) continue;
                 if (!calibrations.isSeq()) throw fail(std::string("rpi.alsc ") + key + " is not a list");
-                for (const cv::FileNode& entry : calibrations) {
-                    TunedLensShading::ColourTable t{number(entry["ct"], std::string("rpi.alsc ") + key + " ct"),
-                                                    table(entry["table"], std::string(key) + " table")};
-                    if (!list->empty() && t.kelvin <= list->back().kelvin)
-                        throw fail(std::string("rpi.alsc ") + key + " temperatures must ascend");
-                    list->push_back(std::move(t));
-                }
+                for (const cv::FileNode& entry : calibrations)
+                    list->push_back({number(entry["ct"], std::string("rpi.alsc ") + key + " ct"),
+                                     table(entry["table"], std::string(key) + " table")});
+            }
+            // Gains and temperatures checked as a recording's tables are.
+            try {
+                validateTunedLensShading(shading);
+            } catch (const TuningError& e) {
+                throw fail(std::string("rpi.alsc: ") + e.what());
             }
             tuning.lensShading = std::move(shading);
         }
