@@ -207,6 +207,20 @@ void BM_LensShadingFollowsLight(benchmark::State& state) {
     setSize(state);
 }
 
+// What bringing the secondary to the primary lens's shading adds per pair: its lens's gains
+// warped as the secondary is (match stage), and the ratio applied with the noise scale (restore).
+void BM_SecondaryLensShading(benchmark::State& state) {
+    const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
+    const ColourTuning tuning = readRaspberryPiTuning(findTuningFile("imx219"));
+    const cv::Mat gains = lensShadingMosaicGains(tuning.lensShading->at(kUnknownLightKelvin, in.raw.primary.size()), kFormat);
+    WarpedView warped = in.warped;
+    for (auto _ : state) {
+        warped.sourceGains = warpToPrimary(gains, in.disparity, kFormat).mosaic;
+        benchmark::DoNotOptimize(shadedLikePrimary(warped, gains, in.raw.noise));
+    }
+    setSize(state);
+}
+
 // Defective pixel correction of one view (at ingest, both views get it for linear raw).
 void BM_DefectCorrection(benchmark::State& state) {
     const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
@@ -344,6 +358,7 @@ BENCHMARK(BM_RestoreFusedDemosaicNet) LEARNED_SIZES;
 BENCHMARK(BM_RestoreEnsemble)->ArgsProduct({{640}, {480}, {1, 2}, {0}})->ArgsProduct({{640}, {480}, {1, 2, 4, 8}, {1}})
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Publish) SIZES;
+BENCHMARK(BM_SecondaryLensShading)->Args({640, 480})->Args({1280, 720})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DefectCorrection)->Args({640, 480})->Args({1280, 720})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_MeterExposure)->Args({640, 480})->Args({1280, 720})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_LensShadingFollowsLight)->Args({640, 480, 0})->Args({1280, 720, 0})->Args({1920, 1080, 1})

@@ -111,7 +111,8 @@ CommandLine daemonCommandLine() {
         {"defect-correction", "MODE", "hot and dead samples replaced by their neighbours' median: auto (default: for "
                                       "linear raw, i.e. cameras, DNGs and linear recordings), on or off"},
         {"lens-shading", "FILE", "linear raw: correct the primary lens's vignetting and colour shading with this table "
-                                 "(`stereoisp shading` from flat-field captures), tuning (the --tuning file's tables "
+                                 "(`stereoisp shading` from flat-field captures; its secondary camera brings a fused view "
+                                 "to the primary's shading), tuning (the --tuning file's tables "
                                  "for the sensor's own lens module, or those a tuned rig's recording carries, following "
                                  "each frame's light and mapped onto the mode's crop where the source reports it), or none (default: the recording's table, e.g. a DNG's GainMap, when it has "
                                  "one)"},
@@ -371,9 +372,11 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
             stages.automaticWhiteBalance = WhiteBalanceModel::load(path);
             stages.whiteBalancePeriod = config.awbPeriod;
         }
-        if (sensor.lensShading) stages.lensShading = *sensor.lensShading;  // the recording's, when it has one
+        // The recording's, when it has them; the secondary's brings the fused view to the primary's shading.
+        if (sensor.lensShading) stages.lensShading = *sensor.lensShading;
+        if (sensor.secondaryLensShading) stages.secondaryLensShading = *sensor.secondaryLensShading;
         const cv::Size frame(static_cast<int>(sensor.width), static_cast<int>(sensor.height));
-        if (config.lensShading == "none") stages.lensShading.reset();
+        if (config.lensShading == "none") stages.lensShading.reset(), stages.secondaryLensShading.reset();
         else if (config.lensShading == "tuning") {
             // --tuning's file, else the one a recording of a tuned rig carries.
             if (!tuning)
@@ -386,8 +389,14 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
                 spdlog::warn("--lens-shading tuning: the source does not say where its frames lie on the sensor; "
                              "taken as the whole array (a cropped mode would be over-corrected at its edges)");
             stages.lensShading = LensShadingSource(*tuning->lensShading, frame, sensor.sensorArea);
-        } else if (!config.lensShading.empty())
+            // One sensor model, one lens design: the same table, in the same mode.
+            stages.secondaryLensShading = stages.lensShading->table();
+        } else if (!config.lensShading.empty()) {
             stages.lensShading = readLensShading(config.lensShading, "primary", frame);
+            stages.secondaryLensShading.reset();
+            if (lensShadingFileHasCamera(config.lensShading, "secondary"))
+                stages.secondaryLensShading = readLensShading(config.lensShading, "secondary", frame);
+        }
         return makeLinearColourRestorer(std::move(inner), config.restorer.rfind("fused-", 0) == 0, colour, std::move(stages));
     }
     if (config.rgbTransfer == "linear")

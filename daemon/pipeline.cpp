@@ -44,6 +44,19 @@ void logSourceStats(const SourceStats& source) {
 
 constexpr auto kSourceLogInterval = std::chrono::seconds(60);
 
+// What the warp carries along for `restorer` (WarpedView::sourceGains): empty unless it wants
+// the secondary's lens shading and the table fits the frames.
+cv::Mat secondaryLensGains(const Restorer& restorer, const SensorInfo& sensor) {
+    const std::optional<LensShading> table = restorer.secondaryLensShading();
+    if (!table) return {};
+    if (table->imageSize != cv::Size(static_cast<int>(sensor.width), static_cast<int>(sensor.height))) {
+        spdlog::warn("the secondary lens's shading table is for {}x{} frames, these are {}x{}: not applied",
+                     table->imageSize.width, table->imageSize.height, sensor.width, sensor.height);
+        return {};
+    }
+    return lensShadingMosaicGains(*table, sensor.format);
+}
+
 }  // namespace
 
 Pipeline::Pipeline(PairSource& source, StereoMatcher& matcher, Restorer& restorer, FrameSink& sink,
@@ -52,6 +65,7 @@ Pipeline::Pipeline(PairSource& source, StereoMatcher& matcher, Restorer& restore
       statsIntervalMs_(options_.statsInterval.count()), toMatch_(1, options_.overflow),
       toRestore_(1, options_.overflow), toPublish_(1, options_.overflow) {
     warpAhead_ = restorer.usesSecondary();
+    secondaryGains_ = secondaryLensGains(restorer, source_.sensor());
 }
 
 void Pipeline::stop() {
@@ -106,6 +120,7 @@ void Pipeline::takeReplacements(Stage stage) {
         ownedRestorer_ = std::move(pendingRestorer_);
         restorer_ = ownedRestorer_.get();
         warpAhead_ = restorer_->usesSecondary();
+        secondaryGains_ = secondaryLensGains(*restorer_, source_.sensor());
     }
     replacementsPending_ = pendingMatcher_ || pendingRestorer_ || pendingSnapshot_;
 }
@@ -211,8 +226,18 @@ void Pipeline::restoreLoop() {
 }
 
 WarpedView Pipeline::warpSecondary(const FrameJob& job, const SensorInfo& sensor) const {
-    return options_.rectifier ? warpThroughRectification(job.secondary, job.disparity, *options_.rectifier, sensor.format)
-                              : warpToPrimary(job.secondary, job.disparity, sensor.format);
+    auto warp = [&](const cv::Mat& mosaic) {
+        return options_.rectifier ? warpThroughRectification(mosaic, job.disparity, *options_.rectifier, sensor.format)
+                                  : warpToPrimary(mosaic, job.disparity, sensor.format);
+    };
+    WarpedView warped = warp(job.secondary);
+    cv::Mat gains;
+    {
+        std::lock_guard lock(replaceMutex_);
+        gains = secondaryGains_;  // a header: the table's gains are never written once made
+    }
+    if (!gains.empty()) warped.sourceGains = warp(gains).mosaic;
+    return warped;
 }
 
 void Pipeline::restoreOne(FrameJob& job, const SensorInfo& sensor) {

@@ -176,7 +176,11 @@ private:
     std::unique_ptr<StereoMatcher> ownedMatcher_, pendingMatcher_;
     std::unique_ptr<Restorer> ownedRestorer_, pendingRestorer_;
     SnapshotCallback pendingSnapshot_;
-    std::mutex replaceMutex_;  // guards the pending* members
+    // The secondary lens's mosaic gains when restorer_ brings the secondary to the primary's
+    // shading (Restorer::secondaryLensShading), warped along with each secondary. Set when a
+    // restorer is taken, read by the match thread; guarded by replaceMutex_.
+    cv::Mat secondaryGains_;
+    mutable std::mutex replaceMutex_;  // guards the pending* members and secondaryGains_
     std::atomic<bool> replacementsPending_{false};
     std::atomic<int64_t> busySinceNs_[kStages] = {};  // 0 = waiting for input
     FrameSink& sink_;

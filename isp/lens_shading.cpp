@@ -116,6 +116,38 @@ cv::Mat lensShadingMosaicGains(const LensShading& shading, const BayerFormat& fo
     return gains;
 }
 
+WarpedView shadedLikePrimary(const WarpedView& warped, const cv::Mat& primaryGains, const NoiseParams& noise) {
+    if (warped.sourceGains.empty()) return warped;
+    CV_Assert(warped.sourceGains.size() == warped.mosaic.size() && primaryGains.size() == warped.mosaic.size() &&
+              warped.sourceGains.type() == CV_32FC1 && primaryGains.type() == CV_32FC1);
+    WarpedView shaded = warped;
+    shaded.mosaic = cv::Mat(warped.mosaic.size(), CV_32FC1);
+    shaded.noiseScale = cv::Mat(warped.mosaic.size(), CV_32FC1);
+    shaded.sourceGains.release();
+    const float a = static_cast<float>(noise.a), b = static_cast<float>(noise.b);
+    for (int y = 0; y < warped.mosaic.rows; ++y) {
+        const float* in = warped.mosaic.ptr<float>(y);
+        const float* source = warped.sourceGains.ptr<float>(y);
+        const float* target = primaryGains.ptr<float>(y);
+        const uint8_t* valid = warped.valid.ptr<uint8_t>(y);
+        const float* scale = warped.noiseScale.empty() ? nullptr : warped.noiseScale.ptr<float>(y);
+        float* out = shaded.mosaic.ptr<float>(y);
+        float* outScale = shaded.noiseScale.ptr<float>(y);
+        for (int x = 0; x < warped.mosaic.cols; ++x) {
+            const float interpolation = scale ? scale[x] : 1.f;
+            // Where there is no sample the warp left 0 and a unit scale; they stay.
+            const float r = valid[x] && target[x] > 0.f ? source[x] / target[x] : 1.f;
+            out[x] = in[x] * r;
+            // A sample s scaled by r has variance r^2 (a s + b) = r a (r s) + r^2 b, where the
+            // noise model gives a (r s) + b at its new level.
+            const float level = std::max(out[x], 0.f);
+            const float model = a * level + b;
+            outScale[x] = interpolation * (model > 0.f ? (r * a * level + r * r * b) / model : 1.f);
+        }
+    }
+    return shaded;
+}
+
 LensShading lensShadingOverArea(const LensShading& whole, const SensorArea& area, const cv::Size& frameSize) {
     validateLensShading(whole);
     validateSensorArea(area, frameSize);
@@ -231,6 +263,15 @@ LensShadingFit measureLensShading(const std::vector<cv::Mat>& flatFields, const 
     }
     fit.roughness = std::sqrt(squares / terms);
     return fit;
+}
+
+bool lensShadingFileHasCamera(const std::string& path, const std::string& camera) {
+    try {
+        cv::FileStorage file(path, cv::FileStorage::READ);
+        return file.isOpened() && !file[camera].empty();
+    } catch (const cv::Exception&) {
+        return false;
+    }
 }
 
 LensShading readLensShading(const std::string& path, const std::string& camera, const cv::Size& sensorSize) {

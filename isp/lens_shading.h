@@ -17,7 +17,9 @@
 #include <opencv2/core.hpp>
 
 #include "isp/bayer_format.h"
+#include "isp/noise.h"
 #include "isp/sensor_area.h"
+#include "isp/warp.h"
 
 namespace stereoisp {
 
@@ -42,6 +44,15 @@ void validateLensShading(const LensShading& shading);
 cv::Mat lensShadingGainMap(const LensShading& shading);
 // Per mosaic sample the gain of its CFA colour (CV_32FC1, imageSize).
 cv::Mat lensShadingMosaicGains(const LensShading& shading, const BayerFormat& format);
+
+// The secondary view, warped onto the primary, shaded as the primary lens shades each place:
+// every sample times the secondary lens's gain where it was taken (warped.sourceGains) over the
+// primary lens's gain where it lands (`primaryGains`, lensShadingMosaicGains of the primary's
+// table), its noise scale grown by what that ratio does to its shot and read noise. Even two
+// identical lenses differ there: a point near the edge of the picture is seen a disparity apart
+// by the two, where vignetting changes fastest, and the fusion would refuse (or, at low light,
+// average) samples of different brightness. Without sourceGains the view is returned as it is.
+WarpedView shadedLikePrimary(const WarpedView& warped, const cv::Mat& primaryGains, const NoiseParams& noise);
 
 // A table measured over the sensor's whole active array (a tuning file's), for frames of
 // frameSize read from area's crop: the same grid of cells laid over the frame, each cell the
@@ -72,6 +83,8 @@ LensShadingFit measureLensShading(const std::vector<cv::Mat>& flatFields, const 
 // file and the problem (std::runtime_error).
 LensShading readLensShading(const std::string& path, const std::string& camera = "primary",
                             const cv::Size& sensorSize = {});
+// Whether the file holds `camera` at all (a hand-made file may have the primary's only).
+bool lensShadingFileHasCamera(const std::string& path, const std::string& camera);
 void writeLensShading(const std::string& path, const LensShading& primary, const LensShading& secondary,
                       const std::string& comment);
 

@@ -61,12 +61,22 @@ public:
         if (shading_) {
             shadingGains_ = lensShadingGainMap(shading_->table());
             colour_.lensShading = true;
+            // The ratio of the two lenses at one light: their colour shading moves with the light
+            // alike, the vignetting not at all.
+            if (fuse_ && stages.secondaryLensShading) {
+                validateLensShading(*stages.secondaryLensShading);
+                if (stages.secondaryLensShading->imageSize != shading_->table().imageSize)
+                    throw std::invalid_argument("the secondary lens's shading table is for another frame size than the primary's");
+                secondaryShading_ = std::move(stages.secondaryLensShading);
+                primaryAtFirstLight_ = shading_->table();
+            }
         }
         colour_.linearOutput = stages.linearOutput;
     }
     std::string name() const override { return (fuse_ ? "linear-fused(" : "linear(") + inner_->name() + ")"; }
     bool usesSecondary() const override { return fuse_; }
     std::optional<ColourMetadata> colourUsed() const override { return used_; }
+    std::optional<LensShading> secondaryLensShading() const override { return secondaryShading_; }
 
     cv::Mat restore(const RestoreInput& in) override {
         const cv::Size shadingSize = shading_ ? shading_->table().imageSize : cv::Size();
@@ -76,8 +86,14 @@ public:
                                         std::to_string(in.primary.cols) + "x" + std::to_string(in.primary.rows));
         ColourMetadata colour = colour_;
         if (automatic_) colour.whiteBalance = smoothedWhiteBalance(in.primary, in.format), colour.estimated = true;
-        cv::Mat camera = restoreLinearRaw(*inner_, in.primary, fuse_ ? in.warped : nullptr, in.format, in.noise,
-                                          colour.whiteBalance);
+        std::optional<WarpedView> shadedSecondary;
+        if (fuse_ && in.warped && secondaryShading_ && !in.warped->sourceGains.empty()) {
+            if (primaryGainsForSecondary_.empty())
+                primaryGainsForSecondary_ = lensShadingMosaicGains(primaryAtFirstLight_, in.format);
+            shadedSecondary = shadedLikePrimary(*in.warped, primaryGainsForSecondary_, in.noise);
+        }
+        const WarpedView* warped = fuse_ ? (shadedSecondary ? &*shadedSecondary : in.warped) : nullptr;
+        cv::Mat camera = restoreLinearRaw(*inner_, in.primary, warped, in.format, in.noise, colour.whiteBalance);
         if (tuning_) {
             // The matrix measured nearest the light these gains balance.
             colour.colourTemperature = tuning_->colourTemperatureOf(colour.whiteBalance);
@@ -123,6 +139,9 @@ private:
     std::optional<ColourTuning> tuning_;
     cv::Mat shadingGains_;        // CV_32FC3, the frame's size
     cv::Mat shadingMosaicGains_;  // CV_32FC1, per CFA sample; made at the first estimate after a new table
+    std::optional<LensShading> secondaryShading_;
+    LensShading primaryAtFirstLight_;   // the primary's table at the light secondaryShading_ holds
+    cv::Mat primaryGainsForSecondary_;  // its mosaic gains, made at the first fused frame
     uint64_t whiteBalancePeriod_;
     std::array<double, 3> targetLogGains_{0, 0, 0};  // the latest estimate's
     std::array<double, 3> logGains_{0, 0, 0};

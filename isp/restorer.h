@@ -48,6 +48,10 @@ public:
     // many samples each pixel averages (`views`): the fusion they apply. Decorators that run
     // the restorer on several copies of one input (the self-ensemble) then fuse once.
     virtual std::optional<FusionOptions> fusesFirst() const { return std::nullopt; }
+    // For restorers that bring the secondary view to the primary lens's shading before fusing:
+    // the secondary lens's table. Whoever warps the secondary then warps its mosaic gains the
+    // same way into WarpedView::sourceGains.
+    virtual std::optional<LensShading> secondaryLensShading() const { return std::nullopt; }
 };
 
 // One linear raw view (fused with `warped` when given, in the raw linear domain where the
@@ -72,6 +76,9 @@ struct ColourStageOptions {
     int whiteBalancePeriod = kDefaultWhiteBalancePeriod;
     // The primary lens's shading gains; the estimate of the white balance sees them too.
     std::optional<LensShadingSource> lensShading;
+    // The secondary lens's (with lensShading only): a fused view is brought to the primary's
+    // shading first (shadedLikePrimary), both lenses taken at lensShading's first light.
+    std::optional<LensShading> secondaryLensShading;
     // A sensor tuning: the colour matrix for the light the gains balance; estimated gains kept
     // near its white-point curve; its lens shading follows that light.
     std::optional<ColourTuning> tuning;

@@ -90,7 +90,8 @@ private:
             if (in.warped)
                 warped = WarpedView{applySymmetry(in.warped->mosaic, symmetry), applySymmetry(in.warped->valid, symmetry),
                                     applySymmetry(in.warped->noiseScale, symmetry),
-                                    applySymmetry(in.warped->measured, symmetry)};
+                                    applySymmetry(in.warped->measured, symmetry),
+                                    applySymmetry(in.warped->sourceGains, symmetry)};
             const cv::Mat views = in.views ? applySymmetry(*in.views, symmetry) : cv::Mat();
             const cv::Mat rgb = undoSymmetry(
                 inner_->restore({primary, warped ? &*warped : nullptr, format, in.noise, in.views ? &views : nullptr}),

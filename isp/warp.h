@@ -21,6 +21,10 @@ struct WarpedView {
     // CV_8UC1, 255 where the disparity used was measured, 0 where it was filled (see
     // Disparity::measured). Empty means all measured.
     cv::Mat measured;
+    // CV_32FC1, the secondary lens's shading gain where each sample was taken (its mosaic gains
+    // warped the same way), for the restorer to bring the view to the primary lens's shading
+    // (shadedLikePrimary, isp/lens_shading.h). Empty: the secondary's lens is not known.
+    cv::Mat sourceGains;
 };
 
 // The disparity with occluded pixels marked invalid: primary pixels whose match in the

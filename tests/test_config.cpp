@@ -342,6 +342,48 @@ TEST(DaemonConfig, LensShadingServesLinearRawOfItsOwnSize) {
               std::string::npos);
 }
 
+// The secondary lens's table comes with the primary's for restorers that fuse: the shading
+// file's `secondary` camera (none in a file that has the primary only), the tuning's table for
+// both modules, a recording's own; `none` and one-view restorers have none.
+TEST(DaemonConfig, TheSecondaryLensShadingComesWithThePrimarysForFusingRestorers) {
+    TempDir dir;
+    auto table = [](float gain) {
+        LensShading shading;
+        shading.imageSize = {64, 48};
+        for (auto& gains : shading.gains) gains = cv::Mat(3, 4, CV_32FC1, cv::Scalar(gain));
+        return shading;
+    };
+    const std::string both = (dir / "both.yml").string(), primaryOnly = (dir / "primary.yml").string();
+    writeLensShading(both, table(1.5f), table(1.25f), "test");
+    {
+        cv::FileStorage file(primaryOnly, cv::FileStorage::WRITE);
+        file << "primary" << "{" << "image_width" << 64 << "image_height" << 48 << "red" << table(1.5f).gains[0]
+             << "green" << table(1.5f).gains[1] << "blue" << table(1.5f).gains[2] << "}";
+    }
+    SensorInfo linear;
+    linear.width = 64, linear.height = 48;
+    linear.colour = ColourMetadata{};
+    auto secondaryGain = [&](std::vector<const char*> args, const SensorInfo& sensor) -> std::optional<float> {
+        std::vector<const char*> all{"--source", "replay:x"};
+        all.insert(all.end(), args.begin(), args.end());
+        const std::optional<LensShading> secondary = makeRestorer(parse(all), sensor)->secondaryLensShading();
+        if (!secondary) return std::nullopt;
+        return secondary->gains[1].at<float>(0, 0);
+    };
+    EXPECT_EQ(secondaryGain({"--restorer", "fused-bilinear", "--lens-shading", both.c_str()}, linear), 1.25f);
+    EXPECT_EQ(secondaryGain({"--restorer", "fused-bilinear", "--lens-shading", primaryOnly.c_str()}, linear), std::nullopt);
+    EXPECT_EQ(secondaryGain({"--restorer", "bilinear", "--lens-shading", both.c_str()}, linear), std::nullopt);
+    const std::optional<float> tuned =
+        secondaryGain({"--restorer", "fused-bilinear", "--tuning", "imx219", "--lens-shading", "tuning"}, linear);
+    ASSERT_TRUE(tuned.has_value());
+    EXPECT_GT(*tuned, 1.0f) << "the tuning's table, corners brightened";
+    SensorInfo recorded = linear;
+    recorded.lensShading = table(1.5f);
+    recorded.secondaryLensShading = table(1.125f);
+    EXPECT_EQ(secondaryGain({"--restorer", "fused-bilinear"}, recorded), 1.125f);
+    EXPECT_EQ(secondaryGain({"--restorer", "fused-bilinear", "--lens-shading", "none"}, recorded), std::nullopt);
+}
+
 TEST(DaemonConfig, DefectCorrectionIsForSensorsUnlessSaidOtherwise) {
     SensorInfo linear, srgb;
     linear.colour = ColourMetadata{};

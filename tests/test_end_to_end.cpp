@@ -628,6 +628,22 @@ TEST(Evaluation, LinearRawConditionMatchesTheProtocolsReference) {
     ASSERT_NE(at, std::string::npos) << r.out;
     ASSERT_EQ(std::sscanf(r.out.c_str() + at, "| bilinear | %lf", &psnr), 1);
     EXPECT_NEAR(psnr, 17.98, 0.3);
+    // Through a real module's lens (--lens): the corners get fewer photons, so it scores lower,
+    // but the primary is corrected (dark corners would cost far more).
+    const ProcessResult lens = runProcess({kTool, "eval", (kData / "stereo/middlebury2014q").string(), "--rows", "bilinear",
+                                           "--condition", "LP10", "--lens", "imx219"},
+                                          dir / "lens");
+    ASSERT_EQ(lens.status, 0) << lens.err;
+    EXPECT_NE(lens.out.find("both views through the lens of imx219"), std::string::npos) << lens.out;
+    double throughLens = 0;
+    ASSERT_EQ(std::sscanf(lens.out.c_str() + lens.out.find("| bilinear |"), "| bilinear | %lf", &throughLens), 1);
+    EXPECT_LT(throughLens, psnr - 0.5);
+    EXPECT_GT(throughLens, psnr - 2.5);
+    const ProcessResult noLens = runProcess({kTool, "eval", (kData / "stereo/middlebury2014q").string(), "--rows",
+                                             "bilinear", "--condition", "LP10", "--lens", (dir / "none.json").string()},
+                                            dir / "no-lens");
+    EXPECT_NE(noLens.status, 0);
+    EXPECT_NE(noLens.err.find("none.json"), std::string::npos) << noLens.err;
     const ProcessResult bad = runProcess({kTool, "eval", (kData / "stereo/middlebury2014q").string(), "--rows", "classic",
                                           "--condition", "LP10"},
                                          dir / "bad");

@@ -34,7 +34,7 @@ TEST(FuseViews, RefusesAViewThatDisagrees) {
     const AlignedPair pair = alignedPair("P100");
     const BayerFormat format(BayerFormat::Order::RGGB, 12);
     const cv::Mat other = mosaicFromRgb(fixtures::randomTexture(128, 96, 99, 2.0), format);
-    const WarpedView wrong{other, pair.warped.valid, {}, {}};
+    const WarpedView wrong{other, pair.warped.valid, {}, {}, {}};
     const FusedMosaic fused = fuseViews(pair.raw.primary, wrong, format, pair.raw.noise);
     EXPECT_LT(cv::mean(fused.views)[0], 1.2);
     WarpedView invalid = pair.warped;
@@ -56,7 +56,7 @@ TEST(FuseViews, TheCoarseTestRefusesASmoothMismatchTheFineTestLetsThrough) {
             rippled.at<cv::Vec3f>(y, x) += cv::Vec3f::all(static_cast<float>(1.3 * sigma * std::sin(2 * CV_PI * x / 16.0)));
     std::mt19937_64 rng(7);
     const NoisyRawPair raw = synthesiseRawPair(grey, rippled, format, condition, rng);
-    const WarpedView view{raw.secondary, cv::Mat(grey.size(), CV_8UC1, cv::Scalar(255)), {}, {}};
+    const WarpedView view{raw.secondary, cv::Mat(grey.size(), CV_8UC1, cv::Scalar(255)), {}, {}, {}};
     FusionOptions fineOnly;
     fineOnly.lowpass = 0;
     const double fine = acceptedShare(fuseViews(raw.primary, view, format, raw.noise, fineOnly));
@@ -72,7 +72,7 @@ TEST(FuseViews, FilledDisparityIsTestedMoreStrictly) {
     // A view that differs a little everywhere: half of it marked as filled, half measured.
     const cv::Mat clean = mosaicFromRgb(pair.rgb, format);
     cv::Mat secondary = pair.raw.secondary + 0.6 * (mosaicFromRgb(fixtures::randomTexture(128, 96, 5, 2.0), format) - clean) * 0.1;
-    WarpedView view{secondary, pair.warped.valid, {}, cv::Mat(secondary.size(), CV_8UC1, cv::Scalar(255))};
+    WarpedView view{secondary, pair.warped.valid, {}, cv::Mat(secondary.size(), CV_8UC1, cv::Scalar(255)), {}};
     view.measured.colRange(0, 64).setTo(0);
     const FusedMosaic fused = fuseViews(pair.raw.primary, view, format, pair.raw.noise);
     const cv::Mat accepted = fused.views > 1.5f;

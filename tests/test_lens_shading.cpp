@@ -13,6 +13,7 @@
 #include "isp/mosaic.h"
 #include "isp/noise.h"
 #include "isp/restorer.h"
+#include "isp/warp.h"
 #include "temp_dir.h"
 #include "test_images.h"
 #include "vignette.h"
@@ -171,6 +172,88 @@ TEST(LensShading, TheLinearColourRestorerCorrectsTheCornersAndSaysSo) {
 
     const cv::Mat small(48, 64, CV_32FC1, cv::Scalar(0.3));
     EXPECT_NE(errorOf([&] { corrected->restore({small, nullptr, kFormat, noNoise}); }).find("a frame is 64x48"),
+              std::string::npos);
+}
+
+// Two lenses alike still shade one point of the scene differently: the secondary sees it a
+// disparity away, where vignetting changes fastest (16 % at this frame's right edge). Brought to
+// the primary's shading, the warped secondary equals the primary sample for sample (no noise),
+// and its noise scale says what the ratio did to its shot and read noise.
+TEST(LensShading, TheWarpedSecondaryIsBroughtToThePrimaryLensesShading) {
+    const int d = 16;
+    const cv::Mat scene = randomTexture(192, 128, 41);
+    const cv::Mat primary = vignetted(mosaicFromRgb(scene, kFormat), kFormat);
+    const cv::Mat secondary = vignetted(mosaicFromRgb(shiftedRight(scene, d), kFormat), kFormat);
+    cv::Mat gains;
+    cv::divide(1.0, vignetted(cv::Mat(scene.size(), CV_32FC1, cv::Scalar(1.f)), kFormat), gains);
+    const Disparity disparity{cv::Mat(scene.size(), CV_32FC1, cv::Scalar(static_cast<float>(d))),
+                              cv::Mat(scene.size(), CV_8UC1, cv::Scalar(255)), {}};
+    WarpedView warped = warpToPrimary(secondary, disparity, kFormat);
+    auto worstRelativeError = [&](const WarpedView& view) {
+        double worst = 0;
+        for (int y = 0; y < primary.rows; ++y)
+            for (int x = 0; x < primary.cols; ++x)
+                if (view.valid.at<uint8_t>(y, x))
+                    worst = std::max(worst, std::abs(view.mosaic.at<float>(y, x) / primary.at<float>(y, x) - 1.0));
+        return worst;
+    };
+    EXPECT_GT(worstRelativeError(warped), 0.12);
+    const NoiseParams noise{1e-3, 1e-5};
+    EXPECT_EQ(cv::norm(shadedLikePrimary(warped, gains, noise).mosaic, warped.mosaic, cv::NORM_INF), 0.0)
+        << "without the secondary lens's gains the view stays as it is";
+
+    warped.sourceGains = warpToPrimary(gains, disparity, kFormat).mosaic;
+    const WarpedView shaded = shadedLikePrimary(warped, gains, noise);
+    EXPECT_LT(worstRelativeError(shaded), 1e-5);
+    EXPECT_TRUE(shaded.sourceGains.empty());
+    EXPECT_EQ(cv::norm(shaded.valid, warped.valid, cv::NORM_INF), 0.0);
+    // At the right edge the secondary saw the point nearer its centre: brighter, scaled down,
+    // its read noise more so than its shot noise.
+    const int y = 64, x = 190;
+    const double r = warped.sourceGains.at<float>(y, x) / gains.at<float>(y, x);
+    const double level = shaded.mosaic.at<float>(y, x);
+    EXPECT_LT(r, 0.9);
+    EXPECT_NEAR(shaded.noiseScale.at<float>(y, x),
+                warped.noiseScale.at<float>(y, x) * (r * noise.a * level + r * r * noise.b) / (noise.a * level + noise.b), 1e-5);
+    // Where the warp has no sample (the secondary's frame ends d pixels in) nothing changes.
+    EXPECT_EQ(shaded.mosaic.at<float>(y, 3), 0.f);
+    EXPECT_EQ(shaded.noiseScale.at<float>(y, 3), warped.noiseScale.at<float>(y, 3));
+}
+
+// The linear colour restorer does it for a fused view when it has both lenses' tables: the same
+// picture as fusing a view already brought to the primary's shading.
+TEST(LensShading, TheColourRestorerBringsAFusedViewToThePrimarysShading) {
+    const int d = 8;
+    const cv::Mat scene = randomTexture(96, 72, 43);
+    const cv::Mat primary = vignetted(mosaicFromRgb(scene, kFormat), kFormat);
+    const cv::Mat secondary = vignetted(mosaicFromRgb(shiftedRight(scene, d), kFormat), kFormat);
+    const LensShading shading = measureLensShading(flatFields(scene.size(), 0.6, 4), kFormat, {12, 9}, 4).shading;
+    const cv::Mat gains = lensShadingMosaicGains(shading, kFormat);
+    const Disparity disparity{cv::Mat(scene.size(), CV_32FC1, cv::Scalar(static_cast<float>(d))),
+                              cv::Mat(scene.size(), CV_8UC1, cv::Scalar(255)), {}};
+    WarpedView warped = warpToPrimary(secondary, disparity, kFormat);
+    const NoiseParams noise{1e-4, 1e-6};
+    ColourStageOptions primaryOnly;
+    primaryOnly.lensShading = shading;
+    ColourStageOptions both = primaryOnly;
+    both.secondaryLensShading = shading;
+    auto withBoth = makeLinearColourRestorer(makeFusedBilinearRestorer(), true, ColourMetadata{}, both);
+    auto withPrimary = makeLinearColourRestorer(makeFusedBilinearRestorer(), true, ColourMetadata{}, primaryOnly);
+    ASSERT_TRUE(withBoth->secondaryLensShading());
+    EXPECT_FALSE(withPrimary->secondaryLensShading());
+    const cv::Mat asWarped = withBoth->restore({primary, &warped, kFormat, noise});
+    warped.sourceGains = warpToPrimary(gains, disparity, kFormat).mosaic;
+    const cv::Mat reshaded = withBoth->restore({primary, &warped, kFormat, noise});
+    const WarpedView byHand = shadedLikePrimary(warped, gains, noise);
+    const cv::Mat expected = withPrimary->restore({primary, &byHand, kFormat, noise});
+    EXPECT_EQ(cv::norm(reshaded, expected, cv::NORM_INF), 0.0);
+    EXPECT_GT(cv::norm(reshaded, asWarped, cv::NORM_INF), 0.0) << "the gains changed nothing";
+    // A one-view restorer has no use for the secondary's lens.
+    EXPECT_FALSE(makeLinearColourRestorer(makeBilinearRestorer(), false, ColourMetadata{}, both)->secondaryLensShading());
+    ColourStageOptions otherSize = both;
+    otherSize.secondaryLensShading->imageSize = {48, 36};
+    EXPECT_NE(errorOf([&] { makeLinearColourRestorer(makeFusedBilinearRestorer(), true, ColourMetadata{}, otherSize); })
+                  .find("another frame size"),
               std::string::npos);
 }
 

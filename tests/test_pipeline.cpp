@@ -267,6 +267,51 @@ TEST(Pipeline, ARestorerSwappedInThatUsesBothViewsGetsTheWarpedViewForEveryPair)
     EXPECT_EQ(needsWarp.withoutWarp.load(), 0);
 }
 
+// A restorer that brings the secondary to the primary lens's shading gets, with every warped
+// view, the secondary lens's gains warped the same way; one swapped in that does not gets none;
+// a table of another frame size is left out with a warning, the stream going on.
+TEST(Pipeline, TheSecondaryLensGainsTravelWithTheWarpedViewForARestorerThatAsks) {
+    class WantsSecondaryLens final : public Restorer {
+    public:
+        explicit WantsSecondaryLens(std::optional<LensShading> table) : table_(std::move(table)) {}
+        std::string name() const override { return "wants-secondary-lens"; }
+        bool usesSecondary() const override { return true; }
+        std::optional<LensShading> secondaryLensShading() const override { return table_; }
+        cv::Mat restore(const RestoreInput& input) override {
+            ++restored;
+            double low = 0, high = 0;
+            if (input.warped && !input.warped->sourceGains.empty()) {
+                cv::minMaxLoc(input.warped->sourceGains, &low, &high);
+                if (low == 2.0 && high == 2.0) ++withGains;
+            }
+            return cv::Mat::zeros(input.primary.size(), CV_32FC3);
+        }
+        std::atomic<int> restored{0}, withGains{0};
+
+    private:
+        std::optional<LensShading> table_;
+    };
+    auto table = [](cv::Size size) {
+        LensShading shading;
+        shading.imageSize = size;
+        for (auto& gains : shading.gains) gains = cv::Mat(2, 2, CV_32FC1, cv::Scalar(2.f));
+        return shading;
+    };
+    for (const auto& [shading, expectGains] :
+         std::vector<std::pair<std::optional<LensShading>, bool>>{{table({32, 16}), true}, {std::nullopt, false},
+                                                                  {table({64, 32}), false}}) {
+        MemorySource source(5);
+        FlakyMatcher matcher({});
+        WantsSecondaryLens restorer(shading);
+        CollectingSink sink;
+        Pipeline pipeline(source, matcher, restorer, sink, PipelineOptions{});
+        EXPECT_EQ(pipeline.run(), "");
+        ASSERT_EQ(sink.frames.size(), 5u);
+        EXPECT_EQ(restorer.restored.load(), 5);
+        EXPECT_EQ(restorer.withGains.load(), expectGains ? 5 : 0);
+    }
+}
+
 // With defect correction the stages after ingest never see a hot sample; without, they do.
 TEST(Pipeline, DefectCorrectionAtIngestHidesAHotSampleFromEveryStage) {
     class Brightest final : public Restorer {

@@ -22,6 +22,8 @@
 #include "isp/demosaic.h"
 #include "isp/calibration_file.h"
 #include "isp/colour.h"
+#include "isp/colour_tuning.h"
+#include "isp/lens_shading.h"
 #include "isp/metrics.h"
 #include "isp/rectification.h"
 #include "isp/self_ensemble.h"
@@ -56,8 +58,11 @@ struct LinearDraw {
     NoisyRawPair raw;  // linear, not white balanced
 };
 
+// `lensGains` (mosaic gains, optional): both views seen through that lens, each darkened where
+// its own pixels lie, after the photon level is set on the unshaded primary (one exposure: the
+// corners get fewer photons).
 LinearDraw drawLinear(const cv::Mat& left, const cv::Mat& right, const BayerFormat& format, const LinearCondition& condition,
-                      uint64_t seed, bool doubled) {
+                      uint64_t seed, bool doubled, const cv::Mat& lensGains = {}) {
     std::mt19937_64 rng(seed);
     LinearDraw draw;
     draw.metadata = drawLinearRawMetadata(rng);
@@ -66,6 +71,10 @@ LinearDraw drawLinear(const cv::Mat& left, const cv::Mat& right, const BayerForm
     NoiseParams noise = linearNoiseFor(condition, draw.raw.primary, rng);
     if (doubled) noise = {noise.a / 2, noise.b / 2};  // twice the photons: the oracle
     draw.raw.noise = noise;
+    if (!lensGains.empty()) {
+        cv::divide(draw.raw.primary, lensGains, draw.raw.primary);
+        cv::divide(draw.raw.secondary, lensGains, draw.raw.secondary);
+    }
     addNoise(draw.raw.primary, noise, rng);
     addNoise(draw.raw.secondary, noise, rng);
     return draw;
@@ -226,9 +235,20 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
             throw std::runtime_error(options.learnedStereoWeights + " is trained on sRGB mosaics; linear conditions "
                                      "need a linear-raw fused stereo network (stereo:...:fused:linear)");
     }
-    std::printf("protocol v1.1, condition %s, CFA %s, %zu image(s)%s%s%s\n", condition.name.c_str(), options.cfa.c_str(),
+    const std::string lensNote =
+        options.lens.empty() ? ""
+                             : ", both views through the lens of " + options.lens +
+                                   (options.lensSecondaryMatched ? ", the secondary brought to the primary's shading"
+                                                                 : ", the secondary's shading left as it is");
+    std::printf("protocol v1.1, condition %s, CFA %s, %zu image(s)%s%s%s%s\n", condition.name.c_str(), options.cfa.c_str(),
                 scenes.size(), options.split.empty() ? "" : ", split: ", options.split.c_str(),
-                ensembleNote(options).c_str());
+                ensembleNote(options).c_str(), lensNote.c_str());
+    std::optional<TunedLensShading> lens;
+    if (!options.lens.empty()) {
+        const ColourTuning tuning = readRaspberryPiTuning(findTuningFile(options.lens));
+        if (!tuning.lensShading) throw std::runtime_error("--lens " + options.lens + ": the tuning has no rpi.alsc tables");
+        lens = tuning.lensShading;
+    }
     // The automatic white balance only for the rows that use it.
     const bool automaticRows = wants("single-awb") || wants("stereo-est-awb");
     std::optional<WhiteBalanceModel> awb;
@@ -242,7 +262,20 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
         if (isatty(STDERR_FILENO)) std::fprintf(stderr, "\r[%zu/%zu] %-40s", i + 1, scenes.size(), scene.name.c_str());
         names.push_back(scene.name);
         const cv::Mat truth = toRgb8(scene.left);
-        const LinearDraw draw = drawLinear(scene.left, scene.right, format, condition, 1000 + i, false);
+        // --lens: its gains over this scene's frame, corrected on the primary as the daemon's
+        // --lens-shading does, and the fused view brought to the primary's shading unless asked not to.
+        cv::Mat lensGains, lensRgbGains;
+        if (lens) {
+            const LensShading table = lens->at(kUnknownLightKelvin, scene.left.size());
+            lensGains = lensShadingMosaicGains(table, format);
+            lensRgbGains = lensShadingGainMap(table);
+        }
+        auto throughLens = [&](WarpedView view, const Disparity& disparity, const NoiseParams& noise) {
+            if (lensGains.empty() || !options.lensSecondaryMatched) return view;
+            view.sourceGains = warpToPrimary(lensGains, disparity, format).mosaic;
+            return shadedLikePrimary(view, lensGains, noise);
+        };
+        const LinearDraw draw = drawLinear(scene.left, scene.right, format, condition, 1000 + i, false, lensGains);
         const std::array<double, 3>& gains = draw.metadata.whiteBalance;
         // White balance, the network domain, restore, back to linear, colour, gamma, tone.
         // A second view is fused in the raw linear domain, where the noise model holds (fusing
@@ -250,25 +283,27 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
         auto develop = [&](Restorer& restorer, const cv::Mat& primary, const WarpedView* warped, const NoiseParams& noise,
                            const std::array<double, 3>& wb) {
             return cameraToDisplay(restoreLinearRaw(restorer, primary, warped, format, noise, wb),
-                                   draw.metadata.cameraToSrgb);
+                                   draw.metadata.cameraToSrgb, lensRgbGains);
         };
         auto score = [&](const std::string& row, const cv::Mat& rgb) { psnr[row].push_back(psnr8(rgb, truth)); };
         const cv::Mat allValid(draw.raw.primary.size(), CV_8UC1, cv::Scalar(255));
         if (wants("bilinear"))
             score("bilinear", cameraToDisplay(demosaicBilinear(whiteBalanceMosaic(draw.raw.primary, format, gains), format),
-                                              draw.metadata.cameraToSrgb));
+                                              draw.metadata.cameraToSrgb, lensRgbGains));
         if (wants("single")) score("single", develop(*single, draw.raw.primary, nullptr, draw.raw.noise, gains));
         if (wants("oracle")) {
-            const LinearDraw twice = drawLinear(scene.left, scene.right, format, condition, 1000 + i, true);
+            const LinearDraw twice = drawLinear(scene.left, scene.right, format, condition, 1000 + i, true, lensGains);
             score("oracle", develop(*single, twice.raw.primary, nullptr, twice.raw.noise, gains));
         }
         if (wants("same")) {
-            const LinearDraw same = drawLinear(scene.left, scene.left, format, condition, 1000 + i, false);
-            const WarpedView view{same.raw.secondary, allValid, {}, {}};
+            const LinearDraw same = drawLinear(scene.left, scene.left, format, condition, 1000 + i, false, lensGains);
+            const WarpedView view{same.raw.secondary, allValid, {}, {}, {}};
             score("same", develop(*single, same.raw.primary, &view, same.raw.noise, gains));
         }
         if (wants("stereo-gt") || wants("learned-stereo-gt")) {
-            const WarpedView gt = warpToPrimary(draw.raw.secondary, disparityFromTruth(scene.disparity), format);
+            const Disparity truthDisparity = disparityFromTruth(scene.disparity);
+            const WarpedView gt =
+                throughLens(warpToPrimary(draw.raw.secondary, truthDisparity, format), truthDisparity, draw.raw.noise);
             if (wants("stereo-gt")) score("stereo-gt", develop(*single, draw.raw.primary, &gt, draw.raw.noise, gains));
             if (wants("learned-stereo-gt"))
                 score("learned-stereo-gt", develop(*learned, draw.raw.primary, &gt, draw.raw.noise, gains));
@@ -286,7 +321,7 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
             sgbm.maxDisparity = searchRange(scene.disparity, options.maxDisparity);
             auto matcher = makeStereoMatcher(options.matcher, sgbm);
             const Disparity estimate = matcher->match({draw.raw.primary, draw.raw.secondary, format, draw.raw.noise});
-            const WarpedView est = warpToPrimary(draw.raw.secondary, estimate, format);
+            const WarpedView est = throughLens(warpToPrimary(draw.raw.secondary, estimate, format), estimate, draw.raw.noise);
             cv::Mat truthRgb;
             scene.left.convertTo(truthRgb, CV_32FC3);
             if (wants("stereo-est")) {
@@ -423,12 +458,12 @@ int runEvaluation(const EvalOptions& options) {
         std::optional<NoisyRawPair> same;
         if (wants("same") || wants("paper-same") || wants("same-visible")) same = draw(*condition, scene.left);
         if (wants("same") || wants("paper-same")) {
-            const WarpedView view{same->secondary, allValid, {}, {}};
+            const WarpedView view{same->secondary, allValid, {}, {}, {}};
             if (wants("same")) score("same", restoreWith(*fused, &view, *same));
             if (wants("paper-same")) score("paper-same", restoreWith(*paper, &view, *same));
         }
         if (!options.imagesOnly) {
-            const WarpedView unwarped{raw.secondary, allValid, {}, {}};
+            const WarpedView unwarped{raw.secondary, allValid, {}, {}, {}};
             if (wants("unwarped")) score("unwarped", restoreWith(*fused, &unwarped, raw));
             if (wants("paper-unwarped")) score("paper-unwarped", restoreWith(*paper, &unwarped, raw));
             // Pixels without ground truth get no warped sample: the restorer falls back to the
@@ -446,7 +481,7 @@ int runEvaluation(const EvalOptions& options) {
             // The left view twice, the second only where the secondary camera sees the scene
             // (inside its frame, not occluded): the ceiling the rig's geometry leaves a fusion.
             if (wants("same-visible")) {
-                const WarpedView visible{same->secondary, gt.valid, {}, {}};
+                const WarpedView visible{same->secondary, gt.valid, {}, {}, {}};
                 score("same-visible", restoreWith(*fused, &visible, *same));
             }
             if (options.stereoOnly || wants("stereo-est") || wants("paper-stereo-est") || wants("learned-stereo-est")) {

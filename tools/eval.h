@@ -28,6 +28,10 @@ struct EvalOptions {
     int selfEnsemble = 1;             // geometric self-ensemble of the learned restorers: 1, 2, 4 or 8 maps
     std::string calibration;          // un-rectify each scene through this rig, score in native geometry
     int cropWidth = 0, cropHeight = 0;  // centre-crop each scene first (0 = whole scene)
+    // Linear conditions: both views seen through a tuning file's lens (rpi.alsc), corrected on
+    // the primary; the fused view brought to the primary lens's shading first unless false.
+    std::string lens;
+    bool lensSecondaryMatched = true;
 };
 
 int runEvaluation(const EvalOptions& options);

@@ -563,10 +563,19 @@ int evalCommand(int argc, char** argv) {
                      {"self-ensemble", "N", "learned restorers averaged over N transposed / flipped copies: 1 (default), 2, 4, 8"},
                      {"calibration", "FILE[,FILE]", "un-rectify every scene through this rig (see `stereoisp rig`) and score "
                                                     "the whole path in the primary's native geometry"},
-                     {"crop", "WxH", "centre-crop every scene first (the rectified comparison for --calibration)"}});
+                     {"crop", "WxH", "centre-crop every scene first (the rectified comparison for --calibration)"},
+                     {"lens", "TUNING", "linear conditions: both views darkened and tinted by this tuning file's (or sensor's: imx219) lens "
+                                        "shading (rpi.alsc) before the noise, the primary corrected as --lens-shading does"},
+                     {"lens-secondary", "MODE", "with --lens: matched (default; the fused view brought to the primary's "
+                                                "shading) or ignored (the comparison)"}});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     EvalOptions options;
     options.calibration = cli.get("calibration");
+    options.lens = cli.get("lens");
+    const std::string lensSecondary = cli.get("lens-secondary", "matched");
+    if (lensSecondary != "matched" && lensSecondary != "ignored")
+        throw UsageError("--lens-secondary is matched or ignored, got '" + lensSecondary + "'");
+    options.lensSecondaryMatched = lensSecondary == "matched";
     if (cli.has("crop")) {
         unsigned w = 0, h = 0;
         if (!parseWxH(cli.get("crop"), w, h) || w < 16 || h < 16)
