@@ -110,11 +110,12 @@ double meanPsnrThroughDaemon(const TempDir& dir, const std::string& name, const 
 
 // The nine Middlebury 2014 quarter scenes at LP100, cropped to one size, as `stereoisp synth`
 // writes them (linear raw with its colour metadata and the truth), in `dir`.
-std::filesystem::path synthesiseLp100(const TempDir& dir) {
+std::filesystem::path synthesiseLp100(const TempDir& dir, std::vector<std::string> extra = {}) {
     const auto file = dir / "lp100.sisp";
-    const ProcessResult synth = runProcess({kTool, "synth", (kData / "stereo/middlebury2014q").string(), "--out",
-                                            file.string(), "--condition", "LP100", "--crop", "346x276"},
-                                           dir / "synth");
+    std::vector<std::string> args{kTool, "synth", (kData / "stereo/middlebury2014q").string(), "--out",
+                                  file.string(), "--condition", "LP100", "--crop", "346x276"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const ProcessResult synth = runProcess(args, dir / "synth");
     EXPECT_EQ(synth.status, 0) << synth.err;
     return file;
 }
@@ -772,6 +773,29 @@ TEST(EndToEnd_Linear, ALensShadingTableFromAFlatFieldFlattensThePublishedImages)
                                           dir / "srgb");
     EXPECT_EQ(srgb.status, 2);
     EXPECT_NE(srgb.err.find("--lens-shading corrects a sensor's linear raw"), std::string::npos) << srgb.err;
+}
+
+// `synth --lens`: the scenes through a real module's lens (the IMX219's tuning table), which
+// the recording carries for both cameras; the replay corrects with it by default, the
+// secondary's bringing the fused view to the primary's shading, and `none` leaves the corners dark.
+TEST(EndToEnd_Linear, ARecordingSynthesisedThroughALensCarriesBothTablesToTheReplay) {
+    TempDir dir;
+    const auto file = synthesiseLp100(dir, {"--lens", "imx219"});
+    ASSERT_FALSE(::testing::Test::HasFailure());
+    RecordingReader reader(file);
+    ASSERT_TRUE(reader.sensor().lensShading && reader.sensor().secondaryLensShading);
+    EXPECT_GT(reader.sensor().lensShading->gains[1].at<float>(0, 0), 1.5f) << "the module's corner, brightened";
+    const double corrected = meanPsnrThroughDaemon(dir, "tables", file, reader, {"--restorer", "fused-bilinear"});
+    const double dark =
+        meanPsnrThroughDaemon(dir, "none", file, reader, {"--restorer", "fused-bilinear", "--lens-shading", "none"});
+    std::printf("  LP100 through the IMX219's lens, stereoispd fused-bilinear: %.2f dB with the recording's tables, "
+                "%.2f dB with --lens-shading none\n", corrected, dark);
+    EXPECT_GT(corrected, dark + 1);
+    const ProcessResult srgb = runProcess({kTool, "synth", (kData / "stereo/middlebury2014q").string(), "--out",
+                                           (dir / "srgb.sisp").string(), "--lens", "imx219"},
+                                          dir / "srgb");
+    EXPECT_NE(srgb.status, 0);
+    EXPECT_NE(srgb.err.find("--lens shades a sensor's linear raw"), std::string::npos) << srgb.err;
 }
 
 // Hot and dead samples, as every real sensor has a few (here 0.05 % of them, stuck at white or

@@ -77,7 +77,9 @@ int synthCommand(int argc, char** argv) {
                      {"fps", "F", "frame rate of the recorded timestamps (default 10)"},
                      {"no-truth", "", "do not store the clean image and the ground-truth disparity"},
                      {"calibration", "FILE[,FILE]", "un-rectify every pair as this rig's native cameras see it (OpenCV "
-                                                    "file or ROS pair; its sensor size replaces --crop); stored in the header"}});
+                                                    "file or ROS pair; its sensor size replaces --crop); stored in the header"},
+                     {"lens", "TUNING", "linear conditions: both views shaded by this tuning file's (or sensor's: imx219) "
+                                        "lens before the noise; its table stored in the header for both cameras"}});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     if (cli.positional().size() != 1) throw UsageError("synth needs exactly one INPUT_DIR");
     SynthOptions options;
@@ -100,6 +102,7 @@ int synthCommand(int argc, char** argv) {
     options.fps = cli.getNumber("fps", 10, 0.01, 10000);
     options.truth = !cli.has("no-truth");
     options.calibration = cli.get("calibration");
+    options.lens = cli.get("lens");
     if (cli.has("crop")) {
         unsigned w = 0, h = 0;
         if (!parseWxH(cli.get("crop"), w, h) || w < 16 || h < 16)

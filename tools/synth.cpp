@@ -9,6 +9,8 @@
 #include "datasets/stereo_dataset.h"
 #include "isp/metrics.h"
 #include "isp/calibration_file.h"
+#include "isp/colour_tuning.h"
+#include "isp/lens_shading.h"
 #include "isp/mosaic.h"
 #include "isp/synthesis.h"
 #include "proto/image_message.h"
@@ -67,13 +69,25 @@ std::size_t synthesiseRecording(const SynthOptions& options, bool progress) {
         metadata = drawLinearRawMetadata(cameraRng);
         *header.mutable_colour() = colourToMessage({metadata->whiteBalance, metadata->cameraToSrgb, false});
     }
+    // Both cameras through one module's lens (its table at the light libcamera starts from),
+    // which the header carries for the replay to correct, as a rig's shading file would be.
+    cv::Mat lensGains;
+    if (!options.lens.empty()) {
+        if (!options.linear) throw std::runtime_error("--lens shades a sensor's linear raw: give a linear --condition (LP10, LP100, ...)");
+        const ColourTuning tuning = readRaspberryPiTuning(findTuningFile(options.lens));
+        if (!tuning.lensShading) throw std::runtime_error("--lens " + options.lens + ": the tuning has no rpi.alsc tables");
+        const LensShading table = tuning.lensShading->at(kUnknownLightKelvin, cv::Size(width, height));
+        lensGains = lensShadingMosaicGains(table, format);
+        *header.mutable_primary_lens_shading() = lensShadingToMessage(table);
+        *header.mutable_secondary_lens_shading() = lensShadingToMessage(table);
+    }
     header.set_seed(options.seed);
     header.set_provenance("stereoisp synth from " + options.input + " (" + std::to_string(files.size()) +
                           " scenes, " + (rig ? "un-rectified through " + options.calibration + " to "
                                             : std::string("centre-cropped to ")) +
                           std::to_string(width) + "x" + std::to_string(height) +
                           (options.linear ? ", PROTOCOL v1.1 section 6, condition " : ", PROTOCOL v1 section 1, condition ") +
-                          conditionName + ")");
+                          conditionName + (options.lens.empty() ? "" : ", through the lens of " + options.lens) + ")");
     header.set_created_by("stereoisp synth 0.1.0");
     const auto now = std::chrono::system_clock::now().time_since_epoch();
     const int64_t wallStart = std::chrono::duration_cast<std::chrono::nanoseconds>(now).count();
@@ -109,6 +123,11 @@ std::size_t synthesiseRecording(const SynthOptions& options, bool progress) {
                 raw.primary = mosaicFromRgb(unprocessToLinear(cropToEven(left), *metadata), format);
                 raw.secondary = mosaicFromRgb(unprocessToLinear(cropToEven(right), *metadata), format);
                 raw.noise = linearNoiseFor(*options.linear, raw.primary, rng);
+                // The exposure is set on the unshaded light: the corners get fewer photons.
+                if (!lensGains.empty()) {
+                    cv::divide(raw.primary, lensGains, raw.primary);
+                    cv::divide(raw.secondary, lensGains, raw.secondary);
+                }
                 addNoise(raw.primary, raw.noise, rng);
                 addNoise(raw.secondary, raw.noise, rng);
             } else {

@@ -26,6 +26,7 @@ struct SynthOptions {
     double fps = 10;
     bool truth = true;
     std::string calibration;    // un-rectify every pair with this rig (its native size wins over crop)
+    std::string lens;           // linear only: both views shaded by this tuning's lens, its table in the header
 };
 
 // Returns the number of records written; throws std::runtime_error naming the problem.
