@@ -41,7 +41,9 @@ std::string cameraSummary(const v1::ColourInfo* colour, const v1::AutoExposure* 
         text.precision(2);
         text << "white balance " << colour->white_balance(0) << " " << colour->white_balance(1) << " "
              << colour->white_balance(2) << (colour->estimated() ? " (estimated)" : " (given)")
-             << (colour->lens_shading() ? ", lens shading corrected" : "")
+             << (colour->lens_shading() ? (colour->secondary_lens_shading() ? ", lens shading corrected (both lenses)"
+                                                                              : ", lens shading corrected")
+                                        : "")
              << (colour->transfer() == "linear" ? ", linear RGB (shown as is: dark)" : "");
     }
     return text.str();

@@ -122,6 +122,7 @@ void fillInfo(const ProcessedFrame& frame, const PublisherOptions& options, v1::
         for (double v : frame.colour->cameraToSrgb.val) colour->add_camera_to_srgb(v);
         colour->set_estimated(frame.colour->estimated);
         colour->set_lens_shading(frame.colour->lensShading);
+        colour->set_secondary_lens_shading(frame.colour->secondaryLensShading);
         colour->set_colour_temperature_k(frame.colour->colourTemperature);
         colour->set_transfer(frame.colour->linearOutput ? "linear" : "srgb");
     }

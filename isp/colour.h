@@ -20,6 +20,7 @@ struct ColourMetadata {
     bool lensShading = false;                     // corrected for the lens's shading (isp/lens_shading.h)
     double colourTemperature = 0;                 // K: the light a sensor tuning chose the matrix for; 0 = none
     bool linearOutput = false;                    // the output is linear sRGB (no gamma, no tone)
+    bool secondaryLensShading = false;            // a fused view brought to the primary lens's shading
 };
 
 // Each sample times the gain of its CFA colour.

@@ -92,6 +92,7 @@ public:
                 primaryGainsForSecondary_ = lensShadingMosaicGains(primaryAtFirstLight_, in.format);
             shadedSecondary = shadedLikePrimary(*in.warped, primaryGainsForSecondary_, in.noise);
         }
+        colour.secondaryLensShading = shadedSecondary.has_value();
         const WarpedView* warped = fuse_ ? (shadedSecondary ? &*shadedSecondary : in.warped) : nullptr;
         cv::Mat camera = restoreLinearRaw(*inner_, in.primary, warped, in.format, in.noise, colour.whiteBalance);
         if (tuning_) {

@@ -242,8 +242,10 @@ TEST(LensShading, TheColourRestorerBringsAFusedViewToThePrimarysShading) {
     ASSERT_TRUE(withBoth->secondaryLensShading());
     EXPECT_FALSE(withPrimary->secondaryLensShading());
     const cv::Mat asWarped = withBoth->restore({primary, &warped, kFormat, noise});
+    EXPECT_FALSE(withBoth->colourUsed()->secondaryLensShading) << "no secondary gains came with the view";
     warped.sourceGains = warpToPrimary(gains, disparity, kFormat).mosaic;
     const cv::Mat reshaded = withBoth->restore({primary, &warped, kFormat, noise});
+    EXPECT_TRUE(withBoth->colourUsed()->secondaryLensShading) << "published as FrameInfo.colour.secondary_lens_shading";
     const WarpedView byHand = shadedLikePrimary(warped, gains, noise);
     const cv::Mat expected = withPrimary->restore({primary, &byHand, kFormat, noise});
     EXPECT_EQ(cv::norm(reshaded, expected, cv::NORM_INF), 0.0);

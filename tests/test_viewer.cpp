@@ -83,6 +83,8 @@ TEST(Viewer, TheCameraLineShowsTheColourAndExposureUsed) {
               "(estimated), lens shading corrected");
     linear.set_transfer("linear");
     EXPECT_NE(cameraSummary(&linear, nullptr).find("lens shading corrected, linear RGB (shown as is: dark)"), std::string::npos);
+    linear.set_secondary_lens_shading(true);
+    EXPECT_NE(cameraSummary(&linear, nullptr).find("lens shading corrected (both lenses), linear RGB"), std::string::npos);
     exposure.set_exposure_in_us(false);
     exposure.set_converged(false);
     EXPECT_EQ(cameraSummary(nullptr, &exposure), "exposure 20000 (driver units) x 4.74 gain, level 0.151 / 0.150 (adjusting)");
