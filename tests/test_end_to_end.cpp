@@ -3,6 +3,7 @@
 // `stereoisp sub` writes what it receives; the images are then scored against the ground
 // truth stored in the recording.
 #include <cmath>
+#include <cstring>
 #include <functional>
 #include <random>
 #include <regex>
@@ -354,11 +355,11 @@ TEST(NoiseCalibration, FitsTheModelARecordingOfAStillSceneWasMadeWith) {
     EXPECT_NE(tuned.out.find("tuning     a=0.0002055 b=0 at unity gain"), std::string::npos) << tuned.out;
 }
 
-// Captures of a still scene at four gains of a sensor whose read noise is partly after the gain
-// stage: the fit separates the two parts, which one gain cannot, and prints the daemon's lines.
-TEST(NoiseCalibration, FitsHowTheNoiseGrowsWithGainFromCapturesAtSeveralGains) {
-    TempDir dir;
-    const GainNoiseModel truth{2e-4, 2e-6, 2e-5};
+namespace {
+
+// 16 captures of a still ramp (256x192 RGGB12) at `gain`, each camera with its own noise.
+void writeStillScene(const std::string& path, double gain, const NoiseParams& primaryNoise,
+                     const NoiseParams& secondaryNoise, std::mt19937_64& rng) {
     SensorInfo sensor;
     sensor.width = 256, sensor.height = 192;
     sensor.format = BayerFormat(BayerFormat::Order::RGGB, 12);
@@ -366,30 +367,41 @@ TEST(NoiseCalibration, FitsHowTheNoiseGrowsWithGainFromCapturesAtSeveralGains) {
     cv::Mat scene(192, 256, CV_32FC1);
     for (int y = 0; y < scene.rows; ++y)
         for (int x = 0; x < scene.cols; ++x) scene.at<float>(y, x) = 0.02f + 0.78f * x / scene.cols + 0.02f * (y % 3);
+    RecordingWriter writer(path, headerForSensor(sensor, {}));
+    for (int i = 0; i < 16; ++i) {
+        RawPair pair;
+        pair.sequence = static_cast<uint64_t>(i);
+        for (RawFrame* frame : {&pair.primary, &pair.secondary}) {
+            cv::Mat noisy = scene.clone();
+            addNoise(noisy, frame == &pair.primary ? primaryNoise : secondaryNoise, rng);
+            for (int y = 0; y < noisy.rows; ++y)
+                for (int x = 0; x < noisy.cols; ++x)
+                    frame->samples.push_back(static_cast<uint16_t>(
+                        std::clamp(std::lround(256 + noisy.at<float>(y, x) * (4095 - 256)), 0L, 4095L)));
+            frame->controls.analogueGain = gain;
+        }
+        writer.append(recordForPair(pair, sensor));
+    }
+}
+
+}  // namespace
+
+// Captures of a still scene at four gains of a sensor whose read noise is partly after the gain
+// stage: the fit separates the two parts, which one gain cannot, and prints the daemon's lines.
+TEST(NoiseCalibration, FitsHowTheNoiseGrowsWithGainFromCapturesAtSeveralGains) {
+    TempDir dir;
+    const GainNoiseModel truth{2e-4, 2e-6, 2e-5};
     std::mt19937_64 rng(5);
     std::vector<std::string> files;
     for (double gain : {1.0, 2.0, 4.0, 8.0}) {
         files.push_back((dir / ("gain" + std::to_string(static_cast<int>(gain)) + ".sisp")).string());
-        RecordingWriter writer(files.back(), headerForSensor(sensor, {}));
-        for (int i = 0; i < 16; ++i) {
-            RawPair pair;
-            pair.sequence = static_cast<uint64_t>(i);
-            for (RawFrame* frame : {&pair.primary, &pair.secondary}) {
-                cv::Mat noisy = scene.clone();
-                addNoise(noisy, truth.at(gain), rng);
-                for (int y = 0; y < noisy.rows; ++y)
-                    for (int x = 0; x < noisy.cols; ++x)
-                        frame->samples.push_back(static_cast<uint16_t>(
-                            std::clamp(std::lround(256 + noisy.at<float>(y, x) * (4095 - 256)), 0L, 4095L)));
-                frame->controls.analogueGain = gain;
-            }
-            writer.append(recordForPair(pair, sensor));
-        }
+        writeStillScene(files.back(), gain, truth.at(gain), truth.at(gain), rng);
     }
     std::vector<std::string> args{kTool, "noise"};
     args.insert(args.end(), files.begin(), files.end());
     const ProcessResult fit = runProcess(args, dir / "noise", 120s);
     ASSERT_EQ(fit.status, 0) << fit.err;
+    EXPECT_EQ(fit.out.find("warning:"), std::string::npos) << fit.out;
     auto valueAfter = [&](const std::string& key) {
         const auto at = fit.out.find(key);
         EXPECT_NE(at, std::string::npos) << key << " in " << fit.out;
@@ -407,6 +419,21 @@ TEST(NoiseCalibration, FitsHowTheNoiseGrowsWithGainFromCapturesAtSeveralGains) {
     const ProcessResult one = runProcess({kTool, "noise", files[0]}, dir / "one", 60s);
     ASSERT_EQ(one.status, 0) << one.err;
     EXPECT_EQ(one.out.find("noise-b-post"), std::string::npos);
+}
+
+// Two cameras whose noise differs (one at twice the other's gain, or a different unit): the fit
+// says so, since stereoispd takes one model for both and fuses them as equals.
+TEST(NoiseCalibration, CamerasWhoseNoiseDiffersAreNamed) {
+    TempDir dir;
+    std::mt19937_64 rng(6);
+    const std::string file = (dir / "unequal.sisp").string();
+    writeStillScene(file, 1.0, {2e-4, 2e-5}, {4e-4, 8e-5}, rng);
+    const ProcessResult fit = runProcess({kTool, "noise", file}, dir / "noise", 120s);
+    ASSERT_EQ(fit.status, 0) << fit.err;
+    const auto at = fit.out.find("warning: the secondary's noise variance at mid grey is ");
+    ASSERT_NE(at, std::string::npos) << fit.out;
+    const double ratio = std::stod(fit.out.substr(at + std::strlen("warning: the secondary's noise variance at mid grey is ")));
+    EXPECT_NEAR(ratio, (4e-4 * 0.18 + 8e-5) / (2e-4 * 0.18 + 2e-5), 0.3) << fit.out;
 }
 
 TEST(CommandLine, BadInputGivesOneClearLineAndNonZeroExit) {

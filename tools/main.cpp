@@ -277,6 +277,15 @@ int noiseCommand(int argc, char** argv) {
         for (int v = 0; v < 2; ++v)
             std::printf("%-10s a=%.4g b=%.4g%s (%zu frames, %d brightness levels, rms residual %.2g)\n", names[v],
                         fits[v].params.a, fits[v].params.b, at, captures.primary.size(), fits[v].bins, fits[v].rms);
+        // The fusion weighs the views equally and tests their agreement against one model: two
+        // cameras far apart (another gain, a warmer sensor, a different unit) break both.
+        constexpr double kMidGrey = 0.18, kNoiseMismatch = 1.25;
+        const double ratio = fits[1].params.variance(kMidGrey) / fits[0].params.variance(kMidGrey);
+        if (ratio > kNoiseMismatch || ratio < 1 / kNoiseMismatch)
+            std::printf("warning: the secondary's noise variance at mid grey is %.2fx the primary's%s: stereoispd takes "
+                        "one model for both (their mean) and fuses them as equals; check that both cameras run at the "
+                        "same gain and exposure\n",
+                        ratio, at);
         // The daemon takes one model for both cameras (a rig runs them at one gain).
         perGain.emplace_back(gain, NoiseParams{0.5 * (fits[0].params.a + fits[1].params.a),
                                                0.5 * (fits[0].params.b + fits[1].params.b)});
