@@ -312,7 +312,9 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
         // camera's, which set it.
         std::array<double, 3> estimated = gains;
         if (awb) {
-            const auto wb = awb->estimate(draw.raw.primary, format);
+            // As the daemon does, on the mosaic with the lens's shading undone (the corners' tint
+            // would otherwise pull the estimate).
+            const auto wb = awb->estimate(lensGains.empty() ? draw.raw.primary : cv::Mat(draw.raw.primary.mul(lensGains)), format);
             estimated = {wb[0] * gains[1], gains[1], wb[2] * gains[1]};
         }
         if (wants("single-awb")) score("single-awb", develop(*single, draw.raw.primary, nullptr, draw.raw.noise, estimated));
