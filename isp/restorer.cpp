@@ -65,8 +65,11 @@ public:
             // alike, the vignetting not at all.
             if (fuse_ && stages.secondaryLensShading) {
                 validateLensShading(*stages.secondaryLensShading);
-                if (stages.secondaryLensShading->imageSize != shading_->table().imageSize)
-                    throw std::invalid_argument("the secondary lens's shading table is for another frame size than the primary's");
+                const cv::Size secondary = stages.secondaryLensShading->imageSize, primary = shading_->table().imageSize;
+                if (secondary != primary)
+                    throw std::invalid_argument("the secondary lens's shading table is for " + std::to_string(secondary.width) +
+                                                "x" + std::to_string(secondary.height) + " frames, the primary's for " +
+                                                std::to_string(primary.width) + "x" + std::to_string(primary.height));
                 secondaryShading_ = std::move(stages.secondaryLensShading);
                 primaryAtFirstLight_ = shading_->table();
             }

@@ -255,7 +255,7 @@ TEST(LensShading, TheColourRestorerBringsAFusedViewToThePrimarysShading) {
     ColourStageOptions otherSize = both;
     otherSize.secondaryLensShading->imageSize = {48, 36};
     EXPECT_NE(errorOf([&] { makeLinearColourRestorer(makeFusedBilinearRestorer(), true, ColourMetadata{}, otherSize); })
-                  .find("another frame size"),
+                  .find("the secondary lens's shading table is for 48x36 frames, the primary's for 96x72"),
               std::string::npos);
 }
 
