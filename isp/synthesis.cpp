@@ -109,6 +109,18 @@ std::optional<LinearCondition> parseLinearCondition(const std::string& text) {
     return LinearCondition{text, std::stod(text.substr(2)), false};
 }
 
+TunedLensShading lensOfTuning(const std::string& nameOrPath) {
+    const ColourTuning tuning = readRaspberryPiTuning(findTuningFile(nameOrPath));
+    if (!tuning.lensShading) throw std::runtime_error(tuning.source + ": the tuning has no rpi.alsc tables");
+    return *tuning.lensShading;
+}
+
+void shadeThroughLens(cv::Mat& primary, cv::Mat& secondary, const cv::Mat& lensGains) {
+    if (lensGains.empty()) return;
+    cv::divide(primary, lensGains, primary);
+    cv::divide(secondary, lensGains, secondary);
+}
+
 NoiseParams linearNoiseFor(const LinearCondition& condition, const cv::Mat& primaryMosaic, std::mt19937_64& rng) {
     if (condition.shotRead) {
         const double logShot = std::uniform_real_distribution<double>(std::log(1e-4), std::log(1.2e-2))(rng);

@@ -48,6 +48,14 @@ struct LinearCondition {
 std::optional<LinearCondition> parseLinearCondition(const std::string& text);
 NoiseParams linearNoiseFor(const LinearCondition& condition, const cv::Mat& primaryMosaic, std::mt19937_64& rng);
 
+// A sensor tuning's lens (its rpi.alsc tables), to synthesise views through (`synth --lens`,
+// `eval --lens`). Throws std::runtime_error naming the file when it has none.
+TunedLensShading lensOfTuning(const std::string& nameOrPath);
+// Both linear views darkened by a lens's mosaic gains, each where its own pixels lie; before
+// their noise, with the photon level set on the unshaded primary (one exposure: the corners get
+// fewer photons). Empty gains: no lens.
+void shadeThroughLens(cv::Mat& primary, cv::Mat& secondary, const cv::Mat& lensGains);
+
 // A rectified dataset pair as a calibrated rig's native cameras would have seen it.
 struct UnrectifiedPair {
     cv::Mat left, right;          // native views, CV_32FC3 (black where they see beyond the data)

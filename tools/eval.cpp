@@ -58,9 +58,7 @@ struct LinearDraw {
     NoisyRawPair raw;  // linear, not white balanced
 };
 
-// `lensGains` (mosaic gains, optional): both views seen through that lens, each darkened where
-// its own pixels lie, after the photon level is set on the unshaded primary (one exposure: the
-// corners get fewer photons).
+// `lensGains` (mosaic gains, optional): both views seen through that lens (shadeThroughLens).
 LinearDraw drawLinear(const cv::Mat& left, const cv::Mat& right, const BayerFormat& format, const LinearCondition& condition,
                       uint64_t seed, bool doubled, const cv::Mat& lensGains = {}) {
     std::mt19937_64 rng(seed);
@@ -71,10 +69,7 @@ LinearDraw drawLinear(const cv::Mat& left, const cv::Mat& right, const BayerForm
     NoiseParams noise = linearNoiseFor(condition, draw.raw.primary, rng);
     if (doubled) noise = {noise.a / 2, noise.b / 2};  // twice the photons: the oracle
     draw.raw.noise = noise;
-    if (!lensGains.empty()) {
-        cv::divide(draw.raw.primary, lensGains, draw.raw.primary);
-        cv::divide(draw.raw.secondary, lensGains, draw.raw.secondary);
-    }
+    shadeThroughLens(draw.raw.primary, draw.raw.secondary, lensGains);
     addNoise(draw.raw.primary, noise, rng);
     addNoise(draw.raw.secondary, noise, rng);
     return draw;
@@ -244,11 +239,7 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
                 scenes.size(), options.split.empty() ? "" : ", split: ", options.split.c_str(),
                 ensembleNote(options).c_str(), lensNote.c_str());
     std::optional<TunedLensShading> lens;
-    if (!options.lens.empty()) {
-        const ColourTuning tuning = readRaspberryPiTuning(findTuningFile(options.lens));
-        if (!tuning.lensShading) throw std::runtime_error("--lens " + options.lens + ": the tuning has no rpi.alsc tables");
-        lens = tuning.lensShading;
-    }
+    if (!options.lens.empty()) lens = lensOfTuning(options.lens);
     // The automatic white balance only for the rows that use it.
     const bool automaticRows = wants("single-awb") || wants("stereo-est-awb");
     std::optional<WhiteBalanceModel> awb;

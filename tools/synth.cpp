@@ -74,9 +74,7 @@ std::size_t synthesiseRecording(const SynthOptions& options, bool progress) {
     cv::Mat lensGains;
     if (!options.lens.empty()) {
         if (!options.linear) throw std::runtime_error("--lens shades a sensor's linear raw: give a linear --condition (LP10, LP100, ...)");
-        const ColourTuning tuning = readRaspberryPiTuning(findTuningFile(options.lens));
-        if (!tuning.lensShading) throw std::runtime_error("--lens " + options.lens + ": the tuning has no rpi.alsc tables");
-        const LensShading table = tuning.lensShading->at(kUnknownLightKelvin, cv::Size(width, height));
+        const LensShading table = lensOfTuning(options.lens).at(kUnknownLightKelvin, cv::Size(width, height));
         lensGains = lensShadingMosaicGains(table, format);
         *header.mutable_primary_lens_shading() = lensShadingToMessage(table);
         *header.mutable_secondary_lens_shading() = lensShadingToMessage(table);
@@ -123,11 +121,7 @@ std::size_t synthesiseRecording(const SynthOptions& options, bool progress) {
                 raw.primary = mosaicFromRgb(unprocessToLinear(cropToEven(left), *metadata), format);
                 raw.secondary = mosaicFromRgb(unprocessToLinear(cropToEven(right), *metadata), format);
                 raw.noise = linearNoiseFor(*options.linear, raw.primary, rng);
-                // The exposure is set on the unshaded light: the corners get fewer photons.
-                if (!lensGains.empty()) {
-                    cv::divide(raw.primary, lensGains, raw.primary);
-                    cv::divide(raw.secondary, lensGains, raw.secondary);
-                }
+                shadeThroughLens(raw.primary, raw.secondary, lensGains);
                 addNoise(raw.primary, raw.noise, rng);
                 addNoise(raw.secondary, raw.noise, rng);
             } else {
