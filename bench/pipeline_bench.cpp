@@ -96,9 +96,14 @@ void BM_Match(benchmark::State& state) {
     setSize(state);
 }
 
+// Third argument: 1 = the secondary camera has its own noise (twice the primary's variance),
+// weighed by it; 0 = equal cameras.
 void BM_Fuse(benchmark::State& state) {
     const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
-    for (auto _ : state) benchmark::DoNotOptimize(fuseViews(in.raw.primary, in.warped, kFormat, in.raw.noise));
+    WarpedView warped = in.warped;
+    if (state.range(2)) warped.sourceNoise = NoiseParams{2 * in.raw.noise.a, 2 * in.raw.noise.b};
+    state.SetLabel(state.range(2) ? "unequal cameras" : "equal cameras");
+    for (auto _ : state) benchmark::DoNotOptimize(fuseViews(in.raw.primary, warped, kFormat, in.raw.noise));
     setSize(state);
 }
 
@@ -345,7 +350,7 @@ BENCHMARK(BM_Ingest) SIZES;
 BENCHMARK(BM_Match)->ArgsProduct({{640}, {480}, {0, 1, 2}})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Match)->ArgsProduct({{1242}, {374}, {0}})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Match)->ArgsProduct({{1280}, {720}, {0}})->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_Fuse) SIZES;
+BENCHMARK(BM_Fuse)->Args({640, 480, 0})->Args({640, 480, 1})->Args({1280, 720, 0})->Args({1280, 720, 1})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Warp) SIZES;
 BENCHMARK(BM_RectifyBinnedViews) SIZES;
 BENCHMARK(BM_WarpThroughRig) SIZES;

@@ -159,6 +159,9 @@ Daemon::Daemon(std::vector<std::string> args) : args_(std::move(args)), cli_(rea
     spdlog::info("source {}: {}x{} {}, black {} white {}, noise a={:.3g} b={:.3g}", source_->describe(), sensor.width,
                  sensor.height, sensor.format.toString(), sensor.blackLevel, sensor.whiteLevel, sensor.noise.a,
                  sensor.noise.b);
+    if (sensor.secondaryNoise)
+        spdlog::info("secondary camera's own noise a={:.3g} b={:.3g}: the fusion weighs the views by their noise",
+                     sensor.secondaryNoise->a, sensor.secondaryNoise->b);
     if (sensor.colour)
         spdlog::info("linear raw: white balance {} ({:.3f}, {:.3f}, {:.3f}), colour matrix to sRGB, gamma and tone",
                      config_.whiteBalance == "auto" ? "automatic, from" : "fixed", sensor.colour->whiteBalance[0],

@@ -237,6 +237,7 @@ WarpedView Pipeline::warpSecondary(const FrameJob& job, const SensorInfo& sensor
         gains = secondaryGains_;  // a header: the table's gains are never written once made
     }
     if (!gains.empty()) warped.sourceGains = warp(gains).mosaic;
+    warped.sourceNoise = secondaryNoiseOf(sensor, job.pair);
     return warped;
 }
 
@@ -255,6 +256,7 @@ void Pipeline::restoreOne(FrameJob& job, const SensorInfo& sensor) {
     const NoiseParams noise = job.pair.noise.value_or(sensor.noise);
     job.rgb = restorer_->restore({job.primary, warped ? &*warped : nullptr, sensor.format, noise});
     job.colour = restorer_->colourUsed();
+    job.secondaryNoise = warped ? warped->sourceNoise : std::nullopt;
     job.restorer = restorer_->name();
     if (options_.singleViewOutput && warped) job.rgbSingle = restorer_->restore({job.primary, nullptr, sensor.format, noise});
     if (options_.rectifier && options_.rectifiedOutput) job.rgbRectified = options_.rectifier->rectifyPrimary(job.rgb);
@@ -313,6 +315,7 @@ void Pipeline::publishLoop() {
             frame.matcher = std::move(job->matcher);
             frame.restorer = std::move(job->restorer);
             frame.noise = job->pair.noise.value_or(sensor.noise);
+            frame.secondaryNoise = job->secondaryNoise;
             sink_.publish(frame);
             publishTime_.record(watch.elapsedMs());
             latency_.record(static_cast<double>(monotonicNowNs() - frame.acquiredNs) / 1e6);

@@ -47,6 +47,7 @@ struct ProcessedFrame {
     std::optional<ColourMetadata> colour;  // linear raw: the white balance and matrix applied
     float maxDisparity = 0;
     NoiseParams noise;
+    std::optional<NoiseParams> secondaryNoise;  // the secondary camera's, where the fusion weighed its own
     std::string matcher, restorer;  // names of the ones that made this frame (they can change live)
 };
 
@@ -134,6 +135,7 @@ private:
         cv::Mat rgbRectified;
         cv::Mat rgbSingle;
         std::optional<ColourMetadata> colour;
+        std::optional<NoiseParams> secondaryNoise;  // the secondary's own, where the restore fused with it
         cv::Mat rgb;
         float maxDisparity = 0;      // of the matcher that matched this pair
         std::string matcher, restorer;

@@ -105,6 +105,10 @@ void fillInfo(const ProcessedFrame& frame, const PublisherOptions& options, v1::
     info.set_latency_ns(monotonicNowNs() - frame.acquiredNs);
     info.mutable_noise()->set_a(frame.noise.a);
     info.mutable_noise()->set_b(frame.noise.b);
+    if (frame.secondaryNoise) {
+        info.mutable_secondary_noise()->set_a(frame.secondaryNoise->a);
+        info.mutable_secondary_noise()->set_b(frame.secondaryNoise->b);
+    }
     info.set_matcher(frame.matcher.empty() ? options.matcher : frame.matcher);
     info.set_restorer(frame.restorer.empty() ? options.restorer : frame.restorer);
     info.set_source(options.source);

@@ -88,6 +88,10 @@ std::vector<OptionSpec> sourceOptionSpecs() {
         {"noise-a", "A", "cameras: shot-noise gain a of variance a*x+b (default: the --tuning file's rpi.noise profile, "
                          "else 0; see `stereoisp noise`)"},
         {"noise-b", "B", "cameras: read-noise variance b (default: the --tuning file's, else 0)"},
+        {"noise-secondary-a", "A", "cameras: the secondary camera's own a, where `stereoisp noise` found its noise "
+                                   "differs from the primary's (the fusion then weighs the views by their noise; "
+                                   "default: --noise-a)"},
+        {"noise-secondary-b", "B", "cameras: the secondary camera's own b (default: --noise-b)"},
         {"colour-matrix", "M00,...,M22", "cameras: the samples are linear light; this 3x3 matrix (row-major) takes "
                                          "white-balanced camera RGB to linear sRGB (e.g. a DNG's or the sensor vendor's); "
                                          "white balance with --white-balance"},
@@ -139,6 +143,15 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
     if (config.tuning && config.tuning->noise && !cli.has("noise-a") && !cli.has("noise-b")) {
         config.noise = *config.tuning->noise;
         config.pairing.noiseAtFullResolution = true;
+    }
+    if (cli.has("noise-secondary-a") || cli.has("noise-secondary-b")) {
+        // Measured against a measured primary: a tuning's profile is scaled to the mode, this is not.
+        if (!cli.has("noise-a") && !cli.has("noise-b"))
+            throw cli.error(cli.has("noise-secondary-a") ? "noise-secondary-a" : "noise-secondary-b",
+                            "--noise-secondary-a / -b go with the primary's measured --noise-a / --noise-b "
+                            "(`stereoisp noise` prints all four)");
+        config.secondaryNoise = NoiseParams{cli.getNumber("noise-secondary-a", config.noise.a, 0, 1),
+                                            cli.getNumber("noise-secondary-b", config.noise.b, 0, 1)};
     }
     config.camera.width = config.width;
     config.camera.height = config.height;
@@ -241,6 +254,7 @@ std::unique_ptr<PairSource> makeSource(const SourceConfig& config, std::shared_p
     sensor.blackLevel = config.blackLevel;
     sensor.whiteLevel = config.whiteLevel;
     sensor.noise = config.noise;
+    sensor.secondaryNoise = config.secondaryNoise;
     sensor.maxDisparity = config.maxDisparity;
     if (config.colourMatrix) sensor.colour = ColourMetadata{{1, 1, 1}, *config.colourMatrix, false};
     // The restorer picks the tuning's matrix for each frame's light (daemon/config.cpp).

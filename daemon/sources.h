@@ -26,6 +26,7 @@ struct SourceConfig {
     std::string format = "RGGB10";
     unsigned blackLevel = 64, whiteLevel = 1023;
     NoiseParams noise;
+    std::optional<NoiseParams> secondaryNoise;  // the secondary camera's, when it differs
     float maxDisparity = 0;  // search-range hint stored with recordings; 0 = unknown
     std::string calibration; // "FILE" (OpenCV) or "LEFT,RIGHT" (ROS); "" = rectified or the recording's
     std::optional<cv::Matx33d> colourMatrix;  // cameras: linear raw with this camera -> sRGB matrix

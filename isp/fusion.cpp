@@ -18,6 +18,11 @@ constexpr int kLevelRadius = 3;  // 7x7 plane samples (14x14 pixels) set the loc
 // differently per view; it moves the train-split gain by -0.008 dB).
 constexpr int kCoarseLevelRadius = 8;
 
+// The noise of the two cameras (the same model twice for equal cameras).
+struct CameraNoise {
+    NoiseParams primary, secondary;
+};
+
 // One CFA plane of each view, on the same grid.
 struct PlanePair {
     const cv::Mat& primary;
@@ -60,15 +65,16 @@ void levelRow(int width, const float* __restrict level, const float* __restrict 
 // from the primary alone, so a view that is brighter, or wrongly matched in a flat area,
 // cannot bias the result.
 cv::Mat levelOnPrimary(const cv::Mat& warped, const cv::Mat& warpedLevel, const cv::Mat& primaryLevel,
-                       const NoiseParams& noise, int windowArea) {
-    // The level difference is itself noisy (std sqrt(2 var / N) over the N-sample window);
+                       const CameraNoise& noise, int windowArea) {
+    // The level difference is itself noisy (std sqrt((var_p + var_s) / N) over the N-sample window);
     // shrinking it by that much keeps equal-brightness views nearly as they are, so no
     // low-frequency noise is added where nothing needs correcting.
     // Illumination differences are multiplicative: the correction scales the warped view
     // (detail included) where there is light to measure, and shifts it in the dark.
     cv::Mat spread;
     cv::max(primaryLevel, 0.0, spread);
-    spread = spread * (2.0 * noise.a / windowArea) + 2.0 * noise.b / windowArea;
+    spread = spread * ((noise.primary.a + noise.secondary.a) / windowArea) +
+             (noise.primary.b + noise.secondary.b) / windowArea;
     cv::sqrt(spread, spread);
     cv::Mat levelled(warped.size(), CV_32FC1);
     for (int v = 0; v < levelled.rows; ++v)
@@ -82,12 +88,20 @@ struct MergeBounds {
     float filled, measuredExtra, coarse;
 };
 
+// The noise of each camera at a level x: a x + b (+ half the quantisation step's variance, so
+// that clean views weigh alike).
+struct LevelNoise {
+    float aPrimary, bPrimary, aSecondary, bSecondary;
+};
+
 // One row of the merge. Branch-free on restrict pointers, so that it vectorises (the loop with
-// branches was an eighth of the fusion's time).
+// branches was an eighth of the fusion's time). Cameras of equal noise average with equal
+// weights; `Unequal` weighs each view by the inverse of its camera's variance at the level.
+template <bool Unequal>
 void mergeRow(int width, const float* __restrict pm, const float* __restrict ps, const float* __restrict ok,
               const float* __restrict e, const float* __restrict ec, const float* __restrict share,
-              const float* __restrict warpScale, const float* __restrict measured, MergeBounds bounds,
-              float* __restrict out, float* __restrict count) {
+              const float* __restrict warpScale, const float* __restrict measured, const float* __restrict level,
+              MergeBounds bounds, LevelNoise noise, float* __restrict out, float* __restrict count) {
     for (int u = 0; u < width; ++u) {
         const float bound = bounds.filled + measured[u] * bounds.measuredExtra;  // measured is 0 or 1
         // Every test as a margin that must not be negative (valid is 0 or 1, and a share of
@@ -96,26 +110,39 @@ void mergeRow(int width, const float* __restrict pm, const float* __restrict ps,
         const float c = bound * share[u] - e[u], d = bounds.coarse * share[u] - ec[u];
         const float ab = a < b ? a : b, cd = c < d ? c : d;
         const float agree = (ab < cd ? ab : cd) >= 0.f ? 1.f : 0.f;
-        // Equal weights; the average's variance is (1 + scale) / 4 of one sample's, which
-        // `views` records as an equivalent number of averaged samples.
-        out[u] = pm[u] + agree * 0.5f * (ps[u] - pm[u]);
-        count[u] = 1.f + agree * (4.f / (1.f + warpScale[u]) - 1.f);
+        if constexpr (Unequal) {
+            // Weighted by the cameras' variances, not the interpolation's: a warped sample made
+            // less noisy by interpolation is also softer (as for the agreement test). The
+            // average's variance is (1 - w)^2 var_p + w^2 scale var_s, `views` its ratio to var_p.
+            const float x = level[u] > 0.f ? level[u] : 0.f;
+            const float vp = noise.aPrimary * x + noise.bPrimary, vs = noise.aSecondary * x + noise.bSecondary;
+            const float w = vp / (vp + vs);
+            out[u] = pm[u] + agree * w * (ps[u] - pm[u]);
+            const float left = (1.f - w) * (1.f - w) + w * w * warpScale[u] * vs / vp;
+            count[u] = 1.f + agree * (1.f / left - 1.f);
+        } else {
+            // Equal weights; the average's variance is (1 + scale) / 4 of one sample's, which
+            // `views` records as an equivalent number of averaged samples.
+            out[u] = pm[u] + agree * 0.5f * (ps[u] - pm[u]);
+            count[u] = 1.f + agree * (4.f / (1.f + warpScale[u]) - 1.f);
+        }
     }
 }
 
-void mergeByWindow(const PlanePair& in, const NoiseParams& noise, const FusionOptions& options, cv::Mat& fused,
+void mergeByWindow(const PlanePair& in, const CameraNoise& noise, const FusionOptions& options, cv::Mat& fused,
                    cv::Mat& views) {
     const cv::Size testWindow(2 * options.radius + 1, 2 * options.radius + 1);
     const double samples = static_cast<double>(testWindow.area());
     const double quantum = 1.0 / 255.0;
     // Where both views show the same scene their difference is noise of variance about
-    // 2 var(x) per sample. (It stays 2 var(x) even where interpolation made the warped sample
+    // var_p(x) + var_s(x) per sample. (It stays so even where interpolation made the warped sample
     // less noisy: interpolation also softens its detail, measured to cost more accepted
     // samples than it saves.) Each squared difference is divided by that variance, so the
     // window mean is a chi-square statistic with mean 1 whatever the brightness inside.
     cv::Mat diffVariance;
     cv::max(in.level, 0.0, diffVariance);
-    diffVariance = diffVariance * (2.0 * noise.a) + (2.0 * noise.b + quantum * quantum);
+    diffVariance = diffVariance * (noise.primary.a + noise.secondary.a) +
+                   (noise.primary.b + noise.secondary.b + quantum * quantum);
     const cv::Mat diff = in.primary - in.warped;
     auto windowMean = [&](const cv::Mat& perSample, cv::Size window) {
         cv::Mat sum;
@@ -148,6 +175,10 @@ void mergeByWindow(const PlanePair& in, const NoiseParams& noise, const FusionOp
         k > 1 ? static_cast<float>(1.0 + options.lowpassTolerance * std::sqrt(2.0 / coarseDof)) : 1.f;
     const float boundSpan = boundMeasured - boundFilled;
     const int width = in.primary.cols;
+    const bool unequal = noise.primary.a != noise.secondary.a || noise.primary.b != noise.secondary.b;
+    const float halfQuantum = static_cast<float>(0.5 * quantum * quantum);
+    const LevelNoise levelNoise{static_cast<float>(noise.primary.a), static_cast<float>(noise.primary.b) + halfQuantum,
+                                static_cast<float>(noise.secondary.a), static_cast<float>(noise.secondary.b) + halfQuantum};
     fused.create(in.primary.size(), CV_32FC1);
     views.create(in.primary.size(), CV_32FC1);
     for (int v = 0; v < in.primary.rows; ++v) {
@@ -161,7 +192,12 @@ void mergeByWindow(const PlanePair& in, const NoiseParams& noise, const FusionOp
         const float* measured = in.measured.ptr<float>(v);
         float* out = fused.ptr<float>(v);
         float* count = views.ptr<float>(v);
-        mergeRow(width, pm, ps, ok, e, ec, share, warpScale, measured, {boundFilled, boundSpan, boundCoarse}, out, count);
+        const float* level = in.level.ptr<float>(v);
+        const MergeBounds bounds{boundFilled, boundSpan, boundCoarse};
+        if (unequal)
+            mergeRow<true>(width, pm, ps, ok, e, ec, share, warpScale, measured, level, bounds, levelNoise, out, count);
+        else
+            mergeRow<false>(width, pm, ps, ok, e, ec, share, warpScale, measured, level, bounds, levelNoise, out, count);
     }
 }
 
@@ -186,6 +222,7 @@ FusedPlanes fuseViewPlanes(const cv::Mat& primary, const WarpedView& warped, con
     cv::Mat measuredFloat = unitScale;
     if (!warped.measured.empty()) warped.measured.convertTo(measuredFloat, CV_32F, 1.0 / 255.0);
     const BayerPlanes measured = packPlanes(measuredFloat, format);
+    const CameraNoise cameras{noise, warped.sourceNoise.value_or(noise)};
 
     const cv::Size levelWindow(2 * kLevelRadius + 1, 2 * kLevelRadius + 1);
     const cv::Size coarseWindow(2 * kCoarseLevelRadius + 1, 2 * kCoarseLevelRadius + 1);
@@ -204,12 +241,12 @@ FusedPlanes fuseViewPlanes(const cv::Mat& primary, const WarpedView& warped, con
             // cameras' gain and colour, smooth lighting changes) the fine one need not. The
             // coarse levels compare the two views on the same (valid) samples.
             cv::Mat levelled = levelOnPrimary(s[p], weightedMean(s[p], valid[p], coarseValidShare, coarseWindow),
-                                              weightedMean(m[p], valid[p], coarseValidShare, coarseWindow), noise,
+                                              weightedMean(m[p], valid[p], coarseValidShare, coarseWindow), cameras,
                                               coarseWindow.area());
-            levelled = levelOnPrimary(levelled, weightedMean(levelled, valid[p], validShare, levelWindow), primaryLevel, noise,
+            levelled = levelOnPrimary(levelled, weightedMean(levelled, valid[p], validShare, levelWindow), primaryLevel, cameras,
                                       levelWindow.area());
             const PlanePair pair{m[p], levelled, valid[p], primaryLevel, scale[p], measured[p]};
-            mergeByWindow(pair, noise, options, fused[p], views[p]);
+            mergeByWindow(pair, cameras, options, fused[p], views[p]);
         }
     });
     return out;

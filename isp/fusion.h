@@ -14,8 +14,9 @@ namespace stereoisp {
 
 // The two views averaged where they agree (PROTOCOL's `oracle` by construction there):
 // `views` is the equivalent number of raw samples per pixel (1 where the primary stands
-// alone, up to 2.67 where averaged with a warped sample, which interpolation made less noisy),
-// so the noise variance of `mosaic` is variance(x) / views.
+// alone, up to 2.67 where averaged with a warped sample, which interpolation made less noisy;
+// less where the secondary camera is the noisier), so the noise variance of `mosaic` is the
+// primary's variance(x) / views.
 struct FusedMosaic {
     cv::Mat mosaic;  // CV_32FC1
     cv::Mat views;   // CV_32FC1, 1 to 2.67
@@ -42,6 +43,8 @@ struct FusionOptions {
 // only where it and its (2r+1)^2 neighbourhood are valid and the window mean of the squared
 // difference, each divided by its variance under the noise model, stays within `tolerance`
 // standard deviations of its chi-square spread (and the same for the coarse difference).
+// `noise` is the primary camera's; a warped view with its own camera's (WarpedView::sourceNoise)
+// is tested against the sum of both variances and averaged with inverse-variance weights.
 // Window sizes, tolerances and the gain correction were chosen on train-split scenes; the
 // measurements, and a merge per tile and frequency that did not beat this, are in NOTES.md
 // ("Fusion parameters"). The four CFA planes run in parallel on OpenCV's pool.

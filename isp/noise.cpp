@@ -248,4 +248,9 @@ NoiseParams noiseOfMode(const NoiseParams& fullResolution, const SensorArea& are
     return {fullResolution.a / binned, fullResolution.b / binned};
 }
 
+NoiseParams noiseFollowing(const NoiseParams& other, const NoiseParams& referenceThen, const NoiseParams& referenceNow) {
+    auto follow = [](double part, double then, double now) { return then > 0 ? part * now / then : part; };
+    return {follow(other.a, referenceThen.a, referenceNow.a), follow(other.b, referenceThen.b, referenceNow.b)};
+}
+
 }  // namespace stereoisp

@@ -27,6 +27,11 @@ struct NoiseParams {
 // libcamera's Raspberry Pi IPA takes a mode's noise factor, sqrt(binX binY)).
 NoiseParams noiseOfMode(const NoiseParams& fullResolution, const SensorArea& area, const cv::Size& frameSize);
 
+// A second camera's noise once the reference camera's moved from `referenceThen` to
+// `referenceNow` (a gain or exposure change the rig makes to both alike): each part keeps its
+// ratio to the reference's part; a part the reference did not have then is kept as it was.
+NoiseParams noiseFollowing(const NoiseParams& other, const NoiseParams& referenceThen, const NoiseParams& referenceNow);
+
 // A sensor's noise across its analogue gain g (a multiplier): shot noise's variance grows with
 // g, read noise has a part before the gain stage, amplified with the signal, and a part after
 // it, which is not: a(g) = shotPerGain g, b(g) = readBeforeGain g^2 + readAfterGain. Measured

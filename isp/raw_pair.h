@@ -32,7 +32,10 @@ struct SensorInfo {
     BayerFormat format;
     unsigned blackLevel = 0;
     unsigned whiteLevel = 65535;
-    NoiseParams noise;          // of the normalised signal
+    NoiseParams noise;          // of the normalised signal; the primary camera's
+    // The secondary camera's, when it differs (a noisier unit, `stereoisp noise`'s two fits):
+    // the fusion then weighs the views by their noise.
+    std::optional<NoiseParams> secondaryNoise;
     float maxDisparity = 0.f;   // search range hint in pixels, 0 = unknown
     std::optional<StereoRig> rig;  // set when the frames are not rectified (isp/rectification.h)
     // Set when the samples are linear light (a sensor, PROTOCOL section 6), not the paper's
@@ -83,6 +86,14 @@ struct RawPair {
     std::string scene;
     std::optional<NoiseParams> noise;  // this pair's noise when it differs from the sensor's
 };
+
+// The secondary camera's noise for `pair`, when the sensor has its own model for it: a pair's
+// own noise (the rig's exposure moved) carries the secondary's along in the same ratio.
+inline std::optional<NoiseParams> secondaryNoiseOf(const SensorInfo& sensor, const RawPair& pair) {
+    if (!sensor.secondaryNoise) return std::nullopt;
+    if (!pair.noise) return sensor.secondaryNoise;
+    return noiseFollowing(*sensor.secondaryNoise, sensor.noise, *pair.noise);
+}
 
 // A source of synchronised raw pairs. next() blocks until a pair is ready; it returns
 // nullopt at the end of the stream or once stop() was called. stop() may be called from any

@@ -93,7 +93,8 @@ public:
         if (fuse_ && in.warped && secondaryShading_ && !in.warped->sourceGains.empty()) {
             if (primaryGainsForSecondary_.empty())
                 primaryGainsForSecondary_ = lensShadingMosaicGains(primaryAtFirstLight_, in.format);
-            shadedSecondary = shadedLikePrimary(*in.warped, primaryGainsForSecondary_, in.noise);
+            shadedSecondary =
+                shadedLikePrimary(*in.warped, primaryGainsForSecondary_, in.warped->sourceNoise.value_or(in.noise));
         }
         colour.secondaryLensShading = shadedSecondary.has_value();
         const WarpedView* warped = fuse_ ? (shadedSecondary ? &*shadedSecondary : in.warped) : nullptr;

@@ -91,7 +91,7 @@ private:
                 warped = WarpedView{applySymmetry(in.warped->mosaic, symmetry), applySymmetry(in.warped->valid, symmetry),
                                     applySymmetry(in.warped->noiseScale, symmetry),
                                     applySymmetry(in.warped->measured, symmetry),
-                                    applySymmetry(in.warped->sourceGains, symmetry)};
+                                    applySymmetry(in.warped->sourceGains, symmetry), in.warped->sourceNoise};
             const cv::Mat views = in.views ? applySymmetry(*in.views, symmetry) : cv::Mat();
             const cv::Mat rgb = undoSymmetry(
                 inner_->restore({primary, warped ? &*warped : nullptr, format, in.noise, in.views ? &views : nullptr}),

@@ -1,5 +1,6 @@
 #pragma once
 #include <cmath>
+#include <optional>
 
 #include <opencv2/core.hpp>
 #include <opencv2/core/utility.hpp>
@@ -8,6 +9,7 @@
 #include "isp/mosaic.h"
 
 #include "isp/bayer_format.h"
+#include "isp/noise.h"
 #include "isp/stereo_matcher.h"
 
 namespace stereoisp {
@@ -25,7 +27,19 @@ struct WarpedView {
     // warped the same way), for the restorer to bring the view to the primary lens's shading
     // (shadedLikePrimary, isp/lens_shading.h). Empty: the secondary's lens is not known.
     cv::Mat sourceGains;
+    // The noise of the camera the samples came from, where it differs from the primary's (a
+    // noisier unit): the fusion then weighs the views by their variances. Empty: the primary's.
+    std::optional<NoiseParams> sourceNoise;
 };
+
+// A view already on the primary's grid (the same image again, an aligned test pair): no
+// interpolation, every disparity measured, the primary's lens and noise.
+inline WarpedView alignedView(const cv::Mat& mosaic, const cv::Mat& valid) {
+    WarpedView view;
+    view.mosaic = mosaic;
+    view.valid = valid;
+    return view;
+}
 
 // The disparity with occluded pixels marked invalid: primary pixels whose match in the
 // secondary is hidden there by a nearer surface (one whose pixels land further left in the

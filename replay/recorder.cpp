@@ -39,6 +39,10 @@ v1::RecordingHeader headerForSensor(const SensorInfo& sensor, const RecorderOpti
     header.set_white_level(sensor.whiteLevel);
     header.mutable_noise()->set_a(sensor.noise.a);
     header.mutable_noise()->set_b(sensor.noise.b);
+    if (sensor.secondaryNoise) {
+        header.mutable_secondary_noise()->set_a(sensor.secondaryNoise->a);
+        header.mutable_secondary_noise()->set_b(sensor.secondaryNoise->b);
+    }
     header.mutable_calibration()->set_max_disparity(sensor.maxDisparity);
     if (sensor.rig) *header.mutable_calibration()->mutable_rig() = rigToMessage(*sensor.rig);
     else header.mutable_calibration()->clear_rig();

@@ -69,6 +69,15 @@ cv::Matx<double, M, N> getMatrix(const google::protobuf::RepeatedField<double>& 
     return m;
 }
 
+// A noise model as the fusion and the networks need it: finite and not negative.
+NoiseParams noiseFromMessage(const v1::NoiseParams& in, const std::string& what) {
+    const NoiseParams noise{in.a(), in.b()};
+    if (!std::isfinite(noise.a) || !std::isfinite(noise.b) || noise.a < 0 || noise.b < 0)
+        throw RecordingError(what + ": noise model a=" + std::to_string(noise.a) + " b=" + std::to_string(noise.b) +
+                             " is not finite and >= 0");
+    return noise;
+}
+
 }  // namespace
 
 v1::StereoRigModel rigToMessage(const StereoRig& rig) {
@@ -291,7 +300,8 @@ SensorInfo sensorInfoFromHeader(const v1::RecordingHeader& header, const std::st
     sensor.height = header.height();
     sensor.blackLevel = header.black_level();
     sensor.whiteLevel = header.white_level();
-    sensor.noise = {header.noise().a(), header.noise().b()};
+    sensor.noise = noiseFromMessage(header.noise(), file);
+    if (header.has_secondary_noise()) sensor.secondaryNoise = noiseFromMessage(header.secondary_noise(), file + ": secondary");
     sensor.maxDisparity = header.calibration().max_disparity();
     if (!std::isfinite(sensor.maxDisparity) || sensor.maxDisparity < 0 || sensor.maxDisparity > 1024)
         throw RecordingError(file + ": disparity hint " + std::to_string(sensor.maxDisparity) +
@@ -534,7 +544,7 @@ RawPair RecordingReader::read(std::size_t i) {
     };
     meta(record.primary_meta(), pair.primary);
     meta(record.secondary_meta(), pair.secondary);
-    if (record.has_noise()) pair.noise = NoiseParams{record.noise().a(), record.noise().b()};
+    if (record.has_noise()) pair.noise = noiseFromMessage(record.noise(), path_.string() + ": record " + std::to_string(i));
     if (record.has_truth() && !record.truth().primary_rgb().data().empty()) {
         // A damaged reference costs the scoring, never the pair.
         try {

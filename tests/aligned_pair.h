@@ -22,7 +22,7 @@ inline AlignedPair alignedPair(const char* condition) {
     std::mt19937_64 rng(1000);
     const BayerFormat format(BayerFormat::Order::RGGB, 12);
     pair.raw = synthesiseRawPair(pair.rgb, pair.rgb, format, *NoiseCondition::parse(condition), rng);
-    pair.warped = {pair.raw.secondary, cv::Mat(pair.rgb.size(), CV_8UC1, cv::Scalar(255)), {}, {}, {}};
+    pair.warped = alignedView(pair.raw.secondary, cv::Mat(pair.rgb.size(), CV_8UC1, cv::Scalar(255)));
     return pair;
 }
 

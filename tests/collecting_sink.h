@@ -14,11 +14,12 @@ public:
     // Copied after the pipeline finished (tests return them by value).
     CollectingSink(const CollectingSink& other)
         : FrameSink(), count(other.count.load()), frames(other.frames), matchers(other.matchers), size(other.size),
-          last(other.last) {}
+          secondaryNoise(other.secondaryNoise), last(other.last) {}
     void publish(const ProcessedFrame& frame) override {
         frames.push_back(frame.sequence);
         matchers.push_back(frame.matcher);
         size = frame.rgb.size();
+        secondaryNoise.push_back(frame.secondaryNoise);
         ++count;
     }
     void publishStats(const PipelineSnapshot& stats) override { last = stats; }
@@ -26,6 +27,7 @@ public:
     std::vector<uint64_t> frames;
     std::vector<std::string> matchers;  // the matcher that made each frame
     cv::Size size;
+    std::vector<std::optional<NoiseParams>> secondaryNoise;  // what each frame says of the secondary's noise
     PipelineSnapshot last;
 };
 

@@ -1041,6 +1041,32 @@ TEST(SourceSpec, AutoExposureOptionsReachTheLoopAndConflictsAreNamed) {
     EXPECT_TRUE(source->stats().exposure.automatic);
 }
 
+// A noisier secondary unit: its own model, measured beside the primary's, reaches the sensor the
+// source reports; under auto exposure it moves with the primary's (isp/raw_pair.h secondaryNoiseOf).
+TEST(SourceSpec, TheSecondaryCamerasOwnNoiseGoesWithAMeasuredPrimarys) {
+    const SourceConfig both = parseCameraSource({"--noise-a", "0.001", "--noise-b", "0.00002", "--noise-secondary-a", "0.003"});
+    ASSERT_TRUE(both.secondaryNoise);
+    EXPECT_DOUBLE_EQ(both.secondaryNoise->a, 0.003);
+    EXPECT_DOUBLE_EQ(both.secondaryNoise->b, 0.00002) << "b defaults to the primary's";
+    EXPECT_FALSE(parseCameraSource({"--noise-a", "0.001"}).secondaryNoise);
+    EXPECT_NE(errorOf([&] { parseCameraSource({"--noise-secondary-b", "0.001"}); }).find("go with the primary's measured"),
+              std::string::npos);
+    auto devices = respondingSensors(0.05);
+    auto source = makeSource(parseCameraSource({"--auto-exposure", "on", "--ae-max-exposure-us", "10000", "--black-level",
+                                                "16", "--noise-a", "0.001",
+                                                "--noise-b", "0.00002", "--noise-secondary-a", "0.003",
+                                                "--noise-secondary-b", "0.00004"}),
+                             devices);
+    ASSERT_TRUE(source->sensor().secondaryNoise);
+    std::optional<RawPair> pair;
+    for (int i = 0; i < 300 && (!pair || !pair->noise); ++i) pair = source->next();
+    ASSERT_TRUE(pair && pair->noise) << "the loop raised the gain in the dim scene";
+    const std::optional<NoiseParams> secondary = secondaryNoiseOf(source->sensor(), *pair);
+    ASSERT_TRUE(secondary);
+    EXPECT_NEAR(secondary->a / pair->noise->a, 3.0, 1e-9);
+    EXPECT_NEAR(secondary->b / pair->noise->b, 2.0, 1e-9);
+}
+
 TEST(SourceSpec, ASensorTuningMakesTheCamerasLinearRawWithItsBlackLevel) {
     const SourceConfig tuned = parseCameraSource({"--tuning", "imx219"});
     ASSERT_TRUE(tuned.tuning);

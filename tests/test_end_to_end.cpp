@@ -121,13 +121,17 @@ std::filesystem::path synthesiseLp100(const TempDir& dir, std::vector<std::strin
     return file;
 }
 
-// Every record of `reader` through `change`, into a new recording at `path` with the same sensor.
+// Every record of `reader` through `change`, into a new recording at `path` with the same sensor
+// (or as `changeSensor` leaves it).
 void rewriteRecording(RecordingReader& reader, const std::filesystem::path& path, const std::string& provenance,
-                      const std::function<void(RawPair&)>& change) {
+                      const std::function<void(RawPair&)>& change,
+                      const std::function<void(SensorInfo&)>& changeSensor = [](SensorInfo&) {}) {
     RecorderOptions options;
     options.path = path;
     options.provenance = provenance;
-    PairRecorder recorder(reader.sensor(), options);
+    SensorInfo sensor = reader.sensor();
+    changeSensor(sensor);
+    PairRecorder recorder(sensor, options);
     for (std::size_t i = 0; i < reader.size(); ++i) {
         RawPair pair = reader.read(i);
         change(pair);
@@ -430,10 +434,19 @@ TEST(NoiseCalibration, CamerasWhoseNoiseDiffersAreNamed) {
     writeStillScene(file, 1.0, {2e-4, 2e-5}, {4e-4, 8e-5}, rng);
     const ProcessResult fit = runProcess({kTool, "noise", file}, dir / "noise", 120s);
     ASSERT_EQ(fit.status, 0) << fit.err;
-    const auto at = fit.out.find("warning: the secondary's noise variance at mid grey is ");
+    const std::string note = "note: the secondary's noise variance at mid grey is ";
+    const auto at = fit.out.find(note);
     ASSERT_NE(at, std::string::npos) << fit.out;
-    const double ratio = std::stod(fit.out.substr(at + std::strlen("warning: the secondary's noise variance at mid grey is ")));
+    const double ratio = std::stod(fit.out.substr(at + note.size()));
     EXPECT_NEAR(ratio, (4e-4 * 0.18 + 8e-5) / (2e-4 * 0.18 + 2e-5), 0.3) << fit.out;
+    // Each camera's own model for the configuration, not their mean.
+    auto value = [&](const std::string& key) {
+        const auto line = fit.out.find("\n" + key + " = ");
+        return line == std::string::npos ? NAN : std::stod(fit.out.substr(line + key.size() + 4));
+    };
+    EXPECT_NEAR(value("noise-a"), 2e-4, 0.5e-4) << fit.out;
+    EXPECT_NEAR(value("noise-secondary-a"), 4e-4, 1e-4) << fit.out;
+    EXPECT_NEAR(value("noise-secondary-b"), 8e-5, 2e-5) << fit.out;
 }
 
 TEST(CommandLine, BadInputGivesOneClearLineAndNonZeroExit) {
@@ -823,6 +836,35 @@ TEST(EndToEnd_Linear, ARecordingSynthesisedThroughALensCarriesBothTablesToTheRep
                                           dir / "srgb");
     EXPECT_NE(srgb.status, 0);
     EXPECT_NE(srgb.err.find("--lens shades a sensor's linear raw"), std::string::npos) << srgb.err;
+}
+
+// A rig whose secondary is the noisier camera (4x the variance): the recording carries its
+// model, and stereoispd weighs the views by it; the same pairs with the model taken out fuse
+// as equals, and the agreement test refuses most of the noisier view.
+TEST(EndToEnd_Linear, ANoisierSecondarysOwnModelLiftsTheFusedImage) {
+    TempDir dir;
+    const auto file = synthesiseLp100(dir, {"--secondary-noise", "4"});
+    ASSERT_FALSE(::testing::Test::HasFailure());
+    RecordingReader reader(file);
+    ASSERT_TRUE(reader.sensor().secondaryNoise);
+    EXPECT_NEAR(reader.sensor().secondaryNoise->a, 4 * reader.sensor().noise.a, 1e-12);
+    const ProcessResult info = runProcess({kTool, "info", file.string()}, dir / "info");
+    EXPECT_NE(info.out.find("secondary:   its own noise a="), std::string::npos) << info.out;
+    const auto equal = dir / "equal.sisp";
+    rewriteRecording(reader, equal, "the same pairs, the secondary's model left out", [](RawPair&) {},
+                     [](SensorInfo& sensor) { sensor.secondaryNoise.reset(); });
+    const double known = meanPsnrThroughDaemon(dir, "known", file, reader, {"--restorer", "fused-bilinear"});
+    const double asEquals = meanPsnrThroughDaemon(dir, "equals", equal, reader, {"--restorer", "fused-bilinear"});
+    const double single = meanPsnrThroughDaemon(dir, "single", file, reader, {"--restorer", "bilinear"});
+    std::printf("  LP100, the secondary at 4x the variance, stereoispd fused-bilinear: %.2f dB weighed by its model, "
+                "%.2f dB fused as equals; bilinear alone %.2f dB\n", known, asEquals, single);
+    EXPECT_GT(known, asEquals + 0.2);
+    EXPECT_GT(known, single + 0.2);
+    const ProcessResult srgb = runProcess({kTool, "synth", (kData / "stereo/middlebury2014q").string(), "--out",
+                                           (dir / "srgb.sisp").string(), "--secondary-noise", "2"},
+                                          dir / "srgb");
+    EXPECT_NE(srgb.status, 0);
+    EXPECT_NE(srgb.err.find("--secondary-noise models a sensor's linear raw"), std::string::npos) << srgb.err;
 }
 
 // Hot and dead samples, as every real sensor has a few (here 0.05 % of them, stuck at white or

@@ -30,11 +30,47 @@ TEST(FuseViews, AveragesAlignedViewsAndHalvesTheNoise) {
     EXPECT_NEAR(fusedMse / singleMse, 0.5, 0.05);
 }
 
+// A noisier secondary camera (4x the variance, another unit or gain): told its noise, the fusion
+// tests agreement against both variances and weighs the views by them (1 / (1 + 1/4): 0.8 of
+// the primary's variance); fused as equals it is refused or makes the mosaic noisier.
+TEST(FuseViews, ANoisierSecondaryIsWeighedByItsOwnNoise) {
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    const cv::Mat rgb = fixtures::randomTexture(128, 96, 31, 2.0);
+    std::mt19937_64 rng(1000);
+    const NoisyRawPair clean = synthesiseRawPair(rgb, rgb, format, NoiseCondition::clean(), rng);
+    const NoiseParams primaryNoise = NoiseCondition::photons(10).paramsFor(cv::mean(clean.primary)[0]);
+    const NoiseParams secondaryNoise{4 * primaryNoise.a, 4 * primaryNoise.b};
+    cv::Mat primary = clean.primary.clone(), secondary = clean.secondary.clone();
+    addNoise(primary, primaryNoise, rng);
+    addNoise(secondary, secondaryNoise, rng);
+    const cv::Mat allValid(rgb.size(), CV_8UC1, cv::Scalar(255));
+    WarpedView known = alignedView(secondary, allValid);
+    known.sourceNoise = secondaryNoise;
+    const FusedMosaic weighed = fuseViews(primary, known, format, primaryNoise);
+    const FusedMosaic asEquals = fuseViews(primary, alignedView(secondary, allValid), format, primaryNoise);
+    const double singleMse = std::pow(cv::norm(primary, clean.primary), 2);
+    const double weighedRatio = std::pow(cv::norm(weighed.mosaic, clean.primary), 2) / singleMse;
+    const double equalRatio = std::pow(cv::norm(asEquals.mosaic, clean.primary), 2) / singleMse;
+    std::printf("  mosaic MSE over the primary's: weighed %.3f (views %.3f), as equals %.3f (views %.3f)\n", weighedRatio,
+                cv::mean(weighed.views)[0], equalRatio, cv::mean(asEquals.views)[0]);
+    EXPECT_NEAR(weighedRatio, 0.8, 0.05);
+    EXPECT_NEAR(cv::mean(weighed.views)[0], 1.25, 0.05);  // the noise left, as the network is told
+    EXPECT_GT(equalRatio, 0.95);
+    // Equal cameras named as such fuse exactly as without a secondary model.
+    const AlignedPair pair = alignedPair("P10");
+    WarpedView same = pair.warped;
+    same.sourceNoise = pair.raw.noise;
+    const FusedMosaic named = fuseViews(pair.raw.primary, same, format, pair.raw.noise);
+    const FusedMosaic unnamed = fuseViews(pair.raw.primary, pair.warped, format, pair.raw.noise);
+    EXPECT_EQ(cv::norm(named.mosaic, unnamed.mosaic, cv::NORM_INF), 0.0);
+    EXPECT_EQ(cv::norm(named.views, unnamed.views, cv::NORM_INF), 0.0);
+}
+
 TEST(FuseViews, RefusesAViewThatDisagrees) {
     const AlignedPair pair = alignedPair("P100");
     const BayerFormat format(BayerFormat::Order::RGGB, 12);
     const cv::Mat other = mosaicFromRgb(fixtures::randomTexture(128, 96, 99, 2.0), format);
-    const WarpedView wrong{other, pair.warped.valid, {}, {}, {}};
+    const WarpedView wrong = alignedView(other, pair.warped.valid);
     const FusedMosaic fused = fuseViews(pair.raw.primary, wrong, format, pair.raw.noise);
     EXPECT_LT(cv::mean(fused.views)[0], 1.2);
     WarpedView invalid = pair.warped;
@@ -56,7 +92,7 @@ TEST(FuseViews, TheCoarseTestRefusesASmoothMismatchTheFineTestLetsThrough) {
             rippled.at<cv::Vec3f>(y, x) += cv::Vec3f::all(static_cast<float>(1.3 * sigma * std::sin(2 * CV_PI * x / 16.0)));
     std::mt19937_64 rng(7);
     const NoisyRawPair raw = synthesiseRawPair(grey, rippled, format, condition, rng);
-    const WarpedView view{raw.secondary, cv::Mat(grey.size(), CV_8UC1, cv::Scalar(255)), {}, {}, {}};
+    const WarpedView view = alignedView(raw.secondary, cv::Mat(grey.size(), CV_8UC1, cv::Scalar(255)));
     FusionOptions fineOnly;
     fineOnly.lowpass = 0;
     const double fine = acceptedShare(fuseViews(raw.primary, view, format, raw.noise, fineOnly));
@@ -72,7 +108,8 @@ TEST(FuseViews, FilledDisparityIsTestedMoreStrictly) {
     // A view that differs a little everywhere: half of it marked as filled, half measured.
     const cv::Mat clean = mosaicFromRgb(pair.rgb, format);
     cv::Mat secondary = pair.raw.secondary + 0.6 * (mosaicFromRgb(fixtures::randomTexture(128, 96, 5, 2.0), format) - clean) * 0.1;
-    WarpedView view{secondary, pair.warped.valid, {}, cv::Mat(secondary.size(), CV_8UC1, cv::Scalar(255)), {}};
+    WarpedView view = alignedView(secondary, pair.warped.valid);
+    view.measured = cv::Mat(secondary.size(), CV_8UC1, cv::Scalar(255));
     view.measured.colRange(0, 64).setTo(0);
     const FusedMosaic fused = fuseViews(pair.raw.primary, view, format, pair.raw.noise);
     const cv::Mat accepted = fused.views > 1.5f;

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "isp/noise.h"
+#include "isp/raw_pair.h"
 #include "isp/synthesis.h"
 #include "test_images.h"
 
@@ -120,4 +121,23 @@ TEST(NoiseFit, RefusesTooFewOrMismatchedFrames) {
     std::vector<cv::Mat> frames = stillFrames({0.01, 0}, 3);
     frames[1] = frames[1].colRange(0, 100).clone();
     EXPECT_THROW(fitNoiseModel(frames), std::invalid_argument);
+}
+
+// A rig's exposure moves both cameras alike: the secondary's own model keeps its ratio to the
+// primary's, part by part, and a pair's noise carries it along.
+TEST(Noise, TheSecondarysNoiseFollowsThePrimarysInTheSameRatio) {
+    const NoiseParams primaryThen{1e-3, 2e-5}, secondaryThen{3e-3, 1e-5};
+    const NoiseParams now = noiseFollowing(secondaryThen, primaryThen, {2e-3, 8e-5});
+    EXPECT_DOUBLE_EQ(now.a, 6e-3);
+    EXPECT_DOUBLE_EQ(now.b, 4e-5);
+    // A part the primary had none of stays as measured.
+    EXPECT_DOUBLE_EQ(noiseFollowing(secondaryThen, {1e-3, 0}, {2e-3, 5e-5}).b, 1e-5);
+    SensorInfo sensor;
+    sensor.noise = primaryThen;
+    RawPair pair;
+    EXPECT_FALSE(secondaryNoiseOf(sensor, pair));  // no model of its own: the primary's
+    sensor.secondaryNoise = secondaryThen;
+    EXPECT_DOUBLE_EQ(secondaryNoiseOf(sensor, pair)->a, 3e-3);
+    pair.noise = NoiseParams{2e-3, 8e-5};
+    EXPECT_DOUBLE_EQ(secondaryNoiseOf(sensor, pair)->b, 4e-5);
 }

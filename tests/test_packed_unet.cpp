@@ -265,7 +265,7 @@ TEST(LearnedStereoRestorer, StartsAsTheFusedRestorerFromASingleViewUNet) {
     // Valid on the left half only, so that the validity plane differs across the frame.
     cv::Mat valid = cv::Mat::zeros(primary.size(), CV_8UC1);
     valid(cv::Rect(0, 0, primary.cols / 2, primary.rows)).setTo(255);
-    const WarpedView warped{secondary, valid, {}, {}, {}};
+    const WarpedView warped = alignedView(secondary, valid);
 
     auto fused = makeLearnedRestorer(LearnedKind::Fused, (dir / "single.sispnet").string(), "cpu", 1);
     auto learned = makeLearnedRestorer(LearnedKind::FusedStereo, (dir / "stereo.sispnet").string(), "cpu", 1);
@@ -310,7 +310,7 @@ TEST(LearnedStereoRestorer, RestoresLinearRawAsTheFusedPathDoesFromALinearUNet) 
     addNoise(secondary, noise, rng);
     cv::Mat valid = cv::Mat::zeros(primary.size(), CV_8UC1);
     valid(cv::Rect(0, 0, primary.cols / 2, primary.rows)).setTo(255);
-    const WarpedView warped{secondary, valid, {}, {}, {}};
+    const WarpedView warped = alignedView(secondary, valid);
     auto alone = makeLearnedRestorer(LearnedKind::Single, (dir / "single.sispnet").string(), "cpu", 1);
     auto learned = makeLearnedRestorer(LearnedKind::FusedStereo, (dir / "stereo.sispnet").string(), "cpu", 1);
     ASSERT_EQ(learned->domain(), Restorer::Domain::LinearRaw);

@@ -4,6 +4,7 @@
 
 #include <condition_variable>
 #include <future>
+#include <mutex>
 #include <thread>
 
 #include "collecting_sink.h"
@@ -36,7 +37,14 @@ public:
         pair.primary.samples.assign(32 * 16, 2000);
         pair.secondary.samples.assign(32 * 16, 2000);
         if (hot_) pair.primary.samples[5 * 32 + 10] = 4095;
+        if (pairNoiseFrom_ && pair.sequence >= *pairNoiseFrom_) pair.noise = pairNoise_;
         return pair;
+    }
+    // Cameras of their own noise; from pair `from` on, the pairs carry `pairNoise` (an exposure change).
+    void setNoise(NoiseParams primary, std::optional<NoiseParams> secondary, uint64_t from = 0, NoiseParams pairNoise = {}) {
+        sensor_.noise = primary;
+        sensor_.secondaryNoise = secondary;
+        if (pairNoise.a > 0 || pairNoise.b > 0) pairNoiseFrom_ = from, pairNoise_ = pairNoise;
     }
     void stop() override { stopped_ = true; }
     bool isLive() const override { return false; }
@@ -46,6 +54,8 @@ private:
     SensorInfo sensor_;
     uint64_t count_, next_ = 0;
     bool hot_;
+    std::optional<uint64_t> pairNoiseFrom_;
+    NoiseParams pairNoise_;
     std::atomic<bool> stopped_{false};
 };
 
@@ -309,6 +319,51 @@ TEST(Pipeline, TheSecondaryLensGainsTravelWithTheWarpedViewForARestorerThatAsks)
         ASSERT_EQ(sink.frames.size(), 5u);
         EXPECT_EQ(restorer.restored.load(), 5);
         EXPECT_EQ(restorer.withGains.load(), expectGains ? 5 : 0);
+    }
+}
+
+// The secondary camera's own noise reaches the fusion with every warped view, moved along
+// when a pair's noise changes, and each published frame says what it was; a restorer of the
+// primary alone says nothing of it.
+TEST(Pipeline, TheSecondaryCamerasNoiseTravelsWithTheWarpedViewAndIsPublished) {
+    class SeesSecondaryNoise final : public Restorer {
+    public:
+        explicit SeesSecondaryNoise(bool fuses) : fuses_(fuses) {}
+        std::string name() const override { return "sees-secondary-noise"; }
+        bool usesSecondary() const override { return fuses_; }
+        cv::Mat restore(const RestoreInput& input) override {
+            std::lock_guard lock(mutex);
+            seen.push_back(input.warped ? input.warped->sourceNoise : std::nullopt);
+            return cv::Mat::zeros(input.primary.size(), CV_32FC3);
+        }
+        std::mutex mutex;
+        std::vector<std::optional<NoiseParams>> seen;
+
+    private:
+        bool fuses_;
+    };
+    for (const bool fuses : {true, false}) {
+        MemorySource source(4);
+        source.setNoise({1e-3, 1e-5}, NoiseParams{3e-3, 2e-5}, 2, {2e-3, 4e-5});
+        FlakyMatcher matcher({});
+        SeesSecondaryNoise restorer(fuses);
+        CollectingSink sink;
+        Pipeline pipeline(source, matcher, restorer, sink, PipelineOptions{});
+        EXPECT_EQ(pipeline.run(), "");
+        ASSERT_EQ(restorer.seen.size(), 4u);
+        ASSERT_EQ(sink.secondaryNoise.size(), 4u);
+        for (std::size_t i = 0; i < 4; ++i) {
+            if (!fuses) {
+                EXPECT_FALSE(restorer.seen[i]);
+                EXPECT_FALSE(sink.secondaryNoise[i]);
+                continue;
+            }
+            ASSERT_TRUE(restorer.seen[i] && sink.secondaryNoise[i]) << "pair " << i;
+            // Pairs 2 and 3 were taken at twice the primary's shot noise and four times its read noise.
+            EXPECT_DOUBLE_EQ(restorer.seen[i]->a, i < 2 ? 3e-3 : 6e-3) << "pair " << i;
+            EXPECT_DOUBLE_EQ(restorer.seen[i]->b, i < 2 ? 2e-5 : 8e-5) << "pair " << i;
+            EXPECT_DOUBLE_EQ(sink.secondaryNoise[i]->a, restorer.seen[i]->a);
+        }
     }
 }
 

@@ -65,6 +65,7 @@ TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
     ProcessedFrame linear = frame(7);
     linear.colour = ColourMetadata{{2.1, 1.0, 1.6}, cv::Matx33d(1.8, -0.6, -0.2, -0.3, 1.5, -0.2, 0.0, -0.5, 1.5), true, true, 3120};
+    linear.secondaryNoise = NoiseParams{0.03, 2e-5};
     publisher.publish(linear);
     PipelineSnapshot stats;
     stats.published = 1;
@@ -96,6 +97,9 @@ TEST(Publisher, SubscriberReceivesDecodableFramesAndStats) {
     EXPECT_EQ(rgb.info().matcher(), "sgbm-raw");
     EXPECT_EQ(rgb.info().source(), "replay:test");
     EXPECT_DOUBLE_EQ(rgb.info().noise().a(), 0.01);
+    ASSERT_TRUE(rgb.info().has_secondary_noise()) << "the secondary camera's own model, which the fusion weighed";
+    EXPECT_DOUBLE_EQ(rgb.info().secondary_noise().a(), 0.03);
+    EXPECT_DOUBLE_EQ(rgb.info().secondary_noise().b(), 2e-5);
     EXPECT_EQ(rgb.info().primary_meta().sensor_sequence(), 41u);
     EXPECT_EQ(rgb.info().secondary_meta().sensor_sequence(), 40u);
     EXPECT_DOUBLE_EQ(rgb.info().primary_meta().exposure_us(), 8000);

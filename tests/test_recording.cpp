@@ -362,3 +362,30 @@ TEST(Recording, ATuningsLensShadingTablesRoundTripAndBadOnesAreNamed) {
     noGrid.mutable_colour_tuning()->mutable_lens_shading()->set_grid_width(0);
     EXPECT_NE(refusal(noGrid).find("a grid of 0x12 cells"), std::string::npos);
 }
+
+// A rig whose cameras differ in noise records the secondary's own model (through the recorder's
+// header); a noise model that is not finite and >= 0 refuses the recording by name.
+TEST(Recording, TheSecondaryCamerasNoiseRoundTripsAndABadModelIsNamed) {
+    TempDir dir;
+    SensorInfo sensor = plainSensor(dir / "plain.sisp");
+    EXPECT_FALSE(sensor.secondaryNoise) << "absent: the primary's";
+    sensor.noise = {1e-3, 2e-5};
+    sensor.secondaryNoise = NoiseParams{3e-3, 5e-5};
+    v1::RecordingHeader header = headerForSensor(sensor, {});
+    writeFile(dir / "a.sisp", encodeFileHeader(header) + encodeRecord(smallRecord(0)));
+    RecordingReader reader(dir / "a.sisp");
+    ASSERT_TRUE(reader.sensor().secondaryNoise);
+    EXPECT_DOUBLE_EQ(reader.sensor().secondaryNoise->a, 3e-3);
+    EXPECT_DOUBLE_EQ(reader.sensor().secondaryNoise->b, 5e-5);
+    EXPECT_DOUBLE_EQ(reader.sensor().noise.a, 1e-3);
+
+    auto refusal = [&](const v1::RecordingHeader& bad) { return refusalOf(dir / "bad.sisp", bad); };
+    v1::RecordingHeader negative = header;
+    negative.mutable_secondary_noise()->set_b(-1e-5);
+    const std::string secondary = refusal(negative);
+    EXPECT_NE(secondary.find("bad.sisp: secondary: noise model"), std::string::npos) << secondary;
+    EXPECT_NE(secondary.find("is not finite and >= 0"), std::string::npos) << secondary;
+    v1::RecordingHeader notANumber = header;
+    notANumber.mutable_noise()->set_a(std::nan(""));
+    EXPECT_NE(refusal(notANumber).find("bad.sisp: noise model a=nan"), std::string::npos) << refusal(notANumber);
+}

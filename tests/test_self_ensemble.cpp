@@ -87,7 +87,7 @@ TEST(SelfEnsemble, ARestorerThatCommutesWithTheMapsIsUnchanged) {
     const AlignedPair square{
         wide.rgb(squareCrop).clone(),
         {wide.raw.primary(squareCrop).clone(), wide.raw.secondary(squareCrop).clone(), wide.raw.noise},
-        {wide.warped.mosaic(squareCrop).clone(), wide.warped.valid(squareCrop).clone(), {}, {}, {}}};
+        alignedView(wide.warped.mosaic(squareCrop).clone(), wide.warped.valid(squareCrop).clone())};
     for (const AlignedPair* pair : {&wide, &square}) {
         for (const auto order : {BayerFormat::Order::RGGB, BayerFormat::Order::GBRG}) {
             const BayerFormat format(order, 12);

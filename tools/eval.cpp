@@ -55,12 +55,14 @@ const std::vector<std::string> kLinearRows{"bilinear",   "single",         "ster
 // image's seed, so they all see the same camera.
 struct LinearDraw {
     LinearRawMetadata metadata;
-    NoisyRawPair raw;  // linear, not white balanced
+    NoisyRawPair raw;  // linear, not white balanced; raw.noise the primary's
+    NoiseParams secondaryNoise;
 };
 
 // `lensGains` (mosaic gains, optional): both views seen through that lens (shadeThroughLens).
+// `secondaryNoise`: the secondary's variance that many times the primary's.
 LinearDraw drawLinear(const cv::Mat& left, const cv::Mat& right, const BayerFormat& format, const LinearCondition& condition,
-                      uint64_t seed, bool doubled, const cv::Mat& lensGains = {}) {
+                      uint64_t seed, bool doubled, const cv::Mat& lensGains = {}, double secondaryNoise = 1) {
     std::mt19937_64 rng(seed);
     LinearDraw draw;
     draw.metadata = drawLinearRawMetadata(rng);
@@ -69,9 +71,10 @@ LinearDraw drawLinear(const cv::Mat& left, const cv::Mat& right, const BayerForm
     NoiseParams noise = linearNoiseFor(condition, draw.raw.primary, rng);
     if (doubled) noise = {noise.a / 2, noise.b / 2};  // twice the photons: the oracle
     draw.raw.noise = noise;
+    draw.secondaryNoise = {secondaryNoise * noise.a, secondaryNoise * noise.b};
     shadeThroughLens(draw.raw.primary, draw.raw.secondary, lensGains);
     addNoise(draw.raw.primary, noise, rng);
-    addNoise(draw.raw.secondary, noise, rng);
+    addNoise(draw.raw.secondary, draw.secondaryNoise, rng);
     return draw;
 }
 
@@ -235,9 +238,13 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
                              : ", both views through the lens of " + options.lens +
                                    (options.lensSecondaryMatched ? ", the secondary brought to the primary's shading"
                                                                  : ", the secondary's shading left as it is");
-    std::printf("protocol v1.1, condition %s, CFA %s, %zu image(s)%s%s%s%s\n", condition.name.c_str(), options.cfa.c_str(),
+    char noiseNote[160] = "";
+    if (options.secondaryNoise != 1)
+        std::snprintf(noiseNote, sizeof noiseNote, ", the secondary's noise variance %.3gx the primary's (%s)",
+                      options.secondaryNoise, options.secondaryNoiseKnown ? "known to the fusion" : "fused as equals");
+    std::printf("protocol v1.1, condition %s, CFA %s, %zu image(s)%s%s%s%s%s\n", condition.name.c_str(), options.cfa.c_str(),
                 scenes.size(), options.split.empty() ? "" : ", split: ", options.split.c_str(),
-                ensembleNote(options).c_str(), lensNote.c_str());
+                ensembleNote(options).c_str(), lensNote.c_str(), noiseNote);
     std::optional<TunedLensShading> lens;
     if (!options.lens.empty()) lens = lensOfTuning(options.lens);
     // The automatic white balance only for the rows that use it.
@@ -261,12 +268,15 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
             lensGains = lensShadingMosaicGains(table, format);
             lensRgbGains = lensShadingGainMap(table);
         }
-        auto throughLens = [&](WarpedView view, const Disparity& disparity, const NoiseParams& noise) {
+        const LinearDraw draw =
+            drawLinear(scene.left, scene.right, format, condition, 1000 + i, false, lensGains, options.secondaryNoise);
+        // The warped secondary as the daemon hands it on: its camera's noise (when told), its lens.
+        auto throughLens = [&](WarpedView view, const Disparity& disparity) {
+            if (options.secondaryNoiseKnown && options.secondaryNoise != 1) view.sourceNoise = draw.secondaryNoise;
             if (lensGains.empty() || !options.lensSecondaryMatched) return view;
             view.sourceGains = warpToPrimary(lensGains, disparity, format).mosaic;
-            return shadedLikePrimary(view, lensGains, noise);
+            return shadedLikePrimary(view, lensGains, view.sourceNoise.value_or(draw.raw.noise));
         };
-        const LinearDraw draw = drawLinear(scene.left, scene.right, format, condition, 1000 + i, false, lensGains);
         const std::array<double, 3>& gains = draw.metadata.whiteBalance;
         // White balance, the network domain, restore, back to linear, colour, gamma, tone.
         // A second view is fused in the raw linear domain, where the noise model holds (fusing
@@ -287,14 +297,16 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
             score("oracle", develop(*single, twice.raw.primary, nullptr, twice.raw.noise, gains));
         }
         if (wants("same")) {
-            const LinearDraw same = drawLinear(scene.left, scene.left, format, condition, 1000 + i, false, lensGains);
-            const WarpedView view{same.raw.secondary, allValid, {}, {}, {}};
+            const LinearDraw same =
+                drawLinear(scene.left, scene.left, format, condition, 1000 + i, false, lensGains, options.secondaryNoise);
+            WarpedView view = alignedView(same.raw.secondary, allValid);
+            if (options.secondaryNoiseKnown && options.secondaryNoise != 1) view.sourceNoise = same.secondaryNoise;
             score("same", develop(*single, same.raw.primary, &view, same.raw.noise, gains));
         }
         if (wants("stereo-gt") || wants("learned-stereo-gt")) {
             const Disparity truthDisparity = disparityFromTruth(scene.disparity);
             const WarpedView gt =
-                throughLens(warpToPrimary(draw.raw.secondary, truthDisparity, format), truthDisparity, draw.raw.noise);
+                throughLens(warpToPrimary(draw.raw.secondary, truthDisparity, format), truthDisparity);
             if (wants("stereo-gt")) score("stereo-gt", develop(*single, draw.raw.primary, &gt, draw.raw.noise, gains));
             if (wants("learned-stereo-gt"))
                 score("learned-stereo-gt", develop(*learned, draw.raw.primary, &gt, draw.raw.noise, gains));
@@ -314,7 +326,7 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
             sgbm.maxDisparity = searchRange(scene.disparity, options.maxDisparity);
             auto matcher = makeStereoMatcher(options.matcher, sgbm);
             const Disparity estimate = matcher->match({draw.raw.primary, draw.raw.secondary, format, draw.raw.noise});
-            const WarpedView est = throughLens(warpToPrimary(draw.raw.secondary, estimate, format), estimate, draw.raw.noise);
+            const WarpedView est = throughLens(warpToPrimary(draw.raw.secondary, estimate, format), estimate);
             cv::Mat truthRgb;
             scene.left.convertTo(truthRgb, CV_32FC3);
             if (wants("stereo-est")) {
@@ -369,6 +381,9 @@ int runEvaluation(const EvalOptions& options) {
     const auto condition = linear ? NoiseCondition::parse("clean") : NoiseCondition::parse(options.condition);
     if (!condition) throw std::runtime_error("unknown condition '" + options.condition + "' (P10, P100, G10, clean, LP10, LP100, LREAD, Lclean)");
     if (linear) return runLinearEvaluation(options, *linear);
+    if (!options.lens.empty() || options.secondaryNoise != 1)
+        throw std::runtime_error("--lens and --secondary-noise model a camera: they take linear conditions (LP10, LP100, "
+                                 "LREAD, Lclean), not " + options.condition);
     const auto order = BayerFormat::orderFromString(options.cfa);
     if (!order) throw std::runtime_error("unknown CFA '" + options.cfa + "'");
     const BayerFormat format(*order, 16);
@@ -451,12 +466,12 @@ int runEvaluation(const EvalOptions& options) {
         std::optional<NoisyRawPair> same;
         if (wants("same") || wants("paper-same") || wants("same-visible")) same = draw(*condition, scene.left);
         if (wants("same") || wants("paper-same")) {
-            const WarpedView view{same->secondary, allValid, {}, {}, {}};
+            const WarpedView view = alignedView(same->secondary, allValid);
             if (wants("same")) score("same", restoreWith(*fused, &view, *same));
             if (wants("paper-same")) score("paper-same", restoreWith(*paper, &view, *same));
         }
         if (!options.imagesOnly) {
-            const WarpedView unwarped{raw.secondary, allValid, {}, {}, {}};
+            const WarpedView unwarped = alignedView(raw.secondary, allValid);
             if (wants("unwarped")) score("unwarped", restoreWith(*fused, &unwarped, raw));
             if (wants("paper-unwarped")) score("paper-unwarped", restoreWith(*paper, &unwarped, raw));
             // Pixels without ground truth get no warped sample: the restorer falls back to the
@@ -474,7 +489,7 @@ int runEvaluation(const EvalOptions& options) {
             // The left view twice, the second only where the secondary camera sees the scene
             // (inside its frame, not occluded): the ceiling the rig's geometry leaves a fusion.
             if (wants("same-visible")) {
-                const WarpedView visible{same->secondary, gt.valid, {}, {}, {}};
+                const WarpedView visible = alignedView(same->secondary, gt.valid);
                 score("same-visible", restoreWith(*fused, &visible, *same));
             }
             if (options.stereoOnly || wants("stereo-est") || wants("paper-stereo-est") || wants("learned-stereo-est")) {

@@ -32,6 +32,10 @@ struct EvalOptions {
     // the primary; the fused view brought to the primary lens's shading first unless false.
     std::string lens;
     bool lensSecondaryMatched = true;
+    // Linear conditions: the secondary camera's noise variance this many times the primary's (a
+    // noisier unit); the fusion told of it unless false.
+    double secondaryNoise = 1;
+    bool secondaryNoiseKnown = true;
 };
 
 int runEvaluation(const EvalOptions& options);

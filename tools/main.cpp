@@ -79,7 +79,9 @@ int synthCommand(int argc, char** argv) {
                      {"calibration", "FILE[,FILE]", "un-rectify every pair as this rig's native cameras see it (OpenCV "
                                                     "file or ROS pair; its sensor size replaces --crop); stored in the header"},
                      {"lens", "TUNING", "linear conditions: both views shaded by this tuning file's (or sensor's: imx219) "
-                                        "lens before the noise; its table stored in the header for both cameras"}});
+                                        "lens before the noise; its table stored in the header for both cameras"},
+                     {"secondary-noise", "R", "linear conditions: the secondary camera's noise variance R times the "
+                                              "primary's, its model stored in the header (default 1)"}});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     if (cli.positional().size() != 1) throw UsageError("synth needs exactly one INPUT_DIR");
     SynthOptions options;
@@ -103,6 +105,7 @@ int synthCommand(int argc, char** argv) {
     options.truth = !cli.has("no-truth");
     options.calibration = cli.get("calibration");
     options.lens = cli.get("lens");
+    options.secondaryNoise = cli.getNumber("secondary-noise", 1, 0.01, 100);
     if (cli.has("crop")) {
         unsigned w = 0, h = 0;
         if (!parseWxH(cli.get("crop"), w, h) || w < 16 || h < 16)
@@ -174,6 +177,8 @@ int infoCommand(int argc, char** argv) {
               << h.black_level() << ", white " << h.white_level() << "\n"
               << "noise:       a=" << h.noise().a() << " b=" << h.noise().b()
               << (h.condition().empty() ? "" : " (condition " + h.condition() + ")") << "\n";
+    if (sensor.secondaryNoise)
+        std::cout << "secondary:   its own noise a=" << sensor.secondaryNoise->a << " b=" << sensor.secondaryNoise->b << "\n";
     if (sensor.colour)
         std::cout << "colour:      linear raw, white balance " << sensor.colour->whiteBalance[0] << ", "
                   << sensor.colour->whiteBalance[1] << ", " << sensor.colour->whiteBalance[2]
@@ -265,7 +270,9 @@ int noiseCommand(int argc, char** argv) {
             captures.secondary.push_back(normalise(pair.secondary));
         }
     }
-    std::vector<std::pair<double, NoiseParams>> perGain;
+    // Per gain, each camera's fit; the daemon takes one model for both unless they differ.
+    std::vector<std::pair<double, NoiseParams>> perGain[2];
+    bool camerasDiffer = false;
     for (const auto& [gain, captures] : byGain) {
         char at[32] = "";
         if (gain > 0) std::snprintf(at, sizeof at, " at gain %.3g", gain);
@@ -274,21 +281,22 @@ int noiseCommand(int argc, char** argv) {
                                      at + "; a noise fit needs at least 2 captures of a still scene at each gain");
         const NoiseFit fits[] = {fitNoiseModel(captures.primary), fitNoiseModel(captures.secondary)};
         const char* names[] = {"primary", "secondary"};
-        for (int v = 0; v < 2; ++v)
+        for (int v = 0; v < 2; ++v) {
             std::printf("%-10s a=%.4g b=%.4g%s (%zu frames, %d brightness levels, rms residual %.2g)\n", names[v],
                         fits[v].params.a, fits[v].params.b, at, captures.primary.size(), fits[v].bins, fits[v].rms);
-        // The fusion weighs the views equally and tests their agreement against one model: two
-        // cameras far apart (another gain, a warmer sensor, a different unit) break both.
+            perGain[v].emplace_back(gain, fits[v].params);
+        }
+        // Two cameras far apart (a noisier unit, another gain, a warmer sensor): the fusion then
+        // needs each one's model, to test their agreement and weigh them.
         constexpr double kMidGrey = 0.18, kNoiseMismatch = 1.25;
         const double ratio = fits[1].params.variance(kMidGrey) / fits[0].params.variance(kMidGrey);
-        if (ratio > kNoiseMismatch || ratio < 1 / kNoiseMismatch)
-            std::printf("warning: the secondary's noise variance at mid grey is %.2fx the primary's%s: stereoispd takes "
-                        "one model for both (their mean) and fuses them as equals; check that both cameras run at the "
-                        "same gain and exposure\n",
+        if (ratio > kNoiseMismatch || ratio < 1 / kNoiseMismatch) {
+            std::printf("note: the secondary's noise variance at mid grey is %.2fx the primary's%s: stereoispd gets "
+                        "each camera's model (noise-secondary-a / -b below); check that both cameras run at the same "
+                        "gain and exposure\n",
                         ratio, at);
-        // The daemon takes one model for both cameras (a rig runs them at one gain).
-        perGain.emplace_back(gain, NoiseParams{0.5 * (fits[0].params.a + fits[1].params.a),
-                                               0.5 * (fits[0].params.b + fits[1].params.b)});
+            camerasDiffer = true;
+        }
     }
     std::printf("recorded   a=%.4g b=%.4g (the first recording's header)\n", first->noise.a, first->noise.b);
     if (cli.has("tuning")) {
@@ -299,20 +307,39 @@ int noiseCommand(int argc, char** argv) {
         std::printf("tuning     a=%.4g b=%.4g at unity gain (%s's rpi.noise%s)\n", profile.a, profile.b,
                     tuning.source.c_str(), first->sensorArea ? ", for the recording's mode" : ", full resolution");
     }
-    if (perGain.size() == 1 || perGain.front().first == 0) {
-        if (perGain.size() > 1) std::printf("(some frames report no gain: one model over all of them)\n");
+    // Equal cameras: one model, the two fits' mean, for both.
+    std::vector<std::pair<double, NoiseParams>> both = perGain[0];
+    for (std::size_t i = 0; i < both.size(); ++i)
+        both[i].second = {0.5 * (perGain[0][i].second.a + perGain[1][i].second.a),
+                          0.5 * (perGain[0][i].second.b + perGain[1][i].second.b)};
+    const auto& primaryFits = camerasDiffer ? perGain[0] : both;
+    auto meanOf = [](const std::vector<std::pair<double, NoiseParams>>& fits) {
         NoiseParams mean;
-        for (const auto& [gain, params] : perGain) mean.a += params.a / perGain.size(), mean.b += params.b / perGain.size();
-        std::printf("\nnoise-a = %.4g\nnoise-b = %.4g\n", mean.a, mean.b);
+        for (const auto& [gain, params] : fits) mean.a += params.a / fits.size(), mean.b += params.b / fits.size();
+        return mean;
+    };
+    if (primaryFits.size() == 1 || primaryFits.front().first == 0) {
+        if (primaryFits.size() > 1) std::printf("(some frames report no gain: one model over all of them)\n");
+        const NoiseParams primary = meanOf(primaryFits);
+        std::printf("\nnoise-a = %.4g\nnoise-b = %.4g\n", primary.a, primary.b);
+        if (camerasDiffer) {
+            const NoiseParams secondary = meanOf(perGain[1]);
+            std::printf("noise-secondary-a = %.4g\nnoise-secondary-b = %.4g\n", secondary.a, secondary.b);
+        }
         return 0;
     }
-    const GainNoiseFit fit = fitGainNoiseModel(perGain);
+    const GainNoiseFit fit = fitGainNoiseModel(primaryFits);
     const NoiseParams unity = fit.model.at(1);
     std::printf("across %zu gains: shot noise %.4g x gain, read noise %.4g x gain^2 + %.4g (rms residual %.1f %% / %.1f %%)\n",
-                perGain.size(), fit.model.shotPerGain, fit.model.readBeforeGain, fit.model.readAfterGain,
+                primaryFits.size(), fit.model.shotPerGain, fit.model.readBeforeGain, fit.model.readAfterGain,
                 100 * fit.rmsShot, 100 * fit.rmsRead);
     std::printf("\nnoise-gain = 1\nnoise-a = %.4g\nnoise-b = %.4g\nnoise-b-post = %.4g\n", unity.a, unity.b,
                 fit.model.readAfterGain);
+    if (camerasDiffer) {
+        // At the primary's reference gain; stereoispd moves it with the primary's across gain.
+        const NoiseParams secondary = fitGainNoiseModel(perGain[1]).model.at(1);
+        std::printf("noise-secondary-a = %.4g\nnoise-secondary-b = %.4g\n", secondary.a, secondary.b);
+    }
     return 0;
 }
 
@@ -579,7 +606,11 @@ int evalCommand(int argc, char** argv) {
                      {"lens", "TUNING", "linear conditions: both views darkened and tinted by this tuning file's (or sensor's: imx219) lens "
                                         "shading (rpi.alsc) before the noise, the primary corrected as --lens-shading does"},
                      {"lens-secondary", "MODE", "with --lens: matched (default; the fused view brought to the primary's "
-                                                "shading) or ignored (the comparison)"}});
+                                                "shading) or ignored (the comparison)"},
+                     {"secondary-noise", "R", "linear conditions: the secondary camera's noise variance R times the "
+                                              "primary's (shot and read alike; default 1)"},
+                     {"secondary-noise-model", "MODE", "with --secondary-noise: known (default; the fusion weighs the "
+                                                       "views by their noise) or ignored (fused as equals, the comparison)"}});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     EvalOptions options;
     options.calibration = cli.get("calibration");
@@ -588,6 +619,11 @@ int evalCommand(int argc, char** argv) {
     if (lensSecondary != "matched" && lensSecondary != "ignored")
         throw UsageError("--lens-secondary is matched or ignored, got '" + lensSecondary + "'");
     options.lensSecondaryMatched = lensSecondary == "matched";
+    options.secondaryNoise = cli.getNumber("secondary-noise", 1, 0.01, 100);
+    const std::string noiseModel = cli.get("secondary-noise-model", "known");
+    if (noiseModel != "known" && noiseModel != "ignored")
+        throw UsageError("--secondary-noise-model is known or ignored, got '" + noiseModel + "'");
+    options.secondaryNoiseKnown = noiseModel == "known";
     if (cli.has("crop")) {
         unsigned w = 0, h = 0;
         if (!parseWxH(cli.get("crop"), w, h) || w < 16 || h < 16)

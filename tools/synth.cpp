@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <iostream>
 #include <random>
 
@@ -79,13 +80,21 @@ std::size_t synthesiseRecording(const SynthOptions& options, bool progress) {
         *header.mutable_primary_lens_shading() = lensShadingToMessage(table);
         *header.mutable_secondary_lens_shading() = lensShadingToMessage(table);
     }
+    if (options.secondaryNoise != 1 && !options.linear)
+        throw std::runtime_error("--secondary-noise models a sensor's linear raw: give a linear --condition (LP10, LP100, ...)");
+    char secondaryNote[96] = "";
+    if (options.secondaryNoise != 1)
+        std::snprintf(secondaryNote, sizeof secondaryNote, ", the secondary at %.3gx the primary's noise variance",
+                      options.secondaryNoise);
     header.set_seed(options.seed);
     header.set_provenance("stereoisp synth from " + options.input + " (" + std::to_string(files.size()) +
                           " scenes, " + (rig ? "un-rectified through " + options.calibration + " to "
                                             : std::string("centre-cropped to ")) +
                           std::to_string(width) + "x" + std::to_string(height) +
                           (options.linear ? ", PROTOCOL v1.1 section 6, condition " : ", PROTOCOL v1 section 1, condition ") +
-                          conditionName + (options.lens.empty() ? "" : ", through the lens of " + options.lens) + ")");
+                          conditionName + (options.lens.empty() ? "" : ", through the lens of " + options.lens) +
+                          secondaryNote +
+                          ")");
     header.set_created_by("stereoisp synth 0.1.0");
     const auto now = std::chrono::system_clock::now().time_since_epoch();
     const int64_t wallStart = std::chrono::duration_cast<std::chrono::nanoseconds>(now).count();
@@ -123,13 +132,18 @@ std::size_t synthesiseRecording(const SynthOptions& options, bool progress) {
                 raw.noise = linearNoiseFor(*options.linear, raw.primary, rng);
                 shadeThroughLens(raw.primary, raw.secondary, lensGains);
                 addNoise(raw.primary, raw.noise, rng);
-                addNoise(raw.secondary, raw.noise, rng);
+                addNoise(raw.secondary, {options.secondaryNoise * raw.noise.a, options.secondaryNoise * raw.noise.b}, rng);
             } else {
                 raw = synthesiseRawPair(left, right, format, options.condition, rng);
             }
             if (!writer) {
                 header.mutable_noise()->set_a(raw.noise.a);
                 header.mutable_noise()->set_b(raw.noise.b);
+                // The pairs' own noise is the primary's; the secondary's follows it in this ratio.
+                if (options.secondaryNoise != 1) {
+                    header.mutable_secondary_noise()->set_a(options.secondaryNoise * raw.noise.a);
+                    header.mutable_secondary_noise()->set_b(options.secondaryNoise * raw.noise.b);
+                }
                 writer = std::make_unique<RecordingWriter>(options.output, header);
             }
             v1::RawPairRecord record;

@@ -27,6 +27,7 @@ struct SynthOptions {
     bool truth = true;
     std::string calibration;    // un-rectify every pair with this rig (its native size wins over crop)
     std::string lens;           // linear only: both views shaded by this tuning's lens, its table in the header
+    double secondaryNoise = 1;  // linear only: the secondary's noise variance this many times the primary's
 };
 
 // Returns the number of records written; throws std::runtime_error naming the problem.

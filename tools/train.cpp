@@ -84,7 +84,7 @@ models::TrainingBatch makeBatch(const TrainingSampler& sampler, const models::Ar
 NetworkInput fusedCopyInput(const cv::Mat& primary, const cv::Mat& secondary, const NoiseParams& noise,
                             const BayerFormat& format) {
     const cv::Mat allValid(primary.size(), CV_8UC1, cv::Scalar(255));
-    const FusedPlanes fused = fuseViewPlanes(primary, WarpedView{secondary, allValid, {}, {}, {}}, format, noise);
+    const FusedPlanes fused = fuseViewPlanes(primary, alignedView(secondary, allValid), format, noise);
     return fusedStereoInput(fused.mosaic, fused.views, secondary, allValid, noise);
 }
 
