@@ -44,14 +44,26 @@ std::optional<RawPair> ReplaySource::next() {
         std::lock_guard lock(mutex_);
         if (stopped_) return std::nullopt;
     }
-    if (position_ == reader_.size()) {
-        if (!options_.loop) return std::nullopt;
-        const int64_t span = lastRecordedNs_ - firstRecordedNs_;
-        const int64_t period = reader_.size() > 1 ? span / static_cast<int64_t>(reader_.size() - 1) : 33333333;
-        loopOffsetNs_ += span + period;
-        position_ = 0;
+    // A record whose contents cannot be used (changed on disk since the scan, a noise model
+    // that is no number) costs that pair, not the rest of the replay.
+    std::optional<RawPair> read;
+    for (std::size_t failedInARow = 0; !read;) {
+        if (position_ == reader_.size()) {
+            if (!options_.loop) return std::nullopt;
+            const int64_t span = lastRecordedNs_ - firstRecordedNs_;
+            const int64_t period = reader_.size() > 1 ? span / static_cast<int64_t>(reader_.size() - 1) : 33333333;
+            loopOffsetNs_ += span + period;
+            position_ = 0;
+        }
+        try {
+            read = reader_.read(position_++);
+        } catch (const RecordingError& e) {
+            std::lock_guard lock(mutex_);
+            if (unusable_.size() < 100) unusable_.push_back(e.what());
+            if (++failedInARow >= reader_.size()) return std::nullopt;  // a loop of nothing usable
+        }
     }
-    RawPair pair = reader_.read(position_++);
+    RawPair pair = std::move(*read);
     pair.primary.captured.monotonicNs += loopOffsetNs_;
     pair.secondary.captured.monotonicNs += loopOffsetNs_;
 
@@ -75,10 +87,15 @@ void ReplaySource::stop() {
 }
 
 std::string ReplaySource::error() const {
-    if (reader_.damage().empty()) return {};
+    std::string unusable;
+    {
+        std::lock_guard lock(mutex_);
+        for (const std::string& why : unusable_) unusable += (unusable.empty() ? "" : "; ") + why;
+    }
+    if (reader_.damage().empty()) return unusable;
     std::string text = reader_.damageSummary();
     if (!text.empty() && text.back() == '\n') text.pop_back();
-    return text;
+    return unusable.empty() ? text : text + "; " + unusable;
 }
 
 std::string ReplaySource::describe() const {

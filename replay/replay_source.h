@@ -7,6 +7,7 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "isp/raw_pair.h"
 #include "replay/recording.h"
@@ -48,9 +49,12 @@ private:
     int64_t lastRecordedNs_ = 0;
     int64_t startNs_ = 0;        // monotonic instant of the first pair
 
-    std::mutex mutex_;
+    mutable std::mutex mutex_;
     std::condition_variable wake_;
     bool stopped_ = false;
+    // Records that passed the opening scan but could not be used (guarded by mutex_): skipped,
+    // the replay going on, and named by error().
+    std::vector<std::string> unusable_;
 };
 
 }  // namespace stereoisp

@@ -1,3 +1,4 @@
+#include <cmath>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -83,4 +84,26 @@ TEST(ReplaySource, RecordingWithoutIntactRecordsIsRefused) {
     TempDir dir;
     writeFile(dir / "a.sisp", encodeFileHeader(smallHeader()));
     EXPECT_THROW(ReplaySource(dir / "a.sisp", {}), RecordingError);
+}
+
+// A record intact as bytes whose contents cannot be used (here a noise model that is no number)
+// costs that pair: the replay goes on and error() names the record; a loop of nothing usable ends.
+TEST(ReplaySource, ARecordThatCannotBeUsedIsSkippedAndNamed) {
+    TempDir dir;
+    v1::RawPairRecord bad = smallRecord(1);
+    bad.mutable_noise()->set_a(std::nan(""));
+    writeFile(dir / "a.sisp", encodeFileHeader(smallHeader()) + encodeRecord(smallRecord(0)) + encodeRecord(bad) +
+                                  encodeRecord(smallRecord(2)));
+    ReplaySource source(dir / "a.sisp", {ReplayOptions::Rate::Max, 0, false});
+    auto first = source.next(), second = source.next();
+    ASSERT_TRUE(first && second);
+    EXPECT_EQ(first->primary.samples[0], 1000u);
+    EXPECT_EQ(second->primary.samples[0], 1002u);
+    EXPECT_EQ(second->sequence, 1u) << "the published sequence has no gap to explain";
+    EXPECT_FALSE(source.next());
+    EXPECT_NE(source.error().find("a.sisp: record 1: noise model a=nan"), std::string::npos) << source.error();
+
+    writeFile(dir / "b.sisp", encodeFileHeader(smallHeader()) + encodeRecord(bad));
+    ReplaySource looping(dir / "b.sisp", {ReplayOptions::Rate::Max, 0, true});
+    EXPECT_FALSE(looping.next());
 }
