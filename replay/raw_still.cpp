@@ -10,7 +10,7 @@
 #include <libraw/libraw.h>
 
 #include "common/isolated_call.h"
-#include "replay/dng_gain_map.h"
+#include "replay/dng_tags.h"
 
 namespace stereoisp {
 namespace {
@@ -102,6 +102,12 @@ std::string encode(const RawStill& still) {
         out.put(still.lensShading->grid().height);
         for (const cv::Mat& gains : still.lensShading->gains) out.putBytes(gains.ptr<float>(), gains.total() * sizeof(float));
     }
+    out.put(still.noiseProfile.has_value());
+    if (still.noiseProfile) {
+        out.put(still.noiseProfile->a);
+        out.put(still.noiseProfile->b);
+    }
+    out.putBytes(still.noiseNote.data(), still.noiseNote.size());
     return out.take();
 }
 
@@ -158,6 +164,14 @@ RawStill decode(const std::string& bytes, const std::string& name) {
         }
         still.lensShading = std::move(shading);
     }
+    if (in.get<bool>()) {
+        NoiseParams noise;
+        noise.a = in.get<double>();
+        noise.b = in.get<double>();
+        still.noiseProfile = noise;
+    }
+    const char* noiseNote = in.getBytes(size);
+    still.noiseNote.assign(noiseNote, size);
     in.expectEnd();
     return still;
 }
@@ -340,6 +354,9 @@ RawStill decodeRawStillInProcess(const void* bytes, std::size_t size, const std:
     still.lensShading = maps.shading;
     still.gainMaps = maps.maps;
     still.lensShadingNote = maps.note;
+    const DngNoiseProfile profile = readDngNoiseProfile(bytes, size);
+    still.noiseProfile = profile.noise;
+    still.noiseNote = profile.note;
     return still;
 }
 

@@ -15,6 +15,7 @@
 #include "isp/colour.h"
 #include "isp/colour_tuning.h"
 #include "isp/lens_shading.h"
+#include "isp/noise.h"
 
 namespace stereoisp {
 
@@ -52,6 +53,10 @@ struct RawStill {
     std::optional<LensShading> lensShading;
     int gainMaps = 0;
     std::string lensShadingNote;
+    // A DNG's NoiseProfile (replay/dng_tags.h), the noise of this shot's gain; noiseNote says why
+    // one the file had was left out.
+    std::optional<NoiseParams> noiseProfile;
+    std::string noiseNote;
     std::string camera;              // make and model
     double exposureUs = 0;           // 0 when unknown
     double iso = 0;

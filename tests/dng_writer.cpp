@@ -8,7 +8,7 @@
 namespace stereoisp::fixtures {
 
 void writeDng(const std::filesystem::path& file, const DngContent& c) {
-    TIFF* tif = TIFFOpen(file.c_str(), "w");
+    TIFF* tif = TIFFOpen(file.c_str(), c.bigEndian ? "wb" : "wl");
     if (!tif) throw std::runtime_error("cannot create " + file.string());
     const uint8_t dngVersion[4] = {1, 4, 0, 0}, backward[4] = {1, 1, 0, 0};
     const uint16_t repeat[2] = {2, 2};
@@ -66,6 +66,13 @@ void writeDng(const std::filesystem::path& file, const DngContent& c) {
             {51009, TIFF_VARIABLE2, TIFF_VARIABLE2, TIFF_UNDEFINED, FIELD_CUSTOM, 1, 1, const_cast<char*>("OpcodeList2")}};
         TIFFMergeFieldInfo(tif, opcodeList2, 1);
         TIFFSetField(tif, 51009, static_cast<uint32_t>(c.opcodeList2.size()), c.opcodeList2.data());
+    }
+    if (!c.noiseProfile.empty()) {
+        // Nor the DNG 1.3 NoiseProfile: DOUBLE, 2 or 2 x colour planes.
+        static const TIFFFieldInfo noiseProfile[] = {
+            {51041, TIFF_VARIABLE, TIFF_VARIABLE, TIFF_DOUBLE, FIELD_CUSTOM, 1, 1, const_cast<char*>("NoiseProfile")}};
+        TIFFMergeFieldInfo(tif, noiseProfile, 1);
+        TIFFSetField(tif, 51041, static_cast<uint16_t>(c.noiseProfile.size()), c.noiseProfile.data());
     }
     std::vector<uint16_t> row(c.width);
     for (unsigned y = 0; y < c.height; ++y) {

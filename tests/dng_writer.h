@@ -28,6 +28,8 @@ struct DngContent {
     std::optional<std::array<double, 3>> analogBalance;  // AnalogBalance; absent when unset
     std::string make = "StereoISP", model = "Test Sensor";
     std::vector<uint8_t> opcodeList2;          // OpcodeList2 as stored (gainMapOpcodes); empty: none
+    std::vector<double> noiseProfile;          // NoiseProfile: (S, O) once or per colour plane; empty: none
+    bool bigEndian = false;                    // "MM" byte order (libtiff writes the host's otherwise)
 };
 
 void writeDng(const std::filesystem::path& file, const DngContent& content);

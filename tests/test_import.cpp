@@ -483,3 +483,58 @@ TEST(Import, ADngsGainMapsCorrectItsLensThroughTheDaemon) {
     EXPECT_EQ(partly.status, 0) << partly.err;
     EXPECT_NE(partly.out.find("lens shading: none kept from"), std::string::npos) << partly.out;
 }
+
+// A phone writes each shot's noise as its NoiseProfile: the import takes it instead of
+// estimating one, gives a secondary whose profile differs its own model, and a pair shot at
+// another gain its own noise; a profile that cannot be one is named and left out.
+TEST(Import, TheFilesNoiseProfilesGiveEachCameraAndPairItsNoise) {
+    TempDir dir;
+    const StereoScene scene = loadStereoScene(findStereoScenes(kScenes / "ArtL")[0]);
+    const cv::Rect crop(10, 10, 128, 96);
+    const LinearRawMetadata metadata = cameraWithUnitGreenGain(7);
+    const NoiseParams primaryNoise{2e-4, 1e-6}, secondaryNoise{6e-4, 3e-6};
+    DngContent left = stillOf(scene.left(crop).clone(), metadata, primaryNoise, 1);
+    DngContent right = stillOf(scene.right(crop).clone(), metadata, secondaryNoise, 2);
+    left.noiseProfile = {primaryNoise.a, primaryNoise.b};
+    // Per colour plane, as phones write it: R, G, B.
+    right.noiseProfile = {5e-4, 2e-6, 6e-4, 3e-6, 7e-4, 4e-6};
+    right.bigEndian = true;  // the doubles read in either byte order
+    writeDng(dir / "left.dng", left);
+    writeDng(dir / "right.dng", right);
+    DngContent brighter = left;  // a second shot at twice the gain
+    brighter.noiseProfile = {2 * primaryNoise.a, 4 * primaryNoise.b};
+    writeDng(dir / "left2.dng", brighter);
+
+    const RawStill still = readRawStill(dir / "right.dng");
+    ASSERT_TRUE(still.noiseProfile) << still.noiseNote;
+    EXPECT_NEAR(still.noiseProfile->a, 6e-4, 1e-12) << "the planes' mean";
+    EXPECT_NEAR(still.noiseProfile->b, 3e-6, 1e-15);
+
+    const auto out = dir / "n.sisp";
+    const ProcessResult r = runProcess({kTool, "import", (dir / "left.dng").string(), (dir / "right.dng").string(),
+                                        (dir / "left2.dng").string(), (dir / "right.dng").string(), "--out", out.string()},
+                                       dir / "r");
+    ASSERT_EQ(r.status, 0) << r.err;
+    EXPECT_NE(r.out.find("noise from the files' NoiseProfile"), std::string::npos) << r.out;
+    RecordingReader reader(out);
+    EXPECT_NEAR(reader.sensor().noise.a, primaryNoise.a, 1e-12);
+    ASSERT_TRUE(reader.sensor().secondaryNoise);
+    EXPECT_NEAR(reader.sensor().secondaryNoise->a, 6e-4, 1e-12);
+    EXPECT_FALSE(reader.read(0).noise) << "the header's";
+    const RawPair second = reader.read(1);
+    ASSERT_TRUE(second.noise);
+    EXPECT_NEAR(second.noise->b, 4 * primaryNoise.b, 1e-15);
+
+    DngContent bad = left;
+    bad.noiseProfile = {-1e-4, 1e-6};
+    writeDng(dir / "bad.dng", bad);
+    const RawStill refused = readRawStill(dir / "bad.dng");
+    EXPECT_FALSE(refused.noiseProfile);
+    EXPECT_NE(refused.noiseNote.find("not a noise model"), std::string::npos) << refused.noiseNote;
+    const ProcessResult estimated = runProcess(
+        {kTool, "import", (dir / "bad.dng").string(), (dir / "right.dng").string(), "--out", (dir / "e.sisp").string()},
+        dir / "e");
+    ASSERT_EQ(estimated.status, 0) << estimated.err;
+    EXPECT_NE(estimated.out.find("noise: none taken from"), std::string::npos) << estimated.out;
+    EXPECT_NE(estimated.out.find("noise estimated from"), std::string::npos) << estimated.out;
+}

@@ -71,7 +71,8 @@ int importCommand(int argc, char** argv) {
                     "any raw format LibRaw reads) into a recording that stereoispd replays as linear raw: black and\n"
                     "white levels, CFA order, as-shot white balance, the colour matrix (a DNG's two calibrations\n"
                     "as a tuning that follows the light) and a DNG's lens shading\n"
-                    "(GainMap opcodes) come from the files; the noise model from --noise-a/--noise-b or, without them, estimated from the first primary. Pairs\n"
+                    "(GainMap opcodes) come from the files; the noise model from --noise-a/--noise-b, else the files'\n"
+                    "NoiseProfile (each camera's, each pair's), else estimated from the first primary. Pairs\n"
                     "are given in order (primary first) or one 'PRIMARY SECONDARY' line each in --list.",
                     {{"out", "FILE", "recording to write (.sisp)"},
                      {"list", "FILE", "pairs, one 'PRIMARY SECONDARY' per line (# comments)"},
@@ -114,8 +115,25 @@ int importCommand(int argc, char** argv) {
     sensor.whiteLevel = first.whiteLevel;
     sensor.maxDisparity = static_cast<float>(cli.getNumber("max-disparity", 0, 0, 1024));
     sensor.colour = first.colour;
+    const RawStill& firstSecondary = stills.front().second;
+    // A phone's or camera's NoiseProfile gives the noise of each shot's gain: each pair keeps its
+    // own, and a secondary whose profile differs gets its own model (followed in the primary's
+    // ratio pair by pair, isp/raw_pair.h).
+    const bool profiled = !cli.has("noise-a") && std::all_of(stills.begin(), stills.end(), [](const auto& pair) {
+        return pair.first.noiseProfile && pair.second.noiseProfile;
+    });
+    for (const auto& [still, file] : {std::pair{&first, &pairs.front().primary}, std::pair{&firstSecondary, &pairs.front().secondary}})
+        if (!still->noiseNote.empty()) std::printf("noise: none taken from %s: %s\n", file->c_str(), still->noiseNote.c_str());
     if (cli.has("noise-a")) {
         sensor.noise = {cli.getNumber("noise-a", 0, 0, 1), cli.getNumber("noise-b", 0, 0, 1)};
+    } else if (profiled) {
+        sensor.noise = *first.noiseProfile;
+        const NoiseParams& secondary = *firstSecondary.noiseProfile;
+        if (secondary.a != sensor.noise.a || secondary.b != sensor.noise.b) sensor.secondaryNoise = secondary;
+        std::printf("noise from the files' NoiseProfile: a=%.4g b=%.4g%s\n", sensor.noise.a, sensor.noise.b,
+                    sensor.secondaryNoise ? " (primary); the secondary's differs" : " (both cameras)");
+        if (sensor.secondaryNoise)
+            std::printf("noise of the secondary: a=%.4g b=%.4g\n", sensor.secondaryNoise->a, sensor.secondaryNoise->b);
     } else {
         const NoiseFit fit = estimateNoiseFromGreens(
             normaliseSamples(first.samples, first.width, first.height, first.blackLevel, first.whiteLevel), first.format);
@@ -126,7 +144,6 @@ int importCommand(int argc, char** argv) {
                     fit.params.a, fit.params.b, fit.bins);
     }
     // The lenses' shading as the files state it (GainMaps), from the first pair: one rig.
-    const RawStill& firstSecondary = stills.front().second;
     sensor.lensShading = first.lensShading;
     sensor.secondaryLensShading = firstSecondary.lensShading;
     for (const auto& [still, file] : {std::pair{&first, &pairs.front().primary}, std::pair{&firstSecondary, &pairs.front().secondary}}) {
@@ -179,6 +196,9 @@ int importCommand(int argc, char** argv) {
             RawPair pair;
             pair.sequence = i;
             const int64_t time = static_cast<int64_t>(i) * period;
+            if (profiled && (stills[i].first.noiseProfile->a != sensor.noise.a ||
+                             stills[i].first.noiseProfile->b != sensor.noise.b))
+                pair.noise = stills[i].first.noiseProfile;  // this shot's gain
             pair.primary = frameOf(std::move(stills[i].first), time);
             pair.secondary = frameOf(std::move(stills[i].second), time);
             pair.scene = pairs[i].primary;

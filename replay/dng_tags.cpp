@@ -1,9 +1,10 @@
-#include "replay/dng_gain_map.h"
+#include "replay/dng_tags.h"
 
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <optional>
 #include <set>
 #include <stdexcept>
 #include <vector>
@@ -12,7 +13,8 @@ namespace stereoisp {
 
 namespace {
 
-constexpr uint16_t kNewSubFileType = 254, kPhotometric = 262, kSubIfds = 330, kOpcodeList2 = 51009;
+constexpr uint16_t kNewSubFileType = 254, kPhotometric = 262, kSubIfds = 330, kOpcodeList2 = 51009,
+                   kNoiseProfile = 51041;
 constexpr uint32_t kPhotometricCfa = 32803;
 constexpr uint32_t kGainMapOpcode = 9;
 constexpr int kMaxIfds = 64, kMaxEntries = 4096;
@@ -40,7 +42,8 @@ public:
                          : uint32_t{p[3]} << 24 | uint32_t{p[2]} << 16 | uint32_t{p[1]} << 8 | p[0];
     }
     double f64(std::size_t at) const {
-        const uint64_t bits = uint64_t{u32(at)} << 32 | u32(at + 4);  // big-endian only (opcodes)
+        const uint64_t high = bigEndian ? u32(at) : u32(at + 4), low = bigEndian ? u32(at + 4) : u32(at);
+        const uint64_t bits = high << 32 | low;
         double value;
         std::memcpy(&value, &bits, sizeof value);
         return value;
@@ -83,11 +86,18 @@ uint32_t integerValue(const Bytes& file, const IfdEntry& entry, uint32_t index =
     throw std::out_of_range("not an integer tag");
 }
 
-// The OpcodeList2 of the first IFD holding the CFA raw image (NewSubFileType 0), searched
-// through IFD chains and SubIFDs; {0, 0} when there is none.
-std::pair<std::size_t, std::size_t> rawOpcodeList2(const Bytes& file) {
+// The tags wanted of the CFA raw image's IFD.
+struct RawIfdTags {
+    std::pair<std::size_t, std::size_t> opcodeList2{0, 0};  // where and how many bytes; {0, 0}: none
+    std::optional<IfdEntry> noiseProfile;                   // the raw IFD's, else the first IFD's that has one
+};
+
+// The first IFD holding the CFA raw image (NewSubFileType 0), searched through IFD chains and
+// SubIFDs.
+RawIfdTags rawIfdTags(const Bytes& file) {
     std::vector<std::size_t> pending{file.u32(4)};
     std::set<std::size_t> seen;
+    std::optional<IfdEntry> firstNoiseProfile;
     while (!pending.empty() && static_cast<int>(seen.size()) < kMaxIfds) {
         const std::size_t ifd = pending.back();
         pending.pop_back();
@@ -95,7 +105,7 @@ std::pair<std::size_t, std::size_t> rawOpcodeList2(const Bytes& file) {
         const uint16_t entries = file.u16(ifd);
         if (entries > kMaxEntries) continue;
         uint32_t subFileType = 0, photometric = 0;
-        std::pair<std::size_t, std::size_t> opcodes{0, 0};
+        RawIfdTags tags;
         for (uint16_t e = 0; e < entries; ++e) {
             const std::size_t at = ifd + 2 + 12 * std::size_t{e};
             const uint16_t tag = file.u16(at);
@@ -105,15 +115,31 @@ std::pair<std::size_t, std::size_t> rawOpcodeList2(const Bytes& file) {
             if (bytes > 4) entry.valueAt = file.u32(at + 8);
             if (tag == kNewSubFileType && entry.count >= 1) subFileType = integerValue(file, entry);
             if (tag == kPhotometric && entry.count >= 1) photometric = integerValue(file, entry);
-            if (tag == kOpcodeList2 && entry.type == 7) opcodes = {entry.valueAt, entry.count};
+            if (tag == kOpcodeList2 && entry.type == 7) tags.opcodeList2 = {entry.valueAt, entry.count};
+            if (tag == kNoiseProfile) tags.noiseProfile = entry;
             if (tag == kSubIfds)
                 for (uint32_t i = 0; i < std::min<uint32_t>(entry.count, kMaxIfds); ++i)
                     pending.push_back(integerValue(file, entry, i));
         }
         pending.push_back(file.u32(ifd + 2 + 12 * std::size_t{entries}));  // the next IFD of the chain
-        if (photometric == kPhotometricCfa && subFileType == 0) return opcodes;
+        if (!firstNoiseProfile) firstNoiseProfile = tags.noiseProfile;
+        if (photometric == kPhotometricCfa && subFileType == 0) {
+            if (!tags.noiseProfile) tags.noiseProfile = firstNoiseProfile;
+            return tags;
+        }
     }
-    return {0, 0};
+    RawIfdTags none;
+    none.noiseProfile = firstNoiseProfile;
+    return none;
+}
+
+// The file's TIFF byte order, or false when it is no classic TIFF (a camera raw, a BigTIFF).
+bool readTiffOrder(const void* bytes, std::size_t size, Bytes& file) {
+    if (size < 8) return false;
+    const uint8_t* b = static_cast<const uint8_t*>(bytes);
+    if (b[0] == 'M' && b[1] == 'M') file.bigEndian = true;
+    else if (!(b[0] == 'I' && b[1] == 'I')) return false;
+    return file.u16(2) == 42;
 }
 
 struct GainMap {
@@ -204,12 +230,8 @@ DngGainMaps readDngGainMaps(const void* bytes, std::size_t size, const cv::Size&
     Bytes file(bytes, size);
     std::pair<std::size_t, std::size_t> list{0, 0};
     try {
-        if (size < 8) return result;
-        const uint8_t* b = static_cast<const uint8_t*>(bytes);
-        if (b[0] == 'M' && b[1] == 'M') file.bigEndian = true;
-        else if (!(b[0] == 'I' && b[1] == 'I')) return result;  // a camera raw, not a TIFF
-        if (file.u16(2) != 42) return result;  // not a classic TIFF (BigTIFF DNGs are not known)
-        list = rawOpcodeList2(file);
+        if (!readTiffOrder(bytes, size, file)) return result;
+        list = rawIfdTags(file).opcodeList2;
     } catch (const std::exception& e) {
         result.note = std::string("its TIFF structure cannot be searched for GainMaps (") + e.what() + ")";
         return result;
@@ -255,6 +277,36 @@ DngGainMaps readDngGainMaps(const void* bytes, std::size_t size, const cv::Size&
         return result;
     }
     result.shading = std::move(shading);
+    return result;
+}
+
+DngNoiseProfile readDngNoiseProfile(const void* bytes, std::size_t size) {
+    DngNoiseProfile result;
+    Bytes file(bytes, size);
+    try {
+        if (!readTiffOrder(bytes, size, file)) return result;
+        const std::optional<IfdEntry> entry = rawIfdTags(file).noiseProfile;
+        if (!entry) return result;
+        if (entry->type != 12 || entry->count == 0 || entry->count % 2 || entry->count > 8) {
+            result.note = "its NoiseProfile is not 1 to 4 pairs of doubles (type " + std::to_string(entry->type) +
+                          ", " + std::to_string(entry->count) + " values)";
+            return result;
+        }
+        const uint32_t planes = entry->count / 2;
+        NoiseParams mean;
+        for (uint32_t p = 0; p < planes; ++p) {
+            const double shot = file.f64(entry->valueAt + 16 * std::size_t{p}), read = file.f64(entry->valueAt + 16 * std::size_t{p} + 8);
+            if (!std::isfinite(shot) || !std::isfinite(read) || shot < 0 || read < 0 || shot > 1 || read > 1) {
+                result.note = "its NoiseProfile holds S=" + std::to_string(shot) + " O=" + std::to_string(read) +
+                              ", not a noise model (finite, 0 to 1)";
+                return result;
+            }
+            mean.a += shot / planes, mean.b += read / planes;
+        }
+        result.noise = mean;
+    } catch (const std::exception& e) {
+        result.note = std::string("its TIFF structure cannot be searched for a NoiseProfile (") + e.what() + ")";
+    }
     return result;
 }
 
