@@ -273,6 +273,26 @@ TEST(Import, MismatchedStillsAreNamedAndNoRecordingIsLeft) {
     EXPECT_NE(r.err.find("s.dng has size 48x32 but"), std::string::npos) << r.err;
     EXPECT_NE(r.err.find("p.dng has 32x32"), std::string::npos) << r.err;
     EXPECT_FALSE(std::filesystem::exists(out));
+    // Black levels a few codes apart (a phone's per-shot optical black) are one sensor: the
+    // samples are brought to the first primary's; far apart, another setting, refused.
+    DngContent near = small, far = small;
+    near.blackLevel = 3;
+    far.blackLevel = 400;
+    writeDng(dir / "near.dng", near);
+    writeDng(dir / "far.dng", far);
+    const ProcessResult rebased =
+        runProcess({kTool, "import", (dir / "p.dng").string(), (dir / "near.dng").string(), "--out", out.string(),
+                    "--noise-a", "0.001", "--noise-b", "0.00001"},
+                   dir / "n");
+    ASSERT_EQ(rebased.status, 0) << rebased.err;
+    EXPECT_NE(rebased.out.find("near.dng: black level 3 brought to the recording's 0"), std::string::npos) << rebased.out;
+    EXPECT_EQ(RecordingReader(out).read(0).secondary.samples[0], 997) << "1000 - 3: the same light as the primary's";
+    std::filesystem::remove(out);
+    const ProcessResult refused =
+        runProcess({kTool, "import", (dir / "p.dng").string(), (dir / "far.dng").string(), "--out", out.string()}, dir / "f");
+    EXPECT_EQ(refused.status, 2);
+    EXPECT_NE(refused.err.find("far.dng has levels 400..4095"), std::string::npos) << refused.err;
+    EXPECT_FALSE(std::filesystem::exists(out));
     const ProcessResult odd = runProcess({kTool, "import", (dir / "p.dng").string(), "--out", out.string()}, dir / "o");
     EXPECT_EQ(odd.status, 2);
     EXPECT_NE(odd.err.find("stills come in pairs"), std::string::npos) << odd.err;

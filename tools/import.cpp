@@ -49,9 +49,24 @@ void checkSameSensor(const RawStill& reference, const std::string& referenceName
                 std::to_string(other.width) + "x" + std::to_string(other.height));
     if (other.format.order() != reference.format.order())
         differs("CFA", BayerFormat::orderName(reference.format.order()), BayerFormat::orderName(other.format.order()));
-    if (other.blackLevel != reference.blackLevel || other.whiteLevel != reference.whiteLevel)
+    // Phones measure the black level on each shot's optical black: a few codes apart between
+    // shots is one sensor (rebased by rebaseBlackLevel), more is another setting.
+    const unsigned range = reference.whiteLevel - reference.blackLevel;
+    const unsigned apart = other.blackLevel > reference.blackLevel ? other.blackLevel - reference.blackLevel
+                                                                   : reference.blackLevel - other.blackLevel;
+    if (other.whiteLevel != reference.whiteLevel || apart > std::max(4u, range / 50))
         differs("levels", std::to_string(reference.blackLevel) + ".." + std::to_string(reference.whiteLevel),
                 std::to_string(other.blackLevel) + ".." + std::to_string(other.whiteLevel));
+}
+
+// Brings a still's samples to the recording's black level (one for all its frames).
+void rebaseBlackLevel(RawStill& still, unsigned blackLevel, const std::string& name) {
+    if (still.blackLevel == blackLevel) return;
+    std::printf("%s: black level %u brought to the recording's %u\n", name.c_str(), still.blackLevel, blackLevel);
+    const int shift = static_cast<int>(blackLevel) - static_cast<int>(still.blackLevel);
+    for (uint16_t& sample : still.samples)
+        sample = static_cast<uint16_t>(std::clamp(static_cast<int>(sample) + shift, 0, static_cast<int>(still.whiteLevel)));
+    still.blackLevel = blackLevel;
 }
 
 RawFrame frameOf(RawStill&& still, int64_t timeNs) {
@@ -105,6 +120,10 @@ int importCommand(int argc, char** argv) {
         checkSameSensor(primary, pair.primary, secondary, pair.secondary);
         if (!stills.empty()) checkSameSensor(stills.front().first, pairs.front().primary, primary, pair.primary);
         stills.emplace_back(std::move(primary), std::move(secondary));
+    }
+    for (std::size_t i = 0; i < stills.size(); ++i) {
+        rebaseBlackLevel(stills[i].first, stills.front().first.blackLevel, pairs[i].primary);
+        rebaseBlackLevel(stills[i].second, stills.front().first.blackLevel, pairs[i].secondary);
     }
     const RawStill& first = stills.front().first;
     SensorInfo sensor;
