@@ -85,11 +85,15 @@ struct RawPair {
     std::optional<PairTruth> truth;
     std::string scene;
     std::optional<NoiseParams> noise;  // this pair's noise when it differs from the sensor's
+    // The secondary's own for this pair, where it does not follow `noise` in the sensor's ratio.
+    std::optional<NoiseParams> secondaryNoise;
 };
 
-// The secondary camera's noise for `pair`, when the sensor has its own model for it: a pair's
-// own noise (the rig's exposure moved) carries the secondary's along in the same ratio.
+// The secondary camera's noise for `pair`: the pair's own where it has one, else, when the
+// sensor has a model for the secondary, that model carried along in the primary's ratio by the
+// pair's own noise (the rig's exposure moved); empty: the primary's.
 inline std::optional<NoiseParams> secondaryNoiseOf(const SensorInfo& sensor, const RawPair& pair) {
+    if (pair.secondaryNoise) return pair.secondaryNoise;
     if (!sensor.secondaryNoise) return std::nullopt;
     if (!pair.noise) return sensor.secondaryNoise;
     return noiseFollowing(*sensor.secondaryNoise, sensor.noise, *pair.noise);

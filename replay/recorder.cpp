@@ -81,6 +81,10 @@ v1::RawPairRecord recordForPair(const RawPair& pair, const SensorInfo& sensor) {
         record.mutable_noise()->set_a(pair.noise->a);
         record.mutable_noise()->set_b(pair.noise->b);
     }
+    if (pair.secondaryNoise) {
+        record.mutable_secondary_noise()->set_a(pair.secondaryNoise->a);
+        record.mutable_secondary_noise()->set_b(pair.secondaryNoise->b);
+    }
     if (pair.truth) {
         if (!pair.truth->primaryRgb.empty()) encodeImage(pair.truth->primaryRgb, *record.mutable_truth()->mutable_primary_rgb());
         if (!pair.truth->disparity.empty()) encodeImage(pair.truth->disparity, *record.mutable_truth()->mutable_disparity());

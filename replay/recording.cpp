@@ -544,7 +544,9 @@ RawPair RecordingReader::read(std::size_t i) {
     };
     meta(record.primary_meta(), pair.primary);
     meta(record.secondary_meta(), pair.secondary);
-    if (record.has_noise()) pair.noise = noiseFromMessage(record.noise(), path_.string() + ": record " + std::to_string(i));
+    const std::string where = path_.string() + ": record " + std::to_string(i);
+    if (record.has_noise()) pair.noise = noiseFromMessage(record.noise(), where);
+    if (record.has_secondary_noise()) pair.secondaryNoise = noiseFromMessage(record.secondary_noise(), where + ": secondary");
     if (record.has_truth() && !record.truth().primary_rgb().data().empty()) {
         // A damaged reference costs the scoring, never the pair.
         try {

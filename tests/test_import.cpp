@@ -544,6 +544,11 @@ TEST(Import, TheFilesNoiseProfilesGiveEachCameraAndPairItsNoise) {
     const RawPair second = reader.read(1);
     ASSERT_TRUE(second.noise);
     EXPECT_NEAR(second.noise->b, 4 * primaryNoise.b, 1e-15);
+    // The second pair's secondary was shot at the first's gain, not at twice it: its own noise,
+    // not the header's ratio.
+    ASSERT_TRUE(second.secondaryNoise);
+    EXPECT_NEAR(secondaryNoiseOf(reader.sensor(), second)->a, 6e-4, 1e-12);
+    EXPECT_FALSE(reader.read(0).secondaryNoise) << "the first pair is the header's";
 
     DngContent bad = left;
     bad.noiseProfile = {-1e-4, 1e-6};

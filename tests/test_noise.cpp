@@ -140,4 +140,8 @@ TEST(Noise, TheSecondarysNoiseFollowsThePrimarysInTheSameRatio) {
     EXPECT_DOUBLE_EQ(secondaryNoiseOf(sensor, pair)->a, 3e-3);
     pair.noise = NoiseParams{2e-3, 8e-5};
     EXPECT_DOUBLE_EQ(secondaryNoiseOf(sensor, pair)->b, 4e-5);
+    pair.secondaryNoise = NoiseParams{5e-3, 7e-5};  // the pair's own (a still shot at its own gain)
+    EXPECT_DOUBLE_EQ(secondaryNoiseOf(sensor, pair)->a, 5e-3);
+    sensor.secondaryNoise.reset();
+    EXPECT_DOUBLE_EQ(secondaryNoiseOf(sensor, pair)->b, 7e-5);
 }

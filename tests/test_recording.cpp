@@ -372,8 +372,12 @@ TEST(Recording, TheSecondaryCamerasNoiseRoundTripsAndABadModelIsNamed) {
     sensor.noise = {1e-3, 2e-5};
     sensor.secondaryNoise = NoiseParams{3e-3, 5e-5};
     v1::RecordingHeader header = headerForSensor(sensor, {});
-    writeFile(dir / "a.sisp", encodeFileHeader(header) + encodeRecord(smallRecord(0)));
+    v1::RawPairRecord own = smallRecord(0);
+    own.mutable_secondary_noise()->set_a(5e-3);
+    writeFile(dir / "a.sisp", encodeFileHeader(header) + encodeRecord(own));
     RecordingReader reader(dir / "a.sisp");
+    ASSERT_TRUE(reader.read(0).secondaryNoise) << "a pair's own";
+    EXPECT_DOUBLE_EQ(reader.read(0).secondaryNoise->a, 5e-3);
     ASSERT_TRUE(reader.sensor().secondaryNoise);
     EXPECT_DOUBLE_EQ(reader.sensor().secondaryNoise->a, 3e-3);
     EXPECT_DOUBLE_EQ(reader.sensor().secondaryNoise->b, 5e-5);

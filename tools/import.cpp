@@ -69,6 +69,12 @@ void rebaseBlackLevel(RawStill& still, unsigned blackLevel, const std::string& n
     still.blackLevel = blackLevel;
 }
 
+// Two noise models that differ by no more than rounding.
+bool sameNoise(const NoiseParams& x, const NoiseParams& y) {
+    auto close = [](double p, double q) { return std::abs(p - q) <= 1e-9 * std::max(std::abs(p), std::abs(q)); };
+    return close(x.a, y.a) && close(x.b, y.b);
+}
+
 RawFrame frameOf(RawStill&& still, int64_t timeNs) {
     RawFrame frame;
     frame.samples = std::move(still.samples);
@@ -148,7 +154,7 @@ int importCommand(int argc, char** argv) {
     } else if (profiled) {
         sensor.noise = *first.noiseProfile;
         const NoiseParams& secondary = *firstSecondary.noiseProfile;
-        if (secondary.a != sensor.noise.a || secondary.b != sensor.noise.b) sensor.secondaryNoise = secondary;
+        if (!sameNoise(secondary, sensor.noise)) sensor.secondaryNoise = secondary;
         std::printf("noise from the files' NoiseProfile: a=%.4g b=%.4g%s\n", sensor.noise.a, sensor.noise.b,
                     sensor.secondaryNoise ? " (primary); the secondary's differs" : " (both cameras)");
         if (sensor.secondaryNoise)
@@ -215,9 +221,12 @@ int importCommand(int argc, char** argv) {
             RawPair pair;
             pair.sequence = i;
             const int64_t time = static_cast<int64_t>(i) * period;
-            if (profiled && (stills[i].first.noiseProfile->a != sensor.noise.a ||
-                             stills[i].first.noiseProfile->b != sensor.noise.b))
-                pair.noise = stills[i].first.noiseProfile;  // this shot's gain
+            if (profiled) {
+                // This shot's gain; the secondary's own where the header's ratio does not give it.
+                const NoiseParams &primary = *stills[i].first.noiseProfile, &secondary = *stills[i].second.noiseProfile;
+                if (!sameNoise(primary, sensor.noise)) pair.noise = primary;
+                if (!sameNoise(secondary, secondaryNoiseOf(sensor, pair).value_or(primary))) pair.secondaryNoise = secondary;
+            }
             pair.primary = frameOf(std::move(stills[i].first), time);
             pair.secondary = frameOf(std::move(stills[i].second), time);
             pair.scene = pairs[i].primary;
