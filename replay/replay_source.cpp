@@ -87,15 +87,11 @@ void ReplaySource::stop() {
 }
 
 std::string ReplaySource::error() const {
-    std::string unusable;
-    {
-        std::lock_guard lock(mutex_);
-        for (const std::string& why : unusable_) unusable += (unusable.empty() ? "" : "; ") + why;
-    }
-    if (reader_.damage().empty()) return unusable;
-    std::string text = reader_.damageSummary();
+    std::string text = reader_.damageSummary();  // empty for an intact file
     if (!text.empty() && text.back() == '\n') text.pop_back();
-    return unusable.empty() ? text : text + "; " + unusable;
+    std::lock_guard lock(mutex_);
+    for (const std::string& why : unusable_) text += (text.empty() ? "" : "; ") + why;
+    return text;
 }
 
 std::string ReplaySource::describe() const {

@@ -247,6 +247,8 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
                 ensembleNote(options).c_str(), lensNote.c_str(), noiseNote);
     std::optional<TunedLensShading> lens;
     if (!options.lens.empty()) lens = lensOfTuning(options.lens);
+    // The fusion is told the secondary camera's own noise, as the daemon is, unless asked not to.
+    const bool tellSecondaryNoise = options.secondaryNoiseKnown && options.secondaryNoise != 1;
     // The automatic white balance only for the rows that use it.
     const bool automaticRows = wants("single-awb") || wants("stereo-est-awb");
     std::optional<WhiteBalanceModel> awb;
@@ -272,7 +274,7 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
             drawLinear(scene.left, scene.right, format, condition, 1000 + i, false, lensGains, options.secondaryNoise);
         // The warped secondary as the daemon hands it on: its camera's noise (when told), its lens.
         auto throughLens = [&](WarpedView view, const Disparity& disparity) {
-            if (options.secondaryNoiseKnown && options.secondaryNoise != 1) view.sourceNoise = draw.secondaryNoise;
+            if (tellSecondaryNoise) view.sourceNoise = draw.secondaryNoise;
             if (lensGains.empty() || !options.lensSecondaryMatched) return view;
             view.sourceGains = warpToPrimary(lensGains, disparity, format).mosaic;
             return shadedLikePrimary(view, lensGains, view.sourceNoise.value_or(draw.raw.noise));
@@ -300,7 +302,7 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
             const LinearDraw same =
                 drawLinear(scene.left, scene.left, format, condition, 1000 + i, false, lensGains, options.secondaryNoise);
             WarpedView view = alignedView(same.raw.secondary, allValid);
-            if (options.secondaryNoiseKnown && options.secondaryNoise != 1) view.sourceNoise = same.secondaryNoise;
+            if (tellSecondaryNoise) view.sourceNoise = same.secondaryNoise;
             score("same", develop(*single, same.raw.primary, &view, same.raw.noise, gains));
         }
         if (wants("stereo-gt") || wants("learned-stereo-gt")) {

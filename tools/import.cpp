@@ -1,6 +1,7 @@
 #include "tools/import.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -147,7 +148,9 @@ int importCommand(int argc, char** argv) {
     const bool profiled = !cli.has("noise-a") && std::all_of(stills.begin(), stills.end(), [](const auto& pair) {
         return pair.first.noiseProfile && pair.second.noiseProfile;
     });
-    for (const auto& [still, file] : {std::pair{&first, &pairs.front().primary}, std::pair{&firstSecondary, &pairs.front().secondary}})
+    const std::array<std::pair<const RawStill*, const std::string*>, 2> firstPair{
+        std::pair{&first, &pairs.front().primary}, std::pair{&firstSecondary, &pairs.front().secondary}};
+    for (const auto& [still, file] : firstPair)
         if (!still->noiseNote.empty()) std::printf("noise: none taken from %s: %s\n", file->c_str(), still->noiseNote.c_str());
     if (cli.has("noise-a")) {
         sensor.noise = {cli.getNumber("noise-a", 0, 0, 1), cli.getNumber("noise-b", 0, 0, 1)};
@@ -171,7 +174,7 @@ int importCommand(int argc, char** argv) {
     // The lenses' shading as the files state it (GainMaps), from the first pair: one rig.
     sensor.lensShading = first.lensShading;
     sensor.secondaryLensShading = firstSecondary.lensShading;
-    for (const auto& [still, file] : {std::pair{&first, &pairs.front().primary}, std::pair{&firstSecondary, &pairs.front().secondary}}) {
+    for (const auto& [still, file] : firstPair) {
         if (still->lensShading)
             std::printf("lens shading: %d GainMap(s) in %s, kept as a %dx%d table (stereoispd applies the primary's)\n",
                         still->gainMaps, file->c_str(), still->lensShading->grid().width, still->lensShading->grid().height);
