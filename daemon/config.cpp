@@ -83,6 +83,9 @@ CommandLine daemonCommandLine() {
                            "else fp32), fp32 or bf16"},
         {"self-ensemble", "N", "learned restorers: restore N transposed / flipped copies and average them (1 default, 2, 4, "
                                "8): N times the restore's compute, for replay and offline use (with --model quality)"},
+        {"fusion-tolerance", "T,F,L", "the fusion's agreement tests, in standard deviations of the noise: measured disparity, "
+                                      "filled disparity, low-pass (default: the model's own; 3,1.5,2, the quality networks "
+                                      "1.5,0.75,1)"},
         {"threads", "N", "worker threads for parallel loops (default 2)"},
         {"drop", "POLICY", "when a stage falls behind: auto (drop oldest for live sources only), never, oldest"},
         {"wait-subscribers", "N", "hold the source until N subscribers joined (default 0)"},
@@ -170,6 +173,15 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
     if (config.selfEnsemble > 1 && !isLearnedRestorer(config.restorer))
         throw cli.error("self-ensemble", "--self-ensemble: restorer " + config.restorer + " has no network to ensemble; "
                         "the learned restorers (" + restorerHelp(false, true) + ") do");
+    config.fusionTolerance = cli.get("fusion-tolerance");
+    if (!config.fusionTolerance.empty()) {
+        if (!parseFusionTolerances(config.fusionTolerance))
+            throw cli.error("fusion-tolerance", "--fusion-tolerance is three numbers above zero (measured, filled, low-pass), "
+                                                "got '" + config.fusionTolerance + "'");
+        if (config.restorer.rfind("fused-", 0) != 0)
+            throw cli.error("fusion-tolerance", "--fusion-tolerance: restorer " + config.restorer + " does not fuse the views; "
+                                                "the fused-* restorers do");
+    }
     config.threads = static_cast<unsigned>(cli.getInteger("threads", config.threads, 1, 256));
     config.drop = cli.get("drop", config.drop);
     if (config.drop != "auto" && config.drop != "never" && config.drop != "oldest")
@@ -263,6 +275,8 @@ constexpr const char* kSrgbMosaicModel = "realtime_u3w16.sispnet";
 constexpr const char* kLinearRawModel = "realtime_u3w16_linear.sispnet";
 constexpr const char* kQualityModel = "quality_u4w32.sispnet";  // --model quality: replay and offline
 constexpr const char* kQualityLinearModel = "quality_u4w32_linear.sispnet";
+// The quality networks' fusion tests, chosen on the train split (NOTES.md, session 22).
+constexpr const char* kQualityFusionTolerance = "1.5,0.75,1";
 constexpr const char* kFusedStereoModel = "fused_stereo_u3w16.sispnet";  // fused-stereonet
 constexpr const char* kFusedStereoLinearModel = "fused_stereo_u3w16_linear.sispnet";
 
@@ -312,6 +326,23 @@ std::string modelPath(const DaemonConfig& config, bool linearRaw) {
     return config.model;
 }
 
+FusionOptions networkFusionOptions(const std::string& modelFile) {
+    const std::string stem = std::filesystem::path(modelFile).stem().string();
+    if (stem + ".sispnet" == kQualityModel || stem + ".sispnet" == kQualityLinearModel)
+        return *parseFusionTolerances(kQualityFusionTolerance);
+    return {};
+}
+
+FusionOptions fusionOptions(const DaemonConfig& config) {
+    if (!config.fusionTolerance.empty()) {
+        const std::optional<FusionOptions> options = parseFusionTolerances(config.fusionTolerance);
+        if (!options) throw UsageError("--fusion-tolerance is three numbers above zero, got '" + config.fusionTolerance + "'");
+        return *options;
+    }
+    if (!isLearnedRestorer(config.restorer)) return {};
+    return networkFusionOptions(config.model == "quality" ? std::string(kQualityModel) : config.model);
+}
+
 // A network restores the domain it was trained on; the other one would give a wrong image
 // without any error, so it is refused here with the model that fits.
 std::unique_ptr<Restorer> checkedDomain(std::unique_ptr<Restorer> restorer, const std::string& model,
@@ -330,7 +361,8 @@ namespace {
 // A learned restorer as configured: device, precision, and the self-ensemble around it.
 std::unique_ptr<Restorer> learnedRestorer(const DaemonConfig& config, LearnedKind kind, const std::string& model) {
     return makeSelfEnsembleRestorer(
-        makeLearnedRestorer(kind, model, config.device, static_cast<int>(config.threads), {}, config.precision),
+        makeLearnedRestorer(kind, model, config.device, static_cast<int>(config.threads), fusionOptions(config),
+                            config.precision),
         config.selfEnsemble);
 }
 
@@ -397,7 +429,9 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
             if (lensShadingFileHasCamera(config.lensShading, "secondary"))
                 stages.secondaryLensShading = readLensShading(config.lensShading, "secondary", frame);
         }
-        return makeLinearColourRestorer(std::move(inner), config.restorer.rfind("fused-", 0) == 0, colour, std::move(stages));
+        std::optional<FusionOptions> fusion;
+        if (config.restorer.rfind("fused-", 0) == 0) fusion = fusionOptions(config);
+        return makeLinearColourRestorer(std::move(inner), fusion, colour, std::move(stages));
     }
     if (config.rgbTransfer == "linear")
         throw UsageError("--rgb-transfer linear needs linear raw (cameras, DNGs, linear recordings); this source delivers "
@@ -409,7 +443,7 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
         throw UsageError("--lens-shading corrects a sensor's linear raw; this source delivers the paper's sRGB mosaics, "
                          "which have no lens");
     if (config.restorer == "bilinear") return makeBilinearRestorer();
-    if (config.restorer == "fused-bilinear") return makeFusedBilinearRestorer();
+    if (config.restorer == "fused-bilinear") return makeFusedBilinearRestorer(fusionOptions(config));
     if (config.restorer == "classic") return makeClassicRestorer();
     const LearnedKind kind = config.restorer == "demosaicnet"          ? LearnedKind::Single
                              : config.restorer == "stereo-demosaicnet" ? LearnedKind::Stereo

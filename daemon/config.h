@@ -29,6 +29,7 @@ struct DaemonConfig {
     std::string device = "cpu";
     std::string precision = "auto";  // of the learned restorers: auto, fp32 or bf16
     int selfEnsemble = 1;                // learned restorers averaged over 1, 2, 4 or 8 transposed / flipped copies
+    std::string fusionTolerance;         // "T,F,L" (isp/fusion.h); "" = the network's own (fusionOptions)
     unsigned threads = 2;
     std::string drop = "auto";           // auto | never | oldest
     int waitSubscribers = 0;
@@ -76,6 +77,12 @@ std::string defaultModel(const std::string& restorer, bool linearRaw);
 // the shipped quality network for the domain (single-view restorers only), else a file. Throws UsageError for a name
 // without such a network.
 std::string modelPath(const DaemonConfig& config, bool linearRaw);
+// The fusion's agreement tests chosen on train for a shipped network, known by its file name
+// (the quality networks test more strictly: a stronger denoiser keeps more of what a looser
+// test lets through); isp/fusion.h's defaults for any other.
+FusionOptions networkFusionOptions(const std::string& modelFile);
+// The daemon's: --fusion-tolerance, else the learned restorer's network's, else the defaults.
+FusionOptions fusionOptions(const DaemonConfig& config);
 // PREFIX/share/stereoisp/models beside an installed stereoispd or stereoisp, else the source
 // tree's models/weights (STEREOISP_MODEL_DIR, set at build time).
 std::string modelDirectory();

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
@@ -202,6 +203,25 @@ void mergeByWindow(const PlanePair& in, const CameraNoise& noise, const FusionOp
 }
 
 }  // namespace
+
+std::optional<FusionOptions> parseFusionTolerances(const std::string& text) {
+    double values[3];
+    char end = 0;
+    if (std::sscanf(text.c_str(), "%lf,%lf,%lf%c", &values[0], &values[1], &values[2], &end) != 3) return std::nullopt;
+    for (double v : values)
+        if (!std::isfinite(v) || v <= 0 || v > 1000) return std::nullopt;
+    FusionOptions options;
+    options.tolerance = values[0];
+    options.filledTolerance = values[1];
+    options.lowpassTolerance = values[2];
+    return options;
+}
+
+std::string fusionTolerancesText(const FusionOptions& options) {
+    char text[96];
+    std::snprintf(text, sizeof text, "%g,%g,%g", options.tolerance, options.filledTolerance, options.lowpassTolerance);
+    return text;
+}
 
 FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const BayerFormat& format,
                       const NoiseParams& noise, const FusionOptions& options) {

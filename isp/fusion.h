@@ -3,6 +3,9 @@
 // the two show the same scene. The result has less noise than one view and is restored by a
 // single-view restorer told how much noise is left (`views`).
 
+#include <optional>
+#include <string>
+
 #include <opencv2/core.hpp>
 
 #include "isp/bayer_format.h"
@@ -35,6 +38,11 @@ struct FusionOptions {
     int lowpass = 3;
     double lowpassTolerance = 2.0;
 };
+
+// "T,F,L": tolerance, filledTolerance, lowpassTolerance, as command lines and config files give
+// them (the windows stay); std::nullopt unless three finite numbers above zero. And back.
+std::optional<FusionOptions> parseFusionTolerances(const std::string& text);
+std::string fusionTolerancesText(const FusionOptions& options);
 
 // Per CFA plane, the warped view is first re-levelled on the primary's local mean, by a gain
 // where there is light and an offset in the dark (so brightness differences between the

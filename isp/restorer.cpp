@@ -25,14 +25,18 @@ public:
 
 class FusedBilinearRestorer final : public Restorer {
 public:
+    explicit FusedBilinearRestorer(const FusionOptions& fusion) : fusion_(fusion) {}
     std::string name() const override { return "fused-bilinear"; }
     bool usesSecondary() const override { return true; }
-    std::optional<FusionOptions> fusesFirst() const override { return FusionOptions{}; }
+    std::optional<FusionOptions> fusesFirst() const override { return fusion_; }
     cv::Mat restore(const RestoreInput& input) override {
         if (!input.warped) return demosaicBilinear(input.primary, input.format);
-        const FusedMosaic fused = fuseViews(input.primary, *input.warped, input.format, input.noise);
+        const FusedMosaic fused = fuseViews(input.primary, *input.warped, input.format, input.noise, fusion_);
         return demosaicBilinear(fused.mosaic, input.format);
     }
+
+private:
+    FusionOptions fusion_;
 };
 
 class ClassicRestorer final : public Restorer {
@@ -48,14 +52,18 @@ public:
 
 std::unique_ptr<Restorer> makeBilinearRestorer() { return std::make_unique<BilinearRestorer>(); }
 std::unique_ptr<Restorer> makeClassicRestorer() { return std::make_unique<ClassicRestorer>(); }
-std::unique_ptr<Restorer> makeFusedBilinearRestorer() { return std::make_unique<FusedBilinearRestorer>(); }
+std::unique_ptr<Restorer> makeFusedBilinearRestorer(const FusionOptions& fusion) {
+    return std::make_unique<FusedBilinearRestorer>(fusion);
+}
 
 namespace {
 
 class LinearColourRestorer final : public Restorer {
 public:
-    LinearColourRestorer(std::unique_ptr<Restorer> inner, bool fuse, const ColourMetadata& colour, ColourStageOptions stages)
-        : inner_(std::move(inner)), fuse_(fuse), colour_(colour), automatic_(std::move(stages.automaticWhiteBalance)),
+    LinearColourRestorer(std::unique_ptr<Restorer> inner, std::optional<FusionOptions> fusion, const ColourMetadata& colour,
+                         ColourStageOptions stages)
+        : inner_(std::move(inner)), fuse_(fusion.has_value()), fusion_(fusion.value_or(FusionOptions{})), colour_(colour),
+          automatic_(std::move(stages.automaticWhiteBalance)),
           shading_(std::move(stages.lensShading)), tuning_(std::move(stages.tuning)),
           whiteBalancePeriod_(static_cast<uint64_t>(std::max(stages.whiteBalancePeriod, 1))) {
         if (shading_) {
@@ -98,7 +106,7 @@ public:
         }
         colour.secondaryLensShading = shadedSecondary.has_value();
         const WarpedView* warped = fuse_ ? (shadedSecondary ? &*shadedSecondary : in.warped) : nullptr;
-        cv::Mat camera = restoreLinearRaw(*inner_, in.primary, warped, in.format, in.noise, colour.whiteBalance);
+        cv::Mat camera = restoreLinearRaw(*inner_, in.primary, warped, in.format, in.noise, colour.whiteBalance, fusion_);
         if (tuning_) {
             // The matrix measured nearest the light these gains balance.
             colour.colourTemperature = tuning_->colourTemperatureOf(colour.whiteBalance);
@@ -138,6 +146,7 @@ private:
 
     std::unique_ptr<Restorer> inner_;
     bool fuse_;
+    FusionOptions fusion_;
     ColourMetadata colour_;
     std::optional<WhiteBalanceModel> automatic_;
     std::optional<LensShadingSource> shading_;
@@ -157,7 +166,8 @@ private:
 }  // namespace
 
 cv::Mat restoreLinearRaw(Restorer& restorer, const cv::Mat& primary, const WarpedView* warped,
-                         const BayerFormat& format, const NoiseParams& noise, const std::array<double, 3>& wb) {
+                         const BayerFormat& format, const NoiseParams& noise, const std::array<double, 3>& wb,
+                         const FusionOptions& fusion) {
     if (restorer.domain() == Restorer::Domain::LinearRaw && restorer.usesSecondary()) {
         // A linear-raw stereo restorer (fused-stereonet) fuses the views itself.
         cv::Mat rgb = restorer.restore({primary, warped, format, noise});
@@ -167,7 +177,7 @@ cv::Mat restoreLinearRaw(Restorer& restorer, const cv::Mat& primary, const Warpe
     cv::Mat raw = primary;
     std::optional<cv::Mat> views;
     if (warped) {
-        FusedMosaic fused = fuseViews(primary, *warped, format, noise);
+        FusedMosaic fused = fuseViews(primary, *warped, format, noise, fusion);
         raw = fused.mosaic;
         views = fused.views;
     }
@@ -182,9 +192,9 @@ cv::Mat restoreLinearRaw(Restorer& restorer, const cv::Mat& primary, const Warpe
     return gammaDecode(restorer.restore({gammaEncode(balanced), nullptr, format, encodedNoise, viewsPointer}));
 }
 
-std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, bool fuse,
+std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, std::optional<FusionOptions> fusion,
                                                    const ColourMetadata& colour, ColourStageOptions stages) {
-    return std::make_unique<LinearColourRestorer>(std::move(singleView), fuse, colour, std::move(stages));
+    return std::make_unique<LinearColourRestorer>(std::move(singleView), fusion, colour, std::move(stages));
 }
 
 }  // namespace stereoisp

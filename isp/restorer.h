@@ -60,8 +60,10 @@ public:
 // An sRGB-mosaic restorer gets the white-balanced mosaic gamma-encoded, with the noise
 // carried through the gamma; a linear-raw one gets the raw and its exact noise, and a
 // linear-raw one that uses the secondary (a stereo network) both views, to fuse itself.
+// `fusion`: the agreement tests of that fusion (not used by a stereo restorer, which has its own).
 cv::Mat restoreLinearRaw(Restorer& restorer, const cv::Mat& primary, const WarpedView* warped,
-                         const BayerFormat& format, const NoiseParams& noise, const std::array<double, 3>& whiteBalance);
+                         const BayerFormat& format, const NoiseParams& noise, const std::array<double, 3>& whiteBalance,
+                         const FusionOptions& fusion = {});
 
 inline constexpr int kWhiteBalanceStartupFrames = 10;
 inline constexpr int kDefaultWhiteBalancePeriod = 10;
@@ -87,17 +89,17 @@ struct ColourStageOptions {
 };
 
 // Linear raw to sRGB around a restorer (restoreLinearRaw): the views fused in the raw linear
-// domain (when `fuse`; a linear-raw stereo restorer fuses them itself), white balance, the
+// domain (with `fusion`'s tests when given; a linear-raw stereo restorer fuses them itself), white balance, the
 // network domain (gamma-encoded, isp/colour.h), the inner restorer told how many views each
 // pixel averages, then linearise, the lens shading gains, colour matrix, gamma and tone (or
 // linear output), as `stages` says.
-std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, bool fuse,
+std::unique_ptr<Restorer> makeLinearColourRestorer(std::unique_ptr<Restorer> singleView, std::optional<FusionOptions> fusion,
                                                    const ColourMetadata& colour, ColourStageOptions stages = {});
 
 // Single view: bilinear demosaic of the primary, no denoising.
 std::unique_ptr<Restorer> makeBilinearRestorer();
 // Two views: fuseViews, then bilinear demosaic.
-std::unique_ptr<Restorer> makeFusedBilinearRestorer();
+std::unique_ptr<Restorer> makeFusedBilinearRestorer(const FusionOptions& fusion = {});
 // Single view, the classic peer (PROTOCOL's `classic` row): OpenCV's edge-aware demosaic,
 // then non-local means at the known noise level (isp/classic.h).
 std::unique_ptr<Restorer> makeClassicRestorer();

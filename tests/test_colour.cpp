@@ -151,7 +151,7 @@ TEST(Colour, AutomaticWhiteBalanceEstimatesAtItsPeriodAfterTheFirstFrames) {
         ColourStageOptions stages;
         stages.automaticWhiteBalance = greyWorldModel();
         stages.whiteBalancePeriod = period;
-        auto restorer = makeLinearColourRestorer(makeBilinearRestorer(), false, ColourMetadata{}, stages);
+        auto restorer = makeLinearColourRestorer(makeBilinearRestorer(), std::nullopt, ColourMetadata{}, stages);
         std::vector<double> gains;
         for (int frame = 0; frame < 40; ++frame) {  // the light changes at frame 25
             restorer->restore({frame < 25 ? warm : cool, nullptr, format, NoiseParams{}});
@@ -178,7 +178,7 @@ TEST(Colour, AutomaticWhiteBalanceDoesNotFlickerOnAStillScene) {
     ColourMetadata colour;
     ColourStageOptions stages;
     stages.automaticWhiteBalance = greyWorldModel();
-    auto restorer = makeLinearColourRestorer(makeBilinearRestorer(), false, colour, stages);
+    auto restorer = makeLinearColourRestorer(makeBilinearRestorer(), std::nullopt, colour, stages);
     std::mt19937_64 rng(9);
     const NoiseParams noise{0.002, 1e-5};
     std::vector<std::array<double, 3>> gains;

@@ -210,7 +210,7 @@ TEST(ColourTuning, TheTuningsColourShadingFollowsTheLight) {
         ColourStageOptions stages;
         stages.lensShading = shading;
         stages.tuning = tuning;
-        auto restorer = makeLinearColourRestorer(makeBilinearRestorer(), false, colour, stages);
+        auto restorer = makeLinearColourRestorer(makeBilinearRestorer(), std::nullopt, colour, stages);
         return restorer->restore({mosaic, nullptr, format, {}});
     };
     // Red against green near a corner (clear of the demosaic's border) and at the centre.
@@ -309,10 +309,10 @@ TEST(ColourTuning, TheRestorerRendersATungstenSceneWithTheTungstenMatrix) {
     ColourMetadata colour;
     colour.whiteBalance = tuning.whiteBalanceAt(kelvin);  // e.g. a DNG's as-shot neutral
     colour.cameraToSrgb = tuning.matrixAt(6500);          // one daylight matrix: what a plain matrix gives
-    auto plain = makeLinearColourRestorer(makeBilinearRestorer(), false, colour);
+    auto plain = makeLinearColourRestorer(makeBilinearRestorer(), std::nullopt, colour);
     ColourStageOptions tunedStages;
     tunedStages.tuning = tuning;
-    auto tuned = makeLinearColourRestorer(makeBilinearRestorer(), false, colour, tunedStages);
+    auto tuned = makeLinearColourRestorer(makeBilinearRestorer(), std::nullopt, colour, tunedStages);
     const cv::Mat withDaylight = plain->restore({mosaic, nullptr, format, {}});
     const cv::Mat withTuning = tuned->restore({mosaic, nullptr, format, {}});
     ASSERT_TRUE(tuned->colourUsed());

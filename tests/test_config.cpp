@@ -591,3 +591,55 @@ TEST(DaemonConfig, ASensorTuningReachesTheColourStages) {
     EXPECT_TRUE(restorer->colourUsed()->estimated);
     EXPECT_GT(restorer->colourUsed()->colourTemperature, 0);
 }
+
+// --fusion-tolerance reaches every restorer that fuses, sRGB or linear; without it the quality
+// networks test more strictly than the realtime ones; values that are not three positive
+// numbers, or a restorer that does not fuse, are refused by name.
+TEST(DaemonConfig, TheFusionToleranceReachesEveryFusingRestorer) {
+    EXPECT_NE(errorOf({"--source", "replay:x", "--fusion-tolerance", "2,1"}).find("--fusion-tolerance is three numbers"),
+              std::string::npos);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--fusion-tolerance", "0,1,1"}).find("--fusion-tolerance"), std::string::npos);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--restorer", "demosaicnet", "--fusion-tolerance", "2,1,1.5"})
+                  .find("demosaicnet does not fuse the views"),
+              std::string::npos);
+    EXPECT_DOUBLE_EQ(fusionOptions(parse({"--source", "replay:x"})).tolerance, FusionOptions{}.tolerance);
+    const DaemonConfig quality = parse({"--source", "replay:x", "--model", "quality"});
+    EXPECT_DOUBLE_EQ(fusionOptions(quality).tolerance, 1.5);
+    EXPECT_DOUBLE_EQ(fusionOptions(quality).lowpassTolerance, 1);
+    EXPECT_DOUBLE_EQ(fusionOptions(parse({"--source", "replay:x", "--model", "quality", "--fusion-tolerance", "2,1,1.5"}))
+                         .tolerance, 2);
+    // Known by the network's file, wherever it lies (stereoisp eval takes them so too).
+    EXPECT_DOUBLE_EQ(fusionOptions(parse({"--source", "replay:x", "--model", "/opt/quality_u4w32_linear.sispnet"})).tolerance, 1.5);
+    EXPECT_DOUBLE_EQ(networkFusionOptions(defaultModel("fused-demosaicnet", true)).tolerance, FusionOptions{}.tolerance);
+    EXPECT_DOUBLE_EQ(fusionOptions(parse({"--source", "replay:x", "--model", "quality", "--restorer", "demosaicnet"})).tolerance, 1.5);
+
+    SensorInfo srgb;
+    const std::optional<FusionOptions> learned = makeRestorer(quality, srgb)->fusesFirst();
+    ASSERT_TRUE(learned.has_value());
+    EXPECT_DOUBLE_EQ(learned->tolerance, 1.5);
+    const DaemonConfig strictBilinear =
+        parse({"--source", "replay:x", "--restorer", "fused-bilinear", "--fusion-tolerance", "0.5,0.5,0.5"});
+    EXPECT_DOUBLE_EQ(makeRestorer(strictBilinear, srgb)->fusesFirst()->tolerance, 0.5);
+
+    // Linear raw fuses in the colour stages: a second view whose samples differ by a little
+    // more than noise (0.85 sigma) is mostly averaged in by the default tests and mostly refused
+    // by strict ones, which leave the primary nearly alone (as bilinear).
+    SensorInfo linear;
+    linear.colour = ColourMetadata{};
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    const NoiseParams noise{0.002, 0.0001};
+    cv::Mat primary(64, 64, CV_32FC1), secondary(64, 64, CV_32FC1);
+    cv::RNG rng(7);
+    rng.fill(primary, cv::RNG::NORMAL, 0.3, std::sqrt(noise.a * 0.3 + noise.b));
+    rng.fill(secondary, cv::RNG::NORMAL, 0.3, std::sqrt(1 + 0.85 * 0.85) * std::sqrt(noise.a * 0.3 + noise.b));
+    const WarpedView warped = alignedView(secondary, cv::Mat(64, 64, CV_8UC1, cv::Scalar(255)));
+    auto restored = [&](const DaemonConfig& config, const WarpedView* view) {
+        return makeRestorer(config, linear)->restore({primary, view, format, noise});
+    };
+    const cv::Mat alone = restored(parse({"--source", "replay:x", "--restorer", "bilinear"}), nullptr);
+    const cv::Mat fused = restored(parse({"--source", "replay:x", "--restorer", "fused-bilinear"}), &warped);
+    const cv::Mat refused = restored(strictBilinear, &warped);
+    const double fusedChange = cv::norm(fused, alone, cv::NORM_L2), strictChange = cv::norm(refused, alone, cv::NORM_L2);
+    std::printf("  change from the primary alone: default %.4f, strict %.4f\n", fusedChange, strictChange);
+    EXPECT_LT(strictChange, 0.5 * fusedChange);
+}

@@ -136,3 +136,29 @@ TEST(FuseViews, ThePlanesGiveTheNetworkTheSameInputAsTheMosaic) {
         worst = std::max(worst, static_cast<double>(std::abs(fromMosaic.data[i] - fromPlanes.data[i])));
     EXPECT_LT(worst, 1e-6);
 }
+
+// A network's own tolerances come from command lines and config files as "T,F,L"; anything
+// else is refused, and a stricter test lets less of a slightly different view through.
+TEST(FuseViews, TolerancesAreReadAsThreeNumbersAndAStricterTestRefusesMore) {
+    const std::optional<FusionOptions> strict = parseFusionTolerances("1.5,0.75,1");
+    ASSERT_TRUE(strict.has_value());
+    EXPECT_DOUBLE_EQ(strict->tolerance, 1.5);
+    EXPECT_DOUBLE_EQ(strict->filledTolerance, 0.75);
+    EXPECT_DOUBLE_EQ(strict->lowpassTolerance, 1);
+    EXPECT_EQ(strict->radius, FusionOptions{}.radius);
+    EXPECT_EQ(fusionTolerancesText(*strict), "1.5,0.75,1");
+    EXPECT_EQ(parseFusionTolerances(fusionTolerancesText(FusionOptions{}))->tolerance, FusionOptions{}.tolerance);
+    for (const char* bad : {"", "2", "2,1", "2,1,1.5,3", "2,1,x", "0,1,1", "2,-1,1", "nan,1,1", "2,1,1.5 ", "2;1;1.5"})
+        EXPECT_FALSE(parseFusionTolerances(bad).has_value()) << "'" << bad << "'";
+
+    const AlignedPair pair = alignedPair("P100");
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    const cv::Mat clean = mosaicFromRgb(pair.rgb, format);
+    const cv::Mat secondary =
+        pair.raw.secondary + 0.6 * (mosaicFromRgb(fixtures::randomTexture(128, 96, 5, 2.0), format) - clean) * 0.3;
+    const WarpedView view = alignedView(secondary, pair.warped.valid);
+    const double lenient = acceptedShare(fuseViews(pair.raw.primary, view, format, pair.raw.noise));
+    const double stricter = acceptedShare(fuseViews(pair.raw.primary, view, format, pair.raw.noise, *strict));
+    std::printf("  accepted: default %.0f %%, 1.5,0.75,1 %.0f %%\n", 100 * lenient, 100 * stricter);
+    EXPECT_LT(stricter, lenient - 0.05);
+}

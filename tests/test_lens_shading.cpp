@@ -154,14 +154,14 @@ TEST(LensShading, TheLinearColourRestorerCorrectsTheCornersAndSaysSo) {
     const cv::Mat throughLens = vignetted(scene, kFormat);
     const NoiseParams noNoise{0, 0};
     ColourMetadata colour;
-    auto plain = makeLinearColourRestorer(makeBilinearRestorer(), false, colour);
+    auto plain = makeLinearColourRestorer(makeBilinearRestorer(), std::nullopt, colour);
     const cv::Mat truth = plain->restore({scene, nullptr, kFormat, noNoise});
     EXPECT_FALSE(plain->colourUsed()->lensShading);
 
     const LensShading shading = measureLensShading(flatFields(size, 0.6, 4), kFormat, {12, 9}, 4).shading;
     ColourStageOptions stages;
     stages.lensShading = shading;
-    auto corrected = makeLinearColourRestorer(makeBilinearRestorer(), false, colour, stages);
+    auto corrected = makeLinearColourRestorer(makeBilinearRestorer(), std::nullopt, colour, stages);
     const cv::Mat shaded = plain->restore({throughLens, nullptr, kFormat, noNoise});
     const cv::Mat flattened = corrected->restore({throughLens, nullptr, kFormat, noNoise});
     EXPECT_TRUE(corrected->colourUsed()->lensShading);
@@ -237,8 +237,8 @@ TEST(LensShading, TheColourRestorerBringsAFusedViewToThePrimarysShading) {
     primaryOnly.lensShading = shading;
     ColourStageOptions both = primaryOnly;
     both.secondaryLensShading = shading;
-    auto withBoth = makeLinearColourRestorer(makeFusedBilinearRestorer(), true, ColourMetadata{}, both);
-    auto withPrimary = makeLinearColourRestorer(makeFusedBilinearRestorer(), true, ColourMetadata{}, primaryOnly);
+    auto withBoth = makeLinearColourRestorer(makeFusedBilinearRestorer(), FusionOptions{}, ColourMetadata{}, both);
+    auto withPrimary = makeLinearColourRestorer(makeFusedBilinearRestorer(), FusionOptions{}, ColourMetadata{}, primaryOnly);
     ASSERT_TRUE(withBoth->secondaryLensShading());
     EXPECT_FALSE(withPrimary->secondaryLensShading());
     const cv::Mat asWarped = withBoth->restore({primary, &warped, kFormat, noise});
@@ -251,10 +251,10 @@ TEST(LensShading, TheColourRestorerBringsAFusedViewToThePrimarysShading) {
     EXPECT_EQ(cv::norm(reshaded, expected, cv::NORM_INF), 0.0);
     EXPECT_GT(cv::norm(reshaded, asWarped, cv::NORM_INF), 0.0) << "the gains changed nothing";
     // A one-view restorer has no use for the secondary's lens.
-    EXPECT_FALSE(makeLinearColourRestorer(makeBilinearRestorer(), false, ColourMetadata{}, both)->secondaryLensShading());
+    EXPECT_FALSE(makeLinearColourRestorer(makeBilinearRestorer(), std::nullopt, ColourMetadata{}, both)->secondaryLensShading());
     ColourStageOptions otherSize = both;
     otherSize.secondaryLensShading->imageSize = {48, 36};
-    EXPECT_NE(errorOf([&] { makeLinearColourRestorer(makeFusedBilinearRestorer(), true, ColourMetadata{}, otherSize); })
+    EXPECT_NE(errorOf([&] { makeLinearColourRestorer(makeFusedBilinearRestorer(), FusionOptions{}, ColourMetadata{}, otherSize); })
                   .find("the secondary lens's shading table is for 48x36 frames, the primary's for 96x72"),
               std::string::npos);
 }

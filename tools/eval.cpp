@@ -189,12 +189,21 @@ std::string jsonNumber(double value) {
 }
 
 // A learned restorer as the options ask for it: alone, or in a geometric self-ensemble.
+// The fusion before the network in `weights`: the one asked for, else the network's own.
+FusionOptions fusionFor(const EvalOptions& options, const std::string& weights) {
+    return options.fusion ? *options.fusion : networkFusionOptions(weights);
+}
 std::unique_ptr<Restorer> learnedRestorer(const EvalOptions& options, LearnedKind kind, const std::string& weights) {
     return makeSelfEnsembleRestorer(
-        makeLearnedRestorer(kind, weights, options.device, options.threads, {}, options.precision), options.selfEnsemble);
+        makeLearnedRestorer(kind, weights, options.device, options.threads, fusionFor(options, weights), options.precision),
+        options.selfEnsemble);
 }
-std::string ensembleNote(const EvalOptions& options) {
-    return options.selfEnsemble > 1 ? ", learned restorers self-ensembled x" + std::to_string(options.selfEnsemble) : "";
+std::string restorerNote(const EvalOptions& options) {
+    std::string note = options.selfEnsemble > 1 ? ", learned restorers self-ensembled x" + std::to_string(options.selfEnsemble) : "";
+    const FusionOptions fusion = fusionFor(options, options.singleWeights);
+    if (fusionTolerancesText(fusion) != fusionTolerancesText(FusionOptions{}))
+        note += ", fusion tolerances " + fusionTolerancesText(fusion) + (options.fusion ? "" : " (the network's own)");
+    return note;
 }
 
 }  // namespace
@@ -244,7 +253,7 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
                       options.secondaryNoise, options.secondaryNoiseKnown ? "known to the fusion" : "fused as equals");
     std::printf("protocol v1.1, condition %s, CFA %s, %zu image(s)%s%s%s%s%s\n", condition.name.c_str(), options.cfa.c_str(),
                 scenes.size(), options.split.empty() ? "" : ", split: ", options.split.c_str(),
-                ensembleNote(options).c_str(), lensNote.c_str(), noiseNote);
+                restorerNote(options).c_str(), lensNote.c_str(), noiseNote);
     std::optional<TunedLensShading> lens;
     if (!options.lens.empty()) lens = lensOfTuning(options.lens);
     // The fusion is told the secondary camera's own noise, as the daemon is, unless asked not to.
@@ -283,9 +292,10 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
         // White balance, the network domain, restore, back to linear, colour, gamma, tone.
         // A second view is fused in the raw linear domain, where the noise model holds (fusing
         // the gamma-encoded views gained nothing, NOTES.md); the fusion is then balanced and encoded.
+        const FusionOptions singleFusion = fusionFor(options, options.singleWeights);
         auto develop = [&](Restorer& restorer, const cv::Mat& primary, const WarpedView* warped, const NoiseParams& noise,
                            const std::array<double, 3>& wb) {
-            return cameraToDisplay(restoreLinearRaw(restorer, primary, warped, format, noise, wb),
+            return cameraToDisplay(restoreLinearRaw(restorer, primary, warped, format, noise, wb, singleFusion),
                                    draw.metadata.cameraToSrgb, lensRgbGains);
         };
         auto score = [&](const std::string& row, const cv::Mat& rgb) { psnr[row].push_back(psnr8(rgb, truth)); };
@@ -435,7 +445,7 @@ int runEvaluation(const EvalOptions& options) {
 
     std::printf("protocol v1, condition %s, CFA %s, %zu image(s)%s%s%s\n", condition->name().c_str(),
                 options.cfa.c_str(), scenes.size(), options.split.empty() ? "" : ", split: ",
-                options.split.c_str(), ensembleNote(options).c_str());
+                options.split.c_str(), restorerNote(options).c_str());
     std::vector<ImageResult> results;
     for (std::size_t i = 0; i < scenes.size(); ++i) {
         const Scene& scene = scenes[i];

@@ -1,8 +1,11 @@
 #pragma once
 // `stereoisp eval`: PROTOCOL.md v1 sections 2-4 on folders in the public layouts.
 
+#include <optional>
 #include <string>
 #include <vector>
+
+#include "isp/fusion.h"
 
 namespace stereoisp {
 
@@ -36,6 +39,9 @@ struct EvalOptions {
     // noisier unit); the fusion told of it unless false.
     double secondaryNoise = 1;
     bool secondaryNoiseKnown = true;
+    // The agreement tests of the fused rows (isp/fusion.h), e.g. to choose a network's on train;
+    // none: each network's own, as the daemon takes them (networkFusionOptions).
+    std::optional<FusionOptions> fusion;
 };
 
 int runEvaluation(const EvalOptions& options);

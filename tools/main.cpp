@@ -610,9 +610,19 @@ int evalCommand(int argc, char** argv) {
                      {"secondary-noise", "R", "linear conditions: the secondary camera's noise variance R times the "
                                               "primary's (shot and read alike; default 1)"},
                      {"secondary-noise-model", "MODE", "with --secondary-noise: known (default; the fusion weighs the "
-                                                       "views by their noise) or ignored (fused as equals, the comparison)"}});
+                                                       "views by their noise) or ignored (fused as equals, the comparison)"},
+                     {"fusion-tolerance", "T,F,L", "the fusion's agreement tests in standard deviations: measured, filled "
+                                                   "and low-pass (default: the network's own, as stereoispd takes it: "
+                                                   "3,1.5,2, the quality networks 1.5,0.75,1)"}});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     EvalOptions options;
+    if (cli.has("fusion-tolerance")) {
+        const std::optional<FusionOptions> fusion = parseFusionTolerances(cli.get("fusion-tolerance"));
+        if (!fusion)
+            throw UsageError("--fusion-tolerance is three numbers above zero (measured, filled, low-pass), got '" +
+                             cli.get("fusion-tolerance") + "'");
+        options.fusion = fusion;
+    }
     options.calibration = cli.get("calibration");
     options.lens = cli.get("lens");
     const std::string lensSecondary = cli.get("lens-secondary", "matched");
