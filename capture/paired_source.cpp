@@ -52,6 +52,10 @@ PairedCameraSource::PairedCameraSource(const SensorInfo& sensor, std::string des
                      description_, sensor_.noise.a, sensor_.noise.b,
                      sensor_.sensorArea ? " for this mode's binning" : ", taken as full resolution (the crop is unknown)");
     }
+    if (sensor_.secondaryNoise && options.exposure.secondaryNoiseReadAfterGain)
+        secondaryNoiseModel_ = GainNoiseModel::fromMeasurement(
+            *sensor_.secondaryNoise, options.exposure.noiseGain,
+            std::min(*options.exposure.secondaryNoiseReadAfterGain, sensor_.secondaryNoise->b));
     double fps = options.fps;
     if (fps <= 0) fps = std::max(cameras_[0].stream->fps(), cameras_[1].stream->fps());
     if (fps <= 0) fps = 30;
@@ -149,8 +153,10 @@ void PairedCameraSource::runAutoExposure(RawPair& pair) {
         if (autoExposure_->settled()) framesGain_ = autoExposure_->settings().gain;
         next = autoExposure_->update(measured);
     }
-    if ((sensor.noise.a > 0 || sensor.noise.b > 0) && std::abs(framesGain_ / options_.exposure.noiseGain - 1) > 1e-6)
+    if ((sensor.noise.a > 0 || sensor.noise.b > 0) && std::abs(framesGain_ / options_.exposure.noiseGain - 1) > 1e-6) {
         pair.noise = noiseModel_.at(framesGain_);
+        if (secondaryNoiseModel_) pair.secondaryNoise = secondaryNoiseModel_->at(framesGain_);
+    }
     std::lock_guard lock(mutex_);
     exposureStats_.converged = autoExposure_->converged();
     exposureStats_.level = measured.mean;

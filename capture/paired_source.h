@@ -45,6 +45,10 @@ struct RigExposureOptions {
     // (b - readAfterGain) * (g / noiseGain)^2 + readAfterGain).
     double noiseGain = 1;
     double noiseReadAfterGain = 0;
+    // The same part of the secondary camera's own model (SensorInfo::secondaryNoise) where
+    // `stereoisp noise` measured its split across gain; none: the primary's share of its b
+    // (each part of the secondary's noise then moves in the primary's ratio, secondaryNoiseOf).
+    std::optional<double> secondaryNoiseReadAfterGain;
 };
 
 struct PairingOptions {
@@ -126,6 +130,7 @@ private:
     ExposureStats exposureStats_;                  // guarded by mutex_
     double framesGain_ = 1;                        // ingest thread: the gain the frames now carry
     GainNoiseModel noiseModel_;                    // the sensor's noise across gain
+    std::optional<GainNoiseModel> secondaryNoiseModel_;  // the secondary's own, where its split was measured
     int64_t changeAtNs_ = 0;                       // ingest thread: frames captured before are older
 };
 

@@ -92,6 +92,9 @@ std::vector<OptionSpec> sourceOptionSpecs() {
                                    "differs from the primary's (the fusion then weighs the views by their noise; "
                                    "default: --noise-a)"},
         {"noise-secondary-b", "B", "cameras: the secondary camera's own b (default: --noise-b)"},
+        {"noise-secondary-b-post", "B", "cameras: the part of the secondary's b from after the gain stage, where "
+                                        "`stereoisp noise` fitted its captures at several gains (default: the primary's "
+                                        "share, --noise-b-post / --noise-b)"},
         {"colour-matrix", "M00,...,M22", "cameras: the samples are linear light; this 3x3 matrix (row-major) takes "
                                          "white-balanced camera RGB to linear sRGB (e.g. a DNG's or the sensor vendor's); "
                                          "white balance with --white-balance"},
@@ -144,12 +147,15 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
         config.noise = *config.tuning->noise;
         config.pairing.noiseAtFullResolution = true;
     }
-    if (cli.has("noise-secondary-a") || cli.has("noise-secondary-b")) {
+    const char* secondaryKey = cli.has("noise-secondary-a")   ? "noise-secondary-a"
+                               : cli.has("noise-secondary-b") ? "noise-secondary-b"
+                               : cli.has("noise-secondary-b-post") ? "noise-secondary-b-post"
+                                                                   : nullptr;
+    if (secondaryKey) {
         // Measured against a measured primary: a tuning's profile is scaled to the mode, this is not.
         if (!cli.has("noise-a") && !cli.has("noise-b"))
-            throw cli.error(cli.has("noise-secondary-a") ? "noise-secondary-a" : "noise-secondary-b",
-                            "--noise-secondary-a / -b go with the primary's measured --noise-a / --noise-b "
-                            "(`stereoisp noise` prints all four)");
+            throw cli.error(secondaryKey, "--noise-secondary-a / -b go with the primary's measured --noise-a / --noise-b "
+                                          "(`stereoisp noise` prints all four)");
         config.secondaryNoise = NoiseParams{cli.getNumber("noise-secondary-a", config.noise.a, 0, 1),
                                             cli.getNumber("noise-secondary-b", config.noise.b, 0, 1)};
     }
@@ -189,6 +195,12 @@ SourceConfig parseSourceConfig(const CommandLine& cli, const std::string& replay
     if (exposure.noiseReadAfterGain > config.noise.b)
         throw cli.error("noise-b-post", "--noise-b-post is part of --noise-b and cannot exceed it (" +
                                             std::to_string(config.noise.b) + ")");
+    if (cli.has("noise-secondary-b-post")) {
+        exposure.secondaryNoiseReadAfterGain = cli.getNumber("noise-secondary-b-post", 0, 0, 1);
+        if (*exposure.secondaryNoiseReadAfterGain > config.secondaryNoise->b)
+            throw cli.error("noise-secondary-b-post", "--noise-secondary-b-post is part of the secondary's b and cannot "
+                                                      "exceed it (" + std::to_string(config.secondaryNoise->b) + ")");
+    }
     config.camera.gainUnity = cli.getNumber("v4l2-gain-unity", 0, 1, 1e6);
     // A CSI-2 sensor's gain codes are not linear: its law comes from --v4l2-gain-law, else the
     // sensor --tuning names, else (empty) the name of its control sub-device where it has one.

@@ -1067,6 +1067,35 @@ TEST(SourceSpec, TheSecondaryCamerasOwnNoiseGoesWithAMeasuredPrimarys) {
     EXPECT_NEAR(secondary->b / pair->noise->b, 2.0, 1e-9);
 }
 
+// A secondary whose read noise splits differently across the gain stage (`stereoisp noise`
+// across gains prints its own noise-secondary-b-post): under the rig's auto exposure each pair
+// carries the secondary's own model at the pair's gain, not the primary's ratio.
+TEST(SourceSpec, TheSecondarysOwnReadNoiseSplitFollowsTheGainByItself) {
+    EXPECT_NE(errorOf([&] {
+                  parseCameraSource({"--noise-a", "0.001", "--noise-b", "0.00002", "--noise-secondary-b", "0.00004",
+                                     "--noise-secondary-b-post", "0.00005"});
+              }).find("--noise-secondary-b-post is part of the secondary's b"),
+              std::string::npos);
+    EXPECT_NE(errorOf([&] { parseCameraSource({"--noise-secondary-b-post", "0.00001"}); }).find("go with the primary's measured"),
+              std::string::npos);
+    auto devices = respondingSensors(0.05);
+    auto source = makeSource(parseCameraSource({"--auto-exposure", "on", "--ae-max-exposure-us", "10000", "--black-level",
+                                                "16", "--noise-a", "0.001", "--noise-b", "0.00002", "--noise-b-post",
+                                                "0.00001", "--noise-secondary-a", "0.003", "--noise-secondary-b",
+                                                "0.00004", "--noise-secondary-b-post", "0.00003"}),
+                             devices);
+    std::optional<RawPair> pair;
+    for (int i = 0; i < 300 && (!pair || !pair->noise); ++i) pair = source->next();
+    ASSERT_TRUE(pair && pair->noise) << "the loop raised the gain in the dim scene";
+    const double gain = pair->noise->a / 0.001;
+    ASSERT_GT(gain, 1.5);
+    EXPECT_NEAR(pair->noise->b, 0.00001 * gain * gain + 0.00001, 1e-12);
+    const std::optional<NoiseParams> secondary = secondaryNoiseOf(source->sensor(), *pair);
+    ASSERT_TRUE(secondary);
+    EXPECT_NEAR(secondary->a, 0.003 * gain, 1e-12);
+    EXPECT_NEAR(secondary->b, 0.00001 * gain * gain + 0.00003, 1e-12) << "its own split, not 2x the primary's";
+}
+
 TEST(SourceSpec, ASensorTuningMakesTheCamerasLinearRawWithItsBlackLevel) {
     const SourceConfig tuned = parseCameraSource({"--tuning", "imx219"});
     ASSERT_TRUE(tuned.tuning);

@@ -395,11 +395,13 @@ void writeStillScene(const std::string& path, double gain, const NoiseParams& pr
 TEST(NoiseCalibration, FitsHowTheNoiseGrowsWithGainFromCapturesAtSeveralGains) {
     TempDir dir;
     const GainNoiseModel truth{2e-4, 2e-6, 2e-5};
+    // A noisier secondary whose read noise is mostly after the gain stage: its own split.
+    const GainNoiseModel secondaryTruth{4e-4, 1e-6, 6e-5};
     std::mt19937_64 rng(5);
     std::vector<std::string> files;
     for (double gain : {1.0, 2.0, 4.0, 8.0}) {
         files.push_back((dir / ("gain" + std::to_string(static_cast<int>(gain)) + ".sisp")).string());
-        writeStillScene(files.back(), gain, truth.at(gain), truth.at(gain), rng);
+        writeStillScene(files.back(), gain, truth.at(gain), secondaryTruth.at(gain), rng);
     }
     std::vector<std::string> args{kTool, "noise"};
     args.insert(args.end(), files.begin(), files.end());
@@ -417,8 +419,11 @@ TEST(NoiseCalibration, FitsHowTheNoiseGrowsWithGainFromCapturesAtSeveralGains) {
     EXPECT_NEAR(valueAfter("noise-gain = "), 1, 1e-9);
     EXPECT_NEAR(valueAfter("noise-a = "), truth.at(1).a, 0.1 * truth.at(1).a);
     EXPECT_NEAR(valueAfter("noise-b = "), truth.at(1).b, 0.15 * truth.at(1).b);
-    EXPECT_NEAR(valueAfter("noise-b-post = "), truth.readAfterGain, 0.15 * truth.readAfterGain)
+    EXPECT_NEAR(valueAfter("\nnoise-b-post = "), truth.readAfterGain, 0.15 * truth.readAfterGain)
         << "the read noise after the gain stage";
+    EXPECT_NEAR(valueAfter("noise-secondary-b = "), secondaryTruth.at(1).b, 0.15 * secondaryTruth.at(1).b);
+    EXPECT_NEAR(valueAfter("noise-secondary-b-post = "), secondaryTruth.readAfterGain, 0.15 * secondaryTruth.readAfterGain)
+        << "the secondary's own split";
     // One gain alone cannot tell: no noise-b-post line.
     const ProcessResult one = runProcess({kTool, "noise", files[0]}, dir / "one", 60s);
     ASSERT_EQ(one.status, 0) << one.err;

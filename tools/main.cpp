@@ -336,9 +336,11 @@ int noiseCommand(int argc, char** argv) {
     std::printf("\nnoise-gain = 1\nnoise-a = %.4g\nnoise-b = %.4g\nnoise-b-post = %.4g\n", unity.a, unity.b,
                 fit.model.readAfterGain);
     if (camerasDiffer) {
-        // At the primary's reference gain; stereoispd moves it with the primary's across gain.
-        const NoiseParams secondary = fitGainNoiseModel(perGain[1]).model.at(1);
-        std::printf("noise-secondary-a = %.4g\nnoise-secondary-b = %.4g\n", secondary.a, secondary.b);
+        // At the primary's reference gain, with its own split of the read noise across gain.
+        const GainNoiseModel secondaryModel = fitGainNoiseModel(perGain[1]).model;
+        const NoiseParams secondary = secondaryModel.at(1);
+        std::printf("noise-secondary-a = %.4g\nnoise-secondary-b = %.4g\nnoise-secondary-b-post = %.4g\n", secondary.a,
+                    secondary.b, secondaryModel.readAfterGain);
     }
     return 0;
 }
