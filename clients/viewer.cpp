@@ -3,6 +3,7 @@
 #include <atomic>
 #include <chrono>
 #include <csignal>
+#include <cstdio>
 #include <deque>
 #include <mutex>
 #include <optional>
@@ -49,6 +50,18 @@ std::string cameraSummary(const v1::ColourInfo* colour, const v1::AutoExposure* 
     return text.str();
 }
 
+std::string noiseSummary(const v1::FrameInfo& info) {
+    auto model = [](const v1::NoiseParams& noise) {
+        char text[64];
+        std::snprintf(text, sizeof text, "%.3g x + %.3g", noise.a(), noise.b());
+        return std::string(text);
+    };
+    if (!info.has_noise() || (info.noise().a() <= 0 && info.noise().b() <= 0)) return "";
+    std::string text = "noise " + model(info.noise());
+    if (info.has_secondary_noise()) text += ", the secondary's " + model(info.secondary_noise()) + " (views weighed by it)";
+    return text;
+}
+
 namespace {
 
 using Clock = std::chrono::steady_clock;
@@ -78,6 +91,7 @@ public:
             matcher_ = frame.info().matcher();
             restorer_ = frame.info().restorer();
             colour_ = frame.info().has_colour() ? std::optional(frame.info().colour()) : std::nullopt;
+            noise_ = noiseSummary(frame.info());
             ++frames_;
         }
     }
@@ -121,7 +135,7 @@ public:
              << ",\"width\":" << size_.width << ",\"height\":" << size_.height << ",\"single\":" << (single ? "true" : "false")
              << ",\"depth\":" << (hasCamera_ ? "true" : "false") << ",\"endpoint\":\"" << escaped(endpoint)
              << "\",\"matcher\":\"" << escaped(matcher_) << "\",\"restorer\":\"" << escaped(restorer_)
-             << "\",\"camera\":\"" << escaped(cameraSummary(colour_ ? &*colour_ : nullptr, exposure_ ? &*exposure_ : nullptr))
+             << "\",\"camera\":\"" << escaped(cameraLine())
              << "\",\"stats\":[";
         for (std::size_t i = 0; i < history_.size(); ++i) {
             const StatsPoint& p = history_[i];
@@ -131,7 +145,7 @@ public:
         json << "]}";
         return json.str();
     }
-    // Disparity, its kind and (with a calibrated rig) depth at one pixel.
+        // Disparity, its kind and (with a calibrated rig) depth at one pixel.
     std::string atJson(int x, int y) const {
         std::lock_guard lock(mutex_);
         if (disparity_.empty() || x < 0 || y < 0 || x >= disparity_.cols || y >= disparity_.rows) return "{}";
@@ -158,6 +172,11 @@ public:
     }
 
 private:
+    // Called with mutex_ held.
+    std::string cameraLine() const {
+        const std::string camera = cameraSummary(colour_ ? &*colour_ : nullptr, exposure_ ? &*exposure_ : nullptr);
+        return camera.empty() || noise_.empty() ? camera + noise_ : camera + " | " + noise_;
+    }
     static constexpr std::size_t kHistory = 300;
     static constexpr std::size_t kRecentImages = 8;  // a page asking for pair N gets pair N, not a later one
     using Recent = std::deque<std::pair<uint64_t, std::vector<uchar>>>;
@@ -190,6 +209,7 @@ private:
     cv::Size size_;
     std::string matcher_, restorer_;
     std::optional<v1::ColourInfo> colour_;       // the last frame's
+    std::string noise_;                          // the last frame's noiseSummary
     std::optional<v1::AutoExposure> exposure_;   // the last stats'
     std::deque<StatsPoint> history_;
 };

@@ -30,6 +30,10 @@ struct ViewerOptions {
 // rig's auto exposure from the last stats (exposure, gain, level against target); "" without
 // either.
 std::string cameraSummary(const v1::ColourInfo* colour, const v1::AutoExposure* exposure);
+// The noise models the restorer used for the last frame (variance = a x + b of the normalised
+// signal): the primary's, and the secondary's where the fusion weighed its view by its own; ""
+// where the source gave none. Shown after the camera line.
+std::string noiseSummary(const v1::FrameInfo& info);
 
 // Serves until SIGINT / SIGTERM; prints the page's address to `log` first. Returns the exit
 // status (0 stopped, 2 the address could not be bound).

@@ -90,6 +90,19 @@ TEST(Viewer, TheCameraLineShowsTheColourAndExposureUsed) {
     EXPECT_EQ(cameraSummary(nullptr, &exposure), "exposure 20000 (driver units) x 4.74 gain, level 0.151 / 0.150 (adjusting)");
 }
 
+// The noise line: the model the restorer used, and the secondary's where the fusion weighed the
+// views by each camera's own (a noisier unit).
+TEST(Viewer, TheNoiseLineShowsEachCamerasModelUsed) {
+    v1::FrameInfo info;
+    EXPECT_EQ(noiseSummary(info), "") << "no model: the paper's synthetic noise or an unmeasured camera";
+    info.mutable_noise()->set_a(0.0012);
+    info.mutable_noise()->set_b(1.1e-5);
+    EXPECT_EQ(noiseSummary(info), "noise 0.0012 x + 1.1e-05");
+    info.mutable_secondary_noise()->set_a(0.0048);
+    info.mutable_secondary_noise()->set_b(4.4e-5);
+    EXPECT_EQ(noiseSummary(info), "noise 0.0012 x + 1.1e-05, the secondary's 0.0048 x + 4.4e-05 (views weighed by it)");
+}
+
 TEST(Viewer, ShowsTheLiveStreamInABrowserAndSurvivesADaemonRestart) {
     ASSERT_TRUE(std::filesystem::exists("/usr/bin/chromium") && std::filesystem::exists("/usr/bin/chromedriver"))
         << "Debian's chromium and chromium-driver are needed (scripts/setup.sh installs them)";
