@@ -291,6 +291,34 @@ TEST(LearnedStereoRestorer, StartsAsTheFusedRestorerFromASingleViewUNet) {
     EXPECT_THROW(makeLearnedRestorer(LearnedKind::Fused, (dir / "stereo.sispnet").string(), "cpu", 1), models::ModelError);
 }
 
+// The paper's Stereo DemosaicNet on a U-Net (both views and validity into the first convolution,
+// no fusion): started from a single-view U-Net it restores exactly as that network, whatever the
+// second view, so its training starts where the single network stands.
+TEST(PackedUNet, APaperStereoUNetStartsAsItsSingleViewNetwork) {
+    TempDir dir;
+    DemosaicNet single(models::parseArchitecture("single:U2xW8"), 13);
+    DemosaicNet stereo = DemosaicNet::stereoFromSingle(single, true);
+    EXPECT_EQ(stereo.architecture().describe(), "stereo:U2xW8:validity");
+    single.save((dir / "single.sispnet").string());
+    stereo.save((dir / "stereo.sispnet").string());
+    const BayerFormat rggb(BayerFormat::Order::RGGB, 16);
+    cv::Mat primary = mosaicFromRgb(randomTexture(64, 48, 5, 2.0), rggb);
+    cv::Mat secondary = mosaicFromRgb(randomTexture(64, 48, 6, 2.0), rggb);
+    std::mt19937_64 rng(6);
+    const NoiseParams noise = NoiseCondition::photons(30).paramsFor(0.4);
+    addNoise(primary, noise, rng);
+    addNoise(secondary, noise, rng);
+    cv::Mat valid = cv::Mat::zeros(primary.size(), CV_8UC1);
+    valid(cv::Rect(0, 0, primary.cols / 2, primary.rows)).setTo(255);
+    const WarpedView warped = alignedView(secondary, valid);
+    auto paper = makeLearnedRestorer(LearnedKind::Stereo, (dir / "stereo.sispnet").string(), "cpu", 1);
+    auto alone = makeLearnedRestorer(LearnedKind::Single, (dir / "single.sispnet").string(), "cpu", 1);
+    EXPECT_TRUE(paper->usesSecondary());
+    EXPECT_LT(cv::norm(paper->restore({primary, &warped, rggb, noise}), alone->restore({primary, nullptr, rggb, noise}),
+                       cv::NORM_INF),
+              1e-5);
+}
+
 // In linear raw the learned stereo restorer is given both views by the colour path (it fuses
 // them itself) and, started from a linear single-view U-Net, develops exactly what the fused
 // path with that single network does.
