@@ -145,7 +145,7 @@ public:
         json << "]}";
         return json.str();
     }
-        // Disparity, its kind and (with a calibrated rig) depth at one pixel.
+    // Disparity, its kind and (with a calibrated rig) depth at one pixel.
     std::string atJson(int x, int y) const {
         std::lock_guard lock(mutex_);
         if (disparity_.empty() || x < 0 || y < 0 || x >= disparity_.cols || y >= disparity_.rows) return "{}";

@@ -178,7 +178,7 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
         if (!parseFusionTolerances(config.fusionTolerance))
             throw cli.error("fusion-tolerance", "--fusion-tolerance is three numbers above zero (measured, filled, low-pass), "
                                                 "got '" + config.fusionTolerance + "'");
-        if (config.restorer.rfind("fused-", 0) != 0)
+        if (!fusesViews(config.restorer))
             throw cli.error("fusion-tolerance", "--fusion-tolerance: restorer " + config.restorer + " does not fuse the views; "
                                                 "the fused-* restorers do");
     }
@@ -269,6 +269,8 @@ bool isLearnedRestorer(const std::string& restorer) {
     return std::any_of(std::begin(kRestorers), std::end(kRestorers),
                        [&](const RestorerEntry& entry) { return entry.learned && restorer == entry.name; });
 }
+
+bool fusesViews(const std::string& restorer) { return restorer.rfind("fused-", 0) == 0; }
 
 // The shipped default networks (models/weights/, each with its model card).
 constexpr const char* kSrgbMosaicModel = "realtime_u3w16.sispnet";
@@ -430,7 +432,7 @@ std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorI
                 stages.secondaryLensShading = readLensShading(config.lensShading, "secondary", frame);
         }
         std::optional<FusionOptions> fusion;
-        if (config.restorer.rfind("fused-", 0) == 0) fusion = fusionOptions(config);
+        if (fusesViews(config.restorer)) fusion = fusionOptions(config);
         return makeLinearColourRestorer(std::move(inner), fusion, colour, std::move(stages));
     }
     if (config.rgbTransfer == "linear")

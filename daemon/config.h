@@ -70,6 +70,8 @@ float searchRangeForMinDepth(const StereoRig& rig, double minDepth);
 std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorInfo& sensor);
 // Whether the named restorer runs a network (and so has a --model, and runs on CUDA).
 bool isLearnedRestorer(const std::string& restorer);
+// The fused-* restorers: they average the warped view into the primary (isp/fusion.h) first.
+bool fusesViews(const std::string& restorer);
 // The shipped weights for a learned restorer and the domain of the samples (linear raw or
 // the paper's sRGB mosaics), from modelDirectory().
 std::string defaultModel(const std::string& restorer, bool linearRaw);

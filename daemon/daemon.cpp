@@ -41,7 +41,7 @@ const LiveKey kLiveKeys[] = {
     {"precision", Rebuilds::Restorer, [](Config c, Sensor) { return c.precision; }},
     {"self-ensemble", Rebuilds::Restorer, [](Config c, Sensor) { return std::to_string(c.selfEnsemble); }},
     {"fusion-tolerance", Rebuilds::Restorer,
-     [](Config c, Sensor) { return c.restorer.rfind("fused-", 0) == 0 ? fusionTolerancesText(fusionOptions(c)) : c.fusionTolerance; }},
+     [](Config c, Sensor) { return fusesViews(c.restorer) ? fusionTolerancesText(fusionOptions(c)) : c.fusionTolerance; }},
     {"white-balance", Rebuilds::Restorer, [](Config c, Sensor) { return c.whiteBalance; }},
     {"awb-model", Rebuilds::Restorer, [](Config c, Sensor) { return c.awbModel; }},
     {"awb-period", Rebuilds::Restorer, [](Config c, Sensor) { return std::to_string(c.awbPeriod); }},

@@ -29,6 +29,17 @@ using models::DemosaicNet;
 
 namespace {
 
+// Both views noised from one stream (the primary first), the secondary as a warped view valid
+// on the left half only, so that the validity plane differs across the frame.
+WarpedView noisedHalfValidView(cv::Mat& primary, cv::Mat secondary, const NoiseParams& noise, uint64_t seed) {
+    std::mt19937_64 rng(seed);
+    addNoise(primary, noise, rng);
+    addNoise(secondary, noise, rng);
+    cv::Mat valid = cv::Mat::zeros(primary.size(), CV_8UC1);
+    valid(cv::Rect(0, 0, primary.cols / 2, primary.rows)).setTo(255);
+    return alignedView(secondary, valid);
+}
+
 std::vector<float> uniformInput(int planes, int h, int w, uint64_t seed) {
     std::mt19937_64 rng(seed);
     std::uniform_real_distribution<float> uniform(0.f, 1.f);
@@ -257,15 +268,9 @@ TEST(LearnedStereoRestorer, StartsAsTheFusedRestorerFromASingleViewUNet) {
     const BayerFormat rggb(BayerFormat::Order::RGGB, 16);
     const cv::Mat left = randomTexture(64, 48, 3, 2.0);
     const cv::Mat right = randomTexture(64, 48, 4, 2.0);  // another picture: the fusion refuses most of it
-    cv::Mat primary = mosaicFromRgb(left, rggb), secondary = mosaicFromRgb(right, rggb);
-    std::mt19937_64 rng(5);
+    cv::Mat primary = mosaicFromRgb(left, rggb);
     const NoiseParams noise = NoiseCondition::photons(30).paramsFor(0.4);
-    addNoise(primary, noise, rng);
-    addNoise(secondary, noise, rng);
-    // Valid on the left half only, so that the validity plane differs across the frame.
-    cv::Mat valid = cv::Mat::zeros(primary.size(), CV_8UC1);
-    valid(cv::Rect(0, 0, primary.cols / 2, primary.rows)).setTo(255);
-    const WarpedView warped = alignedView(secondary, valid);
+    const WarpedView warped = noisedHalfValidView(primary, mosaicFromRgb(right, rggb), noise, 5);
 
     auto fused = makeLearnedRestorer(LearnedKind::Fused, (dir / "single.sispnet").string(), "cpu", 1);
     auto learned = makeLearnedRestorer(LearnedKind::FusedStereo, (dir / "stereo.sispnet").string(), "cpu", 1);
@@ -303,14 +308,8 @@ TEST(PackedUNet, APaperStereoUNetStartsAsItsSingleViewNetwork) {
     stereo.save((dir / "stereo.sispnet").string());
     const BayerFormat rggb(BayerFormat::Order::RGGB, 16);
     cv::Mat primary = mosaicFromRgb(randomTexture(64, 48, 5, 2.0), rggb);
-    cv::Mat secondary = mosaicFromRgb(randomTexture(64, 48, 6, 2.0), rggb);
-    std::mt19937_64 rng(6);
     const NoiseParams noise = NoiseCondition::photons(30).paramsFor(0.4);
-    addNoise(primary, noise, rng);
-    addNoise(secondary, noise, rng);
-    cv::Mat valid = cv::Mat::zeros(primary.size(), CV_8UC1);
-    valid(cv::Rect(0, 0, primary.cols / 2, primary.rows)).setTo(255);
-    const WarpedView warped = alignedView(secondary, valid);
+    const WarpedView warped = noisedHalfValidView(primary, mosaicFromRgb(randomTexture(64, 48, 6, 2.0), rggb), noise, 6);
     auto paper = makeLearnedRestorer(LearnedKind::Stereo, (dir / "stereo.sispnet").string(), "cpu", 1);
     auto alone = makeLearnedRestorer(LearnedKind::Single, (dir / "single.sispnet").string(), "cpu", 1);
     EXPECT_TRUE(paper->usesSecondary());
@@ -331,14 +330,9 @@ TEST(LearnedStereoRestorer, RestoresLinearRawAsTheFusedPathDoesFromALinearUNet) 
     stereo.save((dir / "stereo.sispnet").string());
     const BayerFormat rggb(BayerFormat::Order::RGGB, 16);
     cv::Mat primary = mosaicFromRgb(randomTexture(64, 48, 3, 2.0) * 0.3, rggb);
-    cv::Mat secondary = primary.clone();  // the same scene: the fusion takes it where valid
-    std::mt19937_64 rng(6);
     const NoiseParams noise{2e-3, 1e-5};
-    addNoise(primary, noise, rng);
-    addNoise(secondary, noise, rng);
-    cv::Mat valid = cv::Mat::zeros(primary.size(), CV_8UC1);
-    valid(cv::Rect(0, 0, primary.cols / 2, primary.rows)).setTo(255);
-    const WarpedView warped = alignedView(secondary, valid);
+    // The same scene: the fusion takes it where valid.
+    const WarpedView warped = noisedHalfValidView(primary, primary.clone(), noise, 6);
     auto alone = makeLearnedRestorer(LearnedKind::Single, (dir / "single.sispnet").string(), "cpu", 1);
     auto learned = makeLearnedRestorer(LearnedKind::FusedStereo, (dir / "stereo.sispnet").string(), "cpu", 1);
     ASSERT_EQ(learned->domain(), Restorer::Domain::LinearRaw);

@@ -188,11 +188,11 @@ std::string jsonNumber(double value) {
     return text;
 }
 
-// A learned restorer as the options ask for it: alone, or in a geometric self-ensemble.
 // The fusion before the network in `weights`: the one asked for, else the network's own.
 FusionOptions fusionFor(const EvalOptions& options, const std::string& weights) {
     return options.fusion ? *options.fusion : networkFusionOptions(weights);
 }
+// A learned restorer as the options ask for it: alone, or in a geometric self-ensemble.
 std::unique_ptr<Restorer> learnedRestorer(const EvalOptions& options, LearnedKind kind, const std::string& weights) {
     return makeSelfEnsembleRestorer(
         makeLearnedRestorer(kind, weights, options.device, options.threads, fusionFor(options, weights), options.precision),
@@ -256,6 +256,8 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
                 restorerNote(options).c_str(), lensNote.c_str(), noiseNote);
     std::optional<TunedLensShading> lens;
     if (!options.lens.empty()) lens = lensOfTuning(options.lens);
+    // The single network's own fusion, as the daemon takes it (or the one asked for).
+    const FusionOptions singleFusion = fusionFor(options, options.singleWeights);
     // The fusion is told the secondary camera's own noise, as the daemon is, unless asked not to.
     const bool tellSecondaryNoise = options.secondaryNoiseKnown && options.secondaryNoise != 1;
     // The automatic white balance only for the rows that use it.
@@ -292,7 +294,6 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
         // White balance, the network domain, restore, back to linear, colour, gamma, tone.
         // A second view is fused in the raw linear domain, where the noise model holds (fusing
         // the gamma-encoded views gained nothing, NOTES.md); the fusion is then balanced and encoded.
-        const FusionOptions singleFusion = fusionFor(options, options.singleWeights);
         auto develop = [&](Restorer& restorer, const cv::Mat& primary, const WarpedView* warped, const NoiseParams& noise,
                            const std::array<double, 3>& wb) {
             return cameraToDisplay(restoreLinearRaw(restorer, primary, warped, format, noise, wb, singleFusion),
