@@ -12,7 +12,7 @@
 #include <spdlog/spdlog.h>
 
 #include "isp/calibration_file.h"
-#include "isp/metrics.h"
+#include "isp/rgb8.h"
 #include "replay/recording.h"
 
 namespace stereoisp {

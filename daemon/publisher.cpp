@@ -9,7 +9,7 @@
 
 #include <opencv2/core.hpp>
 
-#include "isp/metrics.h"
+#include "isp/rgb8.h"
 #include "proto/image_message.h"
 #include "stereoisp/v1/messages.pb.h"
 

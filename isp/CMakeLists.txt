@@ -10,10 +10,7 @@ add_library(stereoisp_isp STATIC
   restorer.cpp
   self_ensemble.cpp
   fusion.cpp
-  metrics.cpp
-  synthesis.cpp
   network_input.cpp
-  training_data.cpp
   classic.cpp
   stereo_rig.cpp
   calibration_file.cpp

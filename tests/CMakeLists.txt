@@ -17,7 +17,7 @@ stereoisp_test(test_isp test_bayer_format.cpp test_mosaic.cpp test_noise.cpp tes
   test_matcher.cpp test_metrics.cpp test_fusion.cpp test_restorer.cpp test_rectification.cpp test_colour.cpp
   test_white_balance.cpp test_self_ensemble.cpp test_lens_shading.cpp test_defective_pixels.cpp
   test_auto_exposure.cpp test_colour_tuning.cpp)
-target_link_libraries(test_isp PRIVATE stereoisp_isp)
+target_link_libraries(test_isp PRIVATE stereoisp_isp stereoisp_offline)
 
 stereoisp_test(test_replay test_recording.cpp test_replay_source.cpp test_datasets.cpp test_isolated_call.cpp)
 target_link_libraries(test_replay PRIVATE stereoisp_replay stereoisp_datasets stereoisp_common ZLIB::ZLIB)
@@ -31,7 +31,7 @@ target_link_libraries(test_capture PRIVATE stereoisp_daemon opencv_imgcodecs)
 find_package(TIFF REQUIRED)
 stereoisp_test(test_end_to_end test_end_to_end.cpp test_record.cpp test_import.cpp test_bench.cpp dng_writer.cpp
   test_viewer.cpp)
-target_link_libraries(test_end_to_end PRIVATE stereoisp_replay stereoisp_isp stereoisp_datasets stereoisp_viewer opencv_imgcodecs opencv_calib3d
+target_link_libraries(test_end_to_end PRIVATE stereoisp_replay stereoisp_isp stereoisp_offline stereoisp_datasets stereoisp_viewer opencv_imgcodecs opencv_calib3d
   opencv_aruco TIFF::TIFF PkgConfig::HTTPLIB)
 target_compile_definitions(test_end_to_end PRIVATE
   STEREOISPD_PATH="$<TARGET_FILE:stereoispd>" STEREOISP_PATH="$<TARGET_FILE:stereoisp>"
@@ -42,7 +42,7 @@ target_compile_definitions(test_end_to_end PRIVATE
 add_dependencies(test_end_to_end stereoispd stereoisp)
 
 stereoisp_test(test_models test_models.cpp test_packed_unet.cpp)
-target_link_libraries(test_models PRIVATE stereoisp_models stereoisp_learned stereoisp_isp stereoisp_replay)
+target_link_libraries(test_models PRIVATE stereoisp_models stereoisp_learned stereoisp_isp stereoisp_offline stereoisp_replay)
 # test_packed_unet reaches into the network's layers (zeroes the head), so it sees LibTorch.
 find_package(Torch REQUIRED)
 target_link_libraries(test_models PRIVATE ${TORCH_LIBRARIES})

@@ -4,8 +4,8 @@
 
 #include <random>
 
-#include "isp/synthesis.h"
 #include "isp/warp.h"
+#include "offline/synthesis.h"
 #include "test_images.h"
 
 namespace stereoisp::fixtures {

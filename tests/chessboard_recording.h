@@ -11,7 +11,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "isp/mosaic.h"
-#include "isp/synthesis.h"
+#include "offline/synthesis.h"
 #include "replay/recorder.h"
 
 namespace stereoisp::fixtures {

@@ -5,12 +5,12 @@
 #include <gtest/gtest.h>
 
 #include "isp/colour.h"
-#include "isp/metrics.h"
 #include "isp/mosaic.h"
 #include "isp/noise.h"
 #include "isp/restorer.h"
-#include "isp/synthesis.h"
 #include "isp/white_balance.h"
+#include "offline/metrics.h"
+#include "offline/synthesis.h"
 #include "test_images.h"
 
 using namespace stereoisp;

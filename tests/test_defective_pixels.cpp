@@ -9,9 +9,9 @@
 
 #include "isp/defective_pixels.h"
 #include "isp/demosaic.h"
-#include "isp/metrics.h"
 #include "isp/mosaic.h"
 #include "isp/noise.h"
+#include "offline/metrics.h"
 #include "test_images.h"
 
 using namespace stereoisp;

@@ -1,8 +1,8 @@
 #include <gtest/gtest.h>
 
 #include "isp/demosaic.h"
-#include "isp/metrics.h"
 #include "isp/mosaic.h"
+#include "offline/metrics.h"
 #include "test_images.h"
 
 using namespace stereoisp;

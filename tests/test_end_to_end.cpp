@@ -12,12 +12,12 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "isp/demosaic.h"
-#include "isp/metrics.h"
 #include "isp/calibration_file.h"
+#include "isp/demosaic.h"
 #include "isp/mosaic.h"
 #include "isp/noise.h"
 #include "notify_listener.h"
+#include "offline/metrics.h"
 #include "process.h"
 #include "recording_fixture.h"
 #include "replay/recorder.h"

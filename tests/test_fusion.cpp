@@ -6,7 +6,7 @@
 #include "isp/fusion.h"
 #include "isp/mosaic.h"
 #include "isp/network_input.h"
-#include "isp/synthesis.h"
+#include "offline/synthesis.h"
 #include "test_images.h"
 
 using namespace stereoisp;

@@ -9,11 +9,11 @@
 
 #include "isp/colour.h"
 #include "isp/lens_shading.h"
-#include "isp/metrics.h"
 #include "isp/mosaic.h"
 #include "isp/noise.h"
 #include "isp/restorer.h"
 #include "isp/warp.h"
+#include "offline/metrics.h"
 #include "temp_dir.h"
 #include "test_images.h"
 #include "vignette.h"

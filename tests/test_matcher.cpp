@@ -1,9 +1,9 @@
 #include <gtest/gtest.h>
 
-#include "isp/metrics.h"
 #include "isp/mosaic.h"
 #include "isp/stereo_matcher.h"
-#include "isp/synthesis.h"
+#include "offline/metrics.h"
+#include "offline/synthesis.h"
 #include "test_images.h"
 
 using namespace stereoisp;

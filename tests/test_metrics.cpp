@@ -2,7 +2,7 @@
 
 #include <gtest/gtest.h>
 
-#include "isp/metrics.h"
+#include "offline/metrics.h"
 #include "test_images.h"
 
 using namespace stereoisp;

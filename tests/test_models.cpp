@@ -6,12 +6,12 @@
 
 #include <gtest/gtest.h>
 
-#include "isp/metrics.h"
 #include "isp/network_input.h"
-#include "isp/training_data.h"
 #include "learned/learned_restorer.h"
 #include "models/demosaicnet.h"
 #include "models/trainer.h"
+#include "offline/metrics.h"
+#include "offline/training_data.h"
 #include "recording_fixture.h"
 #include "test_images.h"
 

@@ -6,7 +6,7 @@
 
 #include "isp/noise.h"
 #include "isp/raw_pair.h"
-#include "isp/synthesis.h"
+#include "offline/synthesis.h"
 #include "test_images.h"
 
 using namespace stereoisp;

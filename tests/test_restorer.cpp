@@ -1,9 +1,9 @@
 #include <gtest/gtest.h>
 
 #include "aligned_pair.h"
-#include "isp/metrics.h"
 #include "isp/mosaic.h"
 #include "isp/restorer.h"
+#include "offline/metrics.h"
 
 using namespace stereoisp;
 using stereoisp::fixtures::AlignedPair;

@@ -10,7 +10,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "clients/viewer.h"
-#include "isp/metrics.h"
+#include "offline/metrics.h"
 #include "process.h"
 #include "temp_dir.h"
 #include "webdriver.h"

@@ -20,11 +20,11 @@
 #include "daemon/config.h"
 #include "daemon/pipeline.h"
 #include "datasets/stereo_dataset.h"
-#include "isp/metrics.h"
 #include "isp/mosaic.h"
 #include "isp/noise.h"
 #include "models/demosaicnet.h"
 #include "models/trainer.h"
+#include "offline/metrics.h"
 #include "replay/recorder.h"
 #include "replay/replay_source.h"
 

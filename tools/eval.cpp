@@ -17,20 +17,20 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "daemon/config.h"
 #include "datasets/stereo_dataset.h"
-#include "isp/classic.h"
-#include "isp/demosaic.h"
 #include "isp/calibration_file.h"
+#include "isp/classic.h"
 #include "isp/colour.h"
 #include "isp/colour_tuning.h"
+#include "isp/demosaic.h"
 #include "isp/lens_shading.h"
-#include "isp/metrics.h"
 #include "isp/rectification.h"
 #include "isp/self_ensemble.h"
-#include "isp/synthesis.h"
 #include "isp/white_balance.h"
-#include "daemon/config.h"
 #include "learned/learned_restorer.h"
+#include "offline/metrics.h"
+#include "offline/synthesis.h"
 
 namespace fs = std::filesystem;
 

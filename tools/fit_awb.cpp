@@ -15,9 +15,9 @@
 #include "isp/colour_tuning.h"
 #include "isp/mosaic.h"
 #include "isp/noise.h"
-#include "isp/synthesis.h"
 #include "isp/white_balance.h"
 #include "models/chroma_filter_fit.h"
+#include "offline/synthesis.h"
 #include "tools/training_set.h"
 
 namespace stereoisp {

@@ -8,12 +8,12 @@
 #include <random>
 
 #include "datasets/stereo_dataset.h"
-#include "isp/metrics.h"
 #include "isp/calibration_file.h"
 #include "isp/colour_tuning.h"
 #include "isp/lens_shading.h"
 #include "isp/mosaic.h"
-#include "isp/synthesis.h"
+#include "offline/metrics.h"
+#include "offline/synthesis.h"
 #include "proto/image_message.h"
 #include "replay/recording.h"
 

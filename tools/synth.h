@@ -5,7 +5,7 @@
 
 #include "isp/bayer_format.h"
 #include "isp/noise.h"
-#include "isp/synthesis.h"
+#include "offline/synthesis.h"
 
 namespace stereoisp {
 

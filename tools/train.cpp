@@ -21,10 +21,10 @@
 #include "datasets/stereo_dataset.h"
 #include "isp/colour.h"
 #include "isp/fusion.h"
-#include "isp/metrics.h"
-#include "isp/synthesis.h"
-#include "isp/training_data.h"
 #include "models/trainer.h"
+#include "offline/metrics.h"
+#include "offline/synthesis.h"
+#include "offline/training_data.h"
 
 namespace fs = std::filesystem;
 

@@ -7,7 +7,7 @@
 
 #include <opencv2/core.hpp>
 
-#include "isp/training_data.h"
+#include "offline/training_data.h"
 
 namespace stereoisp {
 

@@ -1,16 +1,14 @@
 #pragma once
-// Quality measures exactly as PROTOCOL.md (v1) defines them.
+// Quality measures exactly as PROTOCOL.md (v1) defines them: offline (eval, train, tests), never
+// linked by the daemon.
 
 #include <opencv2/core.hpp>
+
+#include "isp/rgb8.h"  // the quantisation every score applies
 
 namespace stereoisp {
 
 constexpr int kPsnrBorder = 8;
-
-// 8-bit view of an RGB float image: round(clip(x, 0, 1) * 255), CV_8UC3.
-cv::Mat toRgb8(const cv::Mat& rgbFloat);
-// CV_8UC3 -> CV_32FC3 in [0, 1].
-cv::Mat toRgbFloat(const cv::Mat& rgb8);
 
 // PSNR (dB, MAX 255) over all channels and pixels except `border` pixels on each side.
 // `output` is CV_32FC3 (quantised to 8 bits first) or CV_8UC3; `truth` is CV_8UC3.

@@ -1,4 +1,4 @@
-#include "isp/synthesis.h"
+#include "offline/synthesis.h"
 
 #include "isp/rectification.h"
 

@@ -1,4 +1,4 @@
-#include "isp/training_data.h"
+#include "offline/training_data.h"
 
 #include <cmath>
 #include <cstdio>
@@ -6,12 +6,12 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "isp/mosaic.h"
 #include "isp/fusion.h"
+#include "isp/mosaic.h"
 #include "isp/restorer.h"
 #include "isp/stereo_matcher.h"
-#include "isp/synthesis.h"
 #include "isp/warp.h"
+#include "offline/synthesis.h"
 
 namespace stereoisp {
 namespace {

@@ -1,24 +1,10 @@
-#include "isp/metrics.h"
+#include "offline/metrics.h"
 
 #include <cmath>
 
 #include <opencv2/imgproc.hpp>
 
 namespace stereoisp {
-
-cv::Mat toRgb8(const cv::Mat& rgbFloat) {
-    CV_Assert(rgbFloat.type() == CV_32FC3);
-    cv::Mat out;
-    rgbFloat.convertTo(out, CV_8UC3, 255.0);  // saturate_cast rounds and clips
-    return out;
-}
-
-cv::Mat toRgbFloat(const cv::Mat& rgb8) {
-    CV_Assert(rgb8.type() == CV_8UC3);
-    cv::Mat out;
-    rgb8.convertTo(out, CV_32FC3, 1.0 / 255.0);
-    return out;
-}
 
 static cv::Mat inner(const cv::Mat& image, int border) {
     CV_Assert(image.cols > 2 * border && image.rows > 2 * border);
