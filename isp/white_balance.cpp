@@ -111,6 +111,13 @@ std::array<cv::Mat, 2> chromaHistograms(const std::vector<float>& redChroma, con
 
 }  // namespace
 
+double lightAngleDegrees(const std::array<double, 3>& gains, const std::array<double, 3>& trueGains) {
+    const cv::Vec3d light(1 / gains[0], 1 / gains[1], 1 / gains[2]);
+    const cv::Vec3d truth(1 / trueGains[0], 1 / trueGains[1], 1 / trueGains[2]);
+    const double c = light.dot(truth) / (cv::norm(light) * cv::norm(truth));
+    return std::acos(std::clamp(c, -1.0, 1.0)) * 180 / CV_PI;
+}
+
 WhiteBalanceCues measureWhiteBalanceCues(const cv::Mat& mosaic, const BayerFormat& format, const ChromaGrid& grid) {
     WhiteBalanceCues cues;
     const cv::Mat binned = binnedCameraRgb(mosaic, format);

@@ -69,6 +69,10 @@ struct ChromaFilter {
 };
 
 // log gains = weights * [cues, 1], clamped to the range the fit saw (widened by its margin).
+// The angle, in degrees, between the lights two sets of white-balance gains (camera R, G, B;
+// any common scale) imply: the usual error of an illuminant estimate.
+double lightAngleDegrees(const std::array<double, 3>& gains, const std::array<double, 3>& trueGains);
+
 class WhiteBalanceModel {
 public:
     using Weights = cv::Matx<double, 2, WhiteBalanceCues::kValues + 1>;

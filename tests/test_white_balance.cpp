@@ -58,6 +58,15 @@ TEST(WhiteBalance, ClippedAndBlackPixelsSayNothing) {
     for (double v : dark.values) EXPECT_EQ(v, 0.0) << "too dark to tell: grey";
 }
 
+TEST(WhiteBalance, TheLightErrorIsTheAngleBetweenTheLightsTheGainsImply) {
+    // Gains (1, 1, 2) imply the light (1, 1, 0.5): 15.79 degrees from a grey one.
+    EXPECT_NEAR(lightAngleDegrees({1, 1, 2}, {1, 1, 1}), 15.79, 0.01);
+    // A common scale (the exposure) is not an error of the light, and the angle is symmetric.
+    EXPECT_NEAR(lightAngleDegrees({4, 2, 3}, {2, 1, 1.5}), 0, 1e-6);
+    EXPECT_NEAR(lightAngleDegrees({2, 1, 1.6}, {2.2, 1, 1.5}), lightAngleDegrees({2.2, 1, 1.5}, {2, 1, 1.6}), 1e-9);
+    EXPECT_GT(lightAngleDegrees({2, 1, 1.6}, {2.2, 1, 1.5}), 1);
+}
+
 TEST(WhiteBalance, ModelClampsToItsRangeOfLights) {
     const BayerFormat format(BayerFormat::Order::RGGB, 12);
     const WhiteBalanceModel model(cueWeights(0), {std::log(1.8), std::log(1.4)}, {std::log(2.5), std::log(2.0)});

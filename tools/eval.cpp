@@ -267,6 +267,7 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
         awb = WhiteBalanceModel::load(options.whiteBalanceModel.empty() ? whiteBalanceModelPath() : options.whiteBalanceModel);
     std::map<std::string, std::vector<double>> psnr;
     std::vector<double> deltaE, deltaETrue;  // stereo-est-awb, and stereo-est for reference
+    std::vector<double> lightError;          // of the automatic white balance, degrees
     std::vector<std::string> names;
     for (std::size_t i = 0; i < scenes.size(); ++i) {
         const Scene& scene = scenes[i];
@@ -332,6 +333,7 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
             // would otherwise pull the estimate).
             const auto wb = awb->estimate(lensGains.empty() ? draw.raw.primary : cv::Mat(draw.raw.primary.mul(lensGains)), format);
             estimated = {wb[0] * gains[1], gains[1], wb[2] * gains[1]};
+            lightError.push_back(lightAngleDegrees(estimated, gains));
         }
         if (wants("single-awb")) score("single-awb", develop(*single, draw.raw.primary, nullptr, draw.raw.noise, estimated));
         if (wants("stereo-est") || wants("stereo-est-awb") || wants("learned-stereo-est")) {
@@ -371,19 +373,24 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
         if (stereo && std::isfinite(limit) && limit > 0) std::printf(" %.2f |\n", (value - single_) / limit);
         else std::printf(" |\n");
     }
-    if (!deltaE.empty()) std::printf("\nmean CIEDE2000 of stereo-est-awb: %.2f\n", mean(deltaE));
+    if (!lightError.empty())
+        std::printf("\nmean angular error of the automatic white balance's light (camera RGB): %.2f degrees\n",
+                    mean(lightError));
+    if (!deltaE.empty()) std::printf("%smean CIEDE2000 of stereo-est-awb: %.2f\n", lightError.empty() ? "\n" : "", mean(deltaE));
     if (!deltaETrue.empty())
         std::printf("%smean CIEDE2000 of stereo-est (true white balance, for reference): %.2f\n", deltaE.empty() ? "\n" : "",
                     mean(deltaETrue));
     std::printf("\nper image PSNR dB:\n| image |");
     for (const auto& row : rows) std::printf(" %s |", row.c_str());
-    std::printf("%s\n|---|", deltaE.empty() ? "" : " deltaE |");
-    for (std::size_t r = 0; r < rows.size() + (deltaE.empty() ? 0 : 1); ++r) std::printf("---|");
+    std::printf("%s%s\n|---|", deltaE.empty() ? "" : " deltaE |", lightError.empty() ? "" : " light error deg |");
+    for (std::size_t r = 0; r < rows.size() + (deltaE.empty() ? 0 : 1) + (lightError.empty() ? 0 : 1); ++r)
+        std::printf("---|");
     std::printf("\n");
     for (std::size_t i = 0; i < names.size(); ++i) {
         std::printf("| %s |", names[i].c_str());
         for (const auto& row : rows) std::printf(" %.2f |", psnr[row][i]);
         if (!deltaE.empty()) std::printf(" %.2f |", deltaE[i]);
+        if (!lightError.empty()) std::printf(" %.2f |", lightError[i]);
         std::printf("\n");
     }
     return 0;

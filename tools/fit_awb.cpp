@@ -30,13 +30,9 @@ struct Example {
     bool heldOut = false;
 };
 
-// The angle between the light the gains imply and the true one, in camera RGB (the usual
-// illuminant-estimation error).
+// The angle between the light the gains imply and the true one, in camera RGB.
 double angularErrorDegrees(const std::array<double, 3>& gains, const cv::Vec2d& trueLogGains) {
-    const cv::Vec3d estimated(1 / gains[0], 1, 1 / gains[2]);
-    const cv::Vec3d truth(std::exp(-trueLogGains[0]), 1, std::exp(-trueLogGains[1]));
-    const double c = estimated.dot(truth) / (cv::norm(estimated) * cv::norm(truth));
-    return std::acos(std::clamp(c, -1.0, 1.0)) * 180 / CV_PI;
+    return lightAngleDegrees(gains, {std::exp(trueLogGains[0]), 1, std::exp(trueLogGains[1])});
 }
 
 struct ErrorSummary {
