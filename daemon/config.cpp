@@ -83,9 +83,10 @@ CommandLine daemonCommandLine() {
                            "else fp32), fp32 or bf16"},
         {"self-ensemble", "N", "learned restorers: restore N transposed / flipped copies and average them (1 default, 2, 4, "
                                "8): N times the restore's compute, for replay and offline use (with --model quality)"},
-        {"fusion-tolerance", "T,F,L", "the fusion's agreement tests, in standard deviations of the noise: measured disparity, "
-                                      "filled disparity, low-pass (default: the model's own; 3,1.5,2, the quality networks "
-                                      "1.5,0.75,1)"},
+        {"fusion-tolerance", "T,F,L[,PT,PF,PL]", "the fusion's agreement tests, in standard deviations of the noise: "
+                                                 "measured disparity, filled disparity, low-pass (default: the model's own; "
+                                                 "3,1.5,2, the quality networks 1.5,0.75,1), then optionally the same three "
+                                                 "of the tests on the four CFA planes pooled (default 4,2,2.5)"},
         {"threads", "N", "worker threads for parallel loops (default 2)"},
         {"drop", "POLICY", "when a stage falls behind: auto (drop oldest for live sources only), never, oldest"},
         {"wait-subscribers", "N", "hold the source until N subscribers joined (default 0)"},
@@ -177,7 +178,7 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
     if (!config.fusionTolerance.empty()) {
         if (!parseFusionTolerances(config.fusionTolerance))
             throw cli.error("fusion-tolerance", "--fusion-tolerance is three numbers above zero (measured, filled, low-pass), "
-                                                "got '" + config.fusionTolerance + "'");
+                                                "or six (then the pooled tests' three), got '" + config.fusionTolerance + "'");
         if (!fusesViews(config.restorer))
             throw cli.error("fusion-tolerance", "--fusion-tolerance: restorer " + config.restorer + " does not fuse the views; "
                                                 "the fused-* restorers do");
@@ -277,8 +278,8 @@ constexpr const char* kSrgbMosaicModel = "realtime_u3w16.sispnet";
 constexpr const char* kLinearRawModel = "realtime_u3w16_linear.sispnet";
 constexpr const char* kQualityModel = "quality_u4w32.sispnet";  // --model quality: replay and offline
 constexpr const char* kQualityLinearModel = "quality_u4w32_linear.sispnet";
-// The quality networks' fusion tests, chosen on the train split (NOTES.md, session 22).
-constexpr const char* kQualityFusionTolerance = "1.5,0.75,1";
+// The quality networks' fusion tests, chosen on the train split (NOTES.md, sessions 22 and 24).
+constexpr const char* kQualityFusionTolerance = "2,1,1.5";
 constexpr const char* kFusedStereoModel = "fused_stereo_u3w16.sispnet";  // fused-stereonet
 constexpr const char* kFusedStereoLinearModel = "fused_stereo_u3w16_linear.sispnet";
 
@@ -338,7 +339,7 @@ FusionOptions networkFusionOptions(const std::string& modelFile) {
 FusionOptions fusionOptions(const DaemonConfig& config) {
     if (!config.fusionTolerance.empty()) {
         const std::optional<FusionOptions> options = parseFusionTolerances(config.fusionTolerance);
-        if (!options) throw UsageError("--fusion-tolerance is three numbers above zero, got '" + config.fusionTolerance + "'");
+        if (!options) throw UsageError("--fusion-tolerance is three or six numbers above zero, got '" + config.fusionTolerance + "'");
         return *options;
     }
     if (!isLearnedRestorer(config.restorer)) return {};

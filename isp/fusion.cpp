@@ -1,8 +1,11 @@
 #include "isp/fusion.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <vector>
 
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
@@ -84,9 +87,11 @@ cv::Mat levelOnPrimary(const cv::Mat& warped, const cv::Mat& warpedLevel, const 
     return levelled;
 }
 
-// The agreement bounds of mergeByWindow, as multiples of the valid share of the window.
+// The agreement bounds of mergeByWindow, as multiples of the valid share of the window, and the
+// statistics' spread where the views agree (so that a margin reads in standard deviations).
 struct MergeBounds {
     float filled, measuredExtra, coarse;
+    float sigmaFine, sigmaCoarse;
 };
 
 // The noise of each camera at a level x: a x + b (+ half the quantisation step's variance, so
@@ -98,42 +103,56 @@ struct LevelNoise {
 // One row of the merge. Branch-free on restrict pointers, so that it vectorises (the loop with
 // branches was an eighth of the fusion's time). Cameras of equal noise average with equal
 // weights; `Unequal` weighs each view by the inverse of its camera's variance at the level.
+// `pooled` is the pooled tests' margin in standard deviations; `rampScale` 1 / (2 rampWidth),
+// or 0 for all-or-nothing.
 template <bool Unequal>
 void mergeRow(int width, const float* __restrict pm, const float* __restrict ps, const float* __restrict ok,
               const float* __restrict e, const float* __restrict ec, const float* __restrict share,
-              const float* __restrict warpScale, const float* __restrict measured, const float* __restrict level,
-              MergeBounds bounds, LevelNoise noise, float* __restrict out, float* __restrict count) {
+              const float* __restrict pooled, const float* __restrict warpScale, const float* __restrict measured,
+              const float* __restrict level, MergeBounds bounds, LevelNoise noise, float rampScale, float* __restrict out,
+              float* __restrict count) {
     for (int u = 0; u < width; ++u) {
         const float bound = bounds.filled + measured[u] * bounds.measuredExtra;  // measured is 0 or 1
-        // Every test as a margin that must not be negative (valid is 0 or 1, and a share of
+        // The sample and most of its window must be valid (valid is 0 or 1, and a share of
         // (2r+1)^2 samples is never exactly 1/2).
         const float a = ok[u] - 0.5f, b = share[u] - 0.5f;
-        const float c = bound * share[u] - e[u], d = bounds.coarse * share[u] - ec[u];
-        const float ab = a < b ? a : b, cd = c < d ? c : d;
-        const float agree = (ab < cd ? ab : cd) >= 0.f ? 1.f : 0.f;
+        const float valid = (a < b ? a : b) >= 0.f ? 1.f : 0.f;
+        // Each test's margin in standard deviations of its statistic; the smallest decides.
+        const float windowShare = share[u] > 0.01f ? share[u] : 0.01f;
+        const float fine = (bound * share[u] - e[u]) / (windowShare * bounds.sigmaFine);
+        const float coarse = (bounds.coarse * share[u] - ec[u]) / (windowShare * bounds.sigmaCoarse);
+        const float planeMargin = fine < coarse ? fine : coarse;
+        const float margin = planeMargin < pooled[u] ? planeMargin : pooled[u];
+        float weight = rampScale > 0.f ? 0.5f + margin * rampScale : (margin >= 0.f ? 1.f : 0.f);
+        weight = valid * (weight < 0.f ? 0.f : (weight > 1.f ? 1.f : weight));
+        // The warped view's share h of the average, and its noise variance relative to the
+        // primary's: the average's variance is (1 - h)^2 + h^2 rel of the primary's, `views` its inverse.
+        float h, rel;
         if constexpr (Unequal) {
             // Weighted by the cameras' variances, not the interpolation's: a warped sample made
-            // less noisy by interpolation is also softer (as for the agreement test). The
-            // average's variance is (1 - w)^2 var_p + w^2 scale var_s, `views` its ratio to var_p.
+            // less noisy by interpolation is also softer (as for the agreement test).
             const float x = level[u] > 0.f ? level[u] : 0.f;
             const float vp = noise.aPrimary * x + noise.bPrimary, vs = noise.aSecondary * x + noise.bSecondary;
-            const float w = vp / (vp + vs);
-            out[u] = pm[u] + agree * w * (ps[u] - pm[u]);
-            const float left = (1.f - w) * (1.f - w) + w * w * warpScale[u] * vs / vp;
-            count[u] = 1.f + agree * (1.f / left - 1.f);
+            h = weight * vp / (vp + vs);
+            rel = warpScale[u] * vs / vp;
         } else {
-            // Equal weights; the average's variance is (1 + scale) / 4 of one sample's, which
-            // `views` records as an equivalent number of averaged samples.
-            out[u] = pm[u] + agree * 0.5f * (ps[u] - pm[u]);
-            count[u] = 1.f + agree * (4.f / (1.f + warpScale[u]) - 1.f);
+            h = 0.5f * weight;  // equal weights
+            rel = warpScale[u];
         }
+        out[u] = pm[u] + h * (ps[u] - pm[u]);
+        count[u] = 1.f / ((1.f - h) * (1.f - h) + h * h * rel);
     }
 }
 
-void mergeByWindow(const PlanePair& in, const CameraNoise& noise, const FusionOptions& options, cv::Mat& fused,
-                   cv::Mat& views) {
+// The window statistics of one plane's agreement test (each a window mean over valid samples).
+struct PlaneAgreement {
+    cv::Mat energy;        // of the squared difference, each divided by its variance
+    cv::Mat coarseEnergy;  // the same for the difference box-filtered over lowpass x lowpass
+    cv::Mat validShare;    // the valid share of the window
+};
+
+PlaneAgreement measureAgreement(const PlanePair& in, const CameraNoise& noise, const FusionOptions& options) {
     const cv::Size testWindow(2 * options.radius + 1, 2 * options.radius + 1);
-    const double samples = static_cast<double>(testWindow.area());
     const double quantum = 1.0 / 255.0;
     // Where both views show the same scene their difference is noise of variance about
     // var_p(x) + var_s(x) per sample. (It stays so even where interpolation made the warped sample
@@ -150,31 +169,71 @@ void mergeByWindow(const PlanePair& in, const CameraNoise& noise, const FusionOp
         cv::blur(perSample.mul(in.valid), sum, window, {-1, -1}, cv::BORDER_REFLECT_101);
         return sum;
     };
+    PlaneAgreement out;
     cv::Mat z;
     cv::divide(diff.mul(diff), diffVariance, z);
-    const cv::Mat energy = windowMean(z, testWindow);
-    cv::Mat validShare;
-    cv::blur(in.valid, validShare, testWindow, {-1, -1}, cv::BORDER_REFLECT_101);
+    out.energy = windowMean(z, testWindow);
+    cv::blur(in.valid, out.validShare, testWindow, {-1, -1}, cv::BORDER_REFLECT_101);
     // Coarse structure: the difference box-filtered over k x k samples, whose noise
     // variance is 1 / k^2 of the samples' (k^2 fewer independent values in the window).
     const int k = options.lowpass;
-    cv::Mat coarseEnergy;
     if (k > 1) {
         cv::Mat coarse, zc;
         cv::blur(diff.mul(in.valid), coarse, {k, k}, {-1, -1}, cv::BORDER_REFLECT_101);
         cv::divide(coarse.mul(coarse) * (k * k), diffVariance, zc);
-        coarseEnergy = windowMean(zc, testWindow);
+        out.coarseEnergy = windowMean(zc, testWindow);
     } else {
-        coarseEnergy = cv::Mat::zeros(in.primary.size(), CV_32FC1);  // 0 <= bound * share: passes
+        out.coarseEnergy = cv::Mat::zeros(in.primary.size(), CV_32FC1);  // 0 <= bound * share: passes
     }
-    const double coarseDof = samples / std::max(1, k * k);
-    // Chi-square bounds (the window statistics are means of unit-variance terms) refuse views
-    // whose texture differs: occlusions, wrong disparity, specularities.
-    const float boundMeasured = static_cast<float>(1.0 + options.tolerance * std::sqrt(2.0 / samples));
-    const float boundFilled = static_cast<float>(1.0 + options.filledTolerance * std::sqrt(2.0 / samples));
-    const float boundCoarse =
-        k > 1 ? static_cast<float>(1.0 + options.lowpassTolerance * std::sqrt(2.0 / coarseDof)) : 1.f;
-    const float boundSpan = boundMeasured - boundFilled;
+    return out;
+}
+
+// Chi-square bounds (the window statistics are means of unit-variance terms) refuse views whose
+// texture differs: occlusions, wrong disparity, specularities. `samples`: the terms in a window.
+MergeBounds chiSquareBounds(double tolerance, double filledTolerance, double lowpassTolerance, double samples,
+                            int lowpass) {
+    const double coarseDof = samples / std::max(1, lowpass * lowpass);
+    const float measured = static_cast<float>(1.0 + tolerance * std::sqrt(2.0 / samples));
+    const float filled = static_cast<float>(1.0 + filledTolerance * std::sqrt(2.0 / samples));
+    const float coarse = lowpass > 1 ? static_cast<float>(1.0 + lowpassTolerance * std::sqrt(2.0 / coarseDof)) : 1.f;
+    return {filled, measured - filled, coarse, static_cast<float>(std::sqrt(2.0 / samples)),
+            static_cast<float>(std::sqrt(2.0 / coarseDof))};
+}
+
+int windowSamples(const FusionOptions& options) { return (2 * options.radius + 1) * (2 * options.radius + 1); }
+
+// The pooled tests' margin in standard deviations (passes where not negative), one for the four
+// planes: their window statistics summed, so four times the terms, judged by bounds of that many.
+// Where a cell's planes differ in whether their disparity was measured, the bound lies between.
+cv::Mat pooledMargin(const std::array<PlaneAgreement, kBayerPlanes>& planes, const BayerPlanes& measured,
+                     const FusionOptions& options) {
+    cv::Mat energy = planes[0].energy.clone(), coarse = planes[0].coarseEnergy.clone();
+    cv::Mat share = planes[0].validShare.clone(), measuredShare = measured[0].clone();
+    for (int p = 1; p < kBayerPlanes; ++p) {
+        energy += planes[p].energy;
+        coarse += planes[p].coarseEnergy;
+        share += planes[p].validShare;
+        measuredShare += measured[p];
+    }
+    // Sums of four means against bounds on one mean: both sides scale alike but the measured share.
+    const MergeBounds bounds = chiSquareBounds(options.pooledTolerance, options.pooledFilledTolerance,
+                                               options.pooledLowpassTolerance, kBayerPlanes * windowSamples(options),
+                                               options.lowpass);
+    cv::Mat bound = measuredShare * (bounds.measuredExtra / kBayerPlanes) + bounds.filled;
+    cv::Mat safeShare = cv::max(share, 0.04);
+    cv::Mat margin, coarseMargin;
+    cv::divide(bound.mul(share) - energy, safeShare * bounds.sigmaFine, margin);
+    cv::divide(share * bounds.coarse - coarse, safeShare * bounds.sigmaCoarse, coarseMargin);
+    cv::min(margin, coarseMargin, margin);
+    return margin;
+}
+
+void mergeByWindow(const PlanePair& in, const PlaneAgreement& agreement, const cv::Mat& pooled,
+                   const CameraNoise& noise, const FusionOptions& options, cv::Mat& fused, cv::Mat& views) {
+    const double quantum = 1.0 / 255.0;
+    const MergeBounds bounds = chiSquareBounds(options.tolerance, options.filledTolerance, options.lowpassTolerance,
+                                               windowSamples(options), options.lowpass);
+    const float rampScale = options.rampWidth > 0 ? static_cast<float>(0.5 / options.rampWidth) : 0.f;
     const int width = in.primary.cols;
     const bool unequal = noise.primary.a != noise.secondary.a || noise.primary.b != noise.secondary.b;
     const float halfQuantum = static_cast<float>(0.5 * quantum * quantum);
@@ -186,40 +245,59 @@ void mergeByWindow(const PlanePair& in, const CameraNoise& noise, const FusionOp
         const float* pm = in.primary.ptr<float>(v);
         const float* ps = in.warped.ptr<float>(v);
         const float* ok = in.valid.ptr<float>(v);
-        const float* e = energy.ptr<float>(v);
-        const float* ec = coarseEnergy.ptr<float>(v);
-        const float* share = validShare.ptr<float>(v);
+        const float* e = agreement.energy.ptr<float>(v);
+        const float* ec = agreement.coarseEnergy.ptr<float>(v);
+        const float* share = agreement.validShare.ptr<float>(v);
+        const float* pooledRow = pooled.ptr<float>(v);
         const float* warpScale = in.warpScale.ptr<float>(v);
         const float* measured = in.measured.ptr<float>(v);
         float* out = fused.ptr<float>(v);
         float* count = views.ptr<float>(v);
         const float* level = in.level.ptr<float>(v);
-        const MergeBounds bounds{boundFilled, boundSpan, boundCoarse};
         if (unequal)
-            mergeRow<true>(width, pm, ps, ok, e, ec, share, warpScale, measured, level, bounds, levelNoise, out, count);
+            mergeRow<true>(width, pm, ps, ok, e, ec, share, pooledRow, warpScale, measured, level, bounds, levelNoise, rampScale, out,
+                           count);
         else
-            mergeRow<false>(width, pm, ps, ok, e, ec, share, warpScale, measured, level, bounds, levelNoise, out, count);
+            mergeRow<false>(width, pm, ps, ok, e, ec, share, pooledRow, warpScale, measured, level, bounds, levelNoise, rampScale, out,
+                            count);
     }
 }
 
 }  // namespace
 
 std::optional<FusionOptions> parseFusionTolerances(const std::string& text) {
-    double values[3];
-    char end = 0;
-    if (std::sscanf(text.c_str(), "%lf,%lf,%lf%c", &values[0], &values[1], &values[2], &end) != 3) return std::nullopt;
-    for (double v : values)
-        if (!std::isfinite(v) || v <= 0 || v > 1000) return std::nullopt;
+    std::vector<double> values;
+    std::size_t at = 0;
+    while (at <= text.size()) {
+        const std::size_t comma = std::min(text.find(',', at), text.size());
+        const std::string field = text.substr(at, comma - at);
+        char* end = nullptr;
+        const double value = std::strtod(field.c_str(), &end);
+        if (field.empty() || *end != '\0' || !std::isfinite(value) || value <= 0 || value > 1000) return std::nullopt;
+        values.push_back(value);
+        at = comma + 1;
+    }
+    if (values.size() != 3 && values.size() != 6) return std::nullopt;
     FusionOptions options;
     options.tolerance = values[0];
     options.filledTolerance = values[1];
     options.lowpassTolerance = values[2];
+    if (values.size() == 6) {
+        options.pooledTolerance = values[3];
+        options.pooledFilledTolerance = values[4];
+        options.pooledLowpassTolerance = values[5];
+    }
     return options;
 }
 
 std::string fusionTolerancesText(const FusionOptions& options) {
-    char text[96];
-    std::snprintf(text, sizeof text, "%g,%g,%g", options.tolerance, options.filledTolerance, options.lowpassTolerance);
+    const FusionOptions defaults;
+    char text[192];
+    int n = std::snprintf(text, sizeof text, "%g,%g,%g", options.tolerance, options.filledTolerance, options.lowpassTolerance);
+    if (options.pooledTolerance != defaults.pooledTolerance || options.pooledFilledTolerance != defaults.pooledFilledTolerance ||
+        options.pooledLowpassTolerance != defaults.pooledLowpassTolerance)
+        std::snprintf(text + n, sizeof text - n, ",%g,%g,%g", options.pooledTolerance, options.pooledFilledTolerance,
+                      options.pooledLowpassTolerance);
     return text;
 }
 
@@ -248,26 +326,32 @@ FusedPlanes fuseViewPlanes(const cv::Mat& primary, const WarpedView& warped, con
     const cv::Size coarseWindow(2 * kCoarseLevelRadius + 1, 2 * kCoarseLevelRadius + 1);
     // The four planes are independent: one task each on OpenCV's pool, so the fusion uses
     // both cores when the matching stage leaves one free (44 -> 25 ms per 1280x720 frame).
-    FusedPlanes out;
-    BayerPlanes& fused = out.mosaic;
-    BayerPlanes& views = out.views;
+    std::array<cv::Mat, kBayerPlanes> levelled, primaryLevel;
+    std::array<PlaneAgreement, kBayerPlanes> agreement;
     cv::parallel_for_(cv::Range(0, kBayerPlanes), [&](const cv::Range& planes) {
         for (int p = planes.start; p < planes.end; ++p) {
-            cv::Mat primaryLevel, validShare, coarseValidShare;
-            cv::blur(m[p], primaryLevel, levelWindow, {-1, -1}, cv::BORDER_REFLECT_101);
+            cv::Mat validShare, coarseValidShare;
+            cv::blur(m[p], primaryLevel[p], levelWindow, {-1, -1}, cv::BORDER_REFLECT_101);
             cv::blur(valid[p], validShare, levelWindow, {-1, -1}, cv::BORDER_REFLECT_101);
             cv::blur(valid[p], coarseValidShare, coarseWindow, {-1, -1}, cv::BORDER_REFLECT_101);
             // Coarse first, then fine: what the wide window corrects with little noise (the
             // cameras' gain and colour, smooth lighting changes) the fine one need not. The
             // coarse levels compare the two views on the same (valid) samples.
-            cv::Mat levelled = levelOnPrimary(s[p], weightedMean(s[p], valid[p], coarseValidShare, coarseWindow),
-                                              weightedMean(m[p], valid[p], coarseValidShare, coarseWindow), cameras,
-                                              coarseWindow.area());
-            levelled = levelOnPrimary(levelled, weightedMean(levelled, valid[p], validShare, levelWindow), primaryLevel, cameras,
-                                      levelWindow.area());
-            const PlanePair pair{m[p], levelled, valid[p], primaryLevel, scale[p], measured[p]};
-            mergeByWindow(pair, cameras, options, fused[p], views[p]);
+            levelled[p] = levelOnPrimary(s[p], weightedMean(s[p], valid[p], coarseValidShare, coarseWindow),
+                                         weightedMean(m[p], valid[p], coarseValidShare, coarseWindow), cameras,
+                                         coarseWindow.area());
+            levelled[p] = levelOnPrimary(levelled[p], weightedMean(levelled[p], valid[p], validShare, levelWindow),
+                                         primaryLevel[p], cameras, levelWindow.area());
+            agreement[p] = measureAgreement({m[p], levelled[p], valid[p], primaryLevel[p], scale[p], measured[p]},
+                                            cameras, options);
         }
+    });
+    const cv::Mat pooled = pooledMargin(agreement, measured, options);
+    FusedPlanes out;
+    cv::parallel_for_(cv::Range(0, kBayerPlanes), [&](const cv::Range& planes) {
+        for (int p = planes.start; p < planes.end; ++p)
+            mergeByWindow({m[p], levelled[p], valid[p], primaryLevel[p], scale[p], measured[p]}, agreement[p], pooled,
+                          cameras, options, out.mosaic[p], out.views[p]);
     });
     return out;
 }

@@ -15,7 +15,8 @@
 
 namespace stereoisp {
 
-// The two views averaged where they agree (PROTOCOL's `oracle` by construction there):
+// The two views averaged where they agree (PROTOCOL's `oracle` by construction where they agree
+// easily; the warped view weighs less where they barely do):
 // `views` is the equivalent number of raw samples per pixel (1 where the primary stands
 // alone, up to 2.67 where averaged with a warped sample, which interpolation made less noisy;
 // less where the secondary camera is the noisier), so the noise variance of `mosaic` is the
@@ -37,10 +38,28 @@ struct FusionOptions {
     // survive the network, which removes the white noise anyway (NOTES.md, "Fusion parameters").
     int lowpass = 3;
     double lowpassTolerance = 2.0;
+    // A third pair of tests, on the four CFA planes' window statistics pooled (four times the
+    // terms, so bounds in the pooled statistic's own, halved, spread): a mismatch the planes
+    // share (a shifted edge, a moved shadow) fails it at about half the excess per sample that
+    // fails one plane's test. Looser in standard deviations than the plane tests, it refuses
+    // what they miss rather than what they already catch (chosen on train-split scenes;
+    // NOTES.md, session 24).
+    double pooledTolerance = 4.0;
+    double pooledFilledTolerance = 2.0;
+    double pooledLowpassTolerance = 2.5;
+    // The tests' verdict as a weight rather than all or nothing: a warped sample gets its full
+    // share of the average where every test passes by rampWidth standard deviations of its
+    // statistic, none where one fails by as much, linearly between (0: all or nothing). The
+    // warped view is never quite the primary's scene (interpolation, sub-pixel error, lighting),
+    // so a window that barely passes is worth less than one that passes easily (chosen on
+    // train-split scenes; NOTES.md, session 24).
+    double rampWidth = 3.0;
 };
 
 // "T,F,L": tolerance, filledTolerance, lowpassTolerance, as command lines and config files give
-// them (the windows stay); std::nullopt unless three finite numbers above zero. And back.
+// them (the windows and the pooled tests stay), or "T,F,L,PT,PF,PL" with the pooled tests' three;
+// std::nullopt unless three or six finite numbers above zero. And back (three numbers where the
+// pooled tests are the defaults).
 std::optional<FusionOptions> parseFusionTolerances(const std::string& text);
 std::string fusionTolerancesText(const FusionOptions& options);
 
@@ -50,7 +69,8 @@ std::string fusionTolerancesText(const FusionOptions& options);
 // untouched), first over 17x17 then over 7x7 samples. A warped sample then joins the average
 // only where it and its (2r+1)^2 neighbourhood are valid and the window mean of the squared
 // difference, each divided by its variance under the noise model, stays within `tolerance`
-// standard deviations of its chi-square spread (and the same for the coarse difference).
+// standard deviations of its chi-square spread (and the same for the coarse difference, and both
+// on the four planes pooled), its weight ramping down near the bounds (`rampWidth`).
 // `noise` is the primary camera's; a warped view with its own camera's (WarpedView::sourceNoise)
 // is tested against the sum of both variances and averaged with inverse-variance weights.
 // Window sizes, tolerances and the gain correction were chosen on train-split scenes; the

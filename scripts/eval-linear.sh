@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # PROTOCOL.md section 6 (linear raw) on the val split with the shipped single-view network.
 # usage: scripts/eval-linear.sh CONDITION (LP10, LP100, LREAD, Lclean) [extra stereoisp eval options];
-# writes results/linear_CONDITION.md (STEREOISP_RESULTS_PREFIX=quality_ keeps another model's results apart)
+# writes results/linear_CONDITION.{md,json} (STEREOISP_RESULTS_PREFIX=quality_ keeps another model's results apart)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 condition="$1"; shift
@@ -14,4 +14,4 @@ stereo="${STEREOISP_LINEAR_STEREO_MODEL:-models/weights/fused_stereo_u3w16_linea
 learned=()
 [[ -f "$stereo" ]] && learned=(--learned-stereo "$stereo")
 build/tools/stereoisp eval "${val_scenes[@]}" --single "$model" "${learned[@]}" --condition "$condition" \
-  --split "val (PROTOCOL v1.1)" "$@" | tee "results/${STEREOISP_RESULTS_PREFIX:-}linear_$condition.md"
+  --split "val (PROTOCOL v1.1)" --json "results/${STEREOISP_RESULTS_PREFIX:-}linear_$condition.json" "$@" | tee "results/${STEREOISP_RESULTS_PREFIX:-}linear_$condition.md"

@@ -593,7 +593,7 @@ TEST(DaemonConfig, ASensorTuningReachesTheColourStages) {
 }
 
 // --fusion-tolerance reaches every restorer that fuses, sRGB or linear; without it the quality
-// networks test more strictly than the realtime ones; values that are not three positive
+// networks test more strictly than the realtime ones; values that are not three (or six) positive
 // numbers, or a restorer that does not fuse, are refused by name.
 TEST(DaemonConfig, TheFusionToleranceReachesEveryFusingRestorer) {
     EXPECT_NE(errorOf({"--source", "replay:x", "--fusion-tolerance", "2,1"}).find("--fusion-tolerance is three numbers"),
@@ -604,21 +604,24 @@ TEST(DaemonConfig, TheFusionToleranceReachesEveryFusingRestorer) {
               std::string::npos);
     EXPECT_DOUBLE_EQ(fusionOptions(parse({"--source", "replay:x"})).tolerance, FusionOptions{}.tolerance);
     const DaemonConfig quality = parse({"--source", "replay:x", "--model", "quality"});
-    EXPECT_DOUBLE_EQ(fusionOptions(quality).tolerance, 1.5);
-    EXPECT_DOUBLE_EQ(fusionOptions(quality).lowpassTolerance, 1);
-    EXPECT_DOUBLE_EQ(fusionOptions(parse({"--source", "replay:x", "--model", "quality", "--fusion-tolerance", "2,1,1.5"}))
-                         .tolerance, 2);
+    EXPECT_DOUBLE_EQ(fusionOptions(quality).tolerance, 2);
+    EXPECT_DOUBLE_EQ(fusionOptions(quality).lowpassTolerance, 1.5);
+    EXPECT_DOUBLE_EQ(fusionOptions(parse({"--source", "replay:x", "--model", "quality", "--fusion-tolerance", "2.5,1,1.5"}))
+                         .tolerance, 2.5);
+    // Six numbers set the pooled tests as well; five are refused.
+    EXPECT_DOUBLE_EQ(fusionOptions(parse({"--source", "replay:x", "--fusion-tolerance", "3,1.5,2,5,2.5,3"})).pooledTolerance, 5);
+    EXPECT_NE(errorOf({"--source", "replay:x", "--fusion-tolerance", "3,1.5,2,5,2.5"}).find("or six"), std::string::npos);
     // Known by the network's file, wherever it lies (stereoisp eval takes them so too).
-    EXPECT_DOUBLE_EQ(fusionOptions(parse({"--source", "replay:x", "--model", "/opt/quality_u4w32_linear.sispnet"})).tolerance, 1.5);
+    EXPECT_DOUBLE_EQ(fusionOptions(parse({"--source", "replay:x", "--model", "/opt/quality_u4w32_linear.sispnet"})).tolerance, 2);
     EXPECT_DOUBLE_EQ(networkFusionOptions(defaultModel("fused-demosaicnet", true)).tolerance, FusionOptions{}.tolerance);
-    EXPECT_DOUBLE_EQ(fusionOptions(parse({"--source", "replay:x", "--model", "quality", "--restorer", "demosaicnet"})).tolerance, 1.5);
+    EXPECT_DOUBLE_EQ(fusionOptions(parse({"--source", "replay:x", "--model", "quality", "--restorer", "demosaicnet"})).tolerance, 2);
 
     SensorInfo srgb;
     const std::optional<FusionOptions> learned = makeRestorer(quality, srgb)->fusesFirst();
     ASSERT_TRUE(learned.has_value());
-    EXPECT_DOUBLE_EQ(learned->tolerance, 1.5);
+    EXPECT_DOUBLE_EQ(learned->tolerance, 2);
     const DaemonConfig strictBilinear =
-        parse({"--source", "replay:x", "--restorer", "fused-bilinear", "--fusion-tolerance", "0.5,0.5,0.5"});
+        parse({"--source", "replay:x", "--restorer", "fused-bilinear", "--fusion-tolerance", "0.5,0.5,0.5,0.5,0.5,0.5"});
     EXPECT_DOUBLE_EQ(makeRestorer(strictBilinear, srgb)->fusesFirst()->tolerance, 0.5);
 
     // Linear raw fuses in the colour stages: a second view whose samples differ by a little

@@ -4,7 +4,9 @@
 // truth stored in the recording.
 #include <cmath>
 #include <cstring>
+#include <fstream>
 #include <functional>
+#include <iterator>
 #include <random>
 #include <regex>
 
@@ -665,8 +667,9 @@ TEST_F(EndToEnd, CalibratedRigIsRectifiedOnTheWayThrough) {
 // at P10). Random draws differ between implementations, so within 0.3 dB.
 TEST(Evaluation, LinearRawConditionMatchesTheProtocolsReference) {
     TempDir dir;
-    const ProcessResult r = runProcess(
-        {kTool, "eval", (kData / "stereo/middlebury2014q").string(), "--rows", "bilinear", "--condition", "LP10"}, dir / "lp10");
+    const ProcessResult r = runProcess({kTool, "eval", (kData / "stereo/middlebury2014q").string(), "--rows", "bilinear",
+                                        "--condition", "LP10", "--json", (dir / "lp10.json").string()},
+                                       dir / "lp10");
     ASSERT_EQ(r.status, 0) << r.err;
     EXPECT_NE(r.out.find("protocol v1.1, condition LP10"), std::string::npos) << r.out;
     double psnr = 0;
@@ -674,6 +677,15 @@ TEST(Evaluation, LinearRawConditionMatchesTheProtocolsReference) {
     ASSERT_NE(at, std::string::npos) << r.out;
     ASSERT_EQ(std::sscanf(r.out.c_str() + at, "| bilinear | %lf", &psnr), 1);
     EXPECT_NEAR(psnr, 17.98, 0.3);
+    // --json writes the same mean for the scripts.
+    std::ifstream jsonFile(dir / "lp10.json");
+    const std::string json((std::istreambuf_iterator<char>(jsonFile)), {});
+    EXPECT_NE(json.find("\"protocol\": \"v1.1\", \"condition\": \"LP10\""), std::string::npos) << json;
+    double jsonPsnr = 0;
+    const auto rowAt = json.find("\"bilinear\": {\"psnr\": ");
+    ASSERT_NE(rowAt, std::string::npos) << json;
+    ASSERT_EQ(std::sscanf(json.c_str() + rowAt, "\"bilinear\": {\"psnr\": %lf", &jsonPsnr), 1);
+    EXPECT_NEAR(jsonPsnr, psnr, 0.006);
     // Through a real module's lens (--lens): the corners get fewer photons, so it scores lower,
     // but the primary is corrected (dark corners would cost far more).
     const ProcessResult lens = runProcess({kTool, "eval", (kData / "stereo/middlebury2014q").string(), "--rows", "bilinear",

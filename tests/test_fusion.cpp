@@ -1,6 +1,7 @@
 #include <cmath>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgproc.hpp>
 
 #include "aligned_pair.h"
 #include "isp/fusion.h"
@@ -15,6 +16,10 @@ using stereoisp::fixtures::alignedPair;
 
 namespace {
 
+// Grey detail's amplitude in ThePooledTestRefusesAMismatchThePlanesShare: at P100 the plane tests
+// alone let 80 % of it through, with the pooled tests 51 % (session 24).
+constexpr double kSharedMismatch = 0.45;
+
 double acceptedShare(const FusedMosaic& fused) { return cv::mean(cv::Mat(fused.views > 1.5f))[0] / 255.0; }
 
 }  // namespace
@@ -23,7 +28,8 @@ TEST(FuseViews, AveragesAlignedViewsAndHalvesTheNoise) {
     const AlignedPair pair = alignedPair("P10");
     const BayerFormat format(BayerFormat::Order::RGGB, 12);
     const FusedMosaic fused = fuseViews(pair.raw.primary, pair.warped, format, pair.raw.noise);
-    EXPECT_GT(cv::mean(fused.views)[0], 1.95) << "aligned views should almost always agree";
+    // (not quite 2: windows that pass only narrowly give the warped view less than half)
+    EXPECT_GT(cv::mean(fused.views)[0], 1.9) << "aligned views should almost always agree";
     const cv::Mat clean = mosaicFromRgb(pair.rgb, format);
     const double singleMse = std::pow(cv::norm(pair.raw.primary, clean), 2);
     const double fusedMse = std::pow(cv::norm(fused.mosaic, clean), 2);
@@ -93,13 +99,14 @@ TEST(FuseViews, TheCoarseTestRefusesASmoothMismatchTheFineTestLetsThrough) {
     std::mt19937_64 rng(7);
     const NoisyRawPair raw = synthesiseRawPair(grey, rippled, format, condition, rng);
     const WarpedView view = alignedView(raw.secondary, cv::Mat(grey.size(), CV_8UC1, cv::Scalar(255)));
-    FusionOptions fineOnly;
+    FusionOptions fineOnly;  // one plane's fine test: no coarse test, no pooled tests
     fineOnly.lowpass = 0;
+    fineOnly.pooledTolerance = fineOnly.pooledFilledTolerance = 1000;
     const double fine = acceptedShare(fuseViews(raw.primary, view, format, raw.noise, fineOnly));
     const double both = acceptedShare(fuseViews(raw.primary, view, format, raw.noise));
     std::printf("  accepted: fine test only %.0f %%, with the coarse test %.0f %%\n", 100 * fine, 100 * both);
-    EXPECT_GT(fine, 0.6);               // measured 72 %
-    EXPECT_LT(both, 0.6 * fine);        // measured 7 %
+    EXPECT_GT(fine, 0.6);               // measured 82 %
+    EXPECT_LT(both, 0.6 * fine);        // measured 1 %
 }
 
 TEST(FuseViews, FilledDisparityIsTestedMoreStrictly) {
@@ -148,8 +155,17 @@ TEST(FuseViews, TolerancesAreReadAsThreeNumbersAndAStricterTestRefusesMore) {
     EXPECT_EQ(strict->radius, FusionOptions{}.radius);
     EXPECT_EQ(fusionTolerancesText(*strict), "1.5,0.75,1");
     EXPECT_EQ(parseFusionTolerances(fusionTolerancesText(FusionOptions{}))->tolerance, FusionOptions{}.tolerance);
-    for (const char* bad : {"", "2", "2,1", "2,1,1.5,3", "2,1,x", "0,1,1", "2,-1,1", "nan,1,1", "2,1,1.5 ", "2;1;1.5"})
+    for (const char* bad : {"", "2", "2,1", "2,1,1.5,3", "2,1,x", "0,1,1", "2,-1,1", "nan,1,1", "2,1,1.5 ", "2;1;1.5",
+                            "2,1,1.5,", "2,1,1.5,4,2", "2,1,1.5,4,2,2.5,1", "2,1,1.5,4,0,2.5"})
         EXPECT_FALSE(parseFusionTolerances(bad).has_value()) << "'" << bad << "'";
+    // Six numbers set the pooled tests too, and come back as six.
+    const std::optional<FusionOptions> six = parseFusionTolerances("2,1,1.5,5,2.5,3");
+    ASSERT_TRUE(six.has_value());
+    EXPECT_DOUBLE_EQ(six->pooledTolerance, 5);
+    EXPECT_DOUBLE_EQ(six->pooledFilledTolerance, 2.5);
+    EXPECT_DOUBLE_EQ(six->pooledLowpassTolerance, 3);
+    EXPECT_EQ(fusionTolerancesText(*six), "2,1,1.5,5,2.5,3");
+    EXPECT_DOUBLE_EQ(strict->pooledTolerance, FusionOptions{}.pooledTolerance);
 
     const AlignedPair pair = alignedPair("P100");
     const BayerFormat format(BayerFormat::Order::RGGB, 12);
@@ -161,4 +177,50 @@ TEST(FuseViews, TolerancesAreReadAsThreeNumbersAndAStricterTestRefusesMore) {
     const double stricter = acceptedShare(fuseViews(pair.raw.primary, view, format, pair.raw.noise, *strict));
     std::printf("  accepted: default %.0f %%, 1.5,0.75,1 %.0f %%\n", 100 * lenient, 100 * stricter);
     EXPECT_LT(stricter, lenient - 0.05);
+}
+
+// A mismatch every CFA plane shares (grey detail that only the secondary has, as a shifted edge
+// or a moved shadow gives) at an amplitude one plane's test lets through: the pooled test, four
+// planes' terms against bounds of that many, refuses it; truly equal views it leaves alone.
+TEST(FuseViews, ThePooledTestRefusesAMismatchThePlanesShare) {
+    const AlignedPair pair = alignedPair("P100");
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    cv::Mat grey;
+    cv::cvtColor(fixtures::randomTexture(128, 96, 5, 1.0), grey, cv::COLOR_RGB2GRAY);
+    cv::cvtColor(grey, grey, cv::COLOR_GRAY2RGB);
+    const cv::Mat detail = mosaicFromRgb(grey, format);
+    const cv::Mat secondary = pair.raw.secondary + kSharedMismatch * (detail - cv::mean(detail)[0]);
+    const WarpedView view = alignedView(secondary, pair.warped.valid);
+    const FusionOptions planesOnly = *parseFusionTolerances("3,1.5,2,1000,1000,1000");
+    const double pooled = acceptedShare(fuseViews(pair.raw.primary, view, format, pair.raw.noise));
+    const double alone = acceptedShare(fuseViews(pair.raw.primary, view, format, pair.raw.noise, planesOnly));
+    const double equalViews = acceptedShare(fuseViews(pair.raw.primary, pair.warped, format, pair.raw.noise));
+    const double equalAlone = acceptedShare(fuseViews(pair.raw.primary, pair.warped, format, pair.raw.noise, planesOnly));
+    std::printf("  accepted: shared mismatch %.0f %% (plane tests alone %.0f %%), equal views %.1f %% (%.1f %%)\n",
+                100 * pooled, 100 * alone, 100 * equalViews, 100 * equalAlone);
+    EXPECT_GT(alone, 0.5);
+    EXPECT_LT(pooled, alone - 0.2);
+    EXPECT_GT(equalViews, equalAlone - 0.02);
+}
+
+// The verdict is a weight: with the ramp a view that differs a little gets partial shares
+// (the views count between 1 and 2); all or nothing (rampWidth 0) gives none, and the view
+// counts either not at all or fully.
+TEST(FuseViews, AViewThatBarelyAgreesGetsAPartialShare) {
+    const AlignedPair pair = alignedPair("P100");
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    const cv::Mat clean = mosaicFromRgb(pair.rgb, format);
+    const cv::Mat secondary =
+        pair.raw.secondary + 0.6 * (mosaicFromRgb(fixtures::randomTexture(128, 96, 5, 2.0), format) - clean) * 0.3;
+    const WarpedView view = alignedView(secondary, pair.warped.valid);
+    auto partialShare = [](const FusedMosaic& fused) {
+        return cv::mean(cv::Mat((fused.views > 1.05f) & (fused.views < 1.9f)))[0] / 255.0;
+    };
+    FusionOptions allOrNothing;
+    allOrNothing.rampWidth = 0;
+    const double ramped = partialShare(fuseViews(pair.raw.primary, view, format, pair.raw.noise));
+    const double stepped = partialShare(fuseViews(pair.raw.primary, view, format, pair.raw.noise, allOrNothing));
+    std::printf("  partial shares: ramp %.0f %%, all or nothing %.1f %%\n", 100 * ramped, 100 * stepped);
+    EXPECT_GT(ramped, 0.2);
+    EXPECT_EQ(stepped, 0.0);
 }

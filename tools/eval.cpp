@@ -188,6 +188,16 @@ std::string jsonNumber(double value) {
     return text;
 }
 
+// `text` as the inside of a JSON string.
+std::string jsonEscaped(const std::string& text) {
+    std::string out;
+    for (char c : text) {
+        if (c == '"' || c == '\\') out += '\\';
+        out += c;
+    }
+    return out;
+}
+
 // The fusion before the network in `weights`: the one asked for, else the network's own.
 FusionOptions fusionFor(const EvalOptions& options, const std::string& weights) {
     return options.fusion ? *options.fusion : networkFusionOptions(weights);
@@ -392,6 +402,32 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
         if (!deltaE.empty()) std::printf(" %.2f |", deltaE[i]);
         if (!lightError.empty()) std::printf(" %.2f |", lightError[i]);
         std::printf("\n");
+    }
+    if (!options.json.empty()) {
+        // As section 2's JSON, PSNR only, with section 6's colour measures where they were taken.
+        std::ostringstream json;
+        auto optional = [](const char* key, const std::vector<double>& v, double value) {
+            return v.empty() ? std::string() : std::string(", \"") + key + "\": " + jsonNumber(value);
+        };
+        json << "{\"protocol\": \"v1.1\", \"condition\": \"" << condition.name << "\", \"split\": \""
+             << jsonEscaped(options.split) << "\", \"images\": " << names.size() << ",\n \"rows\": {";
+        for (std::size_t r = 0; r < rows.size(); ++r)
+            json << (r ? ", " : "") << "\"" << rows[r] << "\": {\"psnr\": " << jsonNumber(mean(psnr[rows[r]])) << "}";
+        json << "}" << optional("light_error_degrees", lightError, mean(lightError))
+             << optional("ciede2000_awb", deltaE, mean(deltaE)) << optional("ciede2000", deltaETrue, mean(deltaETrue))
+             << ",\n \"per_image\": [";
+        for (std::size_t i = 0; i < names.size(); ++i) {
+            json << (i ? ",\n  " : "\n  ") << "{\"name\": \"" << jsonEscaped(names[i]) << "\", \"rows\": {";
+            for (std::size_t r = 0; r < rows.size(); ++r)
+                json << (r ? ", " : "") << "\"" << rows[r] << "\": {\"psnr\": " << jsonNumber(psnr[rows[r]][i]) << "}";
+            json << "}" << optional("light_error_degrees", lightError, lightError.empty() ? 0 : lightError[i])
+                 << optional("ciede2000_awb", deltaE, deltaE.empty() ? 0 : deltaE[i])
+                 << optional("ciede2000", deltaETrue, deltaETrue.empty() ? 0 : deltaETrue[i]) << "}";
+        }
+        json << "]}\n";
+        std::ofstream out(options.json);
+        out << json.str();
+        if (!out) throw std::runtime_error("cannot write " + options.json);
     }
     return 0;
 }
@@ -633,21 +669,13 @@ int runEvaluation(const EvalOptions& options) {
             return "{\"epe\": " + jsonNumber(s.epe) + ", \"d1\": " + jsonNumber(s.d1) + ", \"bad2\": " + jsonNumber(s.bad2) +
                    ", \"density\": " + jsonNumber(s.density) + "}";
         };
-        auto escape = [](const std::string& text) {
-            std::string out;
-            for (char c : text) {
-                if (c == '"' || c == '\\') out += '\\';
-                out += c;
-            }
-            return out;
-        };
         json << "{\"protocol\": \"v1\", \"condition\": \"" << condition->name() << "\", \"split\": \""
-             << escape(options.split) << "\", \"images\": " << results.size() << ",\n \"rows\": {";
+             << jsonEscaped(options.split) << "\", \"images\": " << results.size() << ",\n \"rows\": {";
         for (std::size_t r = 0; r < rows.size(); ++r)
             json << (r ? ", " : "") << "\"" << rows[r] << "\": " << scoreJson(mean[rows[r]]);
         json << "},\n \"per_image\": [";
         for (std::size_t i = 0; i < results.size(); ++i) {
-            json << (i ? ",\n  " : "\n  ") << "{\"name\": \"" << escape(results[i].name) << "\", \"rows\": {";
+            json << (i ? ",\n  " : "\n  ") << "{\"name\": \"" << jsonEscaped(results[i].name) << "\", \"rows\": {";
             for (std::size_t r = 0; r < rows.size(); ++r)
                 json << (r ? ", " : "") << "\"" << rows[r] << "\": " << scoreJson(results[i].rows.at(rows[r]));
             json << "}}";
