@@ -58,14 +58,24 @@ void addNoise(cv::Mat& mosaic, const NoiseParams& params, std::mt19937_64& rng) 
     CV_Assert(mosaic.type() == CV_32FC1);
     if (params.isClean()) return;
     const double k = params.a > 0 ? 1.0 / params.a : 0.0;
-    std::normal_distribution<double> gaussian(0.0, std::sqrt(params.b));
+    std::normal_distribution<double> gaussian(0.0, std::sqrt(params.b)), unit(0.0, 1.0);
+    // Beyond this many expected photons a sample's shot noise is drawn as a Gaussian.
+    constexpr double kPoissonLimit = 1e7;
     for (int y = 0; y < mosaic.rows; ++y) {
         float* row = mosaic.ptr<float>(y);
         for (int x = 0; x < mosaic.cols; ++x) {
             double value = row[x];
             if (k > 0) {
-                std::poisson_distribution<long> poisson(k * std::max(value, 0.0));
-                value = static_cast<double>(poisson(rng)) / k;
+                const double expected = k * std::max(value, 0.0);
+                if (expected < kPoissonLimit) {
+                    std::poisson_distribution<long> poisson(expected);
+                    value = static_cast<double>(poisson(rng)) / k;
+                } else {
+                    // As good as exact this far out, and libstdc++'s Poisson sampler all but
+                    // stalls on means near 1e19 (a training draw of nearly no noise on a dark
+                    // patch stopped a training run for minutes).
+                    value += std::sqrt(expected) * unit(rng) / k;
+                }
             }
             if (params.b > 0) value += gaussian(rng);
             row[x] = static_cast<float>(value);

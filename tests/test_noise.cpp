@@ -56,6 +56,25 @@ TEST(Noise, DarkPixelsAreNotClippedAtZero) {
     EXPECT_NEAR(cv::mean(mosaic)[0], 0.01, 0.002) << "so the mean stays unbiased";
 }
 
+// Nearly no shot noise (a training draw on a dark patch can give a = 1e-20): the noise is still
+// drawn, by its Gaussian limit, rather than stalling the Poisson sampler on a mean of 1e19.
+TEST(Noise, NearlyNoShotNoiseIsDrawnByItsGaussianLimit) {
+    cv::Mat mosaic(64, 64, CV_32FC1, cv::Scalar(0.8f));
+    std::mt19937_64 rng(9);
+    const NoiseParams params{1e-20, 1e-6};
+    addNoise(mosaic, params, rng);
+    cv::Scalar mean, stddev;
+    cv::meanStdDev(mosaic, mean, stddev);
+    EXPECT_NEAR(mean[0], 0.8, 1e-4);
+    EXPECT_NEAR(stddev[0] * stddev[0], params.variance(0.8), 0.1 * params.variance(0.8));
+    // And a shot noise still large enough to see, just past the Poisson sampler's range.
+    cv::Mat bright(64, 64, CV_32FC1, cv::Scalar(0.5f));
+    const NoiseParams shot{2e-8, 0};
+    addNoise(bright, shot, rng);
+    cv::meanStdDev(bright, mean, stddev);
+    EXPECT_NEAR(stddev[0] * stddev[0], shot.variance(0.5), 0.1 * shot.variance(0.5));
+}
+
 TEST(Noise, SameSeedSameDraw) {
     const cv::Mat rgb = fixtures::randomTexture(32, 32, 4);
     std::mt19937_64 a(1000), b(1000), c(1001);
