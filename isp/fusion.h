@@ -27,7 +27,9 @@ struct FusedMosaic {
 };
 
 struct FusionOptions {
-    int radius = 4;          // agreement test window: (2r+1)^2 plane samples
+    // Agreement test window: (2r+1)^2 plane samples (9x9 until session 24; with the soft verdict
+    // 7x7 keeps more of P100's gain, NOTES.md).
+    int radius = 3;
     double tolerance = 3.0;  // in standard deviations of the window energy's chi-square spread
     // The same where the disparity was filled, not measured: a guess deserves a stricter
     // test (chosen on train-split scenes; NOTES.md, "Fusion parameters").

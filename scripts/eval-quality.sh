@@ -24,7 +24,7 @@ for x in "${@:-1 8}"; do
     done
     srgb_rows=(); [[ "$n" == 8 ]] && srgb_rows=(--rows single,stereo-gt,stereo-est,oracle)
     for condition in P10 P100; do
-      STEREOISP_RESULTS_PREFIX=$prefix STEREOISP_SINGLE_MODEL=$srgb scripts/eval-val.sh "$condition" "${ensemble[@]}" \
+      STEREOISP_RESULTS_PREFIX=$prefix STEREOISP_SINGLE_MODEL=$srgb STEREOISP_LEARNED_MODEL=none scripts/eval-val.sh "$condition" "${ensemble[@]}" \
         "${srgb_rows[@]}" > /dev/null
     done
     for condition in LP10 LP100; do

@@ -17,8 +17,8 @@ using stereoisp::fixtures::alignedPair;
 namespace {
 
 // Grey detail's amplitude in ThePooledTestRefusesAMismatchThePlanesShare: at P100 the plane tests
-// alone let 80 % of it through, with the pooled tests 51 % (session 24).
-constexpr double kSharedMismatch = 0.45;
+// alone let 69 % of it through, with the pooled tests 35 % (session 24).
+constexpr double kSharedMismatch = 0.55;
 
 double acceptedShare(const FusedMosaic& fused) { return cv::mean(cv::Mat(fused.views > 1.5f))[0] / 255.0; }
 
@@ -105,8 +105,8 @@ TEST(FuseViews, TheCoarseTestRefusesASmoothMismatchTheFineTestLetsThrough) {
     const double fine = acceptedShare(fuseViews(raw.primary, view, format, raw.noise, fineOnly));
     const double both = acceptedShare(fuseViews(raw.primary, view, format, raw.noise));
     std::printf("  accepted: fine test only %.0f %%, with the coarse test %.0f %%\n", 100 * fine, 100 * both);
-    EXPECT_GT(fine, 0.6);               // measured 82 %
-    EXPECT_LT(both, 0.6 * fine);        // measured 1 %
+    EXPECT_GT(fine, 0.6);               // measured 90 %
+    EXPECT_LT(both, 0.6 * fine);        // measured 2 %
 }
 
 TEST(FuseViews, FilledDisparityIsTestedMoreStrictly) {
