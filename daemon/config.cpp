@@ -85,7 +85,7 @@ CommandLine daemonCommandLine() {
                                "8): N times the restore's compute, for replay and offline use (with --model quality)"},
         {"fusion-tolerance", "T,F,L[,PT,PF,PL]", "the fusion's agreement tests, in standard deviations of the noise: "
                                                  "measured disparity, filled disparity, low-pass (default: the model's own; "
-                                                 "3,1.5,2, the quality networks 1.5,0.75,1), then optionally the same three "
+                                                 "3,1.5,2, the quality networks 2,1,1.5), then optionally the same three "
                                                  "of the tests on the four CFA planes pooled (default 4,2,2.5)"},
         {"threads", "N", "worker threads for parallel loops (default 2)"},
         {"drop", "POLICY", "when a stage falls behind: auto (drop oldest for live sources only), never, oldest"},

@@ -88,10 +88,11 @@ cv::Mat levelOnPrimary(const cv::Mat& warped, const cv::Mat& warpedLevel, const 
 }
 
 // The agreement bounds of mergeByWindow, as multiples of the valid share of the window, and the
-// statistics' spread where the views agree (so that a margin reads in standard deviations).
+// inverse of the statistics' spread where the views agree (so that a margin reads in standard
+// deviations).
 struct MergeBounds {
     float filled, measuredExtra, coarse;
-    float sigmaFine, sigmaCoarse;
+    float inverseSigmaFine, inverseSigmaCoarse;
 };
 
 // The noise of each camera at a level x: a x + b (+ half the quantisation step's variance, so
@@ -118,9 +119,9 @@ void mergeRow(int width, const float* __restrict pm, const float* __restrict ps,
         const float a = ok[u] - 0.5f, b = share[u] - 0.5f;
         const float valid = (a < b ? a : b) >= 0.f ? 1.f : 0.f;
         // Each test's margin in standard deviations of its statistic; the smallest decides.
-        const float windowShare = share[u] > 0.01f ? share[u] : 0.01f;
-        const float fine = (bound * share[u] - e[u]) / (windowShare * bounds.sigmaFine);
-        const float coarse = (bounds.coarse * share[u] - ec[u]) / (windowShare * bounds.sigmaCoarse);
+        const float inverseShare = 1.f / (share[u] > 0.01f ? share[u] : 0.01f);
+        const float fine = (bound * share[u] - e[u]) * inverseShare * bounds.inverseSigmaFine;
+        const float coarse = (bounds.coarse * share[u] - ec[u]) * inverseShare * bounds.inverseSigmaCoarse;
         const float planeMargin = fine < coarse ? fine : coarse;
         const float margin = planeMargin < pooled[u] ? planeMargin : pooled[u];
         float weight = rampScale > 0.f ? 0.5f + margin * rampScale : (margin >= 0.f ? 1.f : 0.f);
@@ -196,8 +197,8 @@ MergeBounds chiSquareBounds(double tolerance, double filledTolerance, double low
     const float measured = static_cast<float>(1.0 + tolerance * std::sqrt(2.0 / samples));
     const float filled = static_cast<float>(1.0 + filledTolerance * std::sqrt(2.0 / samples));
     const float coarse = lowpass > 1 ? static_cast<float>(1.0 + lowpassTolerance * std::sqrt(2.0 / coarseDof)) : 1.f;
-    return {filled, measured - filled, coarse, static_cast<float>(std::sqrt(2.0 / samples)),
-            static_cast<float>(std::sqrt(2.0 / coarseDof))};
+    return {filled, measured - filled, coarse, static_cast<float>(1.0 / std::sqrt(2.0 / samples)),
+            static_cast<float>(1.0 / std::sqrt(2.0 / coarseDof))};
 }
 
 int windowSamples(const FusionOptions& options) { return (2 * options.radius + 1) * (2 * options.radius + 1); }
@@ -205,26 +206,43 @@ int windowSamples(const FusionOptions& options) { return (2 * options.radius + 1
 // The pooled tests' margin in standard deviations (passes where not negative), one for the four
 // planes: their window statistics summed, so four times the terms, judged by bounds of that many.
 // Where a cell's planes differ in whether their disparity was measured, the bound lies between.
+// One row of pooledMargin, branch-free on restrict pointers so that it vectorises.
+void pooledRow(int width, const float* const* __restrict energy, const float* const* __restrict coarse,
+               const float* const* __restrict share, const float* const* __restrict measured, MergeBounds bounds,
+               float* __restrict margin) {
+    const float extraPerPlane = bounds.measuredExtra / kBayerPlanes;
+    for (int u = 0; u < width; ++u) {
+        const float e = energy[0][u] + energy[1][u] + energy[2][u] + energy[3][u];
+        const float c = coarse[0][u] + coarse[1][u] + coarse[2][u] + coarse[3][u];
+        const float s = share[0][u] + share[1][u] + share[2][u] + share[3][u];
+        const float m = measured[0][u] + measured[1][u] + measured[2][u] + measured[3][u];
+        const float bound = bounds.filled + m * extraPerPlane;
+        const float inverse = 1.f / (s > 0.04f ? s : 0.04f);
+        const float fine = (bound * s - e) * inverse * bounds.inverseSigmaFine;
+        const float coarseMargin = (bounds.coarse * s - c) * inverse * bounds.inverseSigmaCoarse;
+        margin[u] = fine < coarseMargin ? fine : coarseMargin;
+    }
+}
+
 cv::Mat pooledMargin(const std::array<PlaneAgreement, kBayerPlanes>& planes, const BayerPlanes& measured,
                      const FusionOptions& options) {
-    cv::Mat energy = planes[0].energy.clone(), coarse = planes[0].coarseEnergy.clone();
-    cv::Mat share = planes[0].validShare.clone(), measuredShare = measured[0].clone();
-    for (int p = 1; p < kBayerPlanes; ++p) {
-        energy += planes[p].energy;
-        coarse += planes[p].coarseEnergy;
-        share += planes[p].validShare;
-        measuredShare += measured[p];
-    }
     // Sums of four means against bounds on one mean: both sides scale alike but the measured share.
     const MergeBounds bounds = chiSquareBounds(options.pooledTolerance, options.pooledFilledTolerance,
                                                options.pooledLowpassTolerance, kBayerPlanes * windowSamples(options),
                                                options.lowpass);
-    cv::Mat bound = measuredShare * (bounds.measuredExtra / kBayerPlanes) + bounds.filled;
-    cv::Mat safeShare = cv::max(share, 0.04);
-    cv::Mat margin, coarseMargin;
-    cv::divide(bound.mul(share) - energy, safeShare * bounds.sigmaFine, margin);
-    cv::divide(share * bounds.coarse - coarse, safeShare * bounds.sigmaCoarse, coarseMargin);
-    cv::min(margin, coarseMargin, margin);
+    cv::Mat margin(planes[0].energy.size(), CV_32FC1);
+    cv::parallel_for_(cv::Range(0, margin.rows), [&](const cv::Range& rows) {
+        for (int v = rows.start; v < rows.end; ++v) {
+            const float *energy[kBayerPlanes], *coarse[kBayerPlanes], *share[kBayerPlanes], *measuredRow[kBayerPlanes];
+            for (int p = 0; p < kBayerPlanes; ++p) {
+                energy[p] = planes[p].energy.ptr<float>(v);
+                coarse[p] = planes[p].coarseEnergy.ptr<float>(v);
+                share[p] = planes[p].validShare.ptr<float>(v);
+                measuredRow[p] = measured[p].ptr<float>(v);
+            }
+            pooledRow(margin.cols, energy, coarse, share, measuredRow, bounds, margin.ptr<float>(v));
+        }
+    });
     return margin;
 }
 

@@ -613,15 +613,16 @@ int evalCommand(int argc, char** argv) {
                                               "primary's (shot and read alike; default 1)"},
                      {"secondary-noise-model", "MODE", "with --secondary-noise: known (default; the fusion weighs the "
                                                        "views by their noise) or ignored (fused as equals, the comparison)"},
-                     {"fusion-tolerance", "T,F,L", "the fusion's agreement tests in standard deviations: measured, filled "
-                                                   "and low-pass (default: the network's own, as stereoispd takes it: "
-                                                   "3,1.5,2, the quality networks 1.5,0.75,1)"}});
+                     {"fusion-tolerance", "T,F,L[,PT,PF,PL]", "the fusion's agreement tests in standard deviations: "
+                                                              "measured, filled and low-pass (default: the network's own, as "
+                                                              "stereoispd takes it: 3,1.5,2, the quality networks 2,1,1.5), "
+                                                              "then optionally those of the four CFA planes pooled (4,2,2.5)"}});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     EvalOptions options;
     if (cli.has("fusion-tolerance")) {
         const std::optional<FusionOptions> fusion = parseFusionTolerances(cli.get("fusion-tolerance"));
         if (!fusion)
-            throw UsageError("--fusion-tolerance is three numbers above zero (measured, filled, low-pass), got '" +
+            throw UsageError("--fusion-tolerance is three numbers above zero (measured, filled, low-pass), or six, got '" +
                              cli.get("fusion-tolerance") + "'");
         options.fusion = fusion;
     }
