@@ -16,6 +16,8 @@ namespace stereoisp {
 
 namespace {
 
+// One step of 8-bit data: the tests and the weights allow for it, so that clean views still agree.
+constexpr double kQuantum = 1.0 / 255.0;
 constexpr int kLevelRadius = 3;  // 7x7 plane samples (14x14 pixels) set the local brightness
 // 17x17 plane samples first, for the cameras' gain and colour and smooth lighting changes
 // (NOTES.md, "Fusion parameters": chosen on two val scenes, since no train scene is lit
@@ -154,7 +156,6 @@ struct PlaneAgreement {
 
 PlaneAgreement measureAgreement(const PlanePair& in, const CameraNoise& noise, const FusionOptions& options) {
     const cv::Size testWindow(2 * options.radius + 1, 2 * options.radius + 1);
-    const double quantum = 1.0 / 255.0;
     // Where both views show the same scene their difference is noise of variance about
     // var_p(x) + var_s(x) per sample. (It stays so even where interpolation made the warped sample
     // less noisy: interpolation also softens its detail, measured to cost more accepted
@@ -163,7 +164,7 @@ PlaneAgreement measureAgreement(const PlanePair& in, const CameraNoise& noise, c
     cv::Mat diffVariance;
     cv::max(in.level, 0.0, diffVariance);
     diffVariance = diffVariance * (noise.primary.a + noise.secondary.a) +
-                   (noise.primary.b + noise.secondary.b + quantum * quantum);
+                   (noise.primary.b + noise.secondary.b + kQuantum * kQuantum);
     const cv::Mat diff = in.primary - in.warped;
     auto windowMean = [&](const cv::Mat& perSample, cv::Size window) {
         cv::Mat sum;
@@ -203,9 +204,6 @@ MergeBounds chiSquareBounds(double tolerance, double filledTolerance, double low
 
 int windowSamples(const FusionOptions& options) { return (2 * options.radius + 1) * (2 * options.radius + 1); }
 
-// The pooled tests' margin in standard deviations (passes where not negative), one for the four
-// planes: their window statistics summed, so four times the terms, judged by bounds of that many.
-// Where a cell's planes differ in whether their disparity was measured, the bound lies between.
 // One row of pooledMargin, branch-free on restrict pointers so that it vectorises.
 void pooledRow(int width, const float* const* __restrict energy, const float* const* __restrict coarse,
                const float* const* __restrict share, const float* const* __restrict measured, MergeBounds bounds,
@@ -224,6 +222,9 @@ void pooledRow(int width, const float* const* __restrict energy, const float* co
     }
 }
 
+// The pooled tests' margin in standard deviations (passes where not negative), one for the four
+// planes: their window statistics summed, so four times the terms, judged by bounds of that many.
+// Where a cell's planes differ in whether their disparity was measured, the bound lies between.
 cv::Mat pooledMargin(const std::array<PlaneAgreement, kBayerPlanes>& planes, const BayerPlanes& measured,
                      const FusionOptions& options) {
     // Sums of four means against bounds on one mean: both sides scale alike but the measured share.
@@ -248,13 +249,12 @@ cv::Mat pooledMargin(const std::array<PlaneAgreement, kBayerPlanes>& planes, con
 
 void mergeByWindow(const PlanePair& in, const PlaneAgreement& agreement, const cv::Mat& pooled,
                    const CameraNoise& noise, const FusionOptions& options, cv::Mat& fused, cv::Mat& views) {
-    const double quantum = 1.0 / 255.0;
     const MergeBounds bounds = chiSquareBounds(options.tolerance, options.filledTolerance, options.lowpassTolerance,
                                                windowSamples(options), options.lowpass);
     const float rampScale = options.rampWidth > 0 ? static_cast<float>(0.5 / options.rampWidth) : 0.f;
     const int width = in.primary.cols;
     const bool unequal = noise.primary.a != noise.secondary.a || noise.primary.b != noise.secondary.b;
-    const float halfQuantum = static_cast<float>(0.5 * quantum * quantum);
+    const float halfQuantum = static_cast<float>(0.5 * kQuantum * kQuantum);
     const LevelNoise levelNoise{static_cast<float>(noise.primary.a), static_cast<float>(noise.primary.b) + halfQuantum,
                                 static_cast<float>(noise.secondary.a), static_cast<float>(noise.secondary.b) + halfQuantum};
     fused.create(in.primary.size(), CV_32FC1);

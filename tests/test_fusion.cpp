@@ -22,6 +22,13 @@ constexpr double kSharedMismatch = 0.55;
 
 double acceptedShare(const FusedMosaic& fused) { return cv::mean(cv::Mat(fused.views > 1.5f))[0] / 255.0; }
 
+// The pair's secondary with texture of its own added, `amount` of the way to a different scene:
+// a view that differs a little everywhere.
+cv::Mat secondaryDifferingBy(const AlignedPair& pair, const BayerFormat& format, double amount) {
+    const cv::Mat clean = mosaicFromRgb(pair.rgb, format);
+    return pair.raw.secondary + 0.6 * (mosaicFromRgb(fixtures::randomTexture(128, 96, 5, 2.0), format) - clean) * amount;
+}
+
 }  // namespace
 
 TEST(FuseViews, AveragesAlignedViewsAndHalvesTheNoise) {
@@ -113,8 +120,7 @@ TEST(FuseViews, FilledDisparityIsTestedMoreStrictly) {
     const AlignedPair pair = alignedPair("P100");
     const BayerFormat format(BayerFormat::Order::RGGB, 12);
     // A view that differs a little everywhere: half of it marked as filled, half measured.
-    const cv::Mat clean = mosaicFromRgb(pair.rgb, format);
-    cv::Mat secondary = pair.raw.secondary + 0.6 * (mosaicFromRgb(fixtures::randomTexture(128, 96, 5, 2.0), format) - clean) * 0.1;
+    const cv::Mat secondary = secondaryDifferingBy(pair, format, 0.1);
     WarpedView view = alignedView(secondary, pair.warped.valid);
     view.measured = cv::Mat(secondary.size(), CV_8UC1, cv::Scalar(255));
     view.measured.colRange(0, 64).setTo(0);
@@ -169,9 +175,7 @@ TEST(FuseViews, TolerancesAreReadAsThreeNumbersAndAStricterTestRefusesMore) {
 
     const AlignedPair pair = alignedPair("P100");
     const BayerFormat format(BayerFormat::Order::RGGB, 12);
-    const cv::Mat clean = mosaicFromRgb(pair.rgb, format);
-    const cv::Mat secondary =
-        pair.raw.secondary + 0.6 * (mosaicFromRgb(fixtures::randomTexture(128, 96, 5, 2.0), format) - clean) * 0.3;
+    const cv::Mat secondary = secondaryDifferingBy(pair, format, 0.3);
     const WarpedView view = alignedView(secondary, pair.warped.valid);
     const double lenient = acceptedShare(fuseViews(pair.raw.primary, view, format, pair.raw.noise));
     const double stricter = acceptedShare(fuseViews(pair.raw.primary, view, format, pair.raw.noise, *strict));
@@ -209,9 +213,7 @@ TEST(FuseViews, ThePooledTestRefusesAMismatchThePlanesShare) {
 TEST(FuseViews, AViewThatBarelyAgreesGetsAPartialShare) {
     const AlignedPair pair = alignedPair("P100");
     const BayerFormat format(BayerFormat::Order::RGGB, 12);
-    const cv::Mat clean = mosaicFromRgb(pair.rgb, format);
-    const cv::Mat secondary =
-        pair.raw.secondary + 0.6 * (mosaicFromRgb(fixtures::randomTexture(128, 96, 5, 2.0), format) - clean) * 0.3;
+    const cv::Mat secondary = secondaryDifferingBy(pair, format, 0.3);
     const WarpedView view = alignedView(secondary, pair.warped.valid);
     auto partialShare = [](const FusedMosaic& fused) {
         return cv::mean(cv::Mat((fused.views > 1.05f) & (fused.views < 1.9f)))[0] / 255.0;

@@ -406,23 +406,23 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
     if (!options.json.empty()) {
         // As section 2's JSON, PSNR only, with section 6's colour measures where they were taken.
         std::ostringstream json;
-        auto optional = [](const char* key, const std::vector<double>& v, double value) {
-            return v.empty() ? std::string() : std::string(", \"") + key + "\": " + jsonNumber(value);
+        // A colour measure's mean, or its value for image i, where it was taken.
+        auto measure = [&](const char* key, const std::vector<double>& v, std::optional<std::size_t> i = {}) {
+            return v.empty() ? std::string() : std::string(", \"") + key + "\": " + jsonNumber(i ? v[*i] : mean(v));
         };
         json << "{\"protocol\": \"v1.1\", \"condition\": \"" << condition.name << "\", \"split\": \""
              << jsonEscaped(options.split) << "\", \"images\": " << names.size() << ",\n \"rows\": {";
         for (std::size_t r = 0; r < rows.size(); ++r)
             json << (r ? ", " : "") << "\"" << rows[r] << "\": {\"psnr\": " << jsonNumber(mean(psnr[rows[r]])) << "}";
-        json << "}" << optional("light_error_degrees", lightError, mean(lightError))
-             << optional("ciede2000_awb", deltaE, mean(deltaE)) << optional("ciede2000", deltaETrue, mean(deltaETrue))
+        json << "}" << measure("light_error_degrees", lightError) << measure("ciede2000_awb", deltaE)
+             << measure("ciede2000", deltaETrue)
              << ",\n \"per_image\": [";
         for (std::size_t i = 0; i < names.size(); ++i) {
             json << (i ? ",\n  " : "\n  ") << "{\"name\": \"" << jsonEscaped(names[i]) << "\", \"rows\": {";
             for (std::size_t r = 0; r < rows.size(); ++r)
                 json << (r ? ", " : "") << "\"" << rows[r] << "\": {\"psnr\": " << jsonNumber(psnr[rows[r]][i]) << "}";
-            json << "}" << optional("light_error_degrees", lightError, lightError.empty() ? 0 : lightError[i])
-                 << optional("ciede2000_awb", deltaE, deltaE.empty() ? 0 : deltaE[i])
-                 << optional("ciede2000", deltaETrue, deltaETrue.empty() ? 0 : deltaETrue[i]) << "}";
+            json << "}" << measure("light_error_degrees", lightError, i) << measure("ciede2000_awb", deltaE, i)
+                 << measure("ciede2000", deltaETrue, i) << "}";
         }
         json << "]}\n";
         std::ofstream out(options.json);
