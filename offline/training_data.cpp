@@ -6,6 +6,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "isp/demosaic.h"
 #include "isp/fusion.h"
 #include "isp/mosaic.h"
 #include "isp/restorer.h"
@@ -43,12 +44,21 @@ void TrainingSampler::setStereoPairs(std::vector<TrainingStereoPair> pairs) {
 
 void TrainingSampler::setSingleViewMix(const SingleViewMix& mix) {
     CV_Assert(mix.cleanShare >= 0 && mix.cleanShare <= 1);
+    CV_Assert(mix.partialViewShare >= 0 && mix.partialViewShare <= 1);
+    CV_Assert(mix.hardShare >= 0 && mix.hardShare <= 1);
     mix_ = mix;
 }
 
 namespace {
 // Of the noisy patches, this share photon (shot) noise, the rest Gaussian.
 constexpr double kPhotonShareOfNoisy = 0.75;
+
+// "12.5 %": a share for the model card.
+std::string percent(double share) {
+    char text[32];
+    std::snprintf(text, sizeof text, "%g %%", std::round(share * 1000) / 10);
+    return text;
+}
 }  // namespace
 
 NoiseCondition TrainingSampler::randomCondition(std::mt19937_64& rng) const {
@@ -59,11 +69,6 @@ NoiseCondition TrainingSampler::randomCondition(std::mt19937_64& rng) const {
 }
 
 std::string TrainingSampler::describeNoise() const {
-    const auto percent = [](double share) {
-        char text[16];
-        std::snprintf(text, sizeof text, "%g %%", std::round(share * 1000) / 10);
-        return std::string(text);
-    };
     const double noisy = 1.0 - mix_.cleanShare;
     return "noise P6-P1000 (log-uniform) " + percent(kPhotonShareOfNoisy * noisy) + ", G1-G20 " +
            percent((1.0 - kPhotonShareOfNoisy) * noisy) +
@@ -82,13 +87,53 @@ cv::Mat TrainingSampler::randomCrop(std::mt19937_64& rng, int width, int height)
     }
 }
 
+ViewWeights averagingWeights(double views) {
+    CV_Assert(views >= 1.0 && views <= 3.0);
+    if (views < 2.0) {
+        // (1 - w) n1 + w n2: variance 1 - 2w + 2w^2 = 1 / views.
+        const double w = (1.0 - std::sqrt(std::max(0.0, 2.0 / views - 1.0))) / 2.0;
+        return {1.0 - w, w, 0.0};
+    }
+    // a n1 + a n2 + b n3, 2a + b = 1: variance 2a^2 + b^2 = 1 / views.
+    const double b = (1.0 - std::sqrt(std::max(0.0, 6.0 / views - 2.0))) / 3.0, a = (1.0 - b) / 2.0;
+    return {a, a, b};
+}
+
+namespace {
+constexpr int kHardCandidates = 4;
+
+// Mean squared error of bilinear demosaicking the crop's RGGB mosaic, away from the border.
+double bilinearError(const cv::Mat& rgb) {
+    const cv::Mat restored = demosaicBilinear(mosaicFromRgb(rgb, kRggb), kRggb);
+    const cv::Rect inner(2, 2, rgb.cols - 4, rgb.rows - 4);
+    cv::Mat diff = restored(inner) - rgb(inner);
+    const cv::Scalar squared = cv::mean(diff.mul(diff));
+    return squared[0] + squared[1] + squared[2];
+}
+}  // namespace
+
+cv::Mat TrainingSampler::hardestCrop(std::mt19937_64& rng, cv::Mat first) const {
+    double largest = bilinearError(first);
+    for (int i = 1; i < kHardCandidates; ++i) {
+        cv::Mat crop = randomCrop(rng, patch_, patch_);
+        const double error = bilinearError(crop);
+        if (error > largest) {
+            largest = error;
+            first = std::move(crop);
+        }
+    }
+    return first;
+}
+
 cv::Mat TrainingSampler::averagedViews(const cv::Mat& clean, cv::Mat& noisy, const NoiseParams& noise,
                                        std::mt19937_64& rng) const {
-    // The fusion reports 2 to 2.67 views (the warped view is interpolated, so it is less
-    // noisy than one sample): a*n1 + a*n2 + b*n3 of three draws, 2a + b = 1, has the
-    // variance of one draw over v for b = (1 - sqrt(6 / v - 2)) / 3, v in [2, 3].
-    const double v = uniform(rng, 2.0, 2.67);
-    const double b = (1.0 - std::sqrt(std::max(0.0, 6.0 / v - 2.0))) / 3.0, a = (1.0 - b) / 2.0;
+    // The fusion reports 2 to 2.67 views where it accepts the warped view (it is interpolated,
+    // so less noisy than one sample), 1 to 2 where the view barely agrees and gets a part share:
+    // mostly close to 2 (on the train split 64-76 % of those between 1.75 and 2, NOTES.md
+    // session 25), so 2 - u^3 for u uniform (63 %).
+    const bool partial = mix_.partialViewShare > 0 && uniform(rng, 0, 1) < mix_.partialViewShare;
+    const double v = partial ? 2.0 - std::pow(uniform(rng, 0, 1), 3.0) : uniform(rng, 2.0, 2.67);
+    const ViewWeights weights = averagingWeights(v);
     cv::Mat second = clean.clone(), third = clean.clone();
     addNoise(second, noise, rng);
     addNoise(third, noise, rng);
@@ -98,9 +143,21 @@ cv::Mat TrainingSampler::averagedViews(const cv::Mat& clean, cv::Mat& noisy, con
         const int x = uniformInt(rng, 0, patch_ - w), y = uniformInt(rng, 0, patch_ - h);
         views(cv::Rect(x, y, w, h)).setTo(static_cast<float>(v));
     }
-    cv::Mat averaged = (noisy + second) * a + third * b;
-    averaged.copyTo(noisy, views > 1.5f);
+    cv::Mat averaged = noisy * weights.first + second * weights.second + third * weights.third;
+    averaged.copyTo(noisy, views > 1.0f);
     return views;
+}
+
+std::string TrainingSampler::describeCrops() const {
+    if (mix_.hardShare <= 0) return "random crop and flip";
+    return "random crop and flip; of the clean patches " + percent(mix_.hardShare) + " the hardest of " +
+           std::to_string(kHardCandidates) + " crops by bilinear demosaicking's error";
+}
+
+std::string TrainingSampler::describeViews() const {
+    if (mix_.partialViewShare <= 0) return "2-2.67 averaged views";
+    return "averaged views, " + percent(mix_.partialViewShare) +
+           " of them 1-2 (a part share, 2 - u^3 for u uniform) and the rest 2-2.67";
 }
 
 NetworkInput TrainingSampler::noisyInput(const cv::Mat& clean, const NoiseParams& noise, double fusedShare,
@@ -117,10 +174,12 @@ NetworkInput TrainingSampler::noisyInput(const cv::Mat& clean, const NoiseParams
 TrainingSample TrainingSampler::single(std::mt19937_64& rng, double fusedShare) const {
     TrainingSample sample;
     sample.target = randomCrop(rng, patch_, patch_);
-    const cv::Mat clean = mosaicFromRgb(sample.target, kRggb);
     // The photon level is relative to the whole image's mean, as in PROTOCOL; patches are
     // parts of images of mean brightness around 0.4.
     const NoiseParams noise = randomCondition(rng).paramsFor(uniform(rng, 0.25, 0.55));
+    if (noise.isClean() && mix_.hardShare > 0 && uniform(rng, 0, 1) < mix_.hardShare)
+        sample.target = hardestCrop(rng, std::move(sample.target));
+    const cv::Mat clean = mosaicFromRgb(sample.target, kRggb);
     sample.input = noisyInput(clean, noise, fusedShare, rng);
     return sample;
 }

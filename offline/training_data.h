@@ -39,7 +39,23 @@ struct TrainingStereoPair {
 // a little denoising (NOTES.md, session 12).
 struct SingleViewMix {
     double cleanShare = 0.2;
+    // Of the patches with averaged views, the share whose views lie between 1 and 2 rather than
+    // 2 and 2.67: the fusion's soft verdict gives a warped sample that barely agrees a part
+    // share (NOTES.md, session 25). 0 draws exactly as the networks before it were trained.
+    double partialViewShare = 0;
+    // The share of clean patches picked as the hardest to demosaic of a few crops (the largest
+    // error of bilinear demosaicking), as Gharbi et al. mined hard patches; noisy patches are not
+    // mined (mined noisy ones cost denoising, NOTES.md session 25). 0 draws as before.
+    double hardShare = 0;
 };
+
+// Weights of three independent noise draws of one clean mosaic whose sum has the noise of
+// `views` views averaged (first^2 + second^2 + third^2 = 1 / views, the weights summing to 1),
+// for 1 <= views <= 3: below 2 the second draw takes a part share and the third none.
+struct ViewWeights {
+    double first, second, third;
+};
+ViewWeights averagingWeights(double views);
 
 class TrainingSampler {
 public:
@@ -50,8 +66,8 @@ public:
     void setSingleViewMix(const SingleViewMix& mix);
 
     // Noise drawn as describeNoise() says; with probability `fusedShare` parts of the patch
-    // carry the noise of 2 to 2.67 views averaged, with a noise plane that says so, as a
-    // fused stereo mosaic does.
+    // carry the noise of several views averaged (describeViews()), with a noise plane that
+    // says so, as a fused stereo mosaic does.
     TrainingSample single(std::mt19937_64& rng, double fusedShare = 0.5) const;
 
     // Linear raw (PROTOCOL section 6): the photo unprocessed into a random camera's linear
@@ -60,6 +76,9 @@ public:
     TrainingSample linearRaw(std::mt19937_64& rng, double fusedShare = 0.5) const;
     static NoiseParams randomLinearNoise(std::mt19937_64& rng, double meanSignal);
     static std::string describeLinearNoise();
+    // The averaged views and the crops of single() and linearRaw(), for the model card.
+    std::string describeViews() const;
+    std::string describeCrops() const;
 
     // Stereo DemosaicNet: stage 1 feeds the primary twice with independent noise, stage 2 a
     // synthetic right view warped by its ground-truth disparity.
@@ -103,6 +122,8 @@ private:
     // Replaces rectangles of `noisy` by the average of 2-2.67 views; returns the views map.
     cv::Mat averagedViews(const cv::Mat& clean, cv::Mat& noisy, const NoiseParams& noise, std::mt19937_64& rng) const;
     cv::Mat randomCrop(std::mt19937_64& rng, int width, int height) const;
+    // The hardest to demosaic of `first` and kHardCandidates - 1 more random crops.
+    cv::Mat hardestCrop(std::mt19937_64& rng, cv::Mat first) const;
     TrainingSample realPairSample(std::mt19937_64& rng, bool linearRaw) const;
     std::vector<cv::Mat> images_;
     int patch_;

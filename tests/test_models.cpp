@@ -6,6 +6,8 @@
 
 #include <gtest/gtest.h>
 
+#include "isp/demosaic.h"
+#include "isp/mosaic.h"
 #include "isp/network_input.h"
 #include "learned/learned_restorer.h"
 #include "models/demosaicnet.h"
@@ -252,6 +254,76 @@ TEST(TrainingSampler, TheCleanShareSetsHowManySinglePatchesAreNoiseFree) {
     EXPECT_NEAR(cleanFraction(0.7), 0.7, 0.07);
     EXPECT_EQ(cleanFraction(1.0), 1.0);
     EXPECT_NE(sampler.describeNoise().find("clean 100 %"), std::string::npos) << sampler.describeNoise();
+}
+
+TEST(TrainingSampler, AveragingWeightsGiveTheNoiseOfTheViewsAsked) {
+    for (const double views : {1.0, 1.3, 1.7, 2.0, 2.3, 2.67, 3.0}) {
+        const ViewWeights w = averagingWeights(views);
+        EXPECT_NEAR(w.first + w.second + w.third, 1.0, 1e-12) << views;
+        EXPECT_NEAR(w.first * w.first + w.second * w.second + w.third * w.third, 1.0 / views, 1e-12) << views;
+        EXPECT_GE(std::min({w.first, w.second, w.third}), 0.0) << views;
+    }
+    EXPECT_EQ(averagingWeights(1.0).second, 0.0);  // one view: the second draw gets nothing
+}
+
+TEST(TrainingSampler, ThePartialViewShareDrawsViewsBetweenOneAndTwo) {
+    // Flat images: with Gaussian noise the noise plane is the same everywhere one view lies and
+    // sigma / sqrt(views) inside an averaged region, so min / max of the plane reads the views.
+    std::vector<cv::Mat> images(3, cv::Mat(80, 200, CV_32FC3, cv::Scalar(0.4, 0.4, 0.4)));
+    TrainingSampler sampler(images, 32);
+    auto smallestViewsRatio = [&](double partialShare, double& largestRatio) {
+        sampler.setSingleViewMix({0.0, partialShare});
+        std::mt19937_64 rng(11);
+        double smallest = 1.0;
+        largestRatio = 0.0;
+        int gaussianSamples = 0;
+        for (int i = 0; i < 300; ++i) {
+            const TrainingSample sample = sampler.single(rng, 1.0);
+            const auto begin = sample.input.data.begin() + 4 * 16 * 16, end = begin + 16 * 16;
+            const float top = *std::max_element(begin, end), bottom = *std::min_element(begin, end);
+            // Photon noise reads its level off each noisy sample; Gaussian noise's plane is flat
+            // outside the averaged parts.
+            if (top <= 0 || std::count(begin, end, top) < 16 || bottom == top) continue;
+            ++gaussianSamples;
+            smallest = std::min(smallest, static_cast<double>(bottom / top));
+            largestRatio = std::max(largestRatio, static_cast<double>(bottom / top));
+        }
+        EXPECT_GT(gaussianSamples, 20);
+        return smallest;
+    };
+    double largest = 0;
+    // 2 to 2.67 views: sigma falls to between 1 / sqrt(2.67) and 1 / sqrt(2).
+    EXPECT_GT(smallestViewsRatio(0.0, largest), 1.0 / std::sqrt(2.67) - 1e-3);
+    EXPECT_LT(largest, 1.0 / std::sqrt(2.0) + 1e-3);
+    // 1 to 2 views: never below 1 / sqrt(2), and some far from two views.
+    EXPECT_GT(smallestViewsRatio(1.0, largest), 1.0 / std::sqrt(2.0) - 1e-3);
+    EXPECT_GT(largest, 0.8);
+    EXPECT_NE(sampler.describeViews().find("100 % of them 1-2"), std::string::npos) << sampler.describeViews();
+}
+
+TEST(TrainingSampler, HardMiningPicksPatchesHarderToDemosaic) {
+    // Half the images sharp, half smooth: mined patches come from the sharp ones more often.
+    std::vector<cv::Mat> images;
+    for (uint64_t s = 0; s < 4; ++s) images.push_back(randomTexture(200, 80, s + 40, s % 2 ? 0.8 : 4.0));
+    TrainingSampler sampler(images, 32);
+    const BayerFormat rggb(BayerFormat::Order::RGGB, 16);
+    auto meanError = [&](double hardShare, double cleanShare = 1.0) {
+        sampler.setSingleViewMix({cleanShare, 0.0, hardShare});
+        std::mt19937_64 rng(6);
+        double sum = 0;
+        for (int i = 0; i < 200; ++i) {
+            const cv::Mat target = sampler.single(rng, 0.0).target;
+            cv::Mat diff = demosaicBilinear(mosaicFromRgb(target, rggb), rggb) - target;
+            const cv::Scalar squared = cv::mean(diff.mul(diff));
+            sum += squared[0] + squared[1] + squared[2];
+        }
+        return sum / 200;
+    };
+    const double random = meanError(0.0), mined = meanError(1.0);
+    EXPECT_GT(mined, 1.5 * random) << random << " " << mined;
+    // Noisy patches are never mined: all noisy, the same patches whatever the share.
+    EXPECT_EQ(meanError(1.0, 0.0), meanError(0.0, 0.0));
+    EXPECT_NE(sampler.describeCrops().find("of the clean patches 100 % the hardest of 4"), std::string::npos) << sampler.describeCrops();
 }
 
 TEST(TrainingSampler, FusedStereoSamplesCarryTheViewsFusionReports) {

@@ -436,12 +436,16 @@ int trainCommand(int argc, char** argv) {
                      {"device", "DEVICE", "cpu (default) or cuda"},
                      {"fused-share", "F", "single: share of fused stereo samples, 0..1 (default 0)"},
                      {"clean-share", "C", "sRGB mosaics: share of clean patches, 0..1 (default 0.2)"},
+                     {"partial-views", "S", "single: share of averaged-view parts with 1-2 views, 0..1 (default 0)"},
+                     {"hard-share", "H", "single (sRGB): share of clean patches mined as the hardest of 4 crops to demosaic, 0..1 (default 0)"},
                      {"init", "WEIGHTS", "start from these weights (fine-tuning)"},
                      {"init-steps", "N", "steps the --init weights were trained, for the model card"}});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     TrainOptions options;
     options.fusedShare = cli.getNumber("fused-share", 0, 0, 1);
     options.cleanShare = cli.getNumber("clean-share", options.cleanShare, 0, 1);
+    options.partialViewShare = cli.getNumber("partial-views", 0, 0, 1);
+    options.hardShare = cli.getNumber("hard-share", 0, 0, 1);
     options.init = cli.get("init");
     options.initSteps = cli.getInteger("init-steps", 0, 0, 100000000);
     options.architecture = cli.get("arch", options.architecture);

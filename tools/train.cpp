@@ -205,7 +205,7 @@ int runTraining(const TrainOptions& options) {
               << set.holdout.size() << "\n";
     TrainingSampler sampler(set.train, options.patch);
     if (arch.fused) sampler.setStereoPairs(set.stereoPairs);
-    sampler.setSingleViewMix({options.cleanShare});
+    sampler.setSingleViewMix({options.cleanShare, options.partialViewShare, options.hardShare});
 
     models::DemosaicNet net = options.init.empty() ? models::DemosaicNet(arch, options.seed)
                                                    : models::DemosaicNet::load(options.init);
@@ -320,12 +320,14 @@ int runTraining(const TrainOptions& options) {
         card << "  - both views and the ground truth of those " << set.stereoPairs.size()
              << " stereo scenes, for the real-pair samples\n";
     card << "- Samples: " << options.patch << "x" << options.patch << " patches synthesised on the fly "
-         << "(random crop and flip; "
+         << "(" << (arch.kind == models::Architecture::Kind::Single && arch.domain != models::Architecture::Domain::LinearRaw
+                        ? sampler.describeCrops()
+                        : "random crop and flip") << "; "
          << (arch.domain == models::Architecture::Domain::LinearRaw ? TrainingSampler::describeLinearNoise()
                                                                      : sampler.describeNoise());
     if (arch.kind == models::Architecture::Kind::Single)
-        card << "; half of the noisy patches with parts carrying the noise of 2-2.67 averaged views and a matching "
-                "noise plane";
+        card << "; half of the noisy patches with parts carrying the noise of " << sampler.describeViews()
+             << " and a matching noise plane";
     if (arch.fused)
         card << "; " << TrainingSampler::describeLearnedFusion();
     else if (options.fusedShare > 0)

@@ -24,6 +24,8 @@ struct TrainOptions {
     std::string device = "cpu";
     double fusedShare = 0;        // single: share of samples that are fused stereo (fusedStereo)
     double cleanShare = 0.2;      // sRGB-mosaic samples: share of clean patches
+    double partialViewShare = 0;  // single: share of averaged-view parts with 1-2 views
+    double hardShare = 0;         // single: share of clean patches mined as the hardest of a few
     std::string init;             // start from these weights (fine-tuning); their steps count too
     long initSteps = 0;           // steps the init weights had, for the model card
 };
