@@ -90,8 +90,11 @@ void BM_Ingest(benchmark::State& state) {
 void BM_Match(benchmark::State& state) {
     const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
     static const char* const kNames[] = {"sgbm-raw", "sgbm-raw-8path", "sgbm-raw-nlm"};
-    auto matcher = makeStereoMatcher(kNames[state.range(2)], {});
-    state.SetLabel(matcher->name());
+    // Fourth argument: the sub-pixel refinement's window (SgbmOptions::refineWindow; 0 off).
+    SgbmOptions options;
+    options.refineWindow = static_cast<int>(state.range(3));
+    auto matcher = makeStereoMatcher(kNames[state.range(2)], options);
+    state.SetLabel(matcher->name() + (options.refineWindow > 1 ? "" : ", no sub-pixel refinement"));
     for (auto _ : state) benchmark::DoNotOptimize(matcher->match({in.raw.primary, in.raw.secondary, kFormat, in.raw.noise}));
     setSize(state);
 }
@@ -347,9 +350,10 @@ void BM_PipelineEndToEnd(benchmark::State& state) {
 
 #define SIZES ->Args({640, 480})->Args({1242, 374})->Args({1280, 720})->Unit(benchmark::kMillisecond)
 BENCHMARK(BM_Ingest) SIZES;
-BENCHMARK(BM_Match)->ArgsProduct({{640}, {480}, {0, 1, 2}})->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_Match)->ArgsProduct({{1242}, {374}, {0}})->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_Match)->ArgsProduct({{1280}, {720}, {0}})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Match)->ArgsProduct({{640}, {480}, {0, 1, 2}, {9}})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Match)->ArgsProduct({{640}, {480}, {0}, {0}})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Match)->ArgsProduct({{1242}, {374}, {0}, {9}})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Match)->ArgsProduct({{1280}, {720}, {0}, {0, 9}})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Fuse)->Args({640, 480, 0})->Args({640, 480, 1})->Args({1280, 720, 0})->Args({1280, 720, 1})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Warp) SIZES;
 BENCHMARK(BM_RectifyBinnedViews) SIZES;

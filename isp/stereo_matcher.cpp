@@ -74,6 +74,58 @@ void localWiener(cv::Mat& image, double noiseVariance) {
 // The binned luminance as SGBM's 8-bit input: square-rooted (variance-stabilising for shot
 // noise, so one filter strength fits every brightness) and pre-filtered by `options.prefilter`
 // at the noise's standard deviation there, sqrt(a / 16 + b / 4) at mid-grey of the binned signal.
+// The Lucas-Kanade step of SgbmOptions::refineWindow on binned disparities (binned pixels
+// times 2, as `disparity` holds them): where left(u) = right(u - d - delta), to first order
+// r = left - right_w = -delta g for g = right_w', so delta = -cov(r, g) / var(g) over the
+// window, limited to half a binned pixel (SGBM's own sub-pixel fit is rarely further off).
+void refineSubpixel(cv::Mat& disparity, const cv::Mat& valid, const cv::Mat& leftBinned, const cv::Mat& rightBinned,
+                    int window) {
+    cv::Mat left, right, gradient;
+    leftBinned.convertTo(left, CV_32F);
+    rightBinned.convertTo(right, CV_32F);
+    cv::Sobel(right, gradient, CV_32F, 1, 0, 1, 0.5);  // central difference
+    cv::Mat mapX(left.size(), CV_32FC1), mapY(left.size(), CV_32FC1);
+    for (int v = 0; v < left.rows; ++v) {
+        const float* d = disparity.ptr<float>(v);
+        float* mx = mapX.ptr<float>(v);
+        float* my = mapY.ptr<float>(v);
+        for (int u = 0; u < left.cols; ++u) {
+            mx[u] = static_cast<float>(u) - 0.5f * d[u];
+            my[u] = static_cast<float>(v);
+        }
+    }
+    cv::Mat warped, warpedGradient, weight;
+    cv::remap(right, warped, mapX, mapY, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+    cv::remap(gradient, warpedGradient, mapX, mapY, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+    valid.convertTo(weight, CV_32F, 1.0 / 255.0);
+    // Centred in the window (covariances, not sums of products): a brightness offset between
+    // the views, as two cameras lit or exposed differently have, then does not move the
+    // disparity (train split: equal or +0.002 dB against uncentred).
+    const cv::Mat weightedGradient = warpedGradient.mul(weight);
+    const cv::Mat residual = left - warped;
+    const cv::Size box(window, window);
+    cv::Mat share, meanResidual, meanGradient, residualGradient, gradientEnergy;  // window means
+    cv::boxFilter(weight, share, -1, box);
+    cv::boxFilter(residual.mul(weight), meanResidual, -1, box);
+    cv::boxFilter(weightedGradient, meanGradient, -1, box);
+    cv::boxFilter(residual.mul(weightedGradient), residualGradient, -1, box);
+    cv::boxFilter(warpedGradient.mul(weightedGradient), gradientEnergy, -1, box);
+    const cv::Mat inverseShare = 1.0 / cv::max(share, 1e-6);
+    residualGradient -= meanResidual.mul(meanGradient).mul(inverseShare);
+    gradientEnergy -= meanGradient.mul(meanGradient).mul(inverseShare);
+    for (int v = 0; v < left.rows; ++v) {
+        float* d = disparity.ptr<float>(v);
+        const uint8_t* ok = valid.ptr<uint8_t>(v);
+        const float* rg = residualGradient.ptr<float>(v);
+        const float* gg = gradientEnergy.ptr<float>(v);
+        for (int u = 0; u < left.cols; ++u) {
+            if (!ok[u] || gg[u] <= 1e-12f) continue;
+            const float delta = std::max(-0.5f, std::min(0.5f, -rg[u] / gg[u]));
+            d[u] += 2.f * delta;  // full-resolution pixels
+        }
+    }
+}
+
 cv::Mat toMatchImage(const cv::Mat& luminance, const SgbmOptions& options, const NoiseParams& noise) {
     cv::Mat stabilised;
     cv::max(luminance, 0.0, stabilised);
@@ -157,6 +209,7 @@ private:
         const int edge = std::min(validBinned.cols, options_.blockSize / 2 + 1);
         validBinned.colRange(validBinned.cols - edge, validBinned.cols).setTo(0);
         binned.setTo(0, ~validBinned);
+        if (options_.refineWindow > 1) refineSubpixel(binned, validBinned, leftBinned, rightBinned, options_.refineWindow);
         Disparity half{binned, validBinned, {}};
         if (options_.fillHoles) half = fillHoles(half);
 

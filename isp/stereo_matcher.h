@@ -79,6 +79,13 @@ struct SgbmOptions {
     // are wrong; on the train-split scenes at P10 filling raised the fused restorer's gain
     // from +0.53 to +0.72 dB.
     bool fillHoles = true;
+    // One Lucas-Kanade step on the binned luminance refines each measured disparity to the
+    // offset that best aligns a refineWindow x refineWindow neighbourhood (0: off). SGBM's
+    // sub-pixel fit is coarse on noisy raw, and a misregistered warped view fails the fusion's
+    // tests where the texture is strong. Train split, fused-demosaicnet stereo-est over single:
+    // P10 / P100 +0.608 / +0.381 -> +0.635 / +0.420 dB, LP10 / LP100 +0.577 / +0.302 -> +0.602 /
+    // +0.327 (NOTES.md, session 25).
+    int refineWindow = 9;
 };
 
 // OpenCV StereoSGBM on the 2x2-binned raw: each 2x2 tile averaged to one luminance sample

@@ -27,7 +27,41 @@ StereoScores matchShiftedTexture(const char* condition, int d) {
     return scoreDisparity(disparity.values(scored).clone(), disparity.valid(scored).clone(), truth(scored).clone());
 }
 
+// The matcher's error on a texture shifted by a fractional disparity, at P100; the secondary
+// `brighter` by a constant, as a second camera exposed differently.
+double fractionalShiftError(int refineWindow, double brighter = 0.0) {
+    const cv::Mat left = fixtures::randomTexture(256, 96, 23, 1.2);
+    const float d = 20.5f;  // a quarter of a binned pixel off the binned grid's half steps
+    cv::Mat mapX(left.size(), CV_32FC1), mapY(left.size(), CV_32FC1);
+    for (int y = 0; y < left.rows; ++y)
+        for (int x = 0; x < left.cols; ++x) {
+            mapX.at<float>(y, x) = static_cast<float>(x) + d;  // right(x) = left(x + d)
+            mapY.at<float>(y, x) = static_cast<float>(y);
+        }
+    cv::Mat right;
+    cv::remap(left, right, mapX, mapY, cv::INTER_CUBIC, cv::BORDER_REFLECT_101);
+    right += cv::Scalar::all(brighter);
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    std::mt19937_64 rng(1001);
+    const NoisyRawPair raw = synthesiseRawPair(left, right, format, *NoiseCondition::parse("P100"), rng);
+    SgbmOptions options;
+    options.maxDisparity = 64;
+    options.refineWindow = refineWindow;
+    const Disparity disparity = makeSgbmRawMatcher(options)->match({raw.primary, raw.secondary, format, raw.noise});
+    cv::Mat truth(raw.primary.size(), CV_32FC1, cv::Scalar(d));
+    const cv::Rect scored(80, 8, truth.cols - 100, truth.rows - 16);
+    return scoreDisparity(disparity.values(scored).clone(), disparity.valid(scored).clone(), truth(scored).clone()).epe;
+}
+
 }  // namespace
+
+TEST(SgbmRawMatcher, TheLucasKanadeStepRefinesAFractionalDisparity) {
+    const double sgbmAlone = fractionalShiftError(0), refined = fractionalShiftError(SgbmOptions{}.refineWindow);
+    EXPECT_LT(refined, 0.8 * sgbmAlone) << sgbmAlone << " -> " << refined;
+    // The step is centred in its window: a brightness offset between the views does not undo it.
+    const double offsetAlone = fractionalShiftError(0, 0.04), offsetRefined = fractionalShiftError(SgbmOptions{}.refineWindow, 0.04);
+    EXPECT_LT(offsetRefined, 0.8 * offsetAlone) << offsetAlone << " -> " << offsetRefined;
+}
 
 TEST(SgbmRawMatcher, FindsAConstantDisparityOnCleanRaw) {
     const StereoScores scores = matchShiftedTexture("clean", 20);
