@@ -71,9 +71,6 @@ void localWiener(cv::Mat& image, double noiseVariance) {
     image = mean + keep.mul(image - mean);
 }
 
-// The binned luminance as SGBM's 8-bit input: square-rooted (variance-stabilising for shot
-// noise, so one filter strength fits every brightness) and pre-filtered by `options.prefilter`
-// at the noise's standard deviation there, sqrt(a / 16 + b / 4) at mid-grey of the binned signal.
 // The Lucas-Kanade step of SgbmOptions::refineWindow on binned disparities (binned pixels
 // times 2, as `disparity` holds them): where left(u) = right(u - d - delta), to first order
 // r = left - right_w = -delta g for g = right_w', so delta = -cov(r, g) / var(g) over the
@@ -126,6 +123,9 @@ void refineSubpixel(cv::Mat& disparity, const cv::Mat& valid, const cv::Mat& lef
     }
 }
 
+// The binned luminance as SGBM's 8-bit input: square-rooted (variance-stabilising for shot
+// noise, so one filter strength fits every brightness) and pre-filtered by `options.prefilter`
+// at the noise's standard deviation there, sqrt(a / 16 + b / 4) at mid-grey of the binned signal.
 cv::Mat toMatchImage(const cv::Mat& luminance, const SgbmOptions& options, const NoiseParams& noise) {
     cv::Mat stabilised;
     cv::max(luminance, 0.0, stabilised);

@@ -83,8 +83,8 @@ struct SgbmOptions {
     // offset that best aligns a refineWindow x refineWindow neighbourhood (0: off). SGBM's
     // sub-pixel fit is coarse on noisy raw, and a misregistered warped view fails the fusion's
     // tests where the texture is strong. Train split, fused-demosaicnet stereo-est over single:
-    // P10 / P100 +0.608 / +0.381 -> +0.635 / +0.420 dB, LP10 / LP100 +0.577 / +0.302 -> +0.602 /
-    // +0.327 (NOTES.md, session 25).
+    // P10 / P100 +0.608 / +0.381 -> +0.635 / +0.421 dB, LP10 / LP100 +0.577 / +0.302 -> +0.602 /
+    // +0.329 (NOTES.md, session 25).
     int refineWindow = 9;
 };
 

@@ -119,7 +119,7 @@ private:
     // with probability `fusedShare` (single() and linearRaw() alike).
     NetworkInput noisyInput(const cv::Mat& clean, const NoiseParams& noise, double fusedShare,
                             std::mt19937_64& rng) const;
-    // Replaces rectangles of `noisy` by the average of 2-2.67 views; returns the views map.
+    // Replaces rectangles of `noisy` by the average of 1-2.67 views (describeViews()); returns the views map.
     cv::Mat averagedViews(const cv::Mat& clean, cv::Mat& noisy, const NoiseParams& noise, std::mt19937_64& rng) const;
     cv::Mat randomCrop(std::mt19937_64& rng, int width, int height) const;
     // The hardest to demosaic of `first` and kHardCandidates - 1 more random crops.

@@ -31,7 +31,7 @@ StereoScores matchShiftedTexture(const char* condition, int d) {
 // `brighter` by a constant, as a second camera exposed differently.
 double fractionalShiftError(int refineWindow, double brighter = 0.0) {
     const cv::Mat left = fixtures::randomTexture(256, 96, 23, 1.2);
-    const float d = 20.5f;  // a quarter of a binned pixel off the binned grid's half steps
+    const float d = 20.5f;  // 10.25 binned pixels: a quarter pixel off SGBM's whole-pixel search
     cv::Mat mapX(left.size(), CV_32FC1), mapY(left.size(), CV_32FC1);
     for (int y = 0; y < left.rows; ++y)
         for (int x = 0; x < left.cols; ++x) {
