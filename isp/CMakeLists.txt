@@ -6,6 +6,7 @@ add_library(stereoisp_isp STATIC
   mosaic.cpp
   demosaic.cpp
   stereo_matcher.cpp
+  nonlocal_means.cpp
   warp.cpp
   restorer.cpp
   self_ensemble.cpp
@@ -23,6 +24,7 @@ add_library(stereoisp_isp STATIC
   colour_tuning.cpp)
 target_include_directories(stereoisp_isp PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(stereoisp_isp PUBLIC opencv_core opencv_imgproc PRIVATE opencv_calib3d opencv_photo)
-# The fusion's per-sample loops divide in both arms of a select; GCC vectorises them only when
-# it may assume floating-point operations do not trap (nothing here enables FP traps).
-set_source_files_properties(fusion.cpp PROPERTIES COMPILE_OPTIONS -fno-trapping-math)
+# The fusion's per-sample loops divide in both arms of a select, and the non-local means drops
+# small weights by one; GCC vectorises such loops only when it may assume floating-point
+# operations do not trap (nothing here enables FP traps).
+set_source_files_properties(fusion.cpp nonlocal_means.cpp PROPERTIES COMPILE_OPTIONS -fno-trapping-math)

@@ -7,7 +7,6 @@
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
-#include <opencv2/photo.hpp>
 
 #include "isp/rectification.h"
 
@@ -131,14 +130,14 @@ cv::Mat toMatchImage(const cv::Mat& luminance, const SgbmOptions& options, const
     cv::max(luminance, 0.0, stabilised);
     cv::sqrt(stabilised, stabilised);
     const double noiseStd = std::sqrt(noise.a / 16.0 + noise.b / 4.0) * options.prefilterStrength;
-    if (noiseStd > 0 && options.prefilter == SgbmOptions::Prefilter::LocalWiener) localWiener(stabilised, noiseStd * noiseStd);
+    if (noiseStd > 0) {
+        if (options.prefilter == SgbmOptions::Prefilter::LocalWiener)
+            localWiener(stabilised, noiseStd * noiseStd);
+        else
+            stabilised = nonLocalMeans(stabilised, static_cast<float>(noiseStd), options.nonLocalMeans);
+    }
     cv::Mat image8;
     stabilised.convertTo(image8, CV_8U, 255.0);
-    if (noiseStd > 0 && options.prefilter == SgbmOptions::Prefilter::NonLocalMeans) {
-        cv::Mat denoised;
-        cv::fastNlMeansDenoising(image8, denoised, static_cast<float>(255.0 * noiseStd), 5, 15);
-        image8 = denoised;
-    }
     return image8;
 }
 
@@ -155,7 +154,8 @@ public:
     }
 
     std::string name() const override {
-        if (options_.prefilter == SgbmOptions::Prefilter::NonLocalMeans) return "sgbm-raw-nlm";
+        if (options_.prefilter == SgbmOptions::Prefilter::NonLocalMeans && options_.nonLocalMeans.stride == 1)
+            return "sgbm-raw-nlm";
         return options_.fullPaths ? "sgbm-raw-8path" : "sgbm-raw";
     }
     float maxDisparity() const override { return 2.0f * static_cast<float>(numDisparities_); }
@@ -242,9 +242,9 @@ std::unique_ptr<StereoMatcher> makeSgbmRawMatcher(const SgbmOptions& options) {
 std::unique_ptr<StereoMatcher> makeStereoMatcher(const std::string& name, SgbmOptions options) {
     if (name == "sgbm-raw" || name == "sgbm-raw-8path" || name == "sgbm-raw-nlm") {
         options.fullPaths = name != "sgbm-raw";
-        if (name == "sgbm-raw-nlm") {
+        if (name == "sgbm-raw-nlm") {  // every offset of a wider window
             options.prefilter = SgbmOptions::Prefilter::NonLocalMeans;
-            options.prefilterStrength = 1.0;
+            options.nonLocalMeans = {5, 15, 1};
         }
         return makeSgbmRawMatcher(options);
     }

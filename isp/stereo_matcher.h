@@ -10,6 +10,7 @@
 
 #include "isp/bayer_format.h"
 #include "isp/noise.h"
+#include "isp/nonlocal_means.h"
 
 namespace stereoisp {
 
@@ -70,11 +71,18 @@ struct SgbmOptions {
     // Denoising of the square-rooted binned image before matching, at prefilterStrength
     // times the noise std. Train split (Middlebury Jadeplant, Pipes, Shelves, Vintage,
     // FlyingThings TRAIN, ETH3D), EPE of measured pixels P100 / P10 (clean RGB 1.88 px):
-    // a Gaussian by noise level (session 1) 2.66 / 4.12, LocalWiener 7x7 x1.5 2.46 / 3.93 at
-    // no extra cost, NonLocalMeans x1 2.37 / 3.37 at +110 ms per pair (not real time here).
+    // a Gaussian by noise level (session 1) 2.66 / 4.12, LocalWiener 7x7 x1.5 2.46 / 3.93,
+    // OpenCV's 8-bit non-local means 5 / 15 x1 2.37 / 3.37 at +110 ms per pair. Non-local means
+    // on the float image, patch 5, every second offset of an 11 x 11 window, x1.5 (the default
+    // since session 26): fused-demosaicnet stereo-est over single on the train split's five
+    // colour scenes +0.635 / +0.421 -> +0.662 / +0.431 dB at P10 / P100 (LP10 / LP100 +0.602 /
+    // +0.329 -> +0.624 / +0.333) for +2.3 ms per 640x480 pair; every offset +0.678 / +0.433 for
+    // +13 ms; "sgbm-raw-nlm" (every offset of 15 x 15, 8 paths) +0.710 / +0.441 (x1 +0.694 /
+    // +0.435). Strength x1.2 / x1.95 / x2.4 for the default: +0.648 / +0.662 / +0.660 at P10.
     enum class Prefilter { LocalWiener, NonLocalMeans };
-    Prefilter prefilter = Prefilter::LocalWiener;
+    Prefilter prefilter = Prefilter::NonLocalMeans;
     double prefilterStrength = 1.5;
+    NonLocalMeansOptions nonLocalMeans{5, 11, 2};
     // Fill holes (see fillHoles). The fusion's agreement test refuses the filled pixels that
     // are wrong; on the train-split scenes at P10 filling raised the fused restorer's gain
     // from +0.53 to +0.72 dB.
@@ -94,8 +102,8 @@ struct SgbmOptions {
 std::unique_ptr<StereoMatcher> makeSgbmRawMatcher(const SgbmOptions& options);
 
 // The matchers by name, for configuration: "sgbm-raw" (the default: 4 aggregation paths,
-// local Wiener pre-filter), "sgbm-raw-8path" (MODE_HH: twice the time) and "sgbm-raw-nlm"
-// (8 paths, non-local-means pre-filter: the most accurate, far from real time). Throws
+// the sparse non-local-means pre-filter), "sgbm-raw-8path" (MODE_HH: twice the time) and
+// "sgbm-raw-nlm" (8 paths, every offset of a 15 x 15 window: the most accurate, for replay). Throws
 // std::invalid_argument naming the choices.
 std::unique_ptr<StereoMatcher> makeStereoMatcher(const std::string& name, SgbmOptions options);
 const char* stereoMatcherNames();  // "sgbm-raw, sgbm-raw-8path, sgbm-raw-nlm"

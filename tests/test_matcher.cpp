@@ -10,13 +10,12 @@ using namespace stereoisp;
 
 namespace {
 
-StereoScores matchShiftedTexture(const char* condition, int d) {
-    const cv::Mat left = fixtures::randomTexture(192, 96, 21, 1.2);
+StereoScores matchShiftedTexture(const char* condition, int d, SgbmOptions options = {}, double blurSigma = 1.2) {
+    const cv::Mat left = fixtures::randomTexture(192, 96, 21, blurSigma);
     const cv::Mat right = fixtures::shiftedRight(left, d);
     const BayerFormat format(BayerFormat::Order::RGGB, 12);
     std::mt19937_64 rng(1000);
     const NoisyRawPair raw = synthesiseRawPair(left, right, format, *NoiseCondition::parse(condition), rng);
-    SgbmOptions options;
     options.maxDisparity = 64;
     auto matcher = makeSgbmRawMatcher(options);
     const Disparity disparity = matcher->match({raw.primary, raw.secondary, format, raw.noise});
@@ -61,6 +60,17 @@ TEST(SgbmRawMatcher, TheLucasKanadeStepRefinesAFractionalDisparity) {
     // The step is centred in its window: a brightness offset between the views does not undo it.
     const double offsetAlone = fractionalShiftError(0, 0.04), offsetRefined = fractionalShiftError(SgbmOptions{}.refineWindow, 0.04);
     EXPECT_LT(offsetRefined, 0.8 * offsetAlone) << offsetAlone << " -> " << offsetRefined;
+}
+
+TEST(SgbmRawMatcher, TheNonLocalMeansPrefilterMatchesLowLightTextureBetterThanTheLocalWiener) {
+    SgbmOptions wiener;
+    wiener.prefilter = SgbmOptions::Prefilter::LocalWiener;
+    const StereoScores withWiener = matchShiftedTexture("P10", 24, wiener);
+    const StereoScores withNonLocalMeans = matchShiftedTexture("P10", 24);
+    EXPECT_LT(withNonLocalMeans.epe, 0.7 * withWiener.epe) << withWiener.epe << " -> " << withNonLocalMeans.epe;
+    EXPECT_LT(withNonLocalMeans.bad2, withWiener.bad2);
+    // (On a smoother texture, blur sigma 2.5 instead of 1.2, it is slightly worse: EPE 0.95 ->
+    // 1.17 px. The scenes of the train split decided; NOTES.md, session 26.)
 }
 
 TEST(SgbmRawMatcher, FindsAConstantDisparityOnCleanRaw) {
