@@ -70,7 +70,7 @@ CommandLine daemonCommandLine() {
         {"curve-secret", "FILE", "the daemon's CURVE secret key (`stereoisp keygen`): encrypts publish and control, "
                                  "needed to bind beyond loopback"},
         {"curve-clients", "FILE", "public keys of the clients allowed in (one per line) when CURVE is on"},
-        {"matcher", "NAME", "stereo matcher: sgbm-raw (default), sgbm-raw-8path (2x time), sgbm-raw-nlm (most accurate, not real time)"},
+        {"matcher", "NAME", "stereo matcher: sgbm-raw (default; sgbm-raw-nlm with --model quality), sgbm-raw-8path (2x time), sgbm-raw-nlm (most accurate, 4x time)"},
         {"no-fill", "", "matcher: publish and warp measured disparity only (default: holes filled, marked 128)"},
         {"restorer", "NAME", "demosaic/denoise: " + restorerHelp() + "; default fused-demosaicnet"},
         {"model", "FILE", "weights for the learned restorers: realtime (default: the shipped network for the domain), "
@@ -146,7 +146,7 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
     config.curveClients = cli.get("curve-clients");
     config.matcher = cli.get("matcher", config.matcher);
     try {
-        makeStereoMatcher(config.matcher, {});
+        if (!config.matcher.empty()) makeStereoMatcher(config.matcher, {});
     } catch (const std::invalid_argument& e) {
         throw cli.error("matcher", e.what());
     }
@@ -263,7 +263,12 @@ std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const Sen
         options.maxDisparity = sensor.maxDisparity;
     }
     options.fillHoles = config.fillHoles;
-    return makeStereoMatcher(config.matcher, options);
+    return makeStereoMatcher(matcherName(config), options);
+}
+
+std::string matcherName(const DaemonConfig& config) {
+    if (!config.matcher.empty()) return config.matcher;
+    return config.model == "quality" && isLearnedRestorer(config.restorer) ? "sgbm-raw-nlm" : "sgbm-raw";
 }
 
 bool isLearnedRestorer(const std::string& restorer) {

@@ -30,7 +30,7 @@ struct LiveKey {
 using Config = const DaemonConfig&;
 using Sensor = const SensorInfo&;
 const LiveKey kLiveKeys[] = {
-    {"matcher", Rebuilds::Matcher, [](Config c, Sensor) { return c.matcher; }},
+    {"matcher", Rebuilds::Matcher, [](Config c, Sensor) { return matcherName(c); }},
     {"no-fill", Rebuilds::Matcher, [](Config c, Sensor) { return std::string(c.fillHoles ? "false" : "true"); }},
     {"max-disparity", Rebuilds::Matcher, [](Config c, Sensor) { return std::to_string(static_cast<int>(c.maxDisparity)); }},
     {"min-depth", Rebuilds::Matcher, [](Config c, Sensor) { return c.minDepth > 0 ? std::to_string(c.minDepth) : std::string(); }},
@@ -274,7 +274,9 @@ std::string Daemon::apply(CommandLine next, bool strict) {
                            [&](const LiveKey& live) { return live.rebuilds == stage && changed.count(live.key) > 0; });
     };
     // Build everything first: a model that fails to load leaves the running stages as they are.
-    std::unique_ptr<StereoMatcher> matcher = touches(Rebuilds::Matcher) ? makeMatcher(config, sensor, rig_) : nullptr;
+    // (--model quality without --matcher brings its own matcher.)
+    const bool newMatcher = touches(Rebuilds::Matcher) || matcherName(config) != matcherName(config_);
+    std::unique_ptr<StereoMatcher> matcher = newMatcher ? makeMatcher(config, sensor, rig_) : nullptr;
     std::unique_ptr<Restorer> restorer = touches(Rebuilds::Restorer) ? makeRestorer(config, sensor) : nullptr;
     std::set<std::string> applied;
     for (const auto& key : changed)
@@ -329,7 +331,7 @@ v1::DaemonStatus Daemon::status() const {
     status.set_source_state(kStates[sourceState_.load()]);
     {
         std::lock_guard lock(settingsMutex_);
-        status.set_matcher(config_.matcher);
+        status.set_matcher(matcherName(config_));
         status.set_restorer(config_.restorer);
         if (isLearnedRestorer(config_.restorer))
             status.set_model(modelPath(config_, source_->sensor().colour.has_value()));

@@ -46,12 +46,23 @@ TEST(DaemonConfig, ParsesTheDocumentedForms) {
     EXPECT_EQ(config.publish, "ipc:///tmp/a");
     EXPECT_EQ(parse({"--source", "replay:x", "--rate", "15"}).source.replay.fps, 15.0);
     EXPECT_EQ(parse({"--source", "replay:x"}).restorer, "fused-demosaicnet");
-    EXPECT_EQ(parse({"--source", "replay:x"}).matcher, "sgbm-raw");
+    EXPECT_EQ(matcherName(parse({"--source", "replay:x"})), "sgbm-raw");
     EXPECT_TRUE(parse({"--source", "replay:x"}).fillHoles);
     const DaemonConfig eightPaths = parse({"--source", "replay:x", "--matcher", "sgbm-raw-8path", "--no-fill"});
     EXPECT_EQ(eightPaths.matcher, "sgbm-raw-8path");
     EXPECT_FALSE(eightPaths.fillHoles);
     EXPECT_EQ(makeMatcher(eightPaths, SensorInfo{}, std::nullopt)->name(), "sgbm-raw-8path");
+}
+
+// Replay and offline work with the quality networks can afford the slower, more accurate matcher;
+// one named on the command line wins, and a restorer without a network keeps the real-time one.
+TEST(DaemonConfig, TheQualityModelBringsTheMostAccurateMatcherUnlessOneIsNamed) {
+    const DaemonConfig quality = parse({"--source", "replay:x", "--model", "quality"});
+    EXPECT_EQ(matcherName(quality), "sgbm-raw-nlm");
+    EXPECT_EQ(makeMatcher(quality, SensorInfo{}, std::nullopt)->name(), "sgbm-raw-nlm");
+    EXPECT_EQ(matcherName(parse({"--source", "replay:x", "--model", "quality", "--matcher", "sgbm-raw"})), "sgbm-raw");
+    EXPECT_EQ(matcherName(parse({"--source", "replay:x", "--model", "quality", "--restorer", "fused-bilinear"})), "sgbm-raw");
+    EXPECT_EQ(matcherName(parse({"--source", "replay:x", "--model", "realtime"})), "sgbm-raw");
 }
 
 // A rig's engineer knows the nearest distance, not the disparity: --min-depth turns one into

@@ -131,6 +131,28 @@ TEST(Service, ControlSetChangesTheMatcherLiveAndRefusesWhatNeedsARestart) {
     EXPECT_TRUE(running.waitForMorePairs(2)) << "the stream went on through all of it";
 }
 
+TEST(Service, SettingTheQualityModelLiveBringsItsMatcherUnlessOneIsNamed) {
+    TempDir dir;
+    RunningDaemon running(dir);
+    ASSERT_TRUE(running.waitForMorePairs(2));
+    const v1::ControlReply network = running.ask(setRequest("restorer", "fused-demosaicnet"));
+    ASSERT_TRUE(network.ok()) << network.error();
+    EXPECT_EQ(running.status().matcher(), "sgbm-raw");
+    const v1::ControlReply quality = running.ask(setRequest("model", "quality"));
+    ASSERT_TRUE(quality.ok()) << quality.error();
+    EXPECT_EQ(running.status().matcher(), "sgbm-raw-nlm");
+    FrameSubscriber subscriber(running.daemon->publishEndpoint());
+    bool seen = false;
+    for (int i = 0; i < 100 && !seen; ++i)
+        if (auto message = subscriber.receive(std::chrono::milliseconds(200)))
+            if (auto* rgb = std::get_if<v1::RgbFrame>(&*message)) seen = rgb->info().matcher() == "sgbm-raw-nlm";
+    EXPECT_TRUE(seen) << "no frame was made by the quality model's matcher";
+    const v1::ControlReply named = running.ask(setRequest("matcher", "sgbm-raw"));
+    ASSERT_TRUE(named.ok()) << named.error();
+    EXPECT_EQ(running.status().matcher(), "sgbm-raw") << "a matcher named wins over the model's";
+    EXPECT_TRUE(running.waitForMorePairs(2));
+}
+
 TEST(Service, SnapshotAndRecordingThroughTheControlEndpoint) {
     TempDir dir;
     RunningDaemon running(dir);
