@@ -211,7 +211,17 @@ private:
         binned.setTo(0, ~validBinned);
         if (options_.refineWindow > 1) refineSubpixel(binned, validBinned, leftBinned, rightBinned, options_.refineWindow);
         Disparity half{binned, validBinned, {}};
-        if (options_.fillHoles) half = fillHoles(half);
+        if (options_.fillHoles || options_.medianPasses > 0) {
+            Disparity filled = fillHoles(half);
+            // On the filled map, so that holes do not pull their borders towards zero.
+            for (int pass = 0; pass < options_.medianPasses; ++pass) cv::medianBlur(filled.values.clone(), filled.values, 5);
+            if (options_.fillHoles) {
+                half = filled;
+            } else {
+                half.values = filled.values;
+                half.values.setTo(0, ~half.valid);
+            }
+        }
 
         // Linear upsampling keeps slanted surfaces smooth at full resolution; normalised by the
         // upsampled validity so that invalid (zero) neighbours do not pull values down. Train

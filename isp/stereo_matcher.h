@@ -94,6 +94,12 @@ struct SgbmOptions {
     // P10 / P100 +0.608 / +0.381 -> +0.635 / +0.421 dB, LP10 / LP100 +0.577 / +0.302 -> +0.602 /
     // +0.329 (NOTES.md, session 25).
     int refineWindow = 9;
+    // Passes of a 5x5 median over the binned disparity after the holes are filled (0: none): it
+    // removes the small clusters of wrong matches that noise leaves and SGBM's speckle filter keeps.
+    // Train split, fused-demosaicnet stereo-est over single, P10 / P100 / LP10 / LP100: none
+    // +0.662 / +0.431 / +0.624 / +0.333 dB; one pass +0.683 / +0.441 / +0.640 / +0.338; three
+    // +0.692 / +0.444 / +0.644 / +0.339; six +0.696 at P10 (NOTES.md, session 26).
+    int medianPasses = 3;
 };
 
 // OpenCV StereoSGBM on the 2x2-binned raw: each 2x2 tile averaged to one luminance sample

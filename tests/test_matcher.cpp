@@ -73,6 +73,37 @@ TEST(SgbmRawMatcher, TheNonLocalMeansPrefilterMatchesLowLightTextureBetterThanTh
     // 1.17 px. The scenes of the train split decided; NOTES.md, session 26.)
 }
 
+TEST(SgbmRawMatcher, TheMedianPassesRemoveIsolatedWrongMatches) {
+    SgbmOptions none;
+    none.medianPasses = 0;
+    // A smooth texture at P10, where SGBM leaves small clusters of wrong matches.
+    const StereoScores without = matchShiftedTexture("P10", 24, none, 2.5);
+    const StereoScores with = matchShiftedTexture("P10", 24, SgbmOptions{}, 2.5);
+    EXPECT_LT(with.epe, 0.95 * without.epe) << without.epe << " -> " << with.epe;  // 1.17 -> 1.03 px
+    EXPECT_LT(with.bad2, without.bad2);
+}
+
+TEST(SgbmRawMatcher, WithoutFillingTheMedianKeepsTheHolesAsHoles) {
+    const cv::Mat left = fixtures::randomTexture(192, 96, 21, 1.2);
+    const cv::Mat right = fixtures::shiftedRight(left, 24);
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    std::mt19937_64 rng(1000);
+    const NoisyRawPair raw = synthesiseRawPair(left, right, format, *NoiseCondition::parse("P10"), rng);
+    auto measuredOnly = [&](int passes) {
+        SgbmOptions options;
+        options.maxDisparity = 64;
+        options.fillHoles = false;
+        options.medianPasses = passes;
+        return makeSgbmRawMatcher(options)->match({raw.primary, raw.secondary, format, raw.noise});
+    };
+    const Disparity plain = measuredOnly(0), filtered = measuredOnly(3);
+    EXPECT_EQ(cv::norm(plain.valid, filtered.valid, cv::NORM_INF), 0.0) << "the median moves values, not validity";
+    ASSERT_GT(cv::countNonZero(~filtered.valid), 0) << "the left band has no match";
+    cv::Mat inHoles;
+    filtered.values.copyTo(inHoles, ~filtered.valid);
+    EXPECT_EQ(cv::countNonZero(inHoles), 0) << "holes stay at zero";
+}
+
 TEST(SgbmRawMatcher, FindsAConstantDisparityOnCleanRaw) {
     const StereoScores scores = matchShiftedTexture("clean", 20);
     EXPECT_LT(scores.epe, 0.5);
