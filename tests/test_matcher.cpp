@@ -10,12 +10,19 @@ using namespace stereoisp;
 
 namespace {
 
-StereoScores matchShiftedTexture(const char* condition, int d, SgbmOptions options = {}, double blurSigma = 1.2) {
+const BayerFormat kFormat(BayerFormat::Order::RGGB, 12);
+
+// A random texture and its copy shifted by d, as a noisy raw pair.
+NoisyRawPair shiftedTexturePair(const char* condition, int d, double blurSigma = 1.2) {
     const cv::Mat left = fixtures::randomTexture(192, 96, 21, blurSigma);
     const cv::Mat right = fixtures::shiftedRight(left, d);
-    const BayerFormat format(BayerFormat::Order::RGGB, 12);
     std::mt19937_64 rng(1000);
-    const NoisyRawPair raw = synthesiseRawPair(left, right, format, *NoiseCondition::parse(condition), rng);
+    return synthesiseRawPair(left, right, kFormat, *NoiseCondition::parse(condition), rng);
+}
+
+StereoScores matchShiftedTexture(const char* condition, int d, SgbmOptions options = {}, double blurSigma = 1.2) {
+    const NoisyRawPair raw = shiftedTexturePair(condition, d, blurSigma);
+    const BayerFormat& format = kFormat;
     options.maxDisparity = 64;
     auto matcher = makeSgbmRawMatcher(options);
     const Disparity disparity = matcher->match({raw.primary, raw.secondary, format, raw.noise});
@@ -84,11 +91,8 @@ TEST(SgbmRawMatcher, TheMedianPassesRemoveIsolatedWrongMatches) {
 }
 
 TEST(SgbmRawMatcher, WithoutFillingTheMedianKeepsTheHolesAsHoles) {
-    const cv::Mat left = fixtures::randomTexture(192, 96, 21, 1.2);
-    const cv::Mat right = fixtures::shiftedRight(left, 24);
-    const BayerFormat format(BayerFormat::Order::RGGB, 12);
-    std::mt19937_64 rng(1000);
-    const NoisyRawPair raw = synthesiseRawPair(left, right, format, *NoiseCondition::parse("P10"), rng);
+    const NoisyRawPair raw = shiftedTexturePair("P10", 24);
+    const BayerFormat& format = kFormat;
     auto measuredOnly = [&](int passes) {
         SgbmOptions options;
         options.maxDisparity = 64;
@@ -145,16 +149,13 @@ TEST(FillHoles, LeavesARowWithoutAnyMeasurementEmpty) {
 
 TEST(SgbmRawMatcher, FilledHolesAreMarkedAndMeasuredPixelsStayAccurate) {
     // P10 on a fine texture: SGBM leaves holes; filling covers them but says so.
-    const cv::Mat left = fixtures::randomTexture(192, 96, 21, 1.2);
-    const cv::Mat right = fixtures::shiftedRight(left, 16);
-    const BayerFormat format(BayerFormat::Order::RGGB, 12);
-    std::mt19937_64 rng(1000);
-    const NoisyRawPair raw = synthesiseRawPair(left, right, format, *NoiseCondition::parse("P10"), rng);
+    const NoisyRawPair raw = shiftedTexturePair("P10", 16);
+    const BayerFormat& format = kFormat;
     SgbmOptions options;
     options.maxDisparity = 64;
     const Disparity disparity = makeSgbmRawMatcher(options)->match({raw.primary, raw.secondary, format, raw.noise});
     ASSERT_FALSE(disparity.measured.empty());
-    const cv::Rect scored(80, 0, left.cols - 80, left.rows);
+    const cv::Rect scored(80, 0, raw.primary.cols - 80, raw.primary.rows);
     const double measured = cv::countNonZero(disparity.measured(scored)) / static_cast<double>(scored.area());
     const double valid = cv::countNonZero(disparity.valid(scored)) / static_cast<double>(scored.area());
     std::printf("  measured %.0f %%, valid after filling %.0f %%\n", 100 * measured, 100 * valid);

@@ -55,6 +55,14 @@ public:
         }
         return false;
     }
+    // Whether an RGB frame made by `matcher` arrives within about 20 s.
+    bool publishesFramesOf(const std::string& matcher) {
+        FrameSubscriber subscriber(daemon->publishEndpoint());
+        for (int i = 0; i < 100; ++i)
+            if (auto message = subscriber.receive(std::chrono::milliseconds(200)))
+                if (auto* rgb = std::get_if<v1::RgbFrame>(&*message); rgb && rgb->info().matcher() == matcher) return true;
+        return false;
+    }
     std::unique_ptr<Daemon> daemon;
     std::thread thread;
     int exitStatus = -1;
@@ -112,12 +120,7 @@ TEST(Service, ControlSetChangesTheMatcherLiveAndRefusesWhatNeedsARestart) {
     ASSERT_TRUE(changed.ok()) << changed.error();
     EXPECT_EQ(running.status().matcher(), "sgbm-raw-8path");
     // The frames say so too, and keep coming.
-    FrameSubscriber subscriber(running.daemon->publishEndpoint());
-    bool seen = false;
-    for (int i = 0; i < 100 && !seen; ++i)
-        if (auto message = subscriber.receive(std::chrono::milliseconds(200)))
-            if (auto* rgb = std::get_if<v1::RgbFrame>(&*message)) seen = rgb->info().matcher() == "sgbm-raw-8path";
-    EXPECT_TRUE(seen) << "no frame was made by the new matcher";
+    EXPECT_TRUE(running.publishesFramesOf("sgbm-raw-8path")) << "no frame was made by the new matcher";
 
     const v1::ControlReply refused = running.ask(setRequest("publish", "ipc:///tmp/elsewhere.ipc"));
     EXPECT_FALSE(refused.ok());
@@ -141,12 +144,7 @@ TEST(Service, SettingTheQualityModelLiveBringsItsMatcherUnlessOneIsNamed) {
     const v1::ControlReply quality = running.ask(setRequest("model", "quality"));
     ASSERT_TRUE(quality.ok()) << quality.error();
     EXPECT_EQ(running.status().matcher(), "sgbm-raw-nlm");
-    FrameSubscriber subscriber(running.daemon->publishEndpoint());
-    bool seen = false;
-    for (int i = 0; i < 100 && !seen; ++i)
-        if (auto message = subscriber.receive(std::chrono::milliseconds(200)))
-            if (auto* rgb = std::get_if<v1::RgbFrame>(&*message)) seen = rgb->info().matcher() == "sgbm-raw-nlm";
-    EXPECT_TRUE(seen) << "no frame was made by the quality model's matcher";
+    EXPECT_TRUE(running.publishesFramesOf("sgbm-raw-nlm")) << "no frame was made by the quality model's matcher";
     const v1::ControlReply named = running.ask(setRequest("matcher", "sgbm-raw"));
     ASSERT_TRUE(named.ok()) << named.error();
     EXPECT_EQ(running.status().matcher(), "sgbm-raw") << "a matcher named wins over the model's";
