@@ -86,10 +86,11 @@ void BM_Ingest(benchmark::State& state) {
     setSize(state);
 }
 
-// Third argument: the matcher, 0 = sgbm-raw (the default), 1 = sgbm-raw-8path, 2 = sgbm-raw-nlm.
+// Third argument: the matcher, 0 = sgbm-raw (the default), 1 = sgbm-raw-normalised,
+// 2 = sgbm-raw-8path, 3 = sgbm-raw-nlm.
 void BM_Match(benchmark::State& state) {
     const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
-    static const char* const kNames[] = {"sgbm-raw", "sgbm-raw-8path", "sgbm-raw-nlm"};
+    static const char* const kNames[] = {"sgbm-raw", "sgbm-raw-normalised", "sgbm-raw-8path", "sgbm-raw-nlm"};
     // Fourth argument: the sub-pixel refinement's window (SgbmOptions::refineWindow; 0 off).
     SgbmOptions options;
     options.refineWindow = static_cast<int>(state.range(3));
@@ -350,7 +351,7 @@ void BM_PipelineEndToEnd(benchmark::State& state) {
 
 #define SIZES ->Args({640, 480})->Args({1242, 374})->Args({1280, 720})->Unit(benchmark::kMillisecond)
 BENCHMARK(BM_Ingest) SIZES;
-BENCHMARK(BM_Match)->ArgsProduct({{640}, {480}, {0, 1, 2}, {9}})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Match)->ArgsProduct({{640}, {480}, {0, 1, 2, 3}, {9}})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Match)->ArgsProduct({{640}, {480}, {0}, {0}})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Match)->ArgsProduct({{1242}, {374}, {0}, {9}})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Match)->ArgsProduct({{1280}, {720}, {0}, {0, 9}})->Unit(benchmark::kMillisecond);

@@ -7,6 +7,7 @@ add_library(stereoisp_isp STATIC
   demosaic.cpp
   stereo_matcher.cpp
   nonlocal_means.cpp
+  semi_global_matching.cpp
   warp.cpp
   restorer.cpp
   self_ensemble.cpp
@@ -27,4 +28,4 @@ target_link_libraries(stereoisp_isp PUBLIC opencv_core opencv_imgproc PRIVATE op
 # The fusion's per-sample loops divide in both arms of a select, and the non-local means drops
 # small weights by one; GCC vectorises such loops only when it may assume floating-point
 # operations do not trap (nothing here enables FP traps).
-set_source_files_properties(fusion.cpp nonlocal_means.cpp PROPERTIES COMPILE_OPTIONS -fno-trapping-math)
+set_source_files_properties(fusion.cpp nonlocal_means.cpp semi_global_matching.cpp PROPERTIES COMPILE_OPTIONS -fno-trapping-math)

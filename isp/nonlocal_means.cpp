@@ -4,6 +4,8 @@
 #include <stdexcept>
 #include <vector>
 
+#include "isp/vector_clones.h"
+
 namespace stereoisp {
 
 namespace {
@@ -23,7 +25,7 @@ constexpr float kCutoff = 0.001f;
 // base end of each pair accumulated. A patch radius known at compile time (Radius >= 0) lets
 // the patch sum unroll and the loop vectorise; Radius < 0 reads `radius` instead.
 template <int Radius>
-void accumulateRow(int radius, const float* __restrict columns, const float* __restrict b, float scale,
+STEREOISP_VECTOR_CLONES void accumulateRow(int radius, const float* __restrict columns, const float* __restrict b, float scale,
                    float* __restrict sumP, float* __restrict weightP, float* __restrict weights, int x0, int x1) {
     const int t = Radius >= 0 ? Radius : radius;
     for (int x = x0; x < x1; ++x) {
@@ -50,7 +52,7 @@ AccumulateRow accumulateRowFor(int radius) {
 
 }  // namespace
 
-cv::Mat nonLocalMeans(const cv::Mat& image, float h, const NonLocalMeansOptions& options) {
+STEREOISP_VECTOR_CLONES cv::Mat nonLocalMeans(const cv::Mat& image, float h, const NonLocalMeansOptions& options) {
     if (image.type() != CV_32FC1) throw std::invalid_argument("nonLocalMeans: the image must be CV_32FC1");
     if (options.patch < 1 || options.patch % 2 == 0 || options.search < 1 || options.search % 2 == 0 ||
         options.stride < 1)

@@ -3,14 +3,15 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <stdexcept>
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "isp/rectification.h"
-
 #include "isp/mosaic.h"
+#include "isp/rectification.h"
+#include "isp/semi_global_matching.h"
 
 namespace stereoisp {
 
@@ -122,23 +123,24 @@ void refineSubpixel(cv::Mat& disparity, const cv::Mat& valid, const cv::Mat& lef
     }
 }
 
-// The binned luminance as SGBM's 8-bit input: square-rooted (variance-stabilising for shot
+// The binned luminance as the matcher's input: square-rooted (variance-stabilising for shot
 // noise, so one filter strength fits every brightness) and pre-filtered by `options.prefilter`
 // at the noise's standard deviation there, sqrt(a / 16 + b / 4) at mid-grey of the binned signal.
 cv::Mat toMatchImage(const cv::Mat& luminance, const SgbmOptions& options, const NoiseParams& noise) {
     cv::Mat stabilised;
     cv::max(luminance, 0.0, stabilised);
     cv::sqrt(stabilised, stabilised);
-    const double noiseStd = std::sqrt(noise.a / 16.0 + noise.b / 4.0) * options.prefilterStrength;
+    const double strength = options.prefilterStrength > 0                                   ? options.prefilterStrength
+                            : options.cost == SgbmOptions::Cost::NormalisedIntensity ? 1.0
+                                                                                             : 1.5;
+    const double noiseStd = std::sqrt(noise.a / 16.0 + noise.b / 4.0) * strength;
     if (noiseStd > 0) {
         if (options.prefilter == SgbmOptions::Prefilter::LocalWiener)
             localWiener(stabilised, noiseStd * noiseStd);
         else
             stabilised = nonLocalMeans(stabilised, static_cast<float>(noiseStd), options.nonLocalMeans);
     }
-    cv::Mat image8;
-    stabilised.convertTo(image8, CV_8U, 255.0);
-    return image8;
+    return stabilised;
 }
 
 class SgbmRawMatcher final : public StereoMatcher {
@@ -146,6 +148,14 @@ public:
     explicit SgbmRawMatcher(const SgbmOptions& options) : options_(options) {
         const int binnedRange = static_cast<int>(std::ceil(options.maxDisparity / 2.0f));
         numDisparities_ = std::max(16, (binnedRange + 15) / 16 * 16);
+        if (options.cost == SgbmOptions::Cost::NormalisedIntensity) {
+            SemiGlobalOptions semiGlobal = options.semiGlobal;
+            semiGlobal.numDisparities = numDisparities_;
+            semiGlobal.disp12MaxDiff = options.disp12MaxDiff;
+            semiGlobal.speckleWindow = options.speckleWindow;
+            semiGlobal_.emplace(semiGlobal);
+            return;
+        }
         const int block = options.blockSize;
         sgbm_ = cv::StereoSGBM::create(0, numDisparities_, block, options.p1 * block * block,
                                        options.p2 * block * block, options.disp12MaxDiff, 0, options.uniquenessRatio,
@@ -154,6 +164,7 @@ public:
     }
 
     std::string name() const override {
+        if (semiGlobal_) return "sgbm-raw-normalised";
         if (options_.prefilter == SgbmOptions::Prefilter::NonLocalMeans && options_.nonLocalMeans.stride == 1)
             return "sgbm-raw-nlm";
         return options_.fullPaths ? "sgbm-raw-8path" : "sgbm-raw";
@@ -185,29 +196,16 @@ private:
                           cv::Size fullSize) {
         const cv::Mat left = toMatchImage(leftBinned, options_, noise);
         const cv::Mat right = toMatchImage(rightBinned, options_, noise);
-
-        // StereoSGBM leaves the first numDisparities columns invalid because it searches the
-        // whole range there. Padding both views on the left lets it search the part of the
-        // range that stays inside the image, so pixels near the left edge get a disparity too.
-        cv::Mat paddedLeft, paddedRight, paddedDisparity;
-        cv::copyMakeBorder(left, paddedLeft, 0, 0, numDisparities_, 0, cv::BORDER_REPLICATE);
-        cv::copyMakeBorder(right, paddedRight, 0, 0, numDisparities_, 0, cv::BORDER_REPLICATE);
-        sgbm_->compute(paddedLeft, paddedRight, paddedDisparity);  // CV_16S, 16 x disparity, < 0 invalid
-        cv::Mat fixedPoint = paddedDisparity.colRange(numDisparities_, paddedDisparity.cols);
-        // A match that lands in the padding has no real source pixel.
-        for (int v = 0; v < fixedPoint.rows; ++v) {
-            int16_t* row = fixedPoint.ptr<int16_t>(v);
-            for (int u = 0; u < fixedPoint.cols; ++u)
-                if (row[u] >= 0 && row[u] > 16 * u) row[u] = -16;
-        }
-
+        cv::Mat fixedPoint;  // CV_16S, 16 x disparity, < 0 invalid
+        int invalidEdge = 0;
+        if (semiGlobal_)
+            fixedPoint = semiGlobal_->compute(left, right);
+        else
+            fixedPoint = matchWithOpenCv(left, right, invalidEdge);
         cv::Mat binned, validBinned;
         fixedPoint.convertTo(binned, CV_32F, 2.0 / 16.0);  // x2: full-resolution pixels
         validBinned = fixedPoint >= 0;
-        // StereoSGBM reports 0 instead of "invalid" in the last columns, where its block
-        // leaves the image: measured here on shifted textures, the last blockSize/2 + 1.
-        const int edge = std::min(validBinned.cols, options_.blockSize / 2 + 1);
-        validBinned.colRange(validBinned.cols - edge, validBinned.cols).setTo(0);
+        validBinned.colRange(validBinned.cols - invalidEdge, validBinned.cols).setTo(0);
         binned.setTo(0, ~validBinned);
         if (options_.refineWindow > 1) refineSubpixel(binned, validBinned, leftBinned, rightBinned, options_.refineWindow);
         Disparity half{binned, validBinned, {}};
@@ -238,9 +236,35 @@ private:
         return out;
     }
 
+    // StereoSGBM on the 8-bit images. `invalidEdge`: the last columns, which it reports as 0
+    // instead of invalid where its block leaves the image (measured on shifted textures: the
+    // last blockSize/2 + 1).
+    cv::Mat matchWithOpenCv(const cv::Mat& leftFloat, const cv::Mat& rightFloat, int& invalidEdge) {
+        cv::Mat left, right;
+        leftFloat.convertTo(left, CV_8U, 255.0);
+        rightFloat.convertTo(right, CV_8U, 255.0);
+        // StereoSGBM leaves the first numDisparities columns invalid because it searches the
+        // whole range there. Padding both views on the left lets it search the part of the
+        // range that stays inside the image, so pixels near the left edge get a disparity too.
+        cv::Mat paddedLeft, paddedRight, paddedDisparity;
+        cv::copyMakeBorder(left, paddedLeft, 0, 0, numDisparities_, 0, cv::BORDER_REPLICATE);
+        cv::copyMakeBorder(right, paddedRight, 0, 0, numDisparities_, 0, cv::BORDER_REPLICATE);
+        sgbm_->compute(paddedLeft, paddedRight, paddedDisparity);
+        cv::Mat fixedPoint = paddedDisparity.colRange(numDisparities_, paddedDisparity.cols);
+        // A match that lands in the padding has no real source pixel.
+        for (int v = 0; v < fixedPoint.rows; ++v) {
+            int16_t* row = fixedPoint.ptr<int16_t>(v);
+            for (int u = 0; u < fixedPoint.cols; ++u)
+                if (row[u] >= 0 && row[u] > 16 * u) row[u] = -16;
+        }
+        invalidEdge = std::min(fixedPoint.cols, options_.blockSize / 2 + 1);
+        return fixedPoint;
+    }
+
     SgbmOptions options_;
     int numDisparities_ = 64;
-    cv::Ptr<cv::StereoSGBM> sgbm_;
+    std::optional<SemiGlobalMatching> semiGlobal_;  // the NormalisedIntensity cost
+    cv::Ptr<cv::StereoSGBM> sgbm_;                  // the OpenCvSobel cost
 };
 
 }  // namespace
@@ -250,7 +274,12 @@ std::unique_ptr<StereoMatcher> makeSgbmRawMatcher(const SgbmOptions& options) {
 }
 
 std::unique_ptr<StereoMatcher> makeStereoMatcher(const std::string& name, SgbmOptions options) {
+    if (name == "sgbm-raw-normalised") {
+        options.cost = SgbmOptions::Cost::NormalisedIntensity;
+        return makeSgbmRawMatcher(options);
+    }
     if (name == "sgbm-raw" || name == "sgbm-raw-8path" || name == "sgbm-raw-nlm") {
+        options.cost = SgbmOptions::Cost::OpenCvSobel;
         options.fullPaths = name != "sgbm-raw";
         if (name == "sgbm-raw-nlm") {  // every offset of a wider window
             options.prefilter = SgbmOptions::Prefilter::NonLocalMeans;
@@ -261,6 +290,6 @@ std::unique_ptr<StereoMatcher> makeStereoMatcher(const std::string& name, SgbmOp
     throw std::invalid_argument("unknown matcher '" + name + "' (available: " + stereoMatcherNames() + ")");
 }
 
-const char* stereoMatcherNames() { return "sgbm-raw, sgbm-raw-8path, sgbm-raw-nlm"; }
+const char* stereoMatcherNames() { return "sgbm-raw, sgbm-raw-normalised, sgbm-raw-8path, sgbm-raw-nlm"; }
 
 }  // namespace stereoisp

@@ -11,6 +11,7 @@
 #include "isp/bayer_format.h"
 #include "isp/noise.h"
 #include "isp/nonlocal_means.h"
+#include "isp/semi_global_matching.h"
 
 namespace stereoisp {
 
@@ -62,12 +63,26 @@ public:
 
 struct SgbmOptions {
     float maxDisparity = 128.f;  // full-resolution pixels
-    int blockSize = 5;           // on the binned image
-    int uniquenessRatio = 10;
     int speckleWindow = 100;
     int disp12MaxDiff = 1;       // left-right consistency, binned pixels
-    int p1 = 8, p2 = 32;         // smoothness penalties, times blockSize^2 (OpenCV's advice)
-    bool fullPaths = false;      // 8 aggregation paths (MODE_HH) instead of 3-way's 4
+    // What the semi-global matching minimises. OpenCvSobel (the default): OpenCV's StereoSGBM (the
+    // x-Sobel of the 8-bit image plus a quarter of its intensity) with the settings below.
+    // NormalisedIntensity ("sgbm-raw-normalised"): the matcher's own engine
+    // (isp/semi_global_matching.h), the absolute difference of the filtered views, each divided by
+    // its local mean, with `semiGlobal`'s settings. Train split (Jadeplant, Pipes, Shelves, Vintage,
+    // FlyingThings TRAIN), fused-demosaicnet stereo-est over single, P10 / P100 / LP10 / LP100,
+    // OpenCvSobel -> NormalisedIntensity: +0.692 / +0.444 / +0.644 / +0.339 -> +0.728 / +0.453 /
+    // +0.664 / +0.343 dB; LP10 with both views through the imx219's lens shading +0.670 -> +0.721.
+    // Not the default yet: its disparity has more large errors (val P10 EPE of measured pixels 4.36
+    // -> 4.78 px, holes filled 5.45 -> 7.83, clean RGB 2.54 -> 3.39; NOTES.md, session 27).
+    enum class Cost { OpenCvSobel, NormalisedIntensity };
+    Cost cost = Cost::OpenCvSobel;
+    SemiGlobalOptions semiGlobal;  // its numDisparities, disp12MaxDiff and speckleWindow are set from here
+    // OpenCvSobel's settings.
+    int blockSize = 5;         // on the binned image
+    int uniquenessRatio = 10;
+    int p1 = 8, p2 = 32;       // smoothness penalties, times blockSize^2 (OpenCV's advice)
+    bool fullPaths = false;    // 8 aggregation paths (MODE_HH) instead of 3-way's 4
     // Denoising of the square-rooted binned image before matching, at prefilterStrength
     // times the noise std. Train split (Middlebury Jadeplant, Pipes, Shelves, Vintage,
     // FlyingThings TRAIN, ETH3D), EPE of measured pixels P100 / P10 (clean RGB 1.88 px):
@@ -79,9 +94,11 @@ struct SgbmOptions {
     // +0.329 -> +0.624 / +0.333) for +2.3 ms per 640x480 pair; every offset +0.678 / +0.433 for
     // +13 ms; "sgbm-raw-nlm" (every offset of 15 x 15, 8 paths) +0.710 / +0.441 (x1 +0.694 /
     // +0.435). Strength x1.2 / x1.95 / x2.4 for the default: +0.648 / +0.662 / +0.660 at P10.
+    // NormalisedIntensity matches best with less smoothing: strength x1 / x1.5 +0.728 / +0.717 at
+    // P10 (x0.75 +0.717, x1.25 +0.726); the local Wiener filter there +0.715.
     enum class Prefilter { LocalWiener, NonLocalMeans };
     Prefilter prefilter = Prefilter::NonLocalMeans;
-    double prefilterStrength = 1.5;
+    double prefilterStrength = 0;  // 0: the cost's own, x1 NormalisedIntensity, x1.5 OpenCvSobel
     NonLocalMeansOptions nonLocalMeans{5, 11, 2};
     // Fill holes (see fillHoles). The fusion's agreement test refuses the filled pixels that
     // are wrong; on the train-split scenes at P10 filling raised the fused restorer's gain
@@ -102,17 +119,18 @@ struct SgbmOptions {
     int medianPasses = 3;
 };
 
-// OpenCV StereoSGBM on the 2x2-binned raw: each 2x2 tile averaged to one luminance sample
+// Semi-global matching (OpenCV's StereoSGBM or our own, SgbmOptions::cost) on the 2x2-binned raw: each 2x2 tile averaged to one luminance sample
 // (4x the photons, no demosaic needed), square-rooted (variance-stabilising for shot
-// noise) and scaled to 8 bits. The half-resolution result is doubled and upsampled.
+// noise) and pre-filtered. The half-resolution result is doubled and upsampled.
 std::unique_ptr<StereoMatcher> makeSgbmRawMatcher(const SgbmOptions& options);
 
-// The matchers by name, for configuration: "sgbm-raw" (the default: 4 aggregation paths,
-// the sparse non-local-means pre-filter), "sgbm-raw-8path" (MODE_HH: twice the time) and
-// "sgbm-raw-nlm" (8 paths, every offset of a 15 x 15 window: the most accurate, for replay). Throws
+// The matchers by name, for configuration: "sgbm-raw" (the default: 4 aggregation paths, the
+// sparse non-local-means pre-filter), "sgbm-raw-normalised" (the same views, the
+// NormalisedIntensity cost), "sgbm-raw-8path" (MODE_HH: twice the time) and "sgbm-raw-nlm" (8
+// paths, every offset of a 15 x 15 window: the most accurate, for replay). Throws
 // std::invalid_argument naming the choices.
 std::unique_ptr<StereoMatcher> makeStereoMatcher(const std::string& name, SgbmOptions options);
-const char* stereoMatcherNames();  // "sgbm-raw, sgbm-raw-8path, sgbm-raw-nlm"
+const char* stereoMatcherNames();  // "sgbm-raw, sgbm-raw-normalised, sgbm-raw-8path, sgbm-raw-nlm"
 
 // Binned luminance used by the matcher, CV_32FC1, half resolution.
 cv::Mat binnedLuminance(const cv::Mat& mosaic, const BayerFormat& format);

@@ -14,7 +14,7 @@ function(stereoisp_test name)
 endfunction()
 
 stereoisp_test(test_isp test_bayer_format.cpp test_mosaic.cpp test_noise.cpp test_demosaic.cpp test_warp.cpp
-  test_matcher.cpp test_nonlocal_means.cpp test_metrics.cpp test_fusion.cpp test_restorer.cpp test_rectification.cpp test_colour.cpp
+  test_matcher.cpp test_semi_global_matching.cpp test_nonlocal_means.cpp test_metrics.cpp test_fusion.cpp test_restorer.cpp test_rectification.cpp test_colour.cpp
   test_white_balance.cpp test_self_ensemble.cpp test_lens_shading.cpp test_defective_pixels.cpp
   test_auto_exposure.cpp test_colour_tuning.cpp)
 target_link_libraries(test_isp PRIVATE stereoisp_isp stereoisp_offline)

@@ -70,14 +70,42 @@ TEST(SgbmRawMatcher, TheLucasKanadeStepRefinesAFractionalDisparity) {
 }
 
 TEST(SgbmRawMatcher, TheNonLocalMeansPrefilterMatchesLowLightTextureBetterThanTheLocalWiener) {
-    SgbmOptions wiener;
+    // With OpenCV's cost (the default), which chose the pre-filter (session 26). With the
+    // normalised-intensity cost this texture matches better through the Wiener filter (EPE 0.17 against 0.29 px), the
+    // train split's scenes worse (+0.715 against +0.729 dB at P10; NOTES.md, session 27).
+    SgbmOptions nonLocalMeans;
+    nonLocalMeans.cost = SgbmOptions::Cost::OpenCvSobel;
+    SgbmOptions wiener = nonLocalMeans;
     wiener.prefilter = SgbmOptions::Prefilter::LocalWiener;
     const StereoScores withWiener = matchShiftedTexture("P10", 24, wiener);
-    const StereoScores withNonLocalMeans = matchShiftedTexture("P10", 24);
+    const StereoScores withNonLocalMeans = matchShiftedTexture("P10", 24, nonLocalMeans);
     EXPECT_LT(withNonLocalMeans.epe, 0.7 * withWiener.epe) << withWiener.epe << " -> " << withNonLocalMeans.epe;
     EXPECT_LT(withNonLocalMeans.bad2, withWiener.bad2);
     // (On a smoother texture, blur sigma 2.5 instead of 1.2, it is slightly worse: EPE 0.95 ->
     // 1.17 px. The scenes of the train split decided; NOTES.md, session 26.)
+}
+
+TEST(SgbmRawMatcher, TheNormalisedIntensityCostMatchesAcrossAGainBetweenTheViews) {
+    // The secondary 30 % darker towards its right edge (a lens's shading seen at two positions,
+    // or an exposure step), at P10.
+    const cv::Mat left = fixtures::randomTexture(192, 96, 21, 1.2);
+    cv::Mat right = fixtures::shiftedRight(left, 24);
+    for (int x = 0; x < right.cols; ++x) right.col(x) *= 1.0 - 0.3 * x / right.cols;
+    std::mt19937_64 rng(1000);
+    const NoisyRawPair raw = synthesiseRawPair(left, right, kFormat, *NoiseCondition::parse("P10"), rng);
+    auto error = [&](SgbmOptions options) {
+        options.maxDisparity = 64;
+        const Disparity disparity = makeSgbmRawMatcher(options)->match({raw.primary, raw.secondary, kFormat, raw.noise});
+        const cv::Rect scored(80, 0, left.cols - 80 - 24, left.rows);
+        const cv::Mat truth(left.size(), CV_32FC1, cv::Scalar(24.f));
+        return scoreDisparity(disparity.values(scored).clone(), disparity.valid(scored).clone(), truth(scored).clone());
+    };
+    SgbmOptions own;
+    own.cost = SgbmOptions::Cost::NormalisedIntensity;
+    const StereoScores withOpenCv = error({}), withOwn = error(own);
+    EXPECT_LT(withOwn.epe, 0.8 * withOpenCv.epe) << withOpenCv.epe << " -> " << withOwn.epe;  // 3.10 -> 0.40 px
+    EXPECT_EQ(makeStereoMatcher("sgbm-raw", {})->name(), "sgbm-raw");
+    EXPECT_EQ(makeStereoMatcher("sgbm-raw-normalised", {})->name(), "sgbm-raw-normalised");
 }
 
 TEST(SgbmRawMatcher, TheMedianPassesRemoveIsolatedWrongMatches) {
