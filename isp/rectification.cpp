@@ -86,6 +86,13 @@ cv::Mat StereoRectifier::rectifyBinned(const cv::Mat& nativeBinned, int camera) 
     return out;
 }
 
+cv::Mat StereoRectifier::binnedCoverage(int camera, cv::Size nativeBinned) const {
+    const cv::Mat& x = binnedMapX_[camera];
+    const cv::Mat& y = binnedMapY_[camera];
+    cv::Mat inside = (x >= 0) & (x <= nativeBinned.width - 1) & (y >= 0) & (y <= nativeBinned.height - 1);
+    return inside;
+}
+
 cv::Mat StereoRectifier::rectifyPrimary(const cv::Mat& native) const {
     cv::Mat out;
     cv::remap(native, out, primaryFromRectified_, cv::noArray(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar::all(0));

@@ -36,6 +36,9 @@ public:
     // Camera 0 (primary) or 1: its native binned image (half resolution, CV_32FC1) resampled
     // onto the rectified binned grid (linear; outside the native frame: the nearest edge).
     cv::Mat rectifyBinned(const cv::Mat& nativeBinned, int camera) const;
+    // Where rectifyBinned's output shows camera 0 or 1 rather than its nearest edge: CV_8UC1, 255
+    // where the rectified binned pixel comes from inside a native binned frame of `nativeBinned`.
+    cv::Mat binnedCoverage(int camera, cv::Size nativeBinned) const;
     // The rectified full-resolution disparity as seen from each primary native pixel.
     Disparity toPrimaryNative(const Disparity& rectified) const;
     // For each primary native pixel, where its match lies in the secondary's native frame

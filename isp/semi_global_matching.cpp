@@ -126,12 +126,14 @@ SemiGlobalMatching::SemiGlobalMatching(const SemiGlobalOptions& options) : optio
     if (options.numDisparities < 1 || options.numDisparities > 1024 || !odd(options.normaliseWindow) ||
         !odd(options.costWindow) || !(options.costScale > 0) || options.costCap < 1 || options.p1 < 0 ||
         options.p2 < options.p1 || options.uniquenessRatio < 0 || options.uniquenessRatio >= 100 ||
-        4 * (area * options.costCap + area * options.p2) >= kPathSumLimit)
+        4 * area * (options.costCap + options.p2) >= kPathSumLimit)
         throw std::invalid_argument("SemiGlobalMatching: options out of range");
 }
 
-// One row of the per-pixel cost, [u][d]: a disparity that leaves the secondary view costs the cap.
-STEREOISP_VECTOR_CLONES void SemiGlobalMatching::rowCost(const cv::Mat& left, const cv::Mat& right, int v, Cost* __restrict out) {
+// One row of the per-pixel cost, [u][d]. Beyond the secondary's left edge its first column is
+// repeated, as StereoSGBM's padding does (a cap there instead makes pixels that the secondary
+// does not see choose a wrong disparity that is in range); selectRow refuses such matches.
+void SemiGlobalMatching::rowCost(const cv::Mat& left, const cv::Mat& right, int v, Cost* __restrict out) {
     const int width = left.cols, disparities = options_.numDisparities;
     const float* l = left.ptr<float>(v);
     const float* r = right.ptr<float>(v);
@@ -141,25 +143,24 @@ STEREOISP_VECTOR_CLONES void SemiGlobalMatching::rowCost(const cv::Mat& left, co
     halfPixelRange(l, width, leftLow.data(), leftHigh.data());
     halfPixelRange(r, width, rightLow.data(), rightHigh.data());
     // The secondary's row reversed, so that for one primary pixel the disparities read it forwards.
-    for (int x = 0; x < width; ++x) {
-        reversed[x] = r[width - 1 - x];
-        reversedLow[x] = rightLow[width - 1 - x];
-        reversedHigh[x] = rightHigh[width - 1 - x];
+    for (int x = 0; x < width + disparities; ++x) {
+        const int from = std::max(width - 1 - x, 0);
+        reversed[x] = r[from];
+        reversedLow[x] = rightLow[from];
+        reversedHigh[x] = rightHigh[from];
     }
     const float cap = static_cast<float>(options_.costCap);
     for (int u = 0; u < width; ++u) {
         Cost* __restrict c = out + static_cast<size_t>(u) * disparities;
-        const int reach = std::min(u + 1, disparities);
         const float* __restrict rv = reversed.data() + (width - 1 - u);
         const float* __restrict rLow = reversedLow.data() + (width - 1 - u);
         const float* __restrict rHigh = reversedHigh.data() + (width - 1 - u);
         const float value = l[u], low = leftLow[u], high = leftHigh[u];
-        for (int d = 0; d < reach; ++d) {
+        for (int d = 0; d < disparities; ++d) {
             const float forward = std::max(std::max(0.f, value - rHigh[d]), rLow[d] - value);
             const float backward = std::max(std::max(0.f, rv[d] - high), low - rv[d]);
             c[d] = static_cast<Cost>(std::min(std::min(forward, backward), cap) + 0.5f);
         }
-        for (int d = reach; d < disparities; ++d) c[d] = static_cast<Cost>(options_.costCap);
     }
 }
 
@@ -168,23 +169,31 @@ STEREOISP_VECTOR_CLONES void SemiGlobalMatching::rowCost(const cv::Mat& left, co
 void SemiGlobalMatching::computeCost(const cv::Mat& leftView, const cv::Mat& rightView) {
     const int width = leftView.cols, height = leftView.rows, disparities = options_.numDisparities;
     cv::Mat views[2];  // in cost units; the inputs are left untouched
-    for (int i = 0; i < 2; ++i) {
-        const cv::Mat& view = i == 0 ? leftView : rightView;
-        if (options_.normaliseWindow > 1) {
+    if (options_.normaliseWindow > 1) {
+        for (int i = 0; i < 2; ++i) {
+            const cv::Mat& view = i == 0 ? leftView : rightView;
             cv::Mat mean;
             const cv::Size window(options_.normaliseWindow, options_.normaliseWindow);
             cv::blur(view, mean, window, {-1, -1}, cv::BORDER_REFLECT_101);
             cv::divide(view, cv::max(mean, kMeanFloor), views[i], options_.costScale);
-        } else {
-            view.convertTo(views[i], CV_32F, options_.costScale);
         }
+    } else {
+        // Over the columns the two views most likely share: the secondary sees the scene shifted
+        // left by the disparity, half the range on average.
+        const int shift = std::min(disparities / 2, width / 2);
+        const double leftMean = cv::mean(leftView.colRange(shift, width))[0];
+        const double rightMean = cv::mean(rightView.colRange(0, width - shift))[0];
+        const double gain = options_.equaliseGain && rightMean > 0 && leftMean > 0 ? leftMean / rightMean : 1.0;
+        leftView.convertTo(views[0], CV_32F, options_.costScale);
+        rightView.convertTo(views[1], CV_32F, options_.costScale * gain);
     }
-    for (std::vector<float>& row : scratch_) row.resize(width);
+    for (std::vector<float>& row : scratch_) row.resize(width + disparities);
+    auto pixelCost = [&](int row, Cost* out) { rowCost(views[0], views[1], row, out); };
     const size_t rowLength = static_cast<size_t>(width) * disparities;
     cost_.resize(rowLength * height);
     const int window = options_.costWindow, k = window / 2;
     if (window == 1) {
-        for (int v = 0; v < height; ++v) rowCost(views[0], views[1], v, cost_.data() + v * rowLength);
+        for (int v = 0; v < height; ++v) pixelCost(v, cost_.data() + v * rowLength);
         return;
     }
     // Rows summed along the row, in a ring of window + 1 (the rows v - k .. v + k + 1, clamped).
@@ -196,7 +205,7 @@ void SemiGlobalMatching::computeCost(const cv::Mat& leftView, const cv::Mat& rig
         row = std::clamp(row, 0, height - 1);
         Cost* slot = rowRing_.data() + static_cast<size_t>(row % ringSize) * rowLength;
         if (rowRingHolds_[row % ringSize] != row) {
-            rowCost(views[0], views[1], row, rawRow.data());
+            pixelCost(row, rawRow.data());
             horizontalBoxSum(rawRow.data(), slot, width, disparities, window, acc.data());
             rowRingHolds_[row % ringSize] = row;
         }
@@ -226,7 +235,7 @@ void SemiGlobalMatching::selectRow(const Cost* sum, int width, int16_t* out) {
     secondaryDisparity_.assign(width, -1);
     for (int u = 0; u < width; ++u) {
         const Cost* __restrict s = sum + static_cast<size_t>(u) * disparities;
-        const int reach = std::min(u + 1, disparities);
+        const int reach = disparities;
         Cost lowest = kPathSumLimit;
         for (int d = 0; d < reach; ++d) lowest = std::min(lowest, s[d]);
         int best = 0;
@@ -236,7 +245,8 @@ void SemiGlobalMatching::selectRow(const Cost* sum, int width, int16_t* out) {
         Cost other = kPathSumLimit;
         for (int d = 0; d < best - 1; ++d) other = std::min(other, s[d]);
         for (int d = best + 2; d < reach; ++d) other = std::min(other, s[d]);
-        if (other * (100 - options_.uniquenessRatio) < lowest * 100) continue;
+        // Not unique, or a match beyond the secondary's left edge.
+        if (other * (100 - options_.uniquenessRatio) < lowest * 100 || best > u) continue;
         if (lowest < secondaryLowest_[u - best]) {
             secondaryLowest_[u - best] = lowest;
             secondaryDisparity_[u - best] = static_cast<int16_t>(best);

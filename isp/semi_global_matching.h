@@ -11,14 +11,18 @@
 namespace stereoisp {
 
 // The cost of matching primary pixel x with secondary pixel x - d is the Birchfield-Tomasi
-// (sampling-insensitive) absolute difference of the two views' intensities, each divided by
-// its normaliseWindow x normaliseWindow mean: so that a gain between the views (exposure,
-// vignetting, a lens's shading seen at two positions) does not read as a mismatch. Summed
-// over costWindow x costWindow pixels, then aggregated along four paths (left, right, up, down).
+// (sampling-insensitive) absolute difference of the two views, each divided by its
+// normaliseWindow x normaliseWindow mean, so that a gain between the views that varies across
+// them (exposure, vignetting, a lens's shading seen at two positions, two sensors' responses) is
+// not a mismatch; summed over costWindow x costWindow pixels, then aggregated along four paths
+// (left, right, up, down). The local mean is biased where its window straddles a depth edge;
+// normaliseWindow 1 matches the intensities instead, the secondary scaled to the primary's mean
+// (equaliseGain) (NOTES.md, session 27).
 struct SemiGlobalOptions {
     int numDisparities = 64;   // searched: 0 .. numDisparities - 1
-    int normaliseWindow = 15;  // odd; 1: raw intensities
-    float costScale = 714.f;   // cost units per unit of the ratio to the local mean
+    int normaliseWindow = 15;  // odd; 1: intensities
+    bool equaliseGain = true;  // with normaliseWindow 1: the secondary scaled to the primary's mean
+    float costScale = 714.f;   // cost units per unit of intensity (or of the ratio to the local mean)
     int costCap = 128;         // truncation of one pixel's cost (occlusions, specularities)
     int costWindow = 5;        // odd
     int p1 = 16, p2 = 80;      // smoothness penalties per pixel of the cost window

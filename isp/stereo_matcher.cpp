@@ -174,11 +174,14 @@ public:
     Disparity match(const MatchInput& input) override {
         cv::Mat left = binnedLuminance(input.primary, input.format);
         cv::Mat right = binnedLuminance(input.secondary, input.format);
+        cv::Mat coverage[2];
         if (input.rectifier) {
+            coverage[0] = input.rectifier->binnedCoverage(0, left.size());
+            coverage[1] = input.rectifier->binnedCoverage(1, right.size());
             left = input.rectifier->rectifyBinned(left, 0);
             right = input.rectifier->rectifyBinned(right, 1);
         }
-        return matchBinned(left, right, input.noise, input.primary.size());
+        return matchBinned(left, right, input.noise, input.primary.size(), coverage[0], coverage[1]);
     }
 
     Disparity matchRgb(const cv::Mat& leftRgb, const cv::Mat& rightRgb) override {
@@ -192,8 +195,10 @@ public:
     }
 
 private:
+    // `leftCoverage`, `rightCoverage` (optional, CV_8UC1): where the rectified views show their
+    // cameras rather than the edge rectifyBinned repeats; a match from or into the rest is refused.
     Disparity matchBinned(const cv::Mat& leftBinned, const cv::Mat& rightBinned, const NoiseParams& noise,
-                          cv::Size fullSize) {
+                          cv::Size fullSize, const cv::Mat& leftCoverage = {}, const cv::Mat& rightCoverage = {}) {
         const cv::Mat left = toMatchImage(leftBinned, options_, noise);
         const cv::Mat right = toMatchImage(rightBinned, options_, noise);
         cv::Mat fixedPoint;  // CV_16S, 16 x disparity, < 0 invalid
@@ -202,6 +207,7 @@ private:
             fixedPoint = semiGlobal_->compute(left, right);
         else
             fixedPoint = matchWithOpenCv(left, right, invalidEdge);
+        if (!leftCoverage.empty()) refuseUncovered(fixedPoint, leftCoverage, rightCoverage);
         cv::Mat binned, validBinned;
         fixedPoint.convertTo(binned, CV_32F, 2.0 / 16.0);  // x2: full-resolution pixels
         validBinned = fixedPoint >= 0;
@@ -234,6 +240,19 @@ private:
         out.values.setTo(0, ~out.valid);
         if (!half.measured.empty()) cv::resize(half.measured, out.measured, fullSize, 0, 0, cv::INTER_NEAREST);
         return out;
+    }
+
+    static void refuseUncovered(cv::Mat& fixedPoint, const cv::Mat& leftCoverage, const cv::Mat& rightCoverage) {
+        for (int v = 0; v < fixedPoint.rows; ++v) {
+            int16_t* d = fixedPoint.ptr<int16_t>(v);
+            const uint8_t* primary = leftCoverage.ptr<uint8_t>(v);
+            const uint8_t* secondary = rightCoverage.ptr<uint8_t>(v);
+            for (int u = 0; u < fixedPoint.cols; ++u) {
+                if (d[u] < 0) continue;
+                const int x = u - ((d[u] + 8) >> 4);
+                if (!primary[u] || x < 0 || !secondary[x]) d[u] = -16;
+            }
+        }
     }
 
     // StereoSGBM on the 8-bit images. `invalidEdge`: the last columns, which it reports as 0

@@ -66,15 +66,15 @@ struct SgbmOptions {
     int speckleWindow = 100;
     int disp12MaxDiff = 1;       // left-right consistency, binned pixels
     // What the semi-global matching minimises. OpenCvSobel (the default): OpenCV's StereoSGBM (the
-    // x-Sobel of the 8-bit image plus a quarter of its intensity) with the settings below.
-    // NormalisedIntensity ("sgbm-raw-normalised"): the matcher's own engine
-    // (isp/semi_global_matching.h), the absolute difference of the filtered views, each divided by
-    // its local mean, with `semiGlobal`'s settings. Train split (Jadeplant, Pipes, Shelves, Vintage,
-    // FlyingThings TRAIN), fused-demosaicnet stereo-est over single, P10 / P100 / LP10 / LP100,
-    // OpenCvSobel -> NormalisedIntensity: +0.692 / +0.444 / +0.644 / +0.339 -> +0.728 / +0.453 /
-    // +0.664 / +0.343 dB; LP10 with both views through the imx219's lens shading +0.670 -> +0.721.
-    // Not the default yet: its disparity has more large errors (val P10 EPE of measured pixels 4.36
-    // -> 4.78 px, holes filled 5.45 -> 7.83, clean RGB 2.54 -> 3.39; NOTES.md, session 27).
+    // x-Sobel of the 8-bit image, clipped, plus a quarter of its intensity) with the settings
+    // below. NormalisedIntensity ("sgbm-raw-normalised"): the matcher's own engine
+    // (isp/semi_global_matching.h) on the float views, each divided by its local mean, with
+    // `semiGlobal`'s settings. Train split (Jadeplant, Pipes, Shelves, Vintage, FlyingThings TRAIN),
+    // fused-demosaicnet stereo-est over single, P10 / P100 / LP10 / LP100, OpenCvSobel ->
+    // NormalisedIntensity: +0.692 / +0.444 / +0.644 / +0.339 -> +0.733 / +0.453 / +0.667 / +0.344
+    // dB, LP10 through the imx219's lens shading +0.670 -> +0.725; ETH3D EPE at P10 / P100 1.54 /
+    // 0.81 -> 1.20 / 0.62 px. Not the default: through a calibrated rig its disparity is rougher
+    // (FlyingThings' floating objects bias the local means; NOTES.md, session 27).
     enum class Cost { OpenCvSobel, NormalisedIntensity };
     Cost cost = Cost::OpenCvSobel;
     SemiGlobalOptions semiGlobal;  // its numDisparities, disp12MaxDiff and speckleWindow are set from here
@@ -94,8 +94,8 @@ struct SgbmOptions {
     // +0.329 -> +0.624 / +0.333) for +2.3 ms per 640x480 pair; every offset +0.678 / +0.433 for
     // +13 ms; "sgbm-raw-nlm" (every offset of 15 x 15, 8 paths) +0.710 / +0.441 (x1 +0.694 /
     // +0.435). Strength x1.2 / x1.95 / x2.4 for the default: +0.648 / +0.662 / +0.660 at P10.
-    // NormalisedIntensity matches best with less smoothing: strength x1 / x1.5 +0.728 / +0.717 at
-    // P10 (x0.75 +0.717, x1.25 +0.726); the local Wiener filter there +0.715.
+    // NormalisedIntensity matches best with less smoothing: x1 / x1.5 +0.728 / +0.717 at P10
+    // (x0.75 / x1.25 / x2 +0.717 / +0.726 / +0.696; the local Wiener filter +0.715).
     enum class Prefilter { LocalWiener, NonLocalMeans };
     Prefilter prefilter = Prefilter::NonLocalMeans;
     double prefilterStrength = 0;  // 0: the cost's own, x1 NormalisedIntensity, x1.5 OpenCvSobel
@@ -125,8 +125,8 @@ struct SgbmOptions {
 std::unique_ptr<StereoMatcher> makeSgbmRawMatcher(const SgbmOptions& options);
 
 // The matchers by name, for configuration: "sgbm-raw" (the default: 4 aggregation paths, the
-// sparse non-local-means pre-filter), "sgbm-raw-normalised" (the same views, the
-// NormalisedIntensity cost), "sgbm-raw-8path" (MODE_HH: twice the time) and "sgbm-raw-nlm" (8
+// sparse non-local-means pre-filter), "sgbm-raw-normalised" (the same views, our own engine
+// and the NormalisedIntensity cost), "sgbm-raw-8path" (MODE_HH: twice the time) and "sgbm-raw-nlm" (8
 // paths, every offset of a 15 x 15 window: the most accurate, for replay). Throws
 // std::invalid_argument naming the choices.
 std::unique_ptr<StereoMatcher> makeStereoMatcher(const std::string& name, SgbmOptions options);

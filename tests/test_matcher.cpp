@@ -70,9 +70,9 @@ TEST(SgbmRawMatcher, TheLucasKanadeStepRefinesAFractionalDisparity) {
 }
 
 TEST(SgbmRawMatcher, TheNonLocalMeansPrefilterMatchesLowLightTextureBetterThanTheLocalWiener) {
-    // With OpenCV's cost (the default), which chose the pre-filter (session 26). With the
-    // normalised-intensity cost this texture matches better through the Wiener filter (EPE 0.17 against 0.29 px), the
-    // train split's scenes worse (+0.715 against +0.729 dB at P10; NOTES.md, session 27).
+    // With OpenCV's cost (the default), which chose the pre-filter (session 26). The normalised
+    // intensity cost matches this texture better through the Wiener filter, the train split's scenes worse
+    // (NOTES.md, session 27).
     SgbmOptions nonLocalMeans;
     nonLocalMeans.cost = SgbmOptions::Cost::OpenCvSobel;
     SgbmOptions wiener = nonLocalMeans;
@@ -103,7 +103,7 @@ TEST(SgbmRawMatcher, TheNormalisedIntensityCostMatchesAcrossAGainBetweenTheViews
     SgbmOptions own;
     own.cost = SgbmOptions::Cost::NormalisedIntensity;
     const StereoScores withOpenCv = error({}), withOwn = error(own);
-    EXPECT_LT(withOwn.epe, 0.8 * withOpenCv.epe) << withOpenCv.epe << " -> " << withOwn.epe;  // 3.10 -> 0.40 px
+    EXPECT_LT(withOwn.epe, 0.8 * withOpenCv.epe) << withOpenCv.epe << " -> " << withOwn.epe;  // 3.10 -> 0.41 px
     EXPECT_EQ(makeStereoMatcher("sgbm-raw", {})->name(), "sgbm-raw");
     EXPECT_EQ(makeStereoMatcher("sgbm-raw-normalised", {})->name(), "sgbm-raw-normalised");
 }

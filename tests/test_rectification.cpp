@@ -210,3 +210,48 @@ TEST(Rectification, ComposedWarpBringsTheSecondaryOntoThePrimarysNativeGrid) {
     std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
     EXPECT_NEAR(values[values.size() / 2], d, 0.5);
 }
+
+// Where a rectified binned view repeats its camera's edge (the corners a rotation and the lens
+// distortion leave uncovered), binnedCoverage says so, and the matcher measures no disparity from
+// or into such pixels (on the val rig at P10 the default matcher's EPE of measured pixels fell
+// from 5.92 to 5.31 px with that; NOTES.md, session 27).
+TEST(Rectification, NoDisparityIsMeasuredFromOrIntoWhatTheRectifiedViewsOnlyRepeat) {
+    const cv::Size size(320, 240);
+    RealisticRigOptions rigOptions;
+    rigOptions.size = size;
+    rigOptions.focal = 280;
+    rigOptions.margin = 0;
+    const StereoRectifier rectifier(stereoisp::realisticRig(rigOptions));
+    const cv::Size binned(size.width / 2, size.height / 2);
+    const cv::Mat primary = rectifier.binnedCoverage(0, binned), secondary = rectifier.binnedCoverage(1, binned);
+    ASSERT_EQ(primary.size(), binned);
+    ASSERT_EQ(primary.type(), CV_8UC1);
+    const double primaryShare = cv::countNonZero(primary) / static_cast<double>(binned.area());
+    const double secondaryShare = cv::countNonZero(secondary) / static_cast<double>(binned.area());
+    EXPECT_GT(primaryShare, 0.7);
+    EXPECT_GT(secondaryShare, 0.7);
+    EXPECT_LT(secondaryShare, 1.0) << "this rig leaves some of the secondary's rectified frame uncovered";
+    EXPECT_EQ(primary.at<uint8_t>(binned.height / 2, binned.width / 2), 255);
+
+    cv::Mat left, right;
+    rectifiedPair(size, 6.f, left, right);
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    const cv::Mat primaryMosaic = mosaicFromRgb(left, format), secondaryMosaic = mosaicFromRgb(right, format);
+    SgbmOptions options;
+    options.maxDisparity = 32;
+    options.fillHoles = false;
+    options.medianPasses = 0;
+    const Disparity estimate =
+        makeSgbmRawMatcher(options)->match({primaryMosaic, secondaryMosaic, format, NoiseParams{}, &rectifier});
+    int measuredOutside = 0, measured = 0;
+    for (int y = 0; y < estimate.values.rows; ++y)
+        for (int x = 0; x < estimate.values.cols; ++x) {
+            if (!estimate.measuredMask().at<uint8_t>(y, x)) continue;
+            ++measured;
+            const int u = x / 2, v = y / 2;
+            const int source = u - static_cast<int>(std::lround(estimate.values.at<float>(y, x) / 2));
+            measuredOutside += !primary.at<uint8_t>(v, u) || source < 0 || !secondary.at<uint8_t>(v, source);
+        }
+    EXPECT_GT(measured, size.area() / 3);
+    EXPECT_EQ(measuredOutside, 0);
+}

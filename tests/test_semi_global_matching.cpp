@@ -33,6 +33,13 @@ double shareWithin(const cv::Mat& disparity, int from, int d) {
     return static_cast<double>(good) / total;
 }
 
+// The share of a pair shifted by 12 that `options` match within half a pixel, the secondary's
+// flat right edge and the primary's unmatched left edge left out.
+double shareMatched(const SemiGlobalOptions& options, const ShiftedPair& pair) {
+    SemiGlobalMatching matching(options);
+    return shareWithin(matching.compute(pair.left, pair.right).colRange(0, pair.left.cols - 12), 16, 12);
+}
+
 SemiGlobalOptions smallRange() {
     SemiGlobalOptions options;
     options.numDisparities = 32;
@@ -59,18 +66,28 @@ TEST(SemiGlobalMatching, FindsTheShiftOfATextureAndNothingWhereTheSecondaryDoesN
     EXPECT_EQ(cv::countNonZero(matching.compute(pair.left, pair.right) != disparity), 0);
 }
 
-TEST(SemiGlobalMatching, AGainBetweenTheViewsDoesNotMoveTheMatch) {
+TEST(SemiGlobalMatching, AnExposureStepBetweenTheViewsDoesNotMoveTheMatch) {
     ShiftedPair pair = shiftedGreyTexture(12);
-    // The secondary 40 % darker towards its right edge, as a lens's shading or an exposure step.
+    pair.right *= 0.6;  // the secondary exposed 40 % shorter
+    // On the intensities (no local means), the secondary scaled to the primary's mean.
+    SemiGlobalOptions equalised = smallRange();
+    equalised.normaliseWindow = 1;
+    SemiGlobalOptions asIs = equalised;
+    asIs.equaliseGain = false;
+    const double share = shareMatched(equalised, pair);
+    EXPECT_GT(share, 0.95);
+    EXPECT_LT(shareMatched(asIs, pair), share - 0.2) << "the comparison: intensities as they are";
+}
+
+TEST(SemiGlobalMatching, TheLocalMeansTakeOutAGainThatVariesAcrossTheView) {
+    ShiftedPair pair = shiftedGreyTexture(12);
+    // The secondary 40 % darker towards its right edge, as a lens's shading seen at two positions.
     for (int x = 0; x < pair.right.cols; ++x) pair.right.col(x) *= 1.0 - 0.4 * x / pair.right.cols;
-    SemiGlobalMatching normalised(smallRange());
-    SemiGlobalOptions rawOptions = smallRange();
-    rawOptions.normaliseWindow = 1;
-    SemiGlobalMatching raw(rawOptions);
-    const cv::Mat inner = cv::Mat(normalised.compute(pair.left, pair.right)).colRange(0, pair.left.cols - 12);
-    const cv::Mat rawInner = cv::Mat(raw.compute(pair.left, pair.right)).colRange(0, pair.left.cols - 12);
-    EXPECT_GT(shareWithin(inner, 16, 12), 0.95);
-    EXPECT_LT(shareWithin(rawInner, 16, 12), shareWithin(inner, 16, 12) - 0.2) << "the comparison: raw intensities";
+    SemiGlobalOptions global = smallRange();
+    global.normaliseWindow = 1;
+    const double share = shareMatched(smallRange(), pair);
+    EXPECT_GT(share, 0.95);
+    EXPECT_LT(shareMatched(global, pair), share - 0.2) << "the comparison: one gain for the whole view";
 }
 
 TEST(SemiGlobalMatching, LeavesItsInputsAloneAndRefusesWhatItCannotDo) {
@@ -96,4 +113,5 @@ TEST(SemiGlobalMatching, LeavesItsInputsAloneAndRefusesWhatItCannotDo) {
     refused([](SemiGlobalOptions& o) { o.numDisparities = 0; });
     refused([](SemiGlobalOptions& o) { o.uniquenessRatio = 100; });
     refused([](SemiGlobalOptions& o) { o.costWindow = 15; });  // the path sums would overflow int16
+    refused([](SemiGlobalOptions& o) { o.costCap = 600; });  // the path sums would overflow int16
 }
