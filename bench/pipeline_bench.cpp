@@ -86,11 +86,11 @@ void BM_Ingest(benchmark::State& state) {
     setSize(state);
 }
 
-// Third argument: the matcher, 0 = sgbm-raw (the default), 1 = sgbm-raw-normalised,
+// Third argument: the matcher, 0 = sgbm-raw (the default), 1 = sgbm-raw-opencv,
 // 2 = sgbm-raw-8path, 3 = sgbm-raw-nlm.
 void BM_Match(benchmark::State& state) {
     const Input& in = input(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
-    static const char* const kNames[] = {"sgbm-raw", "sgbm-raw-normalised", "sgbm-raw-8path", "sgbm-raw-nlm"};
+    static const char* const kNames[] = {"sgbm-raw", "sgbm-raw-opencv", "sgbm-raw-8path", "sgbm-raw-nlm"};
     // Fourth argument: the sub-pixel refinement's window (SgbmOptions::refineWindow; 0 off).
     SgbmOptions options;
     options.refineWindow = static_cast<int>(state.range(3));

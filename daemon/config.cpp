@@ -70,7 +70,7 @@ CommandLine daemonCommandLine() {
         {"curve-secret", "FILE", "the daemon's CURVE secret key (`stereoisp keygen`): encrypts publish and control, "
                                  "needed to bind beyond loopback"},
         {"curve-clients", "FILE", "public keys of the clients allowed in (one per line) when CURVE is on"},
-        {"matcher", "NAME", "stereo matcher: sgbm-raw (default; sgbm-raw-nlm with --model quality), sgbm-raw-normalised (own cost: robust to a gain between the cameras, better restoration at low light, rougher on a calibrated rig), sgbm-raw-8path (2x time), sgbm-raw-nlm (most accurate, 3x time)"},
+        {"matcher", "NAME", "stereo matcher: sgbm-raw (default, our own semi-global matching; sgbm-raw-nlm with --model quality), sgbm-raw-opencv (OpenCV's, the default before session 27), sgbm-raw-8path (OpenCV's, 8 paths), sgbm-raw-nlm (OpenCV's, most accurate with the quality networks, 3x time)"},
         {"no-fill", "", "matcher: publish and warp measured disparity only (default: holes filled, marked 128)"},
         {"restorer", "NAME", "demosaic/denoise: " + restorerHelp() + "; default fused-demosaicnet"},
         {"model", "FILE", "weights for the learned restorers: realtime (default: the shipped network for the domain), "

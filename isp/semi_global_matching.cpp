@@ -99,6 +99,10 @@ __attribute__((always_inline)) inline void aggregateSweep(const Cost* cost, int 
     }
 }
 
+STEREOISP_VECTOR_CLONES void lowerOf(Cost* __restrict out, const Cost* __restrict other, size_t count) {
+    for (size_t i = 0; i < count; ++i) out[i] = std::min(out[i], other[i]);
+}
+
 // Sum of each disparity's cost over `window` pixels of a row, borders replicated.
 void horizontalBoxSum(const Cost* in, Cost* __restrict out, int width, int disparities, int window, Cost* __restrict acc) {
     const int k = window / 2;
@@ -124,6 +128,7 @@ SemiGlobalMatching::SemiGlobalMatching(const SemiGlobalOptions& options) : optio
     // Every sum must fit int16: a path's value stays under area x (cap + P2), four of them under
     // kPathSumLimit (then a penalty added to the sentinel fits too).
     if (options.numDisparities < 1 || options.numDisparities > 1024 || !odd(options.normaliseWindow) ||
+        (options.normaliseWindow == 1 && !options.intensityTerm) ||
         !odd(options.costWindow) || !(options.costScale > 0) || options.costCap < 1 || options.p1 < 0 ||
         options.p2 < options.p1 || options.uniquenessRatio < 0 || options.uniquenessRatio >= 100 ||
         4 * area * (options.costCap + options.p2) >= kPathSumLimit)
@@ -168,27 +173,38 @@ void SemiGlobalMatching::rowCost(const cv::Mat& left, const cv::Mat& right, int 
 // replicated), row by row so that only a window of rows is held before the sum.
 void SemiGlobalMatching::computeCost(const cv::Mat& leftView, const cv::Mat& rightView) {
     const int width = leftView.cols, height = leftView.rows, disparities = options_.numDisparities;
-    cv::Mat views[2];  // in cost units; the inputs are left untouched
+    // In cost units; the inputs are left untouched.
+    cv::Mat local[2], plain[2];
     if (options_.normaliseWindow > 1) {
         for (int i = 0; i < 2; ++i) {
             const cv::Mat& view = i == 0 ? leftView : rightView;
             cv::Mat mean;
             const cv::Size window(options_.normaliseWindow, options_.normaliseWindow);
             cv::blur(view, mean, window, {-1, -1}, cv::BORDER_REFLECT_101);
-            cv::divide(view, cv::max(mean, kMeanFloor), views[i], options_.costScale);
+            cv::divide(view, cv::max(mean, kMeanFloor), local[i], options_.costScale);
         }
-    } else {
+    }
+    if (options_.intensityTerm) {
         // Over the columns the two views most likely share: the secondary sees the scene shifted
         // left by the disparity, half the range on average.
         const int shift = std::min(disparities / 2, width / 2);
         const double leftMean = cv::mean(leftView.colRange(shift, width))[0];
         const double rightMean = cv::mean(rightView.colRange(0, width - shift))[0];
         const double gain = options_.equaliseGain && rightMean > 0 && leftMean > 0 ? leftMean / rightMean : 1.0;
-        leftView.convertTo(views[0], CV_32F, options_.costScale);
-        rightView.convertTo(views[1], CV_32F, options_.costScale * gain);
+        leftView.convertTo(plain[0], CV_32F, options_.costScale);
+        rightView.convertTo(plain[1], CV_32F, options_.costScale * gain);
     }
     for (std::vector<float>& row : scratch_) row.resize(width + disparities);
-    auto pixelCost = [&](int row, Cost* out) { rowCost(views[0], views[1], row, out); };
+    secondTerm_.resize(static_cast<size_t>(width) * disparities);
+    // With both terms each pixel and disparity takes the lower: the local means where a gain varies
+    // across the views, the intensities where a local mean straddles a depth edge.
+    auto pixelCost = [&](int row, Cost* out) {
+        if (local[0].empty()) return rowCost(plain[0], plain[1], row, out);
+        rowCost(local[0], local[1], row, out);
+        if (plain[0].empty()) return;
+        rowCost(plain[0], plain[1], row, secondTerm_.data());
+        lowerOf(out, secondTerm_.data(), secondTerm_.size());
+    };
     const size_t rowLength = static_cast<size_t>(width) * disparities;
     cost_.resize(rowLength * height);
     const int window = options_.costWindow, k = window / 2;

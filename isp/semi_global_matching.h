@@ -10,18 +10,18 @@
 
 namespace stereoisp {
 
-// The cost of matching primary pixel x with secondary pixel x - d is the Birchfield-Tomasi
-// (sampling-insensitive) absolute difference of the two views, each divided by its
-// normaliseWindow x normaliseWindow mean, so that a gain between the views that varies across
-// them (exposure, vignetting, a lens's shading seen at two positions, two sensors' responses) is
-// not a mismatch; summed over costWindow x costWindow pixels, then aggregated along four paths
-// (left, right, up, down). The local mean is biased where its window straddles a depth edge;
-// normaliseWindow 1 matches the intensities instead, the secondary scaled to the primary's mean
-// (equaliseGain) (NOTES.md, session 27).
+// The cost of matching primary pixel x with secondary pixel x - d is the lower of two
+// Birchfield-Tomasi (sampling-insensitive) absolute differences: of the two views each divided by
+// its normaliseWindow x normaliseWindow mean, so that a gain between the views that varies across
+// them (vignetting, a lens's shading seen at two positions, two sensors' responses) is not a
+// mismatch, and of their intensities, the secondary scaled to the primary's mean (equaliseGain),
+// which is not biased where a local mean straddles a depth edge. Summed over costWindow x
+// costWindow pixels, then aggregated along four paths (left, right, up, down) (NOTES.md, session 27).
 struct SemiGlobalOptions {
     int numDisparities = 64;   // searched: 0 .. numDisparities - 1
-    int normaliseWindow = 15;  // odd; 1: intensities
-    bool equaliseGain = true;  // with normaliseWindow 1: the secondary scaled to the primary's mean
+    int normaliseWindow = 15;  // odd; 1: no local-mean term
+    bool intensityTerm = true;  // the intensities' term (at least one of the two)
+    bool equaliseGain = true;   // the intensities' term: the secondary scaled to the primary's mean
     float costScale = 714.f;   // cost units per unit of intensity (or of the ratio to the local mean)
     int costCap = 128;         // truncation of one pixel's cost (occlusions, specularities)
     int costWindow = 5;        // odd
@@ -58,6 +58,7 @@ private:
     std::vector<int16_t> rowRing_;  // rows of cost summed along the row, for the window's column sum
     std::vector<int> rowRingHolds_;
     std::vector<int16_t> secondaryLowest_, secondaryDisparity_;  // one row
+    std::vector<int16_t> secondTerm_;                            // one row of cost, [u][d]
     std::vector<float> scratch_[7];
 };
 

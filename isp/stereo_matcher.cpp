@@ -131,7 +131,7 @@ cv::Mat toMatchImage(const cv::Mat& luminance, const SgbmOptions& options, const
     cv::max(luminance, 0.0, stabilised);
     cv::sqrt(stabilised, stabilised);
     const double strength = options.prefilterStrength > 0                                   ? options.prefilterStrength
-                            : options.cost == SgbmOptions::Cost::NormalisedIntensity ? 1.0
+                            : options.cost == SgbmOptions::Cost::Intensity ? 1.0
                                                                                              : 1.5;
     const double noiseStd = std::sqrt(noise.a / 16.0 + noise.b / 4.0) * strength;
     if (noiseStd > 0) {
@@ -148,7 +148,7 @@ public:
     explicit SgbmRawMatcher(const SgbmOptions& options) : options_(options) {
         const int binnedRange = static_cast<int>(std::ceil(options.maxDisparity / 2.0f));
         numDisparities_ = std::max(16, (binnedRange + 15) / 16 * 16);
-        if (options.cost == SgbmOptions::Cost::NormalisedIntensity) {
+        if (options.cost == SgbmOptions::Cost::Intensity) {
             SemiGlobalOptions semiGlobal = options.semiGlobal;
             semiGlobal.numDisparities = numDisparities_;
             semiGlobal.disp12MaxDiff = options.disp12MaxDiff;
@@ -164,10 +164,10 @@ public:
     }
 
     std::string name() const override {
-        if (semiGlobal_) return "sgbm-raw-normalised";
+        if (semiGlobal_) return "sgbm-raw";
         if (options_.prefilter == SgbmOptions::Prefilter::NonLocalMeans && options_.nonLocalMeans.stride == 1)
             return "sgbm-raw-nlm";
-        return options_.fullPaths ? "sgbm-raw-8path" : "sgbm-raw";
+        return options_.fullPaths ? "sgbm-raw-8path" : "sgbm-raw-opencv";
     }
     float maxDisparity() const override { return 2.0f * static_cast<float>(numDisparities_); }
 
@@ -282,7 +282,7 @@ private:
 
     SgbmOptions options_;
     int numDisparities_ = 64;
-    std::optional<SemiGlobalMatching> semiGlobal_;  // the NormalisedIntensity cost
+    std::optional<SemiGlobalMatching> semiGlobal_;  // the Intensity cost
     cv::Ptr<cv::StereoSGBM> sgbm_;                  // the OpenCvSobel cost
 };
 
@@ -293,13 +293,13 @@ std::unique_ptr<StereoMatcher> makeSgbmRawMatcher(const SgbmOptions& options) {
 }
 
 std::unique_ptr<StereoMatcher> makeStereoMatcher(const std::string& name, SgbmOptions options) {
-    if (name == "sgbm-raw-normalised") {
-        options.cost = SgbmOptions::Cost::NormalisedIntensity;
+    if (name == "sgbm-raw") {
+        options.cost = SgbmOptions::Cost::Intensity;
         return makeSgbmRawMatcher(options);
     }
-    if (name == "sgbm-raw" || name == "sgbm-raw-8path" || name == "sgbm-raw-nlm") {
+    if (name == "sgbm-raw-opencv" || name == "sgbm-raw-8path" || name == "sgbm-raw-nlm") {
         options.cost = SgbmOptions::Cost::OpenCvSobel;
-        options.fullPaths = name != "sgbm-raw";
+        options.fullPaths = name != "sgbm-raw-opencv";
         if (name == "sgbm-raw-nlm") {  // every offset of a wider window
             options.prefilter = SgbmOptions::Prefilter::NonLocalMeans;
             options.nonLocalMeans = {5, 15, 1};
@@ -309,6 +309,6 @@ std::unique_ptr<StereoMatcher> makeStereoMatcher(const std::string& name, SgbmOp
     throw std::invalid_argument("unknown matcher '" + name + "' (available: " + stereoMatcherNames() + ")");
 }
 
-const char* stereoMatcherNames() { return "sgbm-raw, sgbm-raw-normalised, sgbm-raw-8path, sgbm-raw-nlm"; }
+const char* stereoMatcherNames() { return "sgbm-raw, sgbm-raw-opencv, sgbm-raw-8path, sgbm-raw-nlm"; }
 
 }  // namespace stereoisp

@@ -65,18 +65,19 @@ struct SgbmOptions {
     float maxDisparity = 128.f;  // full-resolution pixels
     int speckleWindow = 100;
     int disp12MaxDiff = 1;       // left-right consistency, binned pixels
-    // What the semi-global matching minimises. OpenCvSobel (the default): OpenCV's StereoSGBM (the
-    // x-Sobel of the 8-bit image, clipped, plus a quarter of its intensity) with the settings
-    // below. NormalisedIntensity ("sgbm-raw-normalised"): the matcher's own engine
-    // (isp/semi_global_matching.h) on the float views, each divided by its local mean, with
-    // `semiGlobal`'s settings. Train split (Jadeplant, Pipes, Shelves, Vintage, FlyingThings TRAIN),
-    // fused-demosaicnet stereo-est over single, P10 / P100 / LP10 / LP100, OpenCvSobel ->
-    // NormalisedIntensity: +0.692 / +0.444 / +0.644 / +0.339 -> +0.733 / +0.453 / +0.667 / +0.344
-    // dB, LP10 through the imx219's lens shading +0.670 -> +0.725; ETH3D EPE at P10 / P100 1.54 /
-    // 0.81 -> 1.20 / 0.62 px. Not the default: through a calibrated rig its disparity is rougher
-    // (FlyingThings' floating objects bias the local means; NOTES.md, session 27).
-    enum class Cost { OpenCvSobel, NormalisedIntensity };
-    Cost cost = Cost::OpenCvSobel;
+    // What the semi-global matching minimises. Intensity (the default since session 27,
+    // "sgbm-raw"): the matcher's own engine (isp/semi_global_matching.h) on the float views, the
+    // lower of two absolute differences, of the views divided by their local means and of the
+    // intensities scaled to the primary's mean, with `semiGlobal`'s settings. OpenCvSobel
+    // ("sgbm-raw-opencv", and "sgbm-raw-8path", "sgbm-raw-nlm"): OpenCV's StereoSGBM (the x-Sobel of
+    // the 8-bit image, clipped, plus a quarter of its intensity) with the settings below. Train
+    // split (Jadeplant, Pipes, Shelves, Vintage, FlyingThings TRAIN), fused-demosaicnet stereo-est
+    // over single, P10 / P100 / LP10, OpenCvSobel -> Intensity: +0.692 / +0.444 / +0.644 -> +0.737 /
+    // +0.465 / +0.681 dB, LP10 through the imx219's lens shading +0.670 -> +0.739; EPE of measured
+    // pixels P10 / P100 5.31 / 4.12 -> 5.15 / 4.20 px, through the val rig 9.02 -> 8.88 at P10,
+    // ETH3D 1.54 / 0.81 -> 1.22 / 0.56 (NOTES.md, session 27).
+    enum class Cost { Intensity, OpenCvSobel };
+    Cost cost = Cost::Intensity;
     SemiGlobalOptions semiGlobal;  // its numDisparities, disp12MaxDiff and speckleWindow are set from here
     // OpenCvSobel's settings.
     int blockSize = 5;         // on the binned image
@@ -94,11 +95,11 @@ struct SgbmOptions {
     // +0.329 -> +0.624 / +0.333) for +2.3 ms per 640x480 pair; every offset +0.678 / +0.433 for
     // +13 ms; "sgbm-raw-nlm" (every offset of 15 x 15, 8 paths) +0.710 / +0.441 (x1 +0.694 /
     // +0.435). Strength x1.2 / x1.95 / x2.4 for the default: +0.648 / +0.662 / +0.660 at P10.
-    // NormalisedIntensity matches best with less smoothing: x1 / x1.5 +0.728 / +0.717 at P10
-    // (x0.75 / x1.25 / x2 +0.717 / +0.726 / +0.696; the local Wiener filter +0.715).
+    // Intensity matches best with less smoothing: x1 / x1.5 +0.728 / +0.717 at P10 with the local
+    // means alone (x0.75 / x1.25 / x2 +0.717 / +0.726 / +0.696; the local Wiener filter +0.715).
     enum class Prefilter { LocalWiener, NonLocalMeans };
     Prefilter prefilter = Prefilter::NonLocalMeans;
-    double prefilterStrength = 0;  // 0: the cost's own, x1 NormalisedIntensity, x1.5 OpenCvSobel
+    double prefilterStrength = 0;  // 0: the cost's own, x1 Intensity, x1.5 OpenCvSobel
     NonLocalMeansOptions nonLocalMeans{5, 11, 2};
     // Fill holes (see fillHoles). The fusion's agreement test refuses the filled pixels that
     // are wrong; on the train-split scenes at P10 filling raised the fused restorer's gain
@@ -119,18 +120,18 @@ struct SgbmOptions {
     int medianPasses = 3;
 };
 
-// Semi-global matching (OpenCV's StereoSGBM or our own, SgbmOptions::cost) on the 2x2-binned raw: each 2x2 tile averaged to one luminance sample
+// Semi-global matching (our own or OpenCV's StereoSGBM, SgbmOptions::cost) on the 2x2-binned raw: each 2x2 tile averaged to one luminance sample
 // (4x the photons, no demosaic needed), square-rooted (variance-stabilising for shot
 // noise) and pre-filtered. The half-resolution result is doubled and upsampled.
 std::unique_ptr<StereoMatcher> makeSgbmRawMatcher(const SgbmOptions& options);
 
-// The matchers by name, for configuration: "sgbm-raw" (the default: 4 aggregation paths, the
-// sparse non-local-means pre-filter), "sgbm-raw-normalised" (the same views, our own engine
-// and the NormalisedIntensity cost), "sgbm-raw-8path" (MODE_HH: twice the time) and "sgbm-raw-nlm" (8
-// paths, every offset of a 15 x 15 window: the most accurate, for replay). Throws
-// std::invalid_argument naming the choices.
+// The matchers by name, for configuration: "sgbm-raw" (the default: our own engine, the
+// Intensity cost, the sparse non-local-means pre-filter), "sgbm-raw-opencv" (OpenCV's StereoSGBM
+// on the same views, the default before session 27), "sgbm-raw-8path" (OpenCV's, MODE_HH) and
+// "sgbm-raw-nlm" (OpenCV's, 8 paths, every offset of a 15 x 15 window: the most accurate with the
+// quality networks, for replay). Throws std::invalid_argument naming the choices.
 std::unique_ptr<StereoMatcher> makeStereoMatcher(const std::string& name, SgbmOptions options);
-const char* stereoMatcherNames();  // "sgbm-raw, sgbm-raw-normalised, sgbm-raw-8path, sgbm-raw-nlm"
+const char* stereoMatcherNames();  // "sgbm-raw, sgbm-raw-opencv, sgbm-raw-8path, sgbm-raw-nlm"
 
 // Binned luminance used by the matcher, CV_32FC1, half resolution.
 cv::Mat binnedLuminance(const cv::Mat& mosaic, const BayerFormat& format);

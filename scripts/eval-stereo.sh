@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 data="${STEREOISP_DATA_DIR:-../shared/data}"
 source scripts/val-scenes.sh
 mkdir -p results
-for matcher in sgbm-raw sgbm-raw-8path sgbm-raw-nlm; do
+for matcher in sgbm-raw sgbm-raw-opencv sgbm-raw-8path sgbm-raw-nlm; do
   for condition in P10 P100; do
     build/tools/stereoisp eval --stereo-only "${val_scenes[@]}" --matcher "$matcher" --condition "$condition" \
       --split "val (PROTOCOL v1)" --json "results/stereo_val_${matcher}_${condition}.json" \

@@ -70,8 +70,8 @@ TEST(SgbmRawMatcher, TheLucasKanadeStepRefinesAFractionalDisparity) {
 }
 
 TEST(SgbmRawMatcher, TheNonLocalMeansPrefilterMatchesLowLightTextureBetterThanTheLocalWiener) {
-    // With OpenCV's cost (the default), which chose the pre-filter (session 26). The normalised
-    // intensity cost matches this texture better through the Wiener filter, the train split's scenes worse
+    // With OpenCV's cost, which chose the pre-filter (session 26). The default Intensity cost
+    // matches this texture better through the Wiener filter, the train split's scenes worse
     // (NOTES.md, session 27).
     SgbmOptions nonLocalMeans;
     nonLocalMeans.cost = SgbmOptions::Cost::OpenCvSobel;
@@ -85,7 +85,7 @@ TEST(SgbmRawMatcher, TheNonLocalMeansPrefilterMatchesLowLightTextureBetterThanTh
     // 1.17 px. The scenes of the train split decided; NOTES.md, session 26.)
 }
 
-TEST(SgbmRawMatcher, TheNormalisedIntensityCostMatchesAcrossAGainBetweenTheViews) {
+TEST(SgbmRawMatcher, TheDefaultCostMatchesAcrossAGainBetweenTheViews) {
     // The secondary 30 % darker towards its right edge (a lens's shading seen at two positions,
     // or an exposure step), at P10.
     const cv::Mat left = fixtures::randomTexture(192, 96, 21, 1.2);
@@ -100,12 +100,12 @@ TEST(SgbmRawMatcher, TheNormalisedIntensityCostMatchesAcrossAGainBetweenTheViews
         const cv::Mat truth(left.size(), CV_32FC1, cv::Scalar(24.f));
         return scoreDisparity(disparity.values(scored).clone(), disparity.valid(scored).clone(), truth(scored).clone());
     };
-    SgbmOptions own;
-    own.cost = SgbmOptions::Cost::NormalisedIntensity;
-    const StereoScores withOpenCv = error({}), withOwn = error(own);
+    SgbmOptions openCv;
+    openCv.cost = SgbmOptions::Cost::OpenCvSobel;
+    const StereoScores withOpenCv = error(openCv), withOwn = error({});
     EXPECT_LT(withOwn.epe, 0.8 * withOpenCv.epe) << withOpenCv.epe << " -> " << withOwn.epe;  // 3.10 -> 0.41 px
     EXPECT_EQ(makeStereoMatcher("sgbm-raw", {})->name(), "sgbm-raw");
-    EXPECT_EQ(makeStereoMatcher("sgbm-raw-normalised", {})->name(), "sgbm-raw-normalised");
+    EXPECT_EQ(makeStereoMatcher("sgbm-raw-opencv", {})->name(), "sgbm-raw-opencv");
 }
 
 TEST(SgbmRawMatcher, TheMedianPassesRemoveIsolatedWrongMatches) {

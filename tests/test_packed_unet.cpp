@@ -367,7 +367,10 @@ TEST(LearnedStereoRestorer, TrainingSamplesCarryTheFusionTheWarpedViewAndItsVali
     // it, their target a crop of its left view, the warped view valid almost everywhere.
     TrainingSampler withPairs(images, 48);
     const cv::Mat wide = randomTexture(200, 80, 7, 2.0);
-    const cv::Mat left = wide(cv::Rect(6, 0, 190, 80)).clone(), right = wide(cv::Rect(0, 0, 190, 80)).clone();
+    // right(x) = wide(x + 6) = left(x + 6): the left pixel x matches right pixel x - 6, a disparity
+    // of +6 (with the crops the other way round it is -6, which no matcher searches: OpenCV's
+    // StereoSGBM still answered there with wrong matches, session 27's engine refuses them).
+    const cv::Mat left = wide(cv::Rect(0, 0, 190, 80)).clone(), right = wide(cv::Rect(6, 0, 190, 80)).clone();
     withPairs.setStereoPairs({{left, right, cv::Mat(left.size(), CV_32FC1, cv::Scalar(6.f))}});
     int fromPair = 0;
     for (uint64_t seed = 0; seed < 12; ++seed) {

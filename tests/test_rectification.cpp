@@ -248,9 +248,13 @@ TEST(Rectification, NoDisparityIsMeasuredFromOrIntoWhatTheRectifiedViewsOnlyRepe
         for (int x = 0; x < estimate.values.cols; ++x) {
             if (!estimate.measuredMask().at<uint8_t>(y, x)) continue;
             ++measured;
+            // Within a pixel: the sub-pixel step after the refusal may move a match by half a pixel.
             const int u = x / 2, v = y / 2;
-            const int source = u - static_cast<int>(std::lround(estimate.values.at<float>(y, x) / 2));
-            measuredOutside += !primary.at<uint8_t>(v, u) || source < 0 || !secondary.at<uint8_t>(v, source);
+            const float source = u - estimate.values.at<float>(y, x) / 2;
+            const int nearer = static_cast<int>(std::ceil(source)), farther = static_cast<int>(std::floor(source));
+            const bool covered = (nearer >= 0 && nearer < binned.width && secondary.at<uint8_t>(v, nearer)) ||
+                                 (farther >= 0 && secondary.at<uint8_t>(v, farther));
+            measuredOutside += !primary.at<uint8_t>(v, u) || !covered;
         }
     EXPECT_GT(measured, size.area() / 3);
     EXPECT_EQ(measuredOutside, 0);

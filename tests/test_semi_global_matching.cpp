@@ -114,4 +114,5 @@ TEST(SemiGlobalMatching, LeavesItsInputsAloneAndRefusesWhatItCannotDo) {
     refused([](SemiGlobalOptions& o) { o.uniquenessRatio = 100; });
     refused([](SemiGlobalOptions& o) { o.costWindow = 15; });  // the path sums would overflow int16
     refused([](SemiGlobalOptions& o) { o.costCap = 600; });  // the path sums would overflow int16
+    refused([](SemiGlobalOptions& o) { o.normaliseWindow = 1, o.intensityTerm = false; });  // no term left
 }
