@@ -59,6 +59,9 @@ StereoRectifier::StereoRectifier(const StereoRig& rig) : rig_(rig) {
         cv::initUndistortRectifyMap(cv::Mat(c.K), c.distortion, cv::Mat(c.R), cv::Mat(binnedP), half, CV_32FC1, mapX, mapY);
         binnedMapX_[camera] = (mapX - 0.5) * 0.5;  // native full-resolution -> native binned
         binnedMapY_[camera] = (mapY - 0.5) * 0.5;
+        const cv::Mat& x = binnedMapX_[camera];
+        const cv::Mat& y = binnedMapY_[camera];
+        binnedCoverage_[camera] = (x >= 0) & (x <= half.width - 1) & (y >= 0) & (y <= half.height - 1);
     }
     primaryToRectified_ = nativeToRectified(rig_, 0);
     nearestRectified_.create(full, CV_32SC1);
@@ -84,13 +87,6 @@ cv::Mat StereoRectifier::rectifyBinned(const cv::Mat& nativeBinned, int camera) 
     cv::Mat out;
     cv::remap(nativeBinned, out, binnedMapX_[camera], binnedMapY_[camera], cv::INTER_LINEAR, cv::BORDER_REPLICATE);
     return out;
-}
-
-cv::Mat StereoRectifier::binnedCoverage(int camera, cv::Size nativeBinned) const {
-    const cv::Mat& x = binnedMapX_[camera];
-    const cv::Mat& y = binnedMapY_[camera];
-    cv::Mat inside = (x >= 0) & (x <= nativeBinned.width - 1) & (y >= 0) & (y <= nativeBinned.height - 1);
-    return inside;
 }
 
 cv::Mat StereoRectifier::rectifyPrimary(const cv::Mat& native) const {

@@ -37,8 +37,8 @@ public:
     // onto the rectified binned grid (linear; outside the native frame: the nearest edge).
     cv::Mat rectifyBinned(const cv::Mat& nativeBinned, int camera) const;
     // Where rectifyBinned's output shows camera 0 or 1 rather than its nearest edge: CV_8UC1, 255
-    // where the rectified binned pixel comes from inside a native binned frame of `nativeBinned`.
-    cv::Mat binnedCoverage(int camera, cv::Size nativeBinned) const;
+    // where the rectified binned pixel comes from inside the native binned frame (computed once).
+    const cv::Mat& binnedCoverage(int camera) const { return binnedCoverage_[camera]; }
     // The rectified full-resolution disparity as seen from each primary native pixel.
     Disparity toPrimaryNative(const Disparity& rectified) const;
     // For each primary native pixel, where its match lies in the secondary's native frame
@@ -60,6 +60,7 @@ private:
     StereoRig rig_;
     cv::Point2d shift_;                      // rig_'s principal points minus the calibration's
     cv::Mat binnedMapX_[2], binnedMapY_[2];  // rectified binned grid -> native binned
+    cv::Mat binnedCoverage_[2];              // see binnedCoverage
     cv::Mat primaryToRectified_;             // full resolution
     cv::Mat nearestRectified_;               // CV_32SC1: index of the nearest rectified pixel, -1 outside
     cv::Mat secondaryFromRectified_;         // rectified secondary grid -> secondary native, full resolution

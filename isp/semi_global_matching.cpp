@@ -9,7 +9,6 @@
 
 #include "isp/vector_clones.h"
 
-
 namespace stereoisp {
 
 namespace {
@@ -38,8 +37,9 @@ void halfPixelRange(const float* row, int width, float* low, float* high) {
 
 // One step of a path: L(p, d) = C(p, d) + min(L(p-r, d), L(p-r, d+-1) + P1, min L(p-r) + P2)
 // - min L(p-r). `previous` has a sentinel at [-1] and [disparities]. Returns min L(p).
-__attribute__((always_inline)) inline Cost pathStep(const Cost* __restrict cost, const Cost* __restrict previous, Cost previousMin,
-                     Cost* __restrict out, int disparities, Cost p1, Cost p2) {
+__attribute__((always_inline)) inline Cost pathStep(const Cost* __restrict cost, const Cost* __restrict previous,
+                                                    Cost previousMin, Cost* __restrict out, int disparities, Cost p1,
+                                                    Cost p2) {
     const Cost jump = static_cast<Cost>(previousMin + p2);
     Cost lowest = kSentinel;
     for (int d = 0; d < disparities; ++d) {
@@ -52,7 +52,8 @@ __attribute__((always_inline)) inline Cost pathStep(const Cost* __restrict cost,
     return lowest;
 }
 
-__attribute__((always_inline)) inline Cost startPath(const Cost* __restrict cost, Cost* __restrict out, int disparities) {
+__attribute__((always_inline)) inline Cost startPath(const Cost* __restrict cost, Cost* __restrict out,
+                                                     int disparities) {
     Cost lowest = kSentinel;
     for (int d = 0; d < disparities; ++d) {
         out[d] = cost[d];
@@ -76,8 +77,8 @@ struct PathRow {
 // that runs right (+1) or left (-1), in one sweep over the rows: `take(v, u, horizontal,
 // vertical)` receives each pixel's two cost vectors, `rowDone(v)` follows each row.
 template <typename Take, typename RowDone>
-__attribute__((always_inline)) inline void aggregateSweep(const Cost* cost, int width, int height, int disparities, int direction, Cost p1, Cost p2,
-                    Take take, RowDone rowDone) {
+__attribute__((always_inline)) inline void aggregateSweep(const Cost* cost, int width, int height, int disparities,
+                                                          int direction, Cost p1, Cost p2, Take take, RowDone rowDone) {
     PathRow above(width, disparities), here(width, disparities);
     PathRow left(1, disparities), current(1, disparities);
     for (int step = 0; step < height; ++step) {
@@ -104,7 +105,8 @@ STEREOISP_VECTOR_CLONES void lowerOf(Cost* __restrict out, const Cost* __restric
 }
 
 // Sum of each disparity's cost over `window` pixels of a row, borders replicated.
-void horizontalBoxSum(const Cost* in, Cost* __restrict out, int width, int disparities, int window, Cost* __restrict acc) {
+void horizontalBoxSum(const Cost* in, Cost* __restrict out, int width, int disparities, int window,
+                      Cost* __restrict acc) {
     const int k = window / 2;
     auto at = [&](int u) { return in + static_cast<size_t>(std::clamp(u, 0, width - 1)) * disparities; };
     std::fill(acc, acc + disparities, Cost{0});
@@ -138,7 +140,7 @@ SemiGlobalMatching::SemiGlobalMatching(const SemiGlobalOptions& options) : optio
 // One row of the per-pixel cost, [u][d]. Beyond the secondary's left edge its first column is
 // repeated, as StereoSGBM's padding does (a cap there instead makes pixels that the secondary
 // does not see choose a wrong disparity that is in range); selectRow refuses such matches.
-void SemiGlobalMatching::rowCost(const cv::Mat& left, const cv::Mat& right, int v, Cost* __restrict out) {
+STEREOISP_VECTOR_CLONES void SemiGlobalMatching::rowCost(const cv::Mat& left, const cv::Mat& right, int v, Cost* __restrict out) {
     const int width = left.cols, disparities = options_.numDisparities;
     const float* l = left.ptr<float>(v);
     const float* r = right.ptr<float>(v);
@@ -251,16 +253,15 @@ void SemiGlobalMatching::selectRow(const Cost* sum, int width, int16_t* out) {
     secondaryDisparity_.assign(width, -1);
     for (int u = 0; u < width; ++u) {
         const Cost* __restrict s = sum + static_cast<size_t>(u) * disparities;
-        const int reach = disparities;
         Cost lowest = kPathSumLimit;
-        for (int d = 0; d < reach; ++d) lowest = std::min(lowest, s[d]);
+        for (int d = 0; d < disparities; ++d) lowest = std::min(lowest, s[d]);
         int best = 0;
         while (s[best] != lowest) ++best;
         out[u] = -16;
         // The lowest sum away from the winner's neighbours, for the uniqueness test.
         Cost other = kPathSumLimit;
         for (int d = 0; d < best - 1; ++d) other = std::min(other, s[d]);
-        for (int d = best + 2; d < reach; ++d) other = std::min(other, s[d]);
+        for (int d = best + 2; d < disparities; ++d) other = std::min(other, s[d]);
         // Not unique, or a match beyond the secondary's left edge.
         if (other * (100 - options_.uniquenessRatio) < lowest * 100 || best > u) continue;
         if (lowest < secondaryLowest_[u - best]) {
@@ -268,7 +269,7 @@ void SemiGlobalMatching::selectRow(const Cost* sum, int width, int16_t* out) {
             secondaryDisparity_[u - best] = static_cast<int16_t>(best);
         }
         int fixed = best * 16;
-        if (best > 0 && best < reach - 1) {
+        if (best > 0 && best < disparities - 1) {
             const int below = s[best - 1], above = s[best + 1];
             const int curvature = std::max(below + above - 2 * lowest, 1);
             fixed += ((below - above) * 16 + curvature) / (2 * curvature);

@@ -43,8 +43,6 @@ public:
     // or a match outside the secondary view). Throws std::invalid_argument for other types or sizes.
     cv::Mat compute(const cv::Mat& left, const cv::Mat& right);
 
-    const SemiGlobalOptions& options() const { return options_; }
-
 private:
     void rowCost(const cv::Mat& left, const cv::Mat& right, int v, int16_t* out);
     void computeCost(const cv::Mat& left, const cv::Mat& right);

@@ -130,9 +130,8 @@ cv::Mat toMatchImage(const cv::Mat& luminance, const SgbmOptions& options, const
     cv::Mat stabilised;
     cv::max(luminance, 0.0, stabilised);
     cv::sqrt(stabilised, stabilised);
-    const double strength = options.prefilterStrength > 0                                   ? options.prefilterStrength
-                            : options.cost == SgbmOptions::Cost::Intensity ? 1.0
-                                                                                             : 1.5;
+    const double ownStrength = options.cost == SgbmOptions::Cost::Intensity ? 1.0 : 1.5;
+    const double strength = options.prefilterStrength > 0 ? options.prefilterStrength : ownStrength;
     const double noiseStd = std::sqrt(noise.a / 16.0 + noise.b / 4.0) * strength;
     if (noiseStd > 0) {
         if (options.prefilter == SgbmOptions::Prefilter::LocalWiener)
@@ -174,14 +173,11 @@ public:
     Disparity match(const MatchInput& input) override {
         cv::Mat left = binnedLuminance(input.primary, input.format);
         cv::Mat right = binnedLuminance(input.secondary, input.format);
-        cv::Mat coverage[2];
-        if (input.rectifier) {
-            coverage[0] = input.rectifier->binnedCoverage(0, left.size());
-            coverage[1] = input.rectifier->binnedCoverage(1, right.size());
-            left = input.rectifier->rectifyBinned(left, 0);
-            right = input.rectifier->rectifyBinned(right, 1);
-        }
-        return matchBinned(left, right, input.noise, input.primary.size(), coverage[0], coverage[1]);
+        if (!input.rectifier) return matchBinned(left, right, input.noise, input.primary.size());
+        left = input.rectifier->rectifyBinned(left, 0);
+        right = input.rectifier->rectifyBinned(right, 1);
+        return matchBinned(left, right, input.noise, input.primary.size(), input.rectifier->binnedCoverage(0),
+                           input.rectifier->binnedCoverage(1));
     }
 
     Disparity matchRgb(const cv::Mat& leftRgb, const cv::Mat& rightRgb) override {

@@ -223,7 +223,7 @@ TEST(Rectification, NoDisparityIsMeasuredFromOrIntoWhatTheRectifiedViewsOnlyRepe
     rigOptions.margin = 0;
     const StereoRectifier rectifier(stereoisp::realisticRig(rigOptions));
     const cv::Size binned(size.width / 2, size.height / 2);
-    const cv::Mat primary = rectifier.binnedCoverage(0, binned), secondary = rectifier.binnedCoverage(1, binned);
+    const cv::Mat &primary = rectifier.binnedCoverage(0), &secondary = rectifier.binnedCoverage(1);
     ASSERT_EQ(primary.size(), binned);
     ASSERT_EQ(primary.type(), CV_8UC1);
     const double primaryShare = cv::countNonZero(primary) / static_cast<double>(binned.area());
