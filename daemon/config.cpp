@@ -70,7 +70,7 @@ CommandLine daemonCommandLine() {
         {"curve-secret", "FILE", "the daemon's CURVE secret key (`stereoisp keygen`): encrypts publish and control, "
                                  "needed to bind beyond loopback"},
         {"curve-clients", "FILE", "public keys of the clients allowed in (one per line) when CURVE is on"},
-        {"matcher", "NAME", "stereo matcher: sgbm-raw (default, our own semi-global matching; sgbm-raw-nlm with --model quality), sgbm-raw-opencv (OpenCV's, the default before session 27), sgbm-raw-8path (OpenCV's, 8 paths), sgbm-raw-nlm (OpenCV's, most accurate with the quality networks, 3x time)"},
+        {"matcher", "NAME", "stereo matcher: sgbm-raw (default, our own semi-global matching), sgbm-raw-opencv (OpenCV's, the default before session 27), sgbm-raw-8path (OpenCV's, 8 paths), sgbm-raw-nlm (OpenCV's, 8 paths and a non-local-means pre-filter, 2x time)"},
         {"no-fill", "", "matcher: publish and warp measured disparity only (default: holes filled, marked 128)"},
         {"restorer", "NAME", "demosaic/denoise: " + restorerHelp() + "; default fused-demosaicnet"},
         {"model", "FILE", "weights for the learned restorers: realtime (default: the shipped network for the domain), "
@@ -85,7 +85,7 @@ CommandLine daemonCommandLine() {
                                "8): N times the restore's compute, for replay and offline use (with --model quality)"},
         {"fusion-tolerance", "T,F,L[,PT,PF,PL]", "the fusion's agreement tests, in standard deviations of the noise: "
                                                  "measured disparity, filled disparity, low-pass (default: the model's own; "
-                                                 "3,1.5,2, the quality networks 2,1,1.5), then optionally the same three "
+                                                 "3,1.5,2.5, the quality networks 2,1,2), then optionally the same three "
                                                  "of the tests on the four CFA planes pooled (default 4,2,2.5)"},
         {"threads", "N", "worker threads for parallel loops (default 2)"},
         {"drop", "POLICY", "when a stage falls behind: auto (drop oldest for live sources only), never, oldest"},
@@ -267,8 +267,7 @@ std::unique_ptr<StereoMatcher> makeMatcher(const DaemonConfig& config, const Sen
 }
 
 std::string matcherName(const DaemonConfig& config) {
-    if (!config.matcher.empty()) return config.matcher;
-    return config.model == "quality" && isLearnedRestorer(config.restorer) ? "sgbm-raw-nlm" : "sgbm-raw";
+    return config.matcher.empty() ? "sgbm-raw" : config.matcher;
 }
 
 bool isLearnedRestorer(const std::string& restorer) {
@@ -283,8 +282,8 @@ constexpr const char* kSrgbMosaicModel = "realtime_u3w16.sispnet";
 constexpr const char* kLinearRawModel = "realtime_u3w16_linear.sispnet";
 constexpr const char* kQualityModel = "quality_u4w32.sispnet";  // --model quality: replay and offline
 constexpr const char* kQualityLinearModel = "quality_u4w32_linear.sispnet";
-// The quality networks' fusion tests, chosen on the train split (NOTES.md, sessions 22 and 24).
-constexpr const char* kQualityFusionTolerance = "2,1,1.5";
+// The quality networks' fusion tests, chosen on the train split (NOTES.md, sessions 22, 24 and 28).
+constexpr const char* kQualityFusionTolerance = "2,1,2";
 constexpr const char* kFusedStereoModel = "fused_stereo_u3w16.sispnet";  // fused-stereonet
 constexpr const char* kFusedStereoLinearModel = "fused_stereo_u3w16_linear.sispnet";
 

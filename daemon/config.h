@@ -20,7 +20,7 @@ struct DaemonConfig {
     std::string publish = "tcp://127.0.0.1:5560";
     std::string control;                 // "" = no control endpoint
     std::string curveSecret, curveClients;  // CURVE key files; both or neither
-    std::string matcher;                 // "" = by the model (matcherName)
+    std::string matcher;                 // "" = sgbm-raw (matcherName)
     bool fillHoles = true;
     std::string restorer = "fused-demosaicnet";
     std::string model;                   // weights of the learned restorers; "" = the shipped default
@@ -58,8 +58,8 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli);
 
 // Builders; each throws an error naming what could not be set up.
 std::unique_ptr<PairSource> makeSource(const DaemonConfig& config);  // with --record, a recording tee
-// --matcher, else by the model: the quality networks (replay and offline, where time is
-// plentiful) get sgbm-raw-nlm, +0.04 dB stereo-est at P10 on the train split; the rest sgbm-raw.
+// --matcher, else sgbm-raw, for every model (the quality networks took sgbm-raw-nlm from session
+// 26 until our own matcher beat it with them too, NOTES.md session 28).
 std::string matcherName(const DaemonConfig& config);
 // The search range: --max-disparity, else what --min-depth needs on the calibrated `rig`, else
 // the source's hint, else 128.

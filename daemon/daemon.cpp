@@ -274,8 +274,7 @@ std::string Daemon::apply(CommandLine next, bool strict) {
                            [&](const LiveKey& live) { return live.rebuilds == stage && changed.count(live.key) > 0; });
     };
     // Build everything first: a model that fails to load leaves the running stages as they are.
-    // (--model quality without --matcher brings its own matcher.)
-    const bool newMatcher = touches(Rebuilds::Matcher) || matcherName(config) != matcherName(config_);
+    const bool newMatcher = touches(Rebuilds::Matcher);
     std::unique_ptr<StereoMatcher> matcher = newMatcher ? makeMatcher(config, sensor, rig_) : nullptr;
     std::unique_ptr<Restorer> restorer = touches(Rebuilds::Restorer) ? makeRestorer(config, sensor) : nullptr;
     std::set<std::string> applied;

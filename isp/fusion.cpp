@@ -281,6 +281,21 @@ void mergeByWindow(const PlanePair& in, const PlaneAgreement& agreement, const c
     }
 }
 
+// The median of a sparse sample of the mosaic (every 5th column of every 7th row, co-prime with
+// the CFA's period so that all four colours count): enough for a frame's typical level.
+double sampledMedian(const cv::Mat& mosaic) {
+    std::vector<float> samples;
+    samples.reserve(static_cast<size_t>(mosaic.rows / 7 + 1) * (mosaic.cols / 5 + 1));
+    for (int v = 0; v < mosaic.rows; v += 7) {
+        const float* row = mosaic.ptr<float>(v);
+        for (int u = v % 5; u < mosaic.cols; u += 5) samples.push_back(row[u]);
+    }
+    if (samples.empty()) return 0.0;
+    const auto middle = samples.begin() + static_cast<std::ptrdiff_t>(samples.size() / 2);
+    std::nth_element(samples.begin(), middle, samples.end());
+    return *middle;
+}
+
 }  // namespace
 
 std::optional<FusionOptions> parseFusionTolerances(const std::string& text) {
@@ -325,9 +340,21 @@ FusedMosaic fuseViews(const cv::Mat& primary, const WarpedView& warped, const Ba
     return {unpackPlanes(planes.mosaic, format), unpackPlanes(planes.views, format)};
 }
 
+int agreementRadius(const NoiseParams& noise, double medianLevel) {
+    const double level = std::max(medianLevel, 1e-4);
+    const double relative = std::sqrt(noise.variance(level)) / level;
+    return relative > 0.25 ? 3 : relative > 0.125 ? 2 : 1;
+}
+
 FusedPlanes fuseViewPlanes(const cv::Mat& primary, const WarpedView& warped, const BayerFormat& format,
-                           const NoiseParams& noise, const FusionOptions& options) {
+                           const NoiseParams& noise, const FusionOptions& requested) {
     CV_Assert(primary.size() == warped.mosaic.size() && warped.valid.size() == primary.size());
+    const CameraNoise cameras{noise, warped.sourceNoise.value_or(noise)};
+    FusionOptions options = requested;
+    // The tests judge the difference of the views, whose noise is both cameras': the rule was
+    // chosen on equal cameras, so it reads their mean.
+    const NoiseParams meanNoise{0.5 * (cameras.primary.a + cameras.secondary.a), 0.5 * (cameras.primary.b + cameras.secondary.b)};
+    if (options.radius <= 0) options.radius = agreementRadius(meanNoise, sampledMedian(primary));
     const BayerPlanes m = packPlanes(primary, format);
     const BayerPlanes s = packPlanes(warped.mosaic, format);
     cv::Mat validFloat;
@@ -338,7 +365,6 @@ FusedPlanes fuseViewPlanes(const cv::Mat& primary, const WarpedView& warped, con
     cv::Mat measuredFloat = unitScale;
     if (!warped.measured.empty()) warped.measured.convertTo(measuredFloat, CV_32F, 1.0 / 255.0);
     const BayerPlanes measured = packPlanes(measuredFloat, format);
-    const CameraNoise cameras{noise, warped.sourceNoise.value_or(noise)};
 
     const cv::Size levelWindow(2 * kLevelRadius + 1, 2 * kLevelRadius + 1);
     const cv::Size coarseWindow(2 * kCoarseLevelRadius + 1, 2 * kCoarseLevelRadius + 1);

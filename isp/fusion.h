@@ -27,9 +27,10 @@ struct FusedMosaic {
 };
 
 struct FusionOptions {
-    // Agreement test window: (2r+1)^2 plane samples (9x9 until session 24; with the soft verdict
-    // 7x7 keeps more of P100's gain, NOTES.md).
-    int radius = 3;
+    // Agreement test window: (2r+1)^2 plane samples; 0 (the default): chosen per frame from the
+    // noise (agreementRadius). The less noise, the smaller the mismatch one sample shows and the
+    // less a wide window should refuse around it (NOTES.md, session 28).
+    int radius = 0;
     double tolerance = 3.0;  // in standard deviations of the window energy's chi-square spread
     // The same where the disparity was filled, not measured: a guess deserves a stricter
     // test (chosen on train-split scenes; NOTES.md, "Fusion parameters").
@@ -39,7 +40,7 @@ struct FusionOptions {
     // structure does not. Such mismatches pass the first test, cost little mosaic MSE, but
     // survive the network, which removes the white noise anyway (NOTES.md, "Fusion parameters").
     int lowpass = 3;
-    double lowpassTolerance = 2.0;
+    double lowpassTolerance = 2.5;
     // A third pair of tests, on the four CFA planes' window statistics pooled (four times the
     // terms, so bounds in the pooled statistic's own, halved, spread): a mismatch the planes
     // share (a shifted edge, a moved shadow) fails it at about half the excess per sample that
@@ -58,6 +59,12 @@ struct FusionOptions {
     double rampWidth = 3.0;
 };
 
+// The agreement window's radius for a frame of the noise `noise` (the two cameras' mean) at the
+// primary's median level `medianLevel`: 3 (7x7) where the noise is above a quarter of that level, 2 above an
+// eighth, else 1 (chosen on train-split scenes from P10 to P300, G10 and linear raw: each
+// condition's best fixed radius; NOTES.md, session 28).
+int agreementRadius(const NoiseParams& noise, double medianLevel);
+
 // "T,F,L": tolerance, filledTolerance, lowpassTolerance, as command lines and config files give
 // them (the windows and the pooled tests stay), or "T,F,L,PT,PF,PL" with the pooled tests' three;
 // std::nullopt unless three or six finite numbers above zero. And back (three numbers where the
@@ -69,8 +76,9 @@ std::string fusionTolerancesText(const FusionOptions& options);
 // where there is light and an offset in the dark (so brightness differences between the
 // cameras do not leak in; the correction is shrunk by its own noise, leaving equal views
 // untouched), first over 17x17 then over 7x7 samples. A warped sample then joins the average
-// only where it and its (2r+1)^2 neighbourhood are valid and the window mean of the squared
-// difference, each divided by its variance under the noise model, stays within `tolerance`
+// only where it and its (2r+1)^2 neighbourhood (r: `radius`, or agreementRadius at the
+// primary's median) are valid and the window mean of the squared difference, each divided by
+// its variance under the noise model, stays within `tolerance`
 // standard deviations of its chi-square spread (and the same for the coarse difference, and both
 // on the four planes pooled), its weight ramping down near the bounds (`rampWidth`).
 // `noise` is the primary camera's; a warped view with its own camera's (WarpedView::sourceNoise)

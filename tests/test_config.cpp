@@ -54,14 +54,12 @@ TEST(DaemonConfig, ParsesTheDocumentedForms) {
     EXPECT_EQ(makeMatcher(eightPaths, SensorInfo{}, std::nullopt)->name(), "sgbm-raw-8path");
 }
 
-// Replay and offline work with the quality networks can afford the slower, more accurate matcher;
-// one named on the command line wins, and a restorer without a network keeps the real-time one.
-TEST(DaemonConfig, TheQualityModelBringsTheMostAccurateMatcherUnlessOneIsNamed) {
+// Our own matcher is the best with every shipped network (NOTES.md, session 28); one named wins.
+TEST(DaemonConfig, EveryModelTakesTheDefaultMatcherUnlessOneIsNamed) {
     const DaemonConfig quality = parse({"--source", "replay:x", "--model", "quality"});
-    EXPECT_EQ(matcherName(quality), "sgbm-raw-nlm");
-    EXPECT_EQ(makeMatcher(quality, SensorInfo{}, std::nullopt)->name(), "sgbm-raw-nlm");
-    EXPECT_EQ(matcherName(parse({"--source", "replay:x", "--model", "quality", "--matcher", "sgbm-raw"})), "sgbm-raw");
-    EXPECT_EQ(matcherName(parse({"--source", "replay:x", "--model", "quality", "--restorer", "fused-bilinear"})), "sgbm-raw");
+    EXPECT_EQ(matcherName(quality), "sgbm-raw");
+    EXPECT_EQ(makeMatcher(quality, SensorInfo{}, std::nullopt)->name(), "sgbm-raw");
+    EXPECT_EQ(matcherName(parse({"--source", "replay:x", "--model", "quality", "--matcher", "sgbm-raw-nlm"})), "sgbm-raw-nlm");
     EXPECT_EQ(matcherName(parse({"--source", "replay:x", "--model", "realtime"})), "sgbm-raw");
 }
 
@@ -616,7 +614,7 @@ TEST(DaemonConfig, TheFusionToleranceReachesEveryFusingRestorer) {
     EXPECT_DOUBLE_EQ(fusionOptions(parse({"--source", "replay:x"})).tolerance, FusionOptions{}.tolerance);
     const DaemonConfig quality = parse({"--source", "replay:x", "--model", "quality"});
     EXPECT_DOUBLE_EQ(fusionOptions(quality).tolerance, 2);
-    EXPECT_DOUBLE_EQ(fusionOptions(quality).lowpassTolerance, 1.5);
+    EXPECT_DOUBLE_EQ(fusionOptions(quality).lowpassTolerance, 2);
     EXPECT_DOUBLE_EQ(fusionOptions(parse({"--source", "replay:x", "--model", "quality", "--fusion-tolerance", "2.5,1,1.5"}))
                          .tolerance, 2.5);
     // Six numbers set the pooled tests as well; five are refused.

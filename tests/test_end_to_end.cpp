@@ -857,7 +857,9 @@ TEST(EndToEnd_Linear, ARecordingSynthesisedThroughALensCarriesBothTablesToTheRep
 
 // A rig whose secondary is the noisier camera (4x the variance): the recording carries its
 // model, and stereoispd weighs the views by it; the same pairs with the model taken out fuse
-// as equals, and the agreement test refuses most of the noisier view.
+// as equals, and the agreement test refuses most of the noisier view. (The margin was above
+// 0.2 dB until session 28's fusion, whose tests let less of a wrongly modelled view do harm:
+// 25.24 / 25.06 dB then.)
 TEST(EndToEnd_Linear, ANoisierSecondarysOwnModelLiftsTheFusedImage) {
     TempDir dir;
     const auto file = synthesiseLp100(dir, {"--secondary-noise", "4"});
@@ -875,7 +877,7 @@ TEST(EndToEnd_Linear, ANoisierSecondarysOwnModelLiftsTheFusedImage) {
     const double single = meanPsnrThroughDaemon(dir, "single", file, reader, {"--restorer", "bilinear"});
     std::printf("  LP100, the secondary at 4x the variance, stereoispd fused-bilinear: %.2f dB weighed by its model, "
                 "%.2f dB fused as equals; bilinear alone %.2f dB\n", known, asEquals, single);
-    EXPECT_GT(known, asEquals + 0.2);
+    EXPECT_GT(known, asEquals + 0.1);
     EXPECT_GT(known, single + 0.2);
     const ProcessResult srgb = runProcess({kTool, "synth", (kData / "stereo/middlebury2014q").string(), "--out",
                                            (dir / "srgb.sisp").string(), "--secondary-noise", "2"},

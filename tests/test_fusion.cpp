@@ -93,7 +93,7 @@ TEST(FuseViews, RefusesAViewThatDisagrees) {
 
 TEST(FuseViews, TheCoarseTestRefusesASmoothMismatchTheFineTestLetsThrough) {
     // Flat grey seen by both cameras, but the secondary carries a ripple (16 px period, too
-    // fine for the re-levelling to remove) of 1.3 noise sigmas: too weak for the 9x9 test on
+    // fine for the re-levelling to remove) of 1.3 noise sigmas: too weak for the window's test on
     // single samples, plain after averaging over 3x3.
     const BayerFormat format(BayerFormat::Order::RGGB, 12);
     const cv::Mat grey(128, 192, CV_32FC3, cv::Scalar::all(0.5));
@@ -106,11 +106,15 @@ TEST(FuseViews, TheCoarseTestRefusesASmoothMismatchTheFineTestLetsThrough) {
     std::mt19937_64 rng(7);
     const NoisyRawPair raw = synthesiseRawPair(grey, rippled, format, condition, rng);
     const WarpedView view = alignedView(raw.secondary, cv::Mat(grey.size(), CV_8UC1, cv::Scalar(255)));
-    FusionOptions fineOnly;  // one plane's fine test: no coarse test, no pooled tests
+    // In the 7x7 window of low light: in good light the default 3x3 has too few samples for
+    // so weak a mismatch (NOTES.md, session 28).
+    FusionOptions withCoarse;
+    withCoarse.radius = 3;
+    FusionOptions fineOnly = withCoarse;  // one plane's fine test: no coarse test, no pooled tests
     fineOnly.lowpass = 0;
     fineOnly.pooledTolerance = fineOnly.pooledFilledTolerance = 1000;
     const double fine = acceptedShare(fuseViews(raw.primary, view, format, raw.noise, fineOnly));
-    const double both = acceptedShare(fuseViews(raw.primary, view, format, raw.noise));
+    const double both = acceptedShare(fuseViews(raw.primary, view, format, raw.noise, withCoarse));
     std::printf("  accepted: fine test only %.0f %%, with the coarse test %.0f %%\n", 100 * fine, 100 * both);
     EXPECT_GT(fine, 0.6);               // measured 90 %
     EXPECT_LT(both, 0.6 * fine);        // measured 2 %
@@ -195,10 +199,13 @@ TEST(FuseViews, ThePooledTestRefusesAMismatchThePlanesShare) {
     const cv::Mat detail = mosaicFromRgb(grey, format);
     const cv::Mat secondary = pair.raw.secondary + kSharedMismatch * (detail - cv::mean(detail)[0]);
     const WarpedView view = alignedView(secondary, pair.warped.valid);
-    const FusionOptions planesOnly = *parseFusionTolerances("3,1.5,2,1000,1000,1000");
-    const double pooled = acceptedShare(fuseViews(pair.raw.primary, view, format, pair.raw.noise));
+    FusionOptions withPooled;  // the 7x7 window, as in TheCoarseTestRefusesASmoothMismatch...
+    withPooled.radius = 3;
+    FusionOptions planesOnly = withPooled;
+    planesOnly.pooledTolerance = planesOnly.pooledFilledTolerance = planesOnly.pooledLowpassTolerance = 1000;
+    const double pooled = acceptedShare(fuseViews(pair.raw.primary, view, format, pair.raw.noise, withPooled));
     const double alone = acceptedShare(fuseViews(pair.raw.primary, view, format, pair.raw.noise, planesOnly));
-    const double equalViews = acceptedShare(fuseViews(pair.raw.primary, pair.warped, format, pair.raw.noise));
+    const double equalViews = acceptedShare(fuseViews(pair.raw.primary, pair.warped, format, pair.raw.noise, withPooled));
     const double equalAlone = acceptedShare(fuseViews(pair.raw.primary, pair.warped, format, pair.raw.noise, planesOnly));
     std::printf("  accepted: shared mismatch %.0f %% (plane tests alone %.0f %%), equal views %.1f %% (%.1f %%)\n",
                 100 * pooled, 100 * alone, 100 * equalViews, 100 * equalAlone);
@@ -225,4 +232,40 @@ TEST(FuseViews, AViewThatBarelyAgreesGetsAPartialShare) {
     std::printf("  partial shares: ramp %.0f %%, all or nothing %.1f %%\n", 100 * ramped, 100 * stepped);
     EXPECT_GT(ramped, 0.2);
     EXPECT_EQ(stepped, 0.0);
+}
+
+// The agreement window follows the noise: 7x7 plane samples where it is a third of the level
+// (P10), 3x3 in good light, where a mismatch shows in few samples and a wide window would also
+// refuse the good samples around it.
+TEST(FuseViews, TheAgreementWindowNarrowsAsTheNoiseFalls) {
+    auto radiusAt = [](const char* condition) {
+        return agreementRadius(NoiseCondition::parse(condition)->paramsFor(0.5), 0.5);
+    };
+    EXPECT_EQ(radiusAt("P10"), 3);
+    EXPECT_EQ(radiusAt("P30"), 2);
+    EXPECT_EQ(radiusAt("P100"), 1);
+    EXPECT_EQ(radiusAt("G10"), 1);
+    EXPECT_EQ(agreementRadius(NoiseParams{}, 0.5), 1) << "clean views";
+    EXPECT_EQ(agreementRadius(NoiseCondition::parse("P100")->paramsFor(0.5), 0.0), 3) << "black: all noise";
+
+    // At P100, a 4x4-pixel patch the secondary does not share (a speck, a small occlusion).
+    const AlignedPair pair = alignedPair("P100");
+    const BayerFormat format(BayerFormat::Order::RGGB, 12);
+    cv::Mat secondary = pair.raw.secondary.clone();
+    const cv::Rect speck(60, 44, 4, 4);
+    secondary(speck) += 0.4;
+    const WarpedView view = alignedView(secondary, pair.warped.valid);
+    FusionOptions wide;
+    wide.radius = 3;
+    const FusedMosaic adaptive = fuseViews(pair.raw.primary, view, format, pair.raw.noise);
+    const FusedMosaic fixed = fuseViews(pair.raw.primary, view, format, pair.raw.noise, wide);
+    auto refused = [](const FusedMosaic& fused, const cv::Rect& area) {
+        return cv::countNonZero(cv::Mat(fused.views(area) < 1.5f));
+    };
+    const cv::Rect around(speck.x - 16, speck.y - 16, speck.width + 32, speck.height + 32);
+    std::printf("  refused around the speck: %d samples with the adaptive window, %d with 7x7\n",
+                refused(adaptive, around), refused(fixed, around));
+    EXPECT_EQ(refused(adaptive, speck), speck.area()) << "the speck itself is refused either way";
+    EXPECT_EQ(refused(fixed, speck), speck.area());
+    EXPECT_LT(refused(adaptive, around), refused(fixed, around) / 2);
 }

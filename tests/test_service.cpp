@@ -134,20 +134,19 @@ TEST(Service, ControlSetChangesTheMatcherLiveAndRefusesWhatNeedsARestart) {
     EXPECT_TRUE(running.waitForMorePairs(2)) << "the stream went on through all of it";
 }
 
-TEST(Service, SettingTheQualityModelLiveBringsItsMatcherUnlessOneIsNamed) {
+// A live model change rebuilds the restorer only: the matcher (the same for every model since
+// session 28) stays, and the stream goes on.
+TEST(Service, SettingTheQualityModelLiveKeepsTheMatcherAndTheStream) {
     TempDir dir;
     RunningDaemon running(dir);
     ASSERT_TRUE(running.waitForMorePairs(2));
     const v1::ControlReply network = running.ask(setRequest("restorer", "fused-demosaicnet"));
     ASSERT_TRUE(network.ok()) << network.error();
-    EXPECT_EQ(running.status().matcher(), "sgbm-raw");
     const v1::ControlReply quality = running.ask(setRequest("model", "quality"));
     ASSERT_TRUE(quality.ok()) << quality.error();
-    EXPECT_EQ(running.status().matcher(), "sgbm-raw-nlm");
-    EXPECT_TRUE(running.publishesFramesOf("sgbm-raw-nlm")) << "no frame was made by the quality model's matcher";
-    const v1::ControlReply named = running.ask(setRequest("matcher", "sgbm-raw"));
-    ASSERT_TRUE(named.ok()) << named.error();
-    EXPECT_EQ(running.status().matcher(), "sgbm-raw") << "a matcher named wins over the model's";
+    EXPECT_NE(running.status().model().find("quality"), std::string::npos) << running.status().model();
+    EXPECT_EQ(running.status().matcher(), "sgbm-raw");
+    EXPECT_TRUE(running.publishesFramesOf("sgbm-raw"));
     EXPECT_TRUE(running.waitForMorePairs(2));
 }
 

@@ -619,7 +619,7 @@ int evalCommand(int argc, char** argv) {
                                                        "views by their noise) or ignored (fused as equals, the comparison)"},
                      {"fusion-tolerance", "T,F,L[,PT,PF,PL]", "the fusion's agreement tests in standard deviations: "
                                                               "measured, filled and low-pass (default: the network's own, as "
-                                                              "stereoispd takes it: 3,1.5,2, the quality networks 2,1,1.5), "
+                                                              "stereoispd takes it: 3,1.5,2.5, the quality networks 2,1,2), "
                                                               "then optionally those of the four CFA planes pooled (4,2,2.5)"}});
     if (!cli.parseOrShowHelp(argc, argv, 2, std::cout)) return 0;
     EvalOptions options;
