@@ -40,7 +40,7 @@ struct FusionOptions {
     // structure does not. Such mismatches pass the first test, cost little mosaic MSE, but
     // survive the network, which removes the white noise anyway (NOTES.md, "Fusion parameters").
     int lowpass = 3;
-    double lowpassTolerance = 2.5;
+    double lowpassTolerance = 2.5;  // 2 until session 28's adaptive window
     // A third pair of tests, on the four CFA planes' window statistics pooled (four times the
     // terms, so bounds in the pooled statistic's own, halved, spread): a mismatch the planes
     // share (a shifted edge, a moved shadow) fails it at about half the excess per sample that

@@ -2,8 +2,8 @@
 # Every results/quality_* file of the two quality networks (--model quality), plain and with
 # --self-ensemble 8: section 4 (Kodak24, McMaster18: clean and P10), the val split at P10 / P100
 # and, for the linear-raw network, section 6 at LP10 / LP100 (x8 in bf16, as measured since
-# session 14). Each fused row uses the network's own fusion tests and the matcher --model quality
-# brings (sgbm-raw-nlm), as stereoispd does.
+# session 14). Each fused row uses the network's own fusion tests and the default matcher, as
+# stereoispd does.
 # usage: scripts/eval-quality.sh [1|8 ...]   (default: 1 8); a few minutes plain, ~15 x8 on 2 cores
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -25,11 +25,11 @@ for x in "${@:-1 8}"; do
     done
     srgb_rows=(); [[ "$n" == 8 ]] && srgb_rows=(--rows single,stereo-gt,stereo-est,oracle)
     for condition in P10 P100; do
-      STEREOISP_RESULTS_PREFIX=$prefix STEREOISP_SINGLE_MODEL=$srgb STEREOISP_LEARNED_MODEL=none scripts/eval-val.sh "$condition" "${ensemble[@]}" --matcher sgbm-raw-nlm \
+      STEREOISP_RESULTS_PREFIX=$prefix STEREOISP_SINGLE_MODEL=$srgb STEREOISP_LEARNED_MODEL=none scripts/eval-val.sh "$condition" "${ensemble[@]}" \
         "${srgb_rows[@]}" > /dev/null
     done
     for condition in LP10 LP100; do
-      STEREOISP_RESULTS_PREFIX=$prefix STEREOISP_LINEAR_MODEL=$linear scripts/eval-linear.sh "$condition" "${ensemble[@]}" --matcher sgbm-raw-nlm \
+      STEREOISP_RESULTS_PREFIX=$prefix STEREOISP_LINEAR_MODEL=$linear scripts/eval-linear.sh "$condition" "${ensemble[@]}" \
         "${linear_precision[@]}" --rows bilinear,single,stereo-gt,stereo-est,same,oracle,single-awb,stereo-est-awb > /dev/null
     done
   done
