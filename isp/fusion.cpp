@@ -10,6 +10,7 @@
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "isp/median.h"
 #include "isp/mosaic.h"
 
 namespace stereoisp {
@@ -290,10 +291,7 @@ double sampledMedian(const cv::Mat& mosaic) {
         const float* row = mosaic.ptr<float>(v);
         for (int u = v % 5; u < mosaic.cols; u += 5) samples.push_back(row[u]);
     }
-    if (samples.empty()) return 0.0;
-    const auto middle = samples.begin() + static_cast<std::ptrdiff_t>(samples.size() / 2);
-    std::nth_element(samples.begin(), middle, samples.end());
-    return *middle;
+    return median(samples);
 }
 
 }  // namespace
@@ -353,7 +351,8 @@ FusedPlanes fuseViewPlanes(const cv::Mat& primary, const WarpedView& warped, con
     FusionOptions options = requested;
     // The tests judge the difference of the views, whose noise is both cameras': the rule was
     // chosen on equal cameras, so it reads their mean.
-    const NoiseParams meanNoise{0.5 * (cameras.primary.a + cameras.secondary.a), 0.5 * (cameras.primary.b + cameras.secondary.b)};
+    const NoiseParams meanNoise{0.5 * (cameras.primary.a + cameras.secondary.a),
+                                0.5 * (cameras.primary.b + cameras.secondary.b)};
     if (options.radius <= 0) options.radius = agreementRadius(meanNoise, sampledMedian(primary));
     const BayerPlanes m = packPlanes(primary, format);
     const BayerPlanes s = packPlanes(warped.mosaic, format);

@@ -11,6 +11,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "isp/median.h"
+
 namespace stereoisp {
 
 const std::array<const char*, WhiteBalanceCues::kCues>& WhiteBalanceCues::names() {
@@ -68,13 +70,6 @@ inline float approximateLog(float x) {
     const float m = mantissa - 1;
     const float log2OfMantissa = m * (1.4385454f + m * (-0.6780715f + m * (0.3236105f + m * -0.0842732f)));
     return (static_cast<float>(exponent) + log2OfMantissa) * 0.69314718f;
-}
-
-float median(std::vector<float>& values) {
-    if (values.empty()) return 0;
-    auto middle = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
-    std::nth_element(values.begin(), middle, values.end());
-    return *middle;
 }
 
 // A usable binned pixel, smoothed, and its local contrast.
