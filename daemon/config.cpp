@@ -57,6 +57,30 @@ std::string restorerHelp(bool notes = true, bool learnedOnly = false) {
 
 }  // namespace
 
+std::string restorerForModel(const std::string& model) {
+    if (model.empty() || model == "realtime") return "fused-stereonet";
+    if (model == "quality") return "fused-demosaicnet";
+    try {
+        switch (learnedKindOf(model)) {
+        case LearnedKind::FusedStereo: return "fused-stereonet";
+        case LearnedKind::Stereo: return "stereo-demosaicnet";
+        case LearnedKind::Single:
+        case LearnedKind::Fused: break;
+        }
+    } catch (const std::runtime_error&) {
+        // Unreadable: loading it names the file and the problem.
+    }
+    return "fused-demosaicnet";
+}
+
+std::string restorerForCameras(const DaemonConfig& config, const SensorInfo& sensor) {
+    if (config.restorerNamed || config.restorer != "fused-stereonet" || !sensor.secondaryNoise) return config.restorer;
+    constexpr double kMidTone = 0.2;       // of the white level
+    constexpr double kEqualWithin = 1.25;  // a calibration's spread between two units of one sensor
+    const bool noisier = sensor.secondaryNoise->variance(kMidTone) > kEqualWithin * sensor.noise.variance(kMidTone);
+    return noisier ? "fused-demosaicnet" : config.restorer;
+}
+
 CommandLine daemonCommandLine() {
     std::vector<OptionSpec> options{
         {"config", "FILE", "read options from FILE (key = value); command-line options win"},
@@ -72,7 +96,9 @@ CommandLine daemonCommandLine() {
         {"curve-clients", "FILE", "public keys of the clients allowed in (one per line) when CURVE is on"},
         {"matcher", "NAME", "stereo matcher: sgbm-raw (default, our own semi-global matching), sgbm-raw-opencv (OpenCV's, the default before session 27), sgbm-raw-8path (OpenCV's, 8 paths), sgbm-raw-nlm (OpenCV's, 8 paths and a non-local-means pre-filter, 2x time)"},
         {"no-fill", "", "matcher: publish and warp measured disparity only (default: holes filled, marked 128)"},
-        {"restorer", "NAME", "demosaic/denoise: " + restorerHelp() + "; default fused-demosaicnet"},
+        {"restorer", "NAME", "demosaic/denoise: " + restorerHelp() + "; default: the one --model is for "
+                              "(fused-stereonet with the shipped realtime networks, fused-demosaicnet with --model "
+                              "quality or a single-view network's file)"},
         {"model", "FILE", "weights for the learned restorers: realtime (default: the shipped network for the domain), "
                           "quality (the shipped quality network for the domain, 5x the compute: replay and offline) or a .sispnet file"},
         {"max-disparity", "PX", "disparity search range in pixels (default: from --min-depth, else the recording's hint, else 128)"},
@@ -151,11 +177,12 @@ DaemonConfig parseDaemonConfig(const CommandLine& cli) {
         throw cli.error("matcher", e.what());
     }
     config.fillHoles = !cli.getBool("no-fill");
-    config.restorer = cli.get("restorer", config.restorer);
+    config.model = cli.get("model");
+    config.restorerNamed = cli.has("restorer");
+    config.restorer = config.restorerNamed ? cli.get("restorer") : restorerForModel(config.model);
     if (std::none_of(std::begin(kRestorers), std::end(kRestorers),
                      [&](const RestorerEntry& entry) { return config.restorer == entry.name; }))
         throw cli.error("restorer", "unknown restorer '" + config.restorer + "' (available: " + restorerHelp(false) + ")");
-    config.model = cli.get("model");
     config.maxDisparity = static_cast<float>(cli.getNumber("max-disparity", 0, 0, 1024));
     config.source.maxDisparity = config.maxDisparity;
     config.minDepth = cli.getNumber("min-depth", 0, 0, 1e6);

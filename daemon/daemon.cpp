@@ -131,6 +131,11 @@ Daemon::Daemon(std::vector<std::string> args) : args_(std::move(args)), cli_(rea
                      "rectified views, output in the primary's native geometry",
                      rig_->focal(), rig_->baseline(), rig_->doffs());
     }
+    if (const std::string fitting = restorerForCameras(config_, sensor); fitting != config_.restorer) {
+        spdlog::info("the secondary camera is noisier than the primary: restorer {}, which weighs the views by their "
+                     "noise ({} was trained on equal cameras; --restorer names one)", fitting, config_.restorer);
+        config_.restorer = fitting;
+    }
     restorer_ = makeRestorer(config_, sensor);
     if (isLearnedRestorer(config_.restorer))
         spdlog::info("model {}", modelPath(config_, sensor.colour.has_value()));
@@ -267,8 +272,9 @@ std::string Daemon::apply(CommandLine next, bool strict) {
         if (cli_.has(key)) next.set(key, cli_.get(key));
         else next.unset(key);
     }
-    const DaemonConfig config = parseDaemonConfig(next);
+    DaemonConfig config = parseDaemonConfig(next);
     const SensorInfo& sensor = source_->sensor();
+    config.restorer = restorerForCameras(config, sensor);
     auto touches = [&](Rebuilds stage) {
         return std::any_of(std::begin(kLiveKeys), std::end(kLiveKeys),
                            [&](const LiveKey& live) { return live.rebuilds == stage && changed.count(live.key) > 0; });

@@ -96,6 +96,12 @@ private:
 
 }  // namespace
 
+LearnedKind learnedKindOf(const std::string& weights) {
+    const models::Architecture arch = models::readArchitecture(weights);
+    if (arch.kind == models::Architecture::Kind::Single) return LearnedKind::Fused;
+    return arch.fused ? LearnedKind::FusedStereo : LearnedKind::Stereo;
+}
+
 std::unique_ptr<Restorer> makeLearnedRestorer(LearnedKind kind, const std::string& weights, const std::string& device,
                                               int threads, const FusionOptions& fusion, const std::string& precision) {
     models::setTorchThreads(threads);

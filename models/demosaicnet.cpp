@@ -305,6 +305,23 @@ void DemosaicNet::save(const std::string& path) const {
     if (std::rename(temporary.c_str(), path.c_str()) != 0) throw ModelError("cannot replace weights " + path);
 }
 
+Architecture readArchitecture(const std::string& path) {
+    std::ifstream file(path, std::ios::binary);
+    if (!file) throw ModelError("weights file not found: " + path);
+    char head[12];
+    if (!file.read(head, sizeof head) || std::memcmp(head, kMagic, 8) != 0)
+        throw ModelError(path + ": not a stereoisp weights file (bad magic)");
+    const uint32_t archSize = getU32(head + 8);
+    std::string arch(archSize <= 256 ? archSize : 0, '\0');
+    if (archSize > 256 || !file.read(arch.data(), static_cast<std::streamsize>(arch.size())))
+        throw ModelError(path + ": weights header is corrupt");
+    try {
+        return parseArchitecture(arch);
+    } catch (const ModelError& e) {
+        throw ModelError(path + ": " + e.what());
+    }
+}
+
 DemosaicNet DemosaicNet::load(const std::string& path) {
     std::ifstream file(path, std::ios::binary);
     if (!file) throw ModelError("weights file not found: " + path);

@@ -58,6 +58,9 @@ struct Architecture {
 // "single:U3xW16:linear" (trained on linear raw), "stereo:U3xW16:validity:fused" — the form
 // used on command lines.
 Architecture parseArchitecture(const std::string& text);
+// The architecture a weights file declares in its header, without reading its tensors;
+// ModelError naming the file where it is missing or is not a stereoisp weights file.
+Architecture readArchitecture(const std::string& path);
 
 // Inference precision. bfloat16 runs the convolutions at twice the rate on CPUs with
 // AVX512-BF16 (and on GPUs); the U-Net keeps its bilinear base in float32 either way.

@@ -47,8 +47,8 @@ if [ "$mode" = install ]; then
   kill -TERM "$daemon"
   wait "$daemon" || fail "the installed daemon did not exit 0 on SIGTERM"
   grep -q "rgb .*: 346x276" "$work/cmake-client.out" || fail "no 346x276 frame: $(cat "$work/cmake-client.out")"
-  grep -q "restorer fused-demosaicnet" "$work/daemon.log" || fail "the installed daemon did not run the learned restorer"
-  grep -q "model $prefix/share/stereoisp/models/realtime_u3w16.sispnet" "$work/daemon.log" \
+  grep -q "restorer fused-stereonet" "$work/daemon.log" || fail "the installed daemon did not run the learned restorer"
+  grep -q "model $prefix/share/stereoisp/models/fused_stereo_u3w16.sispnet" "$work/daemon.log" \
     || fail "the moved daemon did not take the model beside it: $(grep model "$work/daemon.log")"
   echo "check-install: installed tree, unit, CMake package, pkg-config and relocated daemon all work"
 elif [ "$mode" = deb ]; then

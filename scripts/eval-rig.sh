@@ -9,8 +9,12 @@ condition="$1"; shift
 data="${STEREOISP_DATA_DIR:-../shared/data}"
 source scripts/val-scenes.sh
 rows="single,oracle,stereo-gt,stereo-est"
+# The daemon's default restorer (fused-stereonet) too, where its weights are there.
+learned="${STEREOISP_LEARNED_MODEL:-models/weights/fused_stereo_u3w16.sispnet}"
+learned_option=()
+[ -f "$learned" ] && learned_option=(--learned-stereo "$learned") && rows="$rows,learned-stereo-gt,learned-stereo-est"
 run() {
-  build/tools/stereoisp eval "${val_scenes[@]}" --single "$model" --condition "$condition" \
+  build/tools/stereoisp eval "${val_scenes[@]}" --single "$model" "${learned_option[@]}" --condition "$condition" \
     --rows "$rows" --split "val (PROTOCOL v1)" "$@"
 }
 mkdir -p results

@@ -1,4 +1,5 @@
 #include <gtest/gtest.h>
+#include <fstream>
 
 #include "daemon/config.h"
 #include "models/demosaicnet.h"
@@ -45,7 +46,7 @@ TEST(DaemonConfig, ParsesTheDocumentedForms) {
     EXPECT_TRUE(config.source.replay.loop);
     EXPECT_EQ(config.publish, "ipc:///tmp/a");
     EXPECT_EQ(parse({"--source", "replay:x", "--rate", "15"}).source.replay.fps, 15.0);
-    EXPECT_EQ(parse({"--source", "replay:x"}).restorer, "fused-demosaicnet");
+    EXPECT_EQ(parse({"--source", "replay:x"}).restorer, "fused-stereonet");
     EXPECT_EQ(matcherName(parse({"--source", "replay:x"})), "sgbm-raw");
     EXPECT_TRUE(parse({"--source", "replay:x"}).fillHoles);
     const DaemonConfig eightPaths = parse({"--source", "replay:x", "--matcher", "sgbm-raw-8path", "--no-fill"});
@@ -260,6 +261,66 @@ TEST(DaemonConfig, TheLearnedStereoRestorerIsOneOfTheTable) {
     }
 }
 
+// Without --restorer the model decides: the shipped realtime networks come with the learned
+// stereo restorer, a single-view network is fused first, a paper network's file is the paper's
+// restorer; --restorer named wins, and an unreadable file is left to the loading to name.
+TEST(DaemonConfig, TheRestorerIsTheOneTheModelIsForUnlessOneIsNamed) {
+    TempDir dir;
+    const std::string single = (dir / "single.sispnet").string(), paper = (dir / "paper.sispnet").string(),
+                      stereo = (dir / "stereo.sispnet").string(), broken = (dir / "broken.sispnet").string();
+    models::DemosaicNet(models::parseArchitecture("single:U2xW4"), 1).save(single);
+    models::DemosaicNet(models::parseArchitecture("stereo:D2xW4:F4:validity"), 1).save(paper);
+    models::DemosaicNet(models::parseArchitecture("stereo:U2xW4:validity:fused"), 1).save(stereo);
+    std::ofstream(broken) << "not a network";
+    auto restorerOf = [](std::vector<const char*> args) {
+        args.insert(args.begin(), {"--source", "replay:x"});
+        return parse(args).restorer;
+    };
+    EXPECT_EQ(restorerOf({}), "fused-stereonet");
+    EXPECT_EQ(restorerOf({"--model", "realtime"}), "fused-stereonet");
+    EXPECT_EQ(restorerOf({"--model", "quality"}), "fused-demosaicnet");
+    EXPECT_EQ(restorerOf({"--model", single.c_str()}), "fused-demosaicnet");
+    EXPECT_EQ(restorerOf({"--model", paper.c_str()}), "stereo-demosaicnet");
+    EXPECT_EQ(restorerOf({"--model", stereo.c_str()}), "fused-stereonet");
+    EXPECT_EQ(restorerOf({"--model", broken.c_str()}), "fused-demosaicnet");
+    EXPECT_EQ(restorerOf({"--restorer", "fused-demosaicnet"}), "fused-demosaicnet");
+    EXPECT_EQ(restorerOf({"--restorer", "demosaicnet", "--model", stereo.c_str()}), "demosaicnet");
+    // Each builds: the default with its shipped weights, the others with theirs.
+    EXPECT_EQ(makeRestorer(parse({"--source", "replay:x"}), SensorInfo{})->name().rfind("fused-stereonet(", 0), 0u);
+    EXPECT_EQ(makeRestorer(parse({"--source", "replay:x", "--model", single.c_str()}), SensorInfo{})->name().rfind(
+                  "fused-demosaicnet(", 0),
+              0u);
+    EXPECT_EQ(makeRestorer(parse({"--source", "replay:x", "--model", paper.c_str()}), SensorInfo{})->name().rfind(
+                  "stereo-demosaicnet(", 0),
+              0u);
+    try {
+        makeRestorer(parse({"--source", "replay:x", "--model", broken.c_str()}), SensorInfo{});
+        ADD_FAILURE() << "a broken weights file was accepted";
+    } catch (const models::ModelError& e) {
+        EXPECT_NE(std::string(e.what()).find("broken.sispnet"), std::string::npos) << e.what();
+    }
+}
+
+// The learned stereo restorer does not see the secondary's noise; a noisier secondary camera
+// takes the fusion that weighs it, unless a restorer is named.
+TEST(DaemonConfig, ANoisierSecondaryCameraTakesTheFusionThatWeighsIt) {
+    SensorInfo equal, noisier, quieter, slightlyNoisier;
+    equal.noise = noisier.noise = quieter.noise = slightlyNoisier.noise = NoiseParams{0.01, 1e-4};
+    equal.secondaryNoise = NoiseParams{0.01, 1e-4};
+    noisier.secondaryNoise = NoiseParams{0.02, 2e-4};
+    quieter.secondaryNoise = NoiseParams{0.005, 5e-5};
+    slightlyNoisier.secondaryNoise = NoiseParams{0.012, 1.2e-4};
+    const DaemonConfig byDefault = parse({"--source", "replay:x"});
+    EXPECT_EQ(restorerForCameras(byDefault, SensorInfo{}), "fused-stereonet");
+    EXPECT_EQ(restorerForCameras(byDefault, equal), "fused-stereonet");
+    EXPECT_EQ(restorerForCameras(byDefault, quieter), "fused-stereonet");
+    EXPECT_EQ(restorerForCameras(byDefault, slightlyNoisier), "fused-stereonet");
+    EXPECT_EQ(restorerForCameras(byDefault, noisier), "fused-demosaicnet");
+    EXPECT_EQ(restorerForCameras(parse({"--source", "replay:x", "--restorer", "fused-stereonet"}), noisier),
+              "fused-stereonet");
+    EXPECT_EQ(restorerForCameras(parse({"--source", "replay:x", "--restorer", "bilinear"}), noisier), "bilinear");
+}
+
 TEST(DaemonConfig, ANetworkIsRefusedOnTheDomainItWasNotTrainedOn) {
     TempDir dir;
     const std::string linearModel = (dir / "linear.sispnet").string(), srgbModel = (dir / "srgb.sispnet").string();
@@ -432,7 +493,11 @@ TEST(DaemonConfig, EveryOptionIsInTheReadmeTable) {
 }
 
 TEST(DaemonConfig, ModelNamesPickTheShippedNetworks) {
-    const DaemonConfig realtime = parse({"--source", "replay:x"});
+    // The default: the realtime networks' learned stereo restorer.
+    const DaemonConfig byDefault = parse({"--source", "replay:x"});
+    EXPECT_NE(modelPath(byDefault, false).find("fused_stereo_u3w16.sispnet"), std::string::npos);
+    EXPECT_NE(modelPath(byDefault, true).find("fused_stereo_u3w16_linear.sispnet"), std::string::npos);
+    const DaemonConfig realtime = parse({"--source", "replay:x", "--restorer", "fused-demosaicnet"});
     EXPECT_NE(modelPath(realtime, false).find("realtime_u3w16.sispnet"), std::string::npos);
     EXPECT_NE(modelPath(realtime, true).find("realtime_u3w16_linear.sispnet"), std::string::npos);
     const DaemonConfig quality = parse({"--source", "replay:x", "--model", "quality"});

@@ -819,7 +819,7 @@ TEST(EndToEnd_Linear, ALensShadingTableFromAFlatFieldFlattensThePublishedImages)
     const double noLens = meanPsnrThroughDaemon(dir, "no-lens", clean, reader, {});
     const double shaded = meanPsnrThroughDaemon(dir, "shaded", scenes, reader, {});
     const double corrected = meanPsnrThroughDaemon(dir, "corrected", scenes, reader, {"--lens-shading", table.string()});
-    std::printf("  LP100 through a vignetting lens, stereoispd fused-demosaicnet: %.2f dB, with the measured table "
+    std::printf("  LP100 through a vignetting lens, stereoispd (default restorer): %.2f dB, with the measured table "
                 "%.2f dB; the scenes without the lens %.2f dB (every pixel counts)\n", shaded, corrected, noLens);
     EXPECT_GT(corrected, shaded + 3);
     EXPECT_GT(corrected, noLens - 1);
@@ -879,6 +879,21 @@ TEST(EndToEnd_Linear, ANoisierSecondarysOwnModelLiftsTheFusedImage) {
                 "%.2f dB fused as equals; bilinear alone %.2f dB\n", known, asEquals, single);
     EXPECT_GT(known, asEquals + 0.1);
     EXPECT_GT(known, single + 0.2);
+    // By default the daemon runs the fusion that weighs the noisier view, not the learned
+    // stereo restorer trained on equal cameras (for linear raw the fusion runs in the colour
+    // stages, around the single network); on the equal recording the learned one.
+    auto restorerRun = [&](const std::filesystem::path& recording, const std::string& name) {
+        const ProcessResult run = runProcess({kDaemon, "--source", "replay:" + recording.string(), "--rate", "max",
+                                              "--publish", "ipc://" + (dir / (name + ".ipc")).string()},
+                                             dir / name, 300s);
+        EXPECT_EQ(run.status, 0) << run.err;
+        return run.err;
+    };
+    const std::string unequalLog = restorerRun(file, "unequal-default");
+    EXPECT_NE(unequalLog.find("restorer linear-fused(demosaicnet("), std::string::npos) << unequalLog;
+    EXPECT_NE(unequalLog.find("the secondary camera is noisier than the primary"), std::string::npos) << unequalLog;
+    const std::string equalLog = restorerRun(equal, "equal-default");
+    EXPECT_NE(equalLog.find("restorer linear-fused(fused-stereonet("), std::string::npos) << equalLog;
     const ProcessResult srgb = runProcess({kTool, "synth", (kData / "stereo/middlebury2014q").string(), "--out",
                                            (dir / "srgb.sisp").string(), "--secondary-noise", "2"},
                                           dir / "srgb");
@@ -906,7 +921,7 @@ TEST(EndToEnd_Linear, HotAndDeadSamplesAreCorrectedBeforeTheyReachTheImage) {
     const double none = meanPsnrThroughDaemon(dir, "none", clean, reader, {});
     const double corrected = meanPsnrThroughDaemon(dir, "corrected", defective, reader, {});
     const double left = meanPsnrThroughDaemon(dir, "left", defective, reader, {"--defect-correction", "off"});
-    std::printf("  LP100 with 0.05 %% stuck samples, stereoispd fused-demosaicnet: %.2f dB corrected, %.2f dB with "
+    std::printf("  LP100 with 0.05 %% stuck samples, stereoispd (default restorer): %.2f dB corrected, %.2f dB with "
                 "--defect-correction off; without defects %.2f dB\n", corrected, left, none);
     EXPECT_GT(corrected, left + 1);
     EXPECT_GT(corrected, none - 0.3);

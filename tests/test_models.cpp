@@ -104,6 +104,14 @@ TEST(DemosaicNet, WeightsRoundTripAndBadFilesAreRefused) {
     lying.replace(12, arch.size(), other);
     writeFile(dir / "lying.sispnet", lying);
     EXPECT_NE(errorOf((dir / "lying.sispnet").string()).find("do not match architecture"), std::string::npos);
+
+    // The header alone: what the file declares, and the same refusals of what is not one.
+    EXPECT_EQ(models::readArchitecture((dir / "a.sispnet").string()), net.architecture());
+    EXPECT_EQ(models::readArchitecture((dir / "cut.sispnet").string()), net.architecture());
+    EXPECT_THROW(models::readArchitecture((dir / "png.sispnet").string()), models::ModelError);
+    EXPECT_THROW(models::readArchitecture((dir / "missing.sispnet").string()), models::ModelError);
+    writeFile(dir / "short.sispnet", bytes.substr(0, 14));
+    EXPECT_THROW(models::readArchitecture((dir / "short.sispnet").string()), models::ModelError);
 }
 
 TEST(DemosaicNet, FoldedBatchNormInferenceMatchesTheTrainedNetwork) {

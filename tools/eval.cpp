@@ -45,11 +45,11 @@ const std::vector<std::string> kRowOrder{"bilinear",  "classic", "single",      
                                          "paper-stereo-est", "paper-same", "learned-stereo-gt", "learned-stereo-est"};
 const std::vector<std::string> kStereoRows{"unwarped", "stereo-gt", "stereo-est", "same", "same-visible", "paper-unwarped",
                                            "paper-stereo-gt", "paper-stereo-est", "paper-same", "stereo-est-awb",
-                                           "learned-stereo-gt", "learned-stereo-est"};
+                                           "learned-stereo-gt", "learned-stereo-est", "learned-stereo-est-awb"};
 // PROTOCOL section 6 (linear raw): its rows in order.
 const std::vector<std::string> kLinearRows{"bilinear",   "single",         "stereo-gt",         "stereo-est",
                                            "same",       "oracle",         "single-awb",        "stereo-est-awb",
-                                           "learned-stereo-gt", "learned-stereo-est"};
+                                           "learned-stereo-gt", "learned-stereo-est", "learned-stereo-est-awb"};
 
 // One image under a linear condition: every row re-draws metadata, then noise, from the
 // image's seed, so they all see the same camera.
@@ -271,12 +271,13 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
     // The fusion is told the secondary camera's own noise, as the daemon is, unless asked not to.
     const bool tellSecondaryNoise = options.secondaryNoiseKnown && options.secondaryNoise != 1;
     // The automatic white balance only for the rows that use it.
-    const bool automaticRows = wants("single-awb") || wants("stereo-est-awb");
+    const bool automaticRows = wants("single-awb") || wants("stereo-est-awb") || wants("learned-stereo-est-awb");
     std::optional<WhiteBalanceModel> awb;
     if (automaticRows)
         awb = WhiteBalanceModel::load(options.whiteBalanceModel.empty() ? whiteBalanceModelPath() : options.whiteBalanceModel);
     std::map<std::string, std::vector<double>> psnr;
     std::vector<double> deltaE, deltaETrue;  // stereo-est-awb, and stereo-est for reference
+    std::vector<double> deltaELearned;       // learned-stereo-est-awb (the daemon's default restorer)
     std::vector<double> lightError;          // of the automatic white balance, degrees
     std::vector<std::string> names;
     for (std::size_t i = 0; i < scenes.size(); ++i) {
@@ -346,7 +347,7 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
             lightError.push_back(lightAngleDegrees(estimated, gains));
         }
         if (wants("single-awb")) score("single-awb", develop(*single, draw.raw.primary, nullptr, draw.raw.noise, estimated));
-        if (wants("stereo-est") || wants("stereo-est-awb") || wants("learned-stereo-est")) {
+        if (wants("stereo-est") || wants("stereo-est-awb") || wants("learned-stereo-est") || wants("learned-stereo-est-awb")) {
             SgbmOptions sgbm;
             sgbm.maxDisparity = searchRange(scene.disparity, options.maxDisparity);
             auto matcher = makeStereoMatcher(options.matcher, sgbm);
@@ -366,6 +367,11 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
             }
             if (wants("learned-stereo-est"))
                 score("learned-stereo-est", develop(*learned, draw.raw.primary, &est, draw.raw.noise, gains));
+            if (wants("learned-stereo-est-awb")) {
+                const cv::Mat rgb = develop(*learned, draw.raw.primary, &est, draw.raw.noise, estimated);
+                score("learned-stereo-est-awb", rgb);
+                deltaELearned.push_back(meanCiede2000(rgb, truthRgb));
+            }
         }
     }
     if (isatty(STDERR_FILENO)) std::fprintf(stderr, "\n");
@@ -390,6 +396,7 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
     if (!deltaETrue.empty())
         std::printf("%smean CIEDE2000 of stereo-est (true white balance, for reference): %.2f\n", deltaE.empty() ? "\n" : "",
                     mean(deltaETrue));
+    if (!deltaELearned.empty()) std::printf("mean CIEDE2000 of learned-stereo-est-awb: %.2f\n", mean(deltaELearned));
     std::printf("\nper image PSNR dB:\n| image |");
     for (const auto& row : rows) std::printf(" %s |", row.c_str());
     std::printf("%s%s\n|---|", deltaE.empty() ? "" : " deltaE |", lightError.empty() ? "" : " light error deg |");
@@ -415,14 +422,14 @@ int runLinearEvaluation(const EvalOptions& options, const LinearCondition& condi
         for (std::size_t r = 0; r < rows.size(); ++r)
             json << (r ? ", " : "") << "\"" << rows[r] << "\": {\"psnr\": " << jsonNumber(mean(psnr[rows[r]])) << "}";
         json << "}" << measure("light_error_degrees", lightError) << measure("ciede2000_awb", deltaE)
-             << measure("ciede2000", deltaETrue)
+             << measure("ciede2000", deltaETrue) << measure("ciede2000_learned_awb", deltaELearned)
              << ",\n \"per_image\": [";
         for (std::size_t i = 0; i < names.size(); ++i) {
             json << (i ? ",\n  " : "\n  ") << "{\"name\": \"" << jsonEscaped(names[i]) << "\", \"rows\": {";
             for (std::size_t r = 0; r < rows.size(); ++r)
                 json << (r ? ", " : "") << "\"" << rows[r] << "\": {\"psnr\": " << jsonNumber(psnr[rows[r]][i]) << "}";
             json << "}" << measure("light_error_degrees", lightError, i) << measure("ciede2000_awb", deltaE, i)
-                 << measure("ciede2000", deltaETrue, i) << "}";
+                 << measure("ciede2000", deltaETrue, i) << measure("ciede2000_learned_awb", deltaELearned, i) << "}";
         }
         json << "]}\n";
         std::ofstream out(options.json);

@@ -688,7 +688,8 @@ int benchCommand(int argc, char** argv) {
                     "counted. A pipeline is a restorer name, with @bf16 for reduced precision.",
                     {{"scene", "DIR", "stereo scene (default ../shared/data/stereo/flyingthings3d/frames_cleanpass/TEST/A/0000)"},
                      {"sizes", "LIST", "frame sizes (default 640x480,1242x374,1280x720; a smaller scene is scaled up)"},
-                     {"pipelines", "LIST", "default fused-demosaicnet@fp32,fused-demosaicnet@bf16,fused-bilinear,demosaicnet,classic"},
+                     {"pipelines", "LIST", "default fused-stereonet@fp32,fused-stereonet@bf16,fused-demosaicnet@bf16,fused-bilinear,demosaicnet,classic "
+                                          "(fused-stereonet: the daemon's default)"},
                      {"frames", "N", "pairs per run (default 40)"},
                      {"paced-fps", "FPS", "input rate of the paced run, 0 = none (default 30)"},
                      {"json", "FILE", "write the figures as JSON"},
@@ -699,7 +700,7 @@ int benchCommand(int argc, char** argv) {
     options.scene = cli.get("scene", "../shared/data/stereo/flyingthings3d/frames_cleanpass/TEST/A/0000");
     options.sizes = splitList(cli.get("sizes", "640x480,1242x374,1280x720"));
     options.pipelines =
-        splitList(cli.get("pipelines", "fused-demosaicnet@fp32,fused-demosaicnet@bf16,fused-bilinear,demosaicnet,classic"));
+        splitList(cli.get("pipelines", "fused-stereonet@fp32,fused-stereonet@bf16,fused-demosaicnet@bf16,fused-bilinear,demosaicnet,classic"));
     options.frames = static_cast<int>(cli.getInteger("frames", 40, kBenchMinimumFrames, 100000));
     options.pacedFps = cli.getNumber("paced-fps", 30, 0, 1000);
     options.json = cli.get("json");
