@@ -58,8 +58,7 @@ std::string restorerHelp(bool notes = true, bool learnedOnly = false) {
 }  // namespace
 
 std::string restorerForModel(const std::string& model) {
-    if (model.empty() || model == "realtime") return "fused-stereonet";
-    if (model == "quality") return "fused-demosaicnet";
+    if (model.empty() || model == "realtime" || model == "quality") return "fused-stereonet";
     try {
         switch (learnedKindOf(model)) {
         case LearnedKind::FusedStereo: return "fused-stereonet";
@@ -73,8 +72,10 @@ std::string restorerForModel(const std::string& model) {
     return "fused-demosaicnet";
 }
 
-std::string restorerForCameras(const DaemonConfig& config, const SensorInfo& sensor) {
-    if (config.restorerNamed || config.restorer != "fused-stereonet" || !sensor.secondaryNoise) return config.restorer;
+std::string restorerForSource(const DaemonConfig& config, const SensorInfo& sensor) {
+    if (config.restorerNamed || config.restorer != "fused-stereonet") return config.restorer;
+    if (config.model == "quality" && sensor.colour) return "fused-demosaicnet";  // no linear quality stereo network
+    if (!sensor.secondaryNoise) return config.restorer;
     constexpr double kMidTone = 0.2;       // of the white level
     constexpr double kEqualWithin = 1.25;  // a calibration's spread between two units of one sensor
     const bool noisier = sensor.secondaryNoise->variance(kMidTone) > kEqualWithin * sensor.noise.variance(kMidTone);
@@ -313,6 +314,8 @@ constexpr const char* kQualityLinearModel = "quality_u4w32_linear.sispnet";
 constexpr const char* kQualityFusionTolerance = "2,1,2";
 constexpr const char* kFusedStereoModel = "fused_stereo_u3w16.sispnet";  // fused-stereonet
 constexpr const char* kFusedStereoLinearModel = "fused_stereo_u3w16_linear.sispnet";
+// fused-stereonet with --model quality; sRGB mosaics only (no linear-raw one is trained yet).
+constexpr const char* kQualityStereoModel = "fused_stereo_u4w32.sispnet";
 
 std::string modelDirectory() {
     // Installed: PREFIX/bin/stereoispd and PREFIX/share/stereoisp/models, wherever PREFIX is.
@@ -343,19 +346,24 @@ std::string defaultModel(const std::string& restorer, bool linearRaw) {
 }
 
 namespace {
-// The quality networks are single-view ones.
-bool hasQualityNetwork(const std::string& restorer) {
-    return restorer != "stereo-demosaicnet" && restorer != "fused-stereonet";
+// The quality networks: single-view ones for both domains, a learned stereo one for sRGB mosaics.
+bool hasQualityNetwork(const std::string& restorer, bool linearRaw) {
+    return restorer != "stereo-demosaicnet" && !(restorer == "fused-stereonet" && linearRaw);
 }
 }  // namespace
 
 std::string modelPath(const DaemonConfig& config, bool linearRaw) {
     if (config.model.empty() || config.model == "realtime") return defaultModel(config.restorer, linearRaw);
     if (config.model == "quality") {
-        if (!hasQualityNetwork(config.restorer))
-            throw UsageError("--model quality: the quality networks are single-view ones, for demosaicnet and "
-                             "fused-demosaicnet only; use realtime (the default) with " + config.restorer);
-        return modelDirectory() + "/" + (linearRaw ? kQualityLinearModel : kQualityModel);
+        if (!hasQualityNetwork(config.restorer, linearRaw))
+            throw UsageError("--model quality: there is no quality network for " + config.restorer +
+                             (linearRaw ? " on linear raw" : "") + "; the quality networks serve demosaicnet and "
+                             "fused-demosaicnet, and fused-stereonet on sRGB mosaics; use realtime (the default) with " +
+                             config.restorer);
+        const char* file = config.restorer == "fused-stereonet" ? kQualityStereoModel
+                           : linearRaw                          ? kQualityLinearModel
+                                                                : kQualityModel;
+        return modelDirectory() + "/" + file;
     }
     return config.model;
 }
@@ -374,7 +382,9 @@ FusionOptions fusionOptions(const DaemonConfig& config) {
         return *options;
     }
     if (!isLearnedRestorer(config.restorer)) return {};
-    return networkFusionOptions(config.model == "quality" ? std::string(kQualityModel) : config.model);
+    // The learned stereo networks learned on the default tests, the quality one too.
+    if (config.model == "quality") return config.restorer == "fused-stereonet" ? FusionOptions{} : networkFusionOptions(kQualityModel);
+    return networkFusionOptions(config.model);
 }
 
 // A network restores the domain it was trained on; the other one would give a wrong image
@@ -386,7 +396,7 @@ std::unique_ptr<Restorer> checkedDomain(std::unique_ptr<Restorer> restorer, cons
     throw UsageError(model + " was trained on " + (linearModel ? "linear raw" : "the paper's sRGB mosaics") +
                      ", but this source delivers " + (linearRaw ? "linear raw" : "sRGB mosaics") + "; use " +
                      defaultModel(restorerName, linearRaw) +
-                     (hasQualityNetwork(restorerName) ? ", --model quality (the larger network for it)" : "") +
+                     (hasQualityNetwork(restorerName, linearRaw) ? ", --model quality (the larger network for it)" : "") +
                      " or leave --model out");
 }
 
@@ -402,7 +412,9 @@ std::unique_ptr<Restorer> learnedRestorer(const DaemonConfig& config, LearnedKin
 
 }  // namespace
 
-std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorInfo& sensor) {
+std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& requested, const SensorInfo& sensor) {
+    DaemonConfig config = requested;
+    config.restorer = restorerForSource(requested, sensor);
     if (sensor.colour) {
         if (config.restorer == "stereo-demosaicnet")
             throw UsageError(config.restorer + " has no linear-raw path; use fused-stereonet, fused-demosaicnet, "

@@ -22,7 +22,7 @@ struct DaemonConfig {
     std::string curveSecret, curveClients;  // CURVE key files; both or neither
     std::string matcher;                 // "" = sgbm-raw (matcherName)
     bool fillHoles = true;
-    std::string restorer = "fused-stereonet";  // without --restorer: restorerForModel, then restorerForCameras
+    std::string restorer = "fused-stereonet";  // without --restorer: restorerForModel, then restorerForSource
     bool restorerNamed = false;                // --restorer was given
     std::string model;                   // weights of the learned restorers; "" = the shipped default
     float maxDisparity = 0;              // 0 = from --min-depth, else the source's hint, else 128
@@ -72,16 +72,18 @@ float searchRangeForMinDepth(const StereoRig& rig, double minDepth);
 // For linear raw (the sensor carries colour metadata) the restorer is wrapped in the colour
 // stages; a restorer without a linear-raw path is refused.
 std::unique_ptr<Restorer> makeRestorer(const DaemonConfig& config, const SensorInfo& sensor);
-// The restorer --model is for, where --restorer is not given: the shipped realtime networks'
-// learned stereo restorer (fused-stereonet; above the fusion with the single network on every
-// val image, for the same time: README), the fusion then the network for a single-view one
-// (--model quality, or such a file), the paper's for a paper network's file.
+// The restorer --model is for, where --restorer is not given: the learned stereo restorer
+// (fused-stereonet) with the shipped realtime and quality networks (above the fusion with their
+// single networks on val, for about the same time: README), the fusion then the network for a
+// single-view network's file, the paper's for a paper network's file.
 std::string restorerForModel(const std::string& model);
-// Without --restorer, once the cameras are known: a secondary camera noisier than the primary
+// Without --restorer, once the source is known: a secondary camera noisier than the primary
 // (its own model's variance at a mid-tone above 1.25x the primary's) takes fused-demosaicnet for
 // fused-stereonet. The learned stereo restorer was trained on equal cameras and does not see the
-// secondary's noise, which the fusion weighs (NOTES.md, session 29). Returns the restorer to run.
-std::string restorerForCameras(const DaemonConfig& config, const SensorInfo& sensor);
+// secondary's noise, which the fusion weighs (NOTES.md, session 29). So does --model quality on
+// linear raw, which has no learned stereo network of that size. Returns the restorer to run;
+// makeRestorer builds that one.
+std::string restorerForSource(const DaemonConfig& config, const SensorInfo& sensor);
 // Whether the named restorer runs a network (and so has a --model, and runs on CUDA).
 bool isLearnedRestorer(const std::string& restorer);
 // The fused-* restorers: they average the warped view into the primary (isp/fusion.h) first.

@@ -131,9 +131,13 @@ Daemon::Daemon(std::vector<std::string> args) : args_(std::move(args)), cli_(rea
                      "rectified views, output in the primary's native geometry",
                      rig_->focal(), rig_->baseline(), rig_->doffs());
     }
-    if (const std::string fitting = restorerForCameras(config_, sensor); fitting != config_.restorer) {
-        spdlog::info("the secondary camera is noisier than the primary: restorer {}, which weighs the views by their "
-                     "noise ({} was trained on equal cameras; --restorer names one)", fitting, config_.restorer);
+    if (const std::string fitting = restorerForSource(config_, sensor); fitting != config_.restorer) {
+        if (config_.model == "quality" && sensor.colour)
+            spdlog::info("--model quality on linear raw: restorer {} (the quality networks have no learned stereo one "
+                         "for linear raw)", fitting);
+        else
+            spdlog::info("the secondary camera is noisier than the primary: restorer {}, which weighs the views by "
+                         "their noise ({} was trained on equal cameras; --restorer names one)", fitting, config_.restorer);
         config_.restorer = fitting;
     }
     restorer_ = makeRestorer(config_, sensor);
@@ -274,7 +278,7 @@ std::string Daemon::apply(CommandLine next, bool strict) {
     }
     DaemonConfig config = parseDaemonConfig(next);
     const SensorInfo& sensor = source_->sensor();
-    config.restorer = restorerForCameras(config, sensor);
+    config.restorer = restorerForSource(config, sensor);
     auto touches = [&](Rebuilds stage) {
         return std::any_of(std::begin(kLiveKeys), std::end(kLiveKeys),
                            [&](const LiveKey& live) { return live.rebuilds == stage && changed.count(live.key) > 0; });

@@ -1,15 +1,17 @@
 #!/usr/bin/env bash
 # Every results/quality_* file of the two quality networks (--model quality), plain and with
-# --self-ensemble 8: section 4 (Kodak24, McMaster18: clean and P10), the val split at P10 / P100
+# --self-ensemble 8: section 4 (Kodak24, McMaster18: clean and P10), the val split at P10 / P100 (with
+# the learned-* rows of the quality learned stereo network, fused_stereo_u4w32)
 # and, for the linear-raw network, section 6 at LP10 / LP100 (x8 in bf16, as measured since
 # session 14). Each fused row uses the network's own fusion tests and the default matcher, as
 # stereoispd does.
-# usage: scripts/eval-quality.sh [1|8 ...]   (default: 1 8); a few minutes plain, ~15 x8 on 2 cores
+# usage: scripts/eval-quality.sh [1|8 ...]   (default: 1 8); a few minutes plain, ~10 x8 on 2 cores
 set -euo pipefail
 cd "$(dirname "$0")/.."
 data="${STEREOISP_DATA_DIR:-../shared/data}"
 source scripts/val-scenes.sh
 srgb=models/weights/quality_u4w32.sispnet
+srgb_stereo=models/weights/fused_stereo_u4w32.sispnet  # the learned-* rows: --model quality's default restorer
 linear=models/weights/quality_u4w32_linear.sispnet
 eval=(build/tools/stereoisp eval)
 for x in "${@:-1 8}"; do
@@ -23,9 +25,9 @@ for x in "${@:-1 8}"; do
           --json "results/${prefix}demosaic_${set}_$condition.json" > "results/${prefix}demosaic_${set}_$condition.md"
       done
     done
-    srgb_rows=(); [[ "$n" == 8 ]] && srgb_rows=(--rows single,stereo-gt,stereo-est,oracle)
+    srgb_rows=(); [[ "$n" == 8 ]] && srgb_rows=(--rows single,stereo-gt,stereo-est,oracle,learned-stereo-gt,learned-stereo-est)
     for condition in P10 P100; do
-      STEREOISP_RESULTS_PREFIX=$prefix STEREOISP_SINGLE_MODEL=$srgb STEREOISP_LEARNED_MODEL=none scripts/eval-val.sh "$condition" "${ensemble[@]}" \
+      STEREOISP_RESULTS_PREFIX=$prefix STEREOISP_SINGLE_MODEL=$srgb STEREOISP_LEARNED_MODEL=$srgb_stereo scripts/eval-val.sh "$condition" "${ensemble[@]}" \
         "${srgb_rows[@]}" > /dev/null
     done
     for condition in LP10 LP100; do

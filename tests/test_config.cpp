@@ -247,8 +247,16 @@ TEST(DaemonConfig, TheLearnedStereoRestorerIsOneOfTheTable) {
     EXPECT_FALSE(isLearnedRestorer("fused-bilinear"));
     EXPECT_NE(defaultModel("fused-stereonet", false).find("fused_stereo_u3w16.sispnet"), std::string::npos);
     EXPECT_NE(defaultModel("fused-demosaicnet", false).find("realtime_u3w16.sispnet"), std::string::npos);
-    EXPECT_THROW(modelPath(parse({"--source", "replay:x", "--restorer", "fused-stereonet", "--model", "quality"}), false),
-                 UsageError);
+    // The quality size has a learned stereo network for sRGB mosaics, none for linear raw.
+    const DaemonConfig qualityStereo = parse({"--source", "replay:x", "--restorer", "fused-stereonet", "--model", "quality"});
+    EXPECT_NE(modelPath(qualityStereo, false).find("fused_stereo_u4w32.sispnet"), std::string::npos);
+    try {
+        modelPath(qualityStereo, true);
+        ADD_FAILURE() << "a linear-raw quality stereo network was named";
+    } catch (const UsageError& e) {
+        EXPECT_NE(std::string(e.what()).find("no quality network for fused-stereonet on linear raw"), std::string::npos)
+            << e.what();
+    }
     // A single-view network named for it is refused with the architecture it needs.
     TempDir dir;
     const std::string single = (dir / "single.sispnet").string();
@@ -278,7 +286,7 @@ TEST(DaemonConfig, TheRestorerIsTheOneTheModelIsForUnlessOneIsNamed) {
     };
     EXPECT_EQ(restorerOf({}), "fused-stereonet");
     EXPECT_EQ(restorerOf({"--model", "realtime"}), "fused-stereonet");
-    EXPECT_EQ(restorerOf({"--model", "quality"}), "fused-demosaicnet");
+    EXPECT_EQ(restorerOf({"--model", "quality"}), "fused-stereonet");
     EXPECT_EQ(restorerOf({"--model", single.c_str()}), "fused-demosaicnet");
     EXPECT_EQ(restorerOf({"--model", paper.c_str()}), "stereo-demosaicnet");
     EXPECT_EQ(restorerOf({"--model", stereo.c_str()}), "fused-stereonet");
@@ -311,14 +319,14 @@ TEST(DaemonConfig, ANoisierSecondaryCameraTakesTheFusionThatWeighsIt) {
     quieter.secondaryNoise = NoiseParams{0.005, 5e-5};
     slightlyNoisier.secondaryNoise = NoiseParams{0.012, 1.2e-4};
     const DaemonConfig byDefault = parse({"--source", "replay:x"});
-    EXPECT_EQ(restorerForCameras(byDefault, SensorInfo{}), "fused-stereonet");
-    EXPECT_EQ(restorerForCameras(byDefault, equal), "fused-stereonet");
-    EXPECT_EQ(restorerForCameras(byDefault, quieter), "fused-stereonet");
-    EXPECT_EQ(restorerForCameras(byDefault, slightlyNoisier), "fused-stereonet");
-    EXPECT_EQ(restorerForCameras(byDefault, noisier), "fused-demosaicnet");
-    EXPECT_EQ(restorerForCameras(parse({"--source", "replay:x", "--restorer", "fused-stereonet"}), noisier),
+    EXPECT_EQ(restorerForSource(byDefault, SensorInfo{}), "fused-stereonet");
+    EXPECT_EQ(restorerForSource(byDefault, equal), "fused-stereonet");
+    EXPECT_EQ(restorerForSource(byDefault, quieter), "fused-stereonet");
+    EXPECT_EQ(restorerForSource(byDefault, slightlyNoisier), "fused-stereonet");
+    EXPECT_EQ(restorerForSource(byDefault, noisier), "fused-demosaicnet");
+    EXPECT_EQ(restorerForSource(parse({"--source", "replay:x", "--restorer", "fused-stereonet"}), noisier),
               "fused-stereonet");
-    EXPECT_EQ(restorerForCameras(parse({"--source", "replay:x", "--restorer", "bilinear"}), noisier), "bilinear");
+    EXPECT_EQ(restorerForSource(parse({"--source", "replay:x", "--restorer", "bilinear"}), noisier), "bilinear");
 }
 
 TEST(DaemonConfig, ANetworkIsRefusedOnTheDomainItWasNotTrainedOn) {
@@ -351,10 +359,17 @@ TEST(DaemonConfig, TheShippedQualityNetworksServeTheirDomains) {
     linear.colour = ColourMetadata{};
     const DaemonConfig quality = parse({"--source", "replay:x", "--model", "quality"});
     std::unique_ptr<Restorer> restorer;
+    // Linear raw: the fusion, then the linear quality network (it has no learned stereo one).
+    EXPECT_EQ(restorerForSource(quality, linear), "fused-demosaicnet");
     ASSERT_NO_THROW(restorer = makeRestorer(quality, linear));
-    EXPECT_EQ(restorer->name().rfind("linear-", 0), 0u) << restorer->name();
+    EXPECT_EQ(restorer->name().rfind("linear-fused(demosaicnet(single:U4xW32:linear", 0), 0u) << restorer->name();
+    // sRGB mosaics: the quality size's learned stereo network.
+    EXPECT_EQ(restorerForSource(quality, srgb), "fused-stereonet");
     ASSERT_NO_THROW(restorer = makeRestorer(quality, srgb));
-    EXPECT_EQ(restorer->name().rfind("linear-", 0), std::string::npos) << restorer->name();
+    EXPECT_EQ(restorer->name().rfind("fused-stereonet(stereo:U4xW32:validity:fused", 0), 0u) << restorer->name();
+    ASSERT_NO_THROW(restorer = makeRestorer(parse({"--source", "replay:x", "--model", "quality", "--restorer",
+                                                   "fused-demosaicnet"}), srgb));
+    EXPECT_EQ(restorer->name().rfind("fused-demosaicnet(single:U4xW32", 0), 0u) << restorer->name();
 }
 
 // --lens-shading: a table of the sensor's size corrects linear raw; anything else is refused
@@ -501,8 +516,10 @@ TEST(DaemonConfig, ModelNamesPickTheShippedNetworks) {
     EXPECT_NE(modelPath(realtime, false).find("realtime_u3w16.sispnet"), std::string::npos);
     EXPECT_NE(modelPath(realtime, true).find("realtime_u3w16_linear.sispnet"), std::string::npos);
     const DaemonConfig quality = parse({"--source", "replay:x", "--model", "quality"});
-    EXPECT_NE(modelPath(quality, false).find("quality_u4w32.sispnet"), std::string::npos);
-    EXPECT_NE(modelPath(quality, true).find("quality_u4w32_linear.sispnet"), std::string::npos);
+    EXPECT_NE(modelPath(quality, false).find("fused_stereo_u4w32.sispnet"), std::string::npos);
+    const DaemonConfig qualitySingle = parse({"--source", "replay:x", "--model", "quality", "--restorer", "fused-demosaicnet"});
+    EXPECT_NE(modelPath(qualitySingle, false).find("quality_u4w32.sispnet"), std::string::npos);
+    EXPECT_NE(modelPath(qualitySingle, true).find("quality_u4w32_linear.sispnet"), std::string::npos);
     EXPECT_THROW(modelPath(parse({"--source", "replay:x", "--model", "quality", "--restorer", "stereo-demosaicnet"}), true),
                  UsageError);
     EXPECT_EQ(modelPath(parse({"--source", "replay:x", "--model", "/tmp/mine.sispnet"}), false), "/tmp/mine.sispnet");
@@ -677,9 +694,11 @@ TEST(DaemonConfig, TheFusionToleranceReachesEveryFusingRestorer) {
                   .find("demosaicnet does not fuse the views"),
               std::string::npos);
     EXPECT_DOUBLE_EQ(fusionOptions(parse({"--source", "replay:x"})).tolerance, FusionOptions{}.tolerance);
-    const DaemonConfig quality = parse({"--source", "replay:x", "--model", "quality"});
+    // The quality single-view networks' own tests; the learned stereo one learned on the defaults.
+    const DaemonConfig quality = parse({"--source", "replay:x", "--model", "quality", "--restorer", "fused-demosaicnet"});
     EXPECT_DOUBLE_EQ(fusionOptions(quality).tolerance, 2);
     EXPECT_DOUBLE_EQ(fusionOptions(quality).lowpassTolerance, 2);
+    EXPECT_DOUBLE_EQ(fusionOptions(parse({"--source", "replay:x", "--model", "quality"})).tolerance, FusionOptions{}.tolerance);
     EXPECT_DOUBLE_EQ(fusionOptions(parse({"--source", "replay:x", "--model", "quality", "--fusion-tolerance", "2.5,1,1.5"}))
                          .tolerance, 2.5);
     // Six numbers set the pooled tests as well; five are refused.
