@@ -714,6 +714,37 @@ TEST(Evaluation, LinearRawConditionMatchesTheProtocolsReference) {
         << unweighted.err;
 }
 
+// The daemon's default restorer under automatic white balance has its own row: scored with the
+// gains the white balance estimated, so below the true gains' row, and its colour error given.
+TEST(Evaluation, TheLearnedStereoRestorerHasAnAutomaticWhiteBalanceRow) {
+    TempDir dir;
+    const std::string weights = std::string(STEREOISP_SOURCE_DIR) + "/models/weights/";
+    const ProcessResult run = runProcess(
+        {kTool, "eval", (kData / "stereo/middlebury2003").string(), "--single", weights + "realtime_u3w16_linear.sispnet",
+         "--learned-stereo", weights + "fused_stereo_u3w16_linear.sispnet", "--rows",
+         "single,learned-stereo-est,learned-stereo-est-awb", "--condition", "LP10", "--json", (dir / "awb.json").string()},
+        dir / "eval", 300s);
+    ASSERT_EQ(run.status, 0) << run.err;
+    double single = 0, trueGains = 0, estimated = 0, deltaE = 0;
+    ASSERT_EQ(std::sscanf(run.out.c_str() + run.out.find("| single |"), "| single | %lf", &single), 1) << run.out;
+    ASSERT_EQ(std::sscanf(run.out.c_str() + run.out.find("| learned-stereo-est |"), "| learned-stereo-est | %lf", &trueGains), 1);
+    ASSERT_EQ(std::sscanf(run.out.c_str() + run.out.find("| learned-stereo-est-awb |"), "| learned-stereo-est-awb | %lf",
+                          &estimated),
+              1);
+    const auto deltaEAt = run.out.find("mean CIEDE2000 of learned-stereo-est-awb: ");
+    ASSERT_NE(deltaEAt, std::string::npos) << run.out;
+    ASSERT_EQ(std::sscanf(run.out.c_str() + deltaEAt, "mean CIEDE2000 of learned-stereo-est-awb: %lf", &deltaE), 1);
+    EXPECT_GT(trueGains, single);
+    EXPECT_LT(estimated, trueGains);
+    EXPECT_GT(estimated, trueGains - 3);
+    EXPECT_GT(deltaE, 0);
+    EXPECT_LT(deltaE, 20);
+    std::ifstream jsonFile(dir / "awb.json");
+    const std::string json((std::istreambuf_iterator<char>(jsonFile)), {});
+    EXPECT_NE(json.find("\"learned-stereo-est-awb\": {\"psnr\": "), std::string::npos) << json;
+    EXPECT_NE(json.find("\"ciede2000_learned_awb\": "), std::string::npos) << json;
+}
+
 // Linear raw through the daemon: a recording synthesised per PROTOCOL section 6 (LP100) carries
 // its camera's white balance and colour matrix; stereoispd balances, restores, corrects and
 // tone-maps, so what subscribers get is an sRGB image close to the original, not a dark, green
