@@ -98,8 +98,8 @@ CommandLine daemonCommandLine() {
         {"matcher", "NAME", "stereo matcher: sgbm-raw (default, our own semi-global matching), sgbm-raw-opencv (OpenCV's, the default before session 27), sgbm-raw-8path (OpenCV's, 8 paths), sgbm-raw-nlm (OpenCV's, 8 paths and a non-local-means pre-filter, 2x time)"},
         {"no-fill", "", "matcher: publish and warp measured disparity only (default: holes filled, marked 128)"},
         {"restorer", "NAME", "demosaic/denoise: " + restorerHelp() + "; default: the one --model is for "
-                              "(fused-stereonet with the shipped realtime networks, fused-demosaicnet with --model "
-                              "quality or a single-view network's file)"},
+                              "(fused-stereonet with the shipped networks, fused-demosaicnet with a single-view "
+                              "network's file, --model quality on linear raw, or a noisier secondary camera)"},
         {"model", "FILE", "weights for the learned restorers: realtime (default: the shipped network for the domain), "
                           "quality (the shipped quality network for the domain, 5x the compute: replay and offline) or a .sispnet file"},
         {"max-disparity", "PX", "disparity search range in pixels (default: from --min-depth, else the recording's hint, else 128)"},

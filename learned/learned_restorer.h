@@ -20,14 +20,14 @@ enum class LearnedKind {
     FusedStereo,
 };
 
-// Loads the weights (ModelError naming the file on failure, or when the file's architecture
-// does not fit the kind) and places the network on `device` ("cpu" or "cuda"), inferring in
-// `precision` ("fp32", "bf16" or "auto": bf16 where the CPU has it natively; models/demosaicnet.h).
 // The restorer a weights file is made for, from its header alone: a stereo network as its
 // kind (Stereo or FusedStereo), a single-view one fused first (Fused). ModelError naming the
 // file where it is missing or not a weights file.
 LearnedKind learnedKindOf(const std::string& weights);
 
+// Loads the weights (ModelError naming the file on failure, or when the file's architecture
+// does not fit the kind) and places the network on `device` ("cpu" or "cuda"), inferring in
+// `precision` ("fp32", "bf16" or "auto": bf16 where the CPU has it natively; models/demosaicnet.h).
 std::unique_ptr<Restorer> makeLearnedRestorer(LearnedKind kind, const std::string& weights, const std::string& device,
                                               int threads, const FusionOptions& fusion = {},
                                               const std::string& precision = "fp32");

@@ -305,32 +305,47 @@ void DemosaicNet::save(const std::string& path) const {
     if (std::rename(temporary.c_str(), path.c_str()) != 0) throw ModelError("cannot replace weights " + path);
 }
 
-Architecture readArchitecture(const std::string& path) {
-    std::ifstream file(path, std::ios::binary);
-    if (!file) throw ModelError("weights file not found: " + path);
-    char head[12];
-    if (!file.read(head, sizeof head) || std::memcmp(head, kMagic, 8) != 0)
+namespace {
+
+constexpr uint32_t kMaxArchitectureText = 256;
+
+// The architecture text of a weights file's header, from `bytes` (its start, `tail` bytes more
+// needed after the text); ModelError naming the file where the magic or the size is wrong.
+std::string headerArchitectureText(const std::string& bytes, std::size_t minimumSize, std::size_t tail,
+                                   const std::string& path) {
+    if (bytes.size() < minimumSize || std::memcmp(bytes.data(), kMagic, 8) != 0)
         throw ModelError(path + ": not a stereoisp weights file (bad magic)");
-    const uint32_t archSize = getU32(head + 8);
-    std::string arch(archSize <= 256 ? archSize : 0, '\0');
-    if (archSize > 256 || !file.read(arch.data(), static_cast<std::streamsize>(arch.size())))
+    const uint32_t archSize = getU32(bytes.data() + 8);
+    if (archSize > kMaxArchitectureText || 12 + archSize + tail > bytes.size())
         throw ModelError(path + ": weights header is corrupt");
+    return bytes.substr(12, archSize);
+}
+
+Architecture fileArchitecture(const std::string& text, const std::string& path) {
     try {
-        return parseArchitecture(arch);
+        return parseArchitecture(text);
     } catch (const ModelError& e) {
         throw ModelError(path + ": " + e.what());
     }
+}
+
+}  // namespace
+
+Architecture readArchitecture(const std::string& path) {
+    std::ifstream file(path, std::ios::binary);
+    if (!file) throw ModelError("weights file not found: " + path);
+    std::string head(12 + kMaxArchitectureText, '\0');
+    file.read(head.data(), static_cast<std::streamsize>(head.size()));
+    head.resize(static_cast<std::size_t>(file.gcount()));
+    return fileArchitecture(headerArchitectureText(head, 12, 0, path), path);
 }
 
 DemosaicNet DemosaicNet::load(const std::string& path) {
     std::ifstream file(path, std::ios::binary);
     if (!file) throw ModelError("weights file not found: " + path);
     const std::string bytes((std::istreambuf_iterator<char>(file)), {});
-    if (bytes.size() < 16 || std::memcmp(bytes.data(), kMagic, 8) != 0)
-        throw ModelError(path + ": not a stereoisp weights file (bad magic)");
-    const uint32_t archSize = getU32(bytes.data() + 8);
-    if (archSize > 256 || 12 + archSize + 8 > bytes.size()) throw ModelError(path + ": weights header is corrupt");
-    const std::string arch = bytes.substr(12, archSize);
+    const std::string arch = headerArchitectureText(bytes, 16, 8, path);
+    const std::size_t archSize = arch.size();
     const uint32_t bodySize = getU32(bytes.data() + 12 + archSize);
     const uint32_t crc = getU32(bytes.data() + 16 + archSize);
     const std::size_t bodyStart = 20 + archSize;
@@ -338,13 +353,7 @@ DemosaicNet DemosaicNet::load(const std::string& path) {
         throw ModelError(path + ": weights file is truncated or has trailing bytes");
     const std::string body = bytes.substr(bodyStart, bodySize);
     if (crc32(body) != crc) throw ModelError(path + ": weights are corrupt (checksum mismatch)");
-    Architecture architecture;
-    try {
-        architecture = parseArchitecture(arch);
-    } catch (const ModelError& e) {
-        throw ModelError(path + ": " + e.what());
-    }
-    DemosaicNet net(architecture, 0);
+    DemosaicNet net(fileArchitecture(arch, path), 0);
     // Module::load replaces tensors whatever their shape, so the shapes are checked here.
     std::vector<std::vector<int64_t>> expected;
     for (const auto& tensor : net.impl_->module->parameters()) expected.push_back(tensor.sizes().vec());
