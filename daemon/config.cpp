@@ -74,7 +74,6 @@ std::string restorerForModel(const std::string& model) {
 
 std::string restorerForSource(const DaemonConfig& config, const SensorInfo& sensor) {
     if (config.restorerNamed || config.restorer != "fused-stereonet") return config.restorer;
-    if (config.model == "quality" && sensor.colour) return "fused-demosaicnet";  // no linear quality stereo network
     if (!sensor.secondaryNoise) return config.restorer;
     constexpr double kMidTone = 0.2;       // of the white level
     constexpr double kEqualWithin = 1.25;  // a calibration's spread between two units of one sensor
@@ -99,7 +98,7 @@ CommandLine daemonCommandLine() {
         {"no-fill", "", "matcher: publish and warp measured disparity only (default: holes filled, marked 128)"},
         {"restorer", "NAME", "demosaic/denoise: " + restorerHelp() + "; default: the one --model is for "
                               "(fused-stereonet with the shipped networks, fused-demosaicnet with a single-view "
-                              "network's file, --model quality on linear raw, or a noisier secondary camera)"},
+                              "network's file or a noisier secondary camera)"},
         {"model", "FILE", "weights for the learned restorers: realtime (default: the shipped network for the domain), "
                           "quality (the shipped quality network for the domain, 5x the compute: replay and offline) or a .sispnet file"},
         {"max-disparity", "PX", "disparity search range in pixels (default: from --min-depth, else the recording's hint, else 128)"},
@@ -314,8 +313,9 @@ constexpr const char* kQualityLinearModel = "quality_u4w32_linear.sispnet";
 constexpr const char* kQualityFusionTolerance = "2,1,2";
 constexpr const char* kFusedStereoModel = "fused_stereo_u3w16.sispnet";  // fused-stereonet
 constexpr const char* kFusedStereoLinearModel = "fused_stereo_u3w16_linear.sispnet";
-// fused-stereonet with --model quality; sRGB mosaics only (no linear-raw one is trained yet).
+// fused-stereonet with --model quality.
 constexpr const char* kQualityStereoModel = "fused_stereo_u4w32.sispnet";
+constexpr const char* kQualityStereoLinearModel = "fused_stereo_u4w32_linear.sispnet";
 
 std::string modelDirectory() {
     // Installed: PREFIX/bin/stereoispd and PREFIX/share/stereoisp/models, wherever PREFIX is.
@@ -346,23 +346,22 @@ std::string defaultModel(const std::string& restorer, bool linearRaw) {
 }
 
 namespace {
-// The quality networks: single-view ones for both domains, a learned stereo one for sRGB mosaics.
-bool hasQualityNetwork(const std::string& restorer, bool linearRaw) {
-    return restorer != "stereo-demosaicnet" && !(restorer == "fused-stereonet" && linearRaw);
-}
+// The quality networks: single-view and learned stereo ones for both domains, no paper one.
+bool hasQualityNetwork(const std::string& restorer) { return restorer != "stereo-demosaicnet"; }
 }  // namespace
 
 std::string modelPath(const DaemonConfig& config, bool linearRaw) {
     if (config.model.empty() || config.model == "realtime") return defaultModel(config.restorer, linearRaw);
     if (config.model == "quality") {
-        if (!hasQualityNetwork(config.restorer, linearRaw))
+        if (!hasQualityNetwork(config.restorer))
             throw UsageError("--model quality: there is no quality network for " + config.restorer +
-                             (linearRaw ? " on linear raw" : "") + "; the quality networks serve demosaicnet and "
-                             "fused-demosaicnet, and fused-stereonet on sRGB mosaics; use realtime (the default) with " +
-                             config.restorer);
-        const char* file = config.restorer == "fused-stereonet" ? kQualityStereoModel
-                           : linearRaw                          ? kQualityLinearModel
-                                                                : kQualityModel;
+                             "; the quality networks serve fused-stereonet, fused-demosaicnet and demosaicnet; "
+                             "use realtime (the default) with " + config.restorer);
+        const bool stereo = config.restorer == "fused-stereonet";
+        const char* file = stereo && linearRaw ? kQualityStereoLinearModel
+                           : stereo            ? kQualityStereoModel
+                           : linearRaw         ? kQualityLinearModel
+                                               : kQualityModel;
         return modelDirectory() + "/" + file;
     }
     return config.model;
@@ -396,7 +395,7 @@ std::unique_ptr<Restorer> checkedDomain(std::unique_ptr<Restorer> restorer, cons
     throw UsageError(model + " was trained on " + (linearModel ? "linear raw" : "the paper's sRGB mosaics") +
                      ", but this source delivers " + (linearRaw ? "linear raw" : "sRGB mosaics") + "; use " +
                      defaultModel(restorerName, linearRaw) +
-                     (hasQualityNetwork(restorerName, linearRaw) ? ", --model quality (the larger network for it)" : "") +
+                     (hasQualityNetwork(restorerName) ? ", --model quality (the larger network for it)" : "") +
                      " or leave --model out");
 }
 

@@ -80,8 +80,7 @@ std::string restorerForModel(const std::string& model);
 // Without --restorer, once the source is known: a secondary camera noisier than the primary
 // (its own model's variance at a mid-tone above 1.25x the primary's) takes fused-demosaicnet for
 // fused-stereonet. The learned stereo restorer was trained on equal cameras and does not see the
-// secondary's noise, which the fusion weighs (NOTES.md, session 29). So does --model quality on
-// linear raw, which has no learned stereo network of that size. Returns the restorer to run;
+// secondary's noise, which the fusion weighs (NOTES.md, session 29). Returns the restorer to run;
 // makeRestorer builds that one.
 std::string restorerForSource(const DaemonConfig& config, const SensorInfo& sensor);
 // Whether the named restorer runs a network (and so has a --model, and runs on CUDA).

@@ -132,12 +132,8 @@ Daemon::Daemon(std::vector<std::string> args) : args_(std::move(args)), cli_(rea
                      rig_->focal(), rig_->baseline(), rig_->doffs());
     }
     if (const std::string fitting = restorerForSource(config_, sensor); fitting != config_.restorer) {
-        if (config_.model == "quality" && sensor.colour)
-            spdlog::info("--model quality on linear raw: restorer {} (the quality networks have no learned stereo one "
-                         "for linear raw)", fitting);
-        else
-            spdlog::info("the secondary camera is noisier than the primary: restorer {}, which weighs the views by "
-                         "their noise ({} was trained on equal cameras; --restorer names one)", fitting, config_.restorer);
+        spdlog::info("the secondary camera is noisier than the primary: restorer {}, which weighs the views by "
+                     "their noise ({} was trained on equal cameras; --restorer names one)", fitting, config_.restorer);
         config_.restorer = fitting;
     }
     restorer_ = makeRestorer(config_, sensor);

@@ -2,7 +2,8 @@
 # Every results/quality_* file of the two quality networks (--model quality), plain and with
 # --self-ensemble 8: section 4 (Kodak24, McMaster18: clean and P10), the val split at P10 / P100 (with
 # the learned-* rows of the quality learned stereo network, fused_stereo_u4w32)
-# and, for the linear-raw network, section 6 at LP10 / LP100 (x8 in bf16, as measured since
+# and, for the linear-raw network, section 6 at LP10 / LP100 (with the learned-* rows of
+# fused_stereo_u4w32_linear; x8 in bf16, as measured since
 # session 14). Each fused row uses the network's own fusion tests and the default matcher, as
 # stereoispd does.
 # usage: scripts/eval-quality.sh [1|8 ...]   (default: 1 8); a few minutes plain, ~10 x8 on 2 cores
@@ -13,6 +14,7 @@ source scripts/val-scenes.sh
 srgb=models/weights/quality_u4w32.sispnet
 srgb_stereo=models/weights/fused_stereo_u4w32.sispnet  # the learned-* rows: --model quality's default restorer
 linear=models/weights/quality_u4w32_linear.sispnet
+linear_stereo=models/weights/fused_stereo_u4w32_linear.sispnet  # the learned-* rows on linear raw
 eval=(build/tools/stereoisp eval)
 for x in "${@:-1 8}"; do
   for n in $x; do
@@ -31,8 +33,8 @@ for x in "${@:-1 8}"; do
         "${srgb_rows[@]}" > /dev/null
     done
     for condition in LP10 LP100; do
-      STEREOISP_RESULTS_PREFIX=$prefix STEREOISP_LINEAR_MODEL=$linear scripts/eval-linear.sh "$condition" "${ensemble[@]}" \
-        "${linear_precision[@]}" --rows bilinear,single,stereo-gt,stereo-est,same,oracle,single-awb,stereo-est-awb > /dev/null
+      STEREOISP_RESULTS_PREFIX=$prefix STEREOISP_LINEAR_MODEL=$linear STEREOISP_LINEAR_STEREO_MODEL=$linear_stereo scripts/eval-linear.sh "$condition" "${ensemble[@]}" \
+        "${linear_precision[@]}" --rows bilinear,single,stereo-gt,stereo-est,same,oracle,single-awb,stereo-est-awb,learned-stereo-gt,learned-stereo-est,learned-stereo-est-awb > /dev/null
     done
   done
 done

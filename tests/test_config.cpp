@@ -247,15 +247,15 @@ TEST(DaemonConfig, TheLearnedStereoRestorerIsOneOfTheTable) {
     EXPECT_FALSE(isLearnedRestorer("fused-bilinear"));
     EXPECT_NE(defaultModel("fused-stereonet", false).find("fused_stereo_u3w16.sispnet"), std::string::npos);
     EXPECT_NE(defaultModel("fused-demosaicnet", false).find("realtime_u3w16.sispnet"), std::string::npos);
-    // The quality size has a learned stereo network for sRGB mosaics, none for linear raw.
+    // The quality size has a learned stereo network for each domain, and no paper one.
     const DaemonConfig qualityStereo = parse({"--source", "replay:x", "--restorer", "fused-stereonet", "--model", "quality"});
     EXPECT_NE(modelPath(qualityStereo, false).find("fused_stereo_u4w32.sispnet"), std::string::npos);
+    EXPECT_NE(modelPath(qualityStereo, true).find("fused_stereo_u4w32_linear.sispnet"), std::string::npos);
     try {
-        modelPath(qualityStereo, true);
-        ADD_FAILURE() << "a linear-raw quality stereo network was named";
+        modelPath(parse({"--source", "replay:x", "--restorer", "stereo-demosaicnet", "--model", "quality"}), false);
+        ADD_FAILURE() << "a quality paper network was named";
     } catch (const UsageError& e) {
-        EXPECT_NE(std::string(e.what()).find("no quality network for fused-stereonet on linear raw"), std::string::npos)
-            << e.what();
+        EXPECT_NE(std::string(e.what()).find("no quality network for stereo-demosaicnet"), std::string::npos) << e.what();
     }
     // A single-view network named for it is refused with the architecture it needs.
     TempDir dir;
@@ -359,9 +359,13 @@ TEST(DaemonConfig, TheShippedQualityNetworksServeTheirDomains) {
     linear.colour = ColourMetadata{};
     const DaemonConfig quality = parse({"--source", "replay:x", "--model", "quality"});
     std::unique_ptr<Restorer> restorer;
-    // Linear raw: the fusion, then the linear quality network (it has no learned stereo one).
-    EXPECT_EQ(restorerForSource(quality, linear), "fused-demosaicnet");
+    // Linear raw: the quality size's linear learned stereo network.
+    EXPECT_EQ(restorerForSource(quality, linear), "fused-stereonet");
     ASSERT_NO_THROW(restorer = makeRestorer(quality, linear));
+    EXPECT_NE(restorer->name().find("fused-stereonet(stereo:U4xW32:validity:fused:linear"), std::string::npos)
+        << restorer->name();
+    ASSERT_NO_THROW(restorer = makeRestorer(parse({"--source", "replay:x", "--model", "quality", "--restorer",
+                                                   "fused-demosaicnet"}), linear));
     EXPECT_EQ(restorer->name().rfind("linear-fused(demosaicnet(single:U4xW32:linear", 0), 0u) << restorer->name();
     // sRGB mosaics: the quality size's learned stereo network.
     EXPECT_EQ(restorerForSource(quality, srgb), "fused-stereonet");
@@ -517,6 +521,7 @@ TEST(DaemonConfig, ModelNamesPickTheShippedNetworks) {
     EXPECT_NE(modelPath(realtime, true).find("realtime_u3w16_linear.sispnet"), std::string::npos);
     const DaemonConfig quality = parse({"--source", "replay:x", "--model", "quality"});
     EXPECT_NE(modelPath(quality, false).find("fused_stereo_u4w32.sispnet"), std::string::npos);
+    EXPECT_NE(modelPath(quality, true).find("fused_stereo_u4w32_linear.sispnet"), std::string::npos);
     const DaemonConfig qualitySingle = parse({"--source", "replay:x", "--model", "quality", "--restorer", "fused-demosaicnet"});
     EXPECT_NE(modelPath(qualitySingle, false).find("quality_u4w32.sispnet"), std::string::npos);
     EXPECT_NE(modelPath(qualitySingle, true).find("quality_u4w32_linear.sispnet"), std::string::npos);
