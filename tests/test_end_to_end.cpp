@@ -778,7 +778,7 @@ TEST(EndToEnd_Linear, LinearRawIsDevelopedToSrgbWithTheRecordingsColour) {
         }
         return mean;
     };
-    const double learned = runDaemon("learned", {});
+    const double learned = runDaemon("learned", {"--restorer", "fused-demosaicnet"});
     const double awb = runDaemon("awb", {"--white-balance", "auto"});
     const double bilinear = runDaemon("bilinear", {"--restorer", "bilinear"});
     const double stereo = runDaemon("stereo", {"--restorer", "fused-stereonet"});
@@ -790,15 +790,16 @@ TEST(EndToEnd_Linear, LinearRawIsDevelopedToSrgbWithTheRecordingsColour) {
                                                 sensor.whiteLevel);
         undeveloped += psnr8(demosaicBilinear(mosaic, sensor.format), pair.truth->primaryRgb) / 9;
     }
-    std::printf("  LP100 through stereoispd: fused-demosaicnet %.2f dB, fused-stereonet %.2f dB, with automatic white "
-                "balance %.2f dB, bilinear %.2f dB; the linear samples undeveloped %.2f dB\n",
+    std::printf("  LP100 through stereoispd: fused-demosaicnet %.2f dB, fused-stereonet %.2f dB, the latter with automatic "
+                "white balance %.2f dB, bilinear %.2f dB; the linear samples undeveloped %.2f dB\n",
                 learned, stereo, awb, bilinear, undeveloped);
     EXPECT_GT(bilinear, undeveloped + 5);
     EXPECT_GT(learned, bilinear + 2);
     // The learned stereo restorer's linear weights: at least the fusion's quality.
     EXPECT_GT(stereo, learned - 0.1);
-    // The learned automatic white balance costs about 1.4 dB here (re-weighted grey world: 6.3).
-    EXPECT_GT(awb, learned - 1.5);
+    // The learned automatic white balance (with the default restorer, fused-stereonet) costs about
+    // 1.4 dB here (re-weighted grey world: 6.3).
+    EXPECT_GT(awb, stereo - 1.5);
 }
 
 // A rig's lens, end to end: the LP100 scenes seen through a vignetting lens (the samples
